@@ -1,0 +1,53 @@
+"""``jpseg colorize``: colour a mesh by its labels."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from rich.table import Table
+
+from jpseg.cli.common import common_options, console
+from jpseg.colorize import colorize, legend, load_labelled
+
+
+@click.command("colorize")
+@click.argument("mesh", required=False, type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=click.Path(path_type=Path), help="Coloured PLY to write.")
+@click.option(
+    "--labels",
+    "labels_path",
+    type=click.Path(path_type=Path),
+    help="Benchmark .txt with one nyu40 id per vertex.",
+)
+@click.option("--legend", "show_legend", is_flag=True, help="Print the colour table.")
+@click.option(
+    "--all-classes", is_flag=True, help="With --legend: all 41 nyu40 ids, not only the 20 benchmark classes."
+)
+@common_options
+def command(mesh: Path | None, output: Path | None, labels_path: Path | None, show_legend: bool,
+            all_classes: bool, quiet: bool) -> None:  # fmt: skip
+    """Colour MESH (a labelled PLY, or any mesh with --labels) with ScanNet's NYU40 palette.
+
+    \b
+    jpseg colorize scene_labels.ply -o colored.ply
+    jpseg colorize scene.ply --labels scene.txt -o colored.ply
+    jpseg colorize --legend
+    """
+    if show_legend:
+        table = Table(title="NYU40 palette")
+        for col in ("id", "class", "rgb", ""):
+            table.add_column(col)
+        for i, name, (r, g, b) in legend(not all_classes):
+            table.add_row(str(i), name, f"{r:3d} {g:3d} {b:3d}", f"[on rgb({r},{g},{b})]      [/]")
+        console.print(table)
+    if mesh is None:
+        if not show_legend:
+            raise click.UsageError("give a MESH (or --legend)")
+        return
+    if output is None:
+        raise click.UsageError("give -o/--output OUT.ply")
+    labelled = load_labelled(mesh, labels_path)
+    colorize(labelled, output)
+    if not quiet:
+        console.print(f"wrote {output} ({labelled.num_vertices} vertices)")

@@ -1,0 +1,93 @@
+"""Options, output and progress shared by every subcommand."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import sys
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import click
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from jpseg.progress import NULL, Reporter
+
+#: Where human-readable output goes (stdout stays free for ``--json``).
+console = Console(stderr=True, highlight=False)
+
+
+class RichReporter:
+    """A Reporter that draws rich progress bars on stderr."""
+
+    def __init__(self) -> None:
+        self._progress: Progress | None = None
+
+    @contextlib.contextmanager
+    def task(self, description: str, total: int | None = None) -> Iterator[Callable[..., None]]:
+        progress = Progress(
+            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TimeRemainingColumn(), TextColumn("{task.fields[status]}"), console=console, transient=True,
+        )  # fmt: skip
+        with progress:
+            tid = progress.add_task(description, total=total, status="")
+
+            def advance(n: int = 1, **fields: Any) -> None:
+                status = " ".join(
+                    f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fields.items()
+                )
+                progress.update(tid, advance=n, status=status)
+
+            yield advance
+
+    def info(self, message: str) -> None:
+        console.print(message)
+
+    def warn(self, message: str) -> None:
+        console.print(f"[yellow]warning:[/yellow] {message}")
+
+
+class QuietReporter:
+    """Shows no progress or information, but keeps warnings."""
+
+    task = NULL.task
+    info = NULL.info
+
+    def warn(self, message: str) -> None:
+        console.print(f"warning: {message}")
+
+
+def reporter(quiet: bool) -> Reporter:
+    return QuietReporter() if quiet else RichReporter()
+
+
+def common_options(func: Callable) -> Callable:
+    """Add ``--quiet`` and ``--debug`` to a subcommand; they set ``ctx.obj`` for the error handler."""
+
+    @click.option(
+        "-q", "--quiet", is_flag=True, help="No progress bars or summaries (warnings and errors stay)."
+    )
+    @click.option("--debug", is_flag=True, help="Show the full traceback on errors.")
+    @click.pass_context
+    @functools.wraps(func)
+    def wrapper(ctx: click.Context, *args: Any, quiet: bool, debug: bool, **kwargs: Any) -> Any:
+        obj = ctx.ensure_object(dict)
+        obj["debug"] = obj.get("debug", False) or debug
+        obj["quiet"] = obj.get("quiet", False) or quiet
+        return ctx.invoke(func, *args, quiet=obj["quiet"], **kwargs)
+
+    return wrapper
+
+
+def print_json(obj: Any) -> None:
+    """Machine-readable output on stdout."""
+    sys.stdout.write(json.dumps(obj, indent=2) + "\n")

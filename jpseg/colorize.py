@@ -1,0 +1,33 @@
+"""Labels -> palette colours: labelled meshes for viewing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.classes import NYU40_NAMES, PALETTE, VALID_CLASS_IDS
+from jpseg.errors import InputError
+from jpseg.io.benchmark import read_labels
+from jpseg.io.mesh import Mesh, read_mesh, write_labelled_ply
+
+
+def load_labelled(mesh_path: str | Path, labels_path: str | Path | None = None) -> Mesh:
+    """A mesh with per-vertex nyu40 labels: from its own ``label`` property or a benchmark ``.txt``."""
+    mesh = read_mesh(mesh_path)
+    if labels_path is not None:
+        mesh.labels = read_labels(labels_path, mesh.num_vertices).astype(np.int32)
+    elif mesh.labels is None:
+        raise InputError("mesh has no 'label' vertex property; pass --labels FILE.txt", mesh_path)
+    return mesh
+
+
+def colorize(mesh: Mesh, out: str | Path) -> None:
+    """Write ``mesh`` coloured by its labels with the NYU40 palette (labels kept)."""
+    write_labelled_ply(out, mesh.vertices, mesh.faces, mesh.labels)
+
+
+def legend(benchmark_only: bool = True) -> list[tuple[int, str, tuple[int, int, int]]]:
+    """(nyu40 id, name, rgb) rows of the palette."""
+    ids = VALID_CLASS_IDS if benchmark_only else range(len(NYU40_NAMES))
+    return [(i, NYU40_NAMES[i], tuple(int(c) for c in PALETTE[i])) for i in ids]

@@ -1,0 +1,18 @@
+"""Exceptions that carry a one-line message for the user."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class JpsegError(Exception):
+    """A user-facing error: bad input, missing file, incompatible weights. The CLI prints it on one
+    line and exits with status 1."""
+
+    def __init__(self, message: str, path: str | Path | None = None):
+        self.path = None if path is None else Path(path)
+        super().__init__(f"{path}: {message}" if path is not None else message)
+
+
+class InputError(JpsegError):
+    """An input file is missing, unreadable or inconsistent."""

@@ -1,0 +1,198 @@
+"""Confusion matrices and IoU, counted exactly as ScanNet's ``evaluate_semantic_label.py``.
+
+Rules (see ``scannet_formats.md`` section 5): only vertices whose ground truth is one of the 20
+benchmark ids count; a prediction outside the 20 goes to the "unknown" column 40 (a false negative
+for the ground-truth class, a false positive for nobody); fp of class c comes from the other 19
+valid ground-truth rows; IoU = tp / (tp + fp + fn) as one float64 division.
+
+jpseg's two additions, where the official script gives no answer: a class with neither ground
+truth nor predictions has IoU NaN (the official script crashes there) and is left out of the mean;
+mIoU is the left-to-right float64 sum of the defined IoUs in benchmark order divided by their count
+(= the sum over 20 divided by 20 whenever every class is present).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.classes import CLASS_NAMES, UNKNOWN_ID, VALID_CLASS_IDS, is_valid_id
+from jpseg.errors import InputError
+from jpseg.io.benchmark import read_labels
+from jpseg.io.mesh import read_mesh
+from jpseg.progress import NULL, Reporter
+
+SIZE = UNKNOWN_ID + 1  # the official 41 x 41 matrix, indexed [gt][pred]
+RESULT_FILE = "semantic_label_evaluation.txt"
+_IDS = np.array(VALID_CLASS_IDS)
+
+
+def confusion_matrix(gt: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """The 41 x 41 uint64 confusion matrix [gt][pred] of one scene."""
+    gt, pred = np.asarray(gt, np.int64), np.asarray(pred, np.int64)
+    if gt.shape != pred.shape:
+        raise ValueError(f"{pred.size} predictions for {gt.size} vertices")
+    keep = is_valid_id(gt)
+    g = gt[keep]
+    p = pred[keep]
+    p = np.where(is_valid_id(p), p, UNKNOWN_ID)
+    return np.bincount(g * SIZE + p, minlength=SIZE * SIZE).astype(np.uint64).reshape(SIZE, SIZE)
+
+
+@dataclass
+class ClassScore:
+    nyu40_id: int
+    name: str
+    tp: int
+    fp: int
+    fn: int
+
+    @property
+    def iou(self) -> float:
+        denom = self.tp + self.fp + self.fn
+        return float(self.tp) / float(denom) if denom else math.nan
+
+
+def class_scores(confusion: np.ndarray) -> list[ClassScore]:
+    """Per-class tp / fp / fn in benchmark order."""
+    c = confusion.astype(np.int64)
+    out = []
+    for cid, name in zip(VALID_CLASS_IDS, CLASS_NAMES, strict=True):
+        tp = int(c[cid, cid])
+        fn = int(c[cid, :].sum()) - tp
+        fp = int(c[_IDS[_IDS != cid], cid].sum())
+        out.append(ClassScore(cid, name, tp, fp, fn))
+    return out
+
+
+def mean_iou(ious: Iterable[float]) -> float:
+    """Left-to-right sum of the defined (non-NaN) IoUs divided by their count."""
+    total, count = 0.0, 0
+    for v in ious:
+        if not math.isnan(v):
+            total += v
+            count += 1
+    return total / count if count else math.nan
+
+
+@dataclass
+class Evaluation:
+    """The result of scoring a set of scenes."""
+
+    confusion: np.ndarray
+    scenes: list[str] = field(default_factory=list)
+
+    @property
+    def scores(self) -> list[ClassScore]:
+        return class_scores(self.confusion)
+
+    @property
+    def miou(self) -> float:
+        return mean_iou(s.iou for s in self.scores)
+
+    @property
+    def absent_classes(self) -> list[str]:
+        return [s.name for s in self.scores if math.isnan(s.iou)]
+
+    def to_json(self) -> dict:
+        scores = self.scores
+        seen = self.confusion.astype(np.int64)[_IDS].sum(axis=1)
+        tp = np.array([s.tp for s in scores])
+        acc = [float(t) / float(n) if n else math.nan for t, n in zip(tp, seen, strict=True)]
+        return {
+            "scenes": len(self.scenes),
+            "mean_iou": _nan_to_none(self.miou),
+            "accuracy": _nan_to_none(float(tp.sum()) / float(seen.sum()) if seen.sum() else math.nan),
+            "mean_class_accuracy": _nan_to_none(mean_iou(acc)),
+            "classes": [
+                {
+                    "nyu40_id": s.nyu40_id,
+                    "name": s.name,
+                    "iou": _nan_to_none(s.iou),
+                    "tp": s.tp,
+                    "fp": s.fp,
+                    "fn": s.fn,
+                    "accuracy": _nan_to_none(a),
+                }
+                for s, a in zip(scores, acc, strict=True)
+            ],  # fmt: skip
+            "absent_classes": self.absent_classes,
+            "confusion_matrix": {
+                "ids": list(range(SIZE)),
+                "rows_gt_cols_pred": self.confusion.astype(np.int64).tolist(),
+            },
+            "scene_ids": self.scenes,
+        }
+
+
+def _nan_to_none(v: float) -> float | None:
+    return None if math.isnan(v) else v
+
+
+def official_report(evaluation: Evaluation) -> str:
+    """``semantic_label_evaluation.txt`` in the official script's exact layout."""
+    lines = ["iou scores\n"]
+    for s in evaluation.scores:
+        lines.append(f"{s.name:<14s}({s.nyu40_id:<2d}): {s.iou:>5.3f}\n")
+    lines.append("\nconfusion matrix\n")
+    lines.append("\t\t\t" + "".join(f"{cid:<8d}" for cid in VALID_CLASS_IDS) + "\n")
+    c = evaluation.confusion
+    for cid, name in zip(VALID_CLASS_IDS, CLASS_NAMES, strict=True):
+        lines.append(
+            f"{name:<14s}({cid:<2d})" + "".join(f"\t{float(c[cid, k]):>5.3f}" for k in VALID_CLASS_IDS) + "\n"
+        )
+    return "".join(lines)
+
+
+# ------------------------------------------------------------------------------ files and folders
+
+
+def read_prediction(path: Path, num_vertices: int | None = None) -> np.ndarray:
+    """Predicted nyu40 ids from a benchmark ``.txt`` or a labelled PLY."""
+    if path.suffix == ".txt":
+        return read_labels(path, num_vertices)
+    mesh = read_mesh(path)
+    if mesh.labels is None:
+        raise InputError("PLY has no 'label' vertex property", path)
+    if num_vertices is not None and mesh.num_vertices != num_vertices:
+        raise InputError(
+            f"{mesh.num_vertices} labelled vertices but the ground truth has {num_vertices}", path
+        )
+    return mesh.labels.astype(np.int64)
+
+
+def prediction_files(pred_dir: Path) -> dict[str, Path]:
+    """scene id -> prediction file in a folder: ``<id>.txt`` (preferred), else ``<id>_labels.ply``."""
+    if not pred_dir.is_dir():
+        raise InputError("prediction folder does not exist", pred_dir)
+    found: dict[str, Path] = {}
+    for p in sorted(pred_dir.glob("*_labels.ply")):
+        found[p.name[: -len("_labels.ply")]] = p
+    for p in sorted(pred_dir.glob("*.txt")):
+        if p.name != RESULT_FILE:
+            found[p.stem] = p
+    return found
+
+
+def evaluate(
+    pairs: Iterable[tuple[str, Path, Callable[[], np.ndarray]]],
+    reporter: Reporter = NULL,
+    total: int | None = None,
+) -> Evaluation:
+    """Score (scene id, prediction file, ground-truth loader) triples; the counts are exact integers."""
+    confusion = np.zeros((SIZE, SIZE), np.uint64)
+    scenes = []
+    with reporter.task("evaluating", total) as advance:
+        for scene_id, pred_path, load_gt in pairs:
+            gt = load_gt()
+            pred = read_prediction(pred_path, gt.size)
+            confusion += confusion_matrix(gt, pred)
+            scenes.append(scene_id)
+            advance()
+    if not scenes:
+        raise InputError("no scenes to evaluate")
+    return Evaluation(confusion, scenes)

@@ -1,0 +1,61 @@
+"""ScanNet benchmark label files: one integer (nyu40 id) per line, ``\\n`` line ends, no blank line."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.errors import InputError
+from jpseg.io.atomic import write_text
+
+_ALLOWED = np.zeros(256, dtype=bool)
+_ALLOWED[list(b"0123456789+- \t\n")] = True
+
+
+def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
+    """Parse label-file bytes as the official evaluator does (Python ``int`` on each line of
+    ``splitlines``): surrounding blanks, signs and leading zeros are accepted; empty lines, floats and
+    other text are errors. Vectorised; returns int64."""
+    data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    if data.endswith(b"\n"):
+        data = data[:-1]
+    if not data:
+        raise InputError("label file is empty", path)
+    raw = np.frombuffer(data, dtype=np.uint8)
+    bad = np.flatnonzero(~_ALLOWED[raw])
+    if bad.size:
+        line = int(np.count_nonzero(raw[: bad[0]] == 10)) + 1
+        raise InputError(f"line {line} is not an integer", path)
+    newlines = np.flatnonzero(raw == 10)
+    starts = np.concatenate(([0], newlines + 1))
+    ends = np.concatenate((newlines, [raw.size]))
+    blank = ends - starts == 0
+    if blank.any():
+        raise InputError(f"line {int(np.flatnonzero(blank)[0]) + 1} is empty", path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        values = np.fromstring(data, dtype=np.int64, sep="\n")  # noqa: NPY201 - text mode is supported
+    if values.size != starts.size:
+        raise InputError(f"cannot parse {starts.size} lines as one integer each", path)
+    return values
+
+
+def read_labels(path: str | Path, num_vertices: int | None = None) -> np.ndarray:
+    """Read a benchmark label file; with ``num_vertices``, the line count must match it."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such label file", path)
+    labels = parse_labels(path.read_bytes(), path)
+    if num_vertices is not None and labels.size != num_vertices:
+        raise InputError(f"{labels.size} labels but the mesh has {num_vertices} vertices", path)
+    return labels
+
+
+def write_labels(path: str | Path, labels: np.ndarray) -> None:
+    """Write one integer per line (``\\n``-terminated, no blank line), atomically."""
+    labels = np.asarray(labels)
+    if labels.ndim != 1 or labels.dtype.kind not in "iu":
+        raise ValueError("labels must be a 1-D integer array")
+    write_text(path, "\n".join(map(str, labels.tolist())) + "\n" if labels.size else "")

@@ -1,0 +1,287 @@
+"""The ScanNet scene layout: scene folders, metadata, label map, ground truth, splits, exported poses.
+
+The label map is the 15-column ``scannetv2-labels.combined.tsv`` (the copy the reference code and
+its val ground truth used; in it "stack of chairs" is nyu40 40, otherprop). Ground truth comes from
+``segs.json`` + ``aggregation.json`` as ScanNet's ``export_train_mesh_for_evaluation.py`` builds it
+under Python 3; ``_vh_clean_2.labels.ply`` is the fallback when those files are absent.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import glob
+import io
+import json
+import os
+import re
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.errors import InputError
+from jpseg.io.mesh import MESH_SUFFIXES, Mesh, read_mesh
+
+SPLITS = ("train", "val", "test")
+SCENE_ID_RE = re.compile(r"scene\d{4}_\d{2}")
+MESH_SUFFIX = "_vh_clean_2.ply"
+LABELS_SUFFIX = "_vh_clean_2.labels.ply"
+SEGS_SUFFIX = "_vh_clean_2.0.010000.segs.json"
+AGGREGATION_SUFFIX = ".aggregation.json"
+
+
+# ------------------------------------------------------------------------------------ label map
+
+
+@functools.cache
+def label_map() -> dict[str, int]:
+    """raw_category -> nyu40 id, from the shipped 15-column tsv."""
+    text = resources.files("jpseg.data").joinpath("scannetv2-labels.combined.tsv").read_text("utf-8")
+    return read_label_map_text(text)
+
+
+def read_label_map_text(text: str) -> dict[str, int]:
+    """Parse a ``scannetv2-labels.combined.tsv`` (CRLF or LF) into raw_category -> nyu40 id."""
+    rows = csv.DictReader(io.StringIO(text, newline=""), delimiter="\t")
+    return {row["raw_category"]: int(row["nyu40id"]) for row in rows}
+
+
+# ------------------------------------------------------------------------------------- metadata
+
+
+def read_meta(path: str | Path) -> dict[str, str]:
+    """Read a ScanNet ``<id>.txt`` (``key = value`` lines) into a dict of strings."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such metadata file", path)
+    meta = {}
+    for line in path.read_text("utf-8", errors="replace").splitlines():
+        if " = " in line:
+            key, value = line.split(" = ", 1)
+            meta[key.strip()] = value.strip()
+    return meta
+
+
+def axis_alignment(meta: dict[str, str], path: str | Path = "<meta>") -> np.ndarray | None:
+    """The ``axisAlignment`` 4x4 (row-major) of a metadata dict, or None if absent."""
+    if "axisAlignment" not in meta:
+        return None
+    try:
+        values = np.array([float(v) for v in meta["axisAlignment"].split()], dtype=np.float64)
+    except ValueError:
+        raise InputError("axisAlignment is not 16 numbers", path) from None
+    if values.size != 16 or not np.isfinite(values).all():
+        raise InputError("axisAlignment is not 16 finite numbers", path)
+    return values.reshape(4, 4)
+
+
+def read_matrix(path: str | Path) -> np.ndarray:
+    """Read a 4x4 matrix text file (ScanNet pose / intrinsic layout; ``-inf`` allowed)."""
+    path = Path(path)
+    try:
+        values = np.array(path.read_text().split(), dtype=np.float64)
+    except FileNotFoundError:
+        raise InputError("no such matrix file", path) from None
+    except ValueError:
+        raise InputError("matrix file holds non-numbers", path) from None
+    if values.size != 16:
+        raise InputError(f"expected 16 numbers, found {values.size}", path)
+    return values.reshape(4, 4)
+
+
+def format_matrix(matrix: np.ndarray) -> str:
+    """A 4x4 matrix as ScanNet's exporter writes it: 4 lines of 4 ``%f`` numbers."""
+    return "".join(" ".join(f"{v:f}" for v in row) + "\n" for row in np.asarray(matrix, np.float64))
+
+
+def read_exported_poses(pose_dir: str | Path) -> list[tuple[int, np.ndarray]]:
+    """(frame index, camera-to-world 4x4) for every ``pose/<i>.txt``, in frame order. Invalid
+    (-inf/NaN) poses are included; check them with :func:`pose_is_valid`."""
+    pose_dir = Path(pose_dir)
+    found = []
+    for p in pose_dir.glob("*.txt"):
+        if p.stem.isdigit():
+            found.append((int(p.stem), p))
+    return [(i, read_matrix(p)) for i, p in sorted(found)]
+
+
+def pose_is_valid(pose: np.ndarray) -> bool:
+    """A camera-to-world pose is usable when every entry is finite (ScanNet marks lost tracking -inf)."""
+    return bool(np.isfinite(pose).all())
+
+
+# ---------------------------------------------------------------------------------- ground truth
+
+
+def ground_truth_from_aggregation(
+    segs_path: str | Path, aggregation_path: str | Path, labels: dict[str, int] | None = None
+) -> np.ndarray:
+    """Per-vertex nyu40 ids from segs + aggregation, exactly as ScanNet's exporter (Python 3):
+    label strings in order of first appearance, each writing all its segments; later writes win."""
+    labels = label_map() if labels is None else labels
+    segs = _read_json(segs_path)
+    agg = _read_json(aggregation_path)
+    try:
+        seg_indices = np.asarray(segs["segIndices"], dtype=np.int64)
+        groups = agg["segGroups"]
+    except (KeyError, TypeError, ValueError):
+        raise InputError("missing segIndices / segGroups", aggregation_path) from None
+    segments_by_label: dict[str, list[int]] = {}
+    for group in groups:
+        segments_by_label.setdefault(group["label"], []).extend(group["segments"])
+    uniq, inverse = np.unique(seg_indices, return_inverse=True)
+    seg_label = np.zeros(uniq.size, dtype=np.int32)
+    for name, segments in segments_by_label.items():
+        if name not in labels:
+            raise InputError(f"label {name!r} is not in the ScanNet label map", aggregation_path)
+        segments = np.asarray(segments, dtype=np.int64)
+        pos = np.searchsorted(uniq, segments)
+        unknown = (pos >= uniq.size) | (uniq[np.minimum(pos, uniq.size - 1)] != segments)
+        if unknown.any():
+            raise InputError(f"segment {int(segments[unknown][0])} of {name!r} is not in {segs_path}",
+                             aggregation_path)  # fmt: skip
+        seg_label[pos] = labels[name]
+    return seg_label[inverse]
+
+
+def _read_json(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        return json.loads(path.read_text("utf-8"))
+    except FileNotFoundError:
+        raise InputError("no such file", path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"invalid JSON ({exc})", path) from None
+
+
+# ---------------------------------------------------------------------------------------- scenes
+
+
+@dataclass(frozen=True)
+class SceneRef:
+    """One scene to process: its id, its folder (None for a bare mesh file) and its mesh file."""
+
+    id: str
+    mesh_path: Path
+    folder: Path | None = None
+
+    def file(self, suffix: str) -> Path | None:
+        """``<folder>/<id><suffix>`` if the scene has a folder and the file exists."""
+        if self.folder is None:
+            return None
+        p = self.folder / f"{self.id}{suffix}"
+        return p if p.exists() else None
+
+    def read_mesh(self) -> Mesh:
+        return read_mesh(self.mesh_path)
+
+    def meta(self) -> dict[str, str]:
+        p = self.file(".txt")
+        return read_meta(p) if p else {}
+
+    def axis_alignment(self) -> np.ndarray | None:
+        p = self.file(".txt")
+        return axis_alignment(read_meta(p), p) if p else None
+
+    def has_ground_truth(self) -> bool:
+        return bool((self.file(SEGS_SUFFIX) and self.file(AGGREGATION_SUFFIX)) or self.file(LABELS_SUFFIX))
+
+    def ground_truth(self) -> np.ndarray:
+        """Per-vertex nyu40 ids: aggregation + segs (the benchmark's path), else labels.ply."""
+        segs, agg = self.file(SEGS_SUFFIX), self.file(AGGREGATION_SUFFIX)
+        if segs and agg:
+            return ground_truth_from_aggregation(segs, agg)
+        labelled = self.file(LABELS_SUFFIX)
+        if labelled:
+            mesh = read_mesh(labelled)
+            if mesh.labels is None:
+                raise InputError("labels.ply has no 'label' vertex property", labelled)
+            return mesh.labels
+        raise InputError(f"scene {self.id} has no ground truth (no segs/aggregation, no labels.ply)",
+                         self.folder or self.mesh_path)  # fmt: skip
+
+
+def scene_from_path(path: str | Path) -> SceneRef:
+    """A scene from a ScanNet-style folder or a bare mesh file."""
+    path = Path(path)
+    if path.is_dir():
+        sid = path.resolve().name
+        mesh = path / f"{sid}{MESH_SUFFIX}"
+        if not mesh.is_file():
+            candidates = sorted(
+                p for p in path.iterdir()
+                if p.suffix.lower() in MESH_SUFFIXES and not p.name.endswith(LABELS_SUFFIX)
+            )  # fmt: skip
+            if len(candidates) != 1:
+                raise InputError(
+                    f"no {sid}{MESH_SUFFIX} in the folder"
+                    + (f" and {len(candidates)} other meshes" if candidates else ""),
+                    path,
+                )
+            mesh = candidates[0]
+        return SceneRef(sid, mesh, path)
+    if path.is_file():
+        stem = path.name[: -len(MESH_SUFFIX)] if path.name.endswith(MESH_SUFFIX) else path.stem
+        folder = path.parent if path.name.endswith(MESH_SUFFIX) and path.parent.name == stem else None
+        return SceneRef(stem, path, folder)
+    raise InputError("no such scene folder or mesh file", path)
+
+
+def data_root_from(option: str | Path | None) -> Path | None:
+    """The data root: the option, else ``$JPSEG_DATA_ROOT``, else None."""
+    value = option or os.environ.get("JPSEG_DATA_ROOT")
+    return Path(value) if value else None
+
+
+def read_split(split: str, data_root: Path | None = None) -> list[str]:
+    """Scene ids of a split: the data root's own ``scannetv2_<split>.txt`` if present, else the
+    official list shipped with jpseg."""
+    if split not in SPLITS:
+        raise InputError(f"unknown split {split!r} (choose from {', '.join(SPLITS)})")
+    own = data_root / f"scannetv2_{split}.txt" if data_root else None
+    if own is not None and own.is_file():
+        text = own.read_text()
+    else:
+        text = resources.files("jpseg.data").joinpath(f"scannetv2_{split}.txt").read_text()
+    return [line.strip() for line in text.splitlines() if line.strip()]
+
+
+def find_scene(data_root: Path, scene_id: str) -> SceneRef:
+    """Locate a scene folder under a data root (directly, or under ``scans/`` / ``scans_test/``)."""
+    for sub in ("", "scans", "scans_test"):
+        folder = data_root / sub / scene_id
+        if folder.is_dir():
+            return scene_from_path(folder)
+    raise InputError(f"scene {scene_id} not found (looked in ., scans/, scans_test/)", data_root)
+
+
+def split_scenes(split: str, data_root: Path | None) -> list[SceneRef]:
+    """All scenes of a split under a data root."""
+    if data_root is None:
+        raise InputError("--split needs a data root: pass --data-root or set JPSEG_DATA_ROOT")
+    if not data_root.is_dir():
+        raise InputError("data root is not a folder", data_root)
+    return [find_scene(data_root, sid) for sid in read_split(split, data_root)]
+
+
+def resolve_scenes(paths: tuple[str, ...] | list[str], data_root: Path | None = None,
+                   split: str | None = None) -> list[SceneRef]:  # fmt: skip
+    """Scenes named on a command line: folders, mesh files or glob patterns, and/or a split."""
+    scenes: list[SceneRef] = []
+    for p in paths:
+        matches = [p] if Path(p).exists() or not glob.has_magic(p) else sorted(glob.glob(p))
+        if not matches:
+            raise InputError("pattern matches nothing", p)
+        scenes.extend(scene_from_path(m) for m in matches)
+    if split is not None:
+        scenes.extend(split_scenes(split, data_root))
+    seen: set[str] = set()
+    unique = []
+    for s in scenes:
+        if s.id in seen:
+            raise InputError(f"scene id {s.id} given twice ({s.mesh_path})")
+        seen.add(s.id)
+        unique.append(s)
+    return unique
