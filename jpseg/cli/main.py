@@ -62,9 +62,9 @@ def cli(ctx: click.Context) -> None:
 
 
 def _register() -> None:
-    from jpseg.cli import colorize, evaluate
+    from jpseg.cli import colorize, evaluate, train
 
-    for module in (evaluate, colorize):
+    for module in (evaluate, colorize, train):
         cli.add_command(module.command)
 
 
