@@ -1,0 +1,183 @@
+"""What both training loops share: devices, seeds and RNG state, resumable checkpoints, logs,
+best/last weights.
+
+A run folder holds ``resume.pt`` (model, optimiser, scheduler, step, epoch, RNG: everything that
+``--resume`` needs), ``last.safetensors`` and ``best.safetensors`` (jpseg weights files),
+``log.csv`` (one row per logged step) and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import random
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from jpseg.errors import InputError
+from jpseg.io.atomic import atomic_path, write_json, write_text
+from jpseg.weights import save_weights
+
+RESUME_FILE = "resume.pt"
+LOG_FILE = "log.csv"
+SUMMARY_FILE = "summary.json"
+
+
+def choose_device(option: str | None = None) -> torch.device:
+    """``cuda`` when available (or asked for), else ``cpu``; ``option`` may be cpu, cuda, cuda:N or auto."""
+    if option in (None, "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if option.startswith("cuda") and not torch.cuda.is_available():
+        raise InputError(f"--device {option}: no CUDA device is available")
+    return torch.device(option)
+
+
+def seed_everything(seed: int) -> np.random.Generator:
+    """Seed Python, numpy and torch (CPU and CUDA); return a numpy Generator for data sampling."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+    return np.random.default_rng(seed)
+
+
+def capture_rng(generator: np.random.Generator) -> dict[str, Any]:
+    """Every RNG state a training run draws from, for an exact resume."""
+    state: dict[str, Any] = {
+        "python": random.getstate(),
+        "numpy_generator": generator.bit_generator.state,
+        "torch": torch.get_rng_state(),
+    }
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def restore_rng(state: dict[str, Any], generator: np.random.Generator) -> None:
+    """Undo :func:`capture_rng` (into ``generator`` and the global RNGs)."""
+    random.setstate(_as_tuple(state["python"]))
+    generator.bit_generator.state = state["numpy_generator"]
+    torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def _as_tuple(value: Any) -> Any:
+    return tuple(_as_tuple(v) for v in value) if isinstance(value, list | tuple) else value
+
+
+@dataclass
+class ResumeState:
+    """What ``resume.pt`` holds besides the RNG: progress counters and the best score so far."""
+
+    step: int = 0
+    epoch: int = 0
+    best_score: float = -math.inf
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class RunDir:
+    """A training run's folder: resumable checkpoints, weights, log and summary."""
+
+    def __init__(self, path: str | Path, kind: str, config: dict[str, Any]):
+        self.path = Path(path)
+        self.kind = kind
+        self.config = config
+        self.path.mkdir(parents=True, exist_ok=True)
+
+    @property
+    def resume_path(self) -> Path:
+        return self.path / RESUME_FILE
+
+    def save_resume(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer,
+                    scheduler: Any, state: ResumeState, generator: np.random.Generator) -> None:  # fmt: skip
+        """Write ``resume.pt`` atomically (torch format, loaded back with ``weights_only=True``)."""
+        payload = {
+            "kind": self.kind,
+            "config": json.dumps(self.config),
+            "model": _unwrap(model).state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "scheduler": scheduler.state_dict() if scheduler is not None else None,
+            "state": {
+                "step": state.step,
+                "epoch": state.epoch,
+                "best_score": state.best_score,
+                "extra": json.dumps(state.extra),
+            },  # fmt: skip
+            "rng": capture_rng(generator),
+        }
+        with atomic_path(self.resume_path) as tmp:
+            torch.save(payload, tmp)
+
+    def load_resume(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer, scheduler: Any,
+                    generator: np.random.Generator) -> ResumeState:  # fmt: skip
+        """Restore model, optimiser, scheduler and RNG from ``resume.pt``; return the counters."""
+        if not self.resume_path.is_file():
+            raise InputError("no resume.pt to resume from (start without --resume)", self.path)
+        try:
+            payload = torch.load(self.resume_path, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise InputError(f"cannot read checkpoint ({type(exc).__name__})", self.resume_path) from None
+        if payload.get("kind") != self.kind:
+            raise InputError(
+                f"checkpoint is for {payload.get('kind')!r} training, not {self.kind!r}", self.resume_path
+            )
+        if json.loads(payload["config"]) != self.config:
+            raise InputError("checkpoint was made with other settings; resume with the same options "
+                             "or start a new run folder", self.resume_path)  # fmt: skip
+        _unwrap(model).load_state_dict(payload["model"])
+        optimizer.load_state_dict(payload["optimizer"])
+        if scheduler is not None and payload["scheduler"] is not None:
+            scheduler.load_state_dict(payload["scheduler"])
+        restore_rng(payload["rng"], generator)
+        s = payload["state"]
+        return ResumeState(int(s["step"]), int(s["epoch"]), float(s["best_score"]), json.loads(s["extra"]))
+
+    def save_weights(self, name: str, model: torch.nn.Module, training: dict[str, Any]) -> Path:
+        """Write ``<name>.safetensors`` (``best`` or ``last``) in the jpseg weights format."""
+        path = self.path / f"{name}.safetensors"
+        save_weights(path, _unwrap(model).state_dict(), self.kind, self.config, training)
+        return path
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        write_json(self.path / SUMMARY_FILE, summary)
+
+
+def _unwrap(model: torch.nn.Module) -> torch.nn.Module:
+    """The module inside a DistributedDataParallel wrapper (or the module itself)."""
+    return getattr(model, "module", model)
+
+
+class CsvLog:
+    """``log.csv`` with a fixed header; on resume, rows after the resumed step are dropped so that
+    the log reads as one uninterrupted run."""
+
+    def __init__(self, path: str | Path, fields: list[str], resume_step: int | None = None):
+        self.path = Path(path)
+        self.fields = ["step", *fields]
+        rows: list[dict[str, str]] = []
+        if resume_step is not None and self.path.is_file():
+            with open(self.path, newline="") as fh:
+                rows = [r for r in csv.DictReader(fh) if int(r["step"]) <= resume_step]
+        self._rows = rows
+        self._flush()
+
+    def log(self, step: int, **values: Any) -> None:
+        self._rows.append({"step": str(step), **{k: _fmt(v) for k, v in values.items()}})
+        self._flush()
+
+    def _flush(self) -> None:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=self.fields, extrasaction="ignore", lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(self._rows)
+        write_text(self.path, buf.getvalue())
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
