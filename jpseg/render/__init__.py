@@ -1,0 +1,1 @@
+"""Rendering a mesh into views: ray casting, camera poses, view sets."""
