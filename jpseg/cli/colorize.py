@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console
+from jpseg.cli.common import common_options, console, stdout_console
 from jpseg.colorize import colorize, legend, load_labelled
 
 
@@ -40,7 +40,7 @@ def command(mesh: Path | None, output: Path | None, labels_path: Path | None, sh
             table.add_column(col)
         for i, name, (r, g, b) in legend(not all_classes):
             table.add_row(str(i), name, f"{r:3d} {g:3d} {b:3d}", f"[on rgb({r},{g},{b})]      [/]")
-        console.print(table)
+        stdout_console.print(table)
     if mesh is None:
         if not show_legend:
             raise click.UsageError("give a MESH (or --legend)")

@@ -24,6 +24,8 @@ from jpseg.progress import NULL, Reporter
 
 #: Where human-readable output goes (stdout stays free for ``--json``).
 console = Console(stderr=True, highlight=False)
+#: Primary output of a command (tables the user asked for).
+stdout_console = Console(highlight=False)
 
 
 class RichReporter:
@@ -37,6 +39,7 @@ class RichReporter:
         progress = Progress(
             TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
             TimeRemainingColumn(), TextColumn("{task.fields[status]}"), console=console, transient=True,
+            disable=not console.is_terminal,
         )  # fmt: skip
         with progress:
             tid = progress.add_task(description, total=total, status="")

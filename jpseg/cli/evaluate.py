@@ -14,7 +14,7 @@ from jpseg.evaluate import RESULT_FILE, Evaluation, evaluate, official_report, p
 from jpseg.io.atomic import write_json, write_text
 from jpseg.io.benchmark import read_labels
 from jpseg.io.layout import output_root, predictions_dir
-from jpseg.io.scannet import SPLITS, data_root_from, split_scenes
+from jpseg.io.scannet import data_root_from, split_scenes
 
 
 @click.command("eval")
@@ -22,7 +22,7 @@ from jpseg.io.scannet import SPLITS, data_root_from, split_scenes
 @click.option(
     "--gt", "gt_dir", type=click.Path(path_type=Path), help="Folder of ground-truth <scene>.txt files."
 )
-@click.option("--split", type=click.Choice(SPLITS), help="Take ground truth from the scenes of this split.")
+@click.option("--split", help="Take ground truth from the scenes of this split.")
 @click.option(
     "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
 )

@@ -34,10 +34,13 @@ def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
     blank = ends - starts == 0
     if blank.any():
         raise InputError(f"line {int(np.flatnonzero(blank)[0]) + 1} is empty", path)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        values = np.fromstring(data, dtype=np.int64, sep="\n")  # noqa: NPY201 - text mode is supported
-    if values.size != starts.size:
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            values = np.fromstring(data, dtype=np.int64, sep="\n")
+    except ValueError:
+        values = None
+    if values is None or values.size != starts.size:
         raise InputError(f"cannot parse {starts.size} lines as one integer each", path)
     return values
 

@@ -290,10 +290,10 @@ def write_ply(
 def write_labelled_ply(
     path: str | Path, vertices: np.ndarray, faces: np.ndarray | None, labels: np.ndarray
 ) -> None:
-    """Write a mesh with palette colours and a ``ushort label`` (nyu40 id) per vertex.
+    """Write a mesh with palette colours and an ``int label`` (nyu40 id) per vertex.
 
     Readable by MeshLab, CloudCompare, open3d, trimesh and plyfile; the layout is that of ScanNet's
-    ``_vh_clean_2.labels.ply`` without the alpha channel.
+    ``_vh_clean_2.labels.ply`` without alpha and with an int (not ushort) label, which open3d reads too.
     """
     labels = np.asarray(labels)
     if labels.shape != (len(vertices),):
@@ -308,7 +308,7 @@ def write_labelled_ply(
             "red": rgb[:, 0],
             "green": rgb[:, 1],
             "blue": rgb[:, 2],
-            "label": np.clip(labels, 0, 65535).astype(np.uint16),
+            "label": labels.astype(np.int32),
         },  # fmt: skip
         faces,
         comments=("jpseg labels (nyu40 ids)",),

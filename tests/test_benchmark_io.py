@@ -1,0 +1,46 @@
+"""Benchmark .txt files: parsed like the official evaluator, written in its format."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jpseg.errors import InputError
+from jpseg.io.benchmark import parse_labels, read_labels, write_labels
+
+
+def test_round_trip(tmp_path):
+    labels = np.array([1, 40, 0, 39, 5, 1000, -1])
+    write_labels(tmp_path / "a.txt", labels)
+    assert (tmp_path / "a.txt").read_bytes() == b"1\n40\n0\n39\n5\n1000\n-1\n"
+    assert np.array_equal(read_labels(tmp_path / "a.txt", 7), labels)
+
+
+@pytest.mark.parametrize(
+    "data, expected",
+    [
+        (b"1\r\n2\r\n", [1, 2]),
+        (b" 3 \n+4\n007\n", [3, 4, 7]),
+        (b"5", [5]),
+        (b"-2\n\t6\n", [-2, 6]),
+        (b"1\r2", [1, 2]),
+    ],
+)
+def test_python_int_rules(data, expected):
+    assert parse_labels(data).tolist() == expected
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [(b"1\n\n2\n", "line 2 is empty"), (b"1\n5.0\n", "line 2 is not an integer"), (b"1e3\n", "line 1 is not"),
+     (b"\n", "empty"), (b"", "empty"), (b"1 2\n", "cannot parse"), (b"1-2\n", "cannot parse"), (b"x\n", "line 1")],
+)  # fmt: skip
+def test_rejects_what_the_evaluator_rejects(data, message):
+    with pytest.raises(InputError, match=message):
+        parse_labels(data, "f.txt")
+
+
+def test_wrong_line_count(tmp_path):
+    write_labels(tmp_path / "a.txt", np.arange(5))
+    with pytest.raises(InputError, match="5 labels but the mesh has 6 vertices"):
+        read_labels(tmp_path / "a.txt", 6)

@@ -1,0 +1,117 @@
+"""`jpseg eval` and `jpseg colorize` end to end: results, files written, one-line errors, exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from conftest import write_scannet_scene
+
+from jpseg.cli.main import cli
+from jpseg.io.benchmark import write_labels
+from jpseg.io.mesh import read_mesh
+
+
+def run(*args, env=None):
+    return CliRunner().invoke(cli, [str(a) for a in args], env=env)
+
+
+@pytest.fixture
+def gt_pred(tmp_path, scene_labels):
+    gt, pred = tmp_path / "gt", tmp_path / "pred"
+    for i in range(2):
+        write_labels(gt / f"scene000{i}_00.txt", scene_labels)
+    wrong = scene_labels.copy()
+    wrong[:4] = 2  # 4 wall vertices predicted as floor
+    write_labels(pred / "scene0000_00.txt", scene_labels)
+    write_labels(pred / "scene0001_00.txt", wrong)
+    return gt, pred
+
+
+def test_eval_gt_folder_writes_reports(gt_pred):
+    gt, pred = gt_pred
+    res = run("eval", pred, "--gt", gt, "--json")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    by_name = {c["name"]: c for c in data["classes"]}
+    assert (by_name["wall"]["tp"], by_name["wall"]["fn"]) == (12, 4) and by_name["wall"]["iou"] == 12 / 16
+    assert by_name["floor"]["iou"] == 16 / 20 and by_name["bed"]["iou"] == 1.0
+    assert by_name["sofa"]["iou"] is None and "sofa" in data["absent_classes"]
+    report = (pred / "semantic_label_evaluation.txt").read_text()
+    assert report.startswith("iou scores\nwall          (1 ): 0.750\n")
+    assert json.loads((pred / "semantic_label_evaluation.json").read_text())["mean_iou"] == data["mean_iou"]
+
+
+def test_eval_bare_split_uses_environment(tmp_path, scene_labels):
+    root, out = tmp_path / "data", tmp_path / "out"
+    write_scannet_scene(root, "scene1000_00", scene_labels)
+    (root / "scannetv2_val.txt").write_text("scene1000_00\n")
+    write_labels(out / "predictions" / "scene1000_00.txt", scene_labels)
+    res = run("eval", "--split", "val", "--json", env={"JPSEG_DATA_ROOT": str(root), "JPSEG_OUT": str(out)})
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    present = [c for c in data["classes"] if c["iou"] is not None]
+    assert len(present) == 5 and all(c["iou"] == 1.0 for c in present)  # ground truth vs itself
+
+
+@pytest.mark.parametrize(
+    "setup, message",
+    [
+        ("missing_gt", "has no ground-truth file"),
+        ("count", "31 labels but the mesh has 30"),
+        ("nonint", "line 3 is not an integer"),
+        ("split", "unknown split 'vall'"),
+        ("nopred", "prediction folder does not exist"),
+    ],
+)
+def test_eval_errors_are_one_line_exit_1(gt_pred, setup, message, scene_labels):
+    gt, pred = gt_pred
+    args = ["eval", pred, "--gt", gt]
+    if setup == "missing_gt":
+        write_labels(pred / "scene0009_00.txt", scene_labels)
+    elif setup == "count":
+        write_labels(pred / "scene0000_00.txt", np.append(scene_labels, 1))
+    elif setup == "nonint":
+        (pred / "scene0000_00.txt").write_text("1\n2\n3.0\n")
+    elif setup == "split":
+        args = ["eval", pred, "--split", "vall", "--data-root", gt]
+    elif setup == "nopred":
+        args = ["eval", pred / "nothing", "--gt", gt]
+    res = run(*args)
+    assert res.exit_code == 1
+    assert message in res.stderr and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+
+
+def test_eval_usage_error_is_exit_2(gt_pred):
+    assert run("eval", gt_pred[1]).exit_code == 2
+
+
+def test_colorize_labelled_ply_and_txt(tmp_path, scene_labels):
+    folder = write_scannet_scene(tmp_path, "scene0000_00", scene_labels)
+    mesh = folder / "scene0000_00_vh_clean_2.ply"
+    write_labels(tmp_path / "p.txt", scene_labels)
+    assert run("colorize", mesh, "--labels", tmp_path / "p.txt", "-o", tmp_path / "c.ply").exit_code == 0
+    out = read_mesh(tmp_path / "c.ply")
+    assert np.array_equal(out.labels, scene_labels) and out.colors[0].tolist() == [174, 199, 232]
+    assert (
+        run("colorize", folder / "scene0000_00_vh_clean_2.labels.ply", "-o", tmp_path / "d.ply").exit_code
+        == 0
+    )
+    assert np.array_equal(read_mesh(tmp_path / "d.ply").labels, scene_labels)
+    res = run("colorize", mesh, "-o", tmp_path / "e.ply")
+    assert res.exit_code == 1 and "no 'label' vertex property" in res.stderr
+    write_labels(tmp_path / "short.txt", scene_labels[:-1])
+    res = run("colorize", mesh, "--labels", tmp_path / "short.txt", "-o", tmp_path / "e.ply")
+    assert res.exit_code == 1 and "29 labels but the mesh has 30 vertices" in res.stderr
+    assert not (tmp_path / "e.ply").exists()
+
+
+def test_module_entry_point_and_legend():
+    res = subprocess.run(
+        [sys.executable, "-m", "jpseg", "colorize", "--legend"], capture_output=True, text=True
+    )
+    assert res.returncode == 0 and "shower curtain" in res.stdout and "158 218 229" in res.stdout

@@ -1,0 +1,86 @@
+"""ScanNet-exact counting: hand-computed confusion matrices and the official report layout."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from jpseg.classes import CLASS_NAMES, VALID_CLASS_IDS
+from jpseg.evaluate import Evaluation, class_scores, confusion_matrix, mean_iou, official_report
+
+
+def scores_by_id(gt, pred):
+    return {s.nyu40_id: s for s in class_scores(confusion_matrix(np.array(gt), np.array(pred)))}
+
+
+def test_hand_computed_ious_with_invalid_and_ignored():
+    # v0 wall->wall (tp); v1 wall->floor (fn wall, fp floor); v2 wall->0 (fn wall only);
+    # v3,v4 floor->floor; v5 gt 0 and v6 gt 22 are ignored whatever is predicted; v7 cabinet->40.
+    gt = [1, 1, 1, 2, 2, 0, 22, 3]
+    pred = [1, 2, 0, 2, 2, 5, 1, 40]
+    s = scores_by_id(gt, pred)
+    assert (s[1].tp, s[1].fp, s[1].fn) == (1, 0, 2)
+    assert (s[2].tp, s[2].fp, s[2].fn) == (2, 1, 0)
+    assert (s[3].tp, s[3].fp, s[3].fn) == (0, 0, 1)
+    assert s[1].iou == 1 / 3 and s[2].iou == 2 / 3 and s[3].iou == 0.0
+    assert math.isnan(s[5].iou)  # chair only predicted on an ignored vertex: absent
+    assert mean_iou(x.iou for x in s.values()) == pytest.approx((1 / 3 + 2 / 3 + 0.0) / 3, abs=0)
+
+
+@pytest.mark.parametrize("bad", [0, 13, 40, -1, 1000, 41])
+def test_out_of_range_predictions_are_false_negatives_only(bad):
+    s = scores_by_id([4, 4, 6], [bad, 4, 6])
+    assert (s[4].tp, s[4].fp, s[4].fn) == (1, 0, 1)
+    assert s[6].iou == 1.0
+    assert all(x.fp == 0 for x in s.values())
+
+
+def test_class_predicted_but_absent_from_gt_scores_zero():
+    s = scores_by_id([1, 1], [1, 7])
+    assert s[7].iou == 0.0 and s[7].fp == 1
+    assert s[1].iou == 0.5
+
+
+def test_ground_truth_against_itself_is_one():
+    rng = np.random.default_rng(0)
+    gt = rng.choice(np.array([0, 22, 40, *VALID_CLASS_IDS]), size=5000)
+    result = Evaluation(confusion_matrix(gt, gt), ["s"])
+    assert all(x.iou == 1.0 for x in result.scores)
+    assert result.miou == 1.0
+
+
+def test_confusion_counts_match_per_class_masks():
+    rng = np.random.default_rng(1)
+    gt = rng.integers(-2, 45, 20000)
+    pred = rng.integers(-2, 45, 20000)
+    valid = np.isin(gt, VALID_CLASS_IDS)
+    for s in class_scores(confusion_matrix(gt, pred)):
+        c = s.nyu40_id
+        assert s.tp == np.sum(valid & (gt == c) & (pred == c))
+        assert s.fn == np.sum(valid & (gt == c) & (pred != c))
+        assert s.fp == np.sum(valid & (gt != c) & (pred == c))
+
+
+def test_mean_is_sequential_sum_over_defined_classes():
+    values = [0.1, 0.2, math.nan, 0.7]
+    assert mean_iou(values) == (0.1 + 0.2 + 0.7) / 3
+
+
+def test_official_report_layout():
+    gt = np.repeat(np.array(VALID_CLASS_IDS), 3)
+    pred = gt.copy()
+    pred[0] = 2  # one wall vertex predicted as floor
+    text = official_report(Evaluation(confusion_matrix(gt, pred), ["s"]))
+    lines = text.split("\n")
+    assert lines[0] == "iou scores"
+    assert lines[1] == "wall          (1 ): 0.667"
+    assert lines[2] == "floor         (2 ): 0.750"
+    assert lines[16] == "shower curtain(28): 1.000"
+    assert lines[21:23] == ["", "confusion matrix"]
+    assert lines[23] == "\t\t\t" + "".join(f"{i:<8d}" for i in VALID_CLASS_IDS)
+    assert lines[24] == "wall          (1 )\t2.000\t1.000" + "\t0.000" * 18
+    assert lines[25].startswith("floor         (2 )\t0.000\t3.000\t0.000")
+    assert len(lines) == 45 and lines[-1] == "" and text.endswith("0.000\t3.000\n")
+    assert [ln[:14].rstrip() for ln in lines[1:21]] == list(CLASS_NAMES)
