@@ -1,0 +1,166 @@
+"""Sliding-window inference of the joint point network over a whole scene (paper sections 3.3, 5.2).
+
+Windows are columns of the scene's full height with a ``window`` × ``window`` core (1.5 m), placed
+every ``stride`` (0.45 m) in x and y over the scene's extent padded by ``padding`` (0.5 m, the
+paper; the authors' code used 0.75 m). Each window's points, with a ``margin`` (0.2 m) of context
+around the core, go through the network; the class probabilities of the core points are summed
+over all windows, and a vertex's label is the argmax.
+
+The network takes a fixed number of points per window (8192 for the paper's preset). A window with
+more points is split into random, equally sized disjoint chunks of at most that many, each
+padded to the network's size by repeating its own points, so that every vertex of the core is
+labelled directly by the network (no interpolation) and each chunk has the density of a training
+sample; a window with fewer points is padded the same way. Padded repeats do not vote twice.
+
+The scene encoder does not depend on the window, so it runs once per scene on a random sample of
+``scene_points`` vertices (optionally ``scene_samples`` times, each sample voting with all
+windows); the original recomputed it for every window.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from jpseg.classes import NUM_CLASSES
+from jpseg.points.data import box_points
+from jpseg.points.network import JointNet
+from jpseg.progress import NULL, Reporter
+
+
+@dataclass(frozen=True)
+class WindowSettings:
+    """Sliding-window geometry and batching; defaults are the paper's numbers."""
+
+    window: float = 1.5
+    stride: float = 0.45
+    padding: float = 0.5
+    margin: float = 0.2
+    scene_samples: int = 1
+    batch_size: int = 8
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def window_corners(xy_min: np.ndarray, xy_max: np.ndarray, s: WindowSettings) -> np.ndarray:
+    """Lower-left corners (K, 2) of the window cores: from ``min - padding`` in steps of ``stride``
+    until a core reaches ``max + padding`` (at least one window per axis)."""
+    lo = np.asarray(xy_min, np.float64) - s.padding
+    span = np.asarray(xy_max, np.float64) + s.padding - lo
+    counts = np.maximum(1, np.ceil(np.maximum(span - s.window, 0.0) / s.stride - 1e-9).astype(int) + 1)
+    xs = lo[0] + s.stride * np.arange(counts[0])
+    ys = lo[1] + s.stride * np.arange(counts[1])
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+@dataclass
+class Chunk:
+    """One network input: ``points`` indices (num_points,), ``votes`` marks the entries that add to
+    the scene's scores (core points, first occurrence only)."""
+
+    window: int
+    points: np.ndarray
+    votes: np.ndarray
+
+
+def plan_chunks(
+    xyz: np.ndarray, num_points: int, s: WindowSettings, rng: np.random.Generator
+) -> tuple[list[Chunk], int]:
+    """All chunks of all non-empty windows, and the number of windows."""
+    corners = window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
+    chunks: list[Chunk] = []
+    windows = 0
+    half = s.window / 2
+    for w, corner in enumerate(corners):
+        idx, core = box_points(xyz, corner + half, half, s.margin)
+        if not core.any():
+            continue
+        windows += 1
+        parts = math.ceil(len(idx) / num_points)
+        perm = rng.permutation(len(idx))
+        for part in np.array_split(perm, parts):
+            pad = rng.choice(part, num_points - len(part)) if len(part) < num_points else part[:0]
+            pick = np.concatenate([part, pad])
+            votes = np.zeros(num_points, bool)
+            votes[: len(part)] = core[part]
+            chunks.append(Chunk(w, idx[pick], votes))
+    return chunks, windows
+
+
+@dataclass
+class WindowScores:
+    """Summed class probabilities (N, 20) float32, votes per vertex, and run statistics."""
+
+    scores: np.ndarray
+    votes: np.ndarray
+    stats: dict[str, Any]
+
+    def labels(self, xyz: np.ndarray) -> np.ndarray:
+        """Train-index argmax per vertex; a vertex no window covered takes its nearest covered vertex's."""
+        pred = self.scores.argmax(axis=1)
+        covered = self.votes > 0
+        if not covered.all() and covered.any():
+            _, nearest = cKDTree(xyz[covered]).query(xyz[~covered])
+            pred[~covered] = pred[covered][nearest]
+        return pred
+
+
+@torch.inference_mode()
+def sliding_window(
+    net: JointNet, xyz: np.ndarray, features: np.ndarray, settings: WindowSettings = WindowSettings(),
+    device: torch.device | str = "cpu", reporter: Reporter = NULL,
+) -> WindowScores:  # fmt: skip
+    """Score every vertex of a scene. ``xyz`` (N, 3) and ``features`` (N, C) are the network's
+    inputs for every vertex (C = ``net.config.in_channels``), in one frame."""
+    net.eval()
+    cfg = net.config
+    rng = np.random.default_rng(settings.seed)
+    n = len(xyz)
+    t0 = time.perf_counter()
+    chunks, windows = plan_chunks(xyz, cfg.num_points, settings, rng)
+    xyz_t = torch.from_numpy(np.ascontiguousarray(xyz, np.float32))
+    feat_t = torch.from_numpy(np.ascontiguousarray(features, np.float32))
+    scores = torch.zeros(n, NUM_CLASSES, dtype=torch.float32)
+    votes = torch.zeros(n, dtype=torch.int32)
+    samples = max(1, settings.scene_samples) if cfg.use_scene else 1
+    scene_s = 0.0
+    with reporter.task("point network", total=len(chunks) * samples) as advance:
+        for _ in range(samples):
+            t = time.perf_counter()
+            scene = None
+            if cfg.use_scene:
+                pick = torch.from_numpy(rng.integers(n, size=cfg.scene_points))
+                scene = net.encode_scene(xyz_t[pick][None].to(device), feat_t[pick][None].to(device))
+            scene_s += time.perf_counter() - t
+            for b in range(0, len(chunks), settings.batch_size):
+                batch = chunks[b : b + settings.batch_size]
+                idx = torch.from_numpy(np.stack([c.points for c in batch]))
+                logits = net.forward_window(xyz_t[idx].to(device), feat_t[idx].to(device), scene)
+                probs = torch.softmax(logits.float(), dim=-1).cpu()
+                mask = torch.from_numpy(np.stack([c.votes for c in batch]))
+                target = idx[mask]
+                scores.index_add_(0, target, probs[mask])
+                votes.index_add_(0, target, torch.ones_like(target, dtype=torch.int32))
+                advance(len(batch))
+    total_s = time.perf_counter() - t0
+    covered = votes > 0
+    stats = {
+        "windows": windows,
+        "chunks": len(chunks),
+        "scene_samples": samples,
+        "uncovered_vertices": int((~covered).sum()),
+        "mean_votes": float(votes[covered].float().mean()) if covered.any() else 0.0,
+        "scene_encoder_seconds": round(scene_s, 3),
+        "seconds": round(total_s, 3),
+        "windows_per_second": round(windows / total_s, 3) if total_s else None,
+    }
+    return WindowScores(scores.numpy(), votes.numpy(), stats)

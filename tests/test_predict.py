@@ -1,0 +1,73 @@
+"""Sliding-window inference: window grid, chunking that covers every core vertex once, voting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from jpseg.points.data import box_points
+from jpseg.points.network import JointNet, preset
+from jpseg.predict import WindowSettings, plan_chunks, sliding_window, window_corners
+
+
+def test_window_corners_cover_the_padded_extent():
+    s = WindowSettings()
+    c = window_corners(np.array([0.0, 0.0]), np.array([3.0, 1.0]), s)
+    xs, ys = np.unique(c[:, 0]), np.unique(c[:, 1])
+    # x: from -0.5, the last core must reach 3.5: -0.5 + 0.45 k + 1.5 >= 3.5 -> k = 6 -> 7 positions
+    assert np.allclose(xs, -0.5 + 0.45 * np.arange(7))
+    # y: span 2.0 -> -0.5 + 0.45 k + 1.5 >= 1.5 -> k = 2 -> 3 positions
+    assert np.allclose(ys, -0.5 + 0.45 * np.arange(3))
+    tiny = window_corners(np.array([0.0, 0.0]), np.array([0.1, 0.1]), WindowSettings(padding=0.0))
+    assert tiny.tolist() == [[0.0, 0.0]]
+
+
+def test_chunks_vote_each_core_vertex_once_per_window():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform([0, 0, 0], [2.5, 2.0, 2.5], (3000, 3)).astype(np.float32)
+    s = WindowSettings(stride=0.75)
+    chunks, windows = plan_chunks(xyz, 256, s, np.random.default_rng(1))
+    assert windows == len({c.window for c in chunks})
+    corners = window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
+    for w in {c.window for c in chunks}:
+        mine = [c for c in chunks if c.window == w]
+        assert all(len(c.points) == 256 for c in mine)
+        voted = np.concatenate([c.points[c.votes] for c in mine])
+        idx, core = box_points(xyz, corners[w] + 0.75, 0.75, 0.2)
+        assert np.array_equal(np.sort(voted), np.sort(idx[core]))  # each core vertex exactly once
+        assert set(np.concatenate([c.points for c in mine])) == set(idx)  # chunks hold only window points
+
+
+def test_sliding_window_covers_every_vertex_with_the_lite_network():
+    torch.manual_seed(0)
+    cfg = preset("lite", ablation="global", num_points=512, scene_points=1024)
+    net = JointNet(cfg)
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform([0, 0, 0], [2.0, 1.2, 2.6], (2500, 3)).astype(np.float32)
+    normals = np.tile(np.array([0, 0, 1], np.float32), (len(xyz), 1))
+    result = sliding_window(net, xyz, normals, WindowSettings(batch_size=4))
+    assert result.stats["uncovered_vertices"] == 0 and (result.votes > 0).all()
+    # every vote is one softmax row: the scores of a vertex sum to its vote count
+    assert np.allclose(result.scores.sum(axis=1), result.votes, atol=1e-4)
+    assert result.labels(xyz).shape == (2500,)
+    again = sliding_window(net, xyz, normals, WindowSettings(batch_size=3))
+    assert np.allclose(again.scores, result.scores, atol=1e-5)  # same seed, any batch size
+
+
+def test_uncovered_vertices_take_the_nearest_label():
+    from jpseg.predict import WindowScores
+
+    scores = np.zeros((3, 20), np.float32)
+    scores[0, 4] = 1
+    votes = np.array([1, 0, 0])
+    xyz = np.array([[0, 0, 0], [0.1, 0, 0], [5, 5, 5]], np.float32)
+    assert WindowScores(scores, votes, {}).labels(xyz).tolist() == [4, 4, 4]
+
+
+@pytest.mark.parametrize("n", [1, 7])
+def test_scene_smaller_than_the_network_input(n):
+    cfg = preset("lite", ablation="normal", num_points=64, scene_points=64)
+    xyz = np.random.default_rng(n).uniform(0, 0.3, (n, 3)).astype(np.float32)
+    result = sliding_window(JointNet(cfg), xyz, np.zeros((n, 3), np.float32))
+    assert result.stats["uncovered_vertices"] == 0
