@@ -62,9 +62,9 @@ def cli(ctx: click.Context) -> None:
 
 
 def _register() -> None:
-    from jpseg.cli import colorize, evaluate, train
+    from jpseg.cli import colorize, evaluate, render, train
 
-    for module in (evaluate, colorize, train):
+    for module in (evaluate, colorize, train, render):
         cli.add_command(module.command)
 
 
