@@ -8,3 +8,12 @@ import click
 @click.group("train")
 def command() -> None:
     """Train the 2D image network or the joint point network."""
+
+
+def _register() -> None:
+    from jpseg.cli import train_points
+
+    command.add_command(train_points.command)
+
+
+_register()

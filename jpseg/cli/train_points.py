@@ -1,0 +1,121 @@
+"""``jpseg train points``: train the joint point network."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import click
+from rich.table import Table
+
+from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.io.layout import POSE_SOURCES, output_root
+from jpseg.io.scannet import data_root_from, resolve_scenes
+from jpseg.points.network import ABLATIONS, PRESETS, JointNet, flop_count, parameter_counts, preset
+from jpseg.train.common import choose_device
+
+
+@click.command("points")
+@click.argument("scenes", nargs=-1)
+@click.option("--split", help="Train on this split of --data-root [train, when no SCENES are given].")
+@click.option("--val", "val_paths", multiple=True, help="A validation scene (folder or mesh); repeatable.")
+@click.option("--val-split", help="Validate on this split of --data-root (e.g. val).")
+@click.option(
+    "--data-root", type=click.Path(path_type=Path), help="Scene folders for splits [$JPSEG_DATA_ROOT]."
+)
+@click.option("--out", "out_root", type=click.Path(path_type=Path),
+              help="Output root holding backproject's features [$JPSEG_OUT].")  # fmt: skip
+@click.option("--run", "run_dir", type=click.Path(path_type=Path),
+              help="Run folder: checkpoints, weights, log [OUT/runs/points-PRESET].")  # fmt: skip
+@click.option("--preset", "preset_name", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
+@click.option("--ablation", type=click.Choice(list(ABLATIONS)), default="full", show_default=True,
+              help="Table 3 inputs: xyz (PointNet++), normal, global (+scene encoder), full (+image features).")  # fmt: skip
+@click.option("--source", type=click.Choice(POSE_SOURCES), default="synthetic", show_default=True,
+              help="Which view set's back-projected features to read.")  # fmt: skip
+@click.option(
+    "--batch-size",
+    type=click.IntRange(1),
+    default=6,
+    show_default=True,
+    help="Samples per step (per process).",
+)
+@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True)
+@click.option("--lr-schedule", type=click.Choice(["step", "poly"]), default="step", show_default=True,
+              help="step: x0.9 every 2000 steps (paper); poly: (1-t/T)^0.9 (authors' code).")  # fmt: skip
+@click.option("--steps", type=click.IntRange(1), help="Training steps.")
+@click.option("--epochs", type=click.IntRange(1), help="Epochs (one sample per training scene each) [501].")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--val-every", type=click.IntRange(1), default=500, show_default=True, help="Steps between validations."
+)
+@click.option("--log-every", type=click.IntRange(1), default=10, show_default=True)
+@click.option("--checkpoint-every", type=click.IntRange(1), default=100, show_default=True)
+@click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
+@click.option("--bf16", is_flag=True, help="bfloat16 autocast (fast on AMX CPUs and recent GPUs).")
+@click.option("--resume", is_flag=True, help="Continue the run in the run folder.")
+@click.option("--force", is_flag=True, help="Start over even if the run folder holds a run.")
+@click.option("--summary", is_flag=True, help="Print the presets' parameter counts and FLOPs, then exit.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+@common_options
+def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ...], val_split: str | None,
+            data_root: Path | None, out_root: Path | None, run_dir: Path | None, preset_name: str,
+            ablation: str, source: str, batch_size: int, lr: float, lr_schedule: str, steps: int | None,
+            epochs: int | None, seed: int, val_every: int, log_every: int, checkpoint_every: int,
+            device: str, bf16: bool, resume: bool, force: bool, summary: bool, as_json: bool,
+            quiet: bool) -> None:  # fmt: skip
+    """Train the joint point network on labelled scenes (folders, meshes, or a --split).
+
+    \b
+    jpseg train points --summary
+    jpseg train points --data-root synth/ --val-split val --preset lite --ablation global --steps 2000
+    torchrun --nproc-per-node 4 -m jpseg train points --split train --val-split val   # DDP
+
+    Image features (--ablation full) come from `jpseg backproject` under --out.
+    """
+    if summary:
+        _print_summary(ablation, as_json)
+        return
+    from jpseg.train.points import PointsTrainConfig, train_points
+
+    if steps is not None and epochs is not None:
+        raise click.UsageError("give --steps or --epochs, not both")
+    root = data_root_from(data_root)
+    train_refs = resolve_scenes(scenes, root, split or (None if scenes else "train"))
+    val_refs = resolve_scenes(val_paths, root, val_split) if (val_paths or val_split) else []
+    out = output_root(out_root)
+    cfg = PointsTrainConfig(
+        network=preset(preset_name, ablation), batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
+        steps=steps, epochs=epochs if epochs is not None or steps is not None else 501, seed=seed,
+        source=source, val_every=val_every, log_every=log_every, checkpoint_every=checkpoint_every, bf16=bf16,
+    )  # fmt: skip
+    if steps is not None:
+        cfg = replace(cfg, epochs=None)
+    run = run_dir or out / "runs" / f"points-{preset_name}"
+    result = train_points(cfg, train_refs, val_refs, run, out, choose_device(device), resume=resume,
+                          force=force, reporter=reporter(quiet or as_json))  # fmt: skip
+    if as_json:
+        print_json({k: v for k, v in result.items() if k != "losses_this_session"})
+    elif not quiet:
+        best = result.get("best_val_miou")
+        console.print(f"trained {result['steps']} steps; last loss {result['last_loss']:.4f}"
+                      + (f"; best val mIoU {best:.4f}" if best is not None else "")
+                      + f"; weights in {result['run_dir']}")  # fmt: skip
+
+
+def _print_summary(ablation: str, as_json: bool) -> None:
+    rows = []
+    for name in PRESETS:
+        cfg = preset(name, ablation)
+        counts = parameter_counts(JointNet(cfg))
+        rows.append({"preset": name, "ablation": ablation, **counts, "gflop_per_window": flop_count(cfg) / 1e9,
+                     "points": cfg.num_points, "scene_points": cfg.scene_points})  # fmt: skip
+    if as_json:
+        print_json(rows)
+        return
+    table = Table(title=f"joint network presets (ablation {ablation})")
+    for col in ("preset", "local encoder", "scene encoder", "decoder", "head", "total", "GFLOP/window"):
+        table.add_column(col, justify="right" if col != "preset" else "left")
+    for r in rows:
+        table.add_row(r["preset"], *(f"{r[k]:,}" for k in ("local_encoder", "scene_encoder", "decoder", "head",
+                      "total")), f"{r['gflop_per_window']:.2f}")  # fmt: skip
+    console.print(table)

@@ -1,0 +1,265 @@
+"""Training data of the joint network: per-scene arrays, sub-volume and scene samples, windows for
+validation, and class weights.
+
+A training sample follows the authors' code (``scannet_dataset.py``): the whole scene is rotated
+about z by a random angle; a 1.5 × 1.5 m column over the full scene height around a random vertex
+is the core, widened by a 0.2 m context margin whose points carry zero loss weight; up to 10
+centres are tried until at least 70 % of the points in the widened box are annotated core points
+(else the last try is used); 8192 points are drawn from the widened box with replacement and
+16384 from the whole scene. Input dropout as the original: a ratio r ~ U[0, 0.875), each window
+point with u ≤ r is replaced by the first drawn point and gets weight 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from jpseg.classes import IGNORE_INDEX, NUM_CLASSES, nyu40_to_index
+from jpseg.errors import InputError
+from jpseg.io.layout import features_dir
+from jpseg.io.scannet import SceneRef
+from jpseg.points.network import JointNetConfig
+
+FEATURES_FILE = "features.npy"
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (N, 3) float32: each face adds its cross product (twice its
+    area times its unit normal) to its three vertices, then each sum is normalised. Degenerate
+    faces add nothing; a vertex with no usable face (or a point cloud) gets (0, 0, 0), never NaN.
+    (The original weighted by squared area and could produce NaN.)"""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    acc = np.zeros_like(v)
+    if len(f):
+        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        cross[~np.isfinite(cross).all(axis=1)] = 0.0
+        for k in range(3):
+            for d in range(3):
+                acc[:, d] += np.bincount(f[:, k], weights=cross[:, d], minlength=len(v))
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    out = np.divide(acc, norm, out=np.zeros_like(acc), where=norm > 1e-20)
+    return out.astype(np.float32)
+
+
+@dataclass
+class SceneArrays:
+    """One scene in memory: xyz (N, 3) f32, normals (N, 3) f32, train-index labels (N,) uint8
+    (255 = ignore) and image features (N, D) float16 or None (may be a read-only memory map)."""
+
+    scene_id: str
+    xyz: np.ndarray
+    normals: np.ndarray
+    labels: np.ndarray
+    features: np.ndarray | None = None
+
+    def point_features(self, idx: np.ndarray, config: JointNetConfig, normals: np.ndarray | None = None):
+        """The network's per-point input (len(idx), C) float32: normals then image features."""
+        parts = []
+        if config.use_normals:
+            parts.append(self.normals[idx] if normals is None else normals[idx])
+        if config.use_image_features:
+            parts.append(np.asarray(self.features[idx], np.float32))
+        if not parts:
+            return np.zeros((len(idx), 0), np.float32)
+        return np.concatenate(parts, axis=1).astype(np.float32, copy=False)
+
+
+def load_scene(
+    ref: SceneRef, config: JointNetConfig, out_root: Path | None = None, source: str = "synthetic",
+    require_labels: bool = True,
+) -> SceneArrays:  # fmt: skip
+    """Read a scene's mesh, ground truth (as train indices) and, when the config uses them, its
+    back-projected image features from ``features_dir(out_root, id, source)/features.npy``."""
+    mesh = ref.read_mesh()
+    n = mesh.num_vertices
+    if require_labels:
+        gt = ref.ground_truth()
+        if len(gt) != n:
+            raise InputError(
+                f"ground truth has {len(gt)} labels for {n} vertices", ref.folder or ref.mesh_path
+            )
+        labels = nyu40_to_index(gt)
+    else:
+        labels = np.full(n, IGNORE_INDEX, np.uint8)
+    features = None
+    if config.use_image_features:
+        if out_root is None:
+            raise InputError("this network uses image features: an output root with backproject results "
+                             "is needed", ref.mesh_path)  # fmt: skip
+        features = read_features(
+            features_dir(out_root, ref.id, source) / FEATURES_FILE, n, config.image_feature_dim
+        )
+    return SceneArrays(ref.id, mesh.vertices.astype(np.float32), vertex_normals(mesh.vertices, mesh.faces),
+                       labels, features)  # fmt: skip
+
+
+def read_features(path: Path, num_vertices: int, dim: int) -> np.ndarray:
+    """Per-vertex image features (memory-mapped), checked against the mesh and the network."""
+    if not path.is_file():
+        raise InputError("no image features (run `jpseg backproject` first, or train without image "
+                         "features)", path)  # fmt: skip
+    try:
+        arr = np.load(path, mmap_mode="r")
+    except (ValueError, OSError) as exc:
+        raise InputError(f"not a readable .npy file ({exc})", path) from None
+    if arr.ndim != 2 or arr.shape != (num_vertices, dim):
+        raise InputError(f"features have shape {arr.shape}, expected ({num_vertices}, {dim})", path)
+    return arr
+
+
+def class_weights(label_counts: np.ndarray) -> np.ndarray:
+    """PointNet++'s weights ``1 / ln(1.2 + f_c)``, with f_c the class's share of the annotated
+    training vertices (so 1/ln 2.2 ≈ 1.27 for a class that is everything, 1/ln 1.2 ≈ 5.48 for an
+    absent one)."""
+    counts = np.asarray(label_counts, np.float64)
+    freq = counts / max(counts.sum(), 1.0)
+    return (1.0 / np.log(1.2 + freq)).astype(np.float32)
+
+
+def label_counts(scenes: list[SceneArrays]) -> np.ndarray:
+    """Annotated vertices per class over the given scenes."""
+    total = np.zeros(NUM_CLASSES, np.int64)
+    for s in scenes:
+        lab = s.labels[s.labels != IGNORE_INDEX].astype(np.int64)
+        total += np.bincount(lab, minlength=NUM_CLASSES)[:NUM_CLASSES]
+    return total
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    """How training samples are cut (defaults: the authors' code)."""
+
+    block: float = 1.5  # core window side in x and y (m)
+    margin: float = 0.2  # context margin around the core (zero loss weight)
+    min_annotated: float = 0.7  # required share of annotated core points among the box's points
+    tries: int = 10
+    max_dropout: float = 0.875  # input dropout ratio ~ U[0, max_dropout); 0 disables
+    rotate: bool = True  # random rotation of the whole scene about z
+
+
+def rotate_z(xyz: np.ndarray, angle: float, normals: np.ndarray | None = None):
+    """Rotate points about the z axis through their xy bounding-box centre (and normals alike)."""
+    c, s = np.cos(angle), np.sin(angle)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
+    centre = np.zeros(3, np.float32)
+    centre[:2] = (xyz[:, :2].min(0) + xyz[:, :2].max(0)) / 2
+    out = (xyz - centre) @ rot.T
+    return out.astype(np.float32), None if normals is None else (normals @ rot.T).astype(np.float32)
+
+
+def box_points(xyz: np.ndarray, centre_xy: np.ndarray, half: float, margin: float):
+    """Indices of the points in the column ``centre ± (half + margin)`` (full height), and the mask
+    of those inside the core ``centre ± half``."""
+    d = np.abs(xyz[:, :2] - centre_xy)
+    inside = np.flatnonzero((d <= half + margin).all(axis=1))
+    mask = (d[inside] <= half).all(axis=1)
+    return inside, mask
+
+
+def choose_subvolume(xyz: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: SampleConfig):
+    """The sub-volume of one training sample: (point indices in the widened box, core mask, the
+    annotated share of the chosen try, number of tries used)."""
+    half = cfg.block / 2
+    annotated = labels != IGNORE_INDEX
+    attempt = 0
+    while attempt < max(cfg.tries, 1):
+        attempt += 1
+        centre = xyz[rng.integers(len(xyz)), :2]
+        idx, mask = box_points(xyz, centre, half, cfg.margin)
+        share = float((annotated[idx] & mask).sum()) / max(len(idx), 1)
+        if share >= cfg.min_annotated:
+            break
+    return idx, mask, share, attempt
+
+
+@dataclass
+class Sample:
+    """One training example, ready to batch (float32 / int64 arrays)."""
+
+    xyz: np.ndarray  # (n, 3)
+    feats: np.ndarray  # (n, C)
+    labels: np.ndarray  # (n,) train indices, 255 = ignore
+    weights: np.ndarray  # (n,) loss weights (0 in the margin, for ignored labels and dropped points)
+    scene_xyz: np.ndarray  # (s, 3), empty without global context
+    scene_feats: np.ndarray  # (s, C)
+
+
+def make_sample(
+    scene: SceneArrays, net: JointNetConfig, cfg: SampleConfig, weights: np.ndarray, rng: np.random.Generator
+) -> Sample:
+    """Cut one training sample from a scene (see the module docstring for the recipe)."""
+    xyz, normals = scene.xyz, scene.normals
+    if cfg.rotate:
+        xyz, normals = rotate_z(xyz, rng.uniform(0, 2 * np.pi), normals)
+    idx, mask, _, _ = choose_subvolume(xyz, scene.labels, rng, cfg)
+    pick = rng.integers(len(idx), size=net.num_points)
+    pts, core = idx[pick], mask[pick]
+    if cfg.max_dropout > 0:
+        ratio = rng.uniform(0, cfg.max_dropout)
+        dropped = rng.random(net.num_points) <= ratio
+        pts = np.where(dropped, pts[0], pts)
+        core = np.where(dropped, core[0], core)
+    else:
+        dropped = np.zeros(net.num_points, bool)
+    labels = scene.labels[pts].astype(np.int64)
+    valid = labels != IGNORE_INDEX
+    w = np.where(valid, weights[np.minimum(labels, NUM_CLASSES - 1)], 0.0) * core * ~dropped
+    if net.use_scene:
+        spts = rng.integers(len(xyz), size=net.scene_points)
+        s_xyz, s_feats = xyz[spts], scene.point_features(spts, net, normals)
+    else:
+        s_xyz, s_feats = np.zeros((0, 3), np.float32), np.zeros((0, net.in_channels), np.float32)
+    return Sample(
+        xyz[pts], scene.point_features(pts, net, normals), labels, w.astype(np.float32), s_xyz, s_feats
+    )
+
+
+def collate(samples: list[Sample], device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+    """Stack samples into batch tensors on ``device``."""
+
+    def stack(name: str) -> torch.Tensor:
+        return torch.from_numpy(np.stack([getattr(s, name) for s in samples])).to(device)
+
+    return {name: stack(name) for name in ("xyz", "feats", "labels", "weights", "scene_xyz", "scene_feats")}
+
+
+@dataclass
+class Window:
+    """A validation / inference window: point indices (with replacement) and their core mask."""
+
+    points: np.ndarray
+    core: np.ndarray
+
+
+def grid_windows(
+    xyz: np.ndarray, net: JointNetConfig, rng: np.random.Generator, block: float = 1.5, margin: float = 0.2,
+    stride: float | None = None, min_core: float = 0.1,
+) -> list[Window]:  # fmt: skip
+    """Windows over a scene on an xy grid from the scene's minimum corner: each core is
+    ``block`` wide (steps of ``stride``, default ``block``, i.e. non-overlapping cores that cover
+    the whole scene), widened by ``margin``; ``num_points`` are drawn with replacement from the
+    widened box. Windows with fewer than ``min_core × num_points`` core points are skipped (the
+    original's 819.2 of 8192)."""
+    stride = stride or block
+    lo, hi = xyz[:, :2].min(0), xyz[:, :2].max(0)
+    steps = [np.arange(lo[a], max(hi[a] - block, lo[a]) + stride * 0.999, stride) for a in range(2)]
+    boxes = [
+        box_points(xyz, np.array([x0, y0]) + block / 2, block / 2, margin)
+        for x0 in steps[0]
+        for y0 in steps[1]
+    ]
+    cores = np.array([m.sum() for _, m in boxes])
+    keep = np.flatnonzero(cores >= min_core * net.num_points)
+    if not len(keep):  # a scene too small or sparse for the rule: its fullest window
+        keep = [int(cores.argmax())]
+    out = []
+    for i in keep:
+        idx, mask = boxes[i]
+        pick = rng.integers(len(idx), size=net.num_points)
+        out.append(Window(idx[pick], mask[pick]))
+    return out

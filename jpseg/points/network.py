@@ -1,0 +1,340 @@
+"""The joint point network (paper section 3.2): a sub-volume encoder, a scene encoder and a decoder
+that joins them, with named presets and the feature switches of the paper's Table 3.
+
+Coordinates: both parts take raw xyz in metres, z up, in **one shared frame** (any frame: only
+offsets between points enter the network, so it is translation-invariant; no centring or
+scaling is applied). The scene encoding must be computed in the same frame as the windows, since
+the decoder interpolates scene features onto window points by 3-NN in that frame.
+
+Per-point input features, in this order: unit normals (3, if ``use_normals``) then image
+features (``image_feature_dim``, if ``use_image_features``); with neither, the network sees xyz
+offsets only (= PointNet++). Absolute xyz is never a feature, as in the original.
+
+Typical use (the sliding-window predictor computes the scene encoding once per scene)::
+
+    net = JointNet(preset("paper"))
+    scene = net.encode_scene(scene_xyz, scene_feats)        # (1, S, 3), (1, S, C)
+    logits = net.forward_window(xyz, feats, scene)           # (B, N, 3), (B, N, C) → (B, N, 20)
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import torch
+from torch import nn
+
+from jpseg.classes import NUM_CLASSES
+from jpseg.points import ops
+from jpseg.points.layers import FeaturePropagation, SetAbstraction, SharedMLP
+
+
+@dataclass(frozen=True)
+class LevelConfig:
+    """One set-abstraction level: FPS centres, ball radius (m), group size, MLP widths."""
+
+    npoint: int
+    radius: float
+    nsample: int
+    mlp: tuple[int, ...]
+
+
+def _levels(*rows: tuple) -> tuple[LevelConfig, ...]:
+    return tuple(LevelConfig(n, r, k, tuple(m)) for n, r, k, m in rows)
+
+
+#: The paper's text (section 3.2).
+PAPER_LOCAL = _levels((1024, 0.1, 32, (128, 128)), (256, 0.2, 32, (256, 256)),
+                      (64, 0.4, 32, (512, 512)), (16, 0.8, 32, (512, 512, 726)))  # fmt: skip
+PAPER_SCENE = _levels((4096, 0.4, 32, (128, 128)), (1024, 0.8, 32, (256, 256)),
+                      (256, 1.2, 32, (512, 512)), (128, 1.6, 32, (512, 512, 726)))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class JointNetConfig:
+    """Everything that fixes the network's shape; defaults are the paper's numbers."""
+
+    preset: str = "paper"
+    num_points: int = 8192  # points per sub-volume window
+    scene_points: int = 16384  # points of the scene sample
+    local_levels: tuple[LevelConfig, ...] = PAPER_LOCAL
+    scene_levels: tuple[LevelConfig, ...] = PAPER_SCENE
+    decoder_mlp: tuple[int, ...] = (256, 256)
+    head_channels: int = 256
+    dropout: float = 0.5
+    use_normals: bool = True
+    use_scene: bool = True  # "global context": the scene encoder and its decoder inputs
+    use_image_features: bool = True
+    image_feature_dim: int = 256
+    num_classes: int = NUM_CLASSES
+
+    @property
+    def in_channels(self) -> int:
+        """Per-point input feature channels (normals, then image features)."""
+        return 3 * self.use_normals + self.image_feature_dim * self.use_image_features
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> JointNetConfig:
+        d = dict(d)
+        for key in ("local_levels", "scene_levels"):
+            if key in d:
+                d[key] = tuple(
+                    LevelConfig(x["npoint"], x["radius"], x["nsample"], tuple(x["mlp"])) for x in d[key]
+                )
+        if "decoder_mlp" in d:
+            d["decoder_mlp"] = tuple(d["decoder_mlp"])
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown network settings: {', '.join(sorted(unknown))}")
+        return cls(**d)
+
+
+def _widen_last(levels: tuple[LevelConfig, ...], first: tuple[int, ...], last: tuple[int, ...]):
+    out = list(levels)
+    out[0] = replace(out[0], mlp=first)
+    out[-1] = replace(out[-1], mlp=last)
+    return tuple(out)
+
+
+#: Named presets. ``paper``: the text. ``original``: the authors' code (SA1 (256, 256), SA4
+#: (512, 726, 726); about 5.17 M parameters). ``lite``: for CPU training on this machine: half the
+#: points per window and scene (4096 / 8192, with the FPS counts halved so every level keeps the
+#: paper's points-per-ball), the same radii and group sizes, and every MLP a quarter as wide
+#: (decoder 64, head 64). Compute scales with points × width², so a step costs about 1/30 of the
+#: paper's, and the scene encoder still covers the whole room.
+PRESETS: dict[str, JointNetConfig] = {
+    "paper": JointNetConfig(),
+    "original": JointNetConfig(
+        preset="original",
+        local_levels=_widen_last(PAPER_LOCAL, (256, 256), (512, 726, 726)),
+        scene_levels=_widen_last(PAPER_SCENE, (256, 256), (512, 726, 726)),
+    ),
+    "lite": JointNetConfig(
+        preset="lite",
+        num_points=4096,
+        scene_points=8192,
+        local_levels=_levels(
+            (512, 0.1, 32, (32, 32)),
+            (128, 0.2, 32, (64, 64)),
+            (32, 0.4, 32, (128, 128)),
+            (8, 0.8, 32, (128, 128, 182)),
+        ),  # fmt: skip
+        scene_levels=_levels(
+            (2048, 0.4, 32, (32, 32)),
+            (512, 0.8, 32, (64, 64)),
+            (128, 1.2, 32, (128, 128)),
+            (64, 1.6, 32, (128, 128, 182)),
+        ),  # fmt: skip
+        decoder_mlp=(64, 64),
+        head_channels=64,
+    ),
+}
+
+#: The paper's Table 3 rows as feature switches (normals, scene encoder, image features).
+ABLATIONS: dict[str, dict[str, bool]] = {
+    "xyz": {"use_normals": False, "use_scene": False, "use_image_features": False},
+    "normal": {"use_normals": True, "use_scene": False, "use_image_features": False},
+    "global": {"use_normals": True, "use_scene": True, "use_image_features": False},
+    "full": {"use_normals": True, "use_scene": True, "use_image_features": True},
+}
+
+
+def preset(name: str, ablation: str | None = None, **overrides: Any) -> JointNetConfig:
+    """A preset's config, optionally with a Table 3 ``ablation`` row and field overrides."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r} (choose from {', '.join(PRESETS)})")
+    cfg = PRESETS[name]
+    if ablation is not None:
+        if ablation not in ABLATIONS:
+            raise ValueError(f"unknown ablation {ablation!r} (choose from {', '.join(ABLATIONS)})")
+        cfg = replace(cfg, **ABLATIONS[ablation])
+    return replace(cfg, **overrides)
+
+
+@dataclass
+class SceneEncoding:
+    """The scene encoder's outputs: per level ``(xyz (B, M_l, 3), features (B, M_l, C_l))``."""
+
+    levels: list[tuple[torch.Tensor, torch.Tensor]]
+
+    def expand(self, batch: int) -> SceneEncoding:
+        """Broadcast a batch-1 encoding to ``batch`` windows (no copy)."""
+        out = []
+        for xyz, feats in self.levels:
+            if xyz.shape[0] == batch:
+                out.append((xyz, feats))
+            elif xyz.shape[0] == 1:
+                out.append((xyz.expand(batch, -1, -1), feats.expand(batch, -1, -1)))
+            else:
+                raise ValueError(f"scene encoding of batch {xyz.shape[0]} for {batch} windows")
+        return SceneEncoding(out)
+
+
+class Encoder(nn.Module):
+    """A stack of set-abstraction levels; returns every level's (xyz, features)."""
+
+    def __init__(self, levels: tuple[LevelConfig, ...], in_channels: int):
+        super().__init__()
+        self.layers = nn.ModuleList()
+        for lv in levels:
+            self.layers.append(SetAbstraction(lv.npoint, lv.radius, lv.nsample, in_channels, lv.mlp))
+            in_channels = lv.mlp[-1]
+
+    def forward(
+        self, xyz: torch.Tensor, feats: torch.Tensor | None
+    ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        out = []
+        for layer in self.layers:
+            xyz, feats = layer(xyz, feats)
+            out.append((xyz, feats))
+        return out
+
+
+class JointNet(nn.Module):
+    """Sub-volume encoder + scene encoder + joint decoder + per-point classifier (see module doc)."""
+
+    def __init__(self, config: JointNetConfig):
+        super().__init__()
+        if config.use_scene and len(config.scene_levels) != len(config.local_levels):
+            raise ValueError("the scene encoder needs as many levels as the sub-volume encoder")
+        self.config = config
+        c0 = config.in_channels
+        self.local_encoder = Encoder(config.local_levels, c0)
+        self.scene_encoder = Encoder(config.scene_levels, c0) if config.use_scene else None
+        local_out = [c0] + [lv.mlp[-1] for lv in config.local_levels]
+        scene_out = [lv.mlp[-1] for lv in config.scene_levels]
+        self.decoder = nn.ModuleList()
+        prev = local_out[-1]
+        n = len(config.local_levels)
+        for i in range(n):
+            target = n - 1 - i  # decoder level i writes onto local level `target` (0 = input points)
+            parts = [prev]
+            if config.use_scene:
+                parts.append(scene_out[target])  # scene level target+1, i.e. index `target`
+            if local_out[target]:
+                parts.append(local_out[target])
+            self.decoder.append(FeaturePropagation(tuple(parts), config.decoder_mlp))
+            prev = config.decoder_mlp[-1]
+        self.head = SharedMLP(prev, (config.head_channels,))
+        self.dropout = nn.Dropout(config.dropout)
+        self.classifier = nn.Linear(config.head_channels, config.num_classes)
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Xavier-uniform weights, zero biases, BN at identity (the original's initialisation)."""
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                if m.bias is not None:
+                    nn.init.zeros_(m.bias)
+            elif isinstance(m, nn.BatchNorm1d):
+                m.reset_parameters()
+
+    def _check(self, xyz: torch.Tensor, feats: torch.Tensor | None, what: str) -> None:
+        if xyz.dim() != 3 or xyz.shape[-1] != 3:
+            raise ValueError(f"{what} xyz must be (B, N, 3), got {tuple(xyz.shape)}")
+        c = self.config.in_channels
+        if c and (feats is None or feats.shape[:2] != xyz.shape[:2] or feats.shape[-1] != c):
+            got = None if feats is None else tuple(feats.shape)
+            raise ValueError(f"{what} features must be (B, N, {c}), got {got}")
+
+    def encode_scene(self, scene_xyz: torch.Tensor, scene_feats: torch.Tensor | None) -> SceneEncoding | None:
+        """Run the scene encoder once on a scene sample ((B, S, 3), (B, S, C)); None without one."""
+        if self.scene_encoder is None:
+            return None
+        self._check(scene_xyz, scene_feats, "scene")
+        return SceneEncoding(self.scene_encoder(scene_xyz, scene_feats if self.config.in_channels else None))
+
+    def forward_window(
+        self, xyz: torch.Tensor, feats: torch.Tensor | None, scene: SceneEncoding | None
+    ) -> torch.Tensor:
+        """Per-point class logits (B, N, num_classes) of windows (B, N, 3) with features (B, N, C)."""
+        self._check(xyz, feats, "window")
+        if self.config.in_channels == 0:
+            feats = None
+        if self.config.use_scene:
+            if scene is None:
+                raise ValueError("this network uses global context: pass encode_scene(...)'s result")
+            scene = scene.expand(xyz.shape[0])
+        levels = [(xyz, feats), *self.local_encoder(xyz, feats)]
+        h = levels[-1][1]
+        n = len(levels) - 1
+        for i, fp in enumerate(self.decoder):
+            target = n - 1 - i
+            t_xyz, t_feats = levels[target]
+            parts = [(h, ops.three_nn_weights(t_xyz, levels[target + 1][0]))]
+            if scene is not None:
+                s_xyz, s_feats = scene.levels[target]
+                parts.append((s_feats, ops.three_nn_weights(t_xyz, s_xyz)))
+            if t_feats is not None:
+                parts.append((t_feats, None))
+            h = fp(parts)
+        return self.classifier(self.dropout(self.head(h)))
+
+    def forward(
+        self, xyz: torch.Tensor, feats: torch.Tensor | None,
+        scene_xyz: torch.Tensor | None = None, scene_feats: torch.Tensor | None = None,
+    ) -> torch.Tensor:  # fmt: skip
+        """Training form: encode the scene samples and label the windows in one call."""
+        scene = self.encode_scene(scene_xyz, scene_feats) if self.config.use_scene else None
+        return self.forward_window(xyz, feats, scene)
+
+
+def parameter_counts(net: JointNet) -> dict[str, int]:
+    """Trainable parameters per part and in total."""
+
+    def count(m: nn.Module | None) -> int:
+        return sum(p.numel() for p in m.parameters() if p.requires_grad) if m is not None else 0
+
+    parts = {
+        "local_encoder": count(net.local_encoder),
+        "scene_encoder": count(net.scene_encoder),
+        "decoder": count(net.decoder),
+        "head": count(net.head) + count(net.classifier),
+    }
+    parts["total"] = sum(parts.values())
+    return parts
+
+
+def flop_count(config: JointNetConfig) -> int:
+    """Multiply-add FLOPs (2 per MAC) of the linear layers in one forward pass of one window plus
+    its scene sample, as this implementation computes them (first layers folded, see layers.py)."""
+    total = 0
+
+    def encoder(levels: tuple[LevelConfig, ...], n_in: int, c_in: int) -> list[int]:
+        nonlocal total
+        widths = []
+        for lv in levels:
+            total += 2 * n_in * c_in * lv.mlp[0]  # feature part of the first layer, on the input points
+            rows = lv.npoint * lv.nsample
+            total += 2 * rows * 3 * lv.mlp[0]
+            for a, b in zip(lv.mlp[:-1], lv.mlp[1:], strict=True):
+                total += 2 * rows * a * b
+            n_in, c_in = lv.npoint, lv.mlp[-1]
+            widths.append(c_in)
+        return widths
+
+    c0 = config.in_channels
+    local = encoder(config.local_levels, config.num_points, c0)
+    scene = encoder(config.scene_levels, config.scene_points, c0) if config.use_scene else []
+    npts = [config.num_points] + [lv.npoint for lv in config.local_levels]
+    spts = [lv.npoint for lv in config.scene_levels]
+    chans = [c0, *local]
+    prev_c, prev_n = chans[-1], npts[-1]
+    d0 = config.decoder_mlp[0]
+    for target in range(len(config.local_levels) - 1, -1, -1):
+        total += 2 * prev_n * prev_c * d0
+        if config.use_scene:
+            total += 2 * spts[target] * scene[target] * d0
+        total += 2 * npts[target] * chans[target] * d0
+        for a, b in zip(config.decoder_mlp[:-1], config.decoder_mlp[1:], strict=True):
+            total += 2 * npts[target] * a * b
+        prev_c, prev_n = config.decoder_mlp[-1], npts[target]
+    total += (
+        2 * config.num_points * (prev_c * config.head_channels + config.head_channels * config.num_classes)
+    )
+    return total

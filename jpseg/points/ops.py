@@ -1,0 +1,298 @@
+"""Point-cloud primitives of PointNet++: farthest point sampling, ball query, k-NN, gathering and
+3-NN inverse-distance interpolation.
+
+Every op is batched: points are ``(B, N, 3)`` float tensors, indices ``int64``. Each op has two
+paths with the same results:
+
+- ``native`` (CPU tensors): compiled libraries that do not bind to a torch version: ``fpsample``
+  (bucket / KD-line FPS) and scipy's ``cKDTree``;
+- ``torch`` (any device, used on CUDA): dense distance computations in plain torch, chunked to
+  bound memory.
+
+``backend="auto"`` picks ``native`` for CPU tensors and ``torch`` otherwise. Distances that decide
+membership (ball query, k-NN order, interpolation weights) are computed on both paths with the
+same float32 formula ``dx*dx + dy*dy + dz*dz`` on the candidate pairs, so both paths agree
+bit for bit on which points qualify. Index searches carry no gradient; only :func:`gather` and
+:func:`interpolate` are differentiable (with respect to the features).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+#: Tree height of fpsample's bucket FPS (the fastest setting measured on this machine).
+FPS_TREE_HEIGHT = 5
+#: Candidates a KD-tree query fetches per centre before a ball query falls back to a dense scan.
+BALL_CANDIDATES = 256
+#: Squared distances at or below this count as an exact hit in interpolation.
+EXACT_HIT_D2 = 1e-10
+#: Rows of centres per chunk on the dense torch path (bounds its memory to about 64 M floats).
+_CHUNK_ELEMS = 64 * 1024 * 1024
+
+
+def _use_native(xyz: torch.Tensor, backend: str) -> bool:
+    if backend not in ("auto", "native", "torch"):
+        raise ValueError(f"backend must be auto, native or torch, not {backend!r}")
+    if backend == "native" and xyz.device.type != "cpu":
+        raise ValueError("the native backend runs on CPU tensors only")
+    return backend == "native" or (backend == "auto" and xyz.device.type == "cpu")
+
+
+def _np32(t: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
+
+
+def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Squared distances by the shared float32 formula; ``a`` (..., 3) and ``b`` (..., 3) broadcast."""
+    dx = a[..., 0] - b[..., 0]
+    dy = a[..., 1] - b[..., 1]
+    dz = a[..., 2] - b[..., 2]
+    return dx * dx + dy * dy + dz * dz
+
+
+def _sq_dist_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The same formula as :func:`_sq_dist` in numpy (same float32 operations, same order)."""
+    dx = a[..., 0] - b[..., 0]
+    dy = a[..., 1] - b[..., 1]
+    dz = a[..., 2] - b[..., 2]
+    return dx * dx + dy * dy + dz * dz
+
+
+# --------------------------------------------------------------------------- farthest point sampling
+
+
+def fps_start(points: np.ndarray) -> int:
+    """The deterministic start of :func:`farthest_point_sample` for one cloud (N, 3).
+
+    fpsample's bucket FPS builds a KD-line tree (height :data:`FPS_TREE_HEIGHT`) and starts at the
+    point its tree orders first; that index is a fixed function of the coordinates and their
+    order (not index 0, and not random). It is found by asking the same routine for one sample.
+    """
+    import fpsample
+
+    pts = np.ascontiguousarray(points, dtype=np.float32)
+    return int(fpsample.bucket_fps_kdline_sampling(pts, 1, h=_tree_height(len(pts)), start_idx=0)[0])
+
+
+def _tree_height(n: int) -> int:
+    return max(1, min(FPS_TREE_HEIGHT, int(np.log2(max(n, 2))) - 1))
+
+
+def farthest_point_sample(
+    xyz: torch.Tensor, npoint: int, start: int | None = None, backend: str = "auto"
+) -> torch.Tensor:
+    """Exact farthest point sampling: ``(B, N, 3)`` → ``(B, npoint)`` indices in pick order.
+
+    Each next point maximises the squared distance to the points picked so far (ties: the lowest
+    index on the torch path). ``start=None`` starts each cloud at :func:`fps_start` (deterministic,
+    identical on both paths; the torch path asks fpsample for that one index on the CPU); an int
+    starts every cloud there (the CPU path then runs fpsample's exact vanilla FPS, slower).
+    When ``npoint > N`` the N-point order repeats cyclically.
+    """
+    b, n, _ = xyz.shape
+    reps = 1
+    if npoint > n:
+        reps, npoint_all = -(-npoint // n), npoint
+        npoint = n
+    if _use_native(xyz, backend):
+        import fpsample
+
+        pts = _np32(xyz)
+        out = np.empty((b, npoint), np.int64)
+        for i in range(b):
+            if start is None:
+                out[i] = fpsample.bucket_fps_kdline_sampling(pts[i], npoint, h=_tree_height(n), start_idx=0)
+            else:
+                out[i] = fpsample.fps_sampling(pts[i], npoint, start_idx=int(start))
+        idx = torch.from_numpy(out).to(xyz.device)
+    else:
+        if start is None:
+            starts = [fps_start(p) for p in _np32(xyz)]
+        else:
+            starts = [int(start)] * b
+        idx = fps_torch(xyz, npoint, torch.tensor(starts, device=xyz.device))
+    if reps > 1:
+        idx = idx.repeat(1, reps)[:, :npoint_all]
+    return idx
+
+
+@torch.no_grad()
+def fps_torch(xyz: torch.Tensor, npoint: int, starts: torch.Tensor) -> torch.Tensor:
+    """Plain-torch exact FPS (one loop step per sample, batched over clouds) from given starts."""
+    b, n, _ = xyz.shape
+    xyz = xyz.float()
+    rows = torch.arange(b, device=xyz.device)
+    idx = torch.empty((b, npoint), dtype=torch.int64, device=xyz.device)
+    best = torch.full((b, n), float("inf"), device=xyz.device)
+    far = starts.to(torch.int64)
+    for i in range(npoint):
+        idx[:, i] = far
+        d = _sq_dist(xyz, xyz[rows, far][:, None, :])
+        best = torch.minimum(best, d)
+        far = torch.argmax(best, dim=1)
+    return idx
+
+
+# --------------------------------------------------------------------------- ball query
+
+
+def ball_query(
+    xyz: torch.Tensor, centres: torch.Tensor, radius: float, nsample: int, backend: str = "auto"
+) -> torch.Tensor:
+    """PointNet++ ball query: for each centre, the **first** ``nsample`` point indices in index
+    order with squared distance < ``radius``², padded by repeating the first one found (index 0
+    when none is within the radius). ``xyz`` (B, N, 3), ``centres`` (B, M, 3) → (B, M, nsample).
+
+    As the original, this is not "k nearest": with points in random order the result is a random
+    subset of the ball, so a large radius really does see its whole neighbourhood.
+    """
+    if _use_native(xyz, backend):
+        return _ball_query_native(xyz, centres, radius, nsample)
+    return _ball_query_torch(xyz, centres, radius, nsample)
+
+
+@torch.no_grad()
+def _ball_query_torch(xyz: torch.Tensor, centres: torch.Tensor, radius: float, nsample: int) -> torch.Tensor:
+    b, n, _ = xyz.shape
+    m = centres.shape[1]
+    xyz, centres = xyz.float(), centres.float()
+    r2 = torch.tensor(radius * radius, dtype=torch.float32)
+    ar = torch.arange(n, device=xyz.device)
+    out = torch.empty((b, m, nsample), dtype=torch.int64, device=xyz.device)
+    chunk = max(1, _CHUNK_ELEMS // max(1, b * n))
+    for s in range(0, m, chunk):
+        d2 = _sq_dist(centres[:, s : s + chunk, None, :], xyz[:, None, :, :])
+        key = torch.where(d2 < r2.to(d2.device), ar, n)
+        k = min(nsample, n)
+        first = torch.topk(key, k, dim=-1, largest=False, sorted=True).values
+        out[:, s : s + chunk, :k] = first
+        if k < nsample:
+            out[:, s : s + chunk, k:] = n
+    return _pad_first(out, n)
+
+
+def _pad_first(idx: torch.Tensor, n: int) -> torch.Tensor:
+    """Replace the "no point" marker ``n`` by the row's first index (0 when the row is empty)."""
+    first = torch.where(idx[..., :1] == n, torch.zeros_like(idx[..., :1]), idx[..., :1])
+    return torch.where(idx == n, first, idx)
+
+
+def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, nsample: int) -> torch.Tensor:
+    """KD-tree candidates, then the shared float32 test; rows whose candidate list is full (a ball
+    with more than :data:`BALL_CANDIDATES` points) are redone exactly by the dense torch scan."""
+    from scipy.spatial import cKDTree
+
+    b, n, _ = xyz.shape
+    m = centres.shape[1]
+    pts, ctr = _np32(xyz), _np32(centres)
+    r2 = np.float32(radius * radius)
+    kc = min(BALL_CANDIDATES, n)
+    out = np.empty((b, m, nsample), np.int64)
+    for i in range(b):
+        tree = cKDTree(pts[i])
+        # a slightly larger bound so rounding in the tree never drops a pair the float32 test keeps
+        _, cand = tree.query(ctr[i], k=kc, distance_upper_bound=radius * (1 + 1e-5) + 1e-7, workers=1)
+        cand = np.asarray(cand, np.int64).reshape(m, kc)
+        safe = np.minimum(cand, n - 1)
+        d2 = _sq_dist_np(ctr[i][:, None, :], pts[i][safe])
+        key = np.where((cand < n) & (d2 < r2), cand, n)
+        key.sort(axis=1)
+        k = min(nsample, kc)
+        out[i, :, :k] = key[:, :k]
+        out[i, :, k:] = n
+        full = np.flatnonzero(cand[:, -1] < n)
+        if full.size and kc < n:
+            dense = _ball_query_torch(xyz[i : i + 1].cpu(), centres[i : i + 1, full].cpu(), radius, nsample)
+            out[i, full] = dense[0].numpy()
+    return _pad_first(torch.from_numpy(out), n).to(xyz.device)
+
+
+# --------------------------------------------------------------------------- k nearest neighbours
+
+
+def knn(
+    xyz: torch.Tensor, queries: torch.Tensor, k: int, backend: str = "auto"
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ``k`` nearest points of ``xyz`` (B, N, 3) to each query (B, M, 3), nearest first:
+    ``(indices (B, M, k) int64, squared distances (B, M, k) float32)``; requires ``k <= N``."""
+    if k > xyz.shape[1]:
+        raise ValueError(f"k={k} neighbours requested from {xyz.shape[1]} points")
+    if _use_native(xyz, backend):
+        return _knn_native(xyz, queries, k)
+    return _knn_torch(xyz, queries, k)
+
+
+@torch.no_grad()
+def _knn_torch(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    b, n, _ = xyz.shape
+    m = queries.shape[1]
+    xyz, queries = xyz.float(), queries.float()
+    idx = torch.empty((b, m, k), dtype=torch.int64, device=xyz.device)
+    d2 = torch.empty((b, m, k), dtype=torch.float32, device=xyz.device)
+    chunk = max(1, _CHUNK_ELEMS // max(1, b * n))
+    for s in range(0, m, chunk):
+        d = _sq_dist(queries[:, s : s + chunk, None, :], xyz[:, None, :, :])
+        v, j = torch.topk(d, k, dim=-1, largest=False, sorted=True)
+        idx[:, s : s + chunk], d2[:, s : s + chunk] = j, v
+    return idx, d2
+
+
+def _knn_native(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    from scipy.spatial import cKDTree
+
+    b = xyz.shape[0]
+    m = queries.shape[1]
+    pts, qry = _np32(xyz), _np32(queries)
+    idx = np.empty((b, m, k), np.int64)
+    d2 = np.empty((b, m, k), np.float32)
+    for i in range(b):
+        _, j = cKDTree(pts[i]).query(qry[i], k=k, workers=1)
+        j = np.asarray(j, np.int64).reshape(m, k)
+        d = _sq_dist_np(qry[i][:, None, :], pts[i][j])
+        # re-sort by the shared float32 distance (stable, so equal distances keep the tree's order)
+        order = np.argsort(d, axis=1, kind="stable")
+        idx[i] = np.take_along_axis(j, order, 1)
+        d2[i] = np.take_along_axis(d, order, 1)
+    dev = xyz.device
+    return torch.from_numpy(idx).to(dev), torch.from_numpy(d2).to(dev)
+
+
+# --------------------------------------------------------------------------- gather and interpolate
+
+
+def gather(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``values`` (B, N, C) at ``idx`` (B, *S) → (B, *S, C); differentiable in ``values``."""
+    b, n, c = values.shape
+    offset = (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
+    flat = (idx + offset).reshape(-1)
+    return values.reshape(b * n, c).index_select(0, flat).view(*idx.shape, c)
+
+
+def three_nn_weights(
+    target: torch.Tensor, source: torch.Tensor, backend: str = "auto"
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The 3 nearest source points of each target point and their inverse squared distance
+    weights (PointNet++: w ∝ 1 / max(d², 1e-10), summing to 1): ``(idx (B, Nt, 3), w (B, Nt, 3))``.
+
+    An exact hit (d² ≤ :data:`EXACT_HIT_D2`) gets weight 1 and its neighbours 0, so a target that
+    is also a source copies the source's features exactly. Fewer than 3 sources are used as
+    available (the missing neighbours repeat the nearest with weight 0).
+    """
+    ns = source.shape[1]
+    k = min(3, ns)
+    idx, d2 = knn(source, target, k, backend=backend)
+    inv = 1.0 / d2.clamp_min(EXACT_HIT_D2)
+    exact = d2[..., :1] <= EXACT_HIT_D2
+    inv = torch.where(exact, torch.zeros_like(inv), inv)
+    inv[..., :1] = torch.where(exact, torch.ones_like(inv[..., :1]), inv[..., :1])
+    w = inv / inv.sum(dim=-1, keepdim=True)
+    if k < 3:
+        idx = torch.cat([idx, idx[..., :1].expand(*idx.shape[:-1], 3 - k)], dim=-1)
+        w = torch.cat([w, torch.zeros_like(w[..., :1]).expand(*w.shape[:-1], 3 - k)], dim=-1)
+    return idx, w
+
+
+def interpolate(features: torch.Tensor, idx: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """Weighted sum of source ``features`` (B, Ns, C) at ``idx``/``weight`` (B, Nt, 3) → (B, Nt, C)."""
+    return (gather(features, idx) * weight.to(features.dtype).unsqueeze(-1)).sum(dim=2)

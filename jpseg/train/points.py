@@ -1,0 +1,306 @@
+"""Training loop of the joint point network (``jpseg train points``).
+
+Recipe (paper section 6 / the authors' code): weighted cross entropy (weights = class weight ×
+core mask × not-dropped, labels 255 ignored; the sum divided by the number of points with
+non-zero weight), Adam at 1e-3, batch 6 per process, learning rate × 0.9 every 2000 steps (the
+paper; ``lr_schedule="poly"`` gives the code's (1 − step/T)^0.9 decay to 0 over the run), and the
+original's batch-norm momentum schedule (decay 0.5 → 0.99 by halving 1 − decay every 2000 steps).
+
+Determinism: sample ``g`` of the run (``g = step·B·world + rank·B + b``) is cut with
+``numpy.random.default_rng([seed, g])`` from the scene that a per-epoch permutation of the
+training scenes assigns to it, so data never depends on what ran before; dropout draws from the
+torch RNG, which checkpoints capture. A resumed run therefore reproduces the uninterrupted one.
+
+Validation (every ``val_every`` steps and at the end) is a windowed estimate: each val scene is
+cut into non-overlapping 1.5 m windows (plus the 0.2 m margin) covering the whole scene, each
+resampled to ``num_points`` points with one fixed 16384-point scene sample per scene (fixed
+seed), and the confusion matrix counts the sampled core points (the original's val.py metric,
+but over every window instead of every other one). The best val mIoU keeps ``best.safetensors``.
+
+Multi-GPU / multi-node: launch with ``torchrun --nproc-per-node N -m jpseg train points ...``;
+each process trains on its own slice of every step's samples under DistributedDataParallel
+(NCCL on CUDA, Gloo on CPU), and only rank 0 validates and writes files.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from jpseg.classes import IGNORE_INDEX, index_to_nyu40
+from jpseg.errors import InputError
+from jpseg.evaluate import class_scores, confusion_matrix, mean_iou
+from jpseg.io.scannet import SceneRef
+from jpseg.points.data import (
+    SampleConfig,
+    SceneArrays,
+    class_weights,
+    collate,
+    grid_windows,
+    label_counts,
+    load_scene,
+    make_sample,
+)
+from jpseg.points.network import JointNet, JointNetConfig
+from jpseg.progress import NULL, Reporter
+from jpseg.train.common import CsvLog, ResumeState, RunDir, seed_everything
+
+LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_accuracy"]
+BN_DECAY_STEP = 2000
+
+
+@dataclass
+class PointsTrainConfig:
+    """Settings of one training run (saved in the run folder and inside the weights)."""
+
+    network: JointNetConfig = field(default_factory=JointNetConfig)
+    sample: SampleConfig = field(default_factory=SampleConfig)
+    batch_size: int = 6
+    lr: float = 1e-3
+    lr_schedule: str = "step"  # "step": × lr_decay every lr_step steps; "poly": (1 − t/T)^0.9
+    lr_decay: float = 0.9
+    lr_step: int = 2000
+    steps: int | None = None
+    epochs: int | None = None
+    seed: int = 0
+    source: str = "synthetic"  # pose source of the image features (features_dir)
+    val_every: int = 500
+    log_every: int = 10
+    checkpoint_every: int = 100
+    bf16: bool = False  # bfloat16 autocast (CPU AMX / CUDA)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["network"] = self.network.to_dict()
+        return d
+
+
+def total_steps(cfg: PointsTrainConfig, num_scenes: int, world: int = 1) -> int:
+    """``steps``, or enough steps for ``epochs`` passes (one sample per scene per epoch)."""
+    if cfg.steps is not None:
+        return cfg.steps
+    if cfg.epochs is None:
+        raise ValueError("give steps or epochs")
+    return max(1, math.ceil(cfg.epochs * num_scenes / (cfg.batch_size * world)))
+
+
+def lr_factor(cfg: PointsTrainConfig, step: int, total: int) -> float:
+    """Learning-rate multiplier at ``step``."""
+    if cfg.lr_schedule == "step":
+        return cfg.lr_decay ** (step // cfg.lr_step)
+    if cfg.lr_schedule == "poly":
+        return (1.0 - min(step, total) / total) ** 0.9
+    raise ValueError(f"unknown lr schedule {cfg.lr_schedule!r} (step or poly)")
+
+
+def bn_momentum(step: int) -> float:
+    """torch BN momentum (= 1 − TF decay) of the original schedule: 0.5, 0.25, … down to 0.01."""
+    return max(0.01, 0.5 * 0.5 ** (step // BN_DECAY_STEP))
+
+
+class SampleStream:
+    """The deterministic sample sequence of a run (see the module docstring)."""
+
+    def __init__(self, scenes: list[SceneArrays], cfg: PointsTrainConfig, weights: np.ndarray):
+        self.scenes, self.cfg, self.weights = scenes, cfg, weights
+        self._perm: dict[int, np.ndarray] = {}
+
+    def scene_of(self, g: int) -> SceneArrays:
+        n = len(self.scenes)
+        epoch = g // n
+        if epoch not in self._perm:
+            self._perm = {epoch: np.random.default_rng([self.cfg.seed, 1, epoch]).permutation(n)}
+        return self.scenes[int(self._perm[epoch][g % n])]
+
+    def sample(self, g: int):
+        rng = np.random.default_rng([self.cfg.seed, 0, g])
+        return make_sample(self.scene_of(g), self.cfg.network, self.cfg.sample, self.weights, rng)
+
+    def batch(self, step: int, rank: int = 0, world: int = 1) -> list:
+        b = self.cfg.batch_size
+        first = (step * world + rank) * b
+        return [self.sample(first + i) for i in range(b)]
+
+
+def weighted_loss(logits: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Σ w·CE / #(w > 0) over all points of the batch (labels 255 have weight 0)."""
+    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), labels.reshape(-1),
+                         ignore_index=IGNORE_INDEX, reduction="none")  # fmt: skip
+    w = weights.reshape(-1)
+    return (ce * w).sum() / (w > 0).sum().clamp_min(1)
+
+
+@torch.no_grad()
+def evaluate_windows(
+    model: JointNet, scenes: list[SceneArrays], device: torch.device, seed: int = 0, batch_size: int = 6,
+    bf16: bool = False, reporter: Reporter = NULL,
+) -> dict[str, float]:  # fmt: skip
+    """Windowed val estimate (module docstring): ``{"miou", "accuracy", "points"}``."""
+    net = model.config
+    was_training = model.training
+    model.eval()
+    conf = None
+    with reporter.task("validating", total=len(scenes)) as advance:
+        for k, scene in enumerate(scenes):
+            rng = np.random.default_rng([seed, 2, k])
+            windows = grid_windows(scene.xyz, net, rng)
+            encoding = None
+            if net.use_scene:
+                spts = rng.integers(len(scene.xyz), size=net.scene_points)
+                sx = torch.from_numpy(scene.xyz[spts])[None].to(device)
+                sf = torch.from_numpy(scene.point_features(spts, net))[None].to(device)
+                with _autocast(device, bf16):
+                    encoding = model.encode_scene(sx, sf)
+            for s in range(0, len(windows), batch_size):
+                chunk = windows[s : s + batch_size]
+                pts = np.stack([w.points for w in chunk])
+                xyz = torch.from_numpy(scene.xyz[pts]).to(device)
+                feats = torch.from_numpy(np.stack([scene.point_features(w.points, net) for w in chunk])).to(
+                    device
+                )
+                with _autocast(device, bf16):
+                    pred = model.forward_window(xyz, feats, encoding).argmax(-1).cpu().numpy()
+                core = np.stack([w.core for w in chunk])
+                gt = index_to_nyu40(scene.labels[pts[core]])
+                c = confusion_matrix(gt, index_to_nyu40(pred[core]))
+                conf = c if conf is None else conf + c
+            advance()
+    model.train(was_training)
+    if conf is None:
+        return {"miou": math.nan, "accuracy": math.nan, "points": 0}
+    scores = class_scores(conf)
+    total = sum(s.tp + s.fn for s in scores)
+    return {
+        "miou": mean_iou(s.iou for s in scores),
+        "accuracy": sum(s.tp for s in scores) / total if total else math.nan,
+        "points": int(total),
+    }
+
+
+def _autocast(device: torch.device, bf16: bool):
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=bf16)
+
+
+def _distributed() -> tuple[int, int]:
+    """(rank, world size), initialising torch.distributed under torchrun."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 0, 1
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist.get_rank(), world
+
+
+def load_scenes(refs: list[SceneRef], net: JointNetConfig, out_root: Path | None, source: str,
+                reporter: Reporter, what: str) -> list[SceneArrays]:  # fmt: skip
+    out = []
+    with reporter.task(f"loading {what} scenes", total=len(refs)) as advance:
+        for ref in refs:
+            out.append(load_scene(ref, net, out_root, source))
+            advance()
+    return out
+
+
+def train_points(
+    cfg: PointsTrainConfig, train_refs: list[SceneRef], val_refs: list[SceneRef], run_dir: Path,
+    out_root: Path | None = None, device: torch.device | str = "cpu", resume: bool = False,
+    force: bool = False, reporter: Reporter = NULL,
+) -> dict[str, Any]:  # fmt: skip
+    """Train (or, with ``resume``, continue) a run in ``run_dir``; returns the summary that is also
+    written there. A folder that already holds a run needs ``resume`` or ``force`` (start over)."""
+    if not train_refs:
+        raise InputError("no training scenes", run_dir)
+    device = torch.device(device)
+    rank, world = _distributed()
+    if world > 1 and device.type == "cuda":
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        torch.cuda.set_device(device)
+    generator = seed_everything(cfg.seed + rank)
+    train = load_scenes(train_refs, cfg.network, out_root, cfg.source, reporter, "training")
+    val = (
+        load_scenes(val_refs, cfg.network, out_root, cfg.source, reporter, "validation") if rank == 0 else []
+    )
+    weights = class_weights(label_counts(train))
+    stream = SampleStream(train, cfg, weights)
+    total = total_steps(cfg, len(train), world)
+
+    model = JointNet(cfg.network).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(cfg, s, total))
+    run = RunDir(run_dir, "points", cfg.to_dict())
+    state = ResumeState()
+    if resume:
+        state = run.load_resume(model, optimizer, scheduler, generator)
+    elif run.resume_path.exists() and not force:
+        raise InputError("run folder already holds a run: pass --resume to continue it, or choose another "
+                         "folder", run_dir)  # fmt: skip
+    train_model: torch.nn.Module = model
+    if world > 1:
+        train_model = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[device.index] if device.type == "cuda" else None
+        )
+    log = (
+        CsvLog(run.path / "log.csv", LOG_FIELDS, resume_step=state.step if resume else None)
+        if rank == 0
+        else None
+    )
+    training_info = {"class_weights": [float(w) for w in weights], "train_scenes": [s.scene_id for s in train],
+                     "val_scenes": [s.scene_id for s in val]}  # fmt: skip
+    last_val: dict[str, float] = state.extra.get("last_val", {})
+    losses: list[float] = []
+    model.train()
+    with reporter.task("training", total=total) as advance:
+        advance(state.step)
+        while state.step < total:
+            t0 = time.perf_counter()
+            for m in model.modules():
+                if isinstance(m, torch.nn.BatchNorm1d):
+                    m.momentum = bn_momentum(state.step)
+            batch = collate(stream.batch(state.step, rank, world), device)
+            with _autocast(device, cfg.bf16):
+                logits = train_model(batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"])
+            loss = weighted_loss(logits, batch["labels"], batch["weights"])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            state.step += 1
+            state.epoch = state.step * cfg.batch_size * world // len(train)
+            loss_value = float(loss.detach())
+            losses.append(loss_value)
+            advance(loss=loss_value)
+            if rank != 0:
+                continue
+            row: dict[str, Any] = {}
+            if val and (state.step % cfg.val_every == 0 or state.step == total):
+                last_val = evaluate_windows(model, val, device, cfg.seed, cfg.batch_size, cfg.bf16)
+                row = {"val_miou": last_val["miou"], "val_accuracy": last_val["accuracy"]}
+                if last_val["miou"] > state.best_score:
+                    state.best_score = last_val["miou"]
+                    run.save_weights("best", model, {**training_info, "step": state.step, "val": last_val})
+            if row or state.step % cfg.log_every == 0 or state.step == total:
+                keep = (batch["weights"] > 0) & (batch["labels"] != IGNORE_INDEX)
+                acc = (logits.argmax(-1)[keep] == batch["labels"][keep]).float().mean()
+                log.log(state.step, epoch=state.epoch, lr=scheduler.get_last_lr()[0], loss=loss_value,
+                        accuracy=float(acc), seconds=time.perf_counter() - t0, **row)  # fmt: skip
+            if state.step % cfg.checkpoint_every == 0 or state.step == total:
+                state.extra = {"last_val": last_val}
+                run.save_resume(model, optimizer, scheduler, state, generator)
+    summary: dict[str, Any] = {"steps": state.step, "epochs": state.epoch, "losses_this_session": losses}
+    if rank == 0:
+        run.save_weights("last", model, {**training_info, "step": state.step, "val": last_val})
+        summary.update({"last_loss": losses[-1] if losses else None, "best_val_miou": state.best_score
+                        if math.isfinite(state.best_score) else None, "last_val": last_val,
+                        "run_dir": str(run.path)})  # fmt: skip
+        run.write_summary({k: v for k, v in summary.items() if k != "losses_this_session"})
+    return summary

@@ -1,0 +1,158 @@
+"""Point ops against hand-computed values and brute-force references (CPU native and torch paths,
+and CUDA when present)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from jpseg.points import ops
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+def surface_cloud(n: int, seed: int, batch: int = 2) -> torch.Tensor:
+    """Points on the walls and floor of a 2 × 2 × 1 m box (like a scanned room corner), in random order."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(batch):
+        p = rng.random((n, 3)) * [2.0, 2.0, 1.0]
+        face = rng.integers(0, 3, n)
+        p[face == 0, 2] = 0.0
+        p[face == 1, 0] = 0.0
+        p[face == 2, 1] = 0.0
+        out.append(p + rng.normal(0, 0.005, (n, 3)))
+    return torch.tensor(np.stack(out), dtype=torch.float32)
+
+
+def brute_ball(xyz: np.ndarray, centres: np.ndarray, r: float, k: int) -> np.ndarray:
+    """Python reference: first k indices (index order) with d² < r², padded by the first."""
+    out = np.zeros((len(centres), k), np.int64)
+    for i, c in enumerate(centres):
+        d = xyz - c
+        d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+        hits = [j for j in range(len(xyz)) if d2[j] < np.float32(r * r)][:k]
+        hits = hits or [0]
+        out[i] = hits + [hits[0]] * (k - len(hits))
+    return out
+
+
+def brute_fps(xyz: np.ndarray, n: int, start: int) -> list[int]:
+    picked = [start]
+    best = np.full(len(xyz), np.inf)
+    for _ in range(n - 1):
+        best = np.minimum(best, ((xyz - xyz[picked[-1]]) ** 2).sum(1))
+        picked.append(int(best.argmax()))
+    return picked
+
+
+def test_fps_hand_made_order():
+    # points on a line at 0, 1, 2, 3, 10: from 0 the farthest is 10, then 3 (d 3 to 0, 7 to 10)... hand order
+    xs = torch.tensor([[0.0, 1.0, 2.0, 3.0, 10.0, 6.0]])
+    xyz = torch.stack([xs, torch.zeros_like(xs), torch.zeros_like(xs)], dim=-1)
+    # from index 0 (x=0): 10 (idx 4), then min-dist maxima: x=6 → d=min(6,4)=4; x=3 → 3; pick 6 (idx 5),
+    # then x=3 (d=3 to 0 / 3 to 6) idx 3, then x=1 or x=2 (both 1 away): lowest index wins on torch → 1
+    expected = [0, 4, 5, 3, 1, 2]
+    for backend in ("native", "torch"):
+        got = ops.farthest_point_sample(xyz, 6, start=0, backend=backend)[0].tolist()
+        assert got[:4] == expected[:4], backend
+        assert sorted(got[4:]) == [1, 2]
+    assert ops.farthest_point_sample(xyz, 6, start=0, backend="torch")[0].tolist() == expected
+
+
+@pytest.mark.parametrize("n,m", [(2048, 256), (300, 64), (64, 16)])
+def test_fps_paths_agree_and_are_exact(n, m):
+    xyz = surface_cloud(n, seed=n)
+    native = ops.farthest_point_sample(xyz, m)
+    torch_path = ops.farthest_point_sample(xyz, m, backend="torch")
+    assert torch.equal(native, torch_path)
+    for b in range(xyz.shape[0]):
+        assert int(native[b, 0]) == ops.fps_start(xyz[b].numpy())
+        assert native[b].tolist() == brute_fps(xyz[b].double().numpy(), m, int(native[b, 0]))
+    # deterministic: same input, same output
+    assert torch.equal(native, ops.farthest_point_sample(xyz, m))
+
+
+def test_fps_more_samples_than_points_cycles():
+    xyz = surface_cloud(10, seed=1, batch=1)
+    idx = ops.farthest_point_sample(xyz, 25)
+    assert idx.shape == (1, 25)
+    assert sorted(idx[0, :10].tolist()) == list(range(10))
+    assert idx[0, 10:20].tolist() == idx[0, :10].tolist()
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("radius,k", [(0.1, 8), (0.3, 32), (5.0, 16)])
+def test_ball_query_equals_brute_force(device, radius, k):
+    xyz = surface_cloud(600, seed=3)
+    centres = xyz[:, ::7] + 0.01
+    ref = np.stack([brute_ball(xyz[b].numpy(), centres[b].numpy(), radius, k) for b in range(2)])
+    for backend in ("native", "torch") if device == "cpu" else ("torch",):
+        got = ops.ball_query(xyz.to(device), centres.to(device), radius, k, backend=backend)
+        np.testing.assert_array_equal(got.cpu().numpy(), ref, err_msg=backend)
+
+
+def test_ball_query_dense_fallback_is_exact(monkeypatch):
+    # a ball holding more points than the KD-tree candidates goes through the exact dense scan
+    monkeypatch.setattr(ops, "BALL_CANDIDATES", 16)
+    xyz = surface_cloud(400, seed=4, batch=1)
+    centres = xyz[:, :20]
+    got = ops.ball_query(xyz, centres, 0.5, 32, backend="native")
+    np.testing.assert_array_equal(got.numpy(), brute_ball(xyz[0].numpy(), centres[0].numpy(), 0.5, 32)[None])
+
+
+def test_ball_query_empty_ball_pads_with_zero():
+    xyz = torch.zeros(1, 5, 3)
+    far = torch.full((1, 1, 3), 9.0)
+    assert ops.ball_query(xyz, far, 0.5, 4).tolist() == [[[0, 0, 0, 0]]]
+    assert ops.ball_query(xyz, far, 0.5, 4, backend="torch").tolist() == [[[0, 0, 0, 0]]]
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_knn_and_three_nn_equal_brute_force(device):
+    src = surface_cloud(500, seed=5).to(device)
+    tgt = surface_cloud(700, seed=6).to(device)
+    d2 = ((tgt[:, :, None, :].double() - src[:, None, :, :].double()) ** 2).sum(-1)
+    ref_d, ref_i = torch.sort(d2, dim=-1)
+    for backend in ("native", "torch") if device == "cpu" else ("torch",):
+        idx, dist = ops.knn(src, tgt, 3, backend=backend)
+        assert torch.equal(idx, ref_i[..., :3]), backend
+        torch.testing.assert_close(dist.double(), ref_d[..., :3], rtol=1e-5, atol=1e-9)
+    i_n, w_n = ops.three_nn_weights(tgt.cpu(), src.cpu(), backend="native")
+    i_t, w_t = ops.three_nn_weights(tgt, src, backend="torch")
+    assert torch.equal(i_n, i_t.cpu()) and torch.equal(w_n, w_t.cpu())
+    inv = 1.0 / ref_d[..., :3]
+    torch.testing.assert_close(w_t.double(), inv / inv.sum(-1, keepdim=True), rtol=1e-4, atol=1e-6)
+
+
+def test_interpolation_exact_hits_copy_the_source():
+    src = surface_cloud(200, seed=7)
+    feats = torch.randn(2, 200, 5, dtype=torch.float64)
+    tgt = torch.cat([src[:, :50], src[:, :30] + 0.013], dim=1)  # first 50 coincide with sources
+    for backend in ("native", "torch"):
+        idx, w = ops.three_nn_weights(tgt, src, backend=backend)
+        out = ops.interpolate(feats, idx, w)
+        assert torch.equal(out[:, :50], feats[:, :50]), backend
+        # the others are a convex combination: hand-check one point
+        j, ww = idx[0, 60], w[0, 60].double()
+        torch.testing.assert_close(out[0, 60], (feats[0, j] * ww[:, None]).sum(0))
+
+
+def test_interpolation_with_fewer_than_three_sources():
+    src = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0]]])
+    tgt = torch.tensor([[[0.25, 0, 0]]])
+    idx, w = ops.three_nn_weights(tgt, src)
+    feats = torch.tensor([[[1.0], [5.0]]])
+    # weights ∝ 1/0.0625 and 1/0.5625 → 0.9 and 0.1
+    torch.testing.assert_close(ops.interpolate(feats, idx, w), torch.tensor([[[0.9 * 1 + 0.1 * 5]]]))
+
+
+def test_gather_is_differentiable():
+    vals = torch.randn(2, 6, 3, requires_grad=True)
+    idx = torch.tensor([[[0, 0], [5, 1]], [[2, 2], [2, 3]]])
+    out = ops.gather(vals, idx)
+    assert out.shape == (2, 2, 2, 3)
+    assert torch.equal(out[1, 1, 0], vals[1, 2])
+    out.sum().backward()
+    assert vals.grad[0, 0].tolist() == [2.0, 2.0, 2.0] and vals.grad[1, 2].tolist() == [3.0, 3.0, 3.0]
