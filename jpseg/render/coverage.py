@@ -96,7 +96,8 @@ def greedy_coverage(seen: list[np.ndarray], num_vertices: int, max_views: int | 
     ``coverage`` fraction of all vertices. Returns (chosen indices in pick order, new vertices each).
 
     Lazy evaluation: a view's gain only shrinks as vertices get covered, so a stale gain is an upper
-    bound and only the current leader needs recomputing.
+    bound and only the current leader needs recomputing. Ties go to the lowest index, exactly as a
+    greedy that recomputes every gain.
     """
     covered = np.zeros(num_vertices, dtype=bool)
     bounds = np.array([len(s) for s in seen], dtype=np.int64)
@@ -111,7 +112,7 @@ def greedy_coverage(seen: list[np.ndarray], num_vertices: int, max_views: int | 
                 return order, gains
             gain = int(np.count_nonzero(~covered[seen[i]]))
             bounds[i] = gain
-            if gain >= bounds.max():
+            if int(np.argmax(bounds)) == i:  # fresh and still first: the plain greedy's pick
                 break
         if gain == 0:
             break

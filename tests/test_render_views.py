@@ -1,0 +1,382 @@
+"""Cameras, images, coverage selection and the render stage on hand-built scenes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+from scipy.spatial import cKDTree
+
+from jpseg.cli.main import cli
+from jpseg.errors import InputError
+from jpseg.io.mesh import write_ply
+from jpseg.io.scannet import format_matrix, scene_from_path
+from jpseg.render import views as views_module
+from jpseg.render.cameras import look_at, scale_intrinsic, sfm_poses, synthetic_poses
+from jpseg.render.coverage import greedy_coverage
+from jpseg.render.images import Shader, depth_mm
+from jpseg.render.raycast import RayCaster
+from jpseg.render.scene import RenderOptions, render_scene
+from jpseg.render.views import read_view_set
+
+ALIGN = np.array([[0.0, -1.0, 0.0, 4.0], [1.0, 0.0, 0.0, -1.0], [0.0, 0.0, 1.0, 0.2], [0.0, 0.0, 0.0, 1.0]])
+K640 = np.array([[577.87, 0.0, 319.5], [0.0, 577.87, 239.5], [0.0, 0.0, 1.0]])
+
+
+# ----------------------------------------------------------------------------------------- cameras
+
+
+def test_scale_intrinsic_keeps_pixel_centres():
+    k = np.array([[100.0, 0.0, 49.5], [0.0, 80.0, 39.5], [0.0, 0.0, 1.0]])
+    half = scale_intrinsic(k, (100, 80), (50, 40))
+    np.testing.assert_allclose(half, [[50.0, 0.0, 24.5], [0.0, 40.0, 19.5], [0.0, 0.0, 1.0]])
+    # ScanNet colour (1296 x 968) to 640 x 480: the optical centre stays at the same relative place.
+    color = np.array([[1170.19, 0.0, 647.75], [0.0, 1170.19, 483.75], [0.0, 0.0, 1.0]])
+    small = scale_intrinsic(color, (1296, 968), (640, 480))
+    assert small[0, 0] == pytest.approx(1170.19 * 640 / 1296)
+    assert (small[0, 2] + 0.5) / 640 == pytest.approx((647.75 + 0.5) / 1296)
+    assert (small[1, 2] + 0.5) / 480 == pytest.approx((483.75 + 0.5) / 968)
+
+
+def test_synthetic_poses_follow_the_paper():
+    rng = np.random.default_rng(0)
+    aligned = rng.uniform([0, 0, 0], [5.0, 3.0, 2.7], size=(500, 3))
+    aligned[0], aligned[1] = (0, 0, 0), (5.0, 3.0, 2.7)
+    stored = (aligned - ALIGN[:3, 3]) @ ALIGN[:3, :3]  # ALIGN maps stored -> aligned
+    syn = synthetic_poses(stored, ALIGN)
+    assert syn.poses.shape == (2700, 4, 4) and syn.params.shape == (2700, 5)
+    poses = ALIGN @ syn.poses  # back in the aligned frame
+    centres = poses[:, :3, 3]
+    np.testing.assert_allclose(np.unique(centres[:, 0].round(6)), 0.25 + 0.5 * np.arange(10), atol=1e-6)
+    np.testing.assert_allclose(np.unique(centres[:, 1].round(6)), 0.15 + 0.3 * np.arange(10), atol=1e-6)
+    np.testing.assert_allclose(np.unique(centres[:, 2].round(6)), [1.5, 2.0, 2.5], atol=1e-6)
+    rot = poses[:, :3, :3]
+    np.testing.assert_allclose(rot @ rot.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rot.shape), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-9)
+    np.testing.assert_allclose(rot[:, 2, 0], 0.0, atol=1e-9)  # image rows stay horizontal
+    forward, down = rot[:, :, 2], rot[:, :, 1]
+    h, ix, iy, att, az = syn.params.T
+    np.testing.assert_allclose(forward[:, 2], np.sin(np.radians(att)), atol=1e-9)  # +30 looks up
+    assert np.all(down[:, 2] < 0)
+    expected_xy = (
+        np.stack([-np.sin(np.radians(az)), np.cos(np.radians(az))], 1) * np.cos(np.radians(att))[:, None]
+    )
+    np.testing.assert_allclose(forward[:, :2], expected_xy, atol=1e-9)  # azimuth 0 looks along +y
+    assert len({tuple(p) for p in syn.params.tolist()}) == 2700
+
+
+def _pose_folder(tmp: Path, frames: list[int], invalid: set[int]) -> Path:
+    folder = tmp / "scene1001_00"
+    (folder / "pose").mkdir(parents=True)
+    for f in frames:
+        pose = (
+            np.full((4, 4), -np.inf)
+            if f in invalid
+            else look_at(np.array([f * 0.01, 0, 1.0]), np.array([1.0, 5, 1]))
+        )
+        (folder / "pose" / f"{f}.txt").write_text(format_matrix(pose))
+    v, faces = _quad()
+    write_ply(folder / "scene1001_00_vh_clean_2.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, faces)
+    return folder
+
+
+def test_sfm_poses_every_nth_frame_skipping_invalid(tmp_path):
+    folder = _pose_folder(tmp_path, list(range(100)), invalid={40, 41, 77})
+    sfm = sfm_poses(scene_from_path(folder), frame_skip=20)
+    assert sfm.frames == [0, 20, 60, 80] and sfm.scheduled == 5 and sfm.invalid == 1
+    assert sfm.total_frames == 100 and sfm.poses.shape == (4, 4, 4)
+    np.testing.assert_allclose(sfm.poses[1][:3, 3], [0.2, 0, 1.0], atol=1e-6)
+
+
+def test_sfm_poses_from_a_sparser_export(tmp_path):
+    folder = _pose_folder(tmp_path, list(range(0, 150, 15)), invalid=set())
+    assert sfm_poses(scene_from_path(folder), frame_skip=20).frames == [0, 30, 60, 90, 120]
+
+
+def test_sfm_poses_need_a_scan(tmp_path):
+    v, faces = _quad()
+    write_ply(tmp_path / "bare.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, faces)
+    with pytest.raises(InputError, match="no .sens file and no pose"):
+        sfm_poses(scene_from_path(tmp_path / "bare.ply"))
+
+
+# ------------------------------------------------------------------------------------------ images
+
+
+def _quad():
+    v = np.array([[-1, -1, 2], [1, -1, 2], [1, 1, 2], [-1, 1, 2]], dtype=np.float32)
+    return v, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32)
+
+
+def test_shader_smooth_flat_label_depth():
+    v, faces = _quad()
+    colors = np.array([[255, 0, 0], [0, 255, 0], [0, 0, 255], [10, 20, 30]], dtype=np.uint8)
+    labels = np.array([1, 5, 7, 50])  # 50 is not a nyu40 id: unannotated
+    k = np.array([[4.0, 0, 2.5], [0, 4.0, 1.4], [0, 0, 1]])
+    hits = RayCaster(v, faces).cast(k, np.eye(4), 6, 4)
+    images = Shader(faces, colors, labels, "smooth").shade(hits)
+    # Pixel (row 0, col 3): plane point (0.25, -0.7), triangle 0, weights (0.375, 0.475, 0.15).
+    np.testing.assert_allclose(images.color[0, 3], np.array([0.375, 0.475, 0.15]) * 255, atol=0.51)
+    assert images.label[0, 3] == 5
+    # Pixel (row 3, col 1): plane point (-0.75, 0.8), triangle 1 = (v0, v2, v3), weights (0.1, 0.125, 0.775).
+    expected = 0.1 * colors[0] + 0.125 * colors[2] + 0.775 * colors[3]
+    np.testing.assert_allclose(images.color[3, 1], expected, atol=0.51)  # rounded to uint8
+    assert images.label[3, 1] == 0
+    assert np.all(images.color[:, [0, 5]] == 0) and np.all(images.label[:, [0, 5]] == 0)
+    assert np.all(images.depth[hits.hit] == 2000) and np.all(images.depth[~hits.hit] == 0)
+    flat = Shader(faces, colors, None, "flat").shade(hits)
+    assert flat.label is None
+    np.testing.assert_array_equal(flat.color[0, 3], [85, 85, 85])  # (255 + 0 + 0) // 3 per channel
+    np.testing.assert_array_equal(flat.color[3, 1], [88, 6, 95])  # [265, 20, 285] // 3
+
+
+def test_depth_mm_rounds_and_saturates():
+    np.testing.assert_array_equal(depth_mm(np.array([0.0014, 1.2346, np.inf, 70.0])), [1, 1235, 0, 65535])
+
+
+# ---------------------------------------------------------------------------------------- coverage
+
+
+def _brute_greedy(sets, n, max_views=None, coverage=None):
+    covered, order, gains = set(), [], []
+    while max_views is None or len(order) < max_views:
+        if coverage is not None and len(covered) >= coverage * n:
+            break
+        best = max(range(len(sets)), key=lambda i: (len(set(sets[i]) - covered), -i))
+        gain = len(set(sets[best]) - covered)
+        if gain == 0:
+            break
+        covered |= set(sets[best])
+        order.append(best)
+        gains.append(gain)
+    return order, gains
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_greedy_coverage_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    n = 300
+    sets = [np.unique(rng.integers(0, n, rng.integers(0, 80))).astype(np.int32) for _ in range(60)]
+    for kwargs in ({}, {"max_views": 5}, {"coverage": 0.5}):
+        order, gains = greedy_coverage(sets, n, **kwargs)
+        ref_order, ref_gains = _brute_greedy(sets, n, **kwargs)
+        assert order == ref_order and gains == ref_gains
+        covered = np.zeros(n, bool)
+        for i, g in zip(order, gains, strict=True):
+            assert np.count_nonzero(~covered[sets[i]]) == g
+            covered[sets[i]] = True
+    assert greedy_coverage([], 10) == ([], [])
+
+
+# ------------------------------------------------------------------------------------------- stage
+
+
+def write_room(root: Path, scene_id: str = "scene1002_00", labels: bool = True, poses: bool = True) -> Path:
+    """A 4 x 3 x 2.6 m room (inward faces, label wall/floor) with two boxes, stored rotated by ALIGN."""
+    parts = []
+    room = trimesh.creation.box(extents=(4, 3, 2.6))
+    room.apply_translation((2, 1.5, 1.3))
+    room.invert()
+    parts.append((room.subdivide_to_size(0.15), 1, (190, 190, 180)))
+    for centre, extents, label, color in (((1, 1, 0.4), (1.0, 0.8, 0.8), 3, (120, 80, 40)),
+                                          ((3, 2, 0.3), (1.2, 1.4, 0.6), 4, (30, 60, 200))):  # fmt: skip
+        box = trimesh.creation.box(extents=extents)
+        box.apply_translation(centre)
+        parts.append((box.subdivide_to_size(0.15), label, color))
+    vs, fs, cs, ls, offset = [], [], [], [], 0
+    for mesh, label, color in parts:
+        v = np.asarray(mesh.vertices)
+        lab = np.full(len(v), label)
+        if label == 1:
+            lab[v[:, 2] < 1e-6] = 2
+        vs.append(v), fs.append(np.asarray(mesh.faces) + offset), ls.append(lab)
+        cs.append(np.tile(np.array(color, np.uint8), (len(v), 1)))
+        offset += len(v)
+    aligned, faces = np.concatenate(vs), np.concatenate(fs).astype(np.int32)
+    stored = ((aligned - ALIGN[:3, 3]) @ ALIGN[:3, :3]).astype(np.float32)
+    colors = np.concatenate(cs)
+    folder = root / scene_id
+    folder.mkdir(parents=True)
+    fields = {"x": stored[:, 0], "y": stored[:, 1], "z": stored[:, 2], "red": colors[:, 0],
+              "green": colors[:, 1], "blue": colors[:, 2]}  # fmt: skip
+    write_ply(folder / f"{scene_id}_vh_clean_2.ply", fields, faces)
+    if labels:
+        label_fields = {**fields, "label": np.concatenate(ls).astype(np.uint16)}
+        write_ply(folder / f"{scene_id}_vh_clean_2.labels.ply", label_fields, faces)
+    (folder / f"{scene_id}.txt").write_text(
+        "axisAlignment = " + " ".join(f"{x:f}" for x in ALIGN.ravel()) + "\n"
+    )
+    if poses:
+        (folder / "pose").mkdir()
+        for i in range(0, 120):  # a slow turn at the room centre, looking at one wall half
+            a = np.radians(i * 1.5)
+            eye = np.array([2.0, 1.5, 1.5])
+            pose = np.linalg.inv(ALIGN) @ look_at(eye, eye + [np.cos(a), np.sin(a), -0.3])
+            if i in (20, 21, 60):
+                pose[:] = -np.inf
+            (folder / "pose" / f"{i}.txt").write_text(format_matrix(pose))
+    return folder
+
+
+SMALL = {"width": 160, "height": 120, "score_scale": 4}
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """The room rendered from synthetic and from SfM poses."""
+    tmp = tmp_path_factory.mktemp("render")
+    folder = write_room(tmp / "data")
+    scene = scene_from_path(folder)
+    out = tmp / "out"
+    syn = render_scene(scene, out, RenderOptions(**SMALL))
+    sfm = render_scene(scene, out, RenderOptions(poses="sfm", **{k: SMALL[k] for k in ("width", "height")}))
+    return scene, out, syn, sfm
+
+
+def test_synthetic_view_set_contents(rendered):
+    scene, out, syn, _ = rendered
+    vs = read_view_set(syn.dir)
+    meta = vs.meta
+    assert (vs.scene_id, vs.source, vs.width, vs.height) == (scene.id, "synthetic", 160, 120)
+    assert meta["candidates"] == 2700 and 0 < meta["valid"] <= 2700
+    assert meta["selected"] == len(vs.names) > 3 and meta["label_images"] and meta["labels"] == "labels.ply"
+    np.testing.assert_allclose(vs.intrinsic, scale_intrinsic(K640, (640, 480), (160, 120)))
+    assert vs.names == [f"{i:06d}" for i in range(len(vs.names))]
+    # Greedy order: scored gains never increase; full-size coverage is a running total.
+    scored = [v["scored_new_vertices"] for v in meta["views"]]
+    assert scored == sorted(scored, reverse=True) and scored[-1] > 0
+    counts = np.array([v["new_vertices"] for v in meta["views"]])
+    np.testing.assert_allclose(
+        [v["coverage"] for v in meta["views"]], np.cumsum(counts) / meta["num_vertices"]
+    )
+    # Bottoms of the boxes and the floor under them are never visible; everything else mostly is.
+    assert 0.75 < meta["coverage"] < 1.0
+    for name in vs.names:
+        for p in (vs.color_path(name), vs.label_path(name), vs.depth_path(name)):
+            assert p.is_file()
+    assert not list(syn.dir.rglob("*.tmp*")) and not (syn.dir / "plan.json").exists()
+
+
+def test_label_images_agree_with_labels_ply(rendered):
+    """Independent check: back-project each depth pixel, take the nearest vertex's label."""
+    scene, out, syn, _ = rendered
+    vs = read_view_set(syn.dir)
+    mesh = scene.read_mesh()
+    gt = scene.ground_truth()
+    tree = cKDTree(mesh.vertices)
+    agree = total = 0
+    k_inv = np.linalg.inv(vs.intrinsic)
+    for name in vs.names:
+        depth = cv2.imread(str(vs.depth_path(name)), cv2.IMREAD_UNCHANGED).astype(np.float64) / 1000
+        label = cv2.imread(str(vs.label_path(name)), cv2.IMREAD_UNCHANGED)
+        assert depth.shape == label.shape == (120, 160)
+        assert np.all((label == 0) == (depth == 0))  # the room is closed: labels everywhere there is depth
+        ii, jj = np.nonzero(depth > 0)
+        cam = np.stack([jj, ii, np.ones_like(ii)], 1) @ k_inv.T * depth[ii, jj][:, None]
+        pose = vs.pose(name)
+        world = cam @ pose[:3, :3].T + pose[:3, 3]
+        dist, nearest = tree.query(world)
+        assert np.median(dist) < 0.06
+        agree += int((gt[nearest] == label[ii, jj]).sum())
+        total += len(ii)
+    assert agree / total >= 0.99
+
+
+def test_sfm_views_use_the_trajectory(rendered):
+    scene, out, syn, sfm = rendered
+    vs = read_view_set(sfm.dir)
+    meta = vs.meta
+    frames = [v["frame"] for v in meta["views"]]
+    assert frames == [0, 40, 80, 100]  # every 20th of 0..119, without the -inf poses of frames 20, 60
+    assert meta["candidates"] == 6 and meta["invalid"] == {"pose": 2}
+    np.testing.assert_allclose(vs.pose("000001"), np.loadtxt(scene.folder / "pose" / "40.txt"), atol=1e-6)
+    assert meta["coverage"] < read_view_set(syn.dir).meta["coverage"]
+
+
+def test_rerun_skips_and_force_redoes(rendered, tmp_path):
+    scene, out, syn, _ = rendered
+    first = syn.dir / "color" / "000000.jpg"
+    stamp = first.stat().st_mtime_ns
+    again = render_scene(scene, out, RenderOptions(**SMALL))
+    assert again.skipped and first.stat().st_mtime_ns == stamp
+    # Other settings render again; fewer views remove the stale files.
+    fewer = render_scene(scene, out, RenderOptions(max_views=2, **SMALL))
+    assert not fewer.skipped and fewer.stats["views"] == 2
+    assert sorted(p.name for p in (syn.dir / "color").iterdir()) == ["000000.jpg", "000001.jpg"]
+    forced = render_scene(scene, out, RenderOptions(max_views=2, **SMALL), force=True)
+    assert not forced.skipped and first.stat().st_mtime_ns != stamp
+
+
+def test_interrupted_render_resumes(tmp_path, monkeypatch):
+    scene = scene_from_path(write_room(tmp_path / "data", poses=False))
+    options = RenderOptions(max_views=4, **SMALL)
+    real = views_module.write_view
+    calls = []
+
+    def failing(directory, name, *args, **kwargs):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(name)
+        real(directory, name, *args, **kwargs)
+
+    import jpseg.render.scene as stage
+
+    monkeypatch.setattr(stage, "write_view", failing)
+    with pytest.raises(KeyboardInterrupt):
+        render_scene(scene, tmp_path / "out", options)
+    out = tmp_path / "out" / scene.id / "views" / "synthetic"
+    assert (out / "plan.json").is_file() and not (out / "views.json").exists()
+    with pytest.raises(InputError, match="not a finished view set"):
+        read_view_set(out)
+    done = {p: p.stat().st_mtime_ns for p in (out / "color").iterdir()}
+    assert len(done) == 2
+    monkeypatch.setattr(stage, "write_view", real)
+    result = render_scene(scene, tmp_path / "out", options)
+    assert result.stats["views"] == 4 and len(read_view_set(out).names) == 4
+    assert all(p.stat().st_mtime_ns == t for p, t in done.items())  # finished views were kept
+
+
+def test_bare_mesh_gets_no_label_images(tmp_path):
+    folder = write_room(tmp_path / "data", labels=False, poses=False)
+    result = render_scene(scene_from_path(folder / "scene1002_00_vh_clean_2.ply"), tmp_path / "out",
+                          RenderOptions(max_views=2, **SMALL))  # fmt: skip
+    vs = read_view_set(result.dir)
+    assert not vs.has_labels and vs.meta["labels"].startswith("none")
+    assert not (result.dir / "label").exists()
+    with pytest.raises(InputError, match="no label images"):
+        vs.label_path(vs.names[0])
+
+
+def test_point_cloud_and_bad_view_sets_are_input_errors(tmp_path):
+    v, _ = _quad()
+    write_ply(tmp_path / "cloud.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, None)
+    with pytest.raises(InputError, match="no faces"):
+        render_scene(scene_from_path(tmp_path / "cloud.ply"), tmp_path / "out")
+    (tmp_path / "vs").mkdir()
+    (tmp_path / "vs" / "views.json").write_text("{not json")
+    with pytest.raises(InputError, match="invalid JSON"):
+        read_view_set(tmp_path / "vs")
+    (tmp_path / "vs" / "views.json").write_text(json.dumps({"format": 1}))
+    with pytest.raises(InputError, match="missing keys"):
+        read_view_set(tmp_path / "vs")
+
+
+def test_cli_render_and_errors(tmp_path):
+    folder = write_room(tmp_path / "data", poses=False)
+    runner = CliRunner()
+    args = ["render", str(folder), "--out", str(tmp_path / "out"), "--width", "160", "--height", "120",
+            "--max-views", "2", "--json"]  # fmt: skip
+    result = runner.invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert summary[0]["views"] == 2 and summary[0]["candidates"] == 2700 and not summary[0]["skipped"]
+    assert json.loads(runner.invoke(cli, args).stdout)[0]["skipped"]
+    bad = runner.invoke(cli, ["render", str(folder), "--poses", "sfm", "--out", str(tmp_path / "out")])
+    assert bad.exit_code == 1 and "no .sens file and no pose/ folder" in bad.output
+    assert bad.output.count("\n") == 1
+    assert runner.invoke(cli, ["render", str(folder), "--coverage", "1.5"]).exit_code == 2
