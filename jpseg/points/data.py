@@ -161,9 +161,23 @@ def box_points(xyz: np.ndarray, centre_xy: np.ndarray, half: float, margin: floa
     return inside, mask
 
 
-def choose_subvolume(xyz: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: SampleConfig):
-    """The sub-volume of one training sample: (point indices in the widened box, core mask, the
-    annotated share of the chosen try, number of tries used)."""
+@dataclass
+class SubVolume:
+    """A chosen training column: widened-box point indices, their core mask, the centre (xy),
+    the annotated share that the 70 % rule tested, and how many tries it took."""
+
+    points: np.ndarray
+    core: np.ndarray
+    centre: np.ndarray
+    share: float
+    tries: int
+
+
+def choose_subvolume(
+    xyz: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: SampleConfig
+) -> SubVolume:
+    """Try up to ``cfg.tries`` random vertex centres until the annotated core points are at least
+    ``min_annotated`` of the widened box's points; else keep the last try (as the original)."""
     half = cfg.block / 2
     annotated = labels != IGNORE_INDEX
     attempt = 0
@@ -174,7 +188,7 @@ def choose_subvolume(xyz: np.ndarray, labels: np.ndarray, rng: np.random.Generat
         share = float((annotated[idx] & mask).sum()) / max(len(idx), 1)
         if share >= cfg.min_annotated:
             break
-    return idx, mask, share, attempt
+    return SubVolume(idx, mask, centre, share, attempt)
 
 
 @dataclass
@@ -196,9 +210,9 @@ def make_sample(
     xyz, normals = scene.xyz, scene.normals
     if cfg.rotate:
         xyz, normals = rotate_z(xyz, rng.uniform(0, 2 * np.pi), normals)
-    idx, mask, _, _ = choose_subvolume(xyz, scene.labels, rng, cfg)
-    pick = rng.integers(len(idx), size=net.num_points)
-    pts, core = idx[pick], mask[pick]
+    sub = choose_subvolume(xyz, scene.labels, rng, cfg)
+    pick = rng.integers(len(sub.points), size=net.num_points)
+    pts, core = sub.points[pick], sub.core[pick]
     if cfg.max_dropout > 0:
         ratio = rng.uniform(0, cfg.max_dropout)
         dropped = rng.random(net.num_points) <= ratio

@@ -1,0 +1,202 @@
+"""Training samples of the joint network on a generated ScanNet-layout room: normals, the 70 % rule,
+the zero-weight margin, class weights, windows, features."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jpseg.classes import IGNORE_INDEX, nyu40_to_index
+from jpseg.errors import InputError
+from jpseg.io.layout import features_dir
+from jpseg.io.mesh import write_labelled_ply, write_ply
+from jpseg.io.scannet import MESH_SUFFIX, scene_from_path
+from jpseg.points import data
+from jpseg.points.network import preset
+
+WALL, FLOOR, CHAIR, TABLE = 1, 2, 5, 7
+
+
+def _grid(origin, u, v, step: float):
+    """A triangulated rectangle origin + s·u + t·v with about ``step`` spacing."""
+    origin, u, v = (np.asarray(a, np.float64) for a in (origin, u, v))
+    nu = max(2, int(round(np.linalg.norm(u) / step)) + 1)
+    nv = max(2, int(round(np.linalg.norm(v) / step)) + 1)
+    s, t = np.meshgrid(np.linspace(0, 1, nu), np.linspace(0, 1, nv), indexing="ij")
+    verts = origin + s.reshape(-1, 1) * u + t.reshape(-1, 1) * v
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    return verts, faces
+
+
+def _box(x0, y0, z0, sx, sy, sz, step):
+    """The five visible faces of an axis-aligned box (no bottom)."""
+    o = np.array([x0, y0, z0])
+    X, Y, Z = np.array([sx, 0, 0]), np.array([0, sy, 0]), np.array([0, 0, sz])
+    return [_grid(o + Z, X, Y, step), _grid(o, X, Z, step), _grid(o + Y, Z, X, step),
+            _grid(o, Z, Y, step), _grid(o + X, Y, Z, step)]  # fmt: skip
+
+
+def room_mesh(step: float = 0.1, unlabelled_half: bool = False, seed: int = 0):
+    """A 4 × 3 × 2.5 m room (floor, four walls) with a table and two chairs; per-vertex nyu40 ids.
+    ``unlabelled_half`` leaves everything with x < 2 unannotated (label 0)."""
+    parts = [(_grid((0, 0, 0), (4, 0, 0), (0, 3, 0), step), FLOOR)]
+    for o, u in (
+        ((0, 0, 0), (4, 0, 0)),
+        ((0, 3, 0), (4, 0, 0)),
+        ((0, 0, 0), (0, 3, 0)),
+        ((4, 0, 0), (0, 3, 0)),
+    ):
+        parts.append((_grid(o, u, (0, 0, 2.5), step), WALL))
+    parts += [(g, TABLE) for g in _box(2.6, 1.0, 0.0, 1.0, 0.8, 0.75, step / 2)]
+    parts += [(g, CHAIR) for g in _box(2.8, 0.4, 0.0, 0.45, 0.45, 0.9, step / 2)]
+    parts += [(g, CHAIR) for g in _box(0.8, 2.0, 0.0, 0.45, 0.45, 0.9, step / 2)]
+    verts, faces, labels, off = [], [], [], 0
+    for (v, f), lab in parts:
+        verts.append(v)
+        faces.append(f + off)
+        labels.append(np.full(len(v), lab))
+        off += len(v)
+    v = np.concatenate(verts).astype(np.float32)
+    rng = np.random.default_rng(seed)
+    v += rng.normal(0, 0.002, v.shape).astype(np.float32)  # scan-like noise, no exact ties
+    lab = np.concatenate(labels).astype(np.int32)
+    if unlabelled_half:
+        lab[v[:, 0] < 2.0] = 0
+    return v, np.concatenate(faces).astype(np.int32), lab
+
+
+def write_room(root: Path, scene_id: str = "scene1000_00", **kw) -> Path:
+    """The room in ScanNet layout: ``<id>_vh_clean_2.ply`` and ``.labels.ply``; returns the folder."""
+    v, f, lab = room_mesh(**kw)
+    folder = root / scene_id
+    folder.mkdir(parents=True, exist_ok=True)
+    grey = np.full(len(v), 128, np.uint8)
+    write_ply(folder / f"{scene_id}{MESH_SUFFIX}",
+              {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": grey, "green": grey, "blue": grey}, f)  # fmt: skip
+    write_labelled_ply(folder / f"{scene_id}_vh_clean_2.labels.ply", v, f, lab)
+    return folder
+
+
+def test_vertex_normals_area_weighted_and_nan_safe():
+    # two triangles sharing vertex 0: a big one in the z=0 plane, a small one in the x=0 plane
+    v = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0, 0.1, 0], [0, 0, 0.1], [5, 5, 5]], np.float32)
+    f = np.array([[0, 1, 2], [0, 3, 4], [5, 5, 5]])  # the last face is degenerate
+    n = data.vertex_normals(v, f)
+    # vertex 0: cross products (0,0,4) and (0.01,0,0) → normalised (0.0025, 0, 1)
+    expected = np.array([0.01, 0, 4.0]) / np.linalg.norm([0.01, 0, 4.0])
+    np.testing.assert_allclose(n[0], expected, rtol=1e-6)
+    np.testing.assert_allclose(n[1], [0, 0, 1])
+    np.testing.assert_allclose(n[3], [1, 0, 0])
+    assert (n[5] == 0).all() and np.isfinite(n).all()
+    assert (data.vertex_normals(v, np.zeros((0, 3))) == 0).all()  # a point cloud
+
+
+def test_load_scene_normals_point_into_the_room(tmp_path):
+    ref = scene_from_path(write_room(tmp_path))
+    scene = data.load_scene(ref, preset("lite", ablation="global"))
+    floor = scene.labels == nyu40_to_index(np.array([FLOOR]))[0]
+    assert len(scene.xyz) == len(scene.labels) == len(scene.normals)
+    assert np.abs(np.abs(scene.normals[floor][:, 2]) - 1).max() < 0.05
+    assert scene.features is None
+
+
+def test_seventy_percent_rule_and_zero_weight_margin(tmp_path):
+    ref = scene_from_path(write_room(tmp_path, unlabelled_half=True))
+    scene = data.load_scene(ref, preset("lite", ablation="global"))
+    cfg = data.SampleConfig()
+    annotated = scene.labels != IGNORE_INDEX
+    retried = 0
+    for seed in range(40):
+        sub = data.choose_subvolume(scene.xyz, scene.labels, np.random.default_rng(seed), cfg)
+        d = np.abs(scene.xyz[:, :2] - sub.centre)
+        in_box = np.flatnonzero((d <= 0.95).all(1))
+        np.testing.assert_array_equal(sub.points, in_box)
+        np.testing.assert_array_equal(sub.core, (d[in_box] <= 0.75).all(1))
+        share = (annotated[sub.points] & sub.core).sum() / len(sub.points)
+        assert share == pytest.approx(sub.share)
+        assert sub.share >= 0.7 or sub.tries == cfg.tries
+        retried += sub.tries > 1
+    assert retried > 0  # the unannotated half really does make tries fail
+    # an entirely unannotated scene: every try fails and the tenth is used
+    blank = replace(scene, labels=np.full_like(scene.labels, IGNORE_INDEX))
+    assert data.choose_subvolume(blank.xyz, blank.labels, np.random.default_rng(0), cfg).tries == 10
+
+
+def test_make_sample_weights_margin_and_dropout(tmp_path):
+    ref = scene_from_path(write_room(tmp_path))
+    net = preset("lite", ablation="global", num_points=2048, scene_points=1024)
+    scene = data.load_scene(ref, net)
+    weights = data.class_weights(data.label_counts([scene]))
+    cfg = data.SampleConfig(rotate=False, max_dropout=0.0)
+    rng = np.random.default_rng(3)
+    s = data.make_sample(scene, net, cfg, weights, rng)
+    sub = data.choose_subvolume(scene.xyz, scene.labels, np.random.default_rng(3), cfg)  # same draws
+    assert s.xyz.shape == (2048, 3) and s.feats.shape == (2048, 3) and s.scene_xyz.shape == (1024, 3)
+    d = np.abs(s.xyz[:, :2] - sub.centre)
+    core = (d <= 0.75).all(1)
+    assert (d <= 0.95 + 1e-6).all()
+    assert (s.weights[~core] == 0).all() and (~core).any()
+    np.testing.assert_allclose(s.weights[core], weights[s.labels[core]])
+    # with dropout, dropped points copy the first point and weigh nothing
+    s2 = data.make_sample(scene, net, replace(cfg, max_dropout=0.875), weights, np.random.default_rng(5))
+    replay = np.random.default_rng(5)  # the draws of make_sample, in its order
+    sub2 = data.choose_subvolume(scene.xyz, scene.labels, replay, cfg)
+    pick = sub2.points[replay.integers(len(sub2.points), size=2048)]
+    ratio = replay.uniform(0, 0.875)
+    dropped = replay.random(2048) <= ratio
+    assert 0 < dropped.sum() < 2048
+    np.testing.assert_array_equal(s2.xyz[dropped], np.broadcast_to(scene.xyz[pick[0]], (dropped.sum(), 3)))
+    assert (s2.weights[dropped] == 0).all()
+    np.testing.assert_array_equal(s2.xyz[~dropped], scene.xyz[pick[~dropped]])
+
+
+def test_rotation_keeps_distances_and_rotates_normals():
+    rng = np.random.default_rng(0)
+    xyz = rng.random((50, 3)).astype(np.float32)
+    nrm = np.tile(np.array([[1.0, 0, 0]], np.float32), (50, 1))
+    r, n = data.rotate_z(xyz, np.pi / 2, nrm)
+    np.testing.assert_allclose(np.linalg.norm(r[0] - r[1]), np.linalg.norm(xyz[0] - xyz[1]), rtol=1e-5)
+    np.testing.assert_allclose(n[0], [0, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(r[:, 2], xyz[:, 2])
+
+
+def test_class_weights_formula():
+    w = data.class_weights(np.array([3, 1] + [0] * 18))
+    np.testing.assert_allclose(w[:3], [1 / np.log(1.95), 1 / np.log(1.45), 1 / np.log(1.2)], rtol=1e-6)
+
+
+def test_grid_windows_cover_the_scene(tmp_path):
+    ref = scene_from_path(write_room(tmp_path))
+    net = preset("lite", ablation="global", num_points=256)
+    scene = data.load_scene(ref, net)
+    windows = data.grid_windows(scene.xyz, net, np.random.default_rng(0), min_core=0.0)
+    extent = scene.xyz[:, :2].max(0) - scene.xyz[:, :2].min(0)
+    assert len(windows) == np.prod(np.ceil(extent / 1.5))  # ceil(4.0x / 1.5) × ceil(3.0x / 1.5)
+    cores = [set(w.points[w.core].tolist()) for w in windows]
+    for i in range(len(cores)):
+        for j in range(i):
+            assert not cores[i] & cores[j]  # non-overlapping cores
+
+
+def test_image_features_are_read_and_checked(tmp_path):
+    ref = scene_from_path(write_room(tmp_path))
+    net = preset("lite", ablation="full", image_feature_dim=8)
+    with pytest.raises(InputError, match="backproject"):
+        data.load_scene(ref, net, tmp_path / "out")
+    fdir = features_dir(tmp_path / "out", ref.id, "synthetic")
+    fdir.mkdir(parents=True)
+    n = len(data.load_scene(ref, preset("lite", ablation="global")).xyz)
+    np.save(fdir / "features.npy", np.ones((n - 1, 8), np.float16))
+    with pytest.raises(InputError, match="shape"):
+        data.load_scene(ref, net, tmp_path / "out")
+    feats = np.random.default_rng(0).random((n, 8)).astype(np.float16)
+    np.save(fdir / "features.npy", feats)
+    scene = data.load_scene(ref, net, tmp_path / "out")
+    pf = scene.point_features(np.array([0, 5]), net)
+    assert pf.shape == (2, 11)
+    np.testing.assert_array_equal(pf[:, 3:], feats[[0, 5]].astype(np.float32))

@@ -1,0 +1,138 @@
+"""Layers and the joint network: shapes, exactness of the folded first layers against a plain
+concatenate-then-MLP reference, gradients, presets and parameter counts."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from test_points_ops import surface_cloud
+from torch import nn
+
+from jpseg.points import ops
+from jpseg.points.layers import FeaturePropagation, SetAbstraction
+from jpseg.points.network import (
+    ABLATIONS,
+    JointNet,
+    JointNetConfig,
+    LevelConfig,
+    flop_count,
+    parameter_counts,
+    preset,
+)
+
+TINY_LOCAL = (LevelConfig(128, 0.3, 8, (16, 16)), LevelConfig(32, 0.6, 8, (16, 24)))
+TINY_SCENE = (LevelConfig(256, 0.5, 8, (16, 16)), LevelConfig(64, 1.0, 8, (16, 20)))
+
+
+def tiny(ablation: str = "full", **kw) -> JointNetConfig:
+    return preset("lite", ablation, num_points=512, scene_points=1024, local_levels=TINY_LOCAL,
+                  scene_levels=TINY_SCENE, decoder_mlp=(16, 16), head_channels=16, image_feature_dim=5, **kw)  # fmt: skip
+
+
+def _inputs(cfg: JointNetConfig, batch: int = 2, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    xyz = surface_cloud(cfg.num_points, seed, batch)
+    sxyz = surface_cloud(cfg.scene_points, seed + 1, batch) * 1.5
+    return (xyz, torch.randn(batch, cfg.num_points, cfg.in_channels, generator=g), sxyz,
+            torch.randn(batch, cfg.scene_points, cfg.in_channels, generator=g))  # fmt: skip
+
+
+def _randomise_bn(module: nn.Module) -> None:
+    g = torch.Generator().manual_seed(1)
+    for m in module.modules():
+        if isinstance(m, nn.BatchNorm1d):
+            m.running_mean.copy_(torch.randn(m.num_features, generator=g) * 0.1)
+            m.running_var.copy_(torch.rand(m.num_features, generator=g) + 0.5)
+            m.weight.data.copy_(torch.rand(m.num_features, generator=g) + 0.5)
+            m.bias.data.copy_(torch.randn(m.num_features, generator=g) * 0.1)
+
+
+def test_set_abstraction_equals_concatenate_then_mlp():
+    sa = SetAbstraction(64, 0.4, 16, 7, (12, 10)).eval()
+    _randomise_bn(sa)
+    xyz = surface_cloud(400, 2)
+    feats = torch.randn(2, 400, 7)
+    centres, out = sa(xyz, feats)
+    assert centres.shape == (2, 64, 3) and out.shape == (2, 64, 10)
+    # reference: PointNet++ as written — gather, concatenate [offset, feature], full MLP, max
+    idx = ops.farthest_point_sample(xyz, 64)
+    c = ops.gather(xyz, idx)
+    assert torch.equal(c, centres)
+    group = ops.ball_query(xyz, c, 0.4, 16)
+    x = torch.cat([ops.gather(xyz, group) - c.unsqueeze(2), ops.gather(feats, group)], dim=-1)
+    w0 = torch.cat([sa.first_xyz.weight, sa.first_feat.weight], dim=1)
+    h = torch.relu(sa.first_norm(torch.nn.functional.linear(x, w0, sa.first_xyz.bias).reshape(-1, 12))).view(
+        2, 64, 16, 12
+    )
+    lin, bn = sa.mlp.linears[0], sa.mlp.norms[0]
+    h = torch.relu(bn(lin(h).reshape(-1, 10))).view(2, 64, 16, 10).amax(2)
+    torch.testing.assert_close(out, h, rtol=1e-5, atol=1e-5)
+
+
+def test_feature_propagation_equals_interpolate_then_concatenate():
+    fp = FeaturePropagation((6, 4, 3), (8, 5)).eval()
+    _randomise_bn(fp)
+    tgt, src1, src2 = surface_cloud(300, 3), surface_cloud(50, 4), surface_cloud(80, 5)
+    f1, f2, skip = torch.randn(2, 50, 6), torch.randn(2, 80, 4), torch.randn(2, 300, 3)
+    w1, w2 = ops.three_nn_weights(tgt, src1), ops.three_nn_weights(tgt, src2)
+    out = fp([(f1, w1), (f2, w2), (skip, None)])
+    assert out.shape == (2, 300, 5)
+    x = torch.cat([ops.interpolate(f1, *w1), ops.interpolate(f2, *w2), skip], dim=-1)
+    w0 = torch.cat([lin.weight for lin in fp.first], dim=1)
+    h = torch.relu(fp.first_norm(torch.nn.functional.linear(x, w0, fp.first[0].bias).reshape(-1, 8)))
+    h = torch.relu(fp.mlp.norms[0](fp.mlp.linears[0](h))).view(2, 300, 5)
+    torch.testing.assert_close(out, h, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("ablation", list(ABLATIONS))
+def test_every_ablation_runs_and_every_parameter_gets_a_gradient(ablation):
+    cfg = tiny(ablation)
+    torch.manual_seed(0)
+    net = JointNet(cfg)
+    xyz, f, sx, sf = _inputs(cfg)
+    logits = net(xyz, f, sx, sf)
+    assert logits.shape == (2, 512, 20)
+    (logits * torch.randn_like(logits)).sum().backward()
+    missing = [n for n, p in net.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
+    assert missing == []
+    assert (net.scene_encoder is None) == (not cfg.use_scene)
+
+
+def test_scene_encoding_shapes_and_broadcast():
+    cfg = tiny()
+    net = JointNet(cfg).eval()
+    xyz, f, sx, sf = _inputs(cfg)
+    enc = net.encode_scene(sx[:1], sf[:1])
+    assert [tuple(x.shape) for x, _ in enc.levels] == [(1, 256, 3), (1, 64, 3)]
+    assert [tuple(h.shape) for _, h in enc.levels] == [(1, 256, 16), (1, 64, 20)]
+    with torch.no_grad():
+        batched = net.forward_window(xyz, f, enc)  # one scene encoding for two windows
+        single = net.forward_window(xyz[1:], f[1:], enc)
+    torch.testing.assert_close(batched[1:], single, rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="global context"):
+        net.forward_window(xyz, f, None)
+    with pytest.raises(ValueError, match="features must be"):
+        net.forward_window(xyz, f[..., :2], enc)
+
+
+def test_presets_parameter_counts_and_config_round_trip():
+    counts = {
+        name: parameter_counts(JointNet(preset(name)))["total"] for name in ("paper", "original", "lite")
+    }
+    assert abs(counts["original"] - 5.17e6) < 0.01e6  # the authors' code: ≈ 5.17 M
+    assert counts["lite"] < counts["paper"] < counts["original"]
+    cfg = preset("original", "global")
+    assert JointNetConfig.from_dict(cfg.to_dict()) == cfg
+    assert cfg.in_channels == 3 and preset("paper").in_channels == 259
+    assert preset("paper").local_levels[3].mlp == (512, 512, 726)
+    assert preset("original").local_levels[0].mlp == (256, 256)
+    assert flop_count(preset("lite")) < flop_count(preset("paper")) < flop_count(preset("original"))
+    with pytest.raises(ValueError, match="unknown"):
+        JointNetConfig.from_dict({"bogus": 1})
+
+
+def test_flop_count_by_hand():
+    cfg = preset("lite", "xyz", num_points=100, local_levels=(LevelConfig(10, 0.5, 4, (8,)),),
+                 decoder_mlp=(6,), head_channels=5, num_classes=3)  # fmt: skip
+    # SA: 10·4 rows × 3 → 8; FP: 10 sources × 8 → 6 (no skip: no input features); head 100 × (6·5 + 5·3)
+    assert flop_count(cfg) == 2 * (10 * 4 * 3 * 8 + 10 * 8 * 6 + 100 * (6 * 5 + 5 * 3))
