@@ -24,6 +24,7 @@ each process trains on its own slice of every step's samples under DistributedDa
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -78,9 +79,8 @@ class PointsTrainConfig:
     bf16: bool = False  # bfloat16 autocast (CPU AMX / CUDA)
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["network"] = self.network.to_dict()
-        return d
+        """Plain JSON types (tuples as lists), as the run folder and the weights store it."""
+        return json.loads(json.dumps(asdict(self)))
 
 
 def total_steps(cfg: PointsTrainConfig, num_scenes: int, world: int = 1) -> int:

@@ -1,0 +1,151 @@
+"""``jpseg train points``: schedules, exact resume, weights and log files, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+from test_points_data import write_room
+from test_points_network import tiny
+
+from jpseg.cli.main import cli
+from jpseg.io.scannet import scene_from_path
+from jpseg.points.data import load_scene
+from jpseg.points.network import JointNet, JointNetConfig
+from jpseg.train import points as tp
+from jpseg.weights import load_weights
+
+
+class StopAfter:
+    """A reporter whose training progress raises KeyboardInterrupt once ``n`` steps have run."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def task(self, description, total=None):
+        import contextlib
+
+        @contextlib.contextmanager
+        def cm():
+            count = [0]
+
+            def advance(k=1, **fields):
+                count[0] += k
+                if description == "training" and fields and count[0] > self.n:
+                    raise KeyboardInterrupt
+
+            yield advance
+
+        return cm()
+
+    def info(self, message):
+        pass
+
+    def warn(self, message):
+        pass
+
+
+@pytest.fixture(scope="module")
+def room(tmp_path_factory):
+    return scene_from_path(write_room(tmp_path_factory.mktemp("data")))
+
+
+def _cfg(**kw) -> tp.PointsTrainConfig:
+    return tp.PointsTrainConfig(network=tiny("global"), batch_size=2, steps=4, checkpoint_every=2, val_every=2,
+                                log_every=1, seed=7, **kw)  # fmt: skip
+
+
+def test_schedules():
+    cfg = _cfg()
+    assert tp.lr_factor(cfg, 1999, 10_000) == 1.0 and tp.lr_factor(cfg, 4000, 10_000) == pytest.approx(0.81)
+    poly = replace(cfg, lr_schedule="poly")
+    assert tp.lr_factor(poly, 0, 100) == 1.0 and tp.lr_factor(poly, 50, 100) == pytest.approx(0.5**0.9)
+    assert tp.lr_factor(poly, 100, 100) == 0.0
+    assert [tp.bn_momentum(s) for s in (0, 2000, 4000, 14000)] == [0.5, 0.25, 0.125, 0.01]
+    assert tp.total_steps(replace(cfg, steps=None, epochs=3), num_scenes=10) == 15  # 30 samples / batch 2
+    assert tp.total_steps(replace(cfg, steps=None, epochs=3, batch_size=6), num_scenes=10) == 5
+
+
+def test_weighted_loss_by_hand():
+    logits = torch.tensor([[[0.0, 0.0], [2.0, 0.0], [0.0, 0.0]]])
+    labels = torch.tensor([[0, 1, 255]])
+    w = torch.tensor([[1.0, 2.0, 0.0]])
+    ce1 = np.log(2.0)
+    ce2 = -np.log(np.exp(0) / (np.exp(2) + np.exp(0)))
+    assert float(tp.weighted_loss(logits, labels, w)) == pytest.approx((ce1 + 2 * ce2) / 2, rel=1e-6)
+
+
+def test_resume_reproduces_the_uninterrupted_run(room, tmp_path):
+    cfg = _cfg()
+    full = tp.train_points(cfg, [room], [room], tmp_path / "a")
+    with pytest.raises(KeyboardInterrupt):
+        tp.train_points(cfg, [room], [room], tmp_path / "b", reporter=StopAfter(3))
+    resumed = tp.train_points(cfg, [room], [room], tmp_path / "b", resume=True)
+    assert len(full["losses_this_session"]) == 4 and len(resumed["losses_this_session"]) == 2
+    assert resumed["losses_this_session"] == full["losses_this_session"][2:]
+
+    def rows(d):
+        with open(d / "log.csv") as fh:
+            return [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(fh)]
+
+    assert rows(tmp_path / "a") == rows(tmp_path / "b")
+    a, meta = load_weights(tmp_path / "a" / "last.safetensors", "points")
+    b, _ = load_weights(tmp_path / "b" / "last.safetensors", "points")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert (tmp_path / "a" / "best.safetensors").is_file()
+    net = JointNet(JointNetConfig.from_dict(meta["config"]["network"]))
+    net.load_state_dict(a)  # the weights file rebuilds the network from its own config
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["steps"] == 4 and summary["best_val_miou"] is not None
+    # a finished folder is not silently overwritten
+    from jpseg.errors import InputError
+
+    with pytest.raises(InputError, match="--resume"):
+        tp.train_points(cfg, [room], [], tmp_path / "a")
+
+
+def test_evaluate_windows_perfect_model_scores_one(room):
+    cfg = tiny("global")
+    scene = load_scene(room, cfg)
+
+    class Oracle(JointNet):
+        """Predicts each point's true label from its position (looked up in the scene)."""
+
+        def forward_window(self, xyz, feats, scene_enc):
+            from scipy.spatial import cKDTree
+
+            _, j = cKDTree(scene.xyz).query(xyz.reshape(-1, 3).numpy())
+            lab = torch.from_numpy(scene.labels[j].astype(np.int64)).clamp_max(19).view(xyz.shape[:2])
+            return torch.nn.functional.one_hot(lab, 20).float()
+
+    res = tp.evaluate_windows(Oracle(cfg), [scene], torch.device("cpu"))
+    assert res["miou"] == pytest.approx(1.0) and res["accuracy"] == pytest.approx(1.0) and res["points"] > 0
+
+
+def test_cli_summary_and_errors(room, tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(cli, ["train", "points", "--summary", "--json"])
+    assert res.exit_code == 0, res.output
+    rows = {r["preset"]: r for r in json.loads(res.stdout)}
+    assert rows["original"]["total"] == 5_166_052
+    res = runner.invoke(cli, ["train", "points", str(tmp_path / "nope"), "--steps", "1"])
+    assert res.exit_code == 1 and "no such scene" in res.output
+    res = runner.invoke(
+        cli, ["train", "points", str(room.folder), "--steps", "1", "--out", str(tmp_path / "o")]
+    )
+    assert res.exit_code == 1 and "features.npy" in res.output and "Traceback" not in res.output
+
+
+def test_cli_trains_lite(room, tmp_path):
+    res = CliRunner().invoke(cli, ["train", "points", str(room.folder), "--val", str(room.folder), "--preset", "lite",
+                                   "--ablation", "global", "--steps", "2", "--batch-size", "1", "--val-every", "2",
+                                   "--run", str(tmp_path / "run"), "--json", "-q"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["steps"] == 2 and np.isfinite(out["last_loss"]) and 0 <= out["best_val_miou"] <= 1
+    assert (tmp_path / "run" / "last.safetensors").is_file() and (tmp_path / "run" / "resume.pt").is_file()
