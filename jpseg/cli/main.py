@@ -62,9 +62,9 @@ def cli(ctx: click.Context) -> None:
 
 
 def _register() -> None:
-    from jpseg.cli import colorize, evaluate, render, train
+    from jpseg.cli import colorize, evaluate, render, synth, train
 
-    for module in (evaluate, colorize, train, render):
+    for module in (evaluate, colorize, train, render, synth):
         cli.add_command(module.command)
 
 

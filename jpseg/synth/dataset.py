@@ -1,0 +1,124 @@
+"""A whole generated data set: N scenes, their room types, the split lists, and resuming.
+
+Scene ``i`` depends only on (seed, i), so a run with more scenes extends a smaller one and a rerun
+reproduces the same bytes. Room types cycle through a shuffled order in blocks of six, so every
+six consecutive scenes hold one room of each type. ``synth.json`` at the root records what was
+generated with which settings; a rerun skips scenes already written with the same settings.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.errors import InputError
+from jpseg.io.atomic import write_json, write_text
+from jpseg.progress import NULL, Reporter
+from jpseg.synth.rooms import ROOM_KINDS
+from jpseg.synth.scene import generate_scene
+from jpseg.synth.writer import scene_files, write_scene
+
+#: Bump when the generator's output changes, so old data sets are regenerated rather than mixed.
+GENERATOR_VERSION = 1
+FIRST_SCENE = 1000
+MANIFEST = "synth.json"
+
+
+@dataclass(frozen=True)
+class SynthSettings:
+    scenes: int
+    seed: int = 0
+    fractions: tuple[float, float, float] = (0.7, 0.2, 0.1)
+    sens: bool = False
+    spacing: float | None = None
+    frames: int | None = None
+
+    def key(self) -> dict:
+        """What a finished scene's bytes depend on."""
+        return {"generator": GENERATOR_VERSION, "seed": self.seed, "sens": self.sens, "spacing": self.spacing,
+                "frames": self.frames}  # fmt: skip
+
+
+def scene_id(index: int) -> str:
+    return f"scene{FIRST_SCENE + index:04d}_00"
+
+
+def room_kind(seed: int, index: int) -> str:
+    """Room type of scene ``index``: a shuffled cycle through all types in blocks of six."""
+    order = np.random.default_rng([seed, 0x5EED, index // len(ROOM_KINDS)]).permutation(len(ROOM_KINDS))
+    return ROOM_KINDS[int(order[index % len(ROOM_KINDS)])]
+
+
+def split_assignment(n: int, seed: int, fractions: tuple[float, float, float]) -> dict[str, list[str]]:
+    """Scene ids per split (train, val, test), sizes rounded from the fractions, sorted by id."""
+    if any(f < 0 for f in fractions) or abs(sum(fractions) - 1.0) > 1e-6:
+        raise InputError(
+            f"split fractions must be non-negative and sum to 1, got {', '.join(map(str, fractions))}"
+        )
+    n_val = int(round(fractions[1] * n))
+    n_test = min(n - n_val, int(round(fractions[2] * n)))
+    order = np.random.default_rng([seed, 0x5B1]).permutation(n)
+    ids = [scene_id(int(i)) for i in order]
+    val, test, train = ids[:n_val], ids[n_val : n_val + n_test], ids[n_val + n_test :]
+    return {"train": sorted(train), "val": sorted(val), "test": sorted(test)}
+
+
+def _finished(out: Path, sid: str, manifest: dict, settings: SynthSettings) -> bool:
+    entry = manifest.get("scenes", {}).get(sid)
+    if entry is None or entry.get("settings") != settings.key():
+        return False
+    names = scene_files(sid) + ([f"{sid}.sens"] if settings.sens else [])
+    return all((out / sid / name).is_file() for name in names)
+
+
+def read_manifest(out: Path) -> dict:
+    path = out / MANIFEST
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise InputError("corrupt generator manifest (delete it or use --force)", path) from None
+
+
+def generate_dataset(
+    out: Path, settings: SynthSettings, force: bool = False, reporter: Reporter = NULL
+) -> dict:
+    """Generate (or complete) a data set under ``out``; returns a summary of every scene."""
+    if settings.scenes < 1:
+        raise InputError("--scenes must be at least 1")
+    if out.exists() and not out.is_dir():
+        raise InputError("output path exists and is not a folder", out)
+    splits = split_assignment(settings.scenes, settings.seed, settings.fractions)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = {} if force else read_manifest(out)
+    scenes = dict(manifest.get("scenes", {}))
+    generated = skipped = 0
+    with reporter.task("generating scenes", total=settings.scenes) as advance:
+        for i in range(settings.scenes):
+            sid = scene_id(i)
+            if not force and _finished(out, sid, manifest, settings):
+                skipped += 1
+                advance(1, scene=sid)
+                continue
+            kind = room_kind(settings.seed, i)
+            rng = np.random.default_rng([settings.seed, i])
+            scene = generate_scene(sid, kind, rng, settings.spacing, settings.frames)
+            write_scene(out / sid, scene)
+            if settings.sens:
+                from jpseg.synth.sensor import write_scene_sens
+
+                write_scene_sens(out / sid / f"{sid}.sens", scene)
+            scenes[sid] = {"settings": settings.key(), "sceneType": scene.scene_type, "vertices": int(len(scene.vertices)),
+                           "faces": int(len(scene.faces)), "frames": int(len(scene.poses))}  # fmt: skip
+            write_json(out / MANIFEST, {"scenes": scenes})
+            generated += 1
+            advance(1, scene=sid, vertices=len(scene.vertices))
+    for name, ids in splits.items():
+        write_text(out / f"scannetv2_{name}.txt", "".join(f"{s}\n" for s in ids))
+    return {"out": str(out), "generated": generated, "skipped": skipped,
+            "splits": {k: len(v) for k, v in splits.items()},
+            "scenes": {scene_id(i): scenes[scene_id(i)] for i in range(settings.scenes)}}  # fmt: skip

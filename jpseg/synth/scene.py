@@ -1,0 +1,307 @@
+"""One generated scene: a furnished room meshed like a ScanNet reconstruction, its annotation
+(instances, over-segmentation, nyu40 labels), its axis alignment and its camera trajectory.
+
+The room is built in its aligned frame and stored rotated about z and shifted, as real scans
+are; ``axis_alignment`` maps stored coordinates back to the aligned frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from jpseg.io.scannet import label_map
+from jpseg.synth.appearance import Material, random_lighting, shade
+from jpseg.synth.furniture import FABRICS, LAMINATES, WOODS, mat
+from jpseg.synth.layout import Footprint, Room
+from jpseg.synth.meshing import Chunk, FaceMask, breakpoints, plane, weld
+from jpseg.synth.parts import Box, Cylinder, Item, compose, mesh_item, rotation
+from jpseg.synth.rooms import SCENE_TYPES, build_room
+from jpseg.synth.trajectory import scan_trajectory
+
+#: Grid spacing range (m): triangle edges of 2-4 cm, the density of ``vh_clean_2``.
+SPACING = (0.02, 0.028)
+MAX_VERTICES = 400_000
+
+
+@dataclass
+class SynthScene:
+    """A generated scene, in the stored (unaligned) frame."""
+
+    scene_id: str
+    kind: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray
+    labels: np.ndarray
+    segments: np.ndarray
+    groups: list[tuple[str, list[int]]]
+    axis_alignment: np.ndarray
+    poses: np.ndarray
+
+    @property
+    def scene_type(self) -> str:
+        return SCENE_TYPES[self.kind]
+
+
+def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: float | None = None,
+                   frames: int | None = None) -> SynthScene:  # fmt: skip
+    """Generate one scene of room type ``kind``. ``spacing`` overrides the mesh grid spacing (a
+    coarse spacing makes tiny test scenes); ``frames`` overrides the trajectory length."""
+    room = build_room(rng, kind)
+    placements = _placements(room)
+    if spacing is None:
+        area = _surface_area(room, placements)
+        spacing = float(rng.uniform(*SPACING))
+        spacing = max(spacing, float(np.sqrt(area / (MAX_VERTICES * 0.92))))
+    instances: list[str | None] = []
+    chunks: list[Chunk] = []
+    _mesh_shell(room, placements, spacing, rng, instances, chunks)
+    part = len(chunks)
+    for item, pose, back in placements:
+        inst = len(instances)
+        instances.append(item.raw)
+        new = mesh_item(item, pose, spacing, inst, part, back)
+        chunks += new
+        part += len(item.parts)
+    mesh = weld(chunks)
+    points = _scan_noise(mesh.vertices, mesh.normals, rng)
+    colors = shade(random_lighting(rng, room.size, room.height), points, mesh.normals, mesh.albedo, rng)
+    segments = _segments(mesh.patch)
+    labels, groups = _annotate(instances, mesh.instance, segments, rng)
+    centre = np.array([room.width / 2, room.depth / 2, 0.0])
+    alignment = _random_alignment(rng)
+    stored_from_aligned = np.linalg.inv(alignment)
+    aligned = points - centre
+    vertices = aligned @ stored_from_aligned[:3, :3].T + stored_from_aligned[:3, 3]
+    poses = scan_trajectory(room, [fp for fp in room.footprints], rng, frames)
+    poses[:, :3, 3] -= centre
+    valid = np.isfinite(poses).all(axis=(1, 2))
+    poses[valid] = stored_from_aligned[None] @ poses[valid]
+    return SynthScene(scene_id, kind, vertices.astype(np.float32), mesh.faces, colors, labels, segments,
+                      groups, alignment, poses)  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------ placement
+
+
+def _placements(room: Room) -> list[tuple[Item, tuple[float, float, float], float | None]]:
+    """Every item with its world pose and the local y of the wall behind it (None when free)."""
+    out = []
+    for placed in room.placed:
+        g = placed.group
+        for item in g.items:
+            pose = compose(placed.pose, item.pose)
+            back = None
+            if placed.wall is not None and abs(item.pose[2]) < 0.1:
+                back = -g.half[1] - item.pose[1]
+            out.append((item, pose, back))
+    for item, pose, _ in room.wall_items:
+        out.append((item, pose, float(item.extent()[0][1])))
+    return out
+
+
+def _surface_area(room: Room, placements) -> float:
+    """Approximate meshed area (m^2), to pick a grid spacing that bounds the vertex count."""
+    perimeter = sum(w.length for w in room.walls)
+    floor = room.width * room.depth - (
+        0 if room.notch is None else (room.notch[2] - room.notch[0]) * (room.notch[3] - room.notch[1])
+    )
+    area = floor * 1.6 + perimeter * room.height
+    for item, _, _ in placements:
+        for p in item.parts:
+            if isinstance(p, Box):
+                s = np.subtract(p.hi, p.lo)
+                area += s[0] * s[1] + 2 * s[2] * (s[0] + s[1])
+            elif isinstance(p, Cylinder):
+                area += 2 * np.pi * p.radius * (p.z1 - p.z0) + np.pi * p.radius**2
+            else:
+                area += (p.x1 - p.x0) * (p.z1 - p.z0) * 1.1
+    return float(area)
+
+
+# ------------------------------------------------------------------------------------ room shell
+
+
+def _holes(rng: np.random.Generator, lu: float, lv: float, rate: float) -> FaceMask:
+    """A keep mask with a few elliptical holes (missing scan data) in a surface of size lu x lv."""
+    n = int(rng.poisson(rate * lu * lv))
+    centres = rng.uniform(0, 1, (n, 2)) * [lu, lv]
+    radii = rng.uniform(0.04, 0.2, (n, 2))
+
+    def keep(uv: np.ndarray) -> np.ndarray:
+        ok = np.ones(len(uv), bool)
+        for c, r in zip(centres, radii, strict=True):
+            ok &= (((uv - c) / r) ** 2).sum(axis=1) > 1.0
+        return ok
+
+    return keep
+
+
+def _floor_hiders(placements) -> list[Footprint]:
+    out = []
+    for item, pose, _ in placements:
+        if not item.hides_floor:
+            continue
+        lo, hi = item.extent()
+        c = rotation(pose[2])[:2, :2] @ ((lo[:2] + hi[:2]) / 2) + np.array(pose[:2])
+        out.append(Footprint(c, (hi[:2] - lo[:2]) / 2, pose[2]))
+    return out
+
+
+def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator,
+                instances: list[str | None], chunks: list[Chunk]) -> None:  # fmt: skip
+    """Floor, walls and (sometimes, partly) the ceiling, with openings, holes and hidden regions."""
+    w, d, h = room.width, room.depth, room.height
+    notch_cuts = () if room.notch is None else room.notch
+    us = breakpoints(w, spacing, notch_cuts[0::2])
+    vs = breakpoints(d, spacing, notch_cuts[1::2])
+    hiders = _floor_hiders(placements)
+    floor_holes = _holes(rng, w, d, 0.15)
+
+    def floor_keep(uv: np.ndarray) -> np.ndarray:
+        ok = room.floor_contains(uv) & floor_holes(uv)
+        for fp in hiders:
+            ok &= ~fp.contains(uv, 0.04)
+        return ok
+
+    floor_m = mat(
+        rng,
+        WOODS + LAMINATES[1:3] + FABRICS[:1],
+        rng.choice(["grain", "tiles", "plain"]),
+        float(rng.uniform(0.2, 0.6)),
+    )
+    if room.kind == "bathroom":
+        floor_m = mat(
+            rng,
+            LAMINATES + ((0.6, 0.62, 0.65),),
+            "tiles",
+            float(rng.uniform(0.1, 0.3)),
+            accent=(0.5, 0.5, 0.5),
+        )
+    _add(
+        chunks,
+        instances,
+        "floor",
+        plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), us, vs, floor_keep),
+        floor_m,
+    )
+    wall_colour = mat(
+        rng, ((0.93, 0.92, 0.88), (0.88, 0.88, 0.9), (0.9, 0.86, 0.78), (0.8, 0.85, 0.8), (0.75, 0.8, 0.88))
+    )
+    bath_tiles = room.kind == "bathroom" and rng.random() < 0.6
+    for wall in room.walls:
+        length = wall.length
+        tc = [v for o in wall.openings for v in (o.t0, o.t1)]
+        zc = [v for o in wall.openings for v in (o.z0, o.z1)]
+        wall_us = breakpoints(length, spacing, tc)
+        wall_vs = breakpoints(h, spacing, zc)
+        holes = _holes(rng, length, h, 0.12)
+        rects = [(o.t0, o.t1, o.z0, o.z1) for o in wall.openings] + wall.hidden
+
+        def keep(uv: np.ndarray, rects=rects, holes=holes) -> np.ndarray:
+            ok = holes(uv)
+            for a, b, c, e in rects:
+                ok &= ~((uv[:, 0] > a) & (uv[:, 0] < b) & (uv[:, 1] > c) & (uv[:, 1] < e))
+            return ok
+
+        origin = np.array([wall.p0[0], wall.p0[1], 0.0])
+        eu = np.array([wall.direction[0], wall.direction[1], 0.0])
+        m = (
+            Material(wall_colour.color, "tiles", 0.2, (0.6, 0.6, 0.6), wall_colour.seed)
+            if bath_tiles
+            else wall_colour
+        )
+        _add(
+            chunks,
+            instances,
+            "wall",
+            plane(origin, eu, np.array([0, 0, 1.0]), wall_us, wall_vs, keep, flip=True),
+            m,
+        )
+    if rng.random() < 0.35:
+        blobs = _holes(rng, w, d, 0.6)
+        cut = rng.uniform(0.2, 0.6)
+        axis = int(rng.integers(2))
+
+        def ceiling_keep(uv: np.ndarray) -> np.ndarray:
+            extent = w if axis == 0 else d
+            return room.floor_contains(uv) & blobs(uv) & (uv[:, axis] > cut * extent)
+
+        surface = plane(
+            np.array([0.0, 0.0, h]),
+            np.array([1.0, 0, 0]),
+            np.array([0, 1.0, 0]),
+            us,
+            vs,
+            ceiling_keep,
+            flip=True,
+        )
+        _add(chunks, instances, "ceiling", surface, mat(rng, ((0.95, 0.95, 0.94), (0.9, 0.9, 0.88))))
+
+
+def _add(chunks: list[Chunk], instances: list[str | None], raw: str, surface, material: Material) -> None:
+    from jpseg.synth.appearance import albedo
+
+    if surface is None:
+        return
+    instances.append(raw)
+    chunks.append(Chunk(surface, len(chunks), len(instances) - 1, albedo(material, surface.uv)))
+
+
+# ------------------------------------------------------------------------------ scan imperfections
+
+
+def _scan_noise(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Surfaces not perfectly planar (a few mm of low-frequency warp) plus per-vertex jitter."""
+    k = rng.normal(0, 1, (2, 3)) * 2 * np.pi / 1.5
+    ph = rng.uniform(0, 2 * np.pi, 2)
+    warp = rng.uniform(0.002, 0.006) * np.sin(points @ k[0] + ph[0]) * np.cos(points @ k[1] + ph[1])
+    along = warp + rng.normal(0, 0.0015, len(points))
+    return points + along[:, None] * normals + rng.normal(0, 0.0008, points.shape)
+
+
+def _segments(patch: np.ndarray) -> np.ndarray:
+    """Segment id per vertex: the smallest vertex index of its patch (ids look like ScanNet's
+    union-find roots: vertex indices, not contiguous)."""
+    first = np.full(int(patch.max()) + 1, len(patch), dtype=np.int64)
+    np.minimum.at(first, patch, np.arange(len(patch), dtype=np.int64))
+    return first[patch]
+
+
+def _annotate(instances: list[str | None], vertex_instance: np.ndarray, segments: np.ndarray,
+              rng: np.random.Generator) -> tuple[np.ndarray, list[tuple[str, list[int]]]]:  # fmt: skip
+    """nyu40 label per vertex and the annotated instances (raw label, segment ids).
+
+    Unannotated props stay out; annotators also miss a few segments of walls and floors.
+    """
+    lmap = label_map()
+    seg_ids, first = np.unique(segments, return_index=True)
+    seg_instance = vertex_instance[first]
+    annotated = np.ones(len(seg_ids), bool)
+    structural = np.array([raw in ("wall", "floor") for raw in instances])
+    annotated &= ~(structural[seg_instance] & (rng.random(len(seg_ids)) < 0.02))
+    seg_label = np.zeros(len(seg_ids), np.int32)
+    groups = []
+    order = np.argsort(seg_instance, kind="stable")
+    bounds = np.searchsorted(seg_instance[order], np.arange(len(instances) + 1))
+    for inst, raw in enumerate(instances):
+        if raw is None:
+            continue
+        members = order[bounds[inst] : bounds[inst + 1]]
+        members = members[annotated[members]]
+        if not len(members):
+            continue
+        seg_label[members] = lmap[raw]
+        groups.append((raw, [int(s) for s in seg_ids[members]]))
+    labels = seg_label[np.searchsorted(seg_ids, segments)]
+    return labels, groups
+
+
+def _random_alignment(rng: np.random.Generator) -> np.ndarray:
+    """A stored->aligned transform: rotation about z and a shift, rounded as ScanNet prints it."""
+    a = np.eye(4)
+    a[:3, :3] = rotation(float(rng.uniform(0, 2 * np.pi)))
+    a[:3, 3] = [rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-0.3, 0.3)]
+    return np.round(a, 6)

@@ -1,0 +1,99 @@
+"""Write a generated scene in the exact ScanNet scan layout.
+
+``<id>_vh_clean_2.ply`` (x y z float, red green blue alpha uchar, triangles), its
+``.labels.ply`` (the same plus ``ushort label``, coloured by class), the over-segmentation and
+aggregation JSON, ``<id>.txt`` metadata, and the exported trajectory (``pose/<i>.txt``,
+``intrinsic/*.txt``) as ScanNet's SensReader writes them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.classes import palette_colors
+from jpseg.io.atomic import write_text
+from jpseg.io.mesh import write_ply
+from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, MESH_SUFFIX, SEGS_SUFFIX, format_matrix
+from jpseg.synth.scene import SynthScene
+
+#: The Structure sensor intrinsics ScanNet reports (depth 640x480, colour 1296x968).
+DEPTH_SIZE = (640, 480)
+COLOR_SIZE = (1296, 968)
+DEPTH_INTRINSIC = np.array([[577.870605, 0, 319.5, 0], [0, 577.870605, 239.5, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+COLOR_INTRINSIC = np.array(
+    [[1170.187988, 0, 647.75, 0], [0, 1170.187988, 483.75, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+)
+SEGMENTATION_PARAMS = {"kThresh": "0.01", "segMinVerts": "20", "minPoints": "750", "maxPoints": "30000",
+                       "thinThresh": "0.05", "flatThresh": "0.001", "minLength": "0.02", "maxLength": "1"}  # fmt: skip
+
+
+def scene_files(scene_id: str) -> list[str]:
+    """Names (relative to the scene folder) of the files every generated scene has."""
+    return [f"{scene_id}{MESH_SUFFIX}", f"{scene_id}{LABELS_SUFFIX}", f"{scene_id}{SEGS_SUFFIX}",
+            f"{scene_id}{AGGREGATION_SUFFIX}", f"{scene_id}.txt", "intrinsic/intrinsic_depth.txt",
+            "intrinsic/intrinsic_color.txt", "intrinsic/extrinsic_depth.txt", "intrinsic/extrinsic_color.txt"]  # fmt: skip
+
+
+def _vertex_fields(scene: SynthScene, rgb: np.ndarray) -> dict[str, np.ndarray]:
+    v = scene.vertices
+    return {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": rgb[:, 0], "green": rgb[:, 1], "blue": rgb[:, 2],
+            "alpha": np.full(len(v), 255, np.uint8)}  # fmt: skip
+
+
+def metadata_text(scene: SynthScene) -> str:
+    """``<id>.txt``: the ScanNet keys in alphabetical order."""
+    fmt = lambda m: " ".join(f"{x:f}" for x in np.asarray(m, np.float64).ravel())  # noqa: E731
+    meta = {
+        "axisAlignment": fmt(scene.axis_alignment),
+        "colorHeight": str(COLOR_SIZE[1]),
+        "colorToDepthExtrinsics": fmt(np.eye(4)),
+        "colorWidth": str(COLOR_SIZE[0]),
+        "depthHeight": str(DEPTH_SIZE[1]),
+        "depthWidth": str(DEPTH_SIZE[0]),
+        "fx_color": f"{COLOR_INTRINSIC[0, 0]:f}",
+        "fx_depth": f"{DEPTH_INTRINSIC[0, 0]:f}",
+        "fy_color": f"{COLOR_INTRINSIC[1, 1]:f}",
+        "fy_depth": f"{DEPTH_INTRINSIC[1, 1]:f}",
+        "mx_color": f"{COLOR_INTRINSIC[0, 2]:f}",
+        "mx_depth": f"{DEPTH_INTRINSIC[0, 2]:f}",
+        "my_color": f"{COLOR_INTRINSIC[1, 2]:f}",
+        "my_depth": f"{DEPTH_INTRINSIC[1, 2]:f}",
+        "numColorFrames": str(len(scene.poses)),
+        "numDepthFrames": str(len(scene.poses)),
+        "numIMUmeasurements": "0",
+        "sceneType": scene.scene_type,
+    }
+    return "".join(f"{k} = {v}\n" for k, v in sorted(meta.items()))
+
+
+def write_scene(folder: Path, scene: SynthScene) -> None:
+    """Write every ScanNet file of ``scene`` into ``folder`` (each atomically)."""
+    sid = scene.scene_id
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, pose in enumerate(scene.poses):
+        write_text(folder / "pose" / f"{i}.txt", format_matrix(pose))
+    for name, m in (("intrinsic_depth", DEPTH_INTRINSIC), ("intrinsic_color", COLOR_INTRINSIC),
+                    ("extrinsic_depth", np.eye(4)), ("extrinsic_color", np.eye(4))):  # fmt: skip
+        write_text(folder / "intrinsic" / f"{name}.txt", format_matrix(m))
+    write_ply(folder / f"{sid}{MESH_SUFFIX}", _vertex_fields(scene, scene.colors), scene.faces,
+              comments=("VCGLIB generated",))  # fmt: skip
+    labelled = _vertex_fields(scene, palette_colors(scene.labels))
+    labelled["label"] = scene.labels.astype(np.uint16)
+    write_ply(folder / f"{sid}{LABELS_SUFFIX}", labelled, scene.faces, comments=("MLIB generated",))
+    segs = {
+        "params": SEGMENTATION_PARAMS,
+        "sceneId": f"{sid}_vh_clean_2",
+        "segIndices": scene.segments.tolist(),
+    }
+    write_text(folder / f"{sid}{SEGS_SUFFIX}", json.dumps(segs))
+    groups = [
+        {"id": k, "objectId": k, "segments": segs_, "label": raw}
+        for k, (raw, segs_) in enumerate(scene.groups)
+    ]
+    aggregation = {"sceneId": f"scannet.{sid}", "appId": "Aggregator.v2", "segGroups": groups,
+                   "segmentsFile": f"scannet.{sid}{SEGS_SUFFIX}"}  # fmt: skip
+    write_text(folder / f"{sid}{AGGREGATION_SUFFIX}", json.dumps(aggregation, indent=1))
+    write_text(folder / f"{sid}.txt", metadata_text(scene))
