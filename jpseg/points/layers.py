@@ -27,7 +27,7 @@ def _bn(channels: int) -> nn.BatchNorm1d:
 def _normed_relu(bn: nn.BatchNorm1d, h: torch.Tensor) -> torch.Tensor:
     """BatchNorm over all leading dimensions of a channels-last tensor, then ReLU."""
     shape = h.shape
-    return torch.relu(bn(h.reshape(-1, shape[-1]))).view(shape)
+    return torch.relu_(bn(h.reshape(-1, shape[-1]))).view(shape)
 
 
 class SharedMLP(nn.Module):

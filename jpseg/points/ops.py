@@ -23,8 +23,8 @@ import torch
 
 #: Tree height of fpsample's bucket FPS (the fastest setting measured on this machine).
 FPS_TREE_HEIGHT = 5
-#: Candidates a KD-tree query fetches per centre before a ball query falls back to a dense scan.
-BALL_CANDIDATES = 256
+#: Most candidates a KD-tree query fetches per centre; fuller balls fall back to a dense scan.
+BALL_CANDIDATES = 512
 #: Squared distances at or below this count as an exact hit in interpolation.
 EXACT_HIT_D2 = 1e-10
 #: Rows of centres per chunk on the dense torch path (bounds its memory to about 64 M floats).
@@ -179,20 +179,23 @@ def _pad_first(idx: torch.Tensor, n: int) -> torch.Tensor:
 
 
 def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, nsample: int) -> torch.Tensor:
-    """KD-tree candidates, then the shared float32 test; rows whose candidate list is full (a ball
-    with more than :data:`BALL_CANDIDATES` points) are redone exactly by the dense torch scan."""
+    """KD-tree: count each ball, fetch that many nearest candidates (at most
+    :data:`BALL_CANDIDATES`), then apply the shared float32 test and keep the lowest indices.
+    Balls holding more points than that are redone exactly by the dense torch scan."""
     from scipy.spatial import cKDTree
 
     b, n, _ = xyz.shape
     m = centres.shape[1]
     pts, ctr = _np32(xyz), _np32(centres)
     r2 = np.float32(radius * radius)
-    kc = min(BALL_CANDIDATES, n)
+    # a slightly larger bound so rounding in the tree never drops a pair the float32 test keeps
+    bound = radius * (1 + 1e-5) + 1e-7
     out = np.empty((b, m, nsample), np.int64)
     for i in range(b):
         tree = cKDTree(pts[i])
-        # a slightly larger bound so rounding in the tree never drops a pair the float32 test keeps
-        _, cand = tree.query(ctr[i], k=kc, distance_upper_bound=radius * (1 + 1e-5) + 1e-7, workers=1)
+        counts = np.asarray(tree.query_ball_point(ctr[i], bound, return_length=True, workers=1))
+        kc = int(min(max(counts.max(initial=1), 1), BALL_CANDIDATES, n))
+        _, cand = tree.query(ctr[i], k=kc, distance_upper_bound=bound, workers=1)
         cand = np.asarray(cand, np.int64).reshape(m, kc)
         safe = np.minimum(cand, n - 1)
         d2 = _sq_dist_np(ctr[i][:, None, :], pts[i][safe])
@@ -201,8 +204,8 @@ def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, 
         k = min(nsample, kc)
         out[i, :, :k] = key[:, :k]
         out[i, :, k:] = n
-        full = np.flatnonzero(cand[:, -1] < n)
-        if full.size and kc < n:
+        full = np.flatnonzero(counts > kc)
+        if full.size:
             dense = _ball_query_torch(xyz[i : i + 1].cpu(), centres[i : i + 1, full].cpu(), radius, nsample)
             out[i, full] = dense[0].numpy()
     return _pad_first(torch.from_numpy(out), n).to(xyz.device)
@@ -265,8 +268,8 @@ def gather(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     """``values`` (B, N, C) at ``idx`` (B, *S) → (B, *S, C); differentiable in ``values``."""
     b, n, c = values.shape
     offset = (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
-    flat = (idx + offset).reshape(-1)
-    return values.reshape(b * n, c).index_select(0, flat).view(*idx.shape, c)
+    # embedding is torch's fastest row gather on the CPU (and an index_select on CUDA)
+    return torch.nn.functional.embedding(idx + offset, values.reshape(b * n, c))
 
 
 def three_nn_weights(
@@ -295,4 +298,8 @@ def three_nn_weights(
 
 def interpolate(features: torch.Tensor, idx: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     """Weighted sum of source ``features`` (B, Ns, C) at ``idx``/``weight`` (B, Nt, 3) → (B, Nt, C)."""
-    return (gather(features, idx) * weight.to(features.dtype).unsqueeze(-1)).sum(dim=2)
+    b, nt, k = idx.shape
+    c = features.shape[-1]
+    g = gather(features, idx).reshape(b * nt, k, c)
+    w = weight.to(features.dtype).reshape(b * nt, 1, k)
+    return torch.bmm(w, g).view(b, nt, c)
