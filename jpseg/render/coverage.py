@@ -30,7 +30,8 @@ class VertexMarker:
 
     def seen(self, hits: Hits) -> np.ndarray:
         """Sorted int32 ids of the vertices of the faces hit."""
-        self._mask[self.faces[hits.triangle[hits.hit]]] = True
+        tri = hits.triangle.ravel()
+        self._mask[np.take(self.faces, tri[tri >= 0], axis=0)] = True
         ids = np.flatnonzero(self._mask).astype(np.int32)
         self._mask[ids] = False
         return ids
@@ -73,7 +74,7 @@ def score_candidates(caster: RayCaster, intrinsic: np.ndarray, poses: np.ndarray
     seen: list[np.ndarray] = []
     for start in range(0, n, batch):
         stop = min(n, start + batch)
-        rays = np.stack([pinhole_rays(k, p, w, h) for p in poses[start:stop]])
+        rays = pinhole_rays(k, poses[start:stop], w, h)
         hits = caster.cast_rays(rays)
         num_hits = hits.hit.sum(axis=(1, 2))
         depth_fraction[start:stop] = (hits.depth > MIN_DEPTH).mean(axis=(1, 2))

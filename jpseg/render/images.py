@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import cv2
 import numpy as np
+import scipy.sparse
 
 from jpseg.io.atomic import write_bytes
 from jpseg.render.raycast import Hits
@@ -29,53 +31,68 @@ class Shader:
     ``smooth`` interpolates vertex colours with the barycentric weights; ``flat`` gives each face
     the integer mean of its vertex colours (the reference renderer). A mesh without colours is grey,
     lit by a light at the camera. The label of a pixel is the nyu40 id of the hit face's vertex
-    with the largest weight.
+    with the largest weight. Per-mesh tables are built once; per view, colours are one sparse
+    (pixels x vertices) product and labels one gather.
     """
 
     def __init__(self, faces: np.ndarray, colors: np.ndarray | None, labels: np.ndarray | None = None,
                  shading: str = "smooth"):  # fmt: skip
         if shading not in SHADINGS:
             raise ValueError(f"shading must be one of {SHADINGS}, got {shading!r}")
-        self.faces = np.asarray(faces, dtype=np.int64)
+        faces = np.asarray(faces, dtype=np.int64)
         self.shading = shading
-        self.colors = None if colors is None else np.asarray(colors, dtype=np.float32)
-        self.face_colors = None
-        if self.colors is not None and shading == "flat":
-            self.face_colors = (np.asarray(colors, np.int64)[self.faces].sum(axis=1) // 3).astype(np.uint8)
-        self.labels = None
+        self.faces = faces.astype(np.int32)
+        self.colors = None  # smooth: (N, 3) float32 vertex colours
+        self.face_colors = None  # flat: (F, 3) uint8
+        if colors is not None and shading == "smooth":
+            self.colors = np.asarray(colors, dtype=np.float32)
+        elif colors is not None:
+            self.face_colors = (np.asarray(colors, np.int64)[faces].sum(axis=1) // 3).astype(np.uint8)
+        self.corner_labels = None  # (F * 3,) uint8 nyu40 ids of the corners
         if labels is not None:  # ids outside nyu40's 0..40 (known ScanNet defects) count as unannotated
             labels = np.asarray(labels)
-            self.labels = np.where((labels >= 0) & (labels <= 40), labels, 0).astype(np.uint8)
+            valid = np.where((labels >= 0) & (labels <= 40), labels, 0).astype(np.uint8)
+            self.corner_labels = valid[faces].ravel()
 
     def shade(self, hits: Hits, directions: np.ndarray | None = None) -> ViewImages:
-        """Images of one view; ``directions`` (H, W, 3) are needed only for a colourless mesh."""
+        """Images of one view; ``directions`` (H, W, 3) are needed only for a colourless mesh.
+
+        Misses have triangle -1 (gathered with ``mode="wrap"``) and zero weights, so they come out
+        black / 0 without masking the colour.
+        """
         shape = hits.triangle.shape
-        hit = hits.hit.ravel()
-        tri = hits.triangle.ravel()[hit]
-        weights = hits.bary.reshape(-1, 3)[hit]
-        corners = self.faces[tri]
-        color = np.zeros((hit.size, 3), dtype=np.uint8)
-        if self.face_colors is not None:
-            color[hit] = self.face_colors[tri]
-        elif self.colors is not None:
-            c = self.colors
-            mixed = (
-                c[corners[:, 0]] * weights[:, 0:1]
-                + c[corners[:, 1]] * weights[:, 1:2]
-                + c[corners[:, 2]] * weights[:, 2:3]
-            )
-            color[hit] = np.clip(mixed + 0.5, 0, 255).astype(np.uint8)
+        tri = hits.triangle.ravel()
+        hit = tri >= 0
+        w = hits.bary.reshape(-1, 3)
+        if self.colors is not None:
+            # Interpolation as a sparse (pixels x vertices) matrix with the 3 weights per row.
+            corners = np.take(self.faces, tri, axis=0, mode="wrap").ravel()
+            weights = scipy.sparse.csr_array((w.ravel(), corners, _row_starts(len(tri))),
+                                             shape=(len(tri), len(self.colors)), copy=False)  # fmt: skip
+            mixed = weights @ self.colors
+            mixed += 0.5
+            color = np.minimum(mixed, 255.0, out=mixed).astype(np.uint8)
+        elif self.face_colors is not None:
+            color = np.take(self.face_colors, tri, axis=0, mode="wrap") * hit[:, None]
         else:
             if directions is None:
                 raise ValueError("a mesh without colours needs the ray directions to be lit")
-            color[hit] = headlight(hits.normal.reshape(-1, 3)[hit], directions.reshape(-1, 3)[hit], GREY)
+            color = headlight(hits.normal.reshape(-1, 3), directions.reshape(-1, 3), GREY) * hit[:, None]
         label = None
-        if self.labels is not None:
-            label = np.zeros(hit.size, dtype=np.uint8)
-            nearest = corners[np.arange(len(tri)), weights.argmax(axis=1)]
-            label[hit] = self.labels[nearest]
-            label = label.reshape(shape)
+        if self.corner_labels is not None:
+            corner_index = (w[:, 1] > w[:, 0]).astype(np.int64)
+            corner_index[w[:, 2] > np.maximum(w[:, 0], w[:, 1])] = 2
+            corner_index += 3 * tri
+            label = (np.take(self.corner_labels, corner_index, mode="wrap") * hit).reshape(shape)
         return ViewImages(color.reshape(*shape, 3), depth_mm(hits.depth), label)
+
+
+@lru_cache(maxsize=4)
+def _row_starts(rows: int) -> np.ndarray:
+    """CSR row pointer of a matrix with 3 entries per row."""
+    starts = np.arange(0, 3 * rows + 1, 3, dtype=np.int32 if 3 * rows < 2**31 else np.int64)
+    starts.setflags(write=False)
+    return starts
 
 
 def headlight(normals: np.ndarray, directions: np.ndarray, base: np.ndarray | int) -> np.ndarray:
@@ -89,8 +106,10 @@ def headlight(normals: np.ndarray, directions: np.ndarray, base: np.ndarray | in
 
 def depth_mm(depth: np.ndarray) -> np.ndarray:
     """Metres (inf on a miss) to uint16 millimetres (0 on a miss, saturating at 65.535 m)."""
-    mm = np.where(np.isfinite(depth), depth * 1000.0 + 0.5, 0.0)
-    return np.clip(mm, 0, 65535).astype(np.uint16)
+    mm = np.asarray(depth, dtype=np.float32) * 1000.0
+    mm[~np.isfinite(mm)] = 0.0
+    mm += 0.5
+    return np.minimum(mm, 65535.0, out=mm).astype(np.uint16)
 
 
 def write_png(path: Path, image: np.ndarray) -> None:

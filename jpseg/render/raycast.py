@@ -46,32 +46,41 @@ class Hits:
 
 
 @lru_cache(maxsize=8)
-def _camera_directions(key: tuple[float, ...], width: int, height: int) -> np.ndarray:
-    """Camera-frame ray directions ``K^-1 [j, i, 1]`` (z = 1) for every pixel, (H, W, 3) float64."""
-    inverse = np.linalg.inv(np.asarray(key, dtype=np.float64).reshape(3, 3))
-    jj, ii = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    pixels = np.stack([jj, ii, np.ones_like(jj)], axis=-1)
-    directions = pixels @ inverse.T
-    directions.setflags(write=False)
-    return directions
+def _pixel_grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column and row coordinates of the pixel centres, (W, 1) and (H, 1) float64."""
+    return np.arange(width, dtype=np.float64)[:, None], np.arange(height, dtype=np.float64)[:, None]
 
 
-def pinhole_rays(intrinsic: np.ndarray, camera_to_world: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Rays (H, W, 6) float32 ``(origin, direction)`` of a pinhole camera.
+def pinhole_rays(intrinsic: np.ndarray, camera_to_world: np.ndarray, width: int, height: int,
+                 out: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """Rays (..., H, W, 6) float32 ``(origin, direction)`` of pinhole cameras with poses (..., 4, 4),
+    written into ``out`` if given.
 
     Directions are not normalised: each has camera-frame z = 1, so a ray parameter is a z-depth.
+    The world direction of pixel (i, j) is ``R K^-1 [j, i, 1]``, which is affine in j and i, so each
+    component is one broadcast sum of a per-column and a per-row term.
     """
     intrinsic = np.asarray(intrinsic, dtype=np.float64)
-    pose = np.asarray(camera_to_world, dtype=np.float64)
-    if intrinsic.shape != (3, 3) or pose.shape != (4, 4):
-        raise ValueError(f"intrinsic must be 3x3 and pose 4x4, got {intrinsic.shape} and {pose.shape}")
+    poses = np.asarray(camera_to_world, dtype=np.float64)
+    if intrinsic.shape != (3, 3) or poses.shape[-2:] != (4, 4):
+        raise ValueError(
+            f"intrinsic must be 3x3 and poses (..., 4, 4), got {intrinsic.shape} and {poses.shape}"
+        )
     if width <= 0 or height <= 0:
         raise ValueError(f"image size must be positive, got {width}x{height}")
-    directions = _camera_directions(tuple(intrinsic.ravel().tolist()), int(width), int(height))
-    rays = np.empty((height, width, 6), dtype=np.float32)
-    rays[..., :3] = pose[:3, 3]
-    rays[..., 3:] = directions @ pose[:3, :3].T
-    return rays
+    shape = (*poses.shape[:-2], height, width, 6)
+    if out is None:
+        out = np.empty(shape, dtype=np.float32)
+    elif out.shape != shape or out.dtype != np.float32:
+        raise ValueError(f"out must be a {shape} float32 array")
+    m = poses[..., :3, :3] @ np.linalg.inv(intrinsic)  # world direction = m @ [j, i, 1]
+    cols, rows = _pixel_grid(int(width), int(height))
+    per_col = (cols * m[..., None, :, 0]).astype(np.float32)  # (..., W, 3)
+    per_row = (rows * m[..., None, :, 1] + m[..., None, :, 2]).astype(np.float32)  # (..., H, 3)
+    for c in range(3):  # one component at a time keeps numpy's inner loops long
+        out[..., c] = poses[..., c, 3, None, None]
+        np.add(per_col[..., None, :, c], per_row[..., :, None, c], out=out[..., 3 + c])
+    return out
 
 
 class RayCaster:
@@ -89,6 +98,8 @@ class RayCaster:
             raise InputError(f"a ray caster needs (F, 3) triangles, got shape {faces.shape}")
         if faces.min() < 0 or faces.max() >= len(vertices):
             raise InputError("face vertex indices are out of range")
+        if len(faces) >= 2**31:
+            raise InputError(f"{len(faces)} faces: at most 2**31 - 1 are supported")
         self.vertices = vertices
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         self.nthreads = int(nthreads)
@@ -106,24 +117,20 @@ class RayCaster:
         if rays.ndim < 1 or rays.shape[-1] != 6:
             raise ValueError(f"rays must have a last axis of 6, got shape {rays.shape}")
         shape = rays.shape[:-1]
-        result = self._scene.cast_rays(o3c.Tensor(rays.reshape(-1, 6)), nthreads=self.nthreads)
-        ids = result["primitive_ids"].numpy()
-        hit = ids != o3d.t.geometry.RaycastingScene.INVALID_ID
-        triangle = np.where(hit, ids.astype(np.int64), -1)
+        result = self._scene.cast_rays(o3c.Tensor.from_numpy(rays.reshape(-1, 6)), nthreads=self.nthreads)
+        # A miss has primitive id INVALID_ID (2**32 - 1, i.e. -1 as int32), uv 0, normal 0, t inf.
+        triangle = result["primitive_ids"].numpy().view(np.int32).astype(np.int64)
         uv = result["primitive_uvs"].numpy()
-        bary = np.empty((len(ids), 3), dtype=np.float32)
-        bary[:, 0] = 1.0 - uv[:, 0] - uv[:, 1]
-        bary[:, 1:] = uv
-        bary[~hit] = 0.0
-        depth = result["t_hit"].numpy()
-        depth[~hit] = np.inf
-        normal = result["primitive_normals"].numpy()
-        normal[~hit] = 0.0
+        bary = np.empty((len(triangle), 3), dtype=np.float32)
+        np.subtract(triangle >= 0, uv[:, 0], out=bary[:, 0])
+        bary[:, 0] -= uv[:, 1]
+        bary[:, 1] = uv[:, 0]
+        bary[:, 2] = uv[:, 1]
         return Hits(
             triangle=triangle.reshape(shape),
             bary=bary.reshape(*shape, 3),
-            depth=depth.reshape(shape),
-            normal=normal.reshape(*shape, 3),
+            depth=result["t_hit"].numpy().reshape(shape),
+            normal=result["primitive_normals"].numpy().reshape(*shape, 3),
         )
 
     def cast(self, intrinsic: np.ndarray, camera_to_world: np.ndarray, width: int, height: int) -> Hits:

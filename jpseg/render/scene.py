@@ -227,12 +227,13 @@ def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOpt
     covered = np.zeros(mesh.num_vertices, dtype=bool)
     total = 0
     views = []
+    rays = np.empty((camera.height, camera.width, 6), dtype=np.float32)
     with reporter.task(
         f"{scene.id}: rendering {len(names)} {options.poses} views", total=len(names)
     ) as advance:
         for view in plan["views"]:
             pose = np.array(view["pose"], dtype=np.float64)
-            rays = pinhole_rays(camera.intrinsic, pose, camera.width, camera.height)
+            pinhole_rays(camera.intrinsic, pose, camera.width, camera.height, out=rays)
             hits = caster.cast_rays(rays)
             seen = marker.seen(hits)
             new = int(np.count_nonzero(~covered[seen]))
