@@ -11,9 +11,10 @@ def command() -> None:
 
 
 def _register() -> None:
-    from jpseg.cli import train_points
+    from jpseg.cli import train_image, train_points
 
     command.add_command(train_points.command)
+    command.add_command(train_image.command)
 
 
 _register()

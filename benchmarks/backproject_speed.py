@@ -1,0 +1,113 @@
+"""Back-projection speed: sparse accumulation vs the default network's forward pass and vs a direct
+dense implementation (upsample to full resolution, normalise, scatter-add per pixel).
+
+Targets (issue 5): per view, accumulation ≤ 25 % of the network's forward time and ≥ 10× faster
+than dense, with equal results (≤ 1e-5 after the final normalisation). Everything is measured
+side by side in one run (this machine's CPU time is shared and noisy), so read the ratios.
+
+    .venv/bin/python benchmarks/backproject_speed.py [--views 6] [--width 640 --height 480]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+import trimesh
+
+from jpseg.backproject import VertexAccumulator, dense_view_sums, finish
+from jpseg.image.network import NetworkConfig, build_network, count_flops
+from jpseg.render.cameras import look_at
+from jpseg.render.raycast import RayCaster
+
+
+def room_mesh(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A ~150 k-vertex room: a subdivided 6×5×3 m box seen from inside plus spheres and boxes."""
+    rng = np.random.default_rng(seed)
+    room = trimesh.creation.box(extents=(6.0, 5.0, 3.0))
+    room.invert()
+    parts = [room.subdivide_to_size(0.06)]
+    for _ in range(14):
+        s = trimesh.creation.icosphere(subdivisions=4, radius=rng.uniform(0.2, 0.5))
+        s.apply_translation(rng.uniform((-2.5, -2, -1.2), (2.5, 2, 0.5)))
+        parts.append(s)
+    for _ in range(8):
+        b = trimesh.creation.box(extents=rng.uniform(0.3, 1.2, 3)).subdivide_to_size(0.08)
+        b.apply_translation(rng.uniform((-2.5, -2, -1.2), (2.5, 2, 0.5)))
+        parts.append(b)
+    mesh = trimesh.util.concatenate(parts)
+    return np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int64)
+
+
+def steal() -> int:
+    with open("/proc/stat") as fh:
+        return int(fh.readline().split()[8])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--views", type=int, default=6)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    torch.manual_seed(args.seed)
+    vertices, faces = room_mesh(args.seed)
+    w, h = args.width, args.height
+    intrinsic = np.array([[577.87 * w / 640, 0, (w - 1) / 2], [0, 577.87 * w / 640, (h - 1) / 2], [0, 0, 1]])
+    caster = RayCaster(vertices, faces)
+    model = build_network(NetworkConfig.preset("small")).eval()
+    flops = count_flops(model, h, w)
+    print(f"mesh: {len(vertices)} vertices, {len(faces)} faces; view {w}x{h}; small network "
+          f"{flops / 1e9:.2f} GFLOPs per view")  # fmt: skip
+    image = torch.randint(0, 256, (1, 3, h, w), dtype=torch.uint8)
+    steal0 = time.time(), steal()
+    t_net, t_sparse, t_dense, t_cast, errors = [], [], [], [], []
+    sparse_acc = VertexAccumulator(len(vertices), faces, 256, 20)
+    dense_sum = np.zeros((len(vertices), 256))
+    with torch.inference_mode():
+        model(image)  # warm-up
+        for _ in range(args.views):
+            eye = rng.uniform((-2.0, -1.5, -0.5), (2.0, 1.5, 0.8))
+            pose = look_at(eye, rng.uniform((-3, -2.5, -1.5), (3, 2.5, 1.0)))
+            t0 = time.perf_counter()
+            hits = caster.cast(intrinsic, pose, w, h)
+            t1 = time.perf_counter()
+            feats, logits = model(image)
+            t2 = time.perf_counter()
+            sparse_acc.add(hits.triangle, hits.bary, feats[0], logits[0].softmax(0))
+            t3 = time.perf_counter()
+            dense_sum += dense_view_sums(hits.triangle, hits.bary, faces, feats[0], len(vertices))
+            t4 = time.perf_counter()
+            t_cast.append(t1 - t0)
+            t_net.append(t2 - t1)
+            t_sparse.append(t3 - t2)
+            t_dense.append(t4 - t3)
+    sparse_f, _, counts = sparse_acc.result()
+    dense_f = finish(dense_sum, np.zeros((len(vertices), 1)), counts)[0]
+
+    def unit(x: np.ndarray) -> np.ndarray:
+        return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-30)
+
+    errors = float(np.abs(unit(sparse_acc.features) - unit(dense_sum)).max())
+    wall, st = time.time() - steal0[0], steal() - steal0[1]
+    med = {k: float(np.median(v)) * 1000 for k, v in
+           {"cast": t_cast, "net": t_net, "sparse": t_sparse, "dense": t_dense}.items()}  # fmt: skip
+    print(
+        f"per view (median of {args.views}, ms): ray cast {med['cast']:.1f}, network forward "
+        f"{med['net']:.1f}, sparse accumulation {med['sparse']:.1f}, dense reference {med['dense']:.1f}"
+    )
+    print(
+        f"seen vertices: {int((counts > 0).sum())}; max |sparse - dense| after normalisation: {errors:.2e} "
+        f"(float16 outputs differ by {np.abs(sparse_f.astype(np.float32) - dense_f.astype(np.float32)).max():.1e})"
+    )
+    print(f"ratio sparse / network forward: {med['sparse'] / med['net']:.3f} (target <= 0.25)")
+    print(f"ratio dense / sparse: {med['dense'] / med['sparse']:.1f}x (target >= 10x)")
+    print(f"CPU steal during the run: {st / max(wall, 1e-9):.1f} ticks/s (100 = one whole core)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,412 @@
+"""Pixel features → vertex features (paper section 3.1, the "back-projection").
+
+For every view, each hit pixel's 256-d feature, bilinearly upsampled from the network's
+1/4-resolution map and L2-normalised per pixel (as the original code), goes to the three vertices of
+the triangle its ray hit, weighted by the barycentric weights; sums run over **all** pixels of all
+views (the original lost repeated vertices within a batch); each vertex's sum is finally
+unit-normalised. Vertices no pixel saw keep zeros, and a view count records how many views saw each
+vertex. Softmax class probabilities are accumulated the same way (without the per-pixel
+normalisation) and averaged, for the 2D-only "DeepLab" baseline.
+
+Speed: the full-resolution 256-channel map is never built. Bilinear upsampling and barycentric
+weights compose into one sparse linear map from low-resolution feature pixels to vertices
+(:func:`view_map`); the per-pixel L2 norm of the upsampled feature comes from dot products of
+neighbouring low-resolution features (:func:`pixel_norms`). Pixels of one triangle inside one
+bilinear cell are merged first, then the sparse matrix sums the remaining repeated
+(vertex, feature pixel) pairs, so a view costs one small sparse-dense product.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import torch
+import torch.nn.functional as F
+from scipy.spatial import cKDTree
+
+from jpseg.classes import index_to_nyu40
+from jpseg.errors import InputError
+from jpseg.image.data import read_color, resize_color
+from jpseg.image.network import network_from_weights
+from jpseg.io.atomic import write_json, write_npy
+from jpseg.io.benchmark import write_labels
+from jpseg.io.layout import features_dir, predictions_dir, views_dir
+from jpseg.io.mesh import write_labelled_ply
+from jpseg.io.scannet import SceneRef
+from jpseg.progress import NULL, Reporter
+from jpseg.render.raycast import RayCaster
+from jpseg.render.scene import RenderResult
+from jpseg.render.views import VIEWS_JSON, ViewSet, read_view_set
+
+#: The per-pixel normalisation divides by ``max(norm, NORM_EPS)`` (torch's ``F.normalize``).
+NORM_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class AxisTaps:
+    """Bilinear upsampling along one axis, as ``F.interpolate(mode="bilinear", align_corners=False)``:
+    output index ``i`` reads input ``lo[i]`` with weight ``1 - frac[i]`` and ``lo[i] + 1`` with
+    ``frac[i]``, indices into the input padded by one replicated sample at the end."""
+
+    lo: np.ndarray
+    frac: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def axis_taps(out_size: int, in_size: int) -> AxisTaps:
+    """The bilinear taps of one axis (torch's source index rule, clamped at the borders)."""
+    scale = in_size / out_size
+    src = np.maximum((np.arange(out_size, dtype=np.float64) + 0.5) * scale - 0.5, 0.0)
+    lo = np.minimum(np.floor(src).astype(np.int64), in_size - 1)
+    frac = np.where(lo < in_size - 1, src - lo, 0.0)
+    lo.setflags(write=False)
+    frac.setflags(write=False)
+    return AxisTaps(lo, frac)
+
+
+def padded_features(features: torch.Tensor) -> torch.Tensor:
+    """(C, h, w) → (C, h + 1, w + 1) with the last row and column replicated, so every bilinear
+    cell ``(y, x)`` reads its four corners at ``(y|y+1, x|x+1)`` without clamping."""
+    return F.pad(features[None], (0, 1, 0, 1), mode="replicate")[0]
+
+
+def pixel_norms(padded: torch.Tensor, y0: torch.Tensor, x0: torch.Tensor, ly: torch.Tensor,
+                lx: torch.Tensor) -> torch.Tensor:  # fmt: skip
+    """L2 norms (float64) of the bilinearly upsampled features of pixels whose cells are ``(y0, x0)``
+    with fractions ``(ly, lx)``, from the Gram terms of each cell's four corners:
+    ``‖Σ a_j F_j‖² = Σ_j Σ_k a_j a_k ⟨F_j, F_k⟩`` (no full-resolution map is built)."""
+    p = padded.float()
+
+    def at(t: torch.Tensor, dy: int, dx: int) -> torch.Tensor:
+        return t.reshape(-1)[(y0 + dy) * t.shape[1] + x0 + dx].double()
+
+    sq = (p * p).sum(0)  # ⟨F[y,x], F[y,x]⟩
+    right = (p[:, :, :-1] * p[:, :, 1:]).sum(0)  # ⟨F[y,x], F[y,x+1]⟩
+    down = (p[:, :-1, :] * p[:, 1:, :]).sum(0)  # ⟨F[y,x], F[y+1,x]⟩
+    diag = (p[:, :-1, :-1] * p[:, 1:, 1:]).sum(0)  # ⟨F[y,x], F[y+1,x+1]⟩
+    anti = (p[:, :-1, 1:] * p[:, 1:, :-1]).sum(0)  # ⟨F[y,x+1], F[y+1,x]⟩
+    ly, lx = ly.double(), lx.double()
+    a00, a01, a10, a11 = (1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx
+    norm2 = (
+        a00 * a00 * at(sq, 0, 0) + a01 * a01 * at(sq, 0, 1) + a10 * a10 * at(sq, 1, 0)
+        + a11 * a11 * at(sq, 1, 1)
+        + 2 * (a00 * a01 * at(right, 0, 0) + a10 * a11 * at(right, 1, 0) + a00 * a10 * at(down, 0, 0)
+               + a01 * a11 * at(down, 0, 1) + a00 * a11 * at(diag, 0, 0) + a01 * a10 * at(anti, 0, 0))
+    )  # fmt: skip
+    return norm2.clamp_min(0.0).sqrt()
+
+
+@lru_cache(maxsize=8)
+def _cell_order(height: int, width: int, low_h: int, low_w: int) -> torch.Tensor:
+    """Pixel indices (row-major flat) sorted by bilinear cell, then row-major inside a cell."""
+    cy = axis_taps(height, low_h).lo
+    cx = axis_taps(width, low_w).lo
+    cell = (cy[:, None] * (low_w + 1) + cx[None, :]).ravel()
+    return torch.from_numpy(np.argsort(cell, kind="stable"))
+
+
+@dataclass
+class ViewMap:
+    """One view's sparse linear map from padded low-resolution feature pixels to the vertices it saw.
+
+    Row ``r`` belongs to vertex ``vertices[r]``; ``feature_weights`` carry the per-pixel
+    normalisation, ``prob_weights`` do not (same sparsity pattern, CSR ``indptr``/``indices``).
+    """
+
+    vertices: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    feature_weights: np.ndarray
+    prob_weights: np.ndarray
+    num_columns: int
+
+    def apply(self, values: torch.Tensor, weights: np.ndarray) -> torch.Tensor:
+        """``M @ values`` for padded low-resolution ``values`` (C, h + 1, w + 1) → (rows, C)."""
+        dense = values.reshape(values.shape[0], -1).T.contiguous().float()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
+            matrix = torch.sparse_csr_tensor(
+                torch.from_numpy(self.indptr), torch.from_numpy(self.indices),
+                torch.from_numpy(weights), size=(len(self.vertices), self.num_columns),
+                check_invariants=False,
+            )  # fmt: skip
+            return matrix @ dense
+
+
+def view_map(triangle: np.ndarray, bary: np.ndarray, faces: torch.Tensor, low_shape: tuple[int, int],
+             padded: torch.Tensor | None, num_vertices: int) -> ViewMap:  # fmt: skip
+    """The sparse map of one view from ``triangle`` (H, W) hit faces (−1 miss), ``bary`` (H, W, 3)
+    and ``faces`` (F, 3) int64, to a feature map of ``low_shape``; ``padded`` is that map (see
+    :func:`padded_features`) whose per-pixel norms the feature weights divide by (``None``: ones)."""
+    height, width = triangle.shape
+    low_h, low_w = low_shape
+    num_columns = (low_h + 1) * (low_w + 1)
+    ty, tx = axis_taps(height, low_h), axis_taps(width, low_w)
+    order = _cell_order(height, width, low_h, low_w)
+    tri = torch.from_numpy(triangle.reshape(-1))[order]
+    keep = tri >= 0
+    pix, tri = order[keep], tri[keep]
+    if len(pix) == 0:
+        empty = np.zeros(0, np.float32)
+        return ViewMap(np.zeros(0, np.int64), np.zeros(1, np.int64), np.zeros(0, np.int64), empty, empty,
+                       num_columns)  # fmt: skip
+    row, col = pix // width, pix % width
+    y0, x0 = torch.tensor(ty.lo)[row], torch.tensor(tx.lo)[col]  # (copies of the read-only cached taps)
+    ly, lx = torch.tensor(ty.frac)[row], torch.tensor(tx.frac)[col]
+    corner = torch.stack([(1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx], dim=1).float()
+    cell = y0 * (low_w + 1) + x0
+    b = torch.from_numpy(bary.reshape(-1, 3))[pix].float()
+    if padded is None:
+        scaled = b
+    else:
+        scaled = b / pixel_norms(padded, y0, x0, ly, lx).clamp_min(NORM_EPS).float()[:, None]
+    # per pixel: vertex k × corner j weights, with (feature) and without (probability) normalisation
+    weights = (torch.cat([scaled, b], dim=1)[:, :, None] * corner[:, None, :]).reshape(len(pix), 24)
+    # merge runs of pixels with the same (triangle, cell): same 3 vertices and 4 feature pixels
+    start = torch.ones(len(pix), dtype=torch.bool)
+    start[1:] = (tri[1:] != tri[:-1]) | (cell[1:] != cell[:-1])
+    first = torch.nonzero(start).ravel()
+    lengths = torch.diff(first, append=torch.tensor([len(pix)]))
+    summed = torch.segment_reduce(weights, "sum", lengths=lengths, axis=0).reshape(-1, 2, 12)
+    rows = faces[tri[first]].repeat_interleave(4, dim=1).reshape(-1)  # vertex k for corner j
+    cols = (cell[first][:, None] + torch.tensor([0, 1, low_w + 1, low_w + 2])).repeat(1, 3).reshape(-1)
+    # compact the rows to the vertices this view saw
+    seen = torch.zeros(num_vertices, dtype=torch.bool)
+    seen[rows] = True
+    vertices = torch.nonzero(seen).ravel()
+    local = torch.cumsum(seen, 0) - 1
+    # one CSR build sums both weight sets: features ride in the real part, probabilities in the imaginary
+    data = torch.complex(summed[:, 0].reshape(-1), summed[:, 1].reshape(-1)).numpy()
+    matrix = sp.csr_matrix((data, (local[rows].numpy(), cols.numpy())), shape=(len(vertices), num_columns))
+    return ViewMap(
+        vertices=vertices.numpy(), indptr=matrix.indptr.astype(np.int64),
+        indices=matrix.indices.astype(np.int64), feature_weights=matrix.data.real.astype(np.float32),
+        prob_weights=matrix.data.imag.astype(np.float32), num_columns=num_columns,
+    )  # fmt: skip
+
+
+class VertexAccumulator:
+    """Sums view after view into per-vertex features, class probabilities and view counts."""
+
+    def __init__(self, num_vertices: int, faces: np.ndarray, feature_channels: int, num_classes: int):
+        self.num_vertices = int(num_vertices)
+        self.faces = torch.from_numpy(np.asarray(faces, dtype=np.int64))
+        self.features = np.zeros((self.num_vertices, feature_channels), dtype=np.float64)
+        self.probs = np.zeros((self.num_vertices, num_classes), dtype=np.float64)
+        self.counts = np.zeros(self.num_vertices, dtype=np.int32)
+        self.views = 0
+
+    def add(self, triangle: np.ndarray, bary: np.ndarray, features: torch.Tensor,
+            probs: torch.Tensor | None = None) -> int:  # fmt: skip
+        """Add one view: hits (H, W) and (H, W, 3), features (C, h, w), probabilities (K, h, w).
+        Returns the number of vertices the view saw."""
+        feats = padded_features(features.float())
+        vmap = view_map(triangle, bary, self.faces, tuple(features.shape[1:]), feats, self.num_vertices)
+        index = vmap.vertices  # unique, so fancy-index += adds every row once (torch's index_add_ is slower)
+        if len(index):
+            self.features[index] += vmap.apply(feats, vmap.feature_weights).numpy()
+            if probs is not None:
+                self.probs[index] += vmap.apply(padded_features(probs.float()), vmap.prob_weights).numpy()
+        self.counts[vmap.vertices] += 1
+        self.views += 1
+        return len(vmap.vertices)
+
+    def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(features N×C float16 unit rows, probabilities N×K float16 rows summing to 1, counts);
+        unseen vertices get zero rows."""
+        return finish(self.features, self.probs, self.counts)
+
+
+def finish(features: np.ndarray, probs: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Unit-normalise the feature sums and turn the probability sums into averages (float16)."""
+    norm = np.linalg.norm(features, axis=1, keepdims=True)
+    feats = np.divide(features, norm, out=np.zeros_like(features), where=norm > 0)
+    total = probs.sum(axis=1, keepdims=True)
+    prob = np.divide(probs, total, out=np.zeros_like(probs), where=total > 0)
+    return feats.astype(np.float16), prob.astype(np.float16), counts.copy()
+
+
+def dense_view_sums(triangle: np.ndarray, bary: np.ndarray, faces: np.ndarray, features: torch.Tensor,
+                    num_vertices: int) -> np.ndarray:  # fmt: skip
+    """The direct reference for one view: upsample to full resolution, L2-normalise every pixel,
+    scatter-add ``bary · feature`` into the three vertices. (N, C) float64 sums.
+
+    This materialises H×W×C floats; it exists to check and benchmark :class:`VertexAccumulator`."""
+    height, width = triangle.shape
+    up = F.interpolate(features[None].float(), size=(height, width), mode="bilinear", align_corners=False)[0]
+    up = F.normalize(up, dim=0, eps=NORM_EPS).reshape(up.shape[0], -1).T
+    hit = torch.from_numpy(triangle.ravel() >= 0)
+    tri = torch.from_numpy(triangle.ravel()[hit.numpy()])
+    b = torch.from_numpy(bary.reshape(-1, 3)[hit.numpy()]).double()
+    pix = up[hit].double()
+    out = torch.zeros(num_vertices, up.shape[1], dtype=torch.float64)
+    face_t = torch.from_numpy(np.asarray(faces, dtype=np.int64))
+    for k in range(3):
+        out.index_add_(0, face_t[tri, k], b[:, k : k + 1] * pix)
+    return out.numpy()
+
+
+# ---------------------------------------------------------------------------------------------
+# the stage: a scene's view set → features.npy, probs.npy, counts.npy, features.json
+
+FEATURES_JSON = "features.json"
+OUTPUT_FILES = ("features.npy", "probs.npy", "counts.npy")
+
+
+@dataclass(frozen=True)
+class BackprojectOptions:
+    """Settings of one back-projection (recorded in ``features.json``)."""
+
+    source: str = "synthetic"
+    labels: bool = False  # also write the 2D-only prediction (benchmark .txt + labelled PLY)
+    batch_size: int = 8
+    threads: int = 0  # ray-casting threads (0 = open3d's choice)
+
+
+class BackprojectResult(RenderResult):
+    """What one scene's back-projection did, for summaries and ``--json`` (render's result shape)."""
+
+
+def _stamp(path: Path) -> list[int]:
+    st = path.stat()
+    return [st.st_size, st.st_mtime_ns]
+
+
+def open_view_set(scene: SceneRef, root: Path, source: str) -> ViewSet:
+    """The scene's finished view set, or an InputError telling the user to render it."""
+    folder = views_dir(root, scene.id, source)
+    if not (folder / VIEWS_JSON).is_file():
+        raise InputError(f"scene {scene.id} has no {source} view set: run `jpseg render {scene.mesh_path.parent}"
+                         f"{' --poses sfm' if source == 'sfm' else ''}` first", folder)  # fmt: skip
+    return read_view_set(folder)
+
+
+def network_size(meta: dict[str, Any], views: ViewSet) -> tuple[int, int]:
+    """The (width, height) the network runs at: its training image size, else the views' size."""
+    size = meta.get("config", {}).get("image_size")
+    return (int(size[0]), int(size[1])) if size else (views.width, views.height)
+
+
+def backproject_scene(scene: SceneRef, root: Path, weights: Path, options: BackprojectOptions = BackprojectOptions(),
+                      device: torch.device | str = "cpu", force: bool = False,
+                      reporter: Reporter = NULL) -> BackprojectResult:  # fmt: skip
+    """Back-project the network's features of every view of the scene's view set onto its vertices.
+
+    Skips the work when ``features.json`` records the same view set, weights and settings (unless
+    ``force``); with ``options.labels`` the 2D-only prediction is (re)written from ``probs.npy``."""
+    views = open_view_set(scene, root, options.source)
+    out = features_dir(root, scene.id, options.source)
+    weights = Path(weights)
+    settings = {"views": str(views.dir), "views_json": _stamp(views.dir / VIEWS_JSON),
+                "weights": str(weights), "weights_file": _stamp(weights) if weights.is_file() else None,
+                "batch_size": options.batch_size}  # fmt: skip
+    mesh = scene.read_mesh()
+    if mesh.is_point_cloud:
+        raise InputError("has no faces: back-projection needs a triangle mesh", scene.mesh_path)
+    expected = views.meta.get("num_vertices")
+    if expected is not None and int(expected) != mesh.num_vertices:
+        raise InputError(f"the view set was rendered from a mesh with {expected} vertices, this one has "
+                         f"{mesh.num_vertices}: run `jpseg render --force`", views.dir)  # fmt: skip
+    done = _finished(out, settings)
+    if done is not None and not force:
+        stats = done["stats"]
+        if options.labels:
+            stats = {**stats, **_write_prediction(scene, root, mesh, np.load(out / "probs.npy"),
+                                                  np.load(out / "counts.npy"))}  # fmt: skip
+        return BackprojectResult(scene.id, out, True, stats)
+    model, meta = network_from_weights(weights, device)
+    start = time.perf_counter()
+    size = network_size(meta, views)
+    acc = VertexAccumulator(
+        mesh.num_vertices, mesh.faces, model.config.feature_channels, model.config.num_classes
+    )
+    caster = RayCaster(mesh.vertices, mesh.faces, nthreads=options.threads)
+    names = views.names
+    batches = [names[i : i + options.batch_size] for i in range(0, len(names), options.batch_size)]
+    timing = {"cast_and_load": 0.0, "network": 0.0, "accumulate": 0.0}
+
+    def prepare(batch: list[str]) -> tuple[torch.Tensor, list[Any], float]:
+        t = time.perf_counter()
+        images = np.stack([resize_color(read_color(views.color_path(n)), size) for n in batch])
+        hits = [caster.cast(views.intrinsic, views.pose(n), views.width, views.height) for n in batch]
+        return torch.from_numpy(images).permute(0, 3, 1, 2).contiguous(), hits, time.perf_counter() - t
+
+    seen_per_view = []
+    # the next batch's rays are cast (open3d releases the GIL) while the network runs on this one
+    with ThreadPoolExecutor(max_workers=1) as pool, torch.inference_mode(), \
+            reporter.task(f"back-projecting {scene.id}", total=len(names)) as advance:  # fmt: skip
+        pending: Future | None = pool.submit(prepare, batches[0]) if batches else None
+        for i in range(len(batches)):
+            images, hits, t_prep = pending.result()
+            pending = pool.submit(prepare, batches[i + 1]) if i + 1 < len(batches) else None
+            timing["cast_and_load"] += t_prep
+            t = time.perf_counter()
+            feats, logits = model(images.to(device))
+            probs = logits.float().softmax(dim=1).cpu()
+            feats = feats.float().cpu()
+            timing["network"] += time.perf_counter() - t
+            t = time.perf_counter()
+            for b, h in enumerate(hits):
+                seen_per_view.append(acc.add(h.triangle, h.bary, feats[b], probs[b]))
+            timing["accumulate"] += time.perf_counter() - t
+            advance(len(hits))
+    features, probs_v, counts = acc.result()
+    write_npy(out / "features.npy", features)
+    write_npy(out / "probs.npy", probs_v)
+    write_npy(out / "counts.npy", counts)
+    seen = int((counts > 0).sum())
+    stats = {
+        "views": len(names), "num_vertices": mesh.num_vertices, "seen_vertices": seen,
+        "coverage": seen / max(mesh.num_vertices, 1), "network_size": list(size),
+        "view_size": [views.width, views.height], "feature_channels": int(features.shape[1]),
+        "mean_vertices_per_view": float(np.mean(seen_per_view)) if seen_per_view else 0.0,
+        "seconds": time.perf_counter() - start, "seconds_by_part": timing, "device": str(device),
+    }  # fmt: skip
+    write_json(out / FEATURES_JSON, {"scene_id": scene.id, "source": options.source, "mesh": str(scene.mesh_path),
+                                     "settings": settings, "options": asdict(options), "stats": stats})  # fmt: skip
+    if options.labels:
+        stats.update(_write_prediction(scene, root, mesh, probs_v, counts))
+    return BackprojectResult(scene.id, out, False, stats)
+
+
+def _finished(out: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """The recorded ``features.json`` if it matches ``settings`` and every output exists."""
+    path = out / FEATURES_JSON
+    if not path.is_file() or not all((out / f).is_file() for f in OUTPUT_FILES):
+        return None
+    try:
+        meta = json.loads(path.read_text("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    return meta if meta.get("settings") == settings else None
+
+
+def labels_from_probs(vertices: np.ndarray, probs: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """The 2D-only labels (nyu40 ids): argmax of the averaged probabilities where a view saw the
+    vertex, else the label of the nearest seen vertex (all 0 when no vertex was seen)."""
+    seen = counts > 0
+    if not seen.any():
+        return np.zeros(len(vertices), dtype=np.int32)
+    index = np.asarray(probs, np.float32).argmax(axis=1)
+    if not seen.all():
+        _, nearest = cKDTree(vertices[seen]).query(vertices[~seen])
+        index[~seen] = index[seen][nearest]
+    return index_to_nyu40(index).astype(np.int32)
+
+
+def _write_prediction(scene: SceneRef, root: Path, mesh: Any, probs: np.ndarray,
+                      counts: np.ndarray) -> dict[str, Any]:  # fmt: skip
+    labels = labels_from_probs(mesh.vertices, probs, counts)
+    folder = predictions_dir(root)
+    write_labels(folder / f"{scene.id}.txt", labels)
+    write_labelled_ply(folder / f"{scene.id}_labels.ply", mesh.vertices, mesh.faces, labels)
+    return {"prediction": str(folder / f"{scene.id}.txt")}

@@ -1,0 +1,111 @@
+"""``jpseg train image``: train the 2D segmentation network on rendered views."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+
+from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.image.network import ENCODERS, NetworkConfig
+from jpseg.io.layout import POSE_SOURCES, output_root
+from jpseg.io.scannet import data_root_from, resolve_scenes
+from jpseg.train.common import choose_device
+
+
+def _size(_ctx: click.Context, _param: click.Parameter, value: str) -> list[int]:
+    try:
+        w, h = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"{value!r} is not WIDTHxHEIGHT (e.g. 160x120)") from None
+    return [w, h]
+
+
+@click.command("image")
+@click.argument("scenes", nargs=-1)
+@click.option("--split", help="Train on this split of --data-root [train, when no SCENES are given].")
+@click.option("--val", "val_paths", multiple=True, help="A validation scene (folder or mesh); repeatable.")
+@click.option("--val-split", help="Validate on this split of --data-root [val, when no --val is given].")
+@click.option(
+    "--data-root", type=click.Path(path_type=Path), help="Scene folders for splits [$JPSEG_DATA_ROOT]."
+)
+@click.option("--out", "out_root", type=click.Path(path_type=Path),
+              help="Output root holding the rendered views [$JPSEG_OUT].")  # fmt: skip
+@click.option("--run", "run_dir", type=click.Path(path_type=Path),
+              help="Run folder: checkpoints, weights, log [OUT/runs/image-ENCODER].")  # fmt: skip
+@click.option("--source", "sources", type=click.Choice(POSE_SOURCES), multiple=True,
+              help="View sets to train on; repeatable [synthetic].")  # fmt: skip
+@click.option("--encoder", type=click.Choice(ENCODERS), default="small", show_default=True,
+              help="small: CPU default; large: ResNet-34-style, for GPUs.")  # fmt: skip
+@click.option("--image-size", default="160x120", show_default=True, callback=_size,
+              help="Network input WIDTHxHEIGHT; views are resized to it (backproject uses it too).")  # fmt: skip
+@click.option("--batch-size", type=click.IntRange(1), default=8, show_default=True)
+@click.option("--epochs", type=click.IntRange(1), default=20, show_default=True)
+@click.option("--optimizer", type=click.Choice(["adam", "sgd"]), default="adam", show_default=True)
+@click.option(
+    "--lr", type=click.FloatRange(min=0, min_open=True), help="Base learning rate [adam 1e-3, sgd 1e-2]."
+)
+@click.option("--weight-decay", type=click.FloatRange(min=0), default=1e-4, show_default=True)
+@click.option("--class-weighted", is_flag=True, help="Weight the loss by 1/ln(1.2 + class pixel share).")
+@click.option("--scale", nargs=2, type=float, default=(0.75, 1.5), show_default=True,
+              help="Random scale range of the augmentation (1 1: none).")  # fmt: skip
+@click.option("--no-flip", is_flag=True, help="No random horizontal flips.")
+@click.option("--jitter", type=click.FloatRange(0, 1), default=0.25, show_default=True,
+              help="Colour jitter amount (brightness, contrast, saturation).")  # fmt: skip
+@click.option("--val-stride", type=click.IntRange(1), default=1, show_default=True,
+              help="Validate on every N-th view of each val scene.")  # fmt: skip
+@click.option("--init", type=click.Path(path_type=Path), help="Start from these image weights.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
+@click.option("--bf16", is_flag=True, help="bfloat16 autocast (fast on AMX CPUs and recent GPUs).")
+@click.option("--threads", type=click.IntRange(0), default=0, show_default=True,
+              help="torch CPU threads (0 = torch's default).")  # fmt: skip
+@click.option("--resume", is_flag=True, help="Continue the run in the run folder.")
+@click.option("--force", is_flag=True, help="Start over even if the run folder holds a run.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
+@common_options
+def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ...], val_split: str | None,
+            data_root: Path | None, out_root: Path | None, run_dir: Path | None, sources: tuple[str, ...],
+            encoder: str, image_size: list[int], batch_size: int, epochs: int, optimizer: str,
+            lr: float | None, weight_decay: float, class_weighted: bool, scale: tuple[float, float],
+            no_flip: bool, jitter: float, val_stride: int, init: Path | None, seed: int, device: str,
+            bf16: bool, threads: int, resume: bool, force: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
+    """Train the 2D network on the rendered colour + label views of SCENES (or a --split).
+
+    \b
+    jpseg render --data-root synth --split train && jpseg render --data-root synth --split val
+    jpseg train image --data-root synth --epochs 20 --image-size 160x120
+    jpseg train image --data-root synth --resume            # continue after an interruption
+
+    Each epoch ends with the 2D val mIoU; the run keeps best.safetensors and last.safetensors.
+    """
+    import torch
+
+    from jpseg.train.image import ImageTrainConfig, train_image
+
+    if threads:
+        torch.set_num_threads(threads)
+    root = data_root_from(data_root)
+    train_refs = resolve_scenes(scenes, root, split or (None if scenes else "train"))
+    val_refs = resolve_scenes(val_paths, root, val_split or (None if val_paths or scenes else "val"))
+    out = output_root(out_root)
+    cfg = ImageTrainConfig(
+        network=NetworkConfig.preset(encoder).to_dict(), image_size=image_size,
+        sources=list(sources or ("synthetic",)), batch_size=batch_size, epochs=epochs, optimizer=optimizer,
+        lr=lr if lr is not None else (1e-3 if optimizer == "adam" else 1e-2), weight_decay=weight_decay,
+        class_weighted=class_weighted, scale=list(scale), flip=not no_flip, jitter=jitter,
+        val_stride=val_stride, bf16=bf16, seed=seed, init=str(init) if init else None,
+    )  # fmt: skip
+    run = run_dir or out / "runs" / f"image-{encoder}"
+    result = train_image(cfg, train_refs, val_refs, run, out, choose_device(device), resume=resume, force=force,
+                         reporter=reporter(quiet or as_json))  # fmt: skip
+    if as_json:
+        print_json(result)
+    elif not quiet:
+        best = result.get("best_val_miou")
+        base = (result.get("majority_baseline") or {}).get("miou")
+        console.print(f"trained {result['steps']} steps on {result['train_views']} views; last loss "
+                      f"{result['last_loss']:.4f}" + (f"; best val mIoU {best:.4f}" if best is not None else "")
+                      + (f" (majority-class baseline {base:.4f})" if base is not None and not math.isnan(base)
+                         else "") + f"; weights in {result['run_dir']}")  # fmt: skip

@@ -1,0 +1,1 @@
+"""The 2D segmentation network and its training data."""

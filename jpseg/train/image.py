@@ -1,0 +1,291 @@
+"""Training loop of the 2D network (``jpseg train image``).
+
+Data: the rendered colour + label images of the training scenes' view sets (any pose sources),
+held in memory at ``image_size``; validation on every ``val_stride``-th view of the val scenes
+(the original's 2D validation used every 5th). Loss: cross entropy with 255 ignored, optionally
+class-weighted (PointNet++'s ``1 / ln(1.2 + f_c)`` of the training pixel shares); logits are
+upsampled bilinearly to the label size first, as DeepLab does. Adam or SGD (momentum 0.9) with a
+polynomial decay ``(1 − step/T)^0.9`` to 0 (the original's schedule).
+
+Determinism: step ``s`` takes its views from a per-epoch permutation drawn with
+``default_rng([seed, epoch])`` and augments sample ``b`` with ``default_rng([seed, s, b])``, so
+the data never depends on what ran before; dropout draws from the torch RNG, which checkpoints
+capture. ``resume`` therefore continues exactly where the last checkpoint stopped.
+
+2D val mIoU counts pixels exactly as the 3D benchmark counts vertices (``jpseg.evaluate``).
+After each epoch the run keeps ``last.safetensors`` and, when val mIoU improved,
+``best.safetensors``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from jpseg.classes import IGNORE_INDEX, index_to_nyu40
+from jpseg.errors import InputError
+from jpseg.evaluate import class_scores, confusion_matrix, mean_iou
+from jpseg.image.data import Augment, ImageSet
+from jpseg.image.network import DeepLab, NetworkConfig, build_network
+from jpseg.io.layout import views_dir
+from jpseg.io.scannet import SceneRef
+from jpseg.points.data import class_weights
+from jpseg.progress import NULL, Reporter
+from jpseg.render.views import read_view_set
+from jpseg.train.common import CsvLog, ResumeState, RunDir, seed_everything
+from jpseg.weights import load_weights
+
+LOG_FIELDS = ["epoch", "lr", "loss", "images_per_s", "val_miou", "val_accuracy"]
+OPTIMIZERS = ("adam", "sgd")
+
+
+@dataclass
+class ImageTrainConfig:
+    """Settings of one run (saved in the run folder and inside the weights; ``backproject`` reads
+    ``network`` and ``image_size`` from there)."""
+
+    network: dict[str, Any] = field(default_factory=lambda: NetworkConfig().to_dict())
+    image_size: list[int] = field(default_factory=lambda: [160, 120])  # network input (width, height)
+    sources: list[str] = field(default_factory=lambda: ["synthetic"])
+    batch_size: int = 8
+    epochs: int = 20
+    optimizer: str = "adam"
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    power: float = 0.9
+    class_weighted: bool = False
+    scale: list[float] = field(default_factory=lambda: [0.75, 1.5])
+    flip: bool = True
+    jitter: float = 0.25
+    val_stride: int = 1
+    log_every: int = 20
+    checkpoint_every: int = 200
+    bf16: bool = False
+    seed: int = 0
+    init: str | None = None  # weights file the network started from
+
+    def check(self) -> None:
+        if self.optimizer not in OPTIMIZERS:
+            raise InputError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
+        w, h = self.image_size
+        if w < 16 or h < 16:
+            raise InputError(f"image size {w}x{h} is too small (at least 16x16)")
+        lo, hi = self.scale
+        if not 0 < lo <= hi:
+            raise InputError(f"scale range {lo}..{hi} is not a valid range")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @property
+    def augment(self) -> Augment:
+        return Augment(scale=(self.scale[0], self.scale[1]), flip=self.flip, jitter=self.jitter)
+
+
+def labelled_views(scenes: list[SceneRef], root: Path, sources: list[str], stride: int = 1,
+                   reporter: Reporter = NULL) -> list[tuple[Path, Path]]:  # fmt: skip
+    """(colour, label) paths of every ``stride``-th view of the scenes' labelled view sets.
+
+    Scenes without any such view set are skipped with a warning; none at all is an error."""
+    pairs: list[tuple[Path, Path]] = []
+    missing = []
+    for scene in scenes:
+        found = False
+        for source in sources:
+            folder = views_dir(root, scene.id, source)
+            if not (folder / "views.json").is_file():
+                continue
+            views = read_view_set(folder)
+            if not views.has_labels:
+                continue
+            found = True
+            pairs.extend((views.color_path(n), views.label_path(n)) for n in views.names[::stride])
+        if not found:
+            missing.append(scene.id)
+    if missing and len(missing) == len(scenes):
+        raise InputError(f"no labelled {'/'.join(sources)} view sets for these scenes: run `jpseg render` "
+                         "first", root)  # fmt: skip
+    if missing:
+        reporter.warn(f"{len(missing)} scene(s) have no labelled view set and are skipped: "
+                      f"{', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}")  # fmt: skip
+    return pairs
+
+
+def segmentation_loss(
+    logits: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor | None
+) -> torch.Tensor:
+    """Cross entropy of 1/4-resolution logits upsampled to the labels' size; 255 ignored; with
+    class weights the sum is divided by the summed weights of the counted pixels."""
+    up = F.interpolate(logits.float(), size=labels.shape[1:], mode="bilinear", align_corners=False)
+    return F.cross_entropy(up, labels, weight=weights, ignore_index=IGNORE_INDEX)
+
+
+@torch.inference_mode()
+def evaluate_2d(model: DeepLab, images: ImageSet, device: torch.device, batch_size: int = 16,
+                bf16: bool = False, reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
+    """Pixel mIoU and accuracy of the network on a set of views (nyu40 counting as ScanNet's)."""
+    was_training = model.training
+    model.eval()
+    confusion = np.zeros((41, 41), dtype=np.uint64)
+    with reporter.task("validating", total=len(images)) as advance:
+        for start in range(0, len(images), batch_size):
+            idx = np.arange(start, min(start + batch_size, len(images)))
+            colors, labels = images.batch(idx, Augment.none())
+            with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=bf16):
+                _, logits = model(colors.to(device))
+            up = F.interpolate(logits.float(), size=labels.shape[1:], mode="bilinear", align_corners=False)
+            pred = up.argmax(1).cpu().numpy()
+            lab = labels.numpy()
+            keep = lab != IGNORE_INDEX
+            confusion += confusion_matrix(index_to_nyu40(lab[keep]), index_to_nyu40(pred[keep]))
+            advance(len(idx))
+    model.train(was_training)
+    return confusion_summary(confusion)
+
+
+def confusion_summary(confusion: np.ndarray) -> dict[str, Any]:
+    """mIoU, accuracy and per-class IoU of a 41×41 confusion matrix."""
+    scores = class_scores(confusion)
+    total = sum(s.tp + s.fn for s in scores)
+    return {
+        "miou": mean_iou(s.iou for s in scores),
+        "accuracy": sum(s.tp for s in scores) / total if total else math.nan,
+        "class_iou": {s.name: (None if math.isnan(s.iou) else s.iou) for s in scores},
+    }
+
+
+def majority_baseline(train: ImageSet, val: ImageSet) -> dict[str, Any]:
+    """Scores of predicting the most frequent training class for every val pixel."""
+    majority = int(np.argmax(train.class_counts()))
+    lab = val.labels[val.labels != IGNORE_INDEX]
+    pred = np.full(lab.shape, majority)
+    out = confusion_summary(confusion_matrix(index_to_nyu40(lab), index_to_nyu40(pred)))
+    out["class"] = int(index_to_nyu40(np.array([majority]))[0])
+    return out
+
+
+def lr_factor(step: int, total: int, power: float) -> float:
+    """The polynomial decay ``(1 − step/total)^power``."""
+    return (1.0 - min(step, total) / total) ** power
+
+
+def _optimizer(cfg: ImageTrainConfig, model: torch.nn.Module) -> torch.optim.Optimizer:
+    if cfg.optimizer == "adam":
+        return torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    return torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=0.9, weight_decay=cfg.weight_decay)
+
+
+def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: list[SceneRef], run_dir: Path,
+                views_root: Path, device: torch.device | str = "cpu", resume: bool = False,
+                force: bool = False, reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
+    """Train (or, with ``resume``, continue) a run in ``run_dir`` on the view sets under
+    ``views_root``; returns the summary also written there."""
+    cfg.check()
+    if not train_refs:
+        raise InputError("no training scenes", run_dir)
+    device = torch.device(device)
+    seed_everything(cfg.seed)
+    generator = np.random.default_rng(cfg.seed)  # checkpoints carry it; the data use per-step seeds
+    size = (cfg.image_size[0], cfg.image_size[1])
+    train = ImageSet.load(labelled_views(train_refs, views_root, cfg.sources, 1, reporter), size, reporter,
+                          "loading training views")  # fmt: skip
+    val = ImageSet.load(labelled_views(val_refs, views_root, cfg.sources, cfg.val_stride, reporter), size,
+                        reporter, "loading val views") if val_refs else None  # fmt: skip
+    if len(train) < cfg.batch_size:
+        raise InputError(f"only {len(train)} training views for batch size {cfg.batch_size}", views_root)
+    counts = train.class_counts()
+    weights = torch.from_numpy(class_weights(counts)).to(device) if cfg.class_weighted else None
+
+    model = build_network(cfg.network).to(device)
+    if cfg.init:
+        state, _ = load_weights(cfg.init, "image")
+        try:
+            model.load_state_dict(state)
+        except RuntimeError:
+            raise InputError(
+                "these weights do not fit the chosen network (another encoder?)", cfg.init
+            ) from None
+    optimizer = _optimizer(cfg, model)
+    steps_per_epoch = len(train) // cfg.batch_size
+    total = steps_per_epoch * cfg.epochs
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, total, cfg.power))
+    run = RunDir(run_dir, "image", cfg.to_dict())
+    state = ResumeState()
+    if resume:
+        state = run.load_resume(model, optimizer, scheduler, generator)
+    elif run.resume_path.exists() and not force:
+        raise InputError("run folder already holds a run: pass --resume to continue it, --force to start "
+                         "over, or choose another folder", run_dir)  # fmt: skip
+    log = CsvLog(run.path / "log.csv", LOG_FIELDS, resume_step=state.step if resume else None)
+    baseline = majority_baseline(train, val) if val is not None and len(val) else None
+    info: dict[str, Any] = {
+        "train_views": len(train), "val_views": len(val) if val is not None else 0,
+        "train_scenes": [s.id for s in train_refs], "val_scenes": [s.id for s in val_refs],
+        "class_pixels": counts.tolist(), "majority_baseline": baseline,
+    }  # fmt: skip
+    history: list[dict[str, Any]] = state.extra.get("history", [])
+    model.train()
+    losses: list[float] = []
+    t_mark, n_mark = time.perf_counter(), 0
+    with reporter.task("training", total=total) as advance:
+        advance(state.step)
+        while state.step < total:
+            epoch, within = divmod(state.step, steps_per_epoch)
+            order = np.random.default_rng([cfg.seed, epoch]).permutation(len(train))
+            idx = order[within * cfg.batch_size : (within + 1) * cfg.batch_size]
+            rngs = [np.random.default_rng([cfg.seed, state.step, b]) for b in range(len(idx))]
+            colors, labels = train.batch(idx, cfg.augment, rngs)
+            with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
+                _, logits = model(colors.to(device))
+            loss = segmentation_loss(logits, labels.to(device), weights)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            state.step += 1
+            losses.append(float(loss.detach()))
+            n_mark += len(idx)
+            speed = n_mark / max(time.perf_counter() - t_mark, 1e-9)
+            advance(1, epoch=epoch, loss=float(np.mean(losses[-20:])), img_s=speed)
+            end_of_epoch = state.step % steps_per_epoch == 0
+            row: dict[str, Any] = {}
+            if end_of_epoch and val is not None and len(val):
+                result = evaluate_2d(model, val, device, bf16=cfg.bf16)
+                row = {"val_miou": result["miou"], "val_accuracy": result["accuracy"]}
+                history.append({"epoch": epoch, "step": state.step, **result})
+                reporter.info(f"epoch {epoch}: loss {np.mean(losses[-steps_per_epoch:]):.4f}, "
+                              f"val mIoU {result['miou']:.4f}, pixel accuracy {result['accuracy']:.4f}")  # fmt: skip
+                if result["miou"] > state.best_score:
+                    state.best_score = result["miou"]
+                    run.save_weights("best", model, {**_training(state, epoch, info), "val": result})
+            if state.step % cfg.log_every == 0 or end_of_epoch:
+                log.log(state.step, epoch=epoch, lr=scheduler.get_last_lr()[0],
+                        loss=float(np.mean(losses[-cfg.log_every:])), images_per_s=speed, **row)  # fmt: skip
+            if end_of_epoch:
+                run.save_weights("last", model, _training(state, epoch, info))
+            if end_of_epoch or state.step % cfg.checkpoint_every == 0:
+                state.extra["history"] = history
+                run.save_resume(model, optimizer, scheduler, state, generator)
+            if end_of_epoch:
+                t_mark, n_mark = time.perf_counter(), 0
+    summary = {
+        "run_dir": str(run.path), "steps": state.step, "epochs": cfg.epochs,
+        "last_loss": losses[-1] if losses else None,
+        "best_val_miou": state.best_score if math.isfinite(state.best_score) else None,
+        "history": [{k: h[k] for k in ("epoch", "step", "miou", "accuracy")} for h in history],
+        **info,
+    }  # fmt: skip
+    run.write_summary(summary)
+    return summary
+
+
+def _training(state: ResumeState, epoch: int, info: dict[str, Any]) -> dict[str, Any]:
+    return {"steps": state.step, "epoch": epoch, "best_val_miou": state.best_score
+            if math.isfinite(state.best_score) else None, **info}  # fmt: skip
