@@ -10,6 +10,11 @@ from jpseg.cli.common import common_options, console, print_json, reporter
 from jpseg.synth import SynthSettings, generate_dataset
 
 
+def _fraction(split: str, default: float):
+    return click.option(f"--{split}", f"{split}_f", type=click.FloatRange(0, 1), default=default, show_default=True,
+                        help=f"Fraction of the scenes in the {split} split.")  # fmt: skip
+
+
 @click.command("synth")
 @click.argument("out_dir", type=click.Path(path_type=Path))
 @click.option(
@@ -18,30 +23,9 @@ from jpseg.synth import SynthSettings, generate_dataset
 @click.option(
     "--seed", type=int, default=0, show_default=True, help="Random seed; the same seed gives the same bytes."
 )
-@click.option(
-    "--train",
-    "train_f",
-    type=click.FloatRange(0, 1),
-    default=0.7,
-    show_default=True,
-    help="Fraction of scenes in the train split.",
-)
-@click.option(
-    "--val",
-    "val_f",
-    type=click.FloatRange(0, 1),
-    default=0.2,
-    show_default=True,
-    help="Fraction in the val split.",
-)
-@click.option(
-    "--test",
-    "test_f",
-    type=click.FloatRange(0, 1),
-    default=0.1,
-    show_default=True,
-    help="Fraction in the test split.",
-)
+@_fraction("train", 0.7)
+@_fraction("val", 0.2)
+@_fraction("test", 0.1)
 @click.option(
     "--sens",
     is_flag=True,

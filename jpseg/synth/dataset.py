@@ -109,9 +109,9 @@ def generate_dataset(
             scene = generate_scene(sid, kind, rng, settings.spacing, settings.frames)
             write_scene(out / sid, scene)
             if settings.sens:
-                from jpseg.synth.sensor import write_scene_sens
+                from jpseg.synth.sensor import write_scene_sens  # loads open3d: only when asked
 
-                write_scene_sens(out / sid / f"{sid}.sens", scene)
+                write_scene_sens(out / sid / f"{sid}.sens", scene, reporter)
             scenes[sid] = {"settings": settings.key(), "sceneType": scene.scene_type, "vertices": int(len(scene.vertices)),
                            "faces": int(len(scene.faces)), "frames": int(len(scene.poses))}  # fmt: skip
             write_json(out / MANIFEST, {"scenes": scenes})

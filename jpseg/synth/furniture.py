@@ -106,7 +106,7 @@ def _pillow(rng: np.random.Generator, cx: float, cy: float, z: float, w: float) 
     )
 
 
-def bed(rng: np.random.Generator) -> Group:
+def bed(rng: np.random.Generator, nightstands: bool = True) -> Group:
     """A bed with headboard, mattress and pillows; nightstands (and lamps) beside it."""
     w = float(rng.choice([0.95, 1.4, 1.6, 1.8])) + rng.uniform(-0.05, 0.05)
     length = rng.uniform(1.95, 2.15)
@@ -127,7 +127,7 @@ def bed(rng: np.random.Generator) -> Group:
         items.append(Item("blanket", [box(-w / 2 + 0.01, w / 2 - 0.01, hy - 0.6, hy - 0.01, mattress_top,
                                           mattress_top + 0.03, blanket)]))  # fmt: skip
     half_w = w / 2
-    sides = [s for s in (-1, 1) if rng.random() < 0.75]
+    sides = [s for s in (-1, 1) if rng.random() < 0.75 and nightstands]
     for s in sides:
         nw = rng.uniform(0.4, 0.55)
         stand = nightstand(rng, nw)
@@ -136,7 +136,7 @@ def bed(rng: np.random.Generator) -> Group:
             it.pose = compose((x, -hy + 0.25, 0.0), it.pose)
         items += stand
         half_w = max(half_w, abs(x) + nw / 2)
-    return Group(items, (half_w, hy), True, 0.6, "bed")
+    return Group(items, (half_w, hy), True, 0.4, "bed")
 
 
 def nightstand(rng: np.random.Generator, w: float) -> list[Item]:
@@ -225,11 +225,15 @@ def table(rng: np.random.Generator, kind: str | None = None) -> Item:
     )
 
 
-def dining_set(rng: np.random.Generator, kind: str = "dining table", big: bool = False) -> Group:
-    """A table in the open with chairs around it, facing it."""
+def dining_set(
+    rng: np.random.Generator, kind: str = "dining table", max_length: float | None = None
+) -> Group:
+    """A table in the open with chairs around it, facing it; with ``max_length`` a long meeting
+    table (up to that length) with office or plain chairs."""
     t = table(rng, kind)
+    big = max_length is not None
     if big:
-        w, d = rng.uniform(2.4, 4.0), rng.uniform(1.0, 1.4)
+        w, d = min(rng.uniform(2.4, 4.0), max(max_length, 1.6)), rng.uniform(1.0, 1.4)
         t = Item("table", [box(-w / 2, w / 2, -d / 2, d / 2, 0.72, 0.76, mat(rng, WOODS + LAMINATES, "grain", 0.3)),
                            *legs(w / 2, d / 2, 0.72, 0.06, mat(rng, METALS))])  # fmt: skip
     lo, hi = t.extent()
@@ -525,7 +529,7 @@ def curtain_item(
 def picture(rng: np.random.Generator) -> Item:
     """A picture or poster: a thin box flush with the wall (1-2 cm), with a print."""
     w, h = rng.uniform(0.3, 1.2), rng.uniform(0.3, 0.9)
-    t = rng.uniform(0.008, 0.02)
+    t = rng.uniform(0.008, 0.015)
     m = Material(jitter_color(rng, (rng.uniform(0.2, 0.9),) * 3, 0.3), "print", float(max(w, h)),
                  seed=int(rng.integers(1 << 30)))  # fmt: skip
     return Item(

@@ -202,7 +202,11 @@ class Room:
                 if free_yaw
                 else float(rng.integers(4)) * np.pi / 2 + rng.normal(0, 0.05)
             )
-            centre = np.array([rng.uniform(0, self.width), rng.uniform(0, self.depth)])
+            c, s = abs(np.cos(yaw)), abs(np.sin(yaw))
+            ex, ey = c * hx + s * hy + 0.03, s * hx + c * hy + 0.03
+            if 2 * ex > self.width or 2 * ey > self.depth:
+                continue
+            centre = np.array([rng.uniform(ex, self.width - ex), rng.uniform(ey, self.depth - ey)])
             fp = Footprint(centre, np.array([hx, hy]), yaw)
             if self.fits(fp, group.clearance):
                 self._commit(group, (float(centre[0]), float(centre[1]), yaw), None, fp)

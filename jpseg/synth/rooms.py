@@ -56,8 +56,10 @@ def build_room(rng: np.random.Generator, kind: str) -> Room:
     l_shaped = min(width, depth) >= 3.5 and kind != "bathroom" and rng.random() < 0.35
     room = make_room(rng, kind, float(width), float(depth), float(rng.uniform(2.4, 3.0)), l_shaped)
     _doors(room, rng, 2 if kind == "conference room" and rng.random() < 0.5 else 1 + int(rng.random() < 0.25))
+    anchor, rest = PROGRAMS[kind]
+    anchor(room, rng)
     _windows(room, rng, int(rng.integers(spec.windows[0], spec.windows[1] + 1)), spec.curtain_p)
-    PROGRAMS[kind](room, rng)
+    rest(room, rng)
     _pictures(room, rng, kind)
     for _ in range(int(rng.integers(0, 4))):
         room.place_against_wall(F.floor_clutter(rng), rng, 10) or room.place_free(
@@ -70,7 +72,7 @@ def build_room(rng: np.random.Generator, kind: str) -> Room:
 
 
 def _free_span(
-    room: Room, rng: np.random.Generator, width: float, min_wall: float
+    room: Room, rng: np.random.Generator, width: float, min_wall: float, z0: float, z1: float
 ) -> tuple[int, float] | None:
     for _ in range(30):
         wi = int(rng.integers(len(room.walls)))
@@ -78,7 +80,8 @@ def _free_span(
         if wall.length < max(min_wall, width + 0.4):
             continue
         t = float(rng.uniform(width / 2 + 0.15, wall.length - width / 2 - 0.15))
-        if all(t + width / 2 + 0.3 <= o.t0 or t - width / 2 - 0.3 >= o.t1 for o in wall.openings):
+        clear = all(t + width / 2 + 0.3 <= o.t0 or t - width / 2 - 0.3 >= o.t1 for o in wall.openings)
+        if clear and wall.free(t - width / 2, t + width / 2, z0, z1, 0.05):
             return wi, t
     return None
 
@@ -86,12 +89,12 @@ def _free_span(
 def _doors(room: Room, rng: np.random.Generator, count: int) -> None:
     for _ in range(count):
         w = float(rng.uniform(0.8, 1.0)) * (2 if room.kind == "conference room" and rng.random() < 0.3 else 1)
-        spot = _free_span(room, rng, w, 1.2)
+        h = float(min(room.height - 0.15, rng.uniform(2.0, 2.15)))
+        spot = _free_span(room, rng, w, 1.2, 0.0, h)
         if spot is None:
             continue
         wi, t = spot
         wall = room.walls[wi]
-        h = float(min(room.height - 0.15, rng.uniform(2.0, 2.15)))
         depth = float(rng.uniform(0.04, 0.12))
         wall.openings.append(Opening("door", t - w / 2, t + w / 2, 0.0, h, depth))
         p = wall.point(t)
@@ -122,13 +125,13 @@ def door_items(rng: np.random.Generator, w: float, h: float, depth: float, pose,
 def _windows(room: Room, rng: np.random.Generator, count: int, curtain_p: float) -> None:
     for _ in range(count):
         w = float(rng.uniform(0.6, 1.2) if room.kind == "bathroom" else rng.uniform(0.8, 2.2))
-        spot = _free_span(room, rng, w, 1.0)
+        z0 = float(rng.uniform(1.2, 1.5) if room.kind == "bathroom" else rng.uniform(0.7, 1.0))
+        z1 = float(min(room.height - 0.15, rng.uniform(1.9, 2.3)))
+        spot = _free_span(room, rng, w, 1.0, z0, z1)
         if spot is None:
             continue
         wi, t = spot
         wall = room.walls[wi]
-        z0 = float(rng.uniform(1.2, 1.5) if room.kind == "bathroom" else rng.uniform(0.7, 1.0))
-        z1 = float(min(room.height - 0.15, rng.uniform(1.9, 2.3)))
         depth = float(rng.uniform(0.08, 0.25))
         wall.openings.append(Opening("window", t - w / 2, t + w / 2, z0, z1, depth))
         p = wall.point(t)
@@ -219,8 +222,14 @@ def _rug(room: Room, rng: np.random.Generator) -> None:
     )
 
 
+def bedroom_anchor(room: Room, rng: np.random.Generator) -> None:
+    if not room.place_against_wall(F.bed(rng), rng, 60):
+        room.place_against_wall(F.bed(rng, nightstands=False), rng, 60) or room.place_free(
+            F.bed(rng, False), rng, 60
+        )
+
+
 def bedroom(room: Room, rng: np.random.Generator) -> None:
-    room.place_against_wall(F.bed(rng), rng, 60)
     if _maybe(rng, 0.6):
         room.place_against_wall(F.wardrobe(rng), rng)
     if _maybe(rng, 0.5):
@@ -237,8 +246,11 @@ def bedroom(room: Room, rng: np.random.Generator) -> None:
         _wall_or_free(room, rng, F.other_furniture(rng))
 
 
-def living_room(room: Room, rng: np.random.Generator) -> None:
+def living_room_anchor(room: Room, rng: np.random.Generator) -> None:
     room.place_against_wall(F.sofa_set(rng), rng, 60)
+
+
+def living_room(room: Room, rng: np.random.Generator) -> None:
     if _maybe(rng, 0.3):
         room.place_against_wall(F._single(F.sofa(rng), True, "sofa", 0.4), rng)
     for _ in range(int(rng.integers(1, 3))):
@@ -259,8 +271,12 @@ def living_room(room: Room, rng: np.random.Generator) -> None:
         _wall_or_free(room, rng, F.other_furniture(rng))
 
 
+def office_anchor(room: Room, rng: np.random.Generator) -> None:
+    room.place_against_wall(F.desk(rng), rng, 40)
+
+
 def office(room: Room, rng: np.random.Generator) -> None:
-    for _ in range(int(rng.integers(1, 5))):
+    for _ in range(int(rng.integers(0, 4))):
         room.place_against_wall(F.desk(rng), rng, 40)
     for _ in range(int(rng.integers(0, 3))):
         room.place_against_wall(F.bookshelf(rng), rng)
@@ -279,13 +295,16 @@ def office(room: Room, rng: np.random.Generator) -> None:
         room.place_free(F._single(F.chair(rng), False, "chair", 0.2), rng, free_yaw=True)
 
 
-def kitchen(room: Room, rng: np.random.Generator) -> None:
+def kitchen_anchor(room: Room, rng: np.random.Generator) -> None:
     longest = sorted(range(len(room.walls)), key=lambda i: -room.walls[i].length)
     for k in range(1 + int(rng.random() < 0.4)):
         wall = room.walls[longest[k]]
         run = F.kitchen_run(rng, float(min(wall.length - 0.4, rng.uniform(1.8, 4.0))))
         if not room.place_against_wall(run, rng, 30, [longest[k]]):
             room.place_against_wall(F.kitchen_run(rng, 1.8), rng, 30)
+
+
+def kitchen(room: Room, rng: np.random.Generator) -> None:
     if _maybe(rng, 0.9):
         room.place_against_wall(F.refrigerator(rng), rng, 40)
     if _maybe(rng, 0.6):
@@ -296,10 +315,13 @@ def kitchen(room: Room, rng: np.random.Generator) -> None:
         room.place_against_wall(F._single(F.cabinet(rng), True, "cabinet", 0.4), rng)
 
 
-def bathroom(room: Room, rng: np.random.Generator) -> None:
+def bathroom_anchor(room: Room, rng: np.random.Generator) -> None:
     if _maybe(rng, 0.85):
         longest = max(room.walls, key=lambda w: w.length)
         room.place_against_wall(F.bathtub(rng, longest.length - 0.2), rng, 60)
+
+
+def bathroom(room: Room, rng: np.random.Generator) -> None:
     room.place_against_wall(F.toilet(rng), rng, 60)
     sink = F.vanity(rng) if _maybe(rng, 0.6) else F.pedestal_sink(rng)
     if room.place_against_wall(sink, rng, 60):
@@ -318,9 +340,13 @@ def bathroom(room: Room, rng: np.random.Generator) -> None:
         room.place_on_wall(F.towel(rng), rng, (0.9, 1.3), 0.01)
 
 
-def conference_room(room: Room, rng: np.random.Generator) -> None:
-    if not room.place_free(F.dining_set(rng, "table", big=True), rng, 80):
+def conference_room_anchor(room: Room, rng: np.random.Generator) -> None:
+    longest = max(room.width, room.depth) - 2.0
+    if not room.place_free(F.dining_set(rng, "table", longest), rng, 80):
         room.place_free(F.dining_set(rng, "table"), rng, 40)
+
+
+def conference_room(room: Room, rng: np.random.Generator) -> None:
     for _ in range(int(rng.integers(0, 5))):
         c = F._single(F.chair(rng, F._choice(rng, ("chair", "office chair"))), True, "chair", 0.1)
         room.place_against_wall(c, rng, 10)
@@ -338,13 +364,15 @@ def conference_room(room: Room, rng: np.random.Generator) -> None:
         room.place_against_wall(F.other_furniture(rng, "trash can"), rng)
 
 
-PROGRAMS: dict[str, Callable[[Room, np.random.Generator], None]] = {
-    "bedroom": bedroom,
-    "living room": living_room,
-    "office": office,
-    "kitchen": kitchen,
-    "bathroom": bathroom,
-    "conference room": conference_room,
+Program = Callable[[Room, np.random.Generator], None]
+#: Per room type: the anchor (placed before the windows, so it gets a wall) and the rest.
+PROGRAMS: dict[str, tuple[Program, Program]] = {
+    "bedroom": (bedroom_anchor, bedroom),
+    "living room": (living_room_anchor, living_room),
+    "office": (office_anchor, office),
+    "kitchen": (kitchen_anchor, kitchen),
+    "bathroom": (bathroom_anchor, bathroom),
+    "conference room": (conference_room_anchor, conference_room),
 }
 
 _PICTURES = {"bedroom": (1, 4), "living room": (2, 6), "office": (0, 3), "kitchen": (0, 2), "bathroom": (0, 1),
@@ -354,4 +382,4 @@ _PICTURES = {"bedroom": (1, 4), "living room": (2, 6), "office": (0, 3), "kitche
 def _pictures(room: Room, rng: np.random.Generator, kind: str) -> None:
     lo, hi = _PICTURES[kind]
     for _ in range(int(rng.integers(lo, hi + 1))):
-        room.place_on_wall(F.picture(rng), rng, (1.0, 1.7), float(rng.uniform(0.0, 0.01)))
+        room.place_on_wall(F.picture(rng), rng, (1.0, 1.7), float(rng.uniform(0.0, 0.008)))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from jpseg.io.scannet import label_map
-from jpseg.synth.appearance import Material, random_lighting, shade
+from jpseg.synth.appearance import Material, albedo, random_lighting, shade
 from jpseg.synth.furniture import FABRICS, LAMINATES, WOODS, mat
 from jpseg.synth.layout import Footprint, Room
 from jpseg.synth.meshing import Chunk, FaceMask, breakpoints, plane, weld
@@ -242,12 +242,12 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
 
 
 def _add(chunks: list[Chunk], instances: list[str | None], raw: str, surface, material: Material) -> None:
-    from jpseg.synth.appearance import albedo
-
     if surface is None:
         return
     instances.append(raw)
-    chunks.append(Chunk(surface, len(chunks), len(instances) - 1, albedo(material, surface.uv)))
+    chunks.append(
+        Chunk(surface, 0, len(instances) - 1, albedo(material, surface.uv))
+    )  # one part: welded seams
 
 
 # ------------------------------------------------------------------------------ scan imperfections

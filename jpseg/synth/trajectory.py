@@ -1,7 +1,7 @@
 """The camera path of a simulated hand-held scan (what ScanNet's "SfM poses" are).
 
-The operator walks a smooth loop through the free floor at 1.2-1.8 m, looking outwards at the
-walls and furniture and sweeping left and right, tilted down; a few frames lose tracking (their
+The operator walks a smooth loop through the free floor at 1.2-1.8 m, looking across the room at
+the walls and furniture on the far side and sweeping left and right, tilted down; a few frames lose tracking (their
 pose is -inf, as in ScanNet). Poses are camera-to-world in the room's aligned frame, OpenCV axes
 (x right, y down, z forward).
 """
@@ -29,8 +29,8 @@ def look_rotation(forward: np.ndarray, roll: np.ndarray) -> np.ndarray:
 
 def _waypoints(room: Room, obstacles: list[Footprint], rng: np.random.Generator) -> np.ndarray:
     step = 0.25
-    xs = np.arange(0.5, room.width - 0.5 + 1e-9, step)
-    ys = np.arange(0.5, room.depth - 0.5 + 1e-9, step)
+    xs = np.arange(0.7, room.width - 0.7 + 1e-9, step)
+    ys = np.arange(0.7, room.depth - 0.7 + 1e-9, step)
     if not len(xs) or not len(ys):
         xs, ys = np.array([room.width / 2]), np.array([room.depth / 2])
     grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), -1).reshape(-1, 2)
@@ -94,8 +94,8 @@ def scan_trajectory(room: Room, obstacles: list[Footprint], rng: np.random.Gener
 
     height = rng.uniform(1.35, 1.65) + wobble(0.15, (2, 7))
     centre = np.array([room.width / 2, room.depth / 2])
-    outward = np.arctan2(xy[:, 1] - centre[1], xy[:, 0] - centre[0])
-    yaw = np.unwrap(outward) + wobble(np.radians(rng.uniform(40, 70)), (3, 11))
+    inward = np.arctan2(centre[1] - xy[:, 1], centre[0] - xy[:, 0])
+    yaw = np.unwrap(inward) + wobble(np.radians(rng.uniform(45, 75)), (3, 11))
     pitch = -np.radians(rng.uniform(18, 32)) + wobble(np.radians(12), (4, 13))
     roll = rng.normal(0, np.radians(1.5), count)
     forward = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)], 1)
@@ -103,7 +103,8 @@ def scan_trajectory(room: Room, obstacles: list[Footprint], rng: np.random.Gener
     poses[:, :3, :3] = look_rotation(forward, roll)
     poses[:, :2, 3] = xy + rng.normal(0, 0.004, xy.shape)
     poses[:, 2, 3] = np.clip(height, 1.2, 1.8)
-    for _ in range(int(rng.integers(0, 3))):
-        start = int(rng.integers(count))
-        poses[start : start + int(rng.integers(3, 25))] = -np.inf
+    for _ in range(int(rng.integers(0, 3))):  # lost tracking: short runs, never the first frame
+        run = min(int(rng.integers(3, 25)), count // 20)
+        start = int(rng.integers(1, count))
+        poses[start : start + run] = -np.inf
     return poses

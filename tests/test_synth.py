@@ -1,0 +1,325 @@
+"""jpseg synth: generated scenes read back through jpseg's ScanNet readers and look like scans."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from jpseg.classes import NUM_CLASSES, VALID_CLASS_IDS
+from jpseg.cli.main import cli
+from jpseg.io.benchmark import write_labels
+from jpseg.io.mesh import read_mesh
+from jpseg.io.scannet import (
+    LABELS_SUFFIX,
+    label_map,
+    pose_is_valid,
+    read_exported_poses,
+    read_matrix,
+    read_split,
+    scene_from_path,
+    split_scenes,
+)
+from jpseg.synth import SynthSettings, generate_dataset, generate_scene
+from jpseg.synth.dataset import room_kind, split_assignment
+from jpseg.synth.rooms import ROOM_KINDS, SCENE_TYPES
+
+TINY = {"spacing": 0.1, "frames": 24}
+
+
+@pytest.fixture(scope="module")
+def tiny_root(tmp_path_factory) -> Path:
+    """Six coarse scenes (one of each room type), written once for the module."""
+    root = tmp_path_factory.mktemp("synth")
+    generate_dataset(root, SynthSettings(6, seed=3, **TINY))
+    return root
+
+
+def _scenes(root: Path):
+    return [scene_from_path(p) for p in sorted(root.glob("scene*_00"))]
+
+
+def _aligned(scene) -> np.ndarray:
+    mesh = scene.read_mesh()
+    a = scene.axis_alignment()
+    return mesh.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
+
+
+def _instances(scene) -> list[tuple[str, np.ndarray]]:
+    """(raw label, vertex indices) of every annotated object, from segs + aggregation."""
+    segs = np.array(json.loads(scene.file("_vh_clean_2.0.010000.segs.json").read_text())["segIndices"])
+    groups = json.loads(scene.file(".aggregation.json").read_text())["segGroups"]
+    return [(g["label"], np.flatnonzero(np.isin(segs, g["segments"]))) for g in groups]
+
+
+# ------------------------------------------------------------------------------------ file formats
+
+
+def test_every_file_reads_and_labels_agree(tiny_root: Path) -> None:
+    scenes = _scenes(tiny_root)
+    assert [s.id for s in scenes] == [f"scene{1000 + i}_00" for i in range(6)]
+    for scene in scenes:
+        mesh = scene.read_mesh()
+        labelled = read_mesh(scene.file(LABELS_SUFFIX))
+        assert mesh.colors is not None and mesh.faces.shape[1] == 3 and mesh.num_vertices > 1000
+        np.testing.assert_array_equal(labelled.vertices, mesh.vertices)
+        np.testing.assert_array_equal(labelled.faces, mesh.faces)
+        gt = scene.ground_truth()  # segs + aggregation, as ScanNet's exporter builds it
+        np.testing.assert_array_equal(gt, labelled.labels)
+        assert (gt == 0).any(), "some vertices stay unannotated, as in ScanNet"
+        header = scene.mesh_path.read_bytes()[:400].decode("ascii", "replace")
+        props = [line.split()[-1] for line in header.splitlines() if line.startswith("property")]
+        assert props[:7] == ["x", "y", "z", "red", "green", "blue", "alpha"]
+        assert (
+            "format binary_little_endian 1.0" in header and "property list uchar int vertex_indices" in header
+        )
+        lab_header = scene.file(LABELS_SUFFIX).read_bytes()[:400].decode("ascii", "replace")
+        assert "property ushort label" in lab_header
+        segs = json.loads(scene.file("_vh_clean_2.0.010000.segs.json").read_text())["segIndices"]
+        ids = np.unique(segs)
+        assert ids.max() < mesh.num_vertices and ids[-1] - ids[0] + 1 > len(ids), (
+            "vertex-index ids, not contiguous"
+        )
+        assert (np.asarray(segs)[ids] == ids).all(), (
+            "a segment id is one of its own vertices (a union-find root)"
+        )
+
+
+def test_metadata_intrinsics_and_poses(tiny_root: Path) -> None:
+    for scene in _scenes(tiny_root):
+        meta = scene.meta()
+        assert list(meta) == sorted(meta)
+        for key in ("colorHeight", "colorWidth", "depthHeight", "depthWidth", "fx_color", "fx_depth", "mx_depth",
+                    "my_depth", "numColorFrames", "numDepthFrames", "colorToDepthExtrinsics", "sceneType"):  # fmt: skip
+            assert key in meta
+        assert meta["sceneType"] in SCENE_TYPES.values()
+        assert (meta["depthWidth"], meta["depthHeight"]) == ("640", "480")
+        depth = read_matrix(scene.folder / "intrinsic" / "intrinsic_depth.txt")
+        np.testing.assert_allclose(depth[:3, :3], [[577.870605, 0, 319.5], [0, 577.870605, 239.5], [0, 0, 1]])
+        color = read_matrix(scene.folder / "intrinsic" / "intrinsic_color.txt")
+        assert color[0, 2] == pytest.approx(647.75) and float(meta["fx_color"]) == pytest.approx(color[0, 0])
+        poses = read_exported_poses(scene.folder / "pose")
+        assert [i for i, _ in poses] == list(range(int(meta["numColorFrames"])))
+        assert int(meta["numDepthFrames"]) == len(poses) == TINY["frames"]
+        for _, p in poses:
+            if pose_is_valid(p):
+                np.testing.assert_allclose(p[:3, :3] @ p[:3, :3].T, np.eye(3), atol=1e-5)
+                np.testing.assert_allclose(p[3], [0, 0, 0, 1])
+            else:
+                assert np.isneginf(p).all()
+
+
+def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) -> None:
+    for scene in _scenes(tiny_root):
+        a = scene.axis_alignment()
+        assert not np.allclose(a, np.eye(4))
+        np.testing.assert_allclose(a[:3, :3] @ a[:3, :3].T, np.eye(3), atol=2e-6)
+        np.testing.assert_allclose(a[2, :3], [0, 0, 1], atol=1e-6)
+        aligned = _aligned(scene)
+        stored = scene.read_mesh().vertices
+        gt = scene.ground_truth()
+        assert np.abs(aligned[gt == 2, 2]).max() < 0.02, "floor at z = 0"
+        assert np.abs(stored[gt == 2, 2] - stored[gt == 2, 2].mean()).max() < 0.02, "rotation is about z only"
+        for raw, idx in _instances(scene):
+            if raw != "wall":
+                continue
+            pts = aligned[idx]
+            normal = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][-1]
+            assert abs(normal[2]) < 0.01 and max(abs(normal[0]), abs(normal[1])) > 0.9998, normal
+            raw_normal = np.linalg.svd(stored[idx] - stored[idx].mean(axis=0), full_matrices=False)[2][-1]
+            assert max(abs(raw_normal[0]), abs(raw_normal[1])) < 0.9999 or np.allclose(
+                a[:2, :2], np.eye(2), atol=1e-2
+            )
+
+
+def test_split_lists_cover_the_scenes_and_work_as_a_data_root(tiny_root: Path) -> None:
+    splits = {name: read_split(name, tiny_root) for name in ("train", "val", "test")}
+    everything = sorted(sum(splits.values(), []))
+    assert everything == [s.id for s in _scenes(tiny_root)]
+    assert sum(len(v) for v in splits.values()) == len(set(everything))
+    assert [s.id for s in split_scenes("val", tiny_root)] == splits["val"]
+    assert split_assignment(10, 0, (0.5, 0.3, 0.2)) == split_assignment(10, 0, (0.5, 0.3, 0.2))
+    sizes = {k: len(v) for k, v in split_assignment(10, 0, (0.5, 0.3, 0.2)).items()}
+    assert sizes == {"train": 5, "val": 3, "test": 2}
+
+
+def test_eval_of_ground_truth_against_itself_is_perfect(tiny_root: Path, tmp_path: Path) -> None:
+    scenes = split_scenes("train", tiny_root)
+    for scene in scenes:
+        write_labels(tmp_path / "preds" / f"{scene.id}.txt", scene.ground_truth())
+    result = CliRunner().invoke(
+        cli, ["eval", str(tmp_path / "preds"), "--split", "train", "--data-root", str(tiny_root), "--json"]
+    )
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["mean_iou"] == 1.0 and data["accuracy"] == 1.0
+    ious = [c["iou"] for c in data["classes"]]
+    assert all(v is None or v == 1.0 for v in ious) and sum(v == 1.0 for v in ious) >= 8
+
+
+# ------------------------------------------------------------------------------------ content
+
+
+def test_room_types_cycle_and_raw_categories_map_to_their_classes(tiny_root: Path) -> None:
+    for block in range(3):
+        assert sorted(room_kind(7, block * 6 + i) for i in range(6)) == sorted(ROOM_KINDS)
+    lmap = label_map()
+    for scene in _scenes(tiny_root):
+        gt = scene.ground_truth()
+        for raw, idx in _instances(scene):
+            assert (gt[idx] == lmap[raw]).all()
+    assert (
+        lmap["shower curtain"] == 28 and lmap["curtain"] == 16 and lmap["desk"] == 14 and lmap["table"] == 7
+    )
+
+
+def test_context_rules_over_many_tiny_scenes(tmp_path: Path) -> None:
+    """Shower curtains only in bathrooms, pictures flat on a wall, every benchmark class appears."""
+    seen: set[int] = set()
+    pictures = 0
+    for i in range(18):
+        kind = ROOM_KINDS[i % 6]
+        scene = generate_scene("scene1000_00", kind, np.random.default_rng([11, i]), **TINY)
+        labels = set(np.unique(scene.labels).tolist())
+        seen |= labels
+        if kind != "bathroom":
+            assert 28 not in labels and 36 not in labels
+        a = scene.axis_alignment
+        aligned = scene.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
+        walls = aligned[scene.labels == 1]
+        planes = [(axis, v) for axis in (0, 1) for v in np.unique(np.round(walls[:, axis], 2))
+                  if (np.abs(walls[:, axis] - v) < 0.01).sum() > 50]  # fmt: skip
+        segs = scene.segments
+        for raw, seg_ids in scene.groups:
+            if label_map()[raw] != 11:
+                continue
+            pts = aligned[np.isin(segs, seg_ids)]
+            dist = min(np.abs(pts[:, axis] - v).max() for axis, v in planes)
+            assert dist < 0.03, f"picture {dist:.3f} m from the nearest wall"
+            pictures += 1
+    assert pictures >= 10
+    assert set(VALID_CLASS_IDS) <= seen, sorted(set(VALID_CLASS_IDS) - seen)
+    assert {0, 22, 40} <= seen
+
+
+def test_normal_scenes_have_scan_density_and_poses_that_look_at_the_room(tmp_path: Path) -> None:
+    from jpseg.render.raycast import RayCaster
+
+    for i, kind in enumerate(("bathroom", "office")):
+        scene = generate_scene("scene1000_00", kind, np.random.default_rng([5, i]))
+        n = len(scene.vertices)
+        assert 30_000 <= n <= 400_000
+        v, f = scene.vertices.astype(np.float64), scene.faces
+        edges = np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).ravel()
+        assert 0.018 < np.median(edges) < 0.04
+        assert np.mean((edges > 0.01) & (edges < 0.05)) > 0.9
+        assert np.percentile(edges, 99) < 0.06
+        valid = np.isfinite(scene.poses).all(axis=(1, 2))
+        poses = scene.poses[valid]
+        assert valid.mean() > 0.8 and len(poses) >= 200
+        a = scene.axis_alignment
+        heights = (poses[:, :3, 3] @ a[:3, :3].T + a[:3, 3])[:, 2]
+        assert heights.min() >= 1.19 and heights.max() <= 1.81
+        rays = np.concatenate([poses[:, :3, 3], poses[:, :3, 2]], axis=1)
+        hits = RayCaster(scene.vertices, scene.faces).cast_rays(rays.astype(np.float32))
+        assert hits.hit.mean() > 0.9, "principal rays hit the scene"
+        aligned = scene.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
+        size = aligned.max(axis=0) - aligned.min(axis=0)
+        assert np.median(hits.depth[hits.hit]) < np.linalg.norm(size[:2])
+
+
+@pytest.mark.slow
+def test_twenty_scenes_statistics(tmp_path: Path) -> None:
+    summary = generate_dataset(tmp_path, SynthSettings(20, seed=0))
+    counts = np.array([s["vertices"] for s in summary["scenes"].values()])
+    assert counts.min() >= 30_000 and counts.max() <= 400_000
+    assert 100_000 <= np.median(counts) <= 200_000
+    present = np.zeros(41, int)
+    for scene in _scenes(tmp_path):
+        gt = scene.ground_truth()
+        present += np.bincount(gt, minlength=41) > 0
+        if 28 in gt:
+            assert scene.meta()["sceneType"] == "Bathroom"
+    assert (present[list(VALID_CLASS_IDS)] > 0).sum() == NUM_CLASSES
+
+
+# ------------------------------------------------------------------------------------ reruns and CLI
+
+
+def test_same_seed_same_bytes_and_reruns_skip(tmp_path: Path) -> None:
+    settings = SynthSettings(2, seed=9, **TINY)
+    generate_dataset(tmp_path / "a", settings)
+    generate_dataset(tmp_path / "b", settings)
+    files_a = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
+    files_b = sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*") if p.is_file())
+    assert files_a == files_b and len(files_a) > 40
+    for rel in files_a:
+        assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
+    mesh = tmp_path / "a" / "scene1000_00" / "scene1000_00_vh_clean_2.ply"
+    before = mesh.stat().st_mtime_ns
+    again = generate_dataset(tmp_path / "a", settings)
+    assert again["skipped"] == 2 and again["generated"] == 0 and mesh.stat().st_mtime_ns == before
+    more = generate_dataset(tmp_path / "a", SynthSettings(3, seed=9, **TINY))
+    assert more["generated"] == 1 and more["skipped"] == 2
+    other = generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY))
+    assert other["generated"] == 2
+    assert (tmp_path / "a" / "scene1000_00" / "scene1000_00.txt").read_bytes() != (
+        tmp_path / "b" / "scene1000_00" / "scene1000_00.txt"
+    ).read_bytes()
+    forced = generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY), force=True)
+    assert forced["generated"] == 2
+
+
+def test_cli(tmp_path: Path) -> None:
+    runner = CliRunner()
+    out = tmp_path / "data"
+    args = ["synth", str(out), "--scenes", "2", "--seed", "1", "--spacing", "0.12", "--frames", "5"]
+    result = runner.invoke(cli, [*args, "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["generated"] == 2 and set(data["scenes"]) == {"scene1000_00", "scene1001_00"}
+    assert (out / "scannetv2_train.txt").is_file()
+    result = runner.invoke(cli, [*args, "-q"])
+    assert result.exit_code == 0 and result.output == ""
+    bad = runner.invoke(cli, ["synth", str(tmp_path / "x"), "--train", "0.9", "--val", "0.3"])
+    assert bad.exit_code == 1 and "sum to 1" in bad.output and len(bad.output.strip().splitlines()) == 1
+    (tmp_path / "file").write_text("x")
+    bad = runner.invoke(cli, ["synth", str(tmp_path / "file"), "--scenes", "1"])
+    assert bad.exit_code == 1 and "not a folder" in bad.output
+
+
+def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None:
+    from jpseg.io.sens import SensFile
+    from jpseg.render.raycast import RayCaster
+
+    generate_dataset(tmp_path, SynthSettings(1, seed=2, sens=True, spacing=0.1, frames=4))
+    folder = tmp_path / "scene1000_00"
+    sens = SensFile(folder / "scene1000_00.sens")
+    h = sens.header
+    assert (h.color_width, h.color_height, h.depth_width, h.depth_height) == (1296, 968, 640, 480)
+    assert h.num_frames == 4
+    assert (h.color_compression, h.depth_compression, h.depth_shift) == ("jpeg", "zlib_ushort", 1000.0)
+    np.testing.assert_allclose(
+        h.intrinsic_depth, read_matrix(folder / "intrinsic" / "intrinsic_depth.txt"), atol=1e-4
+    )
+    scene = scene_from_path(folder)
+    mesh = scene.read_mesh()
+    caster = RayCaster(mesh.vertices, mesh.faces)
+    for (_, pose), frame in zip(
+        read_exported_poses(folder / "pose"), (sens.frame(k) for k in range(4)), strict=True
+    ):
+        if not pose_is_valid(pose):
+            assert not frame.pose_valid
+            continue
+        np.testing.assert_allclose(frame.camera_to_world, pose, atol=2e-6)
+        depth = sens.depth(frame).astype(np.float64) / 1000.0
+        expected = caster.cast(h.intrinsic_depth[:3, :3], pose, 640, 480).depth
+        hit = np.isfinite(expected)
+        assert hit.mean() > 0.5
+        close = np.abs(depth - expected) < 2e-3  # all but silhouette pixels (poses are stored to 1e-6)
+        assert close[hit].mean() > 0.995 and (depth[~hit] == 0).mean() > 0.99
+        color = sens.color(frame)
+        assert color.shape == (968, 1296, 3) and color.std() > 5
