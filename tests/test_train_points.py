@@ -16,7 +16,7 @@ from test_points_network import tiny
 from jpseg.cli.main import cli
 from jpseg.io.scannet import scene_from_path
 from jpseg.points.data import load_scene
-from jpseg.points.network import JointNet, JointNetConfig
+from jpseg.points.network import JointNet, JointNetConfig, preset
 from jpseg.train import points as tp
 from jpseg.weights import load_weights
 
@@ -125,6 +125,10 @@ def test_evaluate_windows_perfect_model_scores_one(room):
 
     res = tp.evaluate_windows(Oracle(cfg), [scene], torch.device("cpu"))
     assert res["miou"] == pytest.approx(1.0) and res["accuracy"] == pytest.approx(1.0) and res["points"] > 0
+    # unannotated points (label 255) are left out, not scored
+    half = replace(scene, labels=np.where(scene.xyz[:, 0] < 2, 255, scene.labels).astype(np.uint8))
+    res_half = tp.evaluate_windows(Oracle(cfg), [half], torch.device("cpu"))
+    assert res_half["miou"] == pytest.approx(1.0) and 0 < res_half["points"] < res["points"]
 
 
 def test_cli_summary_and_errors(room, tmp_path):
@@ -149,3 +153,22 @@ def test_cli_trains_lite(room, tmp_path):
     out = json.loads(res.stdout)
     assert out["steps"] == 2 and np.isfinite(out["last_loss"]) and 0 <= out["best_val_miou"] <= 1
     assert (tmp_path / "run" / "last.safetensors").is_file() and (tmp_path / "run" / "resume.pt").is_file()
+
+
+def test_bf16_autocast_training_step(room, tmp_path):
+    res = tp.train_points(replace(_cfg(), steps=2, bf16=True), [room], [room], tmp_path / "bf16")
+    assert len(res["losses_this_session"]) == 2 and all(np.isfinite(res["losses_this_session"]))
+    assert 0 <= res["last_val"]["miou"] <= 1
+
+
+OVERFIT_STEPS = 200
+
+
+@pytest.mark.slow
+def test_lite_overfits_one_generated_scene(room, tmp_path):
+    """The acceptance check: the lite preset (normals + scene encoder) reaches train mIoU ≥ 0.9 on
+    one scene (measured by the windowed estimate on that scene)."""
+    cfg = tp.PointsTrainConfig(network=preset("lite", "global"), batch_size=6, steps=OVERFIT_STEPS,
+                               val_every=OVERFIT_STEPS, checkpoint_every=OVERFIT_STEPS)  # fmt: skip
+    res = tp.train_points(cfg, [room], [room], tmp_path / "overfit")
+    assert res["last_val"]["miou"] >= 0.9, res["last_val"]

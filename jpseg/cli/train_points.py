@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -85,11 +84,9 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     out = output_root(out_root)
     cfg = PointsTrainConfig(
         network=preset(preset_name, ablation), batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
-        steps=steps, epochs=epochs if epochs is not None or steps is not None else 501, seed=seed,
+        steps=steps, epochs=None if steps is not None else (epochs or 501), seed=seed,
         source=source, val_every=val_every, log_every=log_every, checkpoint_every=checkpoint_every, bf16=bf16,
     )  # fmt: skip
-    if steps is not None:
-        cfg = replace(cfg, epochs=None)
     run = run_dir or out / "runs" / f"points-{preset_name}"
     result = train_points(cfg, train_refs, val_refs, run, out, choose_device(device), resume=resume,
                           force=force, reporter=reporter(quiet or as_json))  # fmt: skip

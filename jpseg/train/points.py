@@ -169,8 +169,9 @@ def evaluate_windows(
                 with _autocast(device, bf16):
                     pred = model.forward_window(xyz, feats, encoding).argmax(-1).cpu().numpy()
                 core = np.stack([w.core for w in chunk])
-                gt = index_to_nyu40(scene.labels[pts[core]])
-                c = confusion_matrix(gt, index_to_nyu40(pred[core]))
+                lab = scene.labels[pts[core]]
+                keep = lab != IGNORE_INDEX  # unannotated points do not count (as in ScanNet's evaluator)
+                c = confusion_matrix(index_to_nyu40(lab[keep]), index_to_nyu40(pred[core][keep]))
                 conf = c if conf is None else conf + c
             advance()
     model.train(was_training)
@@ -199,6 +200,17 @@ def _distributed() -> tuple[int, int]:
     if not dist.is_initialized():
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
     return dist.get_rank(), world
+
+
+def _mean_over_ranks(value: torch.Tensor, world: int) -> float:
+    """The loss averaged over all processes (for the log), or this process's loss."""
+    if world > 1:
+        import torch.distributed as dist
+
+        value = value.clone()
+        dist.all_reduce(value)
+        value /= world
+    return float(value)
 
 
 def load_scenes(refs: list[SceneRef], net: JointNetConfig, out_root: Path | None, source: str,
@@ -242,8 +254,8 @@ def train_points(
     if resume:
         state = run.load_resume(model, optimizer, scheduler, generator)
     elif run.resume_path.exists() and not force:
-        raise InputError("run folder already holds a run: pass --resume to continue it, or choose another "
-                         "folder", run_dir)  # fmt: skip
+        raise InputError("run folder already holds a run: pass --resume to continue it, --force to start "
+                         "over, or choose another folder", run_dir)  # fmt: skip
     train_model: torch.nn.Module = model
     if world > 1:
         train_model = torch.nn.parallel.DistributedDataParallel(
@@ -276,7 +288,7 @@ def train_points(
             scheduler.step()
             state.step += 1
             state.epoch = state.step * cfg.batch_size * world // len(train)
-            loss_value = float(loss.detach())
+            loss_value = _mean_over_ranks(loss.detach(), world)
             losses.append(loss_value)
             advance(loss=loss_value)
             if rank != 0:
