@@ -88,7 +88,9 @@ def farthest_point_sample(
     index on the torch path). ``start=None`` starts each cloud at :func:`fps_start` (deterministic,
     identical on both paths; the torch path asks fpsample for that one index on the CPU); an int
     starts every cloud there (the CPU path then runs fpsample's exact vanilla FPS, slower).
-    When ``npoint > N`` the N-point order repeats cyclically.
+    When ``npoint > N`` the N-point order repeats cyclically. Exactly coincident points (windows
+    drawn with replacement) tie; the two paths may then pick different copies of the same point,
+    which changes indices but not coordinates or features.
     """
     b, n, _ = xyz.shape
     reps = 1
