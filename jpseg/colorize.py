@@ -6,18 +6,21 @@ from pathlib import Path
 
 import numpy as np
 
-from jpseg.classes import NYU40_NAMES, PALETTE, VALID_CLASS_IDS
+from jpseg.classes import NYU40_NAMES, PALETTE, VALID_CLASS_IDS, palette_colors
 from jpseg.errors import InputError
 from jpseg.io.benchmark import read_labels
 from jpseg.io.mesh import Mesh, read_mesh, write_labelled_ply
 
 
-def load_labelled(mesh_path: str | Path, labels_path: str | Path | None = None) -> Mesh:
-    """A mesh with per-vertex nyu40 labels: from its own ``label`` property or a benchmark ``.txt``."""
+def load_labelled(
+    mesh_path: str | Path, labels_path: str | Path | None = None, required: bool = True
+) -> Mesh:
+    """A mesh with per-vertex nyu40 labels: from its own ``label`` property or a benchmark ``.txt``
+    (with ``required=False`` a mesh without labels is returned as it is)."""
     mesh = read_mesh(mesh_path)
     if labels_path is not None:
         mesh.labels = read_labels(labels_path, mesh.num_vertices).astype(np.int32)
-    elif mesh.labels is None:
+    elif mesh.labels is None and required:
         raise InputError("mesh has no 'label' vertex property; pass --labels FILE.txt", mesh_path)
     return mesh
 
@@ -25,6 +28,11 @@ def load_labelled(mesh_path: str | Path, labels_path: str | Path | None = None) 
 def colorize(mesh: Mesh, out: str | Path) -> None:
     """Write ``mesh`` coloured by its labels with the NYU40 palette (labels kept)."""
     write_labelled_ply(out, mesh.vertices, mesh.faces, mesh.labels)
+
+
+def display_colors(mesh: Mesh) -> np.ndarray | None:
+    """Colours to show a mesh in: the palette colours of its labels, else its own colours."""
+    return palette_colors(mesh.labels) if mesh.labels is not None else mesh.colors
 
 
 def legend(benchmark_only: bool = True) -> list[tuple[int, str, tuple[int, int, int]]]:

@@ -14,12 +14,13 @@ from scipy.spatial import cKDTree
 
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
-from jpseg.io.mesh import write_ply
+from jpseg.io.mesh import read_mesh, write_ply
 from jpseg.io.scannet import format_matrix, scene_from_path
 from jpseg.render import views as views_module
 from jpseg.render.cameras import look_at, scale_intrinsic, sfm_poses, synthetic_poses
 from jpseg.render.coverage import greedy_coverage
 from jpseg.render.images import Shader, depth_mm
+from jpseg.render.preview import preview_camera, render_preview
 from jpseg.render.raycast import RayCaster
 from jpseg.render.scene import RenderOptions, render_scene
 from jpseg.render.views import read_view_set
@@ -380,3 +381,30 @@ def test_cli_render_and_errors(tmp_path):
     assert bad.exit_code == 1 and "no .sens file and no pose/ folder" in bad.output
     assert bad.output.count("\n") == 1
     assert runner.invoke(cli, ["render", str(folder), "--coverage", "1.5"]).exit_code == 2
+
+
+# ------------------------------------------------------------------------------------------ preview
+
+
+def test_preview_looks_into_the_room_through_its_near_walls(tmp_path):
+    folder = write_room(tmp_path / "data", poses=False)
+    mesh = scene_from_path(folder).read_mesh()
+    colors = np.zeros((mesh.num_vertices, 3), np.uint8)
+    labels = read_mesh(folder / "scene1002_00_vh_clean_2.labels.ply").labels
+    colors[labels == 4] = (0, 0, 255)  # the bed box: pure blue
+    colors[labels == 1] = (255, 0, 0)  # walls red, floor (2) and cabinet (3) black
+    image = render_preview(mesh.vertices, mesh.faces, colors, 320, 240)
+    assert image.shape == (240, 320, 3) and image.dtype == np.uint8
+    white = (image == 255).all(axis=2)
+    blue = (image[..., 2] > 100) & (image[..., :2] < 30).all(axis=2)
+    assert 0.1 < white.mean() < 0.8  # the room fills much of the frame, with background around
+    assert blue.sum() > 200  # the bed is seen: near walls and ceiling do not hide it
+    # Without peeling and cutting, the outside of the closed room hides everything inside.
+    k, pose = preview_camera(mesh.vertices, 320, 240)
+    closed = RayCaster(mesh.vertices, mesh.faces).cast(k, pose, 320, 240)
+    inside = np.isin(closed.triangle, np.flatnonzero(labels[mesh.faces].min(axis=1) == 4))
+    assert inside.sum() == 0
+    result = CliRunner().invoke(cli, ["colorize", str(folder / "scene1002_00_vh_clean_2.labels.ply"),
+                                      "--preview", str(tmp_path / "p.png")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert cv2.imread(str(tmp_path / "p.png")).shape == (960, 1280, 3)

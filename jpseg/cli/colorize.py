@@ -8,7 +8,9 @@ import click
 from rich.table import Table
 
 from jpseg.cli.common import common_options, console, stdout_console
-from jpseg.colorize import colorize, legend, load_labelled
+from jpseg.colorize import colorize, display_colors, legend, load_labelled
+from jpseg.errors import InputError
+from jpseg.render.preview import render_preview, write_preview
 
 
 @click.command("colorize")
@@ -20,18 +22,24 @@ from jpseg.colorize import colorize, legend, load_labelled
     type=click.Path(path_type=Path),
     help="Benchmark .txt with one nyu40 id per vertex.",
 )
+@click.option(
+    "--preview",
+    type=click.Path(path_type=Path),
+    help="Also write a PNG: an oblique bird's-eye view with the ceiling cut away (labels, else mesh colours).",
+)
 @click.option("--legend", "show_legend", is_flag=True, help="Print the colour table.")
 @click.option(
     "--all-classes", is_flag=True, help="With --legend: all 41 nyu40 ids, not only the 20 benchmark classes."
 )
 @common_options
-def command(mesh: Path | None, output: Path | None, labels_path: Path | None, show_legend: bool,
-            all_classes: bool, quiet: bool) -> None:  # fmt: skip
+def command(mesh: Path | None, output: Path | None, labels_path: Path | None, preview: Path | None,
+            show_legend: bool, all_classes: bool, quiet: bool) -> None:  # fmt: skip
     """Colour MESH (a labelled PLY, or any mesh with --labels) with ScanNet's NYU40 palette.
 
     \b
     jpseg colorize scene_labels.ply -o colored.ply
     jpseg colorize scene.ply --labels scene.txt -o colored.ply
+    jpseg colorize scene_labels.ply --preview scene.png
     jpseg colorize --legend
     """
     if show_legend:
@@ -45,9 +53,16 @@ def command(mesh: Path | None, output: Path | None, labels_path: Path | None, sh
         if not show_legend:
             raise click.UsageError("give a MESH (or --legend)")
         return
-    if output is None:
-        raise click.UsageError("give -o/--output OUT.ply")
-    labelled = load_labelled(mesh, labels_path)
-    colorize(labelled, output)
-    if not quiet:
-        console.print(f"wrote {output} ({labelled.num_vertices} vertices)")
+    if output is None and preview is None:
+        raise click.UsageError("give -o/--output OUT.ply and/or --preview OUT.png")
+    labelled = load_labelled(mesh, labels_path, required=output is not None)
+    if output is not None:
+        colorize(labelled, output)
+        if not quiet:
+            console.print(f"wrote {output} ({labelled.num_vertices} vertices)")
+    if preview is not None:
+        if labelled.is_point_cloud:
+            raise InputError("has no faces: a preview needs a triangle mesh", mesh)
+        write_preview(preview, render_preview(labelled.vertices, labelled.faces, display_colors(labelled)))
+        if not quiet:
+            console.print(f"wrote {preview}")

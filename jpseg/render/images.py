@@ -46,23 +46,23 @@ class Shader:
         self.face_colors = None  # flat: (F, 3) uint8
         if colors is not None and shading == "smooth":
             self.colors = np.asarray(colors, dtype=np.float32)
-        elif colors is not None:
-            self.face_colors = (np.asarray(colors, np.int64)[faces].sum(axis=1) // 3).astype(np.uint8)
-        self.corner_labels = None  # (F * 3,) uint8 nyu40 ids of the corners
+        elif colors is not None:  # a black row after the last face: a miss (-1) wraps onto it
+            mean = (np.asarray(colors, np.int64)[faces].sum(axis=1) // 3).astype(np.uint8)
+            self.face_colors = np.concatenate([mean, np.zeros((1, 3), np.uint8)])
+        self.corner_labels = None  # (F * 3 + 3,) uint8 nyu40 ids of the corners, then 3 zeros for misses
         if labels is not None:  # ids outside nyu40's 0..40 (known ScanNet defects) count as unannotated
             labels = np.asarray(labels)
             valid = np.where((labels >= 0) & (labels <= 40), labels, 0).astype(np.uint8)
-            self.corner_labels = valid[faces].ravel()
+            self.corner_labels = np.concatenate([valid[faces].ravel(), np.zeros(3, np.uint8)])
 
     def shade(self, hits: Hits, directions: np.ndarray | None = None) -> ViewImages:
         """Images of one view; ``directions`` (H, W, 3) are needed only for a colourless mesh.
 
-        Misses have triangle -1 (gathered with ``mode="wrap"``) and zero weights, so they come out
-        black / 0 without masking the colour.
+        Misses have triangle -1 and zero weights: gathered with ``mode="wrap"`` they land on the
+        tables' trailing zero rows (or get zero weights), so they come out black / 0 unmasked.
         """
         shape = hits.triangle.shape
         tri = hits.triangle.ravel()
-        hit = tri >= 0
         w = hits.bary.reshape(-1, 3)
         if self.colors is not None:
             # Interpolation as a sparse (pixels x vertices) matrix with the 3 weights per row.
@@ -73,17 +73,18 @@ class Shader:
             mixed += 0.5
             color = np.minimum(mixed, 255.0, out=mixed).astype(np.uint8)
         elif self.face_colors is not None:
-            color = np.take(self.face_colors, tri, axis=0, mode="wrap") * hit[:, None]
+            color = np.take(self.face_colors, tri, axis=0, mode="wrap")
         else:
             if directions is None:
                 raise ValueError("a mesh without colours needs the ray directions to be lit")
-            color = headlight(hits.normal.reshape(-1, 3), directions.reshape(-1, 3), GREY) * hit[:, None]
+            lit = headlight(hits.normal.reshape(-1, 3), directions.reshape(-1, 3), GREY)
+            color = lit * (tri >= 0)[:, None]
         label = None
         if self.corner_labels is not None:
             corner_index = (w[:, 1] > w[:, 0]).astype(np.int64)
             corner_index[w[:, 2] > np.maximum(w[:, 0], w[:, 1])] = 2
             corner_index += 3 * tri
-            label = (np.take(self.corner_labels, corner_index, mode="wrap") * hit).reshape(shape)
+            label = np.take(self.corner_labels, corner_index, mode="wrap").reshape(shape)
         return ViewImages(color.reshape(*shape, 3), depth_mm(hits.depth), label)
 
 
