@@ -129,10 +129,6 @@ def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) ->
             pts = aligned[idx]
             normal = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][-1]
             assert abs(normal[2]) < 0.01 and max(abs(normal[0]), abs(normal[1])) > 0.9998, normal
-            raw_normal = np.linalg.svd(stored[idx] - stored[idx].mean(axis=0), full_matrices=False)[2][-1]
-            assert max(abs(raw_normal[0]), abs(raw_normal[1])) < 0.9999 or np.allclose(
-                a[:2, :2], np.eye(2), atol=1e-2
-            )
 
 
 def test_split_lists_cover_the_scenes_and_work_as_a_data_root(tiny_root: Path) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from jpseg.synth.appearance import Material, jitter_color
-from jpseg.synth.parts import Box, Cylinder, Group, Item, Sheet, compose
+from jpseg.synth.parts import Box, Cylinder, Group, Item, Sheet, compose, shift_item, shifted
 
 WOODS = ((0.55, 0.38, 0.22), (0.72, 0.55, 0.36), (0.38, 0.25, 0.15), (0.82, 0.7, 0.52), (0.3, 0.2, 0.14))
 FABRICS = ((0.35, 0.38, 0.45), (0.55, 0.2, 0.18), (0.25, 0.35, 0.25), (0.6, 0.55, 0.48), (0.2, 0.2, 0.22),
@@ -403,11 +403,8 @@ def kitchen_run(rng: np.random.Generator, length: float) -> Group:
             d - 0.03,
             "kitchen cabinets" if rng.random() < 0.5 else "kitchen cabinet",
         )
-        c.parts[0] = Box(c.parts[0].lo, c.parts[0].hi, Material(cab_colour, "panels", 0.6, seed=k))
-        c.parts = [
-            Box((p.lo[0], p.lo[1], p.lo[2] + 0.1), (p.hi[0], p.hi[1], p.hi[2] + 0.1), p.material, p.skip)
-            for p in c.parts
-        ]
+        c.parts[0] = shifted(c.parts[0], material=Material(cab_colour, "panels", 0.6, seed=k))
+        c = shift_item(c, dz=0.1)
         c.pose = (x, -0.015, 0.0)
         items.append(c)
         if k == sink_slot:
@@ -436,8 +433,8 @@ def kitchen_run(rng: np.random.Generator, length: float) -> Group:
             if rng.random() < 0.8:
                 x = -w / 2 + (k + 0.5) * 0.6
                 c = cabinet(rng, 0.6, 0.7, 0.35, "kitchen cabinet")
-                c.parts = [Box((p.lo[0], p.lo[1] - d / 2 + 0.175, p.lo[2] + 1.45), (p.hi[0], p.hi[1] - d / 2 + 0.175, p.hi[2] + 1.45),
-                               Material(cab_colour, "panels", 0.6, seed=100 + k), p.skip) for p in c.parts]  # fmt: skip
+                c.parts[0] = shifted(c.parts[0], material=Material(cab_colour, "panels", 0.6, seed=100 + k))
+                c = shift_item(c, dy=-d / 2 + 0.175, dz=1.45)
                 c.hides_floor = False
                 c.pose = (x, 0.0, 0.0)
                 items.append(c)
@@ -607,12 +604,7 @@ def other_furniture(rng: np.random.Generator, kind: str | None = None) -> Group:
     )
     group = _single(item, True, kind, 0.4)
     if kind == "tv stand":
-        t = tv(rng)
-        t.parts = [
-            Box((p.lo[0], p.lo[1] - 0.1, p.lo[2] + h), (p.hi[0], p.hi[1] - 0.1, p.hi[2] + h), p.material)
-            for p in t.parts
-        ]
-        group.items.append(t)
+        group.items.append(shift_item(tv(rng), dy=-0.1, dz=h))
     return group
 
 

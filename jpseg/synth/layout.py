@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jpseg.synth.parts import Box, Cylinder, Group, Item, Sheet
+from jpseg.synth.parts import Group, Item, shift_item
 
 
 @dataclass
@@ -245,24 +245,9 @@ class Room:
                 continue
             wall.occupied.append((t - hx, t + hx, z, z + h))
             p = wall.point(t, gap)
-            self.wall_items.append((lift(item, z), (float(p[0]), float(p[1]), wall.yaw), wi))
+            self.wall_items.append((shift_item(item, dz=z), (float(p[0]), float(p[1]), wall.yaw), wi))
             return wi
         return None
-
-
-def lift(item: Item, dz: float) -> Item:
-    """The item with every part moved up by ``dz``."""
-    parts = []
-    for p in item.parts:
-        if isinstance(p, Box):
-            parts.append(
-                Box((p.lo[0], p.lo[1], p.lo[2] + dz), (p.hi[0], p.hi[1], p.hi[2] + dz), p.material, p.skip)
-            )
-        elif isinstance(p, Cylinder):
-            parts.append(Cylinder(p.centre, p.radius, p.z0 + dz, p.z1 + dz, p.material, p.top))
-        else:
-            parts.append(Sheet(p.x0, p.x1, p.z0 + dz, p.z1 + dz, p.y, p.amplitude, p.wavelength, p.material))
-    return Item(item.raw, parts, item.pose, item.hides_floor)
 
 
 def floor_plan(

@@ -82,6 +82,24 @@ def _compact(surface: Surface, keep: np.ndarray) -> Surface | None:
                    surface.patch[used], surface.num_patches)  # fmt: skip
 
 
+def holes(
+    rng: np.random.Generator, lu: float, lv: float, rate: float, radius: tuple[float, float] = (0.04, 0.2)
+) -> FaceMask:
+    """A keep mask with elliptical holes (missing scan data), ``rate`` per m^2 on average, in a
+    surface of size lu x lv."""
+    n = int(rng.poisson(rate * lu * lv))
+    centres = rng.uniform(0, 1, (n, 2)) * [lu, lv]
+    radii = rng.uniform(*radius, (n, 2))
+
+    def keep(uv: np.ndarray) -> np.ndarray:
+        ok = np.ones(len(uv), bool)
+        for c, r in zip(centres, radii, strict=True):
+            ok &= (((uv - c) / r) ** 2).sum(axis=1) > 1.0
+        return ok
+
+    return keep
+
+
 def plane(origin: np.ndarray, eu: np.ndarray, ev: np.ndarray, us: np.ndarray, vs: np.ndarray,
           keep: FaceMask | None = None, flip: bool = False) -> Surface | None:  # fmt: skip
     """A planar grid ``origin + u*eu + v*ev`` over the coordinates ``us`` x ``vs``.

@@ -9,12 +9,12 @@ ones and the backs of objects standing against a wall are left out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from jpseg.synth.appearance import Material, albedo
-from jpseg.synth.meshing import Chunk, Surface, breakpoints, cylinder_side, disk, plane, wavy
+from jpseg.synth.meshing import Chunk, Surface, breakpoints, cylinder_side, disk, holes, plane, wavy
 
 #: Parts whose top is above this height (m) are not scanned from above.
 UNSEEN_TOP = 1.85
@@ -28,6 +28,7 @@ class Box:
     hi: tuple[float, float, float]
     material: Material
     skip: tuple[str, ...] = ()
+    missing: float = 0.0  # holes per m^2 (glass that the sensor did not see)
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,29 @@ class Group:
         return float(max(it.extent()[1][2] for it in self.items))
 
 
+def shifted(
+    part: Part, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0, material: Material | None = None
+) -> Part:
+    """The part moved by (dx, dy, dz), optionally with another material."""
+    m = material or part.material
+    if isinstance(part, Box):
+        lo, hi = part.lo, part.hi
+        return replace(
+            part, lo=(lo[0] + dx, lo[1] + dy, lo[2] + dz), hi=(hi[0] + dx, hi[1] + dy, hi[2] + dz), material=m
+        )
+    if isinstance(part, Cylinder):
+        c = part.centre
+        return replace(part, centre=(c[0] + dx, c[1] + dy), z0=part.z0 + dz, z1=part.z1 + dz, material=m)
+    return replace(
+        part, x0=part.x0 + dx, x1=part.x1 + dx, y=part.y + dy, z0=part.z0 + dz, z1=part.z1 + dz, material=m
+    )
+
+
+def shift_item(item: Item, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0) -> Item:
+    """The item with every part moved by (dx, dy, dz) in its own frame."""
+    return replace(item, parts=[shifted(p, dx, dy, dz) for p in item.parts])
+
+
 def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
     """Pose b expressed in the frame of pose a -> pose in a's parent frame."""
     c, s = np.cos(a[2]), np.sin(a[2])
@@ -134,7 +158,12 @@ def box_surfaces(part: Box, spacing: float, skip: set[str]) -> list[Surface]:
         if lu < 1e-4 or lv < 1e-4:
             continue
         origin = lo + np.asarray(corner) * size
-        s = plane(origin, eu_a, ev_a, breakpoints(lu, spacing), breakpoints(lv, spacing))
+        keep = None
+        if part.missing > 0:
+            keep = holes(
+                np.random.default_rng([part.material.seed, len(out)]), lu, lv, part.missing, (0.1, 0.5)
+            )
+        s = plane(origin, eu_a, ev_a, breakpoints(lu, spacing), breakpoints(lv, spacing), keep)
         if s is not None:
             out.append(s)
     return out

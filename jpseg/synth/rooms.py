@@ -38,10 +38,10 @@ class RoomSpec:
 
 
 SPECS = {
-    "bedroom": RoomSpec((3.0, 5.5), (3.0, 5.0), (1, 2), 0.8),
-    "living room": RoomSpec((4.0, 8.0), (3.5, 6.5), (1, 3), 0.7),
-    "office": RoomSpec((3.0, 7.0), (3.0, 6.0), (1, 3), 0.3),
-    "kitchen": RoomSpec((3.0, 6.0), (2.5, 5.0), (1, 2), 0.3),
+    "bedroom": RoomSpec((3.0, 5.5), (3.0, 5.0), (0, 2), 0.8),
+    "living room": RoomSpec((4.0, 8.0), (3.5, 6.5), (1, 2), 0.7),
+    "office": RoomSpec((3.0, 7.0), (3.0, 6.0), (0, 2), 0.3),
+    "kitchen": RoomSpec((3.0, 6.0), (2.5, 5.0), (0, 2), 0.3),
     "bathroom": RoomSpec((2.5, 4.0), (2.5, 3.5), (0, 1), 0.15),
     "conference room": RoomSpec((5.0, 9.0), (4.0, 7.0), (1, 3), 0.6),
 }
@@ -124,7 +124,7 @@ def door_items(rng: np.random.Generator, w: float, h: float, depth: float, pose,
 
 def _windows(room: Room, rng: np.random.Generator, count: int, curtain_p: float) -> None:
     for _ in range(count):
-        w = float(rng.uniform(0.6, 1.2) if room.kind == "bathroom" else rng.uniform(0.8, 2.2))
+        w = float(rng.uniform(0.6, 1.0) if room.kind == "bathroom" else rng.uniform(0.8, 1.8))
         z0 = float(rng.uniform(1.2, 1.5) if room.kind == "bathroom" else rng.uniform(0.7, 1.0))
         z1 = float(min(room.height - 0.15, rng.uniform(1.9, 2.3)))
         spot = _free_span(room, rng, w, 1.0, z0, z1)
@@ -165,7 +165,7 @@ def window_item(rng: np.random.Generator, w: float, z0: float, z1: float, depth:
     reveal = F.mat(rng, ((0.9, 0.9, 0.88),))
     x0, x1 = -w / 2, w / 2
     y = -depth
-    parts = [Box((x0, y - 0.02, z0), (x1, y, z1), glass, ("-x", "+x", "-y", "+z", "-z")),
+    parts = [Box((x0, y - 0.02, z0), (x1, y, z1), glass, ("-x", "+x", "-y", "+z", "-z"), float(rng.uniform(0.5, 4.0))),
              Box((x0 - 0.05, y, z0), (x0, 0.0, z1), reveal, ("-x", "-y", "+y", "+z", "-z")),
              Box((x1, y, z0), (x1 + 0.05, 0.0, z1), reveal, ("+x", "-y", "+y", "+z", "-z")),
              Box((x0, y, z1), (x1, 0.0, z1 + 0.05), reveal, ("-x", "+x", "-y", "+y", "+z")),

@@ -15,13 +15,13 @@ from jpseg.io.scannet import label_map
 from jpseg.synth.appearance import Material, albedo, random_lighting, shade
 from jpseg.synth.furniture import FABRICS, LAMINATES, WOODS, mat
 from jpseg.synth.layout import Footprint, Room
-from jpseg.synth.meshing import Chunk, FaceMask, breakpoints, plane, weld
+from jpseg.synth.meshing import Chunk, breakpoints, holes, plane, weld
 from jpseg.synth.parts import Box, Cylinder, Item, compose, mesh_item, rotation
 from jpseg.synth.rooms import SCENE_TYPES, build_room
 from jpseg.synth.trajectory import scan_trajectory
 
 #: Grid spacing range (m): triangle edges of 2-4 cm, the density of ``vh_clean_2``.
-SPACING = (0.02, 0.028)
+SPACING = (0.021, 0.0285)
 MAX_VERTICES = 400_000
 
 
@@ -124,21 +124,6 @@ def _surface_area(room: Room, placements) -> float:
 # ------------------------------------------------------------------------------------ room shell
 
 
-def _holes(rng: np.random.Generator, lu: float, lv: float, rate: float) -> FaceMask:
-    """A keep mask with a few elliptical holes (missing scan data) in a surface of size lu x lv."""
-    n = int(rng.poisson(rate * lu * lv))
-    centres = rng.uniform(0, 1, (n, 2)) * [lu, lv]
-    radii = rng.uniform(0.04, 0.2, (n, 2))
-
-    def keep(uv: np.ndarray) -> np.ndarray:
-        ok = np.ones(len(uv), bool)
-        for c, r in zip(centres, radii, strict=True):
-            ok &= (((uv - c) / r) ** 2).sum(axis=1) > 1.0
-        return ok
-
-    return keep
-
-
 def _floor_hiders(placements) -> list[Footprint]:
     out = []
     for item, pose, _ in placements:
@@ -158,7 +143,7 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
     us = breakpoints(w, spacing, notch_cuts[0::2])
     vs = breakpoints(d, spacing, notch_cuts[1::2])
     hiders = _floor_hiders(placements)
-    floor_holes = _holes(rng, w, d, 0.15)
+    floor_holes = holes(rng, w, d, 0.15)
 
     def floor_keep(uv: np.ndarray) -> np.ndarray:
         ok = room.floor_contains(uv) & floor_holes(uv)
@@ -197,11 +182,15 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
         zc = [v for o in wall.openings for v in (o.z0, o.z1)]
         wall_us = breakpoints(length, spacing, tc)
         wall_vs = breakpoints(h, spacing, zc)
-        holes = _holes(rng, length, h, 0.12)
+        wall_holes = holes(rng, length, h, 0.12)
         rects = [(o.t0, o.t1, o.z0, o.z1) for o in wall.openings] + wall.hidden
+        # the top of a wall is often left unscanned: an uneven upper edge
+        top = (rng.uniform(1.9, h), rng.uniform(0.05, 0.2), rng.uniform(1, 4), rng.uniform(0, 2 * np.pi))
+        if rng.random() < 0.5:
+            top = (h + 1.0, 0.0, 1.0, 0.0)
 
-        def keep(uv: np.ndarray, rects=rects, holes=holes) -> np.ndarray:
-            ok = holes(uv)
+        def keep(uv: np.ndarray, rects=rects, wall_holes=wall_holes, top=top) -> np.ndarray:
+            ok = wall_holes(uv) & (uv[:, 1] < top[0] + top[1] * np.sin(top[2] * uv[:, 0] + top[3]))
             for a, b, c, e in rects:
                 ok &= ~((uv[:, 0] > a) & (uv[:, 0] < b) & (uv[:, 1] > c) & (uv[:, 1] < e))
             return ok
@@ -220,9 +209,9 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
             plane(origin, eu, np.array([0, 0, 1.0]), wall_us, wall_vs, keep, flip=True),
             m,
         )
-    if rng.random() < 0.35:
-        blobs = _holes(rng, w, d, 0.6)
-        cut = rng.uniform(0.2, 0.6)
+    if rng.random() < 0.25:
+        blobs = holes(rng, w, d, 0.8, (0.1, 0.4))
+        cut = rng.uniform(0.3, 0.8)
         axis = int(rng.integers(2))
 
         def ceiling_keep(uv: np.ndarray) -> np.ndarray:
@@ -274,14 +263,15 @@ def _annotate(instances: list[str | None], vertex_instance: np.ndarray, segments
               rng: np.random.Generator) -> tuple[np.ndarray, list[tuple[str, list[int]]]]:  # fmt: skip
     """nyu40 label per vertex and the annotated instances (raw label, segment ids).
 
-    Unannotated props stay out; annotators also miss a few segments of walls and floors.
+    Unannotated props stay out; annotators also miss a few segments (more of walls and floors).
     """
     lmap = label_map()
     seg_ids, first = np.unique(segments, return_index=True)
     seg_instance = vertex_instance[first]
     annotated = np.ones(len(seg_ids), bool)
     structural = np.array([raw in ("wall", "floor") for raw in instances])
-    annotated &= ~(structural[seg_instance] & (rng.random(len(seg_ids)) < 0.02))
+    miss = np.where(structural[seg_instance], 0.04, 0.01)
+    annotated &= rng.random(len(seg_ids)) >= miss
     seg_label = np.zeros(len(seg_ids), np.int32)
     groups = []
     order = np.argsort(seg_instance, kind="stable")
