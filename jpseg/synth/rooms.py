@@ -15,7 +15,7 @@ import numpy as np
 from jpseg.synth import furniture as F
 from jpseg.synth.appearance import Material, jitter_color
 from jpseg.synth.layout import Footprint, Opening, Room, make_room
-from jpseg.synth.parts import Box, Item
+from jpseg.synth.parts import Box, Group, Item
 
 #: ScanNet's sceneType strings for the generated room types.
 SCENE_TYPES = {
@@ -204,98 +204,57 @@ def _curtains(
 # ------------------------------------------------------------------------------ programs
 
 
-def _maybe(rng: np.random.Generator, p: float) -> bool:
-    return bool(rng.random() < p)
+Make = Callable[[np.random.Generator, Room], Group]
+MakeItem = Callable[[np.random.Generator, Room], Item]
 
 
-def _wall_or_free(room: Room, rng: np.random.Generator, group) -> bool:
-    return room.place_against_wall(group, rng) if group.against_wall else room.place_free(group, rng)
+@dataclass(frozen=True)
+class Step:
+    """One line of a furnishing program: how many (a probability of one, or a count range), what
+    to build, and where it goes: "wall" (back to a wall), "free" (in the open, axis-aligned),
+    "turned" (in the open, any yaw), "auto" (as the group says) or "hang" (on a wall, ``z`` range)."""
+
+    count: float | tuple[int, int]
+    make: Make | MakeItem
+    where: str = "auto"
+    z: tuple[float, float] = (1.0, 1.6)
+    gap: float = 0.005
+    tries: int = 30
+
+    def run(self, room: Room, rng: np.random.Generator) -> None:
+        if isinstance(self.count, tuple):
+            n = int(rng.integers(self.count[0], self.count[1] + 1))
+        else:
+            n = int(rng.random() < self.count)
+        for _ in range(n):
+            thing = self.make(rng, room)
+            if self.where == "hang":
+                room.place_on_wall(thing, rng, self.z, self.gap, tries=self.tries)
+            elif self.where == "wall" or (self.where == "auto" and thing.against_wall):
+                room.place_against_wall(thing, rng, self.tries)
+            else:
+                room.place_free(thing, rng, self.tries, free_yaw=self.where == "turned")
 
 
-def _rug(room: Room, rng: np.random.Generator) -> None:
-    room.place_free(
-        F.rug(
-            rng, rng.uniform(1.2, min(3.0, room.width * 0.6)), rng.uniform(0.8, min(2.2, room.depth * 0.6))
-        ),
-        rng,
-        20,
+def _one(make_item: Callable[[np.random.Generator], Item], against_wall: bool, clearance: float) -> Make:
+    """A Make for a single item."""
+    return lambda rng, room: F._single(make_item(rng), against_wall, "", clearance)
+
+
+def _rug(rng: np.random.Generator, room: Room) -> Group:
+    return F.rug(
+        rng, rng.uniform(1.2, min(3.0, room.width * 0.6)), rng.uniform(0.8, min(2.2, room.depth * 0.6))
     )
 
 
-def bedroom_anchor(room: Room, rng: np.random.Generator) -> None:
+def _bed(room: Room, rng: np.random.Generator) -> None:
     if not room.place_against_wall(F.bed(rng), rng, 60):
         room.place_against_wall(F.bed(rng, nightstands=False), rng, 60) or room.place_free(
             F.bed(rng, False), rng, 60
         )
 
 
-def bedroom(room: Room, rng: np.random.Generator) -> None:
-    if _maybe(rng, 0.6):
-        room.place_against_wall(F.wardrobe(rng), rng)
-    if _maybe(rng, 0.5):
-        room.place_against_wall(F.dresser(rng), rng)
-    if _maybe(rng, 0.35):
-        room.place_against_wall(F.desk(rng), rng)
-    if _maybe(rng, 0.3):
-        room.place_against_wall(F.bookshelf(rng), rng)
-    if _maybe(rng, 0.35):
-        room.place_free(F._single(F.chair(rng), False, "chair", 0.2), rng, free_yaw=True)
-    if _maybe(rng, 0.4):
-        _rug(room, rng)
-    for _ in range(int(rng.integers(0, 3))):
-        _wall_or_free(room, rng, F.other_furniture(rng))
-
-
-def living_room_anchor(room: Room, rng: np.random.Generator) -> None:
-    room.place_against_wall(F.sofa_set(rng), rng, 60)
-
-
-def living_room(room: Room, rng: np.random.Generator) -> None:
-    if _maybe(rng, 0.3):
-        room.place_against_wall(F._single(F.sofa(rng), True, "sofa", 0.4), rng)
-    for _ in range(int(rng.integers(1, 3))):
-        room.place_free(F._single(F.chair(rng, "armchair"), False, "armchair", 0.3), rng, free_yaw=True)
-    if _maybe(rng, 0.7):
-        room.place_against_wall(F.other_furniture(rng, "tv stand"), rng)
-    for _ in range(int(rng.integers(0, 3))):
-        room.place_against_wall(F.bookshelf(rng), rng)
-    if _maybe(rng, 0.4):
-        room.place_against_wall(F._single(F.cabinet(rng), True, "cabinet", 0.4), rng)
-    if _maybe(rng, 0.35):
-        room.place_free(F.dining_set(rng), rng)
-    if _maybe(rng, 0.4):
-        room.place_free(F._single(F.table(rng, "side table"), False, "table", 0.2), rng)
-    if _maybe(rng, 0.6):
-        _rug(room, rng)
-    for _ in range(int(rng.integers(0, 3))):
-        _wall_or_free(room, rng, F.other_furniture(rng))
-
-
-def office_anchor(room: Room, rng: np.random.Generator) -> None:
-    room.place_against_wall(F.desk(rng), rng, 40)
-
-
-def office(room: Room, rng: np.random.Generator) -> None:
-    for _ in range(int(rng.integers(0, 4))):
-        room.place_against_wall(F.desk(rng), rng, 40)
-    for _ in range(int(rng.integers(0, 3))):
-        room.place_against_wall(F.bookshelf(rng), rng)
-    for _ in range(int(rng.integers(1, 3))):
-        room.place_against_wall(F._single(F.cabinet(rng, raw=F._choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True,
-                                          "cabinet", 0.4), rng)  # fmt: skip
-    if _maybe(rng, 0.3):
-        room.place_free(F.dining_set(rng, "table"), rng)
-    if _maybe(rng, 0.8):
-        room.place_against_wall(F.other_furniture(rng, "trash can"), rng)
-    if _maybe(rng, 0.15):
-        room.place_against_wall(F.refrigerator(rng), rng)
-    if _maybe(rng, 0.4):
-        room.place_on_wall(F.whiteboard(rng), rng, (0.9, 1.1))
-    if _maybe(rng, 0.3):
-        room.place_free(F._single(F.chair(rng), False, "chair", 0.2), rng, free_yaw=True)
-
-
-def kitchen_anchor(room: Room, rng: np.random.Generator) -> None:
+def _kitchen_runs(room: Room, rng: np.random.Generator) -> None:
     longest = sorted(range(len(room.walls)), key=lambda i: -room.walls[i].length)
     for k in range(1 + int(rng.random() < 0.4)):
         wall = room.walls[longest[k]]
@@ -304,76 +263,80 @@ def kitchen_anchor(room: Room, rng: np.random.Generator) -> None:
             room.place_against_wall(F.kitchen_run(rng, 1.8), rng, 30)
 
 
-def kitchen(room: Room, rng: np.random.Generator) -> None:
-    if _maybe(rng, 0.9):
-        room.place_against_wall(F.refrigerator(rng), rng, 40)
-    if _maybe(rng, 0.6):
-        room.place_free(F.dining_set(rng, F._choice(rng, ("dining table", "table", "round table"))), rng)
-    if _maybe(rng, 0.7):
-        room.place_against_wall(F.other_furniture(rng, "trash can"), rng)
-    if _maybe(rng, 0.3):
-        room.place_against_wall(F._single(F.cabinet(rng), True, "cabinet", 0.4), rng)
-
-
-def bathroom_anchor(room: Room, rng: np.random.Generator) -> None:
-    if _maybe(rng, 0.85):
+def _bathtub(room: Room, rng: np.random.Generator) -> None:
+    if rng.random() < 0.85:
         longest = max(room.walls, key=lambda w: w.length)
         room.place_against_wall(F.bathtub(rng, longest.length - 0.2), rng, 60)
 
 
-def bathroom(room: Room, rng: np.random.Generator) -> None:
-    room.place_against_wall(F.toilet(rng), rng, 60)
-    sink = F.vanity(rng) if _maybe(rng, 0.6) else F.pedestal_sink(rng)
+def _sink_and_mirror(room: Room, rng: np.random.Generator) -> None:
+    sink = F.vanity(rng) if rng.random() < 0.6 else F.pedestal_sink(rng)
     if room.place_against_wall(sink, rng, 60):
         placed = room.placed[-1]
         wall = room.walls[placed.wall]
         t = float(np.dot(np.array(placed.pose[:2]) - wall.p0, wall.direction))
         z = sink.height + rng.uniform(0.2, 0.35)
         room.place_on_wall(F.mirror(rng), rng, (z, z), 0.005, [placed.wall], t_range=(t, t))
-    if _maybe(rng, 0.6):
-        room.place_against_wall(F.other_furniture(rng, "trash can"), rng)
-    if _maybe(rng, 0.25):
-        room.place_against_wall(F.other_furniture(rng, "washing machine"), rng)
-    if _maybe(rng, 0.3):
-        room.place_against_wall(F._single(F.cabinet(rng, raw="bathroom cabinet"), True, "cabinet", 0.4), rng)
-    for _ in range(int(rng.integers(0, 3))):
-        room.place_on_wall(F.towel(rng), rng, (0.9, 1.3), 0.01)
 
 
-def conference_room_anchor(room: Room, rng: np.random.Generator) -> None:
-    longest = max(room.width, room.depth) - 2.0
-    if not room.place_free(F.dining_set(rng, "table", longest), rng, 80):
+def _meeting_table(room: Room, rng: np.random.Generator) -> None:
+    if not room.place_free(F.dining_set(rng, "table", max(room.width, room.depth) - 2.0), rng, 80):
         room.place_free(F.dining_set(rng, "table"), rng, 40)
 
 
-def conference_room(room: Room, rng: np.random.Generator) -> None:
-    for _ in range(int(rng.integers(0, 5))):
-        c = F._single(F.chair(rng, F._choice(rng, ("chair", "office chair"))), True, "chair", 0.1)
-        room.place_against_wall(c, rng, 10)
-    if _maybe(rng, 0.5):
-        room.place_against_wall(F._single(F.cabinet(rng), True, "cabinet", 0.4), rng)
-    if _maybe(rng, 0.4):
-        room.place_against_wall(F.other_furniture(rng, F._choice(rng, ("tv stand", "stand", "bench"))), rng)
-    if _maybe(rng, 0.25):
-        room.place_against_wall(F.desk(rng), rng)
-    if _maybe(rng, 0.6):
-        room.place_on_wall(F.whiteboard(rng), rng, (0.9, 1.1))
-    elif _maybe(rng, 0.6):
-        room.place_on_wall(F.tv(rng), rng, (1.0, 1.4), 0.02)
-    if _maybe(rng, 0.6):
-        room.place_against_wall(F.other_furniture(rng, "trash can"), rng)
+def _steps(
+    *steps: Step | Callable[[Room, np.random.Generator], None],
+) -> Callable[[Room, np.random.Generator], None]:
+    """A program running steps (or placement functions) in order."""
 
+    def program(room: Room, rng: np.random.Generator) -> None:
+        for step in steps:
+            step.run(room, rng) if isinstance(step, Step) else step(room, rng)
+
+    return program
+
+
+def _other(kind: str | None = None) -> Make:
+    return lambda rng, room: F.other_furniture(rng, kind)
+
+
+_CHAIR = _one(F.chair, False, 0.2)
+_CABINET = _one(F.cabinet, True, 0.4)
+_TRASH = _other("trash can")
 
 Program = Callable[[Room, np.random.Generator], None]
-#: Per room type: the anchor (placed before the windows, so it gets a wall) and the rest.
+#: Per room type: the anchor (placed before the windows, so that it finds a wall) and the rest.
 PROGRAMS: dict[str, tuple[Program, Program]] = {
-    "bedroom": (bedroom_anchor, bedroom),
-    "living room": (living_room_anchor, living_room),
-    "office": (office_anchor, office),
-    "kitchen": (kitchen_anchor, kitchen),
-    "bathroom": (bathroom_anchor, bathroom),
-    "conference room": (conference_room_anchor, conference_room),
-}
+    "bedroom": (_bed, _steps(
+        Step(0.6, lambda rng, room: F.wardrobe(rng)), Step(0.5, lambda rng, room: F.dresser(rng)),
+        Step(0.35, lambda rng, room: F.desk(rng)), Step(0.3, lambda rng, room: F.bookshelf(rng)),
+        Step(0.35, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((0, 2), _other()))),
+    "living room": (_steps(Step(1.0, lambda rng, room: F.sofa_set(rng), tries=60)), _steps(
+        Step(0.3, _one(F.sofa, True, 0.4)), Step((1, 2), _one(lambda rng: F.chair(rng, "armchair"), False, 0.3), "turned"),
+        Step(0.7, _other("tv stand")), Step((0, 2), lambda rng, room: F.bookshelf(rng)), Step(0.4, _CABINET),
+        Step(0.35, lambda rng, room: F.dining_set(rng)), Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
+        Step(0.6, _rug, "free", tries=20), Step((0, 2), _other()))),
+    "office": (_steps(Step(1.0, lambda rng, room: F.desk(rng), tries=40)), _steps(
+        Step((0, 3), lambda rng, room: F.desk(rng), tries=40), Step((0, 2), lambda rng, room: F.bookshelf(rng)),
+        Step((1, 2), _one(lambda rng: F.cabinet(rng, raw=F._choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True, 0.4)),
+        Step(0.3, lambda rng, room: F.dining_set(rng, "table")), Step(0.8, _TRASH),
+        Step(0.15, lambda rng, room: F.refrigerator(rng)), Step(0.4, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
+        Step(0.3, _CHAIR, "turned"))),
+    "kitchen": (_kitchen_runs, _steps(
+        Step(0.9, lambda rng, room: F.refrigerator(rng), tries=40),
+        Step(0.6, lambda rng, room: F.dining_set(rng, F._choice(rng, ("dining table", "table", "round table")))),
+        Step(0.7, _TRASH), Step(0.3, _CABINET))),
+    "bathroom": (_bathtub, _steps(
+        Step(1.0, lambda rng, room: F.toilet(rng), tries=60), _sink_and_mirror,
+        Step(0.6, _TRASH), Step(0.25, _other("washing machine")),
+        Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
+        Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01))),
+    "conference room": (_meeting_table, _steps(
+        Step((0, 4), _one(lambda rng: F.chair(rng, F._choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
+        Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F._choice(rng, ("tv stand", "stand", "bench")))),
+        Step(0.25, lambda rng, room: F.desk(rng)), Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
+        Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH))),
+}  # fmt: skip
 
 _PICTURES = {"bedroom": (1, 4), "living room": (2, 6), "office": (0, 3), "kitchen": (0, 2), "bathroom": (0, 1),
              "conference room": (0, 3)}  # fmt: skip

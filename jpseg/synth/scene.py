@@ -51,10 +51,10 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
     coarse spacing makes tiny test scenes); ``frames`` overrides the trajectory length."""
     room = build_room(rng, kind)
     placements = _placements(room)
-    if spacing is None:
-        area = _surface_area(room, placements)
-        spacing = float(rng.uniform(*SPACING))
-        spacing = max(spacing, float(np.sqrt(area / (MAX_VERTICES * 0.92))))
+    natural = max(
+        float(rng.uniform(*SPACING)), float(np.sqrt(_surface_area(room, placements) / (MAX_VERTICES * 0.92)))
+    )
+    spacing = natural if spacing is None else spacing  # an override changes the density, not the room
     instances: list[str | None] = []
     chunks: list[Chunk] = []
     _mesh_shell(room, placements, spacing, rng, instances, chunks)
