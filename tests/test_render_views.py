@@ -299,18 +299,24 @@ def test_sfm_views_use_the_trajectory(rendered):
     assert meta["coverage"] < read_view_set(syn.dir).meta["coverage"]
 
 
-def test_rerun_skips_and_force_redoes(rendered, tmp_path):
-    scene, out, syn, _ = rendered
-    first = syn.dir / "color" / "000000.jpg"
-    stamp = first.stat().st_mtime_ns
-    again = render_scene(scene, out, RenderOptions(**SMALL))
-    assert again.skipped and first.stat().st_mtime_ns == stamp
+def test_rerun_skips_and_force_redoes(tmp_path):
+    scene = scene_from_path(write_room(tmp_path / "data", poses=False))
+    options = RenderOptions(max_views=4, **SMALL)
+    out = tmp_path / "out"
+    first = render_scene(scene, out, options)
+    color = first.dir / "color" / "000000.jpg"
+    stamp = color.stat().st_mtime_ns
+    again = render_scene(scene, out, options)
+    assert not first.skipped and again.skipped and color.stat().st_mtime_ns == stamp
     # Other settings render again; fewer views remove the stale files.
     fewer = render_scene(scene, out, RenderOptions(max_views=2, **SMALL))
     assert not fewer.skipped and fewer.stats["views"] == 2
-    assert sorted(p.name for p in (syn.dir / "color").iterdir()) == ["000000.jpg", "000001.jpg"]
+    assert sorted(p.name for p in (first.dir / "color").iterdir()) == ["000000.jpg", "000001.jpg"]
     forced = render_scene(scene, out, RenderOptions(max_views=2, **SMALL), force=True)
-    assert not forced.skipped and first.stat().st_mtime_ns != stamp
+    assert not forced.skipped and color.stat().st_mtime_ns != stamp
+    # A changed input (the mesh file) renders again without --force.
+    scene.mesh_path.touch()
+    assert not render_scene(scene, out, RenderOptions(max_views=2, **SMALL)).skipped
 
 
 def test_interrupted_render_resumes(tmp_path, monkeypatch):
