@@ -16,8 +16,9 @@ from jpseg.cli.main import cli
 from jpseg.errors import InputError
 from jpseg.io.mesh import read_mesh, write_ply
 from jpseg.io.scannet import format_matrix, scene_from_path
+from jpseg.io.sens import SensFrame, SensHeader, encode_color, encode_depth, write_sens
 from jpseg.render import views as views_module
-from jpseg.render.cameras import look_at, scale_intrinsic, sfm_poses, synthetic_poses
+from jpseg.render.cameras import look_at, scale_intrinsic, scan_camera, sfm_poses, synthetic_poses
 from jpseg.render.coverage import greedy_coverage
 from jpseg.render.images import Shader, depth_mm
 from jpseg.render.preview import preview_camera, render_preview
@@ -104,6 +105,47 @@ def test_sfm_poses_need_a_scan(tmp_path):
     write_ply(tmp_path / "bare.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, faces)
     with pytest.raises(InputError, match="no .sens file and no pose"):
         sfm_poses(scene_from_path(tmp_path / "bare.ply"))
+
+
+def test_sfm_poses_and_camera_from_a_sens_file(tmp_path):
+    folder = _pose_folder(tmp_path, [], invalid=set())
+    k_color = np.eye(4)
+    k_color[0, 0] = k_color[1, 1] = 1170.0
+    k_color[0, 2], k_color[1, 2] = 647.5, 483.5
+    k_depth = np.eye(4)
+    k_depth[:3, :3] = K640
+    header = SensHeader("test", k_color, np.eye(4), k_depth, np.eye(4), "jpeg", "zlib_ushort", 1296, 968,
+                        640, 480, 1000.0, 45)  # fmt: skip
+    blank_color, blank_depth = encode_color(np.zeros((4, 4, 3), np.uint8)), encode_depth(np.zeros((4, 4)))
+    frames = []
+    for i in range(45):
+        pose = np.eye(4)
+        pose[0, 3] = i
+        if i == 20:
+            pose[:] = -np.inf
+        frames.append(SensFrame(pose, i, i, blank_color, blank_depth))
+    write_sens(folder / "scene1001_00.sens", header, frames)
+    scene = scene_from_path(folder)
+    sfm = sfm_poses(scene, frame_skip=20)
+    assert sfm.frames == [0, 40] and sfm.invalid == 1 and sfm.source.suffix == ".sens"
+    np.testing.assert_allclose(sfm.poses[1][0, 3], 40.0)
+    depth = scan_camera(scene)
+    np.testing.assert_allclose(depth.intrinsic, K640, rtol=1e-6)
+    color = scan_camera(scene, "color", 640, 480)
+    np.testing.assert_allclose(color.intrinsic, scale_intrinsic(k_color, (1296, 968), (640, 480)), rtol=1e-6)
+    assert depth.extrinsic is None and color.source.endswith(".sens")
+
+
+def test_scan_camera_from_exported_files_and_defaults(tmp_path):
+    folder = _pose_folder(tmp_path, [0], invalid=set())
+    assert scan_camera(scene_from_path(folder)).source == "default"
+    (folder / "intrinsic").mkdir()
+    k = np.eye(4)
+    k[0, 0], k[1, 1], k[0, 2], k[1, 2] = 1000.0, 1000.0, 639.5, 479.5
+    (folder / "intrinsic" / "intrinsic_color.txt").write_text(format_matrix(k))
+    (folder / "scene1001_00.txt").write_text("colorWidth = 1280\ncolorHeight = 960\n")
+    camera = scan_camera(scene_from_path(folder), "color", 640, 480)
+    np.testing.assert_allclose(camera.intrinsic, [[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]])
 
 
 # ------------------------------------------------------------------------------------------ images
