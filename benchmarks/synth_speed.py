@@ -1,0 +1,97 @@
+"""Speed of ``jpseg synth`` against its budget (20 scenes in under 40 s), with a stage breakdown and
+the vectorised grid mesher side by side with a per-vertex Python loop.
+
+    python benchmarks/synth_speed.py [--scenes 20] [--seed 0]
+
+1. Runs the real command (``jpseg synth TMP --scenes N``, in a subprocess) and prints the time per
+   scene and its ratio to the 2 s-per-scene budget.
+2. Times the library's stages (room layout, meshing + annotation, writing the files) per scene.
+3. Meshes one wall-sized grid with ``jpseg.synth.meshing.plane`` and with a plain Python loop,
+   checks that both give the same vertices and faces, and prints the speed ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.synth.dataset import room_kind, scene_id
+from jpseg.synth.meshing import breakpoints, plane
+from jpseg.synth.rooms import build_room
+from jpseg.synth.scene import generate_scene
+from jpseg.synth.writer import write_scene
+
+BUDGET_PER_SCENE = 40.0 / 20
+
+
+def loop_plane(origin, eu, ev, us, vs) -> tuple[np.ndarray, np.ndarray]:
+    """The same grid as ``plane``, one vertex and one cell at a time."""
+    points, faces = [], []
+    for u in us:
+        for v in vs:
+            points.append([origin[k] + u * eu[k] + v * ev[k] for k in range(3)])
+    nv = len(vs)
+    cells = []
+    for i in range(len(us) - 1):
+        for j in range(nv - 1):
+            cells.append((i * nv + j, (i + 1) * nv + j, (i + 1) * nv + j + 1, i * nv + j + 1))
+    faces = [(a, b, c) for a, b, c, _ in cells] + [(a, c, d) for a, _, c, d in cells]
+    return np.array(points), np.array(faces)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "data"
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "jpseg", "synth", str(out), "--scenes", str(args.scenes),
+                        "--seed", str(args.seed), "-q"], check=True)  # fmt: skip
+        total = time.perf_counter() - t0
+        per = total / args.scenes
+        print(f"jpseg synth --scenes {args.scenes}: {total:.1f} s, {per:.2f} s per scene "
+              f"= {per / BUDGET_PER_SCENE:.2f} x the budget of {BUDGET_PER_SCENE:.1f} s per scene")  # fmt: skip
+
+        layout = mesh = write = 0.0
+        vertices = 0
+        n = min(args.scenes, 6)
+        for i in range(n):
+            kind = room_kind(args.seed, i)
+            t0 = time.perf_counter()
+            build_room(np.random.default_rng([args.seed, i]), kind)
+            t1 = time.perf_counter()
+            scene = generate_scene(scene_id(i), kind, np.random.default_rng([args.seed, i]))
+            t2 = time.perf_counter()
+            write_scene(Path(tmp) / "stages" / scene.scene_id, scene)
+            t3 = time.perf_counter()
+            layout, mesh, write = layout + t1 - t0, mesh + (t2 - t1) - (t1 - t0), write + t3 - t2
+            vertices += len(scene.vertices)
+        print(f"per scene ({n} scenes, {vertices / n / 1e3:.0f}k vertices): layout {layout / n:.3f} s, "
+              f"meshing + annotation {mesh / n:.3f} s, writing {write / n:.3f} s")  # fmt: skip
+
+    origin, eu, ev = np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    us, vs = breakpoints(6.0, 0.025), breakpoints(2.7, 0.025)
+    t0 = time.perf_counter()
+    fast = plane(origin, eu, ev, us, vs)
+    t_fast = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    points, faces = loop_plane(origin, eu, ev, us, vs)
+    t_loop = time.perf_counter() - t0
+    assert np.allclose(points, fast.points) and (np.sort(faces, 1) == np.sort(fast.faces, 1)).all()
+    print(f"one {len(points)}-vertex wall grid: vectorised {t_fast * 1e3:.1f} ms, Python loop {t_loop * 1e3:.1f} ms, "
+          f"ratio {t_loop / t_fast:.0f}x")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
