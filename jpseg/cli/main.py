@@ -62,9 +62,9 @@ def cli(ctx: click.Context) -> None:
 
 
 def _register() -> None:
-    from jpseg.cli import backproject, colorize, evaluate, render, synth, train
+    from jpseg.cli import backproject, colorize, evaluate, predict, render, synth, train
 
-    for module in (evaluate, colorize, train, render, synth, backproject):
+    for module in (synth, render, backproject, train, predict, evaluate, colorize):
         cli.add_command(module.command)
 
 
