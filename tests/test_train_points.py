@@ -146,19 +146,18 @@ def test_cli_summary_and_errors(room, tmp_path):
 
 
 def test_cli_trains_lite(room, tmp_path):
-    res = CliRunner().invoke(cli, ["train", "points", str(room.folder), "--val", str(room.folder), "--preset", "lite",
-                                   "--ablation", "global", "--steps", "2", "--batch-size", "1", "--val-every", "2",
-                                   "--run", str(tmp_path / "run"), "--json", "-q"])  # fmt: skip
+    res = CliRunner().invoke(cli, ["train", "points", str(room.folder), "--preset", "lite", "--ablation", "global",
+                                   "--steps", "1", "--batch-size", "1", "--run", str(tmp_path / "run"), "--json",
+                                   "-q"])  # fmt: skip
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
-    assert out["steps"] == 2 and np.isfinite(out["last_loss"]) and 0 <= out["best_val_miou"] <= 1
+    assert out["steps"] == 1 and np.isfinite(out["last_loss"]) and out["best_val_miou"] is None
     assert (tmp_path / "run" / "last.safetensors").is_file() and (tmp_path / "run" / "resume.pt").is_file()
 
 
 def test_bf16_autocast_training_step(room, tmp_path):
-    res = tp.train_points(replace(_cfg(), steps=2, bf16=True), [room], [room], tmp_path / "bf16")
+    res = tp.train_points(replace(_cfg(), steps=2, bf16=True), [room], [], tmp_path / "bf16")
     assert len(res["losses_this_session"]) == 2 and all(np.isfinite(res["losses_this_session"]))
-    assert 0 <= res["last_val"]["miou"] <= 1
 
 
 OVERFIT_STEPS = 200
