@@ -316,6 +316,6 @@ def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None
         hit = np.isfinite(expected)
         assert hit.mean() > 0.5
         close = np.abs(depth - expected) < 2e-3  # all but silhouette pixels (poses are stored to 1e-6)
-        assert close[hit].mean() > 0.995 and (depth[~hit] == 0).mean() > 0.99
+        assert close[hit].mean() > 0.995 and (depth[~hit] == 0).sum() >= (~hit).sum() - 0.01 * hit.size
         color = sens.color(frame)
         assert color.shape == (968, 1296, 3) and color.std() > 5

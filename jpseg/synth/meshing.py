@@ -65,8 +65,11 @@ def _grid(
 def _patches(uv: np.ndarray, lu: float, lv: float) -> tuple[np.ndarray, int]:
     nu = max(1, int(round(lu / PATCH_SIZE)))
     nv = max(1, int(round(lv / PATCH_SIZE)))
-    pu = np.minimum((uv[:, 0] / max(lu, 1e-9) * nu).astype(np.int64), nu - 1)
-    pv = np.minimum((uv[:, 1] / max(lv, 1e-9) * nv).astype(np.int64), nv - 1)
+    # patch borders wander (as a normal-based over-segmentation's do) instead of running straight
+    u = uv[:, 0] + 0.06 * np.sin(uv[:, 1] * 9.0) + 0.04 * np.sin(uv[:, 1] * 23.0 + 1.0)
+    v = uv[:, 1] + 0.06 * np.sin(uv[:, 0] * 8.0 + 2.0) + 0.04 * np.sin(uv[:, 0] * 21.0)
+    pu = np.clip((u / max(lu, 1e-9) * nu).astype(np.int64), 0, nu - 1)
+    pv = np.clip((v / max(lv, 1e-9) * nv).astype(np.int64), 0, nv - 1)
     return pu * nv + pv, nu * nv
 
 

@@ -61,7 +61,7 @@ def build_room(rng: np.random.Generator, kind: str) -> Room:
     _windows(room, rng, int(rng.integers(spec.windows[0], spec.windows[1] + 1)), spec.curtain_p)
     rest(room, rng)
     _pictures(room, rng, kind)
-    for _ in range(int(rng.integers(0, 4))):
+    for _ in range(int(rng.integers(1, 6))):
         room.place_against_wall(F.floor_clutter(rng), rng, 10) or room.place_free(
             F.floor_clutter(rng), rng, 10, True
         )
@@ -280,8 +280,11 @@ def _sink_and_mirror(room: Room, rng: np.random.Generator) -> None:
 
 
 def _meeting_table(room: Room, rng: np.random.Generator) -> None:
-    if not room.place_free(F.dining_set(rng, "table", max(room.width, room.depth) - 2.0), rng, 80):
-        room.place_free(F.dining_set(rng, "table"), rng, 40)
+    longest = max(room.width, room.depth) - 2.0
+    for fraction in (1.0, 0.8, 0.6):
+        if room.place_free(F.dining_set(rng, "table", longest * fraction), rng, 30):
+            return
+    room.place_free(F.dining_set(rng, "table"), rng, 40)
 
 
 def _steps(
@@ -332,7 +335,7 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
         Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
         Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01))),
     "conference room": (_meeting_table, _steps(
-        Step((0, 4), _one(lambda rng: F.chair(rng, F._choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
+        Step((1, 6), _one(lambda rng: F.chair(rng, F._choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
         Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F._choice(rng, ("tv stand", "stand", "bench")))),
         Step(0.25, lambda rng, room: F.desk(rng)), Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
         Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH))),

@@ -144,11 +144,21 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
     vs = breakpoints(d, spacing, notch_cuts[1::2])
     hiders = _floor_hiders(placements)
     floor_holes = holes(rng, w, d, 0.15)
+    # sometimes the operator never got to one stretch of wall: it and the floor before it are missing
+    unscanned, reach, stretch = -1, 0.0, (0.0, 0.0)
+    if rng.random() < 0.3:
+        unscanned = int(rng.integers(len(room.walls)))
+        start = rng.uniform(0.0, room.walls[unscanned].length * 0.6)
+        stretch, reach = (start, start + rng.uniform(1.0, 3.0)), float(rng.uniform(0.3, 1.0))
 
     def floor_keep(uv: np.ndarray) -> np.ndarray:
         ok = room.floor_contains(uv) & floor_holes(uv)
         for fp in hiders:
             ok &= ~fp.contains(uv, 0.04)
+        if unscanned >= 0:
+            wall = room.walls[unscanned]
+            t, off = (uv - wall.p0) @ wall.direction, (uv - wall.p0) @ wall.normal
+            ok &= ~((t > stretch[0]) & (t < stretch[1]) & (off < reach))
         return ok
 
     floor_m = mat(
@@ -176,7 +186,7 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
         rng, ((0.93, 0.92, 0.88), (0.88, 0.88, 0.9), (0.9, 0.86, 0.78), (0.8, 0.85, 0.8), (0.75, 0.8, 0.88))
     )
     bath_tiles = room.kind == "bathroom" and rng.random() < 0.6
-    for wall in room.walls:
+    for wi, wall in enumerate(room.walls):
         length = wall.length
         tc = [v for o in wall.openings for v in (o.t0, o.t1)]
         zc = [v for o in wall.openings for v in (o.z0, o.z1)]
@@ -184,6 +194,8 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
         wall_vs = breakpoints(h, spacing, zc)
         wall_holes = holes(rng, length, h, 0.12)
         rects = [(o.t0, o.t1, o.z0, o.z1) for o in wall.openings] + wall.hidden
+        if wi == unscanned:
+            rects.append((stretch[0], stretch[1], -1.0, h + 1.0))
         # the top of a wall is often left unscanned: an uneven upper edge
         top = (rng.uniform(1.9, h), rng.uniform(0.05, 0.2), rng.uniform(1, 4), rng.uniform(0, 2 * np.pi))
         if rng.random() < 0.5:

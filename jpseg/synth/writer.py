@@ -9,6 +9,9 @@ aggregation JSON, ``<id>.txt`` metadata, and the exported trajectory (``pose/<i>
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -69,12 +72,31 @@ def metadata_text(scene: SynthScene) -> str:
     return "".join(f"{k} = {v}\n" for k, v in sorted(meta.items()))
 
 
+def _write_folder(target: Path, files: dict[str, str]) -> None:
+    """Write a folder of many small text files atomically as a whole: fill a temporary sibling
+    folder, then swap it into place (one rename instead of one per file)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    try:
+        for name, text in files.items():
+            (tmp / name).write_text(text)
+        if target.exists():
+            old = target.with_name(f".{target.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(target, old)
+            os.replace(tmp, target)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def write_scene(folder: Path, scene: SynthScene) -> None:
     """Write every ScanNet file of ``scene`` into ``folder`` (each atomically)."""
     sid = scene.scene_id
     folder.mkdir(parents=True, exist_ok=True)
-    for i, pose in enumerate(scene.poses):
-        write_text(folder / "pose" / f"{i}.txt", format_matrix(pose))
+    _write_folder(folder / "pose", {f"{i}.txt": format_matrix(pose) for i, pose in enumerate(scene.poses)})
     for name, m in (("intrinsic_depth", DEPTH_INTRINSIC), ("intrinsic_color", COLOR_INTRINSIC),
                     ("extrinsic_depth", np.eye(4)), ("extrinsic_color", np.eye(4))):  # fmt: skip
         write_text(folder / "intrinsic" / f"{name}.txt", format_matrix(m))
@@ -95,5 +117,5 @@ def write_scene(folder: Path, scene: SynthScene) -> None:
     ]
     aggregation = {"sceneId": f"scannet.{sid}", "appId": "Aggregator.v2", "segGroups": groups,
                    "segmentsFile": f"scannet.{sid}{SEGS_SUFFIX}"}  # fmt: skip
-    write_text(folder / f"{sid}{AGGREGATION_SUFFIX}", json.dumps(aggregation, indent=1))
+    write_text(folder / f"{sid}{AGGREGATION_SUFFIX}", json.dumps(aggregation))
     write_text(folder / f"{sid}.txt", metadata_text(scene))
