@@ -105,8 +105,22 @@ def test_load_scene_normals_point_into_the_room(tmp_path):
     assert scene.features is None
 
 
-def test_seventy_percent_rule_and_zero_weight_margin(tmp_path):
-    ref = scene_from_path(write_room(tmp_path, unlabelled_half=True))
+@pytest.fixture(scope="module")
+def synth_scene(tmp_path_factory):
+    """One coarse scene from ``jpseg synth`` (unannotated segments, clutter, real ScanNet files)."""
+    from jpseg.synth import SynthSettings, generate_dataset
+
+    root = tmp_path_factory.mktemp("synth")
+    generate_dataset(root, SynthSettings(1, seed=0, spacing=0.1, frames=5))
+    return scene_from_path(root / "scene1000_00")
+
+
+@pytest.mark.parametrize("source", ["room", "synth"])
+def test_seventy_percent_rule_and_zero_weight_margin(source, tmp_path, request):
+    if source == "synth":
+        ref = request.getfixturevalue("synth_scene")
+    else:
+        ref = scene_from_path(write_room(tmp_path, unlabelled_half=True))
     scene = data.load_scene(ref, preset("lite", ablation="global"))
     cfg = data.SampleConfig()
     annotated = scene.labels != IGNORE_INDEX
@@ -121,7 +135,8 @@ def test_seventy_percent_rule_and_zero_weight_margin(tmp_path):
         assert share == pytest.approx(sub.share)
         assert sub.share >= 0.7 or sub.tries == cfg.tries
         retried += sub.tries > 1
-    assert retried > 0  # the unannotated half really does make tries fail
+    if source == "room":
+        assert retried > 0  # the unannotated half really does make tries fail
     # an entirely unannotated scene: every try fails and the tenth is used
     blank = replace(scene, labels=np.full_like(scene.labels, IGNORE_INDEX))
     assert data.choose_subvolume(blank.xyz, blank.labels, np.random.default_rng(0), cfg).tries == 10
