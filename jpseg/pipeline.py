@@ -1,0 +1,199 @@
+"""One command from a mesh to labels: run whatever earlier stage is missing (synthetic-pose render,
+back-projection with the image weights), then the point network's sliding window, and write the
+scene's predictions. Finished stages are reused (each stage skips work whose outputs match its
+inputs and settings); ``--continue`` skips whole scenes whose predictions exist.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from jpseg.backproject import BackprojectOptions, backproject_scene
+from jpseg.classes import index_to_nyu40
+from jpseg.errors import InputError
+from jpseg.io.atomic import write_json, write_npy
+from jpseg.io.benchmark import write_labels
+from jpseg.io.layout import features_dir, predictions_dir, scene_dir
+from jpseg.io.mesh import Mesh, write_labelled_ply, write_ply
+from jpseg.io.scannet import SceneRef
+from jpseg.points.data import read_features, vertex_normals
+from jpseg.points.network import JointNet, JointNetConfig
+from jpseg.predict import WindowSettings, sliding_window
+from jpseg.progress import NULL, Reporter
+from jpseg.render.scene import RenderOptions, render_scene
+from jpseg.weights import load_weights
+
+#: The weights shipped with jpseg (trained on generated scenes; see the README).
+BUNDLED_POINTS = "points_demo.safetensors"
+BUNDLED_IMAGE = "image_demo.safetensors"
+UP_AXES = ("z", "y")
+
+
+def bundled_weights(name: str) -> Path:
+    """Path of a weights file shipped inside the package."""
+    path = Path(str(resources.files("jpseg.data").joinpath("weights", name)))
+    if not path.is_file():
+        raise InputError("bundled weights are missing from this installation; pass --weights", path)
+    return path
+
+
+def load_point_network(path: str | Path, device: torch.device | str = "cpu") -> JointNet:
+    """A joint network from a jpseg ``points`` weights file, in eval mode on ``device``."""
+    state, meta = load_weights(path, "points", device)
+    config = meta.get("config", {})
+    try:
+        net = JointNet(JointNetConfig.from_dict(config.get("network", config)))
+        net.load_state_dict(state)
+    except (TypeError, ValueError, KeyError, RuntimeError) as exc:
+        raise InputError(
+            f"weights do not fit the point network they describe ({exc})".replace("\n", " "), path
+        ) from None
+    return net.to(device).eval()
+
+
+@dataclass
+class PredictOptions:
+    """Everything ``jpseg predict`` decides for a scene besides the scene itself."""
+
+    weights: Path
+    image_weights: Path
+    source: str = "synthetic"
+    windows: WindowSettings = field(default_factory=WindowSettings)
+    render: RenderOptions = field(default_factory=RenderOptions)
+    up: str = "z"
+    scale: float = 1.0
+    save_scores: bool = False
+    device: str = "cpu"
+    force: bool = False
+
+
+def prediction_paths(root: Path, scene_id: str) -> dict[str, Path]:
+    out = predictions_dir(root)
+    return {"txt": out / f"{scene_id}.txt", "ply": out / f"{scene_id}_labels.ply", "json": out / f"{scene_id}.json",
+            "scores": out / f"{scene_id}_scores.npy"}  # fmt: skip
+
+
+def prediction_done(root: Path, scene_id: str) -> bool:
+    """True when a scene's predictions are complete (the JSON summary is written last)."""
+    p = prediction_paths(root, scene_id)
+    return p["json"].is_file() and p["txt"].is_file() and p["ply"].is_file()
+
+
+def orientation_warnings(mesh: Mesh) -> list[str]:
+    """Hints that a bare mesh is not in metres with z up, as jpseg assumes."""
+    out = []
+    extent = mesh.vertices.max(0) - mesh.vertices.min(0)
+    if extent.max() > 100:
+        out.append(f"the mesh is {extent.max():.0f} units across: if it is in millimetres or centimetres, "
+                   "pass --scale 0.001 or --scale 0.01")  # fmt: skip
+    if len(mesh.faces):
+        v = mesh.vertices.astype(np.float64)
+        f = mesh.faces
+        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        area = np.linalg.norm(cross, axis=1)
+        n = np.abs(cross) / np.maximum(area, 1e-20)[:, None]
+        flat_z, flat_y = area[n[:, 2] > 0.9].sum(), area[n[:, 1] > 0.9].sum()
+        if flat_y > 2 * flat_z:
+            out.append("most horizontal-looking surfaces face along y: if the mesh is y-up, pass --up y")
+    return out
+
+
+def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path) -> SceneRef:
+    """The scene with its mesh brought to metres, z up (written once under the scene's output
+    folder; vertex order unchanged)."""
+    if options.up == "z" and options.scale == 1.0:
+        return scene
+    v = mesh.vertices.astype(np.float64) * options.scale
+    if options.up == "y":  # (x, y, z) y-up -> (x, -z, y) z-up: a right-handed rotation about x
+        v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+    path = scene_dir(root, scene.id) / f"{scene.id}_zup.ply"
+    fields = {
+        "x": v[:, 0].astype(np.float32),
+        "y": v[:, 1].astype(np.float32),
+        "z": v[:, 2].astype(np.float32),
+    }
+    if mesh.colors is not None:
+        fields.update(red=mesh.colors[:, 0], green=mesh.colors[:, 1], blue=mesh.colors[:, 2])
+    write_ply(path, fields, mesh.faces, comments=(f"{scene.mesh_path} converted by jpseg: up {options.up}, "
+                                                  f"scale {options.scale}",))  # fmt: skip
+    return SceneRef(scene.id, path, None)
+
+
+def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: JointNet,
+                  reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
+    """Label every vertex of one scene; returns the JSON summary that is also written."""
+    if options.up not in UP_AXES or not options.scale > 0:
+        raise InputError(f"--up must be one of {', '.join(UP_AXES)} and --scale positive")
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    mesh = scene.read_mesh()
+    if scene.folder is None and options.up == "z" and options.scale == 1.0:
+        for w in orientation_warnings(mesh):
+            reporter.warn(f"{scene.mesh_path}: {w}")
+    work = _converted(scene, mesh, options, root)
+    if work is not scene:
+        mesh = work.read_mesh()
+    cfg = net.config
+    stages: dict[str, Any] = {}
+    image = None
+    if cfg.use_image_features:
+        if mesh.is_point_cloud:
+            raise InputError("has no faces: image features need a triangle mesh to render", scene.mesh_path)
+        render = render_scene(work, root, replace(options.render, poses=options.source), force=options.force,
+                              reporter=reporter)  # fmt: skip
+        stages["render"] = render.summary()
+        timings["render"] = time.perf_counter() - t
+        t = time.perf_counter()
+        bp = backproject_scene(work, root, options.image_weights, BackprojectOptions(source=options.source),
+                               device=options.device, force=options.force, reporter=reporter)  # fmt: skip
+        stages["backproject"] = bp.summary()
+        image = read_features(features_dir(root, scene.id, options.source) / "features.npy", mesh.num_vertices,
+                              cfg.image_feature_dim)  # fmt: skip
+        timings["backproject"] = time.perf_counter() - t
+        t = time.perf_counter()
+    parts = []
+    if cfg.use_normals:
+        parts.append(vertex_normals(mesh.vertices, mesh.faces))
+    if image is not None:
+        parts.append(np.asarray(image, np.float32))
+    feats = np.concatenate(parts, axis=1) if parts else np.zeros((mesh.num_vertices, 0), np.float32)
+    result = sliding_window(net, mesh.vertices, feats, options.windows, options.device, reporter)
+    timings["points"] = time.perf_counter() - t
+    labels = index_to_nyu40(result.labels(mesh.vertices))
+    paths = prediction_paths(root, scene.id)
+    write_labels(paths["txt"], labels)
+    write_labelled_ply(paths["ply"], mesh.vertices, mesh.faces, labels)
+    if options.save_scores:
+        votes = np.maximum(result.votes, 1)[:, None]
+        write_npy(paths["scores"], (result.scores / votes).astype(np.float16))
+    summary = {
+        "scene_id": scene.id,
+        "mesh": str(scene.mesh_path),
+        "num_vertices": mesh.num_vertices,
+        "weights": str(options.weights),
+        "image_weights": str(options.image_weights) if cfg.use_image_features else None,
+        "network": cfg.preset,
+        "inputs": {
+            "normals": cfg.use_normals,
+            "global_context": cfg.use_scene,
+            "image_features": cfg.use_image_features,
+        },  # fmt: skip
+        "source": options.source if cfg.use_image_features else None,
+        "windows": options.windows.to_dict(),
+        "device": str(options.device),
+        "up": options.up,
+        "scale": options.scale,
+        **result.stats,
+        "stages": stages,
+        "timings": {k: round(v, 3) for k, v in timings.items()},
+        "outputs": {k: str(p) for k, p in paths.items() if k != "scores" or options.save_scores},
+    }
+    write_json(paths["json"], summary)
+    return summary
