@@ -39,11 +39,11 @@ class RoomSpec:
 
 SPECS = {
     "bedroom": RoomSpec((3.0, 5.5), (3.0, 5.0), (0, 2), 0.8),
-    "living room": RoomSpec((4.0, 8.0), (3.5, 6.5), (1, 2), 0.7),
-    "office": RoomSpec((3.0, 7.0), (3.0, 6.0), (0, 2), 0.3),
+    "living room": RoomSpec((4.0, 9.0), (3.5, 7.0), (1, 2), 0.7),
+    "office": RoomSpec((2.5, 8.0), (2.5, 6.5), (0, 2), 0.3),
     "kitchen": RoomSpec((3.0, 6.0), (2.5, 5.0), (0, 2), 0.3),
-    "bathroom": RoomSpec((2.5, 4.0), (2.5, 3.5), (0, 1), 0.15),
-    "conference room": RoomSpec((5.0, 9.0), (4.0, 7.0), (1, 3), 0.6),
+    "bathroom": RoomSpec((2.5, 3.8), (2.5, 3.2), (0, 1), 0.15),
+    "conference room": RoomSpec((5.0, 9.0), (4.0, 8.0), (1, 3), 0.6),
 }
 
 
