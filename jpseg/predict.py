@@ -6,11 +6,19 @@ paper; the authors' code used 0.75 m). Each window's points, with a ``margin`` (
 around the core, go through the network; the class probabilities of the core points are summed
 over all windows, and a vertex's label is the argmax.
 
-The network takes a fixed number of points per window (8192 for the paper's preset). A window with
-more points is split into random, equally sized disjoint chunks of at most that many, each
-padded to the network's size by repeating its own points, so that every vertex of the core is
-labelled directly by the network (no interpolation) and each chunk has the density of a training
-sample; a window with fewer points is padded the same way. Padded repeats do not vote twice.
+The network takes a fixed number of points per window (8192 for the paper's preset); a window
+holds more or fewer. Two ways to cover every core vertex (``cover``):
+
+- ``interpolate`` (default): one random sample of the network's size per window (with
+  replacement when the window is smaller), as in training; every core vertex then takes the
+  inverse-squared-distance 3-NN interpolation of the sampled points' probabilities (an exact hit
+  takes its own). One forward pass per window.
+- ``chunks``: the window is split into random, equally sized disjoint chunks of at most the
+  network's size, each padded by repeating its own points, so every core vertex is labelled by the
+  network directly. ``ceil(points / size)`` passes per window (about 3 for ScanNet-density scenes
+  and the paper's 8192).
+
+Padded repeats never vote twice.
 
 The scene encoder does not depend on the window, so it runs once per scene on a random sample of
 ``scene_points`` vertices (optionally ``scene_samples`` times, each sample voting with all
@@ -44,6 +52,7 @@ class WindowSettings:
     margin: float = 0.2
     scene_samples: int = 1
     batch_size: int = 8
+    cover: str = "interpolate"
     seed: int = 0
 
     def to_dict(self) -> dict[str, Any]:
@@ -62,20 +71,27 @@ def window_corners(xy_min: np.ndarray, xy_max: np.ndarray, s: WindowSettings) ->
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
+COVER_MODES = ("interpolate", "chunks")
+
+
 @dataclass
 class Chunk:
-    """One network input: ``points`` indices (num_points,), ``votes`` marks the entries that add to
-    the scene's scores (core points, first occurrence only)."""
+    """One network input: ``points`` indices (num_points,); ``votes`` marks the entries whose own
+    probabilities add to the scene's scores (core points, first occurrence only); ``targets`` are
+    further core vertices that take the 3-NN interpolation of the chunk's unique points."""
 
     window: int
     points: np.ndarray
     votes: np.ndarray
+    targets: np.ndarray | None = None
 
 
 def plan_chunks(
     xyz: np.ndarray, num_points: int, s: WindowSettings, rng: np.random.Generator
 ) -> tuple[list[Chunk], int]:
     """All chunks of all non-empty windows, and the number of windows."""
+    if s.cover not in COVER_MODES:
+        raise ValueError(f"cover must be one of {', '.join(COVER_MODES)}, not {s.cover!r}")
     corners = window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
     chunks: list[Chunk] = []
     windows = 0
@@ -85,6 +101,13 @@ def plan_chunks(
         if not core.any():
             continue
         windows += 1
+        if s.cover == "interpolate" and len(idx) > num_points:
+            pick = rng.choice(len(idx), num_points, replace=False)
+            votes = core[pick]
+            sampled = np.zeros(len(idx), bool)
+            sampled[pick] = True
+            chunks.append(Chunk(w, idx[pick], votes, idx[core & ~sampled]))
+            continue
         parts = math.ceil(len(idx) / num_points)
         perm = rng.permutation(len(idx))
         for part in np.array_split(perm, parts):
@@ -112,6 +135,14 @@ class WindowScores:
             _, nearest = cKDTree(xyz[covered]).query(xyz[~covered])
             pred[~covered] = pred[covered][nearest]
         return pred
+
+
+def _interpolate(src_xyz: np.ndarray, src_probs: np.ndarray, dst_xyz: np.ndarray) -> torch.Tensor:
+    """3-NN inverse-squared-distance interpolation of probabilities; an exact hit takes its own."""
+    d, nn = cKDTree(src_xyz).query(dst_xyz, k=3)
+    w = 1.0 / np.maximum(d * d, 1e-10)
+    w /= w.sum(axis=1, keepdims=True)
+    return torch.from_numpy((src_probs[nn] * w[..., None]).sum(axis=1).astype(np.float32))
 
 
 @torch.inference_mode()
@@ -150,12 +181,18 @@ def sliding_window(
                 target = idx[mask]
                 scores.index_add_(0, target, probs[mask])
                 votes.index_add_(0, target, torch.ones_like(target, dtype=torch.int32))
+                for c, p in zip(batch, probs, strict=True):
+                    if c.targets is not None and len(c.targets):
+                        t = torch.from_numpy(c.targets)
+                        scores.index_add_(0, t, _interpolate(xyz[c.points], p.numpy(), xyz[c.targets]))
+                        votes.index_add_(0, t, torch.ones_like(t, dtype=torch.int32))
                 advance(len(batch))
     total_s = time.perf_counter() - t0
     covered = votes > 0
     stats = {
         "windows": windows,
-        "chunks": len(chunks),
+        "network_inputs": len(chunks),
+        "cover": settings.cover,
         "scene_samples": samples,
         "uncovered_vertices": int((~covered).sum()),
         "mean_votes": float(votes[covered].float().mean()) if covered.any() else 0.0,

@@ -26,7 +26,7 @@ def test_window_corners_cover_the_padded_extent():
 def test_chunks_vote_each_core_vertex_once_per_window():
     rng = np.random.default_rng(0)
     xyz = rng.uniform([0, 0, 0], [2.5, 2.0, 2.5], (3000, 3)).astype(np.float32)
-    s = WindowSettings(stride=0.75)
+    s = WindowSettings(stride=0.75, cover="chunks")
     chunks, windows = plan_chunks(xyz, 256, s, np.random.default_rng(1))
     assert windows == len({c.window for c in chunks})
     corners = window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
@@ -71,3 +71,31 @@ def test_scene_smaller_than_the_network_input(n):
     xyz = np.random.default_rng(n).uniform(0, 0.3, (n, 3)).astype(np.float32)
     result = sliding_window(JointNet(cfg), xyz, np.zeros((n, 3), np.float32))
     assert result.stats["uncovered_vertices"] == 0
+
+
+def test_interpolate_mode_runs_one_input_per_window_and_covers_everything():
+    rng = np.random.default_rng(2)
+    xyz = rng.uniform([0, 0, 0], [2.5, 2.0, 2.5], (3000, 3)).astype(np.float32)
+    s = WindowSettings(stride=0.75, cover="interpolate")
+    chunks, windows = plan_chunks(xyz, 256, s, np.random.default_rng(1))
+    assert len(chunks) == windows
+    corners = window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
+    for c in chunks:
+        idx, core = box_points(xyz, corners[c.window] + 0.75, 0.75, 0.2)
+        covered = np.concatenate([c.points[c.votes], c.targets])
+        assert np.array_equal(np.sort(covered), np.sort(idx[core]))  # each core vertex once
+    cfg = preset("lite", ablation="normal", num_points=256, scene_points=512)
+    result = sliding_window(JointNet(cfg), xyz, np.zeros((3000, 3), np.float32), s)
+    assert result.stats["uncovered_vertices"] == 0
+    assert np.allclose(result.scores.sum(axis=1), result.votes, atol=1e-4)  # interpolated rows sum to 1
+
+
+def test_interpolation_of_an_exact_hit_is_its_own_value():
+    from jpseg.predict import _interpolate
+
+    src = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], np.float32)
+    probs = np.eye(4, 20, dtype=np.float32)
+    out = _interpolate(src, probs, np.array([[1, 0, 0], [0.5, 0, 0]], np.float32)).numpy()
+    assert np.allclose(out[0], probs[1], atol=1e-6)
+    # neighbours at d^2 = 0.25, 0.25 and 1.25: weights 4, 4, 0.8 over 8.8
+    assert np.allclose(out[1, :2], [4 / 8.8, 4 / 8.8], atol=1e-6) and np.isclose(out[1, 2:4].sum(), 0.8 / 8.8)

@@ -21,7 +21,7 @@ from jpseg.pipeline import (
     predict_scene,
     prediction_done,
 )  # fmt: skip
-from jpseg.predict import WindowSettings
+from jpseg.predict import COVER_MODES, WindowSettings
 from jpseg.render.scene import RenderOptions
 from jpseg.train.common import choose_device
 
@@ -60,6 +60,9 @@ def _shard(value: str | None) -> tuple[int, int] | None:
     "--padding", type=float, default=0.5, show_default=True, help="Padding of the scene extent (m)."
 )
 @click.option("--scene-samples", type=int, default=1, show_default=True, help="Scene samples, each voting.")
+@click.option("--cover", type=click.Choice(COVER_MODES), default="interpolate", show_default=True,
+              help="interpolate: one network input per window, the other core vertices by 3-NN; "
+              "chunks: every vertex through the network.")  # fmt: skip
 @click.option("--batch-size", type=int, default=8, show_default=True, help="Network inputs per batch.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:N or auto.")
@@ -75,7 +78,7 @@ def _shard(value: str | None) -> tuple[int, int] | None:
 @common_options
 def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, out_root: Path | None,
             weights: Path | None, image_weights: Path | None, source: str, max_views: int | None, window: float,
-            stride: float, padding: float, scene_samples: int, batch_size: int, seed: int, device: str, up: str,
+            stride: float, padding: float, scene_samples: int, cover: str, batch_size: int, seed: int, device: str, up: str,
             scale: float, save_scores: bool, resume: bool, shard: str | None, force: bool, as_json: bool,
             quiet: bool) -> None:  # fmt: skip
     """Label every vertex of the scenes in PATHS (mesh files, scene folders, globs) and/or --split.
@@ -108,7 +111,7 @@ def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, o
     options = PredictOptions(
         weights=weights, image_weights=image_weights, source=source,
         windows=WindowSettings(window=window, stride=stride, padding=padding, scene_samples=scene_samples,
-                               batch_size=batch_size, seed=seed),
+                               batch_size=batch_size, cover=cover, seed=seed),
         render=replace(RenderOptions(), max_views=max_views), up=up, scale=scale, save_scores=save_scores,
         device=str(dev), force=force,
     )  # fmt: skip
