@@ -77,6 +77,7 @@ def _write_folder(target: Path, files: dict[str, str]) -> None:
     folder, then swap it into place (one rename instead of one per file)."""
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    os.chmod(tmp, target.parent.stat().st_mode & 0o777)  # mkdtemp makes it private
     try:
         for name, text in files.items():
             (tmp / name).write_text(text)
