@@ -11,9 +11,9 @@
 3. Selection quality on those candidates: greedy on full-size visibility vs greedy on 1/4-size
    visibility, both measured at full size.
 
-Without ``--scene`` it generates scenes with ``jpseg synth`` (seed 0) in a temporary folder and
-takes the one closest to 150 k vertices. Timings on a shared machine are noisy; compare the
-ratios, which are measured in the same run.
+Without ``--scene`` it generates 8 scenes with ``jpseg synth`` (seed 0) in a temporary folder and
+takes the one closest to 150 k vertices (scene1004_00, 167,912 vertices). Timings on a shared
+machine are noisy; compare the ratios, which are measured in the same run.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def pick_scene(target: int = 150_000) -> tuple[SceneRef, Path]:
     from jpseg.synth.dataset import SynthSettings, generate_dataset
 
     root = Path(tempfile.mkdtemp(prefix="jpseg-render-bench-"))
-    generate_dataset(root / "data", SynthSettings(scenes=4, seed=0))
+    generate_dataset(root / "data", SynthSettings(scenes=8, seed=0))
     scenes = [scene_from_path(p) for p in sorted((root / "data").glob("scene*"))]
     sizes = [s.read_mesh().num_vertices for s in scenes]
     return scenes[int(np.argmin([abs(n - target) for n in sizes]))], root
