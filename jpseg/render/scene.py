@@ -165,7 +165,9 @@ def _synthetic_plan(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Came
     if num_valid == 0:
         reporter.warn(f"{scene.id}: no synthetic candidate view is valid; the view set is empty")
     elif scores.invalid_back_faces > (len(poses) - scores.invalid_depth) / 2:
-        reporter.warn(f"{scene.id}: most candidate views see mostly back faces; are the faces wound inward?")
+        reporter.warn(
+            f"{scene.id}: most candidate views see mostly back faces; are the mesh's face normals flipped?"
+        )
     views = []
     for rank, (i, gain) in enumerate(zip(order, gains, strict=True)):
         h, ix, iy, att, az = candidates.params[i]
@@ -220,30 +222,10 @@ def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOpt
     (out / VIEWS_JSON).unlink(missing_ok=True)
 
     with_labels = labels is not None
-    names = [v["name"] for v in plan["views"]]
-    remove_stale(out, names, with_labels)
+    remove_stale(out, [v["name"] for v in plan["views"]], with_labels)
     shader = Shader(mesh.faces, mesh.colors, labels, options.shading)
-    marker = VertexMarker(mesh.faces, mesh.num_vertices)
-    covered = np.zeros(mesh.num_vertices, dtype=bool)
-    total = 0
-    views = []
-    rays = np.empty((camera.height, camera.width, 6), dtype=np.float32)
-    with reporter.task(
-        f"{scene.id}: rendering {len(names)} {options.poses} views", total=len(names)
-    ) as advance:
-        for view in plan["views"]:
-            pose = np.array(view["pose"], dtype=np.float64)
-            pinhole_rays(camera.intrinsic, pose, camera.width, camera.height, out=rays)
-            hits = caster.cast_rays(rays)
-            seen = marker.seen(hits)
-            new = int(np.count_nonzero(~covered[seen]))
-            covered[seen] = True
-            total += new
-            if not (resume and view_complete(out, view["name"], with_labels)):
-                write_view(out, view["name"], pose, shader.shade(hits, rays[..., 3:]), options.jpeg_quality)
-            entry = {k: v for k, v in view.items() if k != "pose"}
-            views.append({**entry, "new_vertices": new, "coverage": total / mesh.num_vertices})
-            advance(1, coverage=total / mesh.num_vertices)
+    views = _render_views(out, plan["views"], caster, camera, shader, resume, options, reporter, scene.id)
+    total = views[-1]["coverage"] if views else 0.0
 
     meta = {
         "format": FORMAT_VERSION,
@@ -260,7 +242,7 @@ def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOpt
         "labels": label_source or "none: the scene has no ground truth, so no label images",
         **{k: v for k, v in plan.items() if k not in ("format", "views", "settings", "inputs")},
         "selected": len(views),
-        "coverage": total / mesh.num_vertices,
+        "coverage": total,
         "views": views,
         "settings": settings,
         "inputs": inputs,
@@ -268,6 +250,36 @@ def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOpt
     write_json(out / VIEWS_JSON, meta)
     (out / PLAN_JSON).unlink(missing_ok=True)
     return RenderResult(scene.id, out, False, _stats(meta, time.perf_counter() - start))
+
+
+def _render_views(out: Path, planned: list[dict[str, Any]], caster: RayCaster, camera: Camera, shader: Shader,
+                  resume: bool, options: RenderOptions, reporter: Reporter, scene_id: str) -> list[dict[str, Any]]:  # fmt: skip
+    """Cast every planned view at full size, write its files (on a resumed plan: unless they exist)
+    and return the view records with their new-vertex counts and the running vertex coverage."""
+    num_vertices = len(caster.vertices)
+    with_labels = shader.corner_labels is not None
+    marker = VertexMarker(caster.faces, num_vertices)
+    covered = np.zeros(num_vertices, dtype=bool)
+    rays = np.empty((camera.height, camera.width, 6), dtype=np.float32)
+    total = 0
+    views = []
+    with reporter.task(
+        f"{scene_id}: rendering {len(planned)} {options.poses} views", total=len(planned)
+    ) as advance:
+        for view in planned:
+            pose = np.array(view["pose"], dtype=np.float64)
+            pinhole_rays(camera.intrinsic, pose, camera.width, camera.height, out=rays)
+            hits = caster.cast_rays(rays)
+            seen = marker.seen(hits)
+            new = int(np.count_nonzero(~covered[seen]))
+            covered[seen] = True
+            total += new
+            if not (resume and view_complete(out, view["name"], with_labels)):
+                write_view(out, view["name"], pose, shader.shade(hits, rays[..., 3:]), options.jpeg_quality)
+            entry = {k: v for k, v in view.items() if k != "pose"}
+            views.append({**entry, "new_vertices": new, "coverage": total / num_vertices})
+            advance(1, coverage=total / num_vertices)
+    return views
 
 
 def _stats(meta: dict[str, Any], seconds: float) -> dict[str, Any]:
