@@ -11,34 +11,38 @@ side by side in one run (this machine's CPU time is shared and noisy), so read t
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
-import trimesh
 
 from jpseg.backproject import VertexAccumulator, dense_view_sums, finish
 from jpseg.image.network import NetworkConfig, build_network, count_flops
+from jpseg.io.scannet import scene_from_path
 from jpseg.render.cameras import look_at
 from jpseg.render.raycast import RayCaster
+from jpseg.synth.dataset import SynthSettings, generate_dataset
 
 
-def room_mesh(seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """A ~150 k-vertex room: a subdivided 6×5×3 m box seen from inside plus spheres and boxes."""
-    rng = np.random.default_rng(seed)
-    room = trimesh.creation.box(extents=(6.0, 5.0, 3.0))
-    room.invert()
-    parts = [room.subdivide_to_size(0.06)]
-    for _ in range(14):
-        s = trimesh.creation.icosphere(subdivisions=4, radius=rng.uniform(0.2, 0.5))
-        s.apply_translation(rng.uniform((-2.5, -2, -1.2), (2.5, 2, 0.5)))
-        parts.append(s)
-    for _ in range(8):
-        b = trimesh.creation.box(extents=rng.uniform(0.3, 1.2, 3)).subdivide_to_size(0.08)
-        b.apply_translation(rng.uniform((-2.5, -2, -1.2), (2.5, 2, 0.5)))
-        parts.append(b)
-    mesh = trimesh.util.concatenate(parts)
-    return np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int64)
+def scene_mesh(path: str | None, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh of a scene folder / mesh file, or of one freshly generated ScanNet-like scene."""
+    if path is None:
+        out = Path(tempfile.mkdtemp(prefix="jpseg-bench-"))
+        generate_dataset(out, SynthSettings(scenes=1, seed=seed, fractions=(1.0, 0.0, 0.0)))
+        path = str(next(out.glob("scene*")))
+    mesh = scene_from_path(path).read_mesh()
+    return mesh.vertices, mesh.faces
+
+
+def random_pose(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """A camera inside the middle of the box ``lo..hi``, at 1.2–1.8 m, looking at a random point."""
+    span = hi - lo
+    eye = lo + span * rng.uniform((0.3, 0.3, 0.0), (0.7, 0.7, 0.0))
+    eye[2] = lo[2] + rng.uniform(1.2, 1.8)
+    target = lo + span * rng.uniform((0.0, 0.0, 0.1), (1.0, 1.0, 0.6))
+    return look_at(eye, target)
 
 
 def steal() -> int:
@@ -52,18 +56,25 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--scene", help="scene folder or mesh [one generated with jpseg.synth]")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
     torch.manual_seed(args.seed)
-    vertices, faces = room_mesh(args.seed)
+    vertices, faces = scene_mesh(args.scene, args.seed)
+    lo, hi = vertices.min(0), vertices.max(0)
     w, h = args.width, args.height
     intrinsic = np.array([[577.87 * w / 640, 0, (w - 1) / 2], [0, 577.87 * w / 640, (h - 1) / 2], [0, 0, 1]])
     caster = RayCaster(vertices, faces)
-    model = build_network(NetworkConfig.preset("small")).eval()
+    model = build_network(NetworkConfig.preset("small")).eval().to(memory_format=torch.channels_last)
     flops = count_flops(model, h, w)
     print(f"mesh: {len(vertices)} vertices, {len(faces)} faces; view {w}x{h}; small network "
-          f"{flops / 1e9:.2f} GFLOPs per view")  # fmt: skip
-    image = torch.randint(0, 256, (1, 3, h, w), dtype=torch.uint8)
+          f"{flops / 1e9:.2f} GFLOPs per view; torch threads {torch.get_num_threads()}")  # fmt: skip
+    image = torch.randint(0, 256, (1, 3, h, w), dtype=torch.uint8).contiguous(
+        memory_format=torch.channels_last
+    )
     steal0 = time.time(), steal()
     t_net, t_sparse, t_dense, t_cast, errors = [], [], [], [], []
     sparse_acc = VertexAccumulator(len(vertices), faces, 256, 20)
@@ -71,8 +82,7 @@ def main() -> None:
     with torch.inference_mode():
         model(image)  # warm-up
         for _ in range(args.views):
-            eye = rng.uniform((-2.0, -1.5, -0.5), (2.0, 1.5, 0.8))
-            pose = look_at(eye, rng.uniform((-3, -2.5, -1.5), (3, 2.5, 1.0)))
+            pose = random_pose(rng, lo, hi)
             t0 = time.perf_counter()
             hits = caster.cast(intrinsic, pose, w, h)
             t1 = time.perf_counter()

@@ -74,44 +74,75 @@ def axis_taps(out_size: int, in_size: int) -> AxisTaps:
 
 
 def padded_features(features: torch.Tensor) -> torch.Tensor:
-    """(C, h, w) → (C, h + 1, w + 1) with the last row and column replicated, so every bilinear
-    cell ``(y, x)`` reads its four corners at ``(y|y+1, x|x+1)`` without clamping."""
-    return F.pad(features[None], (0, 1, 0, 1), mode="replicate")[0]
+    """(C, h, w) → channels-last (h + 1, w + 1, C) float32 with the last row and column replicated,
+    so every bilinear cell ``(y, x)`` reads its four corners at ``(y|y+1, x|x+1)`` without clamping,
+    and the rows of ``reshape(-1, C)`` are the columns' values of the sparse map."""
+    c, h, w = features.shape
+    padded = torch.empty(h + 1, w + 1, c, dtype=torch.float32)
+    padded[:h, :w] = features.permute(1, 2, 0)  # a plain copy when the network ran channels-last
+    padded[:h, w] = padded[:h, w - 1]
+    padded[h] = padded[h - 1]
+    return padded
 
 
-def pixel_norms(padded: torch.Tensor, y0: torch.Tensor, x0: torch.Tensor, ly: torch.Tensor,
-                lx: torch.Tensor) -> torch.Tensor:  # fmt: skip
-    """L2 norms (float64) of the bilinearly upsampled features of pixels whose cells are ``(y0, x0)``
-    with fractions ``(ly, lx)``, from the Gram terms of each cell's four corners:
-    ``‖Σ a_j F_j‖² = Σ_j Σ_k a_j a_k ⟨F_j, F_k⟩`` (no full-resolution map is built)."""
-    p = padded.float()
-
-    def at(t: torch.Tensor, dy: int, dx: int) -> torch.Tensor:
-        return t.reshape(-1)[(y0 + dy) * t.shape[1] + x0 + dx].double()
-
-    sq = (p * p).sum(0)  # ⟨F[y,x], F[y,x]⟩
-    right = (p[:, :, :-1] * p[:, :, 1:]).sum(0)  # ⟨F[y,x], F[y,x+1]⟩
-    down = (p[:, :-1, :] * p[:, 1:, :]).sum(0)  # ⟨F[y,x], F[y+1,x]⟩
-    diag = (p[:, :-1, :-1] * p[:, 1:, 1:]).sum(0)  # ⟨F[y,x], F[y+1,x+1]⟩
-    anti = (p[:, :-1, 1:] * p[:, 1:, :-1]).sum(0)  # ⟨F[y,x+1], F[y+1,x]⟩
+def gram_coefficients(ly: torch.Tensor, lx: torch.Tensor) -> torch.Tensor:
+    """(P, 10) float32 weights of the 10 Gram terms of :func:`cell_gram` in a pixel's squared norm,
+    for bilinear fractions ``(ly, lx)``: the products ``a_j a_k`` of its corner weights."""
     ly, lx = ly.double(), lx.double()
     a00, a01, a10, a11 = (1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx
-    norm2 = (
-        a00 * a00 * at(sq, 0, 0) + a01 * a01 * at(sq, 0, 1) + a10 * a10 * at(sq, 1, 0)
-        + a11 * a11 * at(sq, 1, 1)
-        + 2 * (a00 * a01 * at(right, 0, 0) + a10 * a11 * at(right, 1, 0) + a00 * a10 * at(down, 0, 0)
-               + a01 * a11 * at(down, 0, 1) + a00 * a11 * at(diag, 0, 0) + a01 * a10 * at(anti, 0, 0))
-    )  # fmt: skip
-    return norm2.clamp_min(0.0).sqrt()
+    return torch.stack([a00 * a00, a01 * a01, a10 * a10, a11 * a11, 2 * a00 * a01, 2 * a10 * a11,
+                        2 * a00 * a10, 2 * a01 * a11, 2 * a00 * a11, 2 * a01 * a10], dim=1).float()  # fmt: skip
 
 
-@lru_cache(maxsize=8)
-def _cell_order(height: int, width: int, low_h: int, low_w: int) -> torch.Tensor:
-    """Pixel indices (row-major flat) sorted by bilinear cell, then row-major inside a cell."""
-    cy = axis_taps(height, low_h).lo
-    cx = axis_taps(width, low_w).lo
-    cell = (cy[:, None] * (low_w + 1) + cx[None, :]).ravel()
-    return torch.from_numpy(np.argsort(cell, kind="stable"))
+def cell_gram(padded: torch.Tensor) -> torch.Tensor:
+    """(h·w, 10) dot products of each bilinear cell's corners 00, 01, 10, 11 (from channels-last
+    :func:`padded_features`): the four squared norms, then 00·01, 10·11, 00·10, 01·11, 00·11, 01·10.
+    Five products of shifted maps give all ten."""
+    p = padded
+    dot = torch.linalg.vecdot
+    sq = dot(p, p)  # (h+1, w+1)
+    right = dot(p[:, :-1], p[:, 1:])  # (h+1, w): ⟨F[y,x], F[y,x+1]⟩
+    down = dot(p[:-1], p[1:])  # (h, w+1): ⟨F[y,x], F[y+1,x]⟩
+    diag = dot(p[:-1, :-1], p[1:, 1:])  # ⟨F[y,x], F[y+1,x+1]⟩
+    anti = dot(p[:-1, 1:], p[1:, :-1])  # ⟨F[y,x+1], F[y+1,x]⟩
+    return torch.stack([
+        sq[:-1, :-1], sq[:-1, 1:], sq[1:, :-1], sq[1:, 1:],
+        right[:-1], right[1:], down[:, :-1], down[:, 1:], diag, anti,
+    ], dim=-1).reshape(-1, 10)  # fmt: skip
+
+
+def pixel_norms(padded: torch.Tensor, cells: torch.Tensor, coefficients: torch.Tensor) -> torch.Tensor:
+    """L2 norms of the bilinearly upsampled features of pixels in cells ``cells``
+    (``y0·w + x0``) with :func:`gram_coefficients` ``coefficients``:
+    ``‖Σ a_j F_j‖² = Σ_j Σ_k a_j a_k ⟨F_j, F_k⟩``, so no full-resolution map is built."""
+    terms = cell_gram(padded)[cells]
+    return (terms * coefficients).sum(1).clamp_min(0.0).sqrt()
+
+
+@dataclass(frozen=True)
+class PixelGrid:
+    """What only the image and feature-map sizes decide, computed once per size pair: the pixels
+    ordered by bilinear cell (row-major inside a cell), and for each, in that order, its padded-grid
+    corner-00 index ``cell``, its cell index ``gram_cell``, its 4 bilinear corner weights and its
+    10 Gram coefficients."""
+
+    order: torch.Tensor
+    cell: torch.Tensor
+    gram_cell: torch.Tensor
+    corner: torch.Tensor
+    coefficients: torch.Tensor
+
+
+@lru_cache(maxsize=4)
+def pixel_grid(height: int, width: int, low_h: int, low_w: int) -> PixelGrid:
+    ty, tx = axis_taps(height, low_h), axis_taps(width, low_w)
+    cell = (ty.lo[:, None] * (low_w + 1) + tx.lo[None, :]).ravel()
+    order = torch.from_numpy(np.argsort(cell, kind="stable"))
+    row, col = order // width, order % width
+    y0, x0 = torch.tensor(ty.lo)[row], torch.tensor(tx.lo)[col]  # (copies of the read-only cached taps)
+    ly, lx = torch.tensor(ty.frac)[row], torch.tensor(tx.frac)[col]
+    corner = torch.stack([(1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx], dim=1).float()
+    return PixelGrid(order, y0 * (low_w + 1) + x0, y0 * low_w + x0, corner, gram_coefficients(ly, lx))
 
 
 @dataclass
@@ -130,8 +161,8 @@ class ViewMap:
     num_columns: int
 
     def apply(self, values: torch.Tensor, weights: np.ndarray) -> torch.Tensor:
-        """``M @ values`` for padded low-resolution ``values`` (C, h + 1, w + 1) → (rows, C)."""
-        dense = values.reshape(values.shape[0], -1).T.contiguous().float()
+        """``M @ values`` for channels-last padded ``values`` (h + 1, w + 1, C) → (rows, C)."""
+        dense = values.reshape(-1, values.shape[-1])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
             matrix = torch.sparse_csr_tensor(
@@ -150,25 +181,20 @@ def view_map(triangle: np.ndarray, bary: np.ndarray, faces: torch.Tensor, low_sh
     height, width = triangle.shape
     low_h, low_w = low_shape
     num_columns = (low_h + 1) * (low_w + 1)
-    ty, tx = axis_taps(height, low_h), axis_taps(width, low_w)
-    order = _cell_order(height, width, low_h, low_w)
-    tri = torch.from_numpy(triangle.reshape(-1))[order]
-    keep = tri >= 0
-    pix, tri = order[keep], tri[keep]
-    if len(pix) == 0:
+    grid = pixel_grid(height, width, low_h, low_w)
+    tri = torch.from_numpy(triangle.reshape(-1))[grid.order]
+    keep = torch.nonzero(tri >= 0).ravel()
+    if len(keep) == 0:
         empty = np.zeros(0, np.float32)
         return ViewMap(np.zeros(0, np.int64), np.zeros(1, np.int64), np.zeros(0, np.int64), empty, empty,
                        num_columns)  # fmt: skip
-    row, col = pix // width, pix % width
-    y0, x0 = torch.tensor(ty.lo)[row], torch.tensor(tx.lo)[col]  # (copies of the read-only cached taps)
-    ly, lx = torch.tensor(ty.frac)[row], torch.tensor(tx.frac)[col]
-    corner = torch.stack([(1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx], dim=1).float()
-    cell = y0 * (low_w + 1) + x0
+    pix, tri, cell, corner = grid.order[keep], tri[keep], grid.cell[keep], grid.corner[keep]
     b = torch.from_numpy(bary.reshape(-1, 3))[pix].float()
     if padded is None:
         scaled = b
     else:
-        scaled = b / pixel_norms(padded, y0, x0, ly, lx).clamp_min(NORM_EPS).float()[:, None]
+        norms = pixel_norms(padded, grid.gram_cell[keep], grid.coefficients[keep])
+        scaled = b / norms.clamp_min(NORM_EPS)[:, None]
     # per pixel: vertex k × corner j weights, with (feature) and without (probability) normalisation
     weights = (torch.cat([scaled, b], dim=1)[:, :, None] * corner[:, None, :]).reshape(len(pix), 24)
     # merge runs of pixels with the same (triangle, cell): same 3 vertices and 4 feature pixels
@@ -200,8 +226,8 @@ class VertexAccumulator:
     def __init__(self, num_vertices: int, faces: np.ndarray, feature_channels: int, num_classes: int):
         self.num_vertices = int(num_vertices)
         self.faces = torch.from_numpy(np.asarray(faces, dtype=np.int64))
-        self.features = np.zeros((self.num_vertices, feature_channels), dtype=np.float64)
-        self.probs = np.zeros((self.num_vertices, num_classes), dtype=np.float64)
+        self.features = np.zeros((self.num_vertices, feature_channels), dtype=np.float32)
+        self.probs = np.zeros((self.num_vertices, num_classes), dtype=np.float32)
         self.counts = np.zeros(self.num_vertices, dtype=np.int32)
         self.views = 0
 
@@ -209,13 +235,13 @@ class VertexAccumulator:
             probs: torch.Tensor | None = None) -> int:  # fmt: skip
         """Add one view: hits (H, W) and (H, W, 3), features (C, h, w), probabilities (K, h, w).
         Returns the number of vertices the view saw."""
-        feats = padded_features(features.float())
+        feats = padded_features(features)
         vmap = view_map(triangle, bary, self.faces, tuple(features.shape[1:]), feats, self.num_vertices)
         index = vmap.vertices  # unique, so fancy-index += adds every row once (torch's index_add_ is slower)
         if len(index):
             self.features[index] += vmap.apply(feats, vmap.feature_weights).numpy()
             if probs is not None:
-                self.probs[index] += vmap.apply(padded_features(probs.float()), vmap.prob_weights).numpy()
+                self.probs[index] += vmap.apply(padded_features(probs), vmap.prob_weights).numpy()
         self.counts[vmap.vertices] += 1
         self.views += 1
         return len(vmap.vertices)
@@ -324,6 +350,7 @@ def backproject_scene(scene: SceneRef, root: Path, weights: Path, options: Backp
                                                   np.load(out / "counts.npy"))}  # fmt: skip
         return BackprojectResult(scene.id, out, True, stats)
     model, meta = network_from_weights(weights, device)
+    model = model.to(memory_format=torch.channels_last)  # features come out (h, w, C) in memory
     start = time.perf_counter()
     size = network_size(meta, views)
     acc = VertexAccumulator(
@@ -350,7 +377,7 @@ def backproject_scene(scene: SceneRef, root: Path, weights: Path, options: Backp
             pending = pool.submit(prepare, batches[i + 1]) if i + 1 < len(batches) else None
             timing["cast_and_load"] += t_prep
             t = time.perf_counter()
-            feats, logits = model(images.to(device))
+            feats, logits = model(images.to(device, memory_format=torch.channels_last))
             probs = logits.float().softmax(dim=1).cpu()
             feats = feats.float().cpu()
             timing["network"] += time.perf_counter() - t

@@ -17,6 +17,7 @@ from jpseg.backproject import (
     axis_taps,
     backproject_scene,
     dense_view_sums,
+    gram_coefficients,
     labels_from_probs,
     padded_features,
     pixel_norms,
@@ -139,11 +140,9 @@ def test_pixel_norms_equal_norms_of_the_upsampled_map() -> None:
     rng = np.random.default_rng(1)
     feats = torch.from_numpy(rng.normal(size=(8, 5, 7)).astype(np.float32))
     ty, tx = axis_taps(19, 5), axis_taps(27, 7)
-    y0 = torch.from_numpy(np.repeat(ty.lo, 27))
-    x0 = torch.from_numpy(np.tile(tx.lo, 19))
-    ly = torch.from_numpy(np.repeat(ty.frac, 27))
-    lx = torch.from_numpy(np.tile(tx.frac, 19))
-    norms = pixel_norms(padded_features(feats), y0, x0, ly, lx).numpy().reshape(19, 27)
+    cells = torch.from_numpy(np.repeat(ty.lo, 27) * 7 + np.tile(tx.lo, 19))
+    coef = gram_coefficients(torch.from_numpy(np.repeat(ty.frac, 27)), torch.from_numpy(np.tile(tx.frac, 19)))
+    norms = pixel_norms(padded_features(feats), cells, coef).numpy().reshape(19, 27)
     up = F.interpolate(feats[None].double(), size=(19, 27), mode="bilinear", align_corners=False)[0]
     np.testing.assert_allclose(norms, up.norm(dim=0).numpy(), rtol=1e-5)
 
