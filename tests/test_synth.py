@@ -285,6 +285,9 @@ def test_cli(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
     bad = runner.invoke(cli, ["synth", str(tmp_path / "file"), "--scenes", "1"])
     assert bad.exit_code == 1 and "not a folder" in bad.output
+    bad = runner.invoke(cli, ["synth", str(tmp_path / "file" / "below"), "--scenes", "1"])
+    assert bad.exit_code == 1 and "cannot create the output folder" in bad.output
+    assert runner.invoke(cli, ["synth", str(tmp_path / "y"), "--seed", "-1"]).exit_code == 2
 
 
 def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None:

@@ -21,7 +21,11 @@ def _fraction(split: str, default: float):
     "--scenes", "-n", type=click.IntRange(min=1), default=20, show_default=True, help="Number of scenes."
 )
 @click.option(
-    "--seed", type=int, default=0, show_default=True, help="Random seed; the same seed gives the same bytes."
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Random seed; the same seed gives the same bytes.",
 )
 @_fraction("train", 0.7)
 @_fraction("val", 0.2)

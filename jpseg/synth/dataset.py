@@ -92,8 +92,13 @@ def generate_dataset(
         raise InputError("--scenes must be at least 1")
     if out.exists() and not out.is_dir():
         raise InputError("output path exists and is not a folder", out)
+    if settings.seed < 0:
+        raise InputError(f"the seed must be 0 or more, got {settings.seed}")
     splits = split_assignment(settings.scenes, settings.seed, settings.fractions)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create the output folder ({exc.strerror})", out) from None
     manifest = {} if force else read_manifest(out)
     scenes = dict(manifest.get("scenes", {}))
     generated = skipped = 0

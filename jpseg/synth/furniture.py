@@ -20,20 +20,22 @@ METALS = ((0.7, 0.72, 0.75), (0.25, 0.25, 0.27), (0.85, 0.86, 0.88))
 CERAMIC = (0.93, 0.93, 0.92)
 
 
-def _pick(rng: np.random.Generator, options) -> tuple[float, float, float]:
+def pick(rng: np.random.Generator, options) -> tuple[float, float, float]:
+    """One of the colours in ``options``, varied a little."""
     return jitter_color(rng, options[int(rng.integers(len(options)))])
 
 
 def mat(rng: np.random.Generator, options, texture: str = "plain", scale: float = 0.5,
         accent: tuple[float, float, float] | None = None) -> Material:  # fmt: skip
     """A material with a base colour drawn from ``options`` and a random texture seed."""
-    base = _pick(rng, options)
+    base = pick(rng, options)
     acc = accent if accent is not None else tuple(float(c) * 0.6 for c in base)
     return Material(base, texture, scale, acc, int(rng.integers(1 << 30)))
 
 
 def box(x0: float, x1: float, y0: float, y1: float, z0: float, z1: float, m: Material,
         skip: tuple[str, ...] = ()) -> Box:  # fmt: skip
+    """A box part from its x, y and z ranges."""
     return Box((x0, y0, z0), (x1, y1, z1), m, skip)
 
 
@@ -47,11 +49,13 @@ def legs(hx: float, hy: float, z1: float, t: float, m: Material, inset: float = 
     return out
 
 
-def _choice(rng: np.random.Generator, options: tuple[str, ...]) -> str:
+def choice(rng: np.random.Generator, options: tuple[str, ...]) -> str:
+    """One of the strings in ``options``, uniformly."""
     return options[int(rng.integers(len(options)))]
 
 
-def _single(item: Item, against_wall: bool, name: str, clearance: float = 0.1) -> Group:
+def single(item: Item, against_wall: bool, name: str, clearance: float = 0.1) -> Group:
+    """A group of one item, its footprint the item's extent around its origin."""
     lo, hi = item.extent()
     half = (float(max(-lo[0], hi[0])), float(max(-lo[1], hi[1])))
     return Group([item], half, against_wall, clearance, name)
@@ -62,7 +66,7 @@ def _single(item: Item, against_wall: bool, name: str, clearance: float = 0.1) -
 
 def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
     """A chair: four-legged, office (pedestal and star base) or armchair."""
-    kind = kind or _choice(rng, ("chair", "chair", "office chair", "armchair"))
+    kind = kind or choice(rng, ("chair", "chair", "office chair", "armchair"))
     if kind == "armchair":
         w, d = rng.uniform(0.7, 0.9), rng.uniform(0.7, 0.9)
         fab = mat(rng, FABRICS, "plain", 0.3)
@@ -101,7 +105,7 @@ def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
 def _pillow(rng: np.random.Generator, cx: float, cy: float, z: float, w: float) -> Item:
     fab = mat(rng, FABRICS + ((0.9, 0.9, 0.88),), "plain", 0.2)
     return Item(
-        _choice(rng, ("pillow", "pillows", "cushion")),
+        choice(rng, ("pillow", "pillows", "cushion")),
         [box(cx - w / 2, cx + w / 2, cy - 0.2, cy + 0.2, z, z + rng.uniform(0.08, 0.14), fab)],
     )
 
@@ -112,18 +116,18 @@ def bed(rng: np.random.Generator, nightstands: bool = True) -> Group:
     length = rng.uniform(1.95, 2.15)
     hy = length / 2
     frame = mat(rng, WOODS + FABRICS[:3], "grain", 0.3)
-    linen = mat(rng, FABRICS + ((0.92, 0.92, 0.9),) * 3, _choice(rng, ("plain", "stripes", "checks")), 0.12)
+    linen = mat(rng, FABRICS + ((0.92, 0.92, 0.9),) * 3, choice(rng, ("plain", "stripes", "checks")), 0.12)
     mattress_top = rng.uniform(0.45, 0.6)
     parts = [box(-w / 2, w / 2, -hy, hy, 0.05, mattress_top - 0.2, frame),
              box(-w / 2 + 0.02, w / 2 - 0.02, -hy + 0.06, hy - 0.02, mattress_top - 0.2, mattress_top, linen),
              box(-w / 2, w / 2, -hy, -hy + 0.06, 0.05, mattress_top + rng.uniform(0.35, 0.7), frame)]  # fmt: skip
-    items = [Item(_choice(rng, ("bed", "bed", "mattress")), parts, hides_floor=True)]
+    items = [Item(choice(rng, ("bed", "bed", "mattress")), parts, hides_floor=True)]
     n_pillows = 1 if w < 1.2 else 2
     for k in range(n_pillows):
         cx = 0.0 if n_pillows == 1 else (k - 0.5) * w / 2
         items.append(_pillow(rng, cx, -hy + 0.32, mattress_top, min(0.6, w / n_pillows - 0.1)))
     if rng.random() < 0.5:
-        blanket = mat(rng, FABRICS, "checks", 0.15, accent=_pick(rng, FABRICS))
+        blanket = mat(rng, FABRICS, "checks", 0.15, accent=pick(rng, FABRICS))
         items.append(Item("blanket", [box(-w / 2 + 0.01, w / 2 - 0.01, hy - 0.6, hy - 0.01, mattress_top,
                                           mattress_top + 0.03, blanket)]))  # fmt: skip
     half_w = w / 2
@@ -153,7 +157,7 @@ def lamp(rng: np.random.Generator, z: float) -> Item:
     base = mat(rng, METALS + WOODS[:2])
     shade = mat(rng, ((0.95, 0.92, 0.8), (0.9, 0.85, 0.75), (0.3, 0.3, 0.3)))
     r = rng.uniform(0.1, 0.16)
-    return Item(_choice(rng, ("lamp", "table lamp")), [
+    return Item(choice(rng, ("lamp", "table lamp")), [
         Cylinder((0.0, 0.0), 0.06, z, z + 0.03, base),
         Cylinder((0.0, 0.0), 0.015, z + 0.03, z + 0.3, base, top=False),
         Cylinder((0.0, 0.0), r, z + 0.25, z + 0.45, shade),
@@ -176,7 +180,7 @@ def sofa(rng: np.random.Generator) -> Item:
     for k in range(seats):
         x0 = -w / 2 + arm + k * cw
         parts.append(box(x0 + 0.01, x0 + cw - 0.01, -d / 2 + 0.22, d / 2 - 0.02, seat - 0.12, seat, fab))
-    return Item(_choice(rng, ("sofa", "couch")), parts, hides_floor=True)
+    return Item(choice(rng, ("sofa", "couch")), parts, hides_floor=True)
 
 
 def sofa_set(rng: np.random.Generator) -> Group:
@@ -184,7 +188,6 @@ def sofa_set(rng: np.random.Generator) -> Group:
     s = sofa(rng)
     lo, hi = s.extent()
     items = [s]
-    depth = hi[1] - lo[1]
     if rng.random() < 0.5:
         items.append(_pillow(rng, lo[0] + 0.45, lo[1] + 0.35, 0.45, 0.4))
     front = hi[1]
@@ -197,7 +200,6 @@ def sofa_set(rng: np.random.Generator) -> Group:
     for it in items:
         it.pose = (it.pose[0], it.pose[1] - shift, it.pose[2])
     half = (float(max(-lo[0], hi[0])), float((front - lo[1]) / 2))
-    assert depth > 0
     return Group(items, half, True, 0.5, "sofa")
 
 
@@ -206,7 +208,7 @@ def sofa_set(rng: np.random.Generator) -> Group:
 
 def table(rng: np.random.Generator, kind: str | None = None) -> Item:
     """A table: dining, coffee, side or round; legs or a pedestal."""
-    kind = kind or _choice(rng, ("table", "dining table", "round table", "table"))
+    kind = kind or choice(rng, ("table", "dining table", "round table", "table"))
     wood = mat(rng, WOODS + LAMINATES, "grain", 0.25)
     if kind == "coffee table":
         w, d, h = rng.uniform(0.8, 1.3), rng.uniform(0.45, 0.7), rng.uniform(0.35, 0.48)
@@ -239,7 +241,7 @@ def dining_set(
     lo, hi = t.extent()
     hx, hy = float(hi[0]), float(hi[1])
     items = [t]
-    kind_c = _choice(rng, ("chair", "office chair")) if big else "chair"
+    kind_c = choice(rng, ("chair", "office chair")) if big else "chair"
     slots = []
     n_side = max(1, int((2 * hx) // 0.65))
     for k in range(n_side):
@@ -314,7 +316,7 @@ def cabinet(rng: np.random.Generator, w: float | None = None, h: float | None = 
         x = -w / 2 + (k + 0.5) * w / n + (0.15 if k % 2 == 0 else -0.15) * w / n
         parts.append(box(x - 0.01, x + 0.01, d / 2, d / 2 + 0.02, h * 0.55, h * 0.75, handle))
     return Item(
-        raw or _choice(rng, ("cabinet", "cabinet", "cabinets", "file cabinet")), parts, hides_floor=True
+        raw or choice(rng, ("cabinet", "cabinet", "cabinets", "file cabinet")), parts, hides_floor=True
     )
 
 
@@ -338,18 +340,18 @@ def bookshelf(rng: np.random.Generator) -> Group:
                 books = Material((0.5, 0.5, 0.5), "books", 0.03, seed=int(rng.integers(1 << 30)))
                 items.append(
                     Item(
-                        _choice(rng, ("books", "book")),
+                        choice(rng, ("books", "book")),
                         [box(x0, x1, -d / 2 + 0.02, d / 2 - 0.04, z + t, z + t + bh, books)],
                     )
                 )
-    shelf = Item(_choice(rng, ("bookshelf", "bookshelves")), parts, hides_floor=True)
+    shelf = Item(choice(rng, ("bookshelf", "bookshelves")), parts, hides_floor=True)
     return Group([shelf, *items], (w / 2, d / 2), True, 0.1, "bookshelf")
 
 
 def wardrobe(rng: np.random.Generator) -> Group:
     w, h, d = rng.uniform(0.8, 1.8), rng.uniform(1.8, 2.3), rng.uniform(0.5, 0.65)
-    return _single(
-        cabinet(rng, w, h, d, _choice(rng, ("wardrobe closet", "wardrobe cabinet", "closet"))),
+    return single(
+        cabinet(rng, w, h, d, choice(rng, ("wardrobe closet", "wardrobe cabinet", "closet"))),
         True,
         "wardrobe",
     )
@@ -357,7 +359,7 @@ def wardrobe(rng: np.random.Generator) -> Group:
 
 def dresser(rng: np.random.Generator) -> Group:
     item = cabinet(rng, rng.uniform(0.8, 1.5), rng.uniform(0.75, 1.1), rng.uniform(0.4, 0.55), "dresser")
-    group = _single(item, True, "dresser")
+    group = single(item, True, "dresser")
     if rng.random() < 0.5:
         group.items.append(small_prop(rng, 0.0, 0.0, float(item.extent()[1][2])))
     return group
@@ -373,7 +375,7 @@ def refrigerator(rng: np.random.Generator) -> Group:
     split = h * rng.uniform(0.6, 0.72)
     parts = [box(-w / 2, w / 2, -d / 2, d / 2, 0.0, split - 0.005, m), box(-w / 2, w / 2, -d / 2, d / 2, split + 0.005, h, m),
              box(-w / 2 + 0.04, -w / 2 + 0.06, d / 2, d / 2 + 0.04, split - 0.4 if tall else 0.5, split - 0.05, handle)]  # fmt: skip
-    return _single(
+    return single(
         Item("refrigerator" if tall else "mini fridge", parts, hides_floor=True), True, "refrigerator"
     )
 
@@ -385,14 +387,14 @@ def kitchen_run(rng: np.random.Generator, length: float) -> Group:
     h = rng.uniform(0.86, 0.92)
     n = max(1, int(length // 0.6))
     w = n * 0.6
-    top_m = mat(rng, LAMINATES + ((0.2, 0.2, 0.2), (0.6, 0.55, 0.5)), _choice(rng, ("plain", "grain")), 0.4)
+    top_m = mat(rng, LAMINATES + ((0.2, 0.2, 0.2), (0.6, 0.55, 0.5)), choice(rng, ("plain", "grain")), 0.4)
     items = [
         Item(
-            _choice(rng, ("kitchen counter", "counter")),
+            choice(rng, ("kitchen counter", "counter")),
             [box(-w / 2, w / 2, -d / 2, d / 2 + 0.02, h - 0.04, h, top_m)],
         )
     ]
-    cab_colour = _pick(rng, WOODS + LAMINATES)
+    cab_colour = pick(rng, WOODS + LAMINATES)
     sink_slot = int(rng.integers(n))
     for k in range(n):
         x = -w / 2 + (k + 0.5) * 0.6
@@ -459,8 +461,8 @@ def sink_basin(rng: np.random.Generator, x: float, y: float, h: float) -> Item:
 def vanity(rng: np.random.Generator) -> Group:
     """A bathroom vanity: cabinet, counter top with a sink; a mirror hangs above (added by the room)."""
     w, d, h = rng.uniform(0.6, 1.4), rng.uniform(0.45, 0.55), rng.uniform(0.8, 0.88)
-    c = cabinet(rng, w, h - 0.03, d, _choice(rng, ("bathroom vanity", "bathroom cabinet", "cabinet")))
-    top = Item(_choice(rng, ("bathroom counter", "counter")), [box(-w / 2, w / 2, -d / 2, d / 2 + 0.02, h - 0.03, h,
+    c = cabinet(rng, w, h - 0.03, d, choice(rng, ("bathroom vanity", "bathroom cabinet", "cabinet")))
+    top = Item(choice(rng, ("bathroom counter", "counter")), [box(-w / 2, w / 2, -d / 2, d / 2 + 0.02, h - 0.03, h,
                                                                    mat(rng, LAMINATES + ((0.4, 0.4, 0.42),), "plain", 0.3))])  # fmt: skip
     items = [c, top, sink_basin(rng, 0.0, 0.02, h)]
     return Group(items, (w / 2, d / 2 + 0.02), True, 0.6, "vanity")
@@ -473,7 +475,7 @@ def pedestal_sink(rng: np.random.Generator) -> Group:
              box(-w / 2, w / 2, -d / 2, d / 2, h - 0.15, h - 0.12, m),
              box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, h - 0.12, h, m), box(-w / 2, w / 2, d / 2 - 0.03, d / 2, h - 0.12, h, m),
              box(-w / 2, -w / 2 + 0.03, -d / 2, d / 2, h - 0.12, h, m), box(w / 2 - 0.03, w / 2, -d / 2, d / 2, h - 0.12, h, m)]  # fmt: skip
-    return _single(Item("sink", parts), True, "sink", 0.4)
+    return single(Item("sink", parts), True, "sink", 0.4)
 
 
 # ------------------------------------------------------------------------------ bathroom
@@ -517,8 +519,8 @@ def curtain_item(
     rng: np.random.Generator, raw: str, x0: float, x1: float, y: float, z0: float, z1: float
 ) -> Item:
     """A curtain (or shower curtain, identical in shape and colour): a folded sheet."""
-    m = mat(rng, FABRICS + ((0.9, 0.9, 0.85),), _choice(rng, ("plain", "stripes", "checks")), rng.uniform(0.08, 0.25),
-            accent=_pick(rng, FABRICS))  # fmt: skip
+    m = mat(rng, FABRICS + ((0.9, 0.9, 0.85),), choice(rng, ("plain", "stripes", "checks")), rng.uniform(0.08, 0.25),
+            accent=pick(rng, FABRICS))  # fmt: skip
     amp = rng.uniform(0.02, 0.05)
     return Item(raw, [Sheet(x0, x1, z0, z1, y + amp, amp, rng.uniform(0.12, 0.25), m)])
 
@@ -530,7 +532,7 @@ def picture(rng: np.random.Generator) -> Item:
     m = Material(jitter_color(rng, (rng.uniform(0.2, 0.9),) * 3, 0.3), "print", float(max(w, h)),
                  seed=int(rng.integers(1 << 30)))  # fmt: skip
     return Item(
-        _choice(rng, ("picture", "picture", "poster", "painting")), [box(-w / 2, w / 2, 0.0, t, 0.0, h, m)]
+        choice(rng, ("picture", "picture", "poster", "painting")), [box(-w / 2, w / 2, 0.0, t, 0.0, h, m)]
     )
 
 
@@ -559,7 +561,7 @@ def towel(rng: np.random.Generator) -> Item:
     m = mat(rng, FABRICS + ((0.95, 0.95, 0.95),), "stripes", 0.1)
     w = rng.uniform(0.3, 0.6)
     return Item(
-        _choice(rng, ("towel", "towels")), [box(-w / 2, w / 2, 0.0, 0.03, 0.0, rng.uniform(0.4, 0.7), m)]
+        choice(rng, ("towel", "towels")), [box(-w / 2, w / 2, 0.0, 0.03, 0.0, rng.uniform(0.4, 0.7), m)]
     )
 
 
@@ -573,26 +575,26 @@ def radiator(rng: np.random.Generator, w: float) -> Item:
 
 def other_furniture(rng: np.random.Generator, kind: str | None = None) -> Group:
     """Benchmark class 'otherfurniture': trash cans, ottomans, benches, tv stands, washing machines."""
-    kind = kind or _choice(rng, ("trash can", "ottoman", "bench", "tv stand", "trash can", "stand"))
+    kind = kind or choice(rng, ("trash can", "ottoman", "bench", "tv stand", "trash can", "stand"))
     if kind in ("trash can", "trash bin", "recycling bin"):
         r = rng.uniform(0.13, 0.2)
         item = Item(kind, [Cylinder((0.0, 0.0), r, 0.0, rng.uniform(0.3, 0.6), mat(rng, METALS + LAMINATES))])
-        return _single(item, rng.random() < 0.6, kind, 0.05)
+        return single(item, rng.random() < 0.6, kind, 0.05)
     if kind == "ottoman":
         s = rng.uniform(0.4, 0.6)
-        return _single(Item(kind, [box(-s / 2, s / 2, -s / 2, s / 2, 0.0, rng.uniform(0.35, 0.45), mat(rng, FABRICS))],
+        return single(Item(kind, [box(-s / 2, s / 2, -s / 2, s / 2, 0.0, rng.uniform(0.35, 0.45), mat(rng, FABRICS))],
                             hides_floor=True), False, kind, 0.3)  # fmt: skip
     if kind == "bench":
         w = rng.uniform(1.0, 1.6)
         m = mat(rng, WOODS, "grain", 0.3)
-        return _single(
+        return single(
             Item(kind, [box(-w / 2, w / 2, -0.18, 0.18, 0.4, 0.45, m), *legs(w / 2, 0.18, 0.4, 0.05, m)]),
             True,
             kind,
             0.3,
         )
     if kind == "washing machine":
-        return _single(Item(kind, [box(-0.3, 0.3, -0.3, 0.3, 0.0, 0.85, mat(rng, LAMINATES[:1])),
+        return single(Item(kind, [box(-0.3, 0.3, -0.3, 0.3, 0.0, 0.85, mat(rng, LAMINATES[:1])),
                                    Cylinder((0.0, 0.3), 0.16, 0.0, 0.01, mat(rng, METALS[1:2]))], hides_floor=True),
                        True, kind, 0.6)  # fmt: skip
     w = rng.uniform(0.8, 1.8)
@@ -602,7 +604,7 @@ def other_furniture(rng: np.random.Generator, kind: str | None = None) -> Group:
         [box(-w / 2, w / 2, -0.22, 0.22, 0.0, h, mat(rng, WOODS + LAMINATES, "panels", w / 2))],
         hides_floor=True,
     )
-    group = _single(item, True, kind, 0.4)
+    group = single(item, True, kind, 0.4)
     if kind == "tv stand":
         group.items.append(shift_item(tv(rng), dy=-0.1, dz=h))
     return group
@@ -615,7 +617,7 @@ def small_prop(
     rng: np.random.Generator, x: float, y: float, z: float, kinds: tuple[str, ...] = PROPS
 ) -> Item:
     """A small prop standing at (x, y) on a surface at height z; 'object' ones stay unannotated."""
-    kind = _choice(rng, kinds)
+    kind = choice(rng, kinds)
     m = mat(rng, FABRICS + WOODS + LAMINATES + METALS)
     if kind in ("bottle", "cup", "kettle"):
         r, h = (0.04, 0.25) if kind == "bottle" else (0.045, 0.1) if kind == "cup" else (0.08, 0.22)
@@ -635,16 +637,16 @@ def small_prop(
 def floor_clutter(rng: np.random.Generator) -> Group:
     """A few boxes, bags or plants on the floor; some stay unannotated."""
     item = small_prop(rng, 0.0, 0.0, 0.0, ("box", "object", "bag", "plant", "backpack", "object"))
-    return _single(item, rng.random() < 0.5, "clutter", 0.05)
+    return single(item, rng.random() < 0.5, "clutter", 0.05)
 
 
 def rug(rng: np.random.Generator, w: float, d: float) -> Group:
     m = mat(
         rng,
         FABRICS,
-        _choice(rng, ("stripes", "checks", "plain")),
+        choice(rng, ("stripes", "checks", "plain")),
         rng.uniform(0.1, 0.4),
-        accent=_pick(rng, FABRICS),
+        accent=pick(rng, FABRICS),
     )
     return Group([Item("mat", [box(-w / 2, w / 2, -d / 2, d / 2, 0.0, 0.012, m)],
                        hides_floor=True)], (w / 2, d / 2), False, 0.0, "rug")  # fmt: skip

@@ -9,7 +9,7 @@ ones and the backs of objects standing against a wall are left out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -95,7 +95,6 @@ class Group:
     clearance: float = 0.1
     name: str = ""
     hides_wall: bool = True
-    extra: dict = field(default_factory=dict)
 
     @property
     def height(self) -> float:

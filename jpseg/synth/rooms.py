@@ -119,7 +119,7 @@ def door_items(rng: np.random.Generator, w: float, h: float, depth: float, pose,
             Box((x0, 0.0, h), (x1, 0.015, h + 0.07), trim_m, ("-y",))]  # fmt: skip
     if rng.random() < 0.5:
         return [(Item("door", parts + trim), pose, wi)]
-    return [(Item(F._choice(rng, ("door", "doors")), parts), pose, wi), (Item("doorframe", trim), pose, wi)]
+    return [(Item(F.choice(rng, ("door", "doors")), parts), pose, wi), (Item("doorframe", trim), pose, wi)]
 
 
 def _windows(room: Room, rng: np.random.Generator, count: int, curtain_p: float) -> None:
@@ -187,7 +187,7 @@ def _curtains(
     top = min(room.height - 0.05, z1 + 0.15)
     offset = float(rng.uniform(0.06, 0.14))
     ext = 0.25
-    raw = F._choice(rng, ("curtain", "curtains"))
+    raw = F.choice(rng, ("curtain", "curtains"))
     pieces = [(-w / 2 - ext, -w / 2 - ext + (w / 2 + ext) * rng.uniform(0.3, 1.0))]
     if rng.random() < 0.7:
         pieces.append((w / 2 + ext - (w / 2 + ext) * rng.uniform(0.3, 1.0), w / 2 + ext))
@@ -238,7 +238,7 @@ class Step:
 
 def _one(make_item: Callable[[np.random.Generator], Item], against_wall: bool, clearance: float) -> Make:
     """A Make for a single item."""
-    return lambda rng, room: F._single(make_item(rng), against_wall, "", clearance)
+    return lambda rng, room: F.single(make_item(rng), against_wall, "", clearance)
 
 
 def _rug(rng: np.random.Generator, room: Room) -> Group:
@@ -321,13 +321,13 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
         Step(0.6, _rug, "free", tries=20), Step((0, 2), _other()))),
     "office": (_steps(Step(1.0, lambda rng, room: F.desk(rng), tries=40)), _steps(
         Step((0, 3), lambda rng, room: F.desk(rng), tries=40), Step((0, 2), lambda rng, room: F.bookshelf(rng)),
-        Step((1, 2), _one(lambda rng: F.cabinet(rng, raw=F._choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True, 0.4)),
+        Step((1, 2), _one(lambda rng: F.cabinet(rng, raw=F.choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True, 0.4)),
         Step(0.3, lambda rng, room: F.dining_set(rng, "table")), Step(0.8, _TRASH),
         Step(0.15, lambda rng, room: F.refrigerator(rng)), Step(0.4, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
         Step(0.3, _CHAIR, "turned"))),
     "kitchen": (_kitchen_runs, _steps(
         Step(0.9, lambda rng, room: F.refrigerator(rng), tries=40),
-        Step(0.6, lambda rng, room: F.dining_set(rng, F._choice(rng, ("dining table", "table", "round table")))),
+        Step(0.6, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
         Step(0.7, _TRASH), Step(0.3, _CABINET))),
     "bathroom": (_bathtub, _steps(
         Step(1.0, lambda rng, room: F.toilet(rng), tries=60), _sink_and_mirror,
@@ -335,8 +335,8 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
         Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
         Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01))),
     "conference room": (_meeting_table, _steps(
-        Step((1, 6), _one(lambda rng: F.chair(rng, F._choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
-        Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F._choice(rng, ("tv stand", "stand", "bench")))),
+        Step((1, 6), _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
+        Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F.choice(rng, ("tv stand", "stand", "bench")))),
         Step(0.25, lambda rng, room: F.desk(rng)), Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
         Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH))),
 }  # fmt: skip

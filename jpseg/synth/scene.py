@@ -75,7 +75,7 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
     stored_from_aligned = np.linalg.inv(alignment)
     aligned = points - centre
     vertices = aligned @ stored_from_aligned[:3, :3].T + stored_from_aligned[:3, 3]
-    poses = scan_trajectory(room, [fp for fp in room.footprints], rng, frames)
+    poses = scan_trajectory(room, room.footprints, rng, frames)
     poses[:, :3, 3] -= centre
     valid = np.isfinite(poses).all(axis=(1, 2))
     poses[valid] = stored_from_aligned[None] @ poses[valid]
