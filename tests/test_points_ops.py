@@ -93,15 +93,6 @@ def test_ball_query_equals_brute_force(device, radius, k):
         np.testing.assert_array_equal(got.cpu().numpy(), ref, err_msg=backend)
 
 
-def test_ball_query_dense_fallback_is_exact(monkeypatch):
-    # a ball holding more points than the KD-tree candidates goes through the exact dense scan
-    monkeypatch.setattr(ops, "BALL_CANDIDATES", 16)
-    xyz = surface_cloud(400, seed=4, batch=1)
-    centres = xyz[:, :20]
-    got = ops.ball_query(xyz, centres, 0.5, 32, backend="native")
-    np.testing.assert_array_equal(got.numpy(), brute_ball(xyz[0].numpy(), centres[0].numpy(), 0.5, 32)[None])
-
-
 def test_ball_query_empty_ball_pads_with_zero():
     xyz = torch.zeros(1, 5, 3)
     far = torch.full((1, 1, 3), 9.0)

@@ -23,8 +23,6 @@ import torch
 
 #: Tree height of fpsample's bucket FPS (the fastest setting measured on this machine).
 FPS_TREE_HEIGHT = 5
-#: Most candidates a KD-tree query fetches per centre; fuller balls fall back to a dense scan.
-BALL_CANDIDATES = 512
 #: Squared distances at or below this count as an exact hit in interpolation.
 EXACT_HIT_D2 = 1e-10
 #: Rows of centres per chunk on the dense torch path (bounds its memory to about 64 M floats).
@@ -181,9 +179,9 @@ def _pad_first(idx: torch.Tensor, n: int) -> torch.Tensor:
 
 
 def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, nsample: int) -> torch.Tensor:
-    """KD-tree: count each ball, fetch that many nearest candidates (at most
-    :data:`BALL_CANDIDATES`), then apply the shared float32 test and keep the lowest indices.
-    Balls holding more points than that are redone exactly by the dense torch scan."""
+    """All (centre, point) pairs within the radius from two KD-trees (scipy's sparse distance
+    matrix, no Python per pair), the shared float32 test, then the lowest ``nsample`` point indices
+    of each centre by one sort of the pair keys."""
     from scipy.spatial import cKDTree
 
     b, n, _ = xyz.shape
@@ -192,24 +190,16 @@ def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, 
     r2 = np.float32(radius * radius)
     # a slightly larger bound so rounding in the tree never drops a pair the float32 test keeps
     bound = radius * (1 + 1e-5) + 1e-7
-    out = np.empty((b, m, nsample), np.int64)
+    out = np.full((b, m, nsample), n, np.int64)
     for i in range(b):
-        tree = cKDTree(pts[i])
-        counts = np.asarray(tree.query_ball_point(ctr[i], bound, return_length=True, workers=1))
-        kc = int(min(max(counts.max(initial=1), 1), BALL_CANDIDATES, n))
-        _, cand = tree.query(ctr[i], k=kc, distance_upper_bound=bound, workers=1)
-        cand = np.asarray(cand, np.int64).reshape(m, kc)
-        safe = np.minimum(cand, n - 1)
-        d2 = _sq_dist_np(ctr[i][:, None, :], pts[i][safe])
-        key = np.where((cand < n) & (d2 < r2), cand, n)
-        key.sort(axis=1)
-        k = min(nsample, kc)
-        out[i, :, :k] = key[:, :k]
-        out[i, :, k:] = n
-        full = np.flatnonzero(counts > kc)
-        if full.size:
-            dense = _ball_query_torch(xyz[i : i + 1].cpu(), centres[i : i + 1, full].cpu(), radius, nsample)
-            out[i, full] = dense[0].numpy()
+        pairs = cKDTree(ctr[i]).sparse_distance_matrix(cKDTree(pts[i]), bound, output_type="ndarray")
+        ci, pj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+        keep = _sq_dist_np(ctr[i][ci], pts[i][pj]) < r2
+        key = np.sort(ci[keep] * n + pj[keep])
+        ci, pj = key // n, key % n
+        rank = np.arange(len(key)) - np.searchsorted(ci, np.arange(m))[ci]
+        first = rank < nsample
+        out[i, ci[first], rank[first]] = pj[first]
     return _pad_first(torch.from_numpy(out), n).to(xyz.device)
 
 
