@@ -93,16 +93,23 @@ def orientation_warnings(mesh: Mesh) -> list[str]:
     if extent.max() > 100:
         out.append(f"the mesh is {extent.max():.0f} units across: if it is in millimetres or centimetres, "
                    "pass --scale 0.001 or --scale 0.01")  # fmt: skip
-    if len(mesh.faces):
-        v = mesh.vertices.astype(np.float64)
-        f = mesh.faces
-        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        area = np.linalg.norm(cross, axis=1)
-        n = np.abs(cross) / np.maximum(area, 1e-20)[:, None]
-        flat_z, flat_y = area[n[:, 2] > 0.9].sum(), area[n[:, 1] > 0.9].sum()
-        if flat_y > 2 * flat_z:
-            out.append("most horizontal-looking surfaces face along y: if the mesh is y-up, pass --up y")
+    if len(mesh.faces) and _floor_area(mesh, 1) > _floor_area(mesh, 2):
+        out.append(
+            "the largest flat surface at the bottom faces along y, not z: if the mesh is y-up, pass --up y"
+        )
     return out
+
+
+def _floor_area(mesh: Mesh, axis: int, band: float = 0.1) -> float:
+    """Area of faces lying within ``band`` of the mesh's minimum along ``axis`` with normals along it:
+    the floor, when ``axis`` points up."""
+    v = mesh.vertices.astype(np.float64)
+    tri = v[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.linalg.norm(cross, axis=1)
+    along = np.abs(cross[:, axis]) > 0.9 * np.maximum(area, 1e-20)
+    low = tri[:, :, axis].max(axis=1) < v[:, axis].min() + band
+    return float(area[along & low].sum() / 2)
 
 
 def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path) -> SceneRef:

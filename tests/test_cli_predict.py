@@ -1,0 +1,161 @@
+"""`jpseg predict` end to end with small random networks: outputs, coverage, odd meshes, resume."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+from conftest import grid_mesh, write_scannet_scene
+
+import jpseg.cli.predict as predict_cli
+from jpseg.cli.main import cli
+from jpseg.io.benchmark import read_labels
+from jpseg.io.mesh import read_mesh, write_ply
+from jpseg.points.network import JointNet, preset
+from jpseg.train.points import PointsTrainConfig
+from jpseg.weights import save_weights
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    torch.manual_seed(0)
+    cfg = PointsTrainConfig(network=preset("lite", ablation="global", num_points=256, scene_points=512))
+    path = tmp_path_factory.mktemp("w") / "points.safetensors"
+    save_weights(path, JointNet(cfg.network).state_dict(), "points", cfg.to_dict())
+    return path
+
+
+def run(*args):
+    """``jpseg predict ARGS`` with a coarse stride, to keep the tests fast."""
+    return CliRunner().invoke(cli, ["predict", "--stride", "1.0", *[str(a) for a in args]])
+
+
+def room_mesh(path, height=2.6, up="z", colors=True):
+    """A box room (floor, walls) of 4.4 x 3.2 m as a grid mesh with 10 cm spacing."""
+    parts, faces, n = [], [], 0
+    for plane in ("floor", "x0", "x1", "y0", "y1"):
+        v, f, _ = grid_mesh(
+            45 if plane in ("floor", "y0", "y1") else 33, 33 if plane == "floor" else int(height * 10) + 1
+        )
+        # grid step 0.1 m
+        if plane == "x0" or plane == "x1":
+            v = np.stack([np.full(len(v), 0.0 if plane == "x0" else 4.4), v[:, 0], v[:, 1]], 1)
+        elif plane in ("y0", "y1"):
+            v = np.stack([v[:, 0], np.full(len(v), 0.0 if plane == "y0" else 3.2), v[:, 1]], 1)
+        parts.append(v)
+        faces.append(f + n)
+        n += len(v)
+    v = np.concatenate(parts).astype(np.float32)
+    if up == "y":
+        v = np.stack([v[:, 0], v[:, 2], -v[:, 1]], 1)
+    fields = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
+    if colors:
+        fields.update(
+            red=np.full(n, 200, np.uint8), green=np.full(n, 180, np.uint8), blue=np.full(n, 160, np.uint8)
+        )
+    write_ply(path, fields, np.concatenate(faces))
+    return n
+
+
+@pytest.mark.parametrize("kind", ["room", "tall", "wall", "nocolor", "cloud"])
+def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
+    mesh = tmp_path / "m.ply"
+    if kind == "wall":
+        v, f, c = grid_mesh(30, 50)
+        v = np.stack(
+            [v[:, 0], np.zeros(len(v), np.float32), v[:, 1]], 1
+        )  # one vertical wall, 3 x 5 m... scaled
+        write_ply(mesh, {"x": v[:, 0] * 1.0, "y": v[:, 1], "z": v[:, 2]}, f)
+        n = len(v)
+    elif kind == "cloud":
+        v = np.random.default_rng(0).uniform(0, 2, (800, 3)).astype(np.float32)
+        write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]})
+        n = 800
+    else:
+        n = room_mesh(mesh, height=6.0 if kind == "tall" else 2.6, colors=kind != "nocolor")
+    res = run(mesh, "--out", tmp_path / "out", "--weights", weights, "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)["scenes"][0]
+    assert summary["uncovered_vertices"] == 0 and summary["num_vertices"] == n
+    labels = read_labels(tmp_path / "out" / "predictions" / "m.txt", n)
+    assert set(np.unique(labels)) <= {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39}
+    ply = read_mesh(tmp_path / "out" / "predictions" / "m_labels.ply")
+    assert np.array_equal(ply.labels, labels)
+
+
+def test_y_up_mesh_warns_and_converts(tmp_path, weights):
+    mesh = tmp_path / "y.ply"
+    n = room_mesh(mesh, up="y")
+    res = run(mesh, "--out", tmp_path / "out", "--weights", weights)
+    assert res.exit_code == 0 and "--up y" in res.stderr
+    res = run(mesh, "--out", tmp_path / "out2", "--weights", weights, "--up", "y")
+    assert res.exit_code == 0 and "--up y" not in res.stderr
+    converted = read_mesh(tmp_path / "out2" / "y" / "y_zup.ply")
+    assert converted.num_vertices == n and np.isclose(
+        converted.vertices[:, 2].max() - converted.vertices[:, 2].min(), 2.6, atol=0.06
+    )
+
+
+def test_interrupted_run_resumes_with_continue(tmp_path, weights, scene_labels, monkeypatch):
+    root = tmp_path / "data"
+    for i in range(3):
+        write_scannet_scene(root, f"scene100{i}_00", scene_labels, seed=i)
+    (root / "scannetv2_val.txt").write_text("scene1000_00\nscene1001_00\nscene1002_00\n")
+    out = tmp_path / "out"
+    real = predict_cli.predict_scene
+    calls = []
+
+    def interrupted(scene, *args, **kwargs):
+        calls.append(scene.id)
+        if scene.id == "scene1001_00":
+            raise KeyboardInterrupt
+        return real(scene, *args, **kwargs)
+
+    monkeypatch.setattr(predict_cli, "predict_scene", interrupted)
+    res = run("--data-root", root, "--split", "val", "--out", out, "--weights", weights)
+    assert res.exit_code == 130
+    preds = out / "predictions"
+    assert sorted(p.name for p in preds.iterdir()) == [
+        "scene1000_00.json",
+        "scene1000_00.txt",
+        "scene1000_00_labels.ply",
+    ]
+    first = (preds / "scene1000_00.txt").stat().st_mtime_ns
+    monkeypatch.setattr(predict_cli, "predict_scene", real)
+    res = run(
+        "--data-root", root, "--split", "val", "--out", out, "--weights", weights, "--continue", "--json"
+    )
+    assert res.exit_code == 0, res.output
+    assert [s.get("skipped", False) for s in json.loads(res.stdout)["scenes"]] == [True, False, False]
+    assert (preds / "scene1000_00.txt").stat().st_mtime_ns == first
+    for i in range(3):
+        assert len(read_labels(preds / f"scene100{i}_00.txt")) == len(scene_labels)
+    ev = CliRunner().invoke(
+        cli, ["eval", "--split", "val", "--data-root", str(root), "--out", str(out), "--json"]
+    )
+    assert ev.exit_code == 0 and json.loads(ev.stdout)["scenes"] == 3
+
+
+def test_shards_split_the_scenes(tmp_path, weights, scene_labels):
+    root = tmp_path / "data"
+    for i in range(3):
+        write_scannet_scene(root, f"scene100{i}_00", scene_labels, seed=i)
+    res = run(root / "scene100*", "--out", tmp_path / "out", "--weights", weights, "--shard", "1/2", "--json")
+    assert res.exit_code == 0, res.output
+    assert [s["scene_id"] for s in json.loads(res.stdout)["scenes"]] == ["scene1001_00"]
+    assert run(root / "scene1000_00", "--weights", weights, "--shard", "2/2").exit_code == 2
+
+
+def test_bad_weights_and_inputs_are_one_line_errors(tmp_path, weights):
+    (tmp_path / "bad.safetensors").write_bytes(b"\x00" * 64)
+    mesh = tmp_path / "m.ply"
+    room_mesh(mesh)
+    for args, message in [
+        ((mesh, "--weights", tmp_path / "bad.safetensors"), "bad.safetensors"),
+        ((tmp_path / "nothing.ply", "--weights", weights), "no such scene folder or mesh file"),
+    ]:
+        res = run(*args)
+        assert res.exit_code == 1 and message in res.stderr and res.stderr.strip().count("\n") == 0
