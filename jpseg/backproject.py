@@ -186,7 +186,7 @@ def view_map(triangle: np.ndarray, bary: np.ndarray, faces: torch.Tensor, low_sh
     keep = torch.nonzero(tri >= 0).ravel()
     if len(keep) == 0:
         empty = np.zeros(0, np.float32)
-        return ViewMap(np.zeros(0, np.int64), np.zeros(1, np.int64), np.zeros(0, np.int64), empty, empty,
+        return ViewMap(np.zeros(0, np.int64), np.zeros(1, np.int32), np.zeros(0, np.int32), empty, empty,
                        num_columns)  # fmt: skip
     pix, tri, cell, corner = grid.order[keep], tri[keep], grid.cell[keep], grid.corner[keep]
     b = torch.from_numpy(bary.reshape(-1, 3))[pix].float()
@@ -214,9 +214,9 @@ def view_map(triangle: np.ndarray, bary: np.ndarray, faces: torch.Tensor, low_sh
     data = torch.complex(summed[:, 0].reshape(-1), summed[:, 1].reshape(-1)).numpy()
     matrix = sp.csr_matrix((data, (local[rows].numpy(), cols.numpy())), shape=(len(vertices), num_columns))
     return ViewMap(
-        vertices=vertices.numpy(), indptr=matrix.indptr.astype(np.int64),
-        indices=matrix.indices.astype(np.int64), feature_weights=matrix.data.real.astype(np.float32),
-        prob_weights=matrix.data.imag.astype(np.float32), num_columns=num_columns,
+        vertices=vertices.numpy(), indptr=matrix.indptr, indices=matrix.indices.astype(matrix.indptr.dtype, copy=False),
+        feature_weights=np.ascontiguousarray(matrix.data.real), prob_weights=np.ascontiguousarray(matrix.data.imag),
+        num_columns=num_columns,
     )  # fmt: skip
 
 
