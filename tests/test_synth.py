@@ -122,6 +122,7 @@ def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) ->
         stored = scene.read_mesh().vertices
         gt = scene.ground_truth()
         assert np.abs(aligned[gt == 2, 2]).max() < 0.02, "floor at z = 0"
+        assert 0.0007 < aligned[gt == 2, 2].std() < 0.006, "a few millimetres of noise and warp"
         assert np.abs(stored[gt == 2, 2] - stored[gt == 2, 2].mean()).max() < 0.02, "rotation is about z only"
         for raw, idx in _instances(scene):
             if raw != "wall":
@@ -225,6 +226,13 @@ def test_normal_scenes_have_scan_density_and_poses_that_look_at_the_room(tmp_pat
         aligned = scene.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
         size = aligned.max(axis=0) - aligned.min(axis=0)
         assert np.median(hits.depth[hits.hit]) < np.linalg.norm(size[:2])
+        depth_k = np.array([[577.870605, 0, 319.5], [0, 577.870605, 239.5], [0, 0, 1]])
+        seen = np.zeros(n, bool)
+        caster = RayCaster(scene.vertices, scene.faces)
+        for pose in poses[::40]:
+            view = caster.cast(depth_k, pose, 640, 480)
+            seen[scene.faces[view.triangle[view.hit]].ravel()] = True
+        assert 0.4 < seen.mean() < 0.97, "the scan sees most, but not all, of the room"
 
 
 @pytest.mark.slow
@@ -234,12 +242,15 @@ def test_twenty_scenes_statistics(tmp_path: Path) -> None:
     assert counts.min() >= 30_000 and counts.max() <= 400_000
     assert 100_000 <= np.median(counts) <= 200_000
     present = np.zeros(41, int)
+    lost = []
     for scene in _scenes(tmp_path):
+        lost.append(np.mean([not pose_is_valid(p) for _, p in read_exported_poses(scene.folder / "pose")]))
         gt = scene.ground_truth()
         present += np.bincount(gt, minlength=41) > 0
         if 28 in gt:
             assert scene.meta()["sceneType"] == "Bathroom"
     assert (present[list(VALID_CLASS_IDS)] > 0).sum() == NUM_CLASSES
+    assert sum(f > 0 for f in lost) >= 5 and max(lost) < 0.15, "some scans lose tracking for a few frames"
 
 
 # ------------------------------------------------------------------------------------ reruns and CLI
