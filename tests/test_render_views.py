@@ -185,7 +185,7 @@ def test_depth_mm_rounds_and_saturates():
 # ---------------------------------------------------------------------------------------- coverage
 
 
-def _brute_greedy(sets, n, max_views=None, coverage=None):
+def _brute_greedy(sets, n, max_views=None, coverage=None, revealed=None):
     covered, order, gains = set(), [], []
     while max_views is None or len(order) < max_views:
         if coverage is not None and len(covered) >= coverage * n:
@@ -194,7 +194,7 @@ def _brute_greedy(sets, n, max_views=None, coverage=None):
         gain = len(set(sets[best]) - covered)
         if gain == 0:
             break
-        covered |= set(sets[best])
+        covered |= set(sets[best]) | (set(revealed[best]) if revealed else set())
         order.append(best)
         gains.append(gain)
     return order, gains
@@ -213,6 +213,16 @@ def test_greedy_coverage_matches_brute_force(seed):
         for i, g in zip(order, gains, strict=True):
             assert np.count_nonzero(~covered[sets[i]]) == g
             covered[sets[i]] = True
+    # Revealed (full-size) sets also count as covered once a view is picked.
+    revealed = [np.union1d(x, rng.integers(0, n, 20)).astype(np.int32) for x in sets]
+    calls = []
+
+    def reveal(i, gain):
+        calls.append((i, gain))
+        return revealed[i]
+
+    order, gains = greedy_coverage(sets, n, reveal=reveal)
+    assert (order, gains) == _brute_greedy(sets, n, revealed=revealed) and calls == list(zip(order, gains))
     assert greedy_coverage([], 10) == ([], [])
 
 
@@ -302,7 +312,7 @@ def test_synthetic_view_set_contents(rendered):
     for name in vs.names:
         for p in (vs.color_path(name), vs.label_path(name), vs.depth_path(name)):
             assert p.is_file()
-    assert not list(syn.dir.rglob("*.tmp*")) and not (syn.dir / "plan.json").exists()
+    assert not list(syn.dir.rglob("*.tmp*")) and not (syn.dir / "started.json").exists()
 
 
 def test_label_images_agree_with_labels_ply(rendered):
@@ -379,7 +389,7 @@ def test_interrupted_render_resumes(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         render_scene(scene, tmp_path / "out", options)
     out = tmp_path / "out" / scene.id / "views" / "synthetic"
-    assert (out / "plan.json").is_file() and not (out / "views.json").exists()
+    assert (out / "started.json").is_file() and not (out / "views.json").exists()
     with pytest.raises(InputError, match="not a finished view set"):
         read_view_set(out)
     done = {p: p.stat().st_mtime_ns for p in (out / "color").iterdir()}

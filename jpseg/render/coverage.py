@@ -91,10 +91,16 @@ def score_candidates(caster: RayCaster, intrinsic: np.ndarray, poses: np.ndarray
 
 
 def greedy_coverage(seen: list[np.ndarray], num_vertices: int, max_views: int | None = None,
-                    coverage: float | None = None) -> tuple[list[int], list[int]]:  # fmt: skip
+                    coverage: float | None = None,
+                    reveal: Callable[[int, int], np.ndarray] | None = None) -> tuple[list[int], list[int]]:  # fmt: skip
     """Greedy set cover: first the view seeing the most vertices, then repeatedly the one adding the
-    most unseen vertices, until none adds any, ``max_views`` are chosen, or the chosen views see a
-    ``coverage`` fraction of all vertices. Returns (chosen indices in pick order, new vertices each).
+    most unseen vertices, until none adds any, ``max_views`` are chosen, or the vertices covered
+    reach a ``coverage`` fraction of all. Returns (chosen indices in pick order, gain of each).
+
+    ``reveal(i, gain)``, if given, is called on each pick and returns the vertices view ``i`` really
+    sees (rendered at full size); they are covered too. Without it, a vertex that a coarse ray grid
+    happens to miss in a chosen view would later count as new for every other view that samples
+    it, and the greedy would go on picking views that add nothing real.
 
     Lazy evaluation: a view's gain only shrinks as vertices get covered, so a stale gain is an upper
     bound and only the current leader needs recomputing. Ties go to the lowest index, exactly as a
@@ -104,9 +110,8 @@ def greedy_coverage(seen: list[np.ndarray], num_vertices: int, max_views: int | 
     bounds = np.array([len(s) for s in seen], dtype=np.int64)
     order: list[int] = []
     gains: list[int] = []
-    total = 0
     target = None if coverage is None else coverage * num_vertices
-    while (max_views is None or len(order) < max_views) and (target is None or total < target):
+    while (max_views is None or len(order) < max_views) and (target is None or covered.sum() < target):
         while True:
             i = int(np.argmax(bounds)) if len(bounds) else 0
             if not len(bounds) or bounds[i] <= 0:
@@ -118,8 +123,9 @@ def greedy_coverage(seen: list[np.ndarray], num_vertices: int, max_views: int | 
         if gain == 0:
             break
         covered[seen[i]] = True
+        if reveal is not None:
+            covered[reveal(i, gain)] = True
         order.append(i)
         gains.append(gain)
-        total += gain
         bounds[i] = -1
     return order, gains

@@ -14,6 +14,7 @@ from jpseg.io.atomic import write_bytes
 from jpseg.render.raycast import Hits
 
 SHADINGS = ("smooth", "flat")
+MIXED = 255  # face-label marker: the corners' labels differ (nyu40 ids stop at 40)
 #: Colour of a mesh that has no vertex colours (before headlight shading).
 GREY = 160
 
@@ -31,8 +32,9 @@ class Shader:
     ``smooth`` interpolates vertex colours with the barycentric weights; ``flat`` gives each face
     the integer mean of its vertex colours (the reference renderer). A mesh without colours is grey,
     lit by a light at the camera. The label of a pixel is the nyu40 id of the hit face's vertex
-    with the largest weight. Per-mesh tables are built once; per view, colours are one sparse
-    (pixels x vertices) product and labels one gather.
+    with the largest weight (ties to the lower corner). Per-mesh tables are built once; per view,
+    colours are one sparse (pixels x vertices) product and labels one gather per pixel, plus the
+    weight comparison on the few pixels whose face straddles a label border.
     """
 
     def __init__(self, faces: np.ndarray, colors: np.ndarray | None, labels: np.ndarray | None = None,
@@ -49,11 +51,15 @@ class Shader:
         elif colors is not None:  # a black row after the last face: a miss (-1) wraps onto it
             mean = (np.asarray(colors, np.int64)[faces].sum(axis=1) // 3).astype(np.uint8)
             self.face_colors = np.concatenate([mean, np.zeros((1, 3), np.uint8)])
-        self.corner_labels = None  # (F * 3 + 3,) uint8 nyu40 ids of the corners, then 3 zeros for misses
+        self.corner_labels = None  # (F * 3,) uint8 nyu40 ids of the corners
+        self.face_labels = None  # (F + 1,) the corners' common id, MIXED where they differ, 0 for misses
         if labels is not None:  # ids outside nyu40's 0..40 (known ScanNet defects) count as unannotated
             labels = np.asarray(labels)
             valid = np.where((labels >= 0) & (labels <= 40), labels, 0).astype(np.uint8)
-            self.corner_labels = np.concatenate([valid[faces].ravel(), np.zeros(3, np.uint8)])
+            corners = valid[faces]
+            self.corner_labels = corners.ravel()
+            same = (corners[:, 0] == corners[:, 1]) & (corners[:, 1] == corners[:, 2])
+            self.face_labels = np.append(np.where(same, corners[:, 0], MIXED).astype(np.uint8), np.uint8(0))
 
     def shade(self, hits: Hits, directions: np.ndarray | None = None) -> ViewImages:
         """Images of one view; ``directions`` (H, W, 3) are needed only for a colourless mesh.
@@ -80,11 +86,12 @@ class Shader:
             lit = headlight(hits.normal.reshape(-1, 3), directions.reshape(-1, 3), GREY)
             color = lit * (tri >= 0)[:, None]
         label = None
-        if self.corner_labels is not None:
-            corner_index = (w[:, 1] > w[:, 0]).astype(np.int64)
-            corner_index[w[:, 2] > np.maximum(w[:, 0], w[:, 1])] = 2
-            corner_index += 3 * tri
-            label = np.take(self.corner_labels, corner_index, mode="wrap").reshape(shape)
+        if self.face_labels is not None:
+            flat_label = np.take(self.face_labels, tri, mode="wrap")
+            mixed = np.flatnonzero(flat_label == MIXED)  # faces across a label border: a few pixels
+            nearest = 3 * tri[mixed] + np.argmax(w[mixed], axis=1)
+            flat_label[mixed] = self.corner_labels[nearest]
+            label = flat_label.reshape(shape)
         return ViewImages(color.reshape(*shape, 3), depth_mm(hits.depth), label)
 
 

@@ -1,9 +1,10 @@
 """The render stage: one scene's view set from SfM or synthetic poses.
 
-Synthetic views are chosen by greedy coverage over candidates scored at reduced resolution; only
-the chosen views are rendered at full size. The plan (poses, scores) is saved before rendering so
-that an interrupted run resumes with the views it has not written yet; ``views.json`` is written
-last. A rerun with the same inputs and settings does nothing unless ``force``.
+Synthetic candidates are scored at reduced resolution; the greedy coverage then renders each view
+it picks at full size right away, and the vertices that full-size view sees count as covered.
+``started.json`` (settings and inputs) is written before the first image and ``views.json`` last,
+so an interrupted run resumes, keeping the views already written; a rerun with the same inputs and
+settings does nothing unless ``force``.
 """
 
 from __future__ import annotations
@@ -20,21 +21,15 @@ from jpseg.errors import InputError
 from jpseg.io.atomic import write_json
 from jpseg.io.layout import POSE_SOURCES, views_dir
 from jpseg.io.mesh import Mesh
-from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, SEGS_SUFFIX, SceneRef
+from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, SEGS_SUFFIX, SceneRef, format_matrix
 from jpseg.progress import NULL, Reporter
 from jpseg.render.cameras import HEIGHT, WIDTH, Camera, scan_camera, sfm_poses, stored_pose, synthetic_poses
 from jpseg.render.coverage import VertexMarker, greedy_coverage, score_candidates
 from jpseg.render.images import SHADINGS, Shader
 from jpseg.render.raycast import RayCaster, pinhole_rays
-from jpseg.render.views import (
-    FORMAT_VERSION,
-    VIEWS_JSON,
-    remove_stale,
-    view_complete,
-    write_view,
-)
+from jpseg.render.views import FORMAT_VERSION, VIEWS_JSON, remove_stale, view_complete, view_file, write_view
 
-PLAN_JSON = "plan.json"
+STARTED_JSON = "started.json"
 
 
 @dataclass(frozen=True)
@@ -142,25 +137,67 @@ def _matches(path: Path, settings: dict, inputs: dict) -> dict | None:
     return meta
 
 
-def _sfm_plan(scene: SceneRef, options: RenderOptions, camera: Camera) -> dict[str, Any]:
+class _ViewRenderer:
+    """Renders views at full size one after the other: names them by rank, writes their files
+    and keeps the running vertex coverage."""
+
+    def __init__(self, out: Path, caster: RayCaster, camera: Camera, shader: Shader, resume: bool,
+                 quality: int):  # fmt: skip
+        self.out, self.caster, self.camera, self.shader = out, caster, camera, shader
+        self.resume, self.quality = resume, quality
+        self.with_labels = shader.corner_labels is not None
+        self.marker = VertexMarker(caster.faces, len(caster.vertices))
+        self.covered = np.zeros(len(caster.vertices), dtype=bool)
+        self.rays = np.empty((camera.height, camera.width, 6), dtype=np.float32)
+        self.views: list[dict[str, Any]] = []
+        self.total = 0
+
+    @property
+    def coverage(self) -> float:
+        return self.total / len(self.covered)
+
+    def render(self, pose: np.ndarray, record: dict[str, Any]) -> np.ndarray:
+        """Render and write the next view; returns the vertices it sees."""
+        name = f"{len(self.views):06d}"
+        pinhole_rays(self.camera.intrinsic, pose, self.camera.width, self.camera.height, out=self.rays)
+        hits = self.caster.cast_rays(self.rays)
+        seen = self.marker.seen(hits)
+        new = int(np.count_nonzero(~self.covered[seen]))
+        self.covered[seen] = True
+        self.total += new
+        if not (self.resume and self._written(name, pose)):
+            write_view(self.out, name, pose, self.shader.shade(hits, self.rays[..., 3:]), self.quality)
+        self.views.append({"name": name, **record, "new_vertices": new, "coverage": self.coverage})
+        return seen
+
+    def _written(self, name: str, pose: np.ndarray) -> bool:
+        """Whether an interrupted run of the same settings already wrote this view."""
+        if not view_complete(self.out, name, self.with_labels):
+            return False
+        return view_file(self.out, "pose", name).read_text() == format_matrix(pose)
+
+
+def _render_sfm(scene: SceneRef, options: RenderOptions, camera: Camera, renderer: _ViewRenderer,
+                reporter: Reporter) -> dict[str, Any]:  # fmt: skip
     sfm = sfm_poses(scene, options.frame_skip, camera)
-    views = [
-        {"name": f"{i:06d}", "frame": int(f), "pose": stored_pose(p).tolist()}
-        for i, (f, p) in enumerate(zip(sfm.frames, sfm.poses, strict=True))
-    ]
+    with reporter.task(
+        f"{scene.id}: rendering {len(sfm.frames)} SfM views", total=len(sfm.frames)
+    ) as advance:
+        for frame, pose in zip(sfm.frames, sfm.poses, strict=True):
+            renderer.render(stored_pose(pose), {"frame": int(frame)})
+            advance(1, coverage=renderer.coverage)
     return {"pose_source": str(sfm.source), "frames": sfm.total_frames, "candidates": sfm.scheduled,
-            "valid": len(views), "invalid": {"pose": sfm.invalid}, "views": views}  # fmt: skip
+            "valid": len(sfm.frames), "invalid": {"pose": sfm.invalid}}  # fmt: skip
 
 
-def _synthetic_plan(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Camera, options: RenderOptions,
-                    reporter: Reporter) -> dict[str, Any]:  # fmt: skip
+def _render_synthetic(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Camera, options: RenderOptions,
+                      renderer: _ViewRenderer, reporter: Reporter) -> dict[str, Any]:  # fmt: skip
     alignment = scene.axis_alignment()
     candidates = synthetic_poses(mesh.vertices, alignment)
     poses = np.array([stored_pose(p) for p in candidates.poses])
     with reporter.task(f"{scene.id}: scoring {len(poses)} candidate views", total=len(poses)) as advance:
         scores = score_candidates(caster, camera.intrinsic, poses, camera.width, camera.height,
                                   options.score_scale, advance=advance)  # fmt: skip
-    order, gains = greedy_coverage(scores.seen, mesh.num_vertices, options.max_views, options.coverage)
     num_valid = int(scores.valid.sum())
     if num_valid == 0:
         reporter.warn(f"{scene.id}: no synthetic candidate view is valid; the view set is empty")
@@ -168,12 +205,18 @@ def _synthetic_plan(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Came
         reporter.warn(
             f"{scene.id}: most candidate views see mostly back faces; are the mesh's face normals flipped?"
         )
-    views = []
-    for rank, (i, gain) in enumerate(zip(order, gains, strict=True)):
-        h, ix, iy, att, az = candidates.params[i]
-        views.append({"name": f"{rank:06d}", "candidate": i, "height": h, "cell": [int(ix), int(iy)],
-                      "attitude": att, "azimuth": az, "scored_new_vertices": gain,
-                      "pose": poses[i].tolist()})  # fmt: skip
+
+    with reporter.task(f"{scene.id}: choosing and rendering views") as advance:
+
+        def reveal(i: int, gain: int) -> np.ndarray:
+            h, ix, iy, att, az = candidates.params[i]
+            record = {"candidate": i, "height": h, "cell": [int(ix), int(iy)], "attitude": att, "azimuth": az,
+                      "scored_new_vertices": gain}  # fmt: skip
+            seen = renderer.render(poses[i], record)
+            advance(1, coverage=renderer.coverage)
+            return seen
+
+        greedy_coverage(scores.seen, mesh.num_vertices, options.max_views, options.coverage, reveal)
     return {
         "alignment": None if alignment is None else alignment.tolist(),
         "candidates": len(poses),
@@ -183,8 +226,6 @@ def _synthetic_plan(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Came
             max(1, camera.width // options.score_scale),
             max(1, camera.height // options.score_scale),
         ],
-        "scored_coverage": float(sum(gains) / mesh.num_vertices),
-        "views": views,
     }
 
 
@@ -210,22 +251,17 @@ def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOpt
     caster = RayCaster(mesh.vertices, mesh.faces, nthreads)
     camera = scan_camera(scene, options.intrinsics, options.width, options.height)
 
-    plan = None if force else _matches(out / PLAN_JSON, settings, inputs)
-    resume = plan is not None
-    if plan is None:
-        if options.poses == "sfm":
-            plan = _sfm_plan(scene, options, camera)
-        else:
-            plan = _synthetic_plan(scene, mesh, caster, camera, options, reporter)
-        plan = {"format": FORMAT_VERSION, "settings": settings, "inputs": inputs, **plan}
-        write_json(out / PLAN_JSON, plan)
+    stamp = {"format": FORMAT_VERSION, "settings": settings, "inputs": inputs}
+    resume = not force and _matches(out / STARTED_JSON, settings, inputs) is not None
     (out / VIEWS_JSON).unlink(missing_ok=True)
-
-    with_labels = labels is not None
-    remove_stale(out, [v["name"] for v in plan["views"]], with_labels)
+    write_json(out / STARTED_JSON, stamp)
     shader = Shader(mesh.faces, mesh.colors, labels, options.shading)
-    views = _render_views(out, plan["views"], caster, camera, shader, resume, options, reporter, scene.id)
-    total = views[-1]["coverage"] if views else 0.0
+    renderer = _ViewRenderer(out, caster, camera, shader, resume, options.jpeg_quality)
+    if options.poses == "sfm":
+        info = _render_sfm(scene, options, camera, renderer, reporter)
+    else:
+        info = _render_synthetic(scene, mesh, caster, camera, options, renderer, reporter)
+    remove_stale(out, [v["name"] for v in renderer.views], labels is not None)
 
     meta = {
         "format": FORMAT_VERSION,
@@ -238,48 +274,18 @@ def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOpt
         "height": camera.height,
         "intrinsic": camera.intrinsic.tolist(),
         "intrinsic_source": camera.source,
-        "label_images": with_labels,
+        "label_images": labels is not None,
         "labels": label_source or "none: the scene has no ground truth, so no label images",
-        **{k: v for k, v in plan.items() if k not in ("format", "views", "settings", "inputs")},
-        "selected": len(views),
-        "coverage": total,
-        "views": views,
+        **info,
+        "selected": len(renderer.views),
+        "coverage": renderer.coverage,
+        "views": renderer.views,
         "settings": settings,
         "inputs": inputs,
     }
     write_json(out / VIEWS_JSON, meta)
-    (out / PLAN_JSON).unlink(missing_ok=True)
+    (out / STARTED_JSON).unlink(missing_ok=True)
     return RenderResult(scene.id, out, False, _stats(meta, time.perf_counter() - start))
-
-
-def _render_views(out: Path, planned: list[dict[str, Any]], caster: RayCaster, camera: Camera, shader: Shader,
-                  resume: bool, options: RenderOptions, reporter: Reporter, scene_id: str) -> list[dict[str, Any]]:  # fmt: skip
-    """Cast every planned view at full size, write its files (on a resumed plan: unless they exist)
-    and return the view records with their new-vertex counts and the running vertex coverage."""
-    num_vertices = len(caster.vertices)
-    with_labels = shader.corner_labels is not None
-    marker = VertexMarker(caster.faces, num_vertices)
-    covered = np.zeros(num_vertices, dtype=bool)
-    rays = np.empty((camera.height, camera.width, 6), dtype=np.float32)
-    total = 0
-    views = []
-    with reporter.task(
-        f"{scene_id}: rendering {len(planned)} {options.poses} views", total=len(planned)
-    ) as advance:
-        for view in planned:
-            pose = np.array(view["pose"], dtype=np.float64)
-            pinhole_rays(camera.intrinsic, pose, camera.width, camera.height, out=rays)
-            hits = caster.cast_rays(rays)
-            seen = marker.seen(hits)
-            new = int(np.count_nonzero(~covered[seen]))
-            covered[seen] = True
-            total += new
-            if not (resume and view_complete(out, view["name"], with_labels)):
-                write_view(out, view["name"], pose, shader.shade(hits, rays[..., 3:]), options.jpeg_quality)
-            entry = {k: v for k, v in view.items() if k != "pose"}
-            views.append({**entry, "new_vertices": new, "coverage": total / num_vertices})
-            advance(1, coverage=total / num_vertices)
-    return views
 
 
 def _stats(meta: dict[str, Any], seconds: float) -> dict[str, Any]:
