@@ -38,6 +38,14 @@ def _shard(value: str | None) -> tuple[int, int] | None:
     return i, n
 
 
+def _size(value: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"use WIDTHxHEIGHT, e.g. 320x240, not {value!r}") from None
+    return w, h
+
+
 @click.command("predict")
 @click.argument("paths", nargs=-1)
 @click.option(
@@ -53,7 +61,19 @@ def _shard(value: str | None) -> tuple[int, int] | None:
 )
 @click.option("--source", type=click.Choice(["synthetic", "sfm"]), default="synthetic", show_default=True,
               help="Views whose image features are used (rendered if missing).")  # fmt: skip
-@click.option("--max-views", type=int, help="At most this many synthetic views when rendering.")
+@click.option(
+    "--max-views",
+    type=int,
+    default=40,
+    show_default=True,
+    help="At most this many synthetic views when rendering (the bundled weights' setting).",
+)
+@click.option(
+    "--view-size",
+    default="320x240",
+    show_default=True,
+    help="WIDTHxHEIGHT of rendered views (the bundled weights' setting; the paper used 640x480).",
+)
 @click.option("--window", type=float, default=1.5, show_default=True, help="Window core size (m).")
 @click.option("--stride", type=float, default=0.45, show_default=True, help="Window stride in x and y (m).")
 @click.option(
@@ -77,7 +97,7 @@ def _shard(value: str | None) -> tuple[int, int] | None:
 @click.option("--json", "as_json", is_flag=True, help="Print the per-scene summaries as JSON on stdout.")
 @common_options
 def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, out_root: Path | None,
-            weights: Path | None, image_weights: Path | None, source: str, max_views: int | None, window: float,
+            weights: Path | None, image_weights: Path | None, source: str, max_views: int, view_size: str, window: float,
             stride: float, padding: float, scene_samples: int, cover: str, batch_size: int, seed: int, device: str, up: str,
             scale: float, save_scores: bool, resume: bool, shard: str | None, force: bool, as_json: bool,
             quiet: bool) -> None:  # fmt: skip
@@ -98,6 +118,7 @@ def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, o
     if min(window, stride) <= 0 or padding < 0 or scene_samples < 1 or batch_size < 1:
         raise click.UsageError("--window and --stride must be positive, --padding >= 0, counts >= 1")
     shard_of = _shard(shard)
+    width, height = _size(view_size)
     root = output_root(out_root)
     scenes = resolve_scenes(paths, data_root_from(data_root), split)
     if shard_of is not None:
@@ -112,7 +133,7 @@ def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, o
         weights=weights, image_weights=image_weights, source=source,
         windows=WindowSettings(window=window, stride=stride, padding=padding, scene_samples=scene_samples,
                                batch_size=batch_size, cover=cover, seed=seed),
-        render=replace(RenderOptions(), max_views=max_views), up=up, scale=scale, save_scores=save_scores,
+        render=replace(RenderOptions(), max_views=max_views, width=width, height=height), up=up, scale=scale, save_scores=save_scores,
         device=str(dev), force=force,
     )  # fmt: skip
     summaries, failed = [], []
