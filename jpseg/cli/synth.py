@@ -10,9 +10,9 @@ from jpseg.cli.common import common_options, console, print_json, reporter
 from jpseg.synth import SynthSettings, generate_dataset
 
 
-def _fraction(split: str, default: float):
-    return click.option(f"--{split}", f"{split}_f", type=click.FloatRange(0, 1), default=default, show_default=True,
-                        help=f"Fraction of the scenes in the {split} split.")  # fmt: skip
+def _fraction(split: str, default: float | None, note: str = ""):
+    return click.option(f"--{split}", f"{split}_f", type=click.FloatRange(0, 1), default=default,
+                        show_default=default is not None, help=f"Fraction of the scenes in the {split} split{note}.")  # fmt: skip
 
 
 @click.command("synth")
@@ -27,13 +27,13 @@ def _fraction(split: str, default: float):
     show_default=True,
     help="Random seed; the same seed gives the same bytes.",
 )
-@_fraction("train", 0.7)
+@_fraction("train", None, " [default: the rest]")
 @_fraction("val", 0.2)
 @_fraction("test", 0.1)
 @click.option(
     "--sens",
     is_flag=True,
-    help="Also write <id>.sens with colour and depth rendered along the trajectory (slow).",
+    help="Also write <id>.sens with colour and depth rendered along the trajectory (slow: about 1 s per frame on 2 cores).",
 )
 @click.option(
     "--spacing",
@@ -48,7 +48,7 @@ def _fraction(split: str, default: float):
 @click.option("--force", is_flag=True, help="Regenerate scenes that are already there.")
 @click.option("--json", "as_json", is_flag=True, help="Print a summary of every scene as JSON on stdout.")
 @common_options
-def command(out_dir: Path, scenes: int, seed: int, train_f: float, val_f: float, test_f: float, sens: bool,
+def command(out_dir: Path, scenes: int, seed: int, train_f: float | None, val_f: float, test_f: float, sens: bool,
             spacing: float | None, frames: int | None, force: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
     """Generate SCENES ScanNet-like rooms and the split lists scannetv2_{train,val,test}.txt in OUT_DIR.
 
@@ -58,6 +58,7 @@ def command(out_dir: Path, scenes: int, seed: int, train_f: float, val_f: float,
 
     Scene ids run from scene1000_00 upward; every folder holds the ScanNet files of a scan.
     """
+    train_f = max(0.0, 1.0 - val_f - test_f) if train_f is None else train_f
     settings = SynthSettings(scenes, seed, (train_f, val_f, test_f), sens, spacing, frames)
     summary = generate_dataset(out_dir, settings, force, reporter(quiet or as_json))
     if as_json:
