@@ -9,7 +9,8 @@
    scoring: every candidate rendered at full size (rays, cast, images), as the reference did.
    The simple one is timed on ``--simple`` evenly spaced candidates and scaled to 2700.
 3. Selection quality on those candidates: greedy on full-size visibility vs greedy on 1/4-size
-   visibility, both measured at full size.
+   visibility with each pick's full-size view counted (what jpseg render does) vs 1/4-size alone,
+   all measured at full size.
 
 Without ``--scene`` it generates 8 scenes with ``jpseg synth`` (seed 0) in a temporary folder and
 takes the one closest to 150 k vertices (scene1004_00, 167,912 vertices). Timings on a shared
@@ -135,15 +136,16 @@ def main() -> None:
             seen[full_seen[i]] = True
         return float(seen.mean())
 
-    order_full, _ = greedy_coverage(full_seen, mesh.num_vertices)
-    order_coarse, _ = greedy_coverage(coarse.seen, mesh.num_vertices)
+    rows = {
+        "full-size visibility (reference)": greedy_coverage(full_seen, mesh.num_vertices)[0],
+        "1/4-size, picks counted at full size": greedy_coverage(
+            coarse.seen, mesh.num_vertices, reveal=lambda i, gain: full_seen[i]
+        )[0],
+        "1/4-size only": greedy_coverage(coarse.seen, mesh.num_vertices)[0],
+    }
     print(f"\n3. greedy on {len(subset)} candidates, coverage measured at full size:")
-    print(
-        f"   full-size visibility   {len(order_full):4d} views   coverage {100 * full_coverage(order_full):.2f} %"
-    )
-    print(
-        f"   1/4-size visibility    {len(order_coarse):4d} views   coverage {100 * full_coverage(order_coarse):.2f} %"
-    )
+    for label, order in rows.items():
+        print(f"   {label:38s} {len(order):4d} views   coverage {100 * full_coverage(order):.2f} %")
 
 
 if __name__ == "__main__":

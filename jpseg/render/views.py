@@ -21,7 +21,7 @@ from jpseg.io.scannet import format_matrix, read_matrix
 from jpseg.render.images import ViewImages, write_jpeg, write_png
 
 VIEWS_JSON = "views.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: greedy coverage counts the full-size views it picks
 IMAGE_FILES = {"color": ".jpg", "label": ".png", "depth": ".png", "pose": ".txt"}
 
 
