@@ -110,7 +110,7 @@ def _print_summary(ablation: str, as_json: bool) -> None:
         print_json(rows)
         return
     table = Table(title=f"joint network presets (ablation {ablation})")
-    for col in ("preset", "local encoder", "scene encoder", "decoder", "head", "total", "GFLOP/window"):
+    for col in ("preset", "local enc.", "scene enc.", "decoder", "head", "total", "GFLOP"):
         table.add_column(col, justify="right" if col != "preset" else "left")
     for r in rows:
         table.add_row(r["preset"], *(f"{r[k]:,}" for k in ("local_encoder", "scene_encoder", "decoder", "head",
