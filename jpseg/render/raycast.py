@@ -106,10 +106,6 @@ class RayCaster:
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=self.nthreads)
         self._scene.add_triangles(o3c.Tensor(vertices), o3c.Tensor(self.faces.astype(np.uint32)))
 
-    @property
-    def num_faces(self) -> int:
-        return len(self.faces)
-
     def cast_rays(self, rays: np.ndarray) -> Hits:
         """Cast arbitrary rays (..., 6) ``(origin, direction)``; ``depth`` is the ray parameter ``t``
         of the hit point ``origin + t * direction``."""
