@@ -104,16 +104,24 @@ def _doors(room: Room, rng: np.random.Generator, count: int) -> None:
 
 
 def door_items(rng: np.random.Generator, w: float, h: float, depth: float, pose, wi: int) -> list:
-    """A door recessed into its wall opening, with jambs, lintel, handle and (sometimes separate) trim."""
+    """A door in its wall opening (recessed, or standing open) with jambs, lintel, handle and
+    (sometimes separately annotated) trim."""
     panel = F.mat(rng, F.WOODS + ((0.93, 0.93, 0.9), (0.8, 0.8, 0.78)), "panels", w / 2)
     trim_m = F.mat(rng, ((0.95, 0.95, 0.93),) + F.WOODS[:2])
     handle = F.mat(rng, F.METALS)
     x0, x1 = -w / 2, w / 2
-    parts = [Box((x0, -depth - 0.04, 0.0), (x1, -depth, h), panel, ("-x", "+x", "-y", "+z", "-z")),
+    # a third of the doors stand open: the leaf swung into the room, the doorway a hole
+    if rng.random() < 0.3:
+        hinge = x1 if rng.random() < 0.5 else x0 + 0.04
+        leaf = Box((hinge - 0.04, 0.02, 0.0), (hinge, 0.02 + w - 0.04, h - 0.01), panel)
+        knob = Box((hinge - 0.07, w - 0.14, 0.95), (hinge - 0.04, w - 0.1, 1.0), handle)
+    else:
+        leaf = Box((x0, -depth - 0.04, 0.0), (x1, -depth, h), panel, ("-x", "+x", "-y", "+z", "-z"))
+        knob = Box((x1 - 0.1, -depth, 0.95), (x1 - 0.06, -depth + 0.06, 1.0), handle, ("-y",))
+    parts = [leaf,
              Box((x0 - 0.05, -depth, 0.0), (x0, 0.0, h), trim_m, ("-x", "-y", "+y", "+z", "-z")),
              Box((x1, -depth, 0.0), (x1 + 0.05, 0.0, h), trim_m, ("+x", "-y", "+y", "+z", "-z")),
-             Box((x0, -depth, h), (x1, 0.0, h + 0.05), trim_m, ("-x", "+x", "-y", "+y", "+z")),
-             Box((x1 - 0.1, -depth, 0.95), (x1 - 0.06, -depth + 0.06, 1.0), handle, ("-y",))]  # fmt: skip
+             Box((x0, -depth, h), (x1, 0.0, h + 0.05), trim_m, ("-x", "+x", "-y", "+y", "+z")), knob]  # fmt: skip
     trim = [Box((x0 - 0.07, 0.0, 0.0), (x0, 0.015, h + 0.07), trim_m, ("-y",)),
             Box((x1, 0.0, 0.0), (x1 + 0.07, 0.015, h + 0.07), trim_m, ("-y",)),
             Box((x0, 0.0, h), (x1, 0.015, h + 0.07), trim_m, ("-y",))]  # fmt: skip

@@ -21,7 +21,7 @@ from jpseg.synth.rooms import SCENE_TYPES, build_room
 from jpseg.synth.trajectory import scan_trajectory
 
 #: Grid spacing range (m): triangle edges of 2-4 cm, the density of ``vh_clean_2``.
-SPACING = (0.022, 0.0285)
+SPACING = (0.0215, 0.0285)
 MAX_VERTICES = 400_000
 
 
