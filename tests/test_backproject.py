@@ -193,7 +193,7 @@ def test_labels_from_probs_fill_unseen_vertices_from_the_nearest_seen_one() -> N
 def make_scene(tmp_path, views: bool = True):
     """A scene folder with the quad mesh and (optionally) a 2-view set under ``tmp_path/out``."""
     from jpseg.render.images import ViewImages
-    from jpseg.render.views import VIEWS_JSON, write_view
+    from jpseg.render.views import FORMAT_VERSION, VIEWS_JSON, write_view
 
     folder = tmp_path / "data" / "scene1000_00"
     folder.mkdir(parents=True)
@@ -213,7 +213,7 @@ def make_scene(tmp_path, views: bool = True):
                 rng.integers(0, 255, (H, W, 3), dtype=np.uint8), np.zeros((H, W), np.uint16), None
             )
             write_view(out, n, np.eye(4), image)
-        meta = {"format": 1, "scene_id": scene.id, "source": "synthetic", "num_vertices": len(v), "width": W,
+        meta = {"format": FORMAT_VERSION, "scene_id": scene.id, "source": "synthetic", "num_vertices": len(v), "width": W,
                 "height": H, "intrinsic": K.tolist(), "label_images": False, "views": [{"name": n} for n in names]}  # fmt: skip
         (out / VIEWS_JSON).write_text(json.dumps(meta))
     return scene, root

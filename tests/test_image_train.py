@@ -26,7 +26,7 @@ W, H = 32, 24
 def write_views(root: Path, scene_id: str, seed: int, count: int = 4) -> SceneRef:
     """A labelled view set whose colours follow the labels (wall left, floor right, a chair box)."""
     from jpseg.render.images import ViewImages
-    from jpseg.render.views import VIEWS_JSON, write_view
+    from jpseg.render.views import FORMAT_VERSION, VIEWS_JSON, write_view
 
     rng = np.random.default_rng(seed)
     out = views_dir(root, scene_id, "synthetic")
@@ -42,7 +42,7 @@ def write_views(root: Path, scene_id: str, seed: int, count: int = 4) -> SceneRe
         color[label == 2] = (90, 60, 30)
         color[label == 5] = (30, 90, 200)
         write_view(out, n, np.eye(4), ViewImages(color, np.zeros((H, W), np.uint16), label))
-    meta = {"format": 1, "scene_id": scene_id, "source": "synthetic", "width": W, "height": H,
+    meta = {"format": FORMAT_VERSION, "scene_id": scene_id, "source": "synthetic", "width": W, "height": H,
             "intrinsic": np.eye(3).tolist(), "label_images": True, "views": [{"name": n} for n in names]}  # fmt: skip
     (out / VIEWS_JSON).write_text(json.dumps(meta))
     return SceneRef(scene_id, root / scene_id / "mesh.ply", None)
