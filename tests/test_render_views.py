@@ -22,7 +22,7 @@ from jpseg.render.cameras import look_at, scale_intrinsic, scan_camera, sfm_pose
 from jpseg.render.coverage import greedy_coverage
 from jpseg.render.images import Shader, depth_mm
 from jpseg.render.preview import preview_camera, render_preview
-from jpseg.render.raycast import RayCaster
+from jpseg.render.raycast import RayCaster, pinhole_rays
 from jpseg.render.scene import RenderOptions, render_scene
 from jpseg.render.views import read_view_set
 
@@ -176,6 +176,18 @@ def test_shader_smooth_flat_label_depth():
     assert flat.label is None
     np.testing.assert_array_equal(flat.color[0, 3], [85, 85, 85])  # (255 + 0 + 0) // 3 per channel
     np.testing.assert_array_equal(flat.color[3, 1], [88, 6, 95])  # [265, 20, 285] // 3
+
+
+def test_shader_lights_a_colourless_mesh_from_the_camera():
+    v, faces = _quad()
+    k = np.array([[4.0, 0, 2.5], [0, 4.0, 1.4], [0, 0, 1]])
+    rays = pinhole_rays(k, np.eye(4), 6, 4)
+    hits = RayCaster(v, faces).cast_rays(rays)
+    color = Shader(faces, None).shade(hits, rays[..., 3:]).color
+    d = rays[0, 3, 3:]  # direction (0.125, -0.35, 1); the quad's normal is +z
+    expected = 160 * (0.35 + 0.65 / np.linalg.norm(d))
+    np.testing.assert_allclose(color[0, 3], [expected] * 3, atol=0.51)
+    assert np.all(color[:, [0, 5]] == 0)
 
 
 def test_depth_mm_rounds_and_saturates():
