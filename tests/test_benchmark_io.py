@@ -44,3 +44,15 @@ def test_wrong_line_count(tmp_path):
     write_labels(tmp_path / "a.txt", np.arange(5))
     with pytest.raises(InputError, match="5 labels but the mesh has 6 vertices"):
         read_labels(tmp_path / "a.txt", 6)
+
+
+def test_outputs_get_the_usual_permissions(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        write_labels(tmp_path / "a.txt", np.arange(3))
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+    assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]  # no temporary file left

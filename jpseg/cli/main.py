@@ -6,6 +6,7 @@ Exit codes: 0 success; 1 user error (bad input, missing file, failed check); 2 u
 
 from __future__ import annotations
 
+import importlib
 import sys
 
 import click
@@ -19,8 +20,34 @@ EXIT_INTERNAL_ERROR = 3
 EXIT_INTERRUPTED = 130
 
 
+#: Subcommand -> (module of jpseg.cli defining ``command``, one-line help). Modules are imported on
+#: first use, so ``jpseg eval`` or ``jpseg --help`` do not pay for importing torch and open3d.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "synth": ("synth", "Generate ScanNet-like scenes in the ScanNet layout."),
+    "render": ("render", "Render views of meshes from SfM or synthetic poses."),
+    "train": ("train", "Train the 2D image network or the joint point network."),
+    "backproject": ("backproject", "Carry the 2D network's features onto mesh vertices."),
+    "predict": ("predict", "Label every vertex of scenes (runs missing stages)."),
+    "eval": ("evaluate", "Score predictions exactly as the ScanNet benchmark."),
+    "colorize": ("colorize", "Colour meshes by label; legend; previews."),
+}
+
+
 class JpsegGroup(click.Group):
-    """Turns library errors into one line on stderr and a documented exit code."""
+    """Loads subcommands lazily; turns library errors into one line on stderr and a documented
+    exit code."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        return importlib.import_module(f"jpseg.cli.{COMMANDS[name][0]}").command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, help_) for name, (_, help_) in COMMANDS.items()])
 
     def invoke(self, ctx: click.Context):
         try:
@@ -59,16 +86,6 @@ def cli(ctx: click.Context) -> None:
     --data-root, else $JPSEG_DATA_ROOT.
     """
     ctx.ensure_object(dict)
-
-
-def _register() -> None:
-    from jpseg.cli import backproject, colorize, evaluate, predict, render, synth, train
-
-    for module in (synth, render, backproject, train, predict, evaluate, colorize):
-        cli.add_command(module.command)
-
-
-_register()
 
 
 def main() -> None:
