@@ -111,7 +111,7 @@ def headlight(normals: np.ndarray, directions: np.ndarray, base: np.ndarray | in
     cos = np.abs(np.einsum("ij,ij->i", normals, directions)) / np.maximum(
         np.linalg.norm(directions, axis=1), 1e-12
     )
-    lit = np.asarray(base, dtype=np.float32) * (0.35 + 0.65 * cos)[:, None]
+    lit = np.broadcast_to(np.asarray(base, dtype=np.float32), normals.shape) * (0.35 + 0.65 * cos)[:, None]
     return np.clip(lit + 0.5, 0, 255).astype(np.uint8)
 
 
