@@ -80,7 +80,6 @@ def main() -> None:
 
     # 1. one view, interleaved
     bare, full, written = [], [], []
-    buffer = np.empty((h, w, 6), np.float32)
     caster.cast_rays(pinhole_rays(k, poses[0], w, h))  # builds the BVH
     for _ in range(args.repeats):
         for i, pose in enumerate(poses):
@@ -88,7 +87,7 @@ def main() -> None:
             t0 = time.perf_counter()
             caster._scene.cast_rays(tensor)
             t1 = time.perf_counter()
-            rays = pinhole_rays(k, pose, w, h, out=buffer)
+            rays = pinhole_rays(k, pose, w, h)
             images = shader.shade(caster.cast_rays(rays), rays[..., 3:])
             t2 = time.perf_counter()
             write_view(out, f"{i:06d}", pose, images)
@@ -112,7 +111,7 @@ def main() -> None:
     full_seen = []
     t0 = time.perf_counter()
     for pose in candidates[subset]:
-        rays = pinhole_rays(k, pose, w, h, out=buffer)
+        rays = pinhole_rays(k, pose, w, h)
         hits = caster.cast_rays(rays)
         shader.shade(hits, rays[..., 3:])
         ok = (hits.depth > 0.5).mean() > 0.5

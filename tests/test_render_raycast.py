@@ -158,6 +158,3 @@ def test_pinhole_rays_for_a_batch_of_poses_equal_single_ones():
     for a in range(2):
         for b in range(3):
             np.testing.assert_array_equal(batch[a, b], pinhole_rays(K, poses[a, b], W, H))
-    out = np.zeros((H, W, 6), np.float32)
-    assert pinhole_rays(K, poses[0, 0], W, H, out=out) is out
-    np.testing.assert_array_equal(out, batch[0, 0])

@@ -4,13 +4,12 @@ Camera conventions (DESIGN.md section 4): a pose is camera-to-world; the camera 
 +x right and +y down (OpenCV). Pixel ``(row i, column j)`` has its centre at image coordinates
 ``(x, y) = (j, i)``, so a camera point ``p`` projects to the pixel ``round(K p / (K p)_z)``, as
 OpenCV and ScanNet's calibrations assume. (open3d's ``create_rays_pinhole`` puts pixel centres at
-``+0.5`` instead, which is why the rays are built here.)
+``+0.5``; :func:`pinhole_rays` shifts the principal point to make up for it.)
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import open3d as o3d
@@ -45,42 +44,36 @@ class Hits:
         return self.triangle.shape
 
 
-@lru_cache(maxsize=8)
-def _pixel_grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Column and row coordinates of the pixel centres, (W, 1) and (H, 1) float64."""
-    return np.arange(width, dtype=np.float64)[:, None], np.arange(height, dtype=np.float64)[:, None]
-
-
-def pinhole_rays(intrinsic: np.ndarray, camera_to_world: np.ndarray, width: int, height: int,
-                 out: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
-    """Rays (..., H, W, 6) float32 ``(origin, direction)`` of pinhole cameras with poses (..., 4, 4),
-    written into ``out`` if given.
+def pinhole_rays(intrinsic: np.ndarray, camera_to_world: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Rays (..., H, W, 6) float32 ``(origin, direction)`` of pinhole cameras with poses (..., 4, 4).
 
     Directions are not normalised: each has camera-frame z = 1, so a ray parameter is a z-depth.
-    The world direction of pixel (i, j) is ``R K^-1 [j, i, 1]``, which is affine in j and i, so each
-    component is one broadcast sum of a per-column and a per-row term.
+    Built by open3d's ``create_rays_pinhole`` with the principal point moved by half a pixel, since
+    open3d puts pixel centres at ``+0.5``.
     """
-    intrinsic = np.asarray(intrinsic, dtype=np.float64)
+    k = np.array(intrinsic, dtype=np.float64)
     poses = np.asarray(camera_to_world, dtype=np.float64)
-    if intrinsic.shape != (3, 3) or poses.shape[-2:] != (4, 4):
-        raise ValueError(
-            f"intrinsic must be 3x3 and poses (..., 4, 4), got {intrinsic.shape} and {poses.shape}"
-        )
+    if k.shape != (3, 3) or poses.shape[-2:] != (4, 4):
+        raise ValueError(f"intrinsic must be 3x3 and poses (..., 4, 4), got {k.shape} and {poses.shape}")
     if width <= 0 or height <= 0:
         raise ValueError(f"image size must be positive, got {width}x{height}")
-    shape = (*poses.shape[:-2], height, width, 6)
-    if out is None:
-        out = np.empty(shape, dtype=np.float32)
-    elif out.shape != shape or out.dtype != np.float32:
-        raise ValueError(f"out must be a {shape} float32 array")
-    m = poses[..., :3, :3] @ np.linalg.inv(intrinsic)  # world direction = m @ [j, i, 1]
-    cols, rows = _pixel_grid(int(width), int(height))
-    per_col = (cols * m[..., None, :, 0]).astype(np.float32)  # (..., W, 3)
-    per_row = (rows * m[..., None, :, 1] + m[..., None, :, 2]).astype(np.float32)  # (..., H, 3)
-    for c in range(3):  # one component at a time keeps numpy's inner loops long
-        out[..., c] = poses[..., c, 3, None, None]
-        np.add(per_col[..., None, :, c], per_row[..., :, None, c], out=out[..., 3 + c])
-    return out
+    k[0, 2] += 0.5
+    k[1, 2] += 0.5
+    k_tensor = o3c.Tensor(k)
+    extrinsics = np.linalg.inv(poses.reshape(-1, 4, 4))  # world-to-camera
+
+    def one(extrinsic: np.ndarray) -> np.ndarray:
+        rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
+            k_tensor, o3c.Tensor(extrinsic), width, height
+        )
+        return rays.numpy()
+
+    if poses.ndim == 2:
+        return one(extrinsics[0])
+    out = np.empty((len(extrinsics), height, width, 6), dtype=np.float32)
+    for i, extrinsic in enumerate(extrinsics):
+        out[i] = one(extrinsic)
+    return out.reshape(*poses.shape[:-2], height, width, 6)
 
 
 class RayCaster:

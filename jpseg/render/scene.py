@@ -148,7 +148,6 @@ class _ViewRenderer:
         self.with_labels = shader.corner_labels is not None
         self.marker = VertexMarker(caster.faces, len(caster.vertices))
         self.covered = np.zeros(len(caster.vertices), dtype=bool)
-        self.rays = np.empty((camera.height, camera.width, 6), dtype=np.float32)
         self.views: list[dict[str, Any]] = []
         self.total = 0
 
@@ -159,14 +158,14 @@ class _ViewRenderer:
     def render(self, pose: np.ndarray, record: dict[str, Any]) -> np.ndarray:
         """Render and write the next view; returns the vertices it sees."""
         name = f"{len(self.views):06d}"
-        pinhole_rays(self.camera.intrinsic, pose, self.camera.width, self.camera.height, out=self.rays)
-        hits = self.caster.cast_rays(self.rays)
+        rays = pinhole_rays(self.camera.intrinsic, pose, self.camera.width, self.camera.height)
+        hits = self.caster.cast_rays(rays)
         seen = self.marker.seen(hits)
         new = int(np.count_nonzero(~self.covered[seen]))
         self.covered[seen] = True
         self.total += new
         if not (self.resume and self._written(name, pose)):
-            write_view(self.out, name, pose, self.shader.shade(hits, self.rays[..., 3:]), self.quality)
+            write_view(self.out, name, pose, self.shader.shade(hits, rays[..., 3:]), self.quality)
         self.views.append({"name": name, **record, "new_vertices": new, "coverage": self.coverage})
         return seen
 
