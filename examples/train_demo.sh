@@ -22,7 +22,7 @@ done
 
 # 3. The 2D network on the rendered train views (2D val mIoU after each epoch).
 jpseg train image --data-root "$DATA" --out "$OUT" --run "$OUT/runs/image" \
-  --image-size 160x120 --epochs 12 --batch-size 8 --seed 0
+  --image-size 160x120 --epochs 4 --batch-size 8 --seed 0
 
 # 4. Back-project its 256-d features onto every scene's vertices.
 for split in train val test; do
@@ -31,7 +31,7 @@ done
 
 # 5. The joint point network (lite preset, all inputs: normals, global context, image features).
 jpseg train points --data-root "$DATA" --out "$OUT" --run "$OUT/runs/points" \
-  --preset lite --ablation full --steps 2000 --val-split val --val-every 500 --seed 0
+  --preset lite --ablation full --steps 1200 --val-split val --val-every 400 --seed 0
 
 # 6. Score the result on the val scenes, as the README reports it.
 jpseg predict --data-root "$DATA" --split val --out "$OUT" \
