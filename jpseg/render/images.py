@@ -44,10 +44,10 @@ class Shader:
         faces = np.asarray(faces, dtype=np.int64)
         self.shading = shading
         self.faces = faces.astype(np.int32)
-        self.channels = None  # smooth: (3, N) float32 vertex colours, one contiguous row per channel
+        self.colors = None  # smooth: (N, 3) float32 vertex colours
         self.face_colors = None  # flat: (F, 3) uint8
         if colors is not None and shading == "smooth":
-            self.channels = np.ascontiguousarray(np.asarray(colors, dtype=np.float32).T)
+            self.colors = np.asarray(colors, dtype=np.float32)
         elif colors is not None:  # a black row after the last face: a miss (-1) wraps onto it
             mean = (np.asarray(colors, np.int64)[faces].sum(axis=1) // 3).astype(np.uint8)
             self.face_colors = np.concatenate([mean, np.zeros((1, 3), np.uint8)])
@@ -70,17 +70,14 @@ class Shader:
         shape = hits.triangle.shape
         tri = hits.triangle.ravel()
         w = hits.bary.reshape(-1, 3)
-        if self.channels is not None:
-            # Interpolation as a sparse (pixels x vertices) matrix with the 3 weights per row,
-            # applied to one channel at a time (scipy's single-vector product is the fastest).
+        if self.colors is not None:
+            # Interpolation as a sparse (pixels x vertices) matrix with the 3 weights per row.
             corners = np.take(self.faces, tri, axis=0, mode="wrap").ravel()
             weights = scipy.sparse.csr_array((w.ravel(), corners, _row_starts(len(tri))),
-                                             shape=(len(tri), self.channels.shape[1]), copy=False)  # fmt: skip
-            color = np.empty((len(tri), 3), dtype=np.uint8)
-            for c in range(3):
-                mixed = weights @ self.channels[c]
-                mixed += 0.5
-                color[:, c] = np.minimum(mixed, 255.0, out=mixed)
+                                             shape=(len(tri), len(self.colors)), copy=False)  # fmt: skip
+            mixed = weights @ self.colors
+            mixed += 0.5
+            color = np.minimum(mixed, 255.0, out=mixed).astype(np.uint8)
         elif self.face_colors is not None:
             color = np.take(self.face_colors, tri, axis=0, mode="wrap")
         else:
