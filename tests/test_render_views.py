@@ -234,7 +234,8 @@ def test_greedy_coverage_matches_brute_force(seed):
         return revealed[i]
 
     order, gains = greedy_coverage(sets, n, reveal=reveal)
-    assert (order, gains) == _brute_greedy(sets, n, revealed=revealed) and calls == list(zip(order, gains, strict=True))
+    assert (order, gains) == _brute_greedy(sets, n, revealed=revealed)
+    assert calls == list(zip(order, gains, strict=True))
     assert greedy_coverage([], 10) == ([], [])
 
 
