@@ -29,10 +29,11 @@ from jpseg.synth.dataset import SynthSettings, generate_dataset
 def scene_mesh(path: str | None, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """The mesh of a scene folder / mesh file, or of one freshly generated ScanNet-like scene."""
     if path is None:
-        out = Path(tempfile.mkdtemp(prefix="jpseg-bench-"))
-        generate_dataset(out, SynthSettings(scenes=1, seed=seed, fractions=(1.0, 0.0, 0.0)))
-        path = str(next(out.glob("scene*")))
-    mesh = scene_from_path(path).read_mesh()
+        with tempfile.TemporaryDirectory(prefix="jpseg-bench-") as tmp:
+            generate_dataset(Path(tmp), SynthSettings(scenes=1, seed=seed, fractions=(1.0, 0.0, 0.0)))
+            mesh = scene_from_path(next(Path(tmp).glob("scene*"))).read_mesh()
+    else:
+        mesh = scene_from_path(path).read_mesh()
     return mesh.vertices, mesh.faces
 
 
