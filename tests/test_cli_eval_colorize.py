@@ -115,3 +115,18 @@ def test_module_entry_point_and_legend():
         [sys.executable, "-m", "jpseg", "colorize", "--legend"], capture_output=True, text=True
     )
     assert res.returncode == 0 and "shower curtain" in res.stdout and "158 218 229" in res.stdout
+
+
+def test_bad_meshes_through_the_cli_are_one_line_exit_1(tmp_path):
+    from test_mesh_io import bad_inputs
+
+    for name, message in bad_inputs(tmp_path).items():
+        res = run("colorize", tmp_path / name, "--labels", tmp_path / "x.txt", "-o", tmp_path / "o.ply")
+        assert res.exit_code == 1, name
+        assert message in res.stderr and name in res.stderr and res.stderr.count("\n") == 1
+    assert not (tmp_path / "o.ply").exists()
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    res = run("colorize", tmp_path / "missing.ply", "-o", tmp_path / "o.ply", "--debug")
+    assert res.exit_code == 1 and res.exception is not None and "no such file" in str(res.exception)
