@@ -160,13 +160,14 @@ def test_bf16_autocast_training_step(room, tmp_path):
     assert len(res["losses_this_session"]) == 2 and all(np.isfinite(res["losses_this_session"]))
 
 
-OVERFIT_STEPS = 200
+OVERFIT_STEPS = 150  # measured: val mIoU 0.935 at step 150, 0.921 at 200 (seed 0)
 
 
 @pytest.mark.slow
 def test_lite_overfits_one_generated_scene(room, tmp_path):
     """The acceptance check: the lite preset (normals + scene encoder) reaches train mIoU ≥ 0.9 on
-    one scene (measured by the windowed estimate on that scene)."""
+    one scene (measured by the windowed estimate on that scene). About 1.5 s per step on a quiet
+    2-core host (4 min); 10-17 s per step when the host is shared."""
     cfg = tp.PointsTrainConfig(network=preset("lite", "global"), batch_size=6, steps=OVERFIT_STEPS,
                                val_every=OVERFIT_STEPS, checkpoint_every=OVERFIT_STEPS)  # fmt: skip
     res = tp.train_points(cfg, [room], [room], tmp_path / "overfit")
