@@ -114,6 +114,16 @@ class RunDir:
         with atomic_path(self.resume_path) as tmp:
             torch.save(payload, tmp)
 
+    def start(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer, scheduler: Any,
+              generator: np.random.Generator, resume: bool, force: bool) -> ResumeState:  # fmt: skip
+        """Begin a run: restore it with ``resume``; refuse to overwrite a run there unless ``force``."""
+        if resume:
+            return self.load_resume(model, optimizer, scheduler, generator)
+        if self.resume_path.exists() and not force:
+            raise InputError("run folder already holds a run: pass --resume to continue it, --force to start "
+                             "over, or choose another folder", self.path)  # fmt: skip
+        return ResumeState()
+
     def load_resume(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer, scheduler: Any,
                     generator: np.random.Generator) -> ResumeState:  # fmt: skip
         """Restore model, optimiser, scheduler and RNG from ``resume.pt``; return the counters."""

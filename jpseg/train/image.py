@@ -217,12 +217,7 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     total = steps_per_epoch * cfg.epochs
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, total, cfg.power))
     run = RunDir(run_dir, "image", cfg.to_dict())
-    state = ResumeState()
-    if resume:
-        state = run.load_resume(model, optimizer, scheduler, generator)
-    elif run.resume_path.exists() and not force:
-        raise InputError("run folder already holds a run: pass --resume to continue it, --force to start "
-                         "over, or choose another folder", run_dir)  # fmt: skip
+    state = run.start(model, optimizer, scheduler, generator, resume, force)
     log = CsvLog(run.path / "log.csv", LOG_FIELDS, resume_step=state.step if resume else None)
     baseline = majority_baseline(train, val) if val is not None and len(val) else None
     info: dict[str, Any] = {
