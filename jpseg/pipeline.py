@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -30,18 +29,7 @@ from jpseg.progress import NULL, Reporter
 from jpseg.render.scene import RenderOptions, render_scene
 from jpseg.weights import load_weights
 
-#: The weights shipped with jpseg (trained on generated scenes; see the README).
-BUNDLED_POINTS = "points_demo.safetensors"
-BUNDLED_IMAGE = "image_demo.safetensors"
 UP_AXES = ("z", "y")
-
-
-def bundled_weights(name: str) -> Path:
-    """Path of a weights file shipped inside the package."""
-    path = Path(str(resources.files("jpseg.data").joinpath("weights", name)))
-    if not path.is_file():
-        raise InputError("bundled weights are missing from this installation; pass --weights", path)
-    return path
 
 
 def load_point_network(path: str | Path, device: torch.device | str = "cpu") -> JointNet:

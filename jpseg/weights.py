@@ -16,9 +16,22 @@ from jpseg.classes import CLASS_NAMES, VALID_CLASS_IDS
 from jpseg.errors import InputError
 from jpseg.io.atomic import atomic_path
 
+#: Weights shipped inside the package (trained on generated scenes; see the README).
+BUNDLED_IMAGE = "image_demo.safetensors"
+BUNDLED_POINTS = "points_demo.safetensors"
 FORMAT = "jpseg-weights"
 FORMAT_VERSION = 1
 KINDS = ("image", "points")
+
+
+def bundled_weights(name: str) -> Path:
+    """Path of a weights file shipped in ``jpseg/data/weights``; InputError if this install lacks it."""
+    from importlib import resources
+
+    path = Path(str(resources.files("jpseg.data").joinpath("weights", name)))
+    if not path.is_file():
+        raise InputError("bundled weights are missing from this installation; pass --weights", path)
+    return path
 
 
 def save_weights(

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 import click
@@ -12,14 +11,7 @@ from jpseg.cli.common import common_options, console, print_json, reporter
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.train.common import choose_device
-
-DEMO_WEIGHTS = "image_demo.safetensors"
-
-
-def demo_weights() -> Path | None:
-    """The image weights shipped with jpseg, if this install has them."""
-    path = Path(str(resources.files("jpseg.data").joinpath("weights", DEMO_WEIGHTS)))
-    return path if path.is_file() else None
+from jpseg.weights import BUNDLED_IMAGE, bundled_weights
 
 
 @click.command("backproject")
@@ -64,9 +56,7 @@ def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: s
 
     if not scenes and not split:
         raise click.UsageError("give SCENE... or --split")
-    weights = weights or demo_weights()
-    if weights is None:
-        raise click.UsageError("this install has no bundled image weights: pass --weights")
+    weights = weights or bundled_weights(BUNDLED_IMAGE)
     refs = resolve_scenes(scenes, data_root_from(data_root), split)
     root = output_root(out_root)
     options = BackprojectOptions(source=source, labels=labels, batch_size=batch_size, threads=threads)

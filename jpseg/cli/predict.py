@@ -12,11 +12,8 @@ from jpseg.errors import InputError
 from jpseg.io.layout import output_root, predictions_dir
 from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.pipeline import (
-    BUNDLED_IMAGE,
-    BUNDLED_POINTS,
     UP_AXES,
     PredictOptions,
-    bundled_weights,
     load_point_network,
     predict_scene,
     prediction_done,
@@ -24,6 +21,7 @@ from jpseg.pipeline import (
 from jpseg.predict import COVER_MODES, WindowSettings
 from jpseg.render.scene import RenderOptions
 from jpseg.train.common import choose_device
+from jpseg.weights import BUNDLED_IMAGE, BUNDLED_POINTS, bundled_weights
 
 
 def _shard(value: str | None) -> tuple[int, int] | None:
