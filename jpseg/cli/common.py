@@ -91,6 +91,17 @@ def common_options(func: Callable) -> Callable:
     return wrapper
 
 
+def size_option(_ctx: click.Context, _param: click.Parameter, value: str) -> list[int]:
+    """Click callback parsing ``WIDTHxHEIGHT`` into ``[width, height]``."""
+    try:
+        w, h = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"{value!r} is not WIDTHxHEIGHT (e.g. 160x120)") from None
+    if w < 1 or h < 1:
+        raise click.BadParameter(f"{value!r}: width and height must be positive")
+    return [w, h]
+
+
 def print_json(obj: Any) -> None:
     """Machine-readable output on stdout."""
     sys.stdout.write(json.dumps(obj, indent=2) + "\n")

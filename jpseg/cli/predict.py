@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.cli.common import common_options, console, print_json, reporter, size_option
 from jpseg.errors import InputError
 from jpseg.io.layout import output_root, predictions_dir
 from jpseg.io.scannet import data_root_from, resolve_scenes
@@ -36,14 +36,6 @@ def _shard(value: str | None) -> tuple[int, int] | None:
     return i, n
 
 
-def _size(value: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"use WIDTHxHEIGHT, e.g. 320x240, not {value!r}") from None
-    return w, h
-
-
 @click.command("predict")
 @click.argument("paths", nargs=-1)
 @click.option(
@@ -70,6 +62,7 @@ def _size(value: str) -> tuple[int, int]:
     "--view-size",
     default="320x240",
     show_default=True,
+    callback=size_option,
     help="WIDTHxHEIGHT of rendered views (the bundled weights' setting; the paper used 640x480).",
 )
 @click.option("--window", type=float, default=1.5, show_default=True, help="Window core size (m).")
@@ -95,7 +88,7 @@ def _size(value: str) -> tuple[int, int]:
 @click.option("--json", "as_json", is_flag=True, help="Print the per-scene summaries as JSON on stdout.")
 @common_options
 def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, out_root: Path | None,
-            weights: Path | None, image_weights: Path | None, source: str, max_views: int, view_size: str, window: float,
+            weights: Path | None, image_weights: Path | None, source: str, max_views: int, view_size: list[int], window: float,
             stride: float, padding: float, scene_samples: int, cover: str, batch_size: int, seed: int, device: str, up: str,
             scale: float, save_scores: bool, resume: bool, shard: str | None, force: bool, as_json: bool,
             quiet: bool) -> None:  # fmt: skip
@@ -116,7 +109,7 @@ def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, o
     if min(window, stride) <= 0 or padding < 0 or scene_samples < 1 or batch_size < 1:
         raise click.UsageError("--window and --stride must be positive, --padding >= 0, counts >= 1")
     shard_of = _shard(shard)
-    width, height = _size(view_size)
+    width, height = view_size
     root = output_root(out_root)
     scenes = resolve_scenes(paths, data_root_from(data_root), split)
     if shard_of is not None:

@@ -7,19 +7,11 @@ from pathlib import Path
 
 import click
 
-from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.cli.common import common_options, console, print_json, reporter, size_option
 from jpseg.image.network import ENCODERS, NetworkConfig
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.train.common import choose_device
-
-
-def _size(_ctx: click.Context, _param: click.Parameter, value: str) -> list[int]:
-    try:
-        w, h = (int(v) for v in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"{value!r} is not WIDTHxHEIGHT (e.g. 160x120)") from None
-    return [w, h]
 
 
 @click.command("image")
@@ -38,7 +30,7 @@ def _size(_ctx: click.Context, _param: click.Parameter, value: str) -> list[int]
               help="View sets to train on; repeatable [synthetic].")  # fmt: skip
 @click.option("--encoder", type=click.Choice(ENCODERS), default="small", show_default=True,
               help="small: CPU default; large: ResNet-34-style, for GPUs.")  # fmt: skip
-@click.option("--image-size", default="160x120", show_default=True, callback=_size,
+@click.option("--image-size", default="160x120", show_default=True, callback=size_option,
               help="Network input WIDTHxHEIGHT; views are resized to it (backproject uses it too).")  # fmt: skip
 @click.option("--batch-size", type=click.IntRange(1), default=8, show_default=True)
 @click.option("--epochs", type=click.IntRange(1), default=20, show_default=True)
