@@ -52,7 +52,7 @@ from jpseg.points.data import (
 )
 from jpseg.points.network import JointNet, JointNetConfig
 from jpseg.progress import NULL, Reporter
-from jpseg.train.common import CsvLog, ResumeState, RunDir, seed_everything
+from jpseg.train.common import CsvLog, RunDir, seed_everything
 
 LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_accuracy"]
 BN_DECAY_STEP = 2000
@@ -250,12 +250,7 @@ def train_points(
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(cfg, s, total))
     run = RunDir(run_dir, "points", cfg.to_dict())
-    state = ResumeState()
-    if resume:
-        state = run.load_resume(model, optimizer, scheduler, generator)
-    elif run.resume_path.exists() and not force:
-        raise InputError("run folder already holds a run: pass --resume to continue it, --force to start "
-                         "over, or choose another folder", run_dir)  # fmt: skip
+    state = run.start(model, optimizer, scheduler, generator, resume, force)
     train_model: torch.nn.Module = model
     if world > 1:
         train_model = torch.nn.parallel.DistributedDataParallel(
