@@ -19,7 +19,7 @@ from jpseg.classes import index_to_nyu40
 from jpseg.errors import InputError
 from jpseg.io.atomic import write_json, write_npy
 from jpseg.io.benchmark import write_labels
-from jpseg.io.layout import features_dir, predictions_dir, scene_dir
+from jpseg.io.layout import features_dir, predictions_dir, scene_dir, views_dir
 from jpseg.io.mesh import Mesh, write_labelled_ply, write_ply
 from jpseg.io.scannet import SceneRef
 from jpseg.points.data import read_features, vertex_normals
@@ -27,6 +27,7 @@ from jpseg.points.network import JointNet, JointNetConfig
 from jpseg.predict import WindowSettings, sliding_window
 from jpseg.progress import NULL, Reporter
 from jpseg.render.scene import RenderOptions, render_scene
+from jpseg.render.views import VIEWS_JSON
 from jpseg.weights import load_weights
 
 UP_AXES = ("z", "y")
@@ -51,7 +52,7 @@ class PredictOptions:
     """Everything ``jpseg predict`` decides for a scene besides the scene itself."""
 
     weights: Path
-    image_weights: Path
+    image_weights: Path | None
     source: str = "synthetic"
     windows: WindowSettings = field(default_factory=WindowSettings)
     render: RenderOptions = field(default_factory=RenderOptions)
@@ -101,14 +102,17 @@ def _floor_area(mesh: Mesh, axis: int, band: float = 0.1) -> float:
 
 
 def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path) -> SceneRef:
-    """The scene with its mesh brought to metres, z up (written once under the scene's output
-    folder; vertex order unchanged)."""
+    """The scene with its mesh brought to metres, z up, under the scene's output folder (vertex
+    order unchanged). Written once: a converted mesh newer than its source is reused, so the later
+    stages see unchanged inputs and skip their finished work."""
     if options.up == "z" and options.scale == 1.0:
         return scene
+    path = scene_dir(root, scene.id) / f"{scene.id}_up{options.up}_scale{options.scale:g}.ply"
+    if path.is_file() and path.stat().st_mtime_ns >= scene.mesh_path.stat().st_mtime_ns:
+        return SceneRef(scene.id, path, None)
     v = mesh.vertices.astype(np.float64) * options.scale
     if options.up == "y":  # (x, y, z) y-up -> (x, -z, y) z-up: a right-handed rotation about x
         v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
-    path = scene_dir(root, scene.id) / f"{scene.id}_zup.ply"
     fields = {
         "x": v[:, 0].astype(np.float32),
         "y": v[:, 1].astype(np.float32),
@@ -121,11 +125,34 @@ def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path)
     return SceneRef(scene.id, path, None)
 
 
+def _views(scene: SceneRef, root: Path, options: PredictOptions, reporter: Reporter) -> dict[str, Any]:
+    """Make sure the scene has a finished view set of the source: one the user rendered (with any
+    settings) is used as it is; only a missing one is rendered, with predict's settings."""
+    done = views_dir(root, scene.id, options.source) / VIEWS_JSON
+    if done.is_file() and not options.force:
+        return {"scene_id": scene.id, "dir": str(done.parent), "skipped": True, "reused": True}
+    render = replace(options.render, poses=options.source)
+    if options.source == "sfm":
+        render = replace(render, max_views=None, coverage=None)
+    return render_scene(scene, root, render, force=options.force, reporter=reporter).summary()
+
+
+def check_options(options: PredictOptions) -> None:
+    """Raise InputError for settings that cannot work, before any scene is touched."""
+    if options.up not in UP_AXES or not options.scale > 0:
+        raise InputError(f"--up must be one of {', '.join(UP_AXES)} and --scale positive")
+    replace(
+        options.render, poses=options.source, **({"max_views": None} if options.source == "sfm" else {})
+    ).check()
+
+
 def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: JointNet,
                   reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
     """Label every vertex of one scene; returns the JSON summary that is also written."""
-    if options.up not in UP_AXES or not options.scale > 0:
-        raise InputError(f"--up must be one of {', '.join(UP_AXES)} and --scale positive")
+    check_options(options)
+    paths = prediction_paths(root, scene.id)
+    for stale in (paths["json"], paths["scores"]):  # the JSON marks finished predictions: drop it first
+        stale.unlink(missing_ok=True)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     mesh = scene.read_mesh()
@@ -141,9 +168,7 @@ def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: Joi
     if cfg.use_image_features:
         if mesh.is_point_cloud:
             raise InputError("has no faces: image features need a triangle mesh to render", scene.mesh_path)
-        render = render_scene(work, root, replace(options.render, poses=options.source), force=options.force,
-                              reporter=reporter)  # fmt: skip
-        stages["render"] = render.summary()
+        stages["render"] = _views(work, root, options, reporter)
         timings["render"] = time.perf_counter() - t
         t = time.perf_counter()
         bp = backproject_scene(work, root, options.image_weights, BackprojectOptions(source=options.source),
@@ -162,7 +187,6 @@ def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: Joi
     result = sliding_window(net, mesh.vertices, feats, options.windows, options.device, reporter)
     timings["points"] = time.perf_counter() - t
     labels = index_to_nyu40(result.labels(mesh.vertices))
-    paths = prediction_paths(root, scene.id)
     write_labels(paths["txt"], labels)
     write_labelled_ply(paths["ply"], mesh.vertices, mesh.faces, labels)
     if options.save_scores:

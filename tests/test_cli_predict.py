@@ -93,7 +93,10 @@ def test_y_up_mesh_warns_and_converts(tmp_path, weights):
     assert res.exit_code == 0 and "--up y" in res.stderr
     res = run(mesh, "--out", tmp_path / "out2", "--weights", weights, "--up", "y")
     assert res.exit_code == 0 and "--up y" not in res.stderr
-    converted = read_mesh(tmp_path / "out2" / "y" / "y_zup.ply")
+    converted = read_mesh(tmp_path / "out2" / "y" / "y_upy_scale1.ply")
+    stamp = (tmp_path / "out2" / "y" / "y_upy_scale1.ply").stat().st_mtime_ns
+    assert run(mesh, "--out", tmp_path / "out2", "--weights", weights, "--up", "y").exit_code == 0
+    assert (tmp_path / "out2" / "y" / "y_upy_scale1.ply").stat().st_mtime_ns == stamp  # reused, not rewritten
     assert converted.num_vertices == n and np.isclose(
         converted.vertices[:, 2].max() - converted.vertices[:, 2].min(), 2.6, atol=0.06
     )
@@ -159,3 +162,39 @@ def test_bad_weights_and_inputs_are_one_line_errors(tmp_path, weights):
     ]:
         res = run(*args)
         assert res.exit_code == 1 and message in res.stderr and res.stderr.strip().count("\n") == 0
+
+
+@pytest.fixture(scope="module")
+def full_weights(tmp_path_factory):
+    """A tiny point network that uses image features, and a small image network at 32x24."""
+    from jpseg.image.network import build_network
+    from jpseg.train.image import ImageTrainConfig
+
+    torch.manual_seed(0)
+    folder = tmp_path_factory.mktemp("wf")
+    cfg = PointsTrainConfig(network=preset("lite", ablation="full", num_points=256, scene_points=512))
+    save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict())
+    icfg = ImageTrainConfig(image_size=[32, 24])
+    save_weights(folder / "image.safetensors", build_network(icfg.network).state_dict(), "image", icfg.to_dict())
+    return folder / "points.safetensors", folder / "image.safetensors"
+
+
+@pytest.mark.parametrize("source", ["synthetic", "sfm"])
+def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weights, source):
+    from pathlib import Path
+
+    points, image = full_weights
+    scene = Path(__file__).parent.parent / "examples" / "scene1000_00"
+    args = [scene, "--out", tmp_path, "--weights", points, "--image-weights", image, "--view-size", "64x48",
+            "--max-views", "3", "--source", source, "--json"]  # fmt: skip
+    res = run(*args)
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)["scenes"][0]
+    assert summary["uncovered_vertices"] == 0 and summary["inputs"]["image_features"]
+    assert summary["stages"]["backproject"]["views"] == (3 if source == "synthetic" else summary["stages"]["render"]["views"])
+    n = summary["num_vertices"]
+    feats = np.load(tmp_path / "scene1000_00" / "features" / source / "features.npy")
+    assert feats.shape == (n, 256) and feats.dtype == np.float16
+    assert len(read_labels(tmp_path / "predictions" / "scene1000_00.txt")) == n
+    again = json.loads(run(*args).stdout)["scenes"][0]
+    assert again["stages"]["render"]["reused"] and again["stages"]["backproject"]["skipped"]

@@ -14,6 +14,7 @@ from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.pipeline import (
     UP_AXES,
     PredictOptions,
+    check_options,
     load_point_network,
     predict_scene,
     prediction_done,
@@ -111,6 +112,10 @@ def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, o
     shard_of = _shard(shard)
     width, height = view_size
     root = output_root(out_root)
+    check_options(
+        PredictOptions(Path(), None, source=source, up=up, scale=scale,
+                       render=replace(RenderOptions(), max_views=max_views, width=width, height=height))
+    )  # fmt: skip
     scenes = resolve_scenes(paths, data_root_from(data_root), split)
     if shard_of is not None:
         scenes = scenes[shard_of[0] :: shard_of[1]]
