@@ -39,8 +39,8 @@ from jpseg.image.data import read_color, resize_color
 from jpseg.image.network import network_from_weights
 from jpseg.io.atomic import write_json, write_npy
 from jpseg.io.benchmark import write_labels
-from jpseg.io.layout import features_dir, predictions_dir, views_dir
-from jpseg.io.mesh import write_labelled_ply
+from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
+from jpseg.io.mesh import Mesh, write_labelled_ply
 from jpseg.io.scannet import SceneRef
 from jpseg.progress import NULL, Reporter
 from jpseg.render.raycast import RayCaster
@@ -311,7 +311,7 @@ def open_view_set(scene: SceneRef, root: Path, source: str) -> ViewSet:
     """The scene's finished view set, or an InputError telling the user to render it."""
     folder = views_dir(root, scene.id, source)
     if not (folder / VIEWS_JSON).is_file():
-        raise InputError(f"scene {scene.id} has no {source} view set: run `jpseg render {scene.mesh_path.parent}"
+        raise InputError(f"scene {scene.id} has no {source} view set: run `jpseg render {scene.folder or scene.mesh_path}"
                          f"{' --poses sfm' if source == 'sfm' else ''}` first", folder)  # fmt: skip
     return read_view_set(folder)
 
@@ -430,10 +430,10 @@ def labels_from_probs(vertices: np.ndarray, probs: np.ndarray, counts: np.ndarra
     return index_to_nyu40(index).astype(np.int32)
 
 
-def _write_prediction(scene: SceneRef, root: Path, mesh: Any, probs: np.ndarray,
+def _write_prediction(scene: SceneRef, root: Path, mesh: Mesh, probs: np.ndarray,
                       counts: np.ndarray) -> dict[str, Any]:  # fmt: skip
     labels = labels_from_probs(mesh.vertices, probs, counts)
-    folder = predictions_dir(root)
+    folder = predictions_2d_dir(root)
     write_labels(folder / f"{scene.id}.txt", labels)
     write_labelled_ply(folder / f"{scene.id}_labels.ply", mesh.vertices, mesh.faces, labels)
     return {"prediction": str(folder / f"{scene.id}.txt")}

@@ -71,3 +71,11 @@ def write_scannet_scene(root: Path, scene_id: str, labels: np.ndarray, seed: int
 def scene_labels() -> np.ndarray:
     """nyu40 ids of a 30-vertex scene: benchmark classes, ignored ids (0, 22, 40)."""
     return np.array([1] * 8 + [2] * 8 + [3] * 4 + [5] * 4 + [0] * 3 + [22, 40, 4], dtype=np.int64)
+
+
+@pytest.fixture(autouse=True)
+def isolated_environment(monkeypatch, tmp_path):
+    """Tests never read the developer's $JPSEG_OUT / $JPSEG_DATA_ROOT nor write into the checkout."""
+    monkeypatch.delenv("JPSEG_OUT", raising=False)
+    monkeypatch.delenv("JPSEG_DATA_ROOT", raising=False)
+    monkeypatch.chdir(tmp_path)

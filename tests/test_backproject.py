@@ -25,7 +25,7 @@ from jpseg.backproject import (
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
 from jpseg.image.network import NetworkConfig, build_network
-from jpseg.io.layout import features_dir, predictions_dir, views_dir
+from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
 from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.render.raycast import RayCaster
@@ -245,7 +245,7 @@ def test_stage_writes_features_skips_reruns_and_labels(tmp_path) -> None:
     meta = json.loads((out / "features.json").read_text())
     assert meta["stats"]["views"] == 2 and meta["stats"]["seen_vertices"] == 4
     assert not first.skipped and first.stats["coverage"] == 0.5
-    labels = (predictions_dir(root) / "scene1000_00.txt").read_text().split()
+    labels = (predictions_2d_dir(root) / "scene1000_00.txt").read_text().split()
     assert len(labels) == 8
     mtime = (out / "features.npy").stat().st_mtime_ns
     again = backproject_scene(scene, root, weights, BackprojectOptions())

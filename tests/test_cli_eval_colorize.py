@@ -130,3 +130,28 @@ def test_bad_meshes_through_the_cli_are_one_line_exit_1(tmp_path):
 def test_debug_shows_the_traceback(tmp_path):
     res = run("colorize", tmp_path / "missing.ply", "-o", tmp_path / "o.ply", "--debug")
     assert res.exit_code == 1 and res.exception is not None and "no such file" in str(res.exception)
+
+
+def test_eval_output_file_named_json_keeps_both_reports(gt_pred, tmp_path):
+    gt, pred = gt_pred
+    res = run("eval", pred, "--gt", gt, "--output-file", tmp_path / "r.json", "--quiet")
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "r.json").read_text().startswith("iou scores\n")
+    assert json.loads((tmp_path / "r.json.summary.json").read_text())["scenes"] == 2
+
+
+def test_os_errors_are_one_line_exit_1(gt_pred, tmp_path):
+    gt, pred = gt_pred
+    (tmp_path / "blocker").write_text("a file where a folder is needed")
+    res = run("eval", pred, "--gt", gt, "--output-file", tmp_path / "blocker" / "r.txt")
+    assert res.exit_code == 1 and "blocker" in res.stderr and res.stderr.count("\n") == 1
+
+
+def test_malformed_aggregation_is_an_input_error(tmp_path, scene_labels):
+    from jpseg.errors import InputError
+    from jpseg.io.scannet import scene_from_path
+
+    folder = write_scannet_scene(tmp_path, "scene0000_00", scene_labels)
+    (folder / "scene0000_00.aggregation.json").write_text(json.dumps({"segGroups": [{"segments": [0]}]}))
+    with pytest.raises(InputError, match="malformed"):
+        scene_from_path(folder).ground_truth()

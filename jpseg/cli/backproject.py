@@ -28,7 +28,7 @@ from jpseg.weights import BUNDLED_IMAGE, bundled_weights
 @click.option("--out", "out_root", type=click.Path(path_type=Path),
               help="Output root holding the views; features go beside them [$JPSEG_OUT].")  # fmt: skip
 @click.option("--labels", is_flag=True,
-              help="Also write the 2D-only prediction (the paper's DeepLab baseline) to OUT/predictions/.")  # fmt: skip
+              help="Also write the 2D-only prediction (the paper's DeepLab baseline) to OUT/predictions-2d/.")  # fmt: skip
 @click.option(
     "--batch-size", type=click.IntRange(1), default=8, show_default=True, help="Views per network batch."
 )
@@ -47,7 +47,7 @@ def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: s
 
     \b
     jpseg render data/scene1000_00 && jpseg backproject data/scene1000_00 --weights best.safetensors
-    jpseg backproject --data-root data --split val --weights W --labels && jpseg eval --split val
+    jpseg backproject --data-root data --split val --weights W --labels && jpseg eval jpseg-out/predictions-2d --split val --data-root data
 
     Writes OUT/<scene>/features/<source>/{features.npy (N x 256 float16, unit rows, zero where no view
     saw the vertex), probs.npy, counts.npy, features.json}.

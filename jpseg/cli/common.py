@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
 import sys
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -103,5 +104,15 @@ def size_option(_ctx: click.Context, _param: click.Parameter, value: str) -> lis
 
 
 def print_json(obj: Any) -> None:
-    """Machine-readable output on stdout."""
-    sys.stdout.write(json.dumps(obj, indent=2) + "\n")
+    """Machine-readable output on stdout (NaN and infinities become null, so that it is valid JSON)."""
+    sys.stdout.write(json.dumps(_finite(obj), indent=2) + "\n")
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj

@@ -77,7 +77,10 @@ def command(pred: Path | None, gt_dir: Path | None, split: str | None, data_root
     report_path = output_file or pred_dir / RESULT_FILE
     write_text(report_path, official_report(result))
     data = result.to_json()
-    write_json(report_path.with_suffix(".json"), data)
+    json_path = report_path.with_suffix(".json")
+    if json_path == report_path:
+        json_path = report_path.with_name(report_path.name + ".summary.json")
+    write_json(json_path, data)
     if result.absent_classes:
         rep.warn(f"no ground truth and no prediction for: {', '.join(result.absent_classes)}; "
                  "IoU NaN, left out of the mean")  # fmt: skip
@@ -85,7 +88,7 @@ def command(pred: Path | None, gt_dir: Path | None, split: str | None, data_root
         print_json(data)
     elif not quiet:
         _print_table(result)
-        console.print(f"wrote {report_path} and {report_path.with_suffix('.json').name}")
+        console.print(f"wrote {report_path} and {json_path.name}")
 
 
 def _print_table(result: Evaluation) -> None:

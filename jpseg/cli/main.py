@@ -62,6 +62,12 @@ class JpsegGroup(click.Group):
                 raise
             console.print(f"[red]error:[/red] {exc}", markup=True, highlight=False, soft_wrap=True)
             ctx.exit(EXIT_USER_ERROR)
+        except OSError as exc:  # permissions, full disk, a folder where a file was expected, ...
+            if (ctx.obj or {}).get("debug"):
+                raise
+            where = f"{exc.filename}: " if exc.filename else ""
+            console.print(f"[red]error:[/red] {where}{exc.strerror or exc}", soft_wrap=True)
+            ctx.exit(EXIT_USER_ERROR)
         except Exception as exc:
             if (ctx.obj or {}).get("debug"):
                 raise

@@ -98,6 +98,6 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
         best = result.get("best_val_miou")
         base = (result.get("majority_baseline") or {}).get("miou")
         console.print(f"trained {result['steps']} steps on {result['train_views']} views; last loss "
-                      f"{result['last_loss']:.4f}" + (f"; best val mIoU {best:.4f}" if best is not None else "")
+                      f"{result.get('last_loss') or float('nan'):.4f}" + (f"; best val mIoU {best:.4f}" if best is not None else "")
                       + (f" (majority-class baseline {base:.4f})" if base is not None and not math.isnan(base)
                          else "") + f"; weights in {result['run_dir']}")  # fmt: skip

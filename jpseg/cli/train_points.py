@@ -90,11 +90,13 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     run = run_dir or out / "runs" / f"points-{preset_name}"
     result = train_points(cfg, train_refs, val_refs, run, out, choose_device(device), resume=resume,
                           force=force, reporter=reporter(quiet or as_json))  # fmt: skip
+    if result.get("rank", 0) != 0:
+        return
     if as_json:
         print_json({k: v for k, v in result.items() if k != "losses_this_session"})
     elif not quiet:
         best = result.get("best_val_miou")
-        console.print(f"trained {result['steps']} steps; last loss {result['last_loss']:.4f}"
+        console.print(f"trained {result['steps']} steps; last loss {result.get('last_loss') or float('nan'):.4f}"
                       + (f"; best val mIoU {best:.4f}" if best is not None else "")
                       + f"; weights in {result['run_dir']}")  # fmt: skip
 

@@ -3,6 +3,7 @@
 ``<root>/<scene id>/views/<source>/``     rendered views of one pose source (``sfm``, ``synthetic``)
 ``<root>/<scene id>/features/<source>/``  back-projected per-vertex features of one view set
 ``<root>/predictions/``                   ``<id>.txt``, ``<id>_labels.ply``, ``<id>.json`` of every scene
+``<root>/predictions-2d/``                the 2D-only baseline of ``jpseg backproject --labels``
 """
 
 from __future__ import annotations
@@ -31,4 +32,10 @@ def features_dir(root: Path, scene_id: str, source: str) -> Path:
 
 
 def predictions_dir(root: Path) -> Path:
+    """Final predictions of the point network (what ``jpseg eval`` and the benchmark take)."""
     return root / "predictions"
+
+
+def predictions_2d_dir(root: Path) -> Path:
+    """The 2D-only ("DeepLab") baseline of ``jpseg backproject --labels``, kept apart from predictions/."""
+    return root / "predictions-2d"

@@ -125,12 +125,13 @@ def ground_truth_from_aggregation(
     agg = _read_json(aggregation_path)
     try:
         seg_indices = np.asarray(segs["segIndices"], dtype=np.int64)
-        groups = agg["segGroups"]
+        segments_by_label: dict[str, list[int]] = {}
+        for group in agg["segGroups"]:
+            segments_by_label.setdefault(str(group["label"]), []).extend(int(s) for s in group["segments"])
     except (KeyError, TypeError, ValueError):
-        raise InputError("missing segIndices / segGroups", aggregation_path) from None
-    segments_by_label: dict[str, list[int]] = {}
-    for group in groups:
-        segments_by_label.setdefault(group["label"], []).extend(group["segments"])
+        raise InputError(
+            "missing or malformed segIndices / segGroups (label, segments)", aggregation_path
+        ) from None
     uniq, inverse = np.unique(seg_indices, return_inverse=True)
     seg_label = np.zeros(uniq.size, dtype=np.int32)
     for name, segments in segments_by_label.items():

@@ -33,9 +33,18 @@ def choose_device(option: str | None = None) -> torch.device:
     """``cuda`` when available (or asked for), else ``cpu``; ``option`` may be cpu, cuda, cuda:N or auto."""
     if option in (None, "auto"):
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if option.startswith("cuda") and not torch.cuda.is_available():
-        raise InputError(f"--device {option}: no CUDA device is available")
-    return torch.device(option)
+    try:
+        device = torch.device(option)
+    except RuntimeError:
+        raise InputError(f"--device {option!r}: use cpu, cuda, cuda:N or auto") from None
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise InputError(f"--device {option}: no CUDA device is available")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise InputError(f"--device {option}: this machine has {torch.cuda.device_count()} CUDA devices")
+    elif device.type != "cpu":
+        raise InputError(f"--device {option!r}: use cpu, cuda, cuda:N or auto")
+    return device
 
 
 def seed_everything(seed: int) -> np.random.Generator:

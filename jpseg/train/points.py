@@ -303,7 +303,8 @@ def train_points(
             if state.step % cfg.checkpoint_every == 0 or state.step == total:
                 state.extra = {"last_val": last_val}
                 run.save_resume(model, optimizer, scheduler, state, generator)
-    summary: dict[str, Any] = {"steps": state.step, "epochs": state.epoch, "losses_this_session": losses}
+    summary: dict[str, Any] = {"steps": state.step, "epochs": state.epoch, "rank": rank,
+                               "losses_this_session": losses}  # fmt: skip
     if rank == 0:
         run.save_weights("last", model, {**training_info, "step": state.step, "val": last_val})
         summary.update({"last_loss": losses[-1] if losses else None, "best_val_miou": state.best_score
