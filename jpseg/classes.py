@@ -86,8 +86,3 @@ def palette_colors(ids: np.ndarray) -> np.ndarray:
     inside = (ids >= 0) & (ids <= 40)
     out[inside] = PALETTE[ids[inside]]
     return out
-
-
-def class_name(nyu40_id: int) -> str:
-    """Name of a nyu40 id (``"unknown"`` outside 0..40)."""
-    return NYU40_NAMES[nyu40_id] if 0 <= nyu40_id <= 40 else "unknown"

@@ -14,7 +14,6 @@ import glob
 import io
 import json
 import os
-import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -25,7 +24,6 @@ from jpseg.errors import InputError
 from jpseg.io.mesh import MESH_SUFFIXES, Mesh, read_mesh
 
 SPLITS = ("train", "val", "test")
-SCENE_ID_RE = re.compile(r"scene\d{4}_\d{2}")
 MESH_SUFFIX = "_vh_clean_2.ply"
 LABELS_SUFFIX = "_vh_clean_2.labels.ply"
 SEGS_SUFFIX = "_vh_clean_2.0.010000.segs.json"

@@ -103,6 +103,10 @@ class RunDir:
     def resume_path(self) -> Path:
         return self.path / RESUME_FILE
 
+    def log(self, fields: list[str], resume_step: int | None) -> CsvLog:
+        """The run's ``log.csv`` (rows after ``resume_step`` dropped when resuming)."""
+        return CsvLog(self.path / LOG_FILE, fields, resume_step)
+
     def save_resume(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer,
                     scheduler: Any, state: ResumeState, generator: np.random.Generator) -> None:  # fmt: skip
         """Write ``resume.pt`` atomically (torch format, loaded back with ``weights_only=True``)."""

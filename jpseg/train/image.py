@@ -39,7 +39,7 @@ from jpseg.io.scannet import SceneRef
 from jpseg.points.data import class_weights
 from jpseg.progress import NULL, Reporter
 from jpseg.render.views import read_view_set
-from jpseg.train.common import CsvLog, ResumeState, RunDir, seed_everything
+from jpseg.train.common import ResumeState, RunDir, seed_everything
 from jpseg.weights import load_weights
 
 LOG_FIELDS = ["epoch", "lr", "loss", "images_per_s", "val_miou", "val_accuracy"]
@@ -218,7 +218,7 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, total, cfg.power))
     run = RunDir(run_dir, "image", cfg.to_dict())
     state = run.start(model, optimizer, scheduler, generator, resume, force)
-    log = CsvLog(run.path / "log.csv", LOG_FIELDS, resume_step=state.step if resume else None)
+    log = run.log(LOG_FIELDS, resume_step=state.step if resume else None)
     baseline = majority_baseline(train, val) if val is not None and len(val) else None
     info: dict[str, Any] = {
         "train_views": len(train), "val_views": len(val) if val is not None else 0,

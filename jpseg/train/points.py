@@ -52,7 +52,7 @@ from jpseg.points.data import (
 )
 from jpseg.points.network import JointNet, JointNetConfig
 from jpseg.progress import NULL, Reporter
-from jpseg.train.common import CsvLog, RunDir, seed_everything
+from jpseg.train.common import RunDir, seed_everything
 
 LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_accuracy"]
 BN_DECAY_STEP = 2000
@@ -257,7 +257,7 @@ def train_points(
             model, device_ids=[device.index] if device.type == "cuda" else None
         )
     log = (
-        CsvLog(run.path / "log.csv", LOG_FIELDS, resume_step=state.step if resume else None)
+        run.log(LOG_FIELDS, resume_step=state.step if resume else None)
         if rank == 0
         else None
     )
