@@ -86,6 +86,12 @@ def test_every_file_reads_and_labels_agree(tiny_root: Path) -> None:
         assert (np.asarray(segs)[ids] == ids).all(), (
             "a segment id is one of its own vertices (a union-find root)"
         )
+        groups = json.loads(scene.file(".aggregation.json").read_text())["segGroups"]
+        listed = np.concatenate([g["segments"] for g in groups])
+        assert np.isin(listed, ids).all(), "the aggregation lists only segments that still have vertices"
+        used = np.zeros(mesh.num_vertices, bool)
+        used[mesh.faces.ravel()] = True
+        assert used.all(), "every vertex belongs to a face"
 
 
 def test_metadata_intrinsics_and_poses(tiny_root: Path) -> None:
@@ -222,7 +228,8 @@ def test_normal_scenes_have_scan_density_and_poses_that_look_at_the_room(tmp_pat
         assert heights.min() >= 1.19 and heights.max() <= 1.81
         rays = np.concatenate([poses[:, :3, 3], poses[:, :3, 2]], axis=1)
         hits = RayCaster(scene.vertices, scene.faces).cast_rays(rays.astype(np.float32))
-        assert hits.hit.mean() > 0.9, "principal rays hit the scene"
+        # most principal rays hit the mesh; the rest leave through holes and unscanned wall stretches
+        assert hits.hit.mean() > 0.8, "principal rays hit the scene"
         aligned = scene.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
         size = aligned.max(axis=0) - aligned.min(axis=0)
         assert np.median(hits.depth[hits.hit]) < np.linalg.norm(size[:2])
@@ -251,6 +258,73 @@ def test_twenty_scenes_statistics(tmp_path: Path) -> None:
             assert scene.meta()["sceneType"] == "Bathroom"
     assert (present[list(VALID_CLASS_IDS)] > 0).sum() == NUM_CLASSES
     assert sum(f > 0 for f in lost) >= 5 and max(lost) < 0.15, "some scans lose tracking for a few frames"
+
+
+# ------------------------------------------------------------------------------------ scan visibility
+
+
+def test_visibility_drops_what_no_scanner_sees_and_keeps_the_rest() -> None:
+    """A 2 m floor with a closed 0.6 m box on it, seen from 1.5 m high all around: the box's bottom
+    and the floor under it go; its top, sides and the open floor stay; faces keep their corners."""
+    from jpseg.synth.appearance import Material
+    from jpseg.synth.meshing import Chunk, breakpoints, plane, weld
+    from jpseg.synth.parts import Box, box_surfaces
+    from jpseg.synth.visibility import seen_faces
+
+    grid = breakpoints(2.0, 0.05)
+    floor = plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), grid, grid)
+    box = box_surfaces(Box((0.7, 0.7, 0.0), (1.3, 1.3, 0.6), Material((0.5, 0.5, 0.5))), 0.05, set())
+    chunks = [Chunk(s, k, k, np.zeros((len(s.points), 3))) for k, s in enumerate([floor, *box])]
+    mesh = weld(chunks)
+    rng = np.random.default_rng(0)
+    angle = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    eyes = np.column_stack([1 + 0.85 * np.cos(angle), 1 + 0.85 * np.sin(angle), np.full(12, 1.5)])
+    dirs = rng.normal(size=(12, 8000, 3))
+    dirs[..., 2] = -np.abs(dirs[..., 2])
+    rays = np.concatenate([np.broadcast_to(eyes[:, None], dirs.shape), dirs], -1).reshape(-1, 6)
+    seen = seen_faces(mesh, rays.astype(np.float32))
+
+    v, f = mesh.vertices, mesh.faces
+    centre = v[f].mean(axis=1)
+    normal = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    flat = np.abs(centre[:, 2]) < 1e-6
+    inside = (np.abs(centre[:, :2] - 1.0) < 0.3).all(axis=1)
+    under = (np.abs(centre[:, :2] - 1.0) < 0.3 - 0.13).all(axis=1)  # two voxels in from the edge
+    bottom = flat & inside & (normal[:, 2] < -0.5)
+    assert bottom.sum() > 200 and not seen[bottom].any(), "the box's bottom rests on the floor"
+    assert not seen[flat & under & (normal[:, 2] > 0.5)].any(), "the floor under the box is hidden"
+    open_floor = flat & (np.abs(centre[:, :2] - 1.0).max(axis=1) > 0.5) & (normal[:, 2] > 0.5)
+    assert seen[open_floor].mean() > 0.99
+    top = np.abs(centre[:, 2] - 0.6) < 1e-6
+    assert seen[top].all() and seen[(normal[:, 2] == 0) & ~flat].mean() > 0.99
+
+    kept = mesh.subset(seen)
+    np.testing.assert_array_equal(kept.vertices[kept.faces], v[f[seen]])
+    np.testing.assert_array_equal(kept.face_patch, mesh.face_patch[seen])
+    used = np.zeros(len(kept.vertices), bool)
+    used[kept.faces.ravel()] = True
+    assert used.all() and len(kept.vertices) < len(v)
+
+
+def test_synthetic_views_cover_nearly_every_vertex(tmp_path: Path) -> None:
+    """Only what a scanner saw is kept, so the paper's greedy synthetic views see >= 95 % of a
+    scene's vertices (issue 4; this scene gave 88 % before the visibility step). Recounted from the
+    written poses with a fresh ray caster."""
+    from jpseg.render.raycast import RayCaster
+    from jpseg.render.scene import RenderOptions, render_scene
+    from jpseg.render.views import read_view_set
+
+    generate_dataset(tmp_path / "data", SynthSettings(1, seed=0, spacing=0.06))
+    scene = scene_from_path(tmp_path / "data" / "scene1000_00")
+    views = read_view_set(render_scene(scene, tmp_path / "out", RenderOptions(width=160, height=120)).dir)
+    mesh = scene.read_mesh()
+    caster = RayCaster(mesh.vertices, mesh.faces)
+    seen = np.zeros(mesh.num_vertices, bool)
+    for name in views.names:
+        hits = caster.cast(views.intrinsic, views.pose(name), views.width, views.height)
+        seen[mesh.faces[hits.triangle[hits.hit]].ravel()] = True
+    assert seen.mean() >= 0.95 and abs(seen.mean() - views.meta["coverage"]) < 1e-9
 
 
 # ------------------------------------------------------------------------------------ reruns and CLI

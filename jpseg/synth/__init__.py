@@ -4,8 +4,9 @@ Modules, from the bottom up: ``meshing`` (triangle grids, welding), ``appearance
 textures, lighting), ``parts`` (boxes, cylinders, sheets; items and groups), ``furniture`` (the
 per-class builders), ``layout`` (floor plan, walls, openings, non-overlapping placement),
 ``rooms`` (room types and their furnishing programs), ``trajectory`` (the hand-held camera path),
-``scene`` (one annotated, aligned scene), ``writer`` (the ScanNet files), ``sensor`` (``.sens``
-rendering) and ``dataset`` (many scenes, splits, resuming).
+``visibility`` (dropping the faces no scanner position sees), ``scene`` (one annotated, aligned
+scene), ``writer`` (the ScanNet files), ``sensor`` (``.sens`` rendering) and ``dataset`` (many
+scenes, splits, resuming).
 """
 
 from jpseg.synth.dataset import SynthSettings, generate_dataset

@@ -73,14 +73,20 @@ def _patches(uv: np.ndarray, lu: float, lv: float) -> tuple[np.ndarray, int]:
     return pu * nv + pv, nu * nv
 
 
+def used_vertices(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mask of the vertices the faces use, and the new index of every vertex once the unused ones
+    are dropped (meaningful only where used)."""
+    used = np.zeros(num_vertices, dtype=bool)
+    used[faces.ravel()] = True
+    return used, np.cumsum(used) - 1
+
+
 def _compact(surface: Surface, keep: np.ndarray) -> Surface | None:
     """Drop the faces not kept and the vertices no face uses; None when nothing is left."""
     faces = surface.faces[keep]
     if not len(faces):
         return None
-    used = np.zeros(len(surface.points), dtype=bool)
-    used[faces.ravel()] = True
-    remap = np.cumsum(used) - 1
+    used, remap = used_vertices(faces, len(surface.points))
     return Surface(surface.points[used], surface.normals[used], surface.uv[used], remap[faces],
                    surface.patch[used], surface.num_patches)  # fmt: skip
 
@@ -193,7 +199,7 @@ class Chunk:
 
 @dataclass
 class WeldedMesh:
-    """The scene mesh after welding: per-vertex arrays and faces."""
+    """The scene mesh after welding: per-vertex arrays, faces and the patch of each face."""
 
     vertices: np.ndarray
     normals: np.ndarray
@@ -201,6 +207,14 @@ class WeldedMesh:
     instance: np.ndarray
     patch: np.ndarray
     faces: np.ndarray
+    face_patch: np.ndarray
+
+    def subset(self, keep_faces: np.ndarray) -> WeldedMesh:
+        """The mesh with only the faces in ``keep_faces`` (a mask) and the vertices they use, in order."""
+        faces = self.faces[keep_faces]
+        used, remap = used_vertices(faces, len(self.vertices))
+        return WeldedMesh(self.vertices[used], self.normals[used], self.albedo[used], self.instance[used],
+                          self.patch[used], remap[faces].astype(np.int32), self.face_patch[keep_faces])  # fmt: skip
 
 
 def weld(chunks: list[Chunk], tolerance: float = 2e-4) -> WeldedMesh:
@@ -219,6 +233,7 @@ def weld(chunks: list[Chunk], tolerance: float = 2e-4) -> WeldedMesh:
     instance = np.repeat([c.instance for c in chunks], sizes)
     patch = np.concatenate([c.surface.patch + p for c, p in zip(chunks, patch_starts, strict=True)])
     faces = np.concatenate([c.surface.faces + s for c, s in zip(chunks, starts, strict=True)])
+    face_patch = patch[faces[:, 0]]  # before welding: the patch of the face's own surface
     q = np.round((points - points.min(axis=0)) / tolerance).astype(np.int64)
     if q.max() >= 1 << 16:
         raise ValueError("scene too large to weld at this tolerance")
@@ -227,4 +242,4 @@ def weld(chunks: list[Chunk], tolerance: float = 2e-4) -> WeldedMesh:
     faces = inverse[faces]
     good = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
     return WeldedMesh(points[first], normals[first], albedo[first], instance[first], patch[first],
-                      faces[good].astype(np.int32))  # fmt: skip
+                      faces[good].astype(np.int32), face_patch[good])  # fmt: skip

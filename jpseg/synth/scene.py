@@ -19,9 +19,10 @@ from jpseg.synth.meshing import Chunk, breakpoints, holes, plane, weld
 from jpseg.synth.parts import Box, Cylinder, Item, compose, mesh_item, rotation
 from jpseg.synth.rooms import SCENE_TYPES, build_room
 from jpseg.synth.trajectory import scan_trajectory
+from jpseg.synth.visibility import cull_unseen
 
 #: Grid spacing range (m): triangle edges of 2-4 cm, the density of ``vh_clean_2``.
-SPACING = (0.0215, 0.0285)
+SPACING = (0.0200, 0.0266)
 MAX_VERTICES = 400_000
 
 
@@ -65,7 +66,8 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
         new = mesh_item(item, pose, spacing, inst, part, back)
         chunks += new
         part += len(item.parts)
-    mesh = weld(chunks)
+    poses = scan_trajectory(room, room.footprints, rng, frames)
+    mesh = cull_unseen(weld(chunks), room, poses, rng)
     points = _scan_noise(mesh.vertices, mesh.normals, rng)
     colors = shade(random_lighting(rng, room.size, room.height), points, mesh.normals, mesh.albedo, rng)
     segments = _segments(mesh.patch)
@@ -75,7 +77,6 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
     stored_from_aligned = np.linalg.inv(alignment)
     aligned = points - centre
     vertices = aligned @ stored_from_aligned[:3, :3].T + stored_from_aligned[:3, 3]
-    poses = scan_trajectory(room, room.footprints, rng, frames)
     poses[:, :3, 3] -= centre
     valid = np.isfinite(poses).all(axis=(1, 2))
     poses[valid] = stored_from_aligned[None] @ poses[valid]
