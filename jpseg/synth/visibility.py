@@ -25,14 +25,14 @@ GRID_STEP = 0.6
 HEIGHTS = (1.3, 1.9)
 #: Rays from all scanner positions together (a room's cost does not grow with its size), the
 #: fewest per position, and the largest tilt up or down (degrees).
-GRID_RAYS = 150_000
+GRID_RAYS = 100_000
 MIN_DIRECTIONS = 1000
 MAX_TILT = 60.0
 #: Every how many trajectory frames a low-resolution view (width, height) is cast.
-FRAME_STEP = 10
+FRAME_STEP = 15
 FRAME_SIZE = (32, 24)
 #: Edge (m) of the voxels in which a hit makes a surface patch seen.
-VOXEL = 0.06
+VOXEL = 0.07
 
 
 def scanner_positions(room: Room) -> np.ndarray:
