@@ -175,7 +175,9 @@ def full_weights(tmp_path_factory):
     cfg = PointsTrainConfig(network=preset("lite", ablation="full", num_points=256, scene_points=512))
     save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict())
     icfg = ImageTrainConfig(image_size=[32, 24])
-    save_weights(folder / "image.safetensors", build_network(icfg.network).state_dict(), "image", icfg.to_dict())
+    save_weights(
+        folder / "image.safetensors", build_network(icfg.network).state_dict(), "image", icfg.to_dict()
+    )
     return folder / "points.safetensors", folder / "image.safetensors"
 
 
@@ -191,7 +193,9 @@ def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weigh
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)["scenes"][0]
     assert summary["uncovered_vertices"] == 0 and summary["inputs"]["image_features"]
-    assert summary["stages"]["backproject"]["views"] == (3 if source == "synthetic" else summary["stages"]["render"]["views"])
+    assert summary["stages"]["backproject"]["views"] == (
+        3 if source == "synthetic" else summary["stages"]["render"]["views"]
+    )
     n = summary["num_vertices"]
     feats = np.load(tmp_path / "scene1000_00" / "features" / source / "features.npy")
     assert feats.shape == (n, 256) and feats.dtype == np.float16

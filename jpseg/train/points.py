@@ -256,11 +256,7 @@ def train_points(
         train_model = torch.nn.parallel.DistributedDataParallel(
             model, device_ids=[device.index] if device.type == "cuda" else None
         )
-    log = (
-        run.log(LOG_FIELDS, resume_step=state.step if resume else None)
-        if rank == 0
-        else None
-    )
+    log = run.log(LOG_FIELDS, resume_step=state.step if resume else None) if rank == 0 else None
     training_info = {"class_weights": [float(w) for w in weights], "train_scenes": [s.scene_id for s in train],
                      "val_scenes": [s.scene_id for s in val]}  # fmt: skip
     last_val: dict[str, float] = state.extra.get("last_val", {})
