@@ -8,6 +8,7 @@ import json
 import math
 import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import click
@@ -90,6 +91,30 @@ def common_options(func: Callable) -> Callable:
         return ctx.invoke(func, *args, quiet=obj["quiet"], **kwargs)
 
     return wrapper
+
+
+def training_scenes(val_split_help: str) -> Callable[[Callable], Callable]:
+    """SCENES, ``--split``, ``--val``, ``--val-split`` and ``--data-root`` of the training commands."""
+    options = [
+        click.argument("scenes", nargs=-1),
+        click.option("--split", help="Train on this split of --data-root [train, when no SCENES are given]."),
+        click.option(
+            "--val", "val_paths", multiple=True, help="A validation scene (folder or mesh); repeatable."
+        ),
+        click.option("--val-split", help=val_split_help),
+        click.option(
+            "--data-root",
+            type=click.Path(path_type=Path),
+            help="Scene folders for splits [$JPSEG_DATA_ROOT].",
+        ),
+    ]
+
+    def decorate(func: Callable) -> Callable:
+        for option in reversed(options):
+            func = option(func)
+        return func
+
+    return decorate
 
 
 def size_option(_ctx: click.Context, _param: click.Parameter, value: str) -> list[int]:

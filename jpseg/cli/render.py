@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 from rich.table import Table
 
@@ -16,7 +18,9 @@ from jpseg.render.scene import RenderOptions, render_scene
 
 @click.command("render")
 @click.argument("scenes", nargs=-1)
-@click.option("--data-root", help="Dataset root for --split (default $JPSEG_DATA_ROOT).")
+@click.option(
+    "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
+)
 @click.option("--split", type=click.Choice(SPLITS), help="Render every scene of this split.")
 @click.option(
     "--poses",
@@ -25,7 +29,9 @@ from jpseg.render.scene import RenderOptions, render_scene
     show_default=True,
     help="Scan poses (.sens or pose/) or the paper's 2700 synthetic candidates + greedy coverage.",
 )
-@click.option("--out", "out_root", help="Output root (default $JPSEG_OUT, else ./jpseg-out).")
+@click.option(
+    "--out", "out_root", type=click.Path(path_type=Path), help="Output root [$JPSEG_OUT, ./jpseg-out]."
+)
 @click.option("--frame-skip", type=int, default=20, show_default=True, help="SfM: use every N-th frame.")
 @click.option(
     "--intrinsics",

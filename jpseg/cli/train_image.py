@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from jpseg.cli.common import common_options, console, print_json, reporter, size_option
+from jpseg.cli.common import common_options, console, print_json, reporter, size_option, training_scenes
 from jpseg.image.network import ENCODERS, NetworkConfig
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
@@ -15,13 +15,7 @@ from jpseg.train.common import choose_device
 
 
 @click.command("image")
-@click.argument("scenes", nargs=-1)
-@click.option("--split", help="Train on this split of --data-root [train, when no SCENES are given].")
-@click.option("--val", "val_paths", multiple=True, help="A validation scene (folder or mesh); repeatable.")
-@click.option("--val-split", help="Validate on this split of --data-root [val, when no --val is given].")
-@click.option(
-    "--data-root", type=click.Path(path_type=Path), help="Scene folders for splits [$JPSEG_DATA_ROOT]."
-)
+@training_scenes("Validate on this split of --data-root [val, when no --val is given].")
 @click.option("--out", "out_root", type=click.Path(path_type=Path),
               help="Output root holding the rendered views [$JPSEG_OUT].")  # fmt: skip
 @click.option("--run", "run_dir", type=click.Path(path_type=Path),
