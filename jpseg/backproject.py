@@ -332,8 +332,8 @@ def backproject_scene(scene: SceneRef, root: Path, weights: Path, options: Backp
     views = open_view_set(scene, root, options.source)
     out = features_dir(root, scene.id, options.source)
     weights = Path(weights)
-    settings = {"views": str(views.dir), "views_json": _stamp(views.dir / VIEWS_JSON),
-                "weights": str(weights), "weights_file": _stamp(weights) if weights.is_file() else None,
+    settings = {"views": str(Path(views.dir).resolve()), "views_json": _stamp(views.dir / VIEWS_JSON),
+                "weights": str(Path(weights).resolve()), "weights_file": _stamp(weights) if weights.is_file() else None,
                 "batch_size": options.batch_size}  # fmt: skip
     mesh = scene.read_mesh()
     if mesh.is_point_cloud:

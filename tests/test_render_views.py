@@ -479,3 +479,17 @@ def test_preview_looks_into_the_room_through_its_near_walls(tmp_path):
                                       "--preview", str(tmp_path / "p.png")])  # fmt: skip
     assert result.exit_code == 0, result.output
     assert cv2.imread(str(tmp_path / "p.png")).shape == (960, 1280, 3)
+
+
+def test_rerun_through_another_spelling_of_the_path_is_skipped(tmp_path):
+    from conftest import write_scannet_scene
+
+    from jpseg.io.scannet import scene_from_path
+    from jpseg.render.scene import RenderOptions, render_scene
+
+    labels = np.array([1] * 40 + [2] * 41)
+    write_scannet_scene(tmp_path / "data", "scene0000_00", labels)
+    options = RenderOptions(width=32, height=24, max_views=2)
+    first = render_scene(scene_from_path("data/scene0000_00"), tmp_path / "out", options)
+    again = render_scene(scene_from_path(tmp_path / "data" / "scene0000_00"), tmp_path / "out", options)
+    assert not first.skipped and again.skipped

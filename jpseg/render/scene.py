@@ -88,9 +88,9 @@ def _fingerprint(paths: list[Path]) -> dict[str, list[int]]:
     for p in paths:
         if p.is_file():
             st = p.stat()
-            out[str(p)] = [st.st_size, st.st_mtime_ns]
+            out[str(p.resolve())] = [st.st_size, st.st_mtime_ns]
         elif p.is_dir():
-            out[str(p)] = [sum(1 for _ in p.iterdir()), p.stat().st_mtime_ns]
+            out[str(p.resolve())] = [sum(1 for _ in p.iterdir()), p.stat().st_mtime_ns]
     return out
 
 
