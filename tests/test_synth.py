@@ -407,3 +407,16 @@ def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None
         assert close[hit].mean() > 0.995 and (depth[~hit] == 0).sum() >= (~hit).sum() - 0.01 * hit.size
         color = sens.color(frame)
         assert color.shape == (968, 1296, 3) and color.std() > 5
+
+
+def test_refuses_to_replace_split_lists_it_did_not_write(tmp_path):
+    from click.testing import CliRunner
+
+    from jpseg.cli.main import cli
+
+    (tmp_path / "scannetv2_val.txt").write_text("scene0011_00\n")
+    res = CliRunner().invoke(
+        cli, ["synth", str(tmp_path), "--scenes", "1", "--spacing", "0.2", "--frames", "20"]
+    )
+    assert res.exit_code == 1 and "did not write" in res.stderr
+    assert (tmp_path / "scannetv2_val.txt").read_text() == "scene0011_00\n"

@@ -99,6 +99,10 @@ def generate_dataset(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create the output folder ({exc.strerror})", out) from None
+    foreign = [p.name for p in sorted(out.glob("scannetv2_*.txt"))] if not (out / MANIFEST).is_file() else []
+    if foreign and not force:
+        raise InputError(f"holds split lists that jpseg synth did not write ({', '.join(foreign)}); "
+                         "choose an empty folder, or pass --force to replace them", out)  # fmt: skip
     manifest = {} if force else read_manifest(out)
     scenes = dict(manifest.get("scenes", {}))
     generated = skipped = 0
