@@ -22,7 +22,7 @@ from jpseg.io.benchmark import write_labels
 from jpseg.io.layout import features_dir, predictions_dir, scene_dir, views_dir
 from jpseg.io.mesh import Mesh, write_labelled_ply, write_ply
 from jpseg.io.scannet import SceneRef
-from jpseg.points.data import read_features, vertex_normals
+from jpseg.points.data import SceneArrays, read_features, vertex_normals
 from jpseg.points.network import JointNet, JointNetConfig
 from jpseg.predict import WindowSettings, sliding_window
 from jpseg.progress import NULL, Reporter
@@ -131,19 +131,22 @@ def _views(scene: SceneRef, root: Path, options: PredictOptions, reporter: Repor
     done = views_dir(root, scene.id, options.source) / VIEWS_JSON
     if done.is_file() and not options.force:
         return {"scene_id": scene.id, "dir": str(done.parent), "skipped": True, "reused": True}
+    return render_scene(
+        scene, root, _render_options(options), force=options.force, reporter=reporter
+    ).summary()
+
+
+def _render_options(options: PredictOptions) -> RenderOptions:
+    """Predict's render settings for its pose source (SfM views are never capped)."""
     render = replace(options.render, poses=options.source)
-    if options.source == "sfm":
-        render = replace(render, max_views=None, coverage=None)
-    return render_scene(scene, root, render, force=options.force, reporter=reporter).summary()
+    return replace(render, max_views=None, coverage=None) if options.source == "sfm" else render
 
 
 def check_options(options: PredictOptions) -> None:
     """Raise InputError for settings that cannot work, before any scene is touched."""
     if options.up not in UP_AXES or not options.scale > 0:
         raise InputError(f"--up must be one of {', '.join(UP_AXES)} and --scale positive")
-    replace(
-        options.render, poses=options.source, **({"max_views": None} if options.source == "sfm" else {})
-    ).check()
+    _render_options(options).check()
 
 
 def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: JointNet,
@@ -178,12 +181,9 @@ def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: Joi
                               cfg.image_feature_dim)  # fmt: skip
         timings["backproject"] = time.perf_counter() - t
         t = time.perf_counter()
-    parts = []
-    if cfg.use_normals:
-        parts.append(vertex_normals(mesh.vertices, mesh.faces))
-    if image is not None:
-        parts.append(np.asarray(image, np.float32))
-    feats = np.concatenate(parts, axis=1) if parts else np.zeros((mesh.num_vertices, 0), np.float32)
+    arrays = SceneArrays(scene.id, mesh.vertices, vertex_normals(mesh.vertices, mesh.faces),
+                         np.zeros(0, np.uint8), image)  # fmt: skip
+    feats = arrays.point_features(np.arange(mesh.num_vertices), cfg)
     result = sliding_window(net, mesh.vertices, feats, options.windows, options.device, reporter)
     timings["points"] = time.perf_counter() - t
     labels = index_to_nyu40(result.labels(mesh.vertices))
