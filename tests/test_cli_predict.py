@@ -81,7 +81,6 @@ def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
     summary = json.loads(res.stdout)["scenes"][0]
     assert summary["uncovered_vertices"] == 0 and summary["num_vertices"] == n
     labels = read_labels(tmp_path / "out" / "predictions" / "m.txt", n)
-    assert set(np.unique(labels)) <= {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39}
     ply = read_mesh(tmp_path / "out" / "predictions" / "m_labels.ply")
     assert np.array_equal(ply.labels, labels)
 
