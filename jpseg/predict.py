@@ -151,8 +151,9 @@ def sliding_window(
     device: torch.device | str = "cpu", reporter: Reporter = NULL,
 ) -> WindowScores:  # fmt: skip
     """Score every vertex of a scene. ``xyz`` (N, 3) and ``features`` (N, C) are the network's
-    inputs for every vertex (C = ``net.config.in_channels``), in one frame."""
-    net.eval()
+    inputs for every vertex (C = ``net.config.in_channels``), in one frame. ``net`` itself is not
+    changed: the windows run through its BatchNorm-folded copy."""
+    net = net.folded()
     cfg = net.config
     rng = np.random.default_rng(settings.seed)
     n = len(xyz)

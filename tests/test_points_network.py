@@ -51,7 +51,7 @@ def test_set_abstraction_equals_concatenate_then_mlp():
     sa = SetAbstraction(64, 0.4, 16, 7, (12, 10)).eval()
     _randomise_bn(sa)
     xyz = surface_cloud(400, 2)
-    feats = torch.randn(2, 400, 7)
+    feats = torch.randn(2, 400, 7, requires_grad=True)
     centres, out = sa(xyz, feats)
     assert centres.shape == (2, 64, 3) and out.shape == (2, 64, 10)
     # reference: PointNet++ as written — gather, concatenate [offset, feature], full MLP, max
@@ -67,6 +67,12 @@ def test_set_abstraction_equals_concatenate_then_mlp():
     lin, bn = sa.mlp.linears[0], sa.mlp.norms[0]
     h = torch.relu(bn(lin(h).reshape(-1, 10))).view(2, 64, 16, 10).amax(2)
     torch.testing.assert_close(out, h, rtol=1e-5, atol=1e-5)
+    # the in-place accumulation of the offsets' part keeps the gradients of the reference
+    cot = torch.randn_like(out)
+    g_out = torch.autograd.grad((out * cot).sum(), [feats, sa.first_xyz.weight, sa.first_xyz.bias])
+    g_ref = torch.autograd.grad((h * cot).sum(), [feats, sa.first_xyz.weight, sa.first_xyz.bias])
+    for a, b in zip(g_out, g_ref, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
 
 
 def test_feature_propagation_equals_interpolate_then_concatenate():
@@ -113,6 +119,24 @@ def test_scene_encoding_shapes_and_broadcast():
         net.forward_window(xyz, f, None)
     with pytest.raises(ValueError, match="features must be"):
         net.forward_window(xyz, f[..., :2], enc)
+
+
+def test_folded_network_equals_the_eval_network():
+    cfg = tiny()
+    torch.manual_seed(0)
+    net = JointNet(cfg)
+    _randomise_bn(net)
+    xyz, f, sx, sf = _inputs(cfg)
+    folded = net.folded()
+    assert net.training  # the original is left as it was
+    assert not any(isinstance(m, nn.BatchNorm1d) for m in folded.modules())
+    assert sum(isinstance(m, nn.BatchNorm1d) for m in net.modules()) > 10
+    net.eval()
+    with torch.no_grad():
+        ref = net.forward_window(xyz, f, net.encode_scene(sx[:1], sf[:1]))
+        out = folded.forward_window(xyz, f, folded.encode_scene(sx[:1], sf[:1]))
+    torch.testing.assert_close(out, ref, rtol=1e-4, atol=1e-4)
+    assert ref.abs().max() > 0.1  # not a degenerate comparison
 
 
 def test_presets_parameter_counts_and_config_round_trip():

@@ -117,6 +117,22 @@ def test_knn_and_three_nn_equal_brute_force(device):
     torch.testing.assert_close(w_t.double(), inv / inv.sum(-1, keepdim=True), rtol=1e-4, atol=1e-6)
 
 
+def test_a_shared_source_cloud_equals_its_copies():
+    src = surface_cloud(300, seed=8, batch=1)
+    tgt = surface_cloud(400, seed=9, batch=3)
+    feats = torch.randn(1, 300, 4)
+    copies, feat_copies = src.expand(3, -1, -1), feats.expand(3, -1, -1)
+    for backend in ("native", "torch"):
+        shared = ops.three_nn_weights(tgt, src, backend=backend)
+        each = ops.three_nn_weights(tgt, copies, backend=backend)
+        assert torch.equal(shared[0], each[0]) and torch.equal(shared[1], each[1]), backend
+    idx, w = shared
+    assert torch.equal(ops.interpolate(feats, idx, w), ops.interpolate(feat_copies, idx, w))
+    assert torch.equal(ops.gather(feats, idx), ops.gather(feat_copies, idx))
+    with pytest.raises(ValueError, match="clouds"):
+        ops.knn(copies[:2], tgt, 3)
+
+
 def test_interpolation_exact_hits_copy_the_source():
     src = surface_cloud(200, seed=7)
     feats = torch.randn(2, 200, 5, dtype=torch.float64)

@@ -24,10 +24,24 @@ def _bn(channels: int) -> nn.BatchNorm1d:
     return nn.BatchNorm1d(channels, eps=BN_EPS, momentum=0.1)
 
 
-def _normed_relu(bn: nn.BatchNorm1d, h: torch.Tensor) -> torch.Tensor:
-    """BatchNorm over all leading dimensions of a channels-last tensor, then ReLU."""
+def _normed_relu(bn: nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """BatchNorm (or the Identity that replaces a folded one) over all leading dimensions of a
+    channels-last tensor, then ReLU."""
     shape = h.shape
     return torch.relu_(bn(h.reshape(-1, shape[-1]))).view(shape)
+
+
+@torch.no_grad()
+def _fold(norm: nn.Module, linears: list[nn.Linear], biased: nn.Linear) -> nn.Module:
+    """Fold an eval-mode BatchNorm that follows the sum of ``linears`` into their weights and into
+    ``biased``'s bias; returns the Identity that takes the norm's place (idempotent)."""
+    if not isinstance(norm, nn.BatchNorm1d):
+        return norm
+    scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
+    for linear in linears:
+        linear.weight.mul_(scale[:, None])
+    biased.bias.mul_(scale).add_(norm.bias - norm.running_mean * scale)
+    return nn.Identity()
 
 
 class SharedMLP(nn.Module):
@@ -41,6 +55,11 @@ class SharedMLP(nn.Module):
             self.linears.append(nn.Linear(in_channels, w))
             self.norms.append(_bn(w))
             in_channels = w
+
+    def fold_norms(self) -> None:
+        """Fold the eval-mode BatchNorms into the linear layers (inference only)."""
+        for i, linear in enumerate(self.linears):
+            self.norms[i] = _fold(self.norms[i], [linear], linear)
 
     def forward(self, h: torch.Tensor) -> torch.Tensor:
         for linear, norm in zip(self.linears, self.norms, strict=True):
@@ -67,16 +86,29 @@ class SetAbstraction(nn.Module):
         self.mlp = SharedMLP(mlp[0], mlp[1:])
         self.out_channels = mlp[-1]
 
+    def fold_norms(self) -> None:
+        """Fold the eval-mode BatchNorms into the linear layers (inference only)."""
+        firsts = [self.first_xyz] + ([self.first_feat] if self.first_feat is not None else [])
+        self.first_norm = _fold(self.first_norm, firsts, self.first_xyz)
+        self.mlp.fold_norms()
+
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         centre_idx = ops.farthest_point_sample(xyz, self.npoint)
         centres = ops.gather(xyz, centre_idx)
         group = ops.ball_query(xyz, centres, self.radius, self.nsample)
         offsets = ops.gather(xyz, group) - centres.unsqueeze(2)
-        h = self.first_xyz(offsets)
-        if self.first_feat is not None:
+        if self.first_feat is None:
+            h = self.first_xyz(offsets)
+        else:
             if feats is None or feats.shape[-1] != self.in_channels:
                 raise ValueError(f"set abstraction expects {self.in_channels} input feature channels")
-            h = h + ops.gather(self.first_feat(feats), group)
+            # the feature part (and the bias) on the N input points, gathered into the groups, then
+            # the offsets' part accumulated in place: no second M×K×C temporary
+            table = nn.functional.linear(feats, self.first_feat.weight, self.first_xyz.bias)
+            h = ops.gather(table, group)
+            # (in place, so autocast does not cast for it: match the table's dtype by hand)
+            w = self.first_xyz.weight.t().to(h.dtype)
+            h.view(-1, h.shape[-1]).addmm_(offsets.reshape(-1, 3).to(h.dtype), w)
         h = self.mlp(_normed_relu(self.first_norm, h))
         return centres, h.amax(dim=2)
 
@@ -96,6 +128,11 @@ class FeaturePropagation(nn.Module):
         self.first_norm = _bn(mlp[0])
         self.mlp = SharedMLP(mlp[0], mlp[1:])
         self.out_channels = mlp[-1]
+
+    def fold_norms(self) -> None:
+        """Fold the eval-mode BatchNorms into the linear layers (inference only)."""
+        self.first_norm = _fold(self.first_norm, list(self.first), self.first[0])
+        self.mlp.fold_norms()
 
     def forward(
         self, inputs: list[tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor] | None]]

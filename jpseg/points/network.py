@@ -19,6 +19,7 @@ Typical use (the sliding-window predictor computes the scene encoding once per s
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -161,17 +162,12 @@ class SceneEncoding:
 
     levels: list[tuple[torch.Tensor, torch.Tensor]]
 
-    def expand(self, batch: int) -> SceneEncoding:
-        """Broadcast a batch-1 encoding to ``batch`` windows (no copy)."""
-        out = []
-        for xyz, feats in self.levels:
-            if xyz.shape[0] == batch:
-                out.append((xyz, feats))
-            elif xyz.shape[0] == 1:
-                out.append((xyz.expand(batch, -1, -1), feats.expand(batch, -1, -1)))
-            else:
-                raise ValueError(f"scene encoding of batch {xyz.shape[0]} for {batch} windows")
-        return SceneEncoding(out)
+    def check_batch(self, batch: int) -> None:
+        """An encoding serves ``batch`` windows when it has one scene per window or one for all
+        (batch 1: the decoder's 3-NN search and interpolation share it, with no copies)."""
+        b = self.levels[0][0].shape[0]
+        if b not in (1, batch):
+            raise ValueError(f"scene encoding of batch {b} for {batch} windows")
 
 
 class Encoder(nn.Module):
@@ -234,6 +230,15 @@ class JointNet(nn.Module):
             elif isinstance(m, nn.BatchNorm1d):
                 m.reset_parameters()
 
+    def folded(self) -> JointNet:
+        """An inference copy in eval mode with every BatchNorm folded into the linear layer before
+        it (the same outputs up to float rounding, one pass less per layer; not for training)."""
+        net = copy.deepcopy(self).eval().requires_grad_(False)
+        for m in net.modules():
+            if isinstance(m, SharedMLP | SetAbstraction | FeaturePropagation):
+                m.fold_norms()
+        return net
+
     def _check(self, xyz: torch.Tensor, feats: torch.Tensor | None, what: str) -> None:
         if xyz.dim() != 3 or xyz.shape[-1] != 3:
             raise ValueError(f"{what} xyz must be (B, N, 3), got {tuple(xyz.shape)}")
@@ -259,7 +264,7 @@ class JointNet(nn.Module):
         if self.config.use_scene:
             if scene is None:
                 raise ValueError("this network uses global context: pass encode_scene(...)'s result")
-            scene = scene.expand(xyz.shape[0])
+            scene.check_batch(xyz.shape[0])
         levels = [(xyz, feats), *self.local_encoder(xyz, feats)]
         h = levels[-1][1]
         n = len(levels) - 1

@@ -210,7 +210,10 @@ def knn(
     xyz: torch.Tensor, queries: torch.Tensor, k: int, backend: str = "auto"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The ``k`` nearest points of ``xyz`` (B, N, 3) to each query (B, M, 3), nearest first:
-    ``(indices (B, M, k) int64, squared distances (B, M, k) float32)``; requires ``k <= N``."""
+    ``(indices (B, M, k) int64, squared distances (B, M, k) float32)``; requires ``k <= N``.
+    ``xyz`` of batch 1 is shared by every query cloud (one search structure for all)."""
+    if xyz.shape[0] not in (1, queries.shape[0]):
+        raise ValueError(f"knn of {queries.shape[0]} query clouds in {xyz.shape[0]} point clouds")
     if k > xyz.shape[1]:
         raise ValueError(f"k={k} neighbours requested from {xyz.shape[1]} points")
     if _use_native(xyz, backend):
@@ -220,8 +223,8 @@ def knn(
 
 @torch.no_grad()
 def _knn_torch(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    b, n, _ = xyz.shape
-    m = queries.shape[1]
+    b, m = queries.shape[:2]
+    n = xyz.shape[1]
     xyz, queries = xyz.float(), queries.float()
     idx = torch.empty((b, m, k), dtype=torch.int64, device=xyz.device)
     d2 = torch.empty((b, m, k), dtype=torch.float32, device=xyz.device)
@@ -236,32 +239,42 @@ def _knn_torch(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch.
 def _knn_native(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
     from scipy.spatial import cKDTree
 
-    b = xyz.shape[0]
-    m = queries.shape[1]
+    b, m = queries.shape[:2]
     pts, qry = _np32(xyz), _np32(queries)
-    idx = np.empty((b, m, k), np.int64)
-    d2 = np.empty((b, m, k), np.float32)
-    for i in range(b):
+    if len(pts) == 1:  # one shared cloud: one tree, every query cloud at once
+        qry = qry.reshape(1, b * m, 3)
+    idx = np.empty((len(qry), qry.shape[1], k), np.int64)
+    d2 = np.empty(idx.shape, np.float32)
+    for i in range(len(qry)):
         _, j = cKDTree(pts[i]).query(qry[i], k=k, workers=1)
-        j = np.asarray(j, np.int64).reshape(m, k)
+        j = np.asarray(j, np.int64).reshape(-1, k)
         d = _sq_dist_np(qry[i][:, None, :], pts[i][j])
         # re-sort by the shared float32 distance (stable, so equal distances keep the tree's order)
         order = np.argsort(d, axis=1, kind="stable")
         idx[i] = np.take_along_axis(j, order, 1)
         d2[i] = np.take_along_axis(d, order, 1)
     dev = xyz.device
-    return torch.from_numpy(idx).to(dev), torch.from_numpy(d2).to(dev)
+    return (torch.from_numpy(idx.reshape(b, m, k)).to(dev), torch.from_numpy(d2.reshape(b, m, k)).to(dev))
 
 
 # --------------------------------------------------------------------------- gather and interpolate
 
 
+def _flat_index(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Indices into ``values.reshape(-1, C)``: per-cloud offsets, none for a shared (batch 1) cloud."""
+    b, n, _ = values.shape
+    if b == 1:
+        return idx
+    if idx.shape[0] != b:
+        raise ValueError(f"indices of {idx.shape[0]} clouds into {b} clouds")
+    return idx + (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
+
+
 def gather(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-    """``values`` (B, N, C) at ``idx`` (B, *S) → (B, *S, C); differentiable in ``values``."""
-    b, n, c = values.shape
-    offset = (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
+    """``values`` (B, N, C) at ``idx`` (B, *S) → (B, *S, C); differentiable in ``values``.
+    ``values`` of batch 1 is shared by every index cloud."""
     # embedding is torch's fastest row gather on the CPU (and an index_select on CUDA)
-    return torch.nn.functional.embedding(idx + offset, values.reshape(b * n, c))
+    return torch.nn.functional.embedding(_flat_index(values, idx), values.reshape(-1, values.shape[-1]))
 
 
 def three_nn_weights(
@@ -272,7 +285,8 @@ def three_nn_weights(
 
     An exact hit (d² ≤ :data:`EXACT_HIT_D2`) gets weight 1 and its neighbours 0, so a target that
     is also a source copies the source's features exactly. Fewer than 3 sources are used as
-    available (the missing neighbours repeat the nearest with weight 0).
+    available (the missing neighbours repeat the nearest with weight 0). A ``source`` of batch 1
+    is shared by every target cloud.
     """
     ns = source.shape[1]
     k = min(3, ns)
@@ -289,9 +303,13 @@ def three_nn_weights(
 
 
 def interpolate(features: torch.Tensor, idx: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """Weighted sum of source ``features`` (B, Ns, C) at ``idx``/``weight`` (B, Nt, 3) → (B, Nt, C)."""
+    """Weighted sum of source ``features`` (B, Ns, C) at ``idx``/``weight`` (B, Nt, 3) → (B, Nt, C);
+    ``features`` of batch 1 is shared by every target cloud."""
     b, nt, k = idx.shape
     c = features.shape[-1]
-    g = gather(features, idx).reshape(b * nt, k, c)
-    w = weight.to(features.dtype).reshape(b * nt, 1, k)
-    return torch.bmm(w, g).view(b, nt, c)
+    # one fused gather-and-weight pass (several times faster than gather + bmm on the CPU)
+    out = torch.nn.functional.embedding_bag(
+        _flat_index(features, idx).reshape(b * nt, k), features.reshape(-1, c),
+        per_sample_weights=weight.to(features.dtype).reshape(b * nt, k), mode="sum",
+    )  # fmt: skip
+    return out.view(b, nt, c)

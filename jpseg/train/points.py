@@ -145,8 +145,7 @@ def evaluate_windows(
 ) -> dict[str, float]:  # fmt: skip
     """Windowed val estimate (module docstring): ``{"miou", "accuracy", "points"}``."""
     net = model.config
-    was_training = model.training
-    model.eval()
+    model = model.folded()  # an eval-mode copy: the training model is left as it is
     conf = None
     with reporter.task("validating", total=len(scenes)) as advance:
         for k, scene in enumerate(scenes):
@@ -174,7 +173,6 @@ def evaluate_windows(
                 c = confusion_matrix(index_to_nyu40(lab[keep]), index_to_nyu40(pred[core][keep]))
                 conf = c if conf is None else conf + c
             advance()
-    model.train(was_training)
     if conf is None:
         return {"miou": math.nan, "accuracy": math.nan, "points": 0}
     scores = class_scores(conf)
