@@ -37,6 +37,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from jpseg.classes import NUM_CLASSES
+from jpseg.points import ops
 from jpseg.points.data import box_points
 from jpseg.points.network import JointNet
 from jpseg.progress import NULL, Reporter
@@ -96,8 +97,17 @@ def plan_chunks(
     chunks: list[Chunk] = []
     windows = 0
     half = s.window / 2
+    # candidates by x from one sort (a little wider than the box), then the exact box test on them:
+    # the same points, in the same ascending order, as box_points over the whole scene
+    by_x = np.argsort(xyz[:, 0], kind="stable")
+    sorted_x = xyz[by_x, 0].astype(np.float64)
+    reach = half + s.margin + 1e-3
     for w, corner in enumerate(corners):
-        idx, core = box_points(xyz, corner + half, half, s.margin)
+        cx = corner[0] + half
+        lo, hi = np.searchsorted(sorted_x, [cx - reach, cx + reach], side="left")
+        cand = np.sort(by_x[lo : hi + 1])
+        inside, core = box_points(xyz[cand], corner + half, half, s.margin)
+        idx = cand[inside]
         if not core.any():
             continue
         windows += 1
@@ -135,14 +145,6 @@ class WindowScores:
             _, nearest = cKDTree(xyz[covered]).query(xyz[~covered])
             pred[~covered] = pred[covered][nearest]
         return pred
-
-
-def _interpolate(src_xyz: np.ndarray, src_probs: np.ndarray, dst_xyz: np.ndarray) -> torch.Tensor:
-    """3-NN inverse-squared-distance interpolation of probabilities; an exact hit takes its own."""
-    d, nn = cKDTree(src_xyz).query(dst_xyz, k=3)
-    w = 1.0 / np.maximum(d * d, 1e-10)
-    w /= w.sum(axis=1, keepdims=True)
-    return torch.from_numpy((src_probs[nn] * w[..., None]).sum(axis=1).astype(np.float32))
 
 
 @torch.inference_mode()
@@ -185,7 +187,8 @@ def sliding_window(
                 for c, p in zip(batch, probs, strict=True):
                     if c.targets is not None and len(c.targets):
                         t = torch.from_numpy(c.targets)
-                        scores.index_add_(0, t, _interpolate(xyz[c.points], p.numpy(), xyz[c.targets]))
+                        nn_weights = ops.three_nn_weights(xyz_t[t][None], xyz_t[c.points][None])
+                        scores.index_add_(0, t, ops.interpolate(p[None], *nn_weights)[0])
                         votes.index_add_(0, t, torch.ones_like(t, dtype=torch.int32))
                 advance(len(batch))
     total_s = time.perf_counter() - t0

@@ -88,14 +88,3 @@ def test_interpolate_mode_runs_one_input_per_window_and_covers_everything():
     result = sliding_window(JointNet(cfg), xyz, np.zeros((3000, 3), np.float32), s)
     assert result.stats["uncovered_vertices"] == 0
     assert np.allclose(result.scores.sum(axis=1), result.votes, atol=1e-4)  # interpolated rows sum to 1
-
-
-def test_interpolation_of_an_exact_hit_is_its_own_value():
-    from jpseg.predict import _interpolate
-
-    src = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], np.float32)
-    probs = np.eye(4, 20, dtype=np.float32)
-    out = _interpolate(src, probs, np.array([[1, 0, 0], [0.5, 0, 0]], np.float32)).numpy()
-    assert np.allclose(out[0], probs[1], atol=1e-6)
-    # neighbours at d^2 = 0.25, 0.25 and 1.25: weights 4, 4, 0.8 over 8.8
-    assert np.allclose(out[1, :2], [4 / 8.8, 4 / 8.8], atol=1e-6) and np.isclose(out[1, 2:4].sum(), 0.8 / 8.8)

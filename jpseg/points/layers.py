@@ -141,8 +141,12 @@ class FeaturePropagation(nn.Module):
             raise ValueError(f"feature propagation expects {len(self.first)} inputs, got {len(inputs)}")
         h = None
         for (feats, weights), linear in zip(inputs, self.first, strict=True):
+            if h is not None and weights is None:  # already on the target points: accumulate in place
+                w = linear.weight.t().to(h.dtype)  # (autocast does not cast for in-place ops)
+                h.view(-1, h.shape[-1]).addmm_(feats.reshape(-1, feats.shape[-1]).to(h.dtype), w)
+                continue
             part = linear(feats)
             if weights is not None:
                 part = ops.interpolate(part, *weights)
-            h = part if h is None else h + part
+            h = part if h is None else h.add_(part)
         return self.mlp(_normed_relu(self.first_norm, h))

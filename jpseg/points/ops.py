@@ -246,7 +246,7 @@ def _knn_native(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch
     idx = np.empty((len(qry), qry.shape[1], k), np.int64)
     d2 = np.empty(idx.shape, np.float32)
     for i in range(len(qry)):
-        _, j = cKDTree(pts[i]).query(qry[i], k=k, workers=1)
+        _, j = cKDTree(pts[i]).query(qry[i], k=k, workers=torch.get_num_threads())
         j = np.asarray(j, np.int64).reshape(-1, k)
         d = _sq_dist_np(qry[i][:, None, :], pts[i][j])
         # re-sort by the shared float32 distance (stable, so equal distances keep the tree's order)
