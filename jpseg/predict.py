@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -55,6 +56,7 @@ class WindowSettings:
     batch_size: int = 8
     cover: str = "interpolate"
     seed: int = 0
+    bf16: bool = False  # bfloat16 autocast of the network (AMX CPUs, recent GPUs); sums stay float32
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -166,6 +168,7 @@ def sliding_window(
     scores = torch.zeros(n, NUM_CLASSES, dtype=torch.float32)
     votes = torch.zeros(n, dtype=torch.int32)
     samples = max(1, settings.scene_samples) if cfg.use_scene else 1
+    autocast = partial(torch.autocast, torch.device(device).type, dtype=torch.bfloat16, enabled=settings.bf16)
     scene_s = 0.0
     with reporter.task("point network", total=len(chunks) * samples) as advance:
         for _ in range(samples):
@@ -173,12 +176,14 @@ def sliding_window(
             scene = None
             if cfg.use_scene:
                 pick = torch.from_numpy(rng.integers(n, size=cfg.scene_points))
-                scene = net.encode_scene(xyz_t[pick][None].to(device), feat_t[pick][None].to(device))
+                with autocast():
+                    scene = net.encode_scene(xyz_t[pick][None].to(device), feat_t[pick][None].to(device))
             scene_s += time.perf_counter() - t
             for b in range(0, len(chunks), settings.batch_size):
                 batch = chunks[b : b + settings.batch_size]
                 idx = torch.from_numpy(np.stack([c.points for c in batch]))
-                logits = net.forward_window(xyz_t[idx].to(device), feat_t[idx].to(device), scene)
+                with autocast():
+                    logits = net.forward_window(xyz_t[idx].to(device), feat_t[idx].to(device), scene)
                 probs = torch.softmax(logits.float(), dim=-1).cpu()
                 mask = torch.from_numpy(np.stack([c.votes for c in batch]))
                 target = idx[mask]

@@ -55,6 +55,20 @@ def test_sliding_window_covers_every_vertex_with_the_lite_network():
     assert np.allclose(again.scores, result.scores, atol=1e-5)  # same seed, any batch size
 
 
+def test_bf16_windows_are_close_to_float32():
+    torch.manual_seed(0)
+    cfg = preset("lite", num_points=512, scene_points=1024, image_feature_dim=4)
+    net = JointNet(cfg)
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform([0, 0, 0], [2.0, 1.2, 2.6], (2500, 3)).astype(np.float32)
+    feats = rng.normal(size=(2500, cfg.in_channels)).astype(np.float32)
+    fp32 = sliding_window(net, xyz, feats, WindowSettings())
+    bf16 = sliding_window(net, xyz, feats, WindowSettings(bf16=True))
+    assert np.array_equal(fp32.votes, bf16.votes) and bf16.scores.dtype == np.float32
+    assert np.allclose(bf16.scores.sum(axis=1), bf16.votes, atol=1e-3)
+    assert 0 < np.abs(bf16.scores - fp32.scores).max() < 0.05  # bfloat16 rounding, nothing worse
+
+
 def test_uncovered_vertices_take_the_nearest_label():
     from jpseg.predict import WindowScores
 

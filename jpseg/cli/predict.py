@@ -77,6 +77,8 @@ def _shard(value: str | None) -> tuple[int, int] | None:
               "chunks: every vertex through the network.")  # fmt: skip
 @click.option("--batch-size", type=int, default=8, show_default=True, help="Network inputs per batch.")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--bf16", is_flag=True, help="bfloat16 point network (about 1.6x faster on AMX CPUs; "
+              "labels agree on ~99.5 % of vertices).")  # fmt: skip
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option(
     "--up", type=click.Choice(UP_AXES), default="z", show_default=True, help="Up axis of bare meshes."
@@ -90,7 +92,7 @@ def _shard(value: str | None) -> tuple[int, int] | None:
 @common_options
 def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, out_root: Path | None,
             weights: Path | None, image_weights: Path | None, source: str, max_views: int, view_size: list[int], window: float,
-            stride: float, padding: float, scene_samples: int, cover: str, batch_size: int, seed: int, device: str, up: str,
+            stride: float, padding: float, scene_samples: int, cover: str, batch_size: int, seed: int, bf16: bool, device: str, up: str,
             scale: float, save_scores: bool, resume: bool, shard: str | None, force: bool, as_json: bool,
             quiet: bool) -> None:  # fmt: skip
     """Label every vertex of the scenes in PATHS (mesh files, scene folders, globs) and/or --split.
@@ -128,7 +130,7 @@ def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, o
     options = PredictOptions(
         weights=weights, image_weights=image_weights, source=source,
         windows=WindowSettings(window=window, stride=stride, padding=padding, scene_samples=scene_samples,
-                               batch_size=batch_size, cover=cover, seed=seed),
+                               batch_size=batch_size, cover=cover, seed=seed, bf16=bf16),
         render=replace(RenderOptions(), max_views=max_views, width=width, height=height), up=up, scale=scale, save_scores=save_scores,
         device=str(dev), force=force,
     )  # fmt: skip
