@@ -7,7 +7,7 @@ seconds, and the achieved GFLOP/s next to a plain float32 matmul measured in the
 if the package holds bundled weights, the whole bare-mesh pipeline (`jpseg predict scene.ply`:
 render, back-projection, point network) in a subprocess, with its peak memory.
 
-    .venv/bin/python benchmarks/predict_speed.py [--presets paper,lite] [--scene MESH_OR_FOLDER]
+    .venv/bin/python benchmarks/predict_speed.py [--presets paper,lite] [--scene MESH_OR_FOLDER] [--bf16]
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ def generated_scene(tmp: Path) -> Path:
 def per_window_seconds(net: JointNet, xyz: np.ndarray, feats: np.ndarray, windows: int) -> float:
     """Seconds per window when every window draws and encodes its own scene sample (the original)."""
     cfg = net.config
+    net = net.folded()  # as sliding_window runs it
     rng = np.random.default_rng(0)
     chunks, _ = plan_chunks(xyz, cfg.num_points, WindowSettings(), rng)
     x, f = torch.from_numpy(xyz), torch.from_numpy(feats)
@@ -65,6 +66,7 @@ def main() -> None:
     ap.add_argument("--presets", default="paper,lite")
     ap.add_argument("--scene", type=Path, help="A mesh or scene folder [a generated ~150k-vertex scene].")
     ap.add_argument("--sample-windows", type=int, default=6)
+    ap.add_argument("--bf16", action="store_true", help="Also run each preset with --bf16.")
     args = ap.parse_args()
     torch.manual_seed(0)
     s0 = steal()
@@ -94,6 +96,12 @@ def main() -> None:
             print(f"{name:8} {st['windows']:7d} {st['network_inputs']:6d} {st['seconds']:12.1f} "
                   f"{st['windows_per_second']:6.2f} {total_flops / st['seconds'] / 1e9:7.1f} {original:13.1f} "
                   f"{original / st['seconds']:5.1f}x")  # fmt: skip
+            if args.bf16:
+                fast = sliding_window(net, mesh.vertices, feats, WindowSettings(bf16=True))
+                agree = (fast.scores.argmax(1) == result.scores.argmax(1)).mean()
+                sec = fast.stats["seconds"]
+                print(f"{name + ' bf16':16} {st['network_inputs']:6d} {sec:12.1f} {fast.stats['windows_per_second']:6.2f} "
+                      f"{total_flops / sec / 1e9:7.1f}  (labels agree with float32 on {100 * agree:.2f} %)")  # fmt: skip
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
         print(f"peak memory of this process: {peak:.2f} GB; uncovered vertices: {st['uncovered_vertices']}")
         try:
