@@ -86,6 +86,13 @@ def test_eval_errors_are_one_line_exit_1(gt_pred, setup, message, scene_labels):
     assert message in res.stderr and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
 
 
+@pytest.mark.parametrize("command", ["render", "backproject", "predict"])  # eval: above
+def test_every_split_option_rejects_an_unknown_split_alike(gt_pred, command):
+    res = run(command, "--data-root", gt_pred[0], "--split", "vall")
+    assert res.exit_code == 1, res.output
+    assert "unknown split 'vall'" in res.stderr and res.stderr.count("\n") == 1
+
+
 def test_eval_usage_error_is_exit_2(gt_pred):
     assert run("eval", gt_pred[1]).exit_code == 2
 

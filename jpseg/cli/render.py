@@ -10,7 +10,7 @@ from rich.table import Table
 from jpseg.cli.common import common_options, console, print_json, reporter
 from jpseg.errors import InputError
 from jpseg.io.layout import POSE_SOURCES, output_root
-from jpseg.io.scannet import SPLITS, data_root_from, resolve_scenes
+from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.render.cameras import HEIGHT, WIDTH
 from jpseg.render.images import SHADINGS
 from jpseg.render.scene import RenderOptions, render_scene
@@ -21,7 +21,7 @@ from jpseg.render.scene import RenderOptions, render_scene
 @click.option(
     "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
 )
-@click.option("--split", type=click.Choice(SPLITS), help="Render every scene of this split.")
+@click.option("--split", help="Render every scene of this split of --data-root (train, val, test).")
 @click.option(
     "--poses",
     type=click.Choice(POSE_SOURCES),
