@@ -441,7 +441,7 @@ def test_point_cloud_and_bad_view_sets_are_input_errors(tmp_path):
 def test_cli_render_and_errors(tmp_path):
     folder = write_room(tmp_path / "data", poses=False)
     runner = CliRunner()
-    args = ["render", str(folder), "--out", str(tmp_path / "out"), "--width", "160", "--height", "120",
+    args = ["render", str(folder), "--out", str(tmp_path / "out"), "--view-size", "160x120",
             "--max-views", "2", "--json"]  # fmt: skip
     result = runner.invoke(cli, args)
     assert result.exit_code == 0, result.output

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.cli.common import common_options, console, print_json, reporter, size_option
 from jpseg.errors import InputError
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
@@ -56,15 +56,15 @@ from jpseg.render.scene import RenderOptions, render_scene
     show_default=True,
     help="Synthetic: score candidates at 1/N of the image size.",
 )
-@click.option("--width", type=int, default=WIDTH, show_default=True)
-@click.option("--height", type=int, default=HEIGHT, show_default=True)
+@click.option("--view-size", default=f"{WIDTH}x{HEIGHT}", show_default=True, callback=size_option,
+              help="WIDTHxHEIGHT of the views (ScanNet's depth size; predict renders 320x240).")  # fmt: skip
 @click.option("--threads", type=int, default=0, show_default=True, help="Ray-casting threads (0 = all).")
 @click.option("--force", is_flag=True, help="Render again even if the view set is up to date.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @common_options
 def command(scenes: tuple[str, ...], data_root: str | None, split: str | None, poses: str, out_root: str | None,
             frame_skip: int, intrinsics: str, shading: str, max_views: int | None, coverage: float | None,
-            score_scale: int, width: int, height: int, threads: int, force: bool, as_json: bool,
+            score_scale: int, view_size: list[int], threads: int, force: bool, as_json: bool,
             quiet: bool) -> None:  # fmt: skip
     """Render SCENE... (scene folders or mesh files) into colour, label and depth images.
 
@@ -75,6 +75,7 @@ def command(scenes: tuple[str, ...], data_root: str | None, split: str | None, p
     """
     if not scenes and split is None:
         raise click.UsageError("give SCENE... or --split")
+    width, height = view_size
     options = RenderOptions(poses=poses, width=width, height=height, intrinsics=intrinsics,
                             frame_skip=frame_skip, shading=shading, max_views=max_views,
                             coverage=coverage, score_scale=score_scale)  # fmt: skip
