@@ -39,7 +39,7 @@ from jpseg.image.data import read_color, resize_color
 from jpseg.image.network import network_from_weights
 from jpseg.io.atomic import write_json, write_npy
 from jpseg.io.benchmark import write_labels
-from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
+from jpseg.io.layout import features_dir, file_stamp, predictions_2d_dir, views_dir
 from jpseg.io.mesh import Mesh, write_labelled_ply
 from jpseg.io.scannet import SceneRef
 from jpseg.progress import NULL, Reporter
@@ -302,11 +302,6 @@ class BackprojectResult(RenderResult):
     """What one scene's back-projection did, for summaries and ``--json`` (render's result shape)."""
 
 
-def _stamp(path: Path) -> list[int]:
-    st = path.stat()
-    return [st.st_size, st.st_mtime_ns]
-
-
 def open_view_set(scene: SceneRef, root: Path, source: str) -> ViewSet:
     """The scene's finished view set, or an InputError telling the user to render it."""
     folder = views_dir(root, scene.id, source)
@@ -332,8 +327,8 @@ def backproject_scene(scene: SceneRef, root: Path, weights: Path, options: Backp
     views = open_view_set(scene, root, options.source)
     out = features_dir(root, scene.id, options.source)
     weights = Path(weights)
-    settings = {"views": str(Path(views.dir).resolve()), "views_json": _stamp(views.dir / VIEWS_JSON),
-                "weights": str(Path(weights).resolve()), "weights_file": _stamp(weights) if weights.is_file() else None,
+    settings = {"views": str(Path(views.dir).resolve()), "views_json": file_stamp(views.dir / VIEWS_JSON),
+                "weights": str(Path(weights).resolve()), "weights_file": file_stamp(weights) if weights.is_file() else None,
                 "batch_size": options.batch_size}  # fmt: skip
     mesh = scene.read_mesh()
     if mesh.is_point_cloud:

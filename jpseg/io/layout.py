@@ -39,3 +39,9 @@ def predictions_dir(root: Path) -> Path:
 def predictions_2d_dir(root: Path) -> Path:
     """The 2D-only ("DeepLab") baseline of ``jpseg backproject --labels``, kept apart from predictions/."""
     return root / "predictions-2d"
+
+
+def file_stamp(path: Path) -> list[int]:
+    """``[size, mtime_ns]`` of a file: how a stage's skip check records an input it read."""
+    st = path.stat()
+    return [st.st_size, st.st_mtime_ns]

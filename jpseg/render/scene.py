@@ -19,7 +19,7 @@ import numpy as np
 
 from jpseg.errors import InputError
 from jpseg.io.atomic import write_json
-from jpseg.io.layout import POSE_SOURCES, views_dir
+from jpseg.io.layout import POSE_SOURCES, file_stamp, views_dir
 from jpseg.io.mesh import Mesh
 from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, SEGS_SUFFIX, SceneRef, format_matrix
 from jpseg.progress import NULL, Reporter
@@ -87,8 +87,7 @@ def _fingerprint(paths: list[Path]) -> dict[str, list[int]]:
     out = {}
     for p in paths:
         if p.is_file():
-            st = p.stat()
-            out[str(p.resolve())] = [st.st_size, st.st_mtime_ns]
+            out[str(p.resolve())] = file_stamp(p)
         elif p.is_dir():
             out[str(p.resolve())] = [sum(1 for _ in p.iterdir()), p.stat().st_mtime_ns]
     return out
