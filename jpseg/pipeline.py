@@ -205,7 +205,7 @@ def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: Joi
             "image_features": cfg.use_image_features,
         },  # fmt: skip
         "source": options.source if cfg.use_image_features else None,
-        "windows": options.windows.to_dict(),
+        "window_settings": options.windows.to_dict(),  # (stats add "windows", their count)
         "device": str(options.device),
         "up": options.up,
         "scale": options.scale,

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from functools import partial
 from typing import Any
@@ -89,27 +90,32 @@ class Chunk:
     targets: np.ndarray | None = None
 
 
+def window_points(xyz: np.ndarray, s: WindowSettings) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """``(window, point indices, core mask)`` of every window of the grid: exactly what
+    :func:`box_points` over the whole scene gives (the same points in the same ascending order),
+    from one sort by x and the box test on each window's few candidates."""
+    half = s.window / 2
+    by_x = np.argsort(xyz[:, 0], kind="stable")
+    sorted_x = xyz[by_x, 0].astype(np.float64)
+    reach = half + s.margin + 1e-3  # a little wider than the box: the exact test decides
+    for w, corner in enumerate(window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)):
+        cx = corner[0] + half
+        lo = np.searchsorted(sorted_x, cx - reach, side="left")
+        hi = np.searchsorted(sorted_x, cx + reach, side="right")
+        cand = np.sort(by_x[lo:hi])
+        inside, core = box_points(xyz[cand], corner + half, half, s.margin)
+        yield w, cand[inside], core
+
+
 def plan_chunks(
     xyz: np.ndarray, num_points: int, s: WindowSettings, rng: np.random.Generator
 ) -> tuple[list[Chunk], int]:
     """All chunks of all non-empty windows, and the number of windows."""
     if s.cover not in COVER_MODES:
         raise ValueError(f"cover must be one of {', '.join(COVER_MODES)}, not {s.cover!r}")
-    corners = window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
     chunks: list[Chunk] = []
     windows = 0
-    half = s.window / 2
-    # candidates by x from one sort (a little wider than the box), then the exact box test on them:
-    # the same points, in the same ascending order, as box_points over the whole scene
-    by_x = np.argsort(xyz[:, 0], kind="stable")
-    sorted_x = xyz[by_x, 0].astype(np.float64)
-    reach = half + s.margin + 1e-3
-    for w, corner in enumerate(corners):
-        cx = corner[0] + half
-        lo, hi = np.searchsorted(sorted_x, [cx - reach, cx + reach], side="left")
-        cand = np.sort(by_x[lo : hi + 1])
-        inside, core = box_points(xyz[cand], corner + half, half, s.margin)
-        idx = cand[inside]
+    for w, idx, core in window_points(xyz, s):
         if not core.any():
             continue
         windows += 1

@@ -76,10 +76,12 @@ def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
         n = 800
     else:
         n = room_mesh(mesh, height=6.0 if kind == "tall" else 2.6, colors=kind != "nocolor")
-    res = run(mesh, "--out", tmp_path / "out", "--weights", weights, "--json")
+    bf16 = kind == "tall"  # one kind runs the bfloat16 network
+    res = run(mesh, "--out", tmp_path / "out", "--weights", weights, "--json", *["--bf16"] * bf16)
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)["scenes"][0]
     assert summary["uncovered_vertices"] == 0 and summary["num_vertices"] == n
+    assert summary["window_settings"]["bf16"] is bf16 and summary["windows"] > 0
     labels = read_labels(tmp_path / "out" / "predictions" / "m.txt", n)
     ply = read_mesh(tmp_path / "out" / "predictions" / "m_labels.ply")
     assert np.array_equal(ply.labels, labels)

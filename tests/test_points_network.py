@@ -75,19 +75,32 @@ def test_set_abstraction_equals_concatenate_then_mlp():
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
 
 
-def test_feature_propagation_equals_interpolate_then_concatenate():
+@pytest.mark.parametrize("bf16", [False, True])
+def test_feature_propagation_equals_interpolate_then_concatenate(bf16):
     fp = FeaturePropagation((6, 4, 3), (8, 5)).eval()
     _randomise_bn(fp)
-    tgt, src1, src2 = surface_cloud(300, 3), surface_cloud(50, 4), surface_cloud(80, 5)
-    f1, f2, skip = torch.randn(2, 50, 6), torch.randn(2, 80, 4), torch.randn(2, 300, 3)
-    w1, w2 = ops.three_nn_weights(tgt, src1), ops.three_nn_weights(tgt, src2)
-    out = fp([(f1, w1), (f2, w2), (skip, None)])
+    tgt, src1, src2 = surface_cloud(300, 3), surface_cloud(50, 4), surface_cloud(80, 5, batch=1)
+    f1, f2, skip = (torch.randn(2, 50, 6, requires_grad=True), torch.randn(1, 80, 4, requires_grad=True),
+                    torch.randn(2, 300, 3, requires_grad=True))  # fmt: skip
+    w1, w2 = ops.three_nn_weights(tgt, src1), ops.three_nn_weights(tgt, src2)  # src2: shared, batch 1
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        out = fp([(f1, w1), (f2, w2), (skip, None)])
     assert out.shape == (2, 300, 5)
+    # reference in float32: interpolate, concatenate, one linear map, BN, ReLU, MLP
     x = torch.cat([ops.interpolate(f1, *w1), ops.interpolate(f2, *w2), skip], dim=-1)
     w0 = torch.cat([lin.weight for lin in fp.first], dim=1)
     h = torch.relu(fp.first_norm(torch.nn.functional.linear(x, w0, fp.first[0].bias).reshape(-1, 8)))
     h = torch.relu(fp.mlp.norms[0](fp.mlp.linears[0](h))).view(2, 300, 5)
-    torch.testing.assert_close(out, h, rtol=1e-5, atol=1e-5)
+    # the in-place accumulation keeps the reference's gradients (bfloat16: up to its rounding)
+    cot = torch.randn_like(h)
+    params = [f1, f2, skip, *(lin.weight for lin in fp.first), fp.first[0].bias]
+    pairs = [(out.float(), h)] + list(zip(torch.autograd.grad((out.float() * cot).sum(), params),
+                                          torch.autograd.grad((h * cot).sum(), params), strict=True))  # fmt: skip
+    for a, b in pairs:
+        if bf16:
+            assert torch.nn.functional.cosine_similarity(a.float().ravel(), b.ravel(), dim=0) > 0.995
+        else:
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("ablation", list(ABLATIONS))
@@ -117,6 +130,8 @@ def test_scene_encoding_shapes_and_broadcast():
     torch.testing.assert_close(batched[1:], single, rtol=1e-4, atol=1e-5)
     with pytest.raises(ValueError, match="global context"):
         net.forward_window(xyz, f, None)
+    with pytest.raises(ValueError, match="scene encoding of batch 2 for 3 windows"):
+        net.forward_window(*_inputs(cfg, batch=3)[:2], net.encode_scene(sx, sf))
     with pytest.raises(ValueError, match="features must be"):
         net.forward_window(xyz, f[..., :2], enc)
 
@@ -127,6 +142,8 @@ def test_folded_network_equals_the_eval_network():
     net = JointNet(cfg)
     _randomise_bn(net)
     xyz, f, sx, sf = _inputs(cfg)
+    with pytest.raises(RuntimeError, match="eval mode"):
+        net.head.fold_norms()  # a training-mode BN has no statistics to fold
     folded = net.folded()
     assert net.training  # the original is left as it was
     assert not any(isinstance(m, nn.BatchNorm1d) for m in folded.modules())

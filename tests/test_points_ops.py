@@ -131,6 +131,8 @@ def test_a_shared_source_cloud_equals_its_copies():
     assert torch.equal(ops.gather(feats, idx), ops.gather(feat_copies, idx))
     with pytest.raises(ValueError, match="clouds"):
         ops.knn(copies[:2], tgt, 3)
+    with pytest.raises(ValueError, match="indices of 3 clouds into 2 clouds"):
+        ops.gather(feat_copies[:2], idx)
 
 
 def test_interpolation_exact_hits_copy_the_source():

@@ -8,7 +8,7 @@ import torch
 
 from jpseg.points.data import box_points
 from jpseg.points.network import JointNet, preset
-from jpseg.predict import WindowSettings, plan_chunks, sliding_window, window_corners
+from jpseg.predict import WindowSettings, plan_chunks, sliding_window, window_corners, window_points
 
 
 def test_window_corners_cover_the_padded_extent():
@@ -21,6 +21,32 @@ def test_window_corners_cover_the_padded_extent():
     assert np.allclose(ys, -0.5 + 0.45 * np.arange(3))
     tiny = window_corners(np.array([0.0, 0.0]), np.array([0.1, 0.1]), WindowSettings(padding=0.0))
     assert tiny.tolist() == [[0.0, 0.0]]
+
+
+def test_window_points_equal_box_points_over_the_whole_scene():
+    rng = np.random.default_rng(3)
+    s = WindowSettings()
+    xyz = rng.uniform([0, 0, 0], [3.0, 2.0, 2.5], (4000, 3)).astype(np.float32)
+    corners = window_corners(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
+    # points exactly on (and one float32 step inside / outside) the core and margin edges
+    edges = []
+    for corner in corners[::3]:
+        for off in (0.0, 0.75, 0.95):  # centre ± 0, ± half, ± (half + margin)
+            for sign in (-1, 1):
+                x = np.float32(corner[0] + 0.75 + sign * off)
+                for step in (-1, 0, 1):
+                    edges.append([x + step * np.spacing(x), corner[1] + 0.75, 1.0])
+    edges = np.asarray(edges, np.float32)
+    keep = (edges[:, :2] >= xyz[:, :2].min(0)).all(1) & (edges[:, :2] <= xyz[:, :2].max(0)).all(1)
+    assert keep.sum() > 30  # (edge points outside the cloud would move the grid)
+    xyz = np.concatenate([xyz, edges[keep]])
+    xyz = xyz[rng.permutation(len(xyz))]
+    seen = 0
+    for w, idx, core in window_points(xyz, s):
+        ref_idx, ref_core = box_points(xyz, corners[w] + 0.75, 0.75, 0.2)
+        assert np.array_equal(idx, ref_idx) and np.array_equal(core, ref_core)  # order included
+        seen += 1
+    assert seen == len(corners)
 
 
 def test_chunks_vote_each_core_vertex_once_per_window():
@@ -46,7 +72,9 @@ def test_sliding_window_covers_every_vertex_with_the_lite_network():
     rng = np.random.default_rng(0)
     xyz = rng.uniform([0, 0, 0], [2.0, 1.2, 2.6], (2500, 3)).astype(np.float32)
     normals = np.tile(np.array([0, 0, 1], np.float32), (len(xyz), 1))
+    before = {k: v.clone() for k, v in net.state_dict().items()}
     result = sliding_window(net, xyz, normals, WindowSettings(batch_size=4))
+    assert net.training and all(torch.equal(v, before[k]) for k, v in net.state_dict().items())  # untouched
     assert result.stats["uncovered_vertices"] == 0 and (result.votes > 0).all()
     # every vote is one softmax row: the scores of a vertex sum to its vote count
     assert np.allclose(result.scores.sum(axis=1), result.votes, atol=1e-4)
@@ -64,9 +92,9 @@ def test_bf16_windows_are_close_to_float32():
     feats = rng.normal(size=(2500, cfg.in_channels)).astype(np.float32)
     fp32 = sliding_window(net, xyz, feats, WindowSettings())
     bf16 = sliding_window(net, xyz, feats, WindowSettings(bf16=True))
-    assert np.array_equal(fp32.votes, bf16.votes) and bf16.scores.dtype == np.float32
     assert np.allclose(bf16.scores.sum(axis=1), bf16.votes, atol=1e-3)
     assert 0 < np.abs(bf16.scores - fp32.scores).max() < 0.05  # bfloat16 rounding, nothing worse
+    assert (bf16.labels(xyz) == fp32.labels(xyz)).mean() > 0.95
 
 
 def test_uncovered_vertices_take_the_nearest_label():

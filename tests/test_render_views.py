@@ -448,6 +448,10 @@ def test_cli_render_and_errors(tmp_path):
     summary = json.loads(result.stdout)
     assert summary[0]["views"] == 2 and summary[0]["candidates"] == 2700 and not summary[0]["skipped"]
     assert json.loads(runner.invoke(cli, args).stdout)[0]["skipped"]
+    views = views_module.read_view_set(Path(summary[0]["dir"]))
+    assert (views.width, views.height) == (160, 120)
+    assert cv2.imread(str(views.color_path(views.names[0]))).shape == (120, 160, 3)
+    assert runner.invoke(cli, ["render", str(folder), "--view-size", "160"]).exit_code == 2
     bad = runner.invoke(cli, ["render", str(folder), "--poses", "sfm", "--out", str(tmp_path / "out")])
     assert bad.exit_code == 1 and "no .sens file and no pose/ folder" in bad.output
     assert bad.output.count("\n") == 1

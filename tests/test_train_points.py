@@ -123,7 +123,9 @@ def test_evaluate_windows_perfect_model_scores_one(room):
             lab = torch.from_numpy(scene.labels[j].astype(np.int64)).clamp_max(19).view(xyz.shape[:2])
             return torch.nn.functional.one_hot(lab, 20).float()
 
-    res = tp.evaluate_windows(Oracle(cfg), [scene], torch.device("cpu"))
+    oracle = Oracle(cfg)
+    res = tp.evaluate_windows(oracle, [scene], torch.device("cpu"))
+    assert oracle.training  # validation runs a folded copy; the training model stays in training mode
     assert res["miou"] == pytest.approx(1.0) and res["accuracy"] == pytest.approx(1.0) and res["points"] > 0
     # unannotated points (label 255) are left out, not scored
     half = replace(scene, labels=np.where(scene.xyz[:, 0] < 2, 255, scene.labels).astype(np.uint8))

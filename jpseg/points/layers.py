@@ -6,7 +6,9 @@ and comes before the normalisation: a set abstraction applies its first layer's 
 the N input points and gathers the result into the M×K groups (instead of transforming M×K
 gathered copies), and a feature propagation applies each input's share of its first layer on that
 input's own (coarser) points before interpolating. The result equals concatenate-then-MLP, and
-the parameters are the original's (one weight matrix and one bias per layer, then BN).
+the parameters are the original's (one weight matrix and one bias per layer, then BN). The parts
+of a first layer are accumulated in place into one buffer. For inference, ``fold_norms`` folds
+each eval-mode BN into the linear layer before it (``JointNet.folded``).
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ def _fold(norm: nn.Module, linears: list[nn.Linear], biased: nn.Linear) -> nn.Mo
     ``biased``'s bias; returns the Identity that takes the norm's place (idempotent)."""
     if not isinstance(norm, nn.BatchNorm1d):
         return norm
+    if norm.training:
+        raise RuntimeError("fold BatchNorm in eval mode only (it uses the running statistics)")
     scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
     for linear in linears:
         linear.weight.mul_(scale[:, None])
@@ -103,7 +107,8 @@ class SetAbstraction(nn.Module):
             if feats is None or feats.shape[-1] != self.in_channels:
                 raise ValueError(f"set abstraction expects {self.in_channels} input feature channels")
             # the feature part (and the bias) on the N input points, gathered into the groups, then
-            # the offsets' part accumulated in place: no second M×K×C temporary
+            # the offsets' part accumulated in place: no second M×K×C temporary (the two Linear
+            # modules hold the parameters; their forward is not called)
             table = nn.functional.linear(feats, self.first_feat.weight, self.first_xyz.bias)
             h = ops.gather(table, group)
             # (in place, so autocast does not cast for it: match the table's dtype by hand)
@@ -119,6 +124,8 @@ class FeaturePropagation(nn.Module):
 
     ``forward([(features (B, Ns_i, C_i), weights | None), ...])`` where ``weights`` is the
     ``(idx, w)`` pair of :func:`ops.three_nn_weights` (None: the input is on the target points).
+    The parts are summed in place into the first one, so the first input carries the full batch;
+    a later interpolated input may be of batch 1 (shared, as the scene encoding is).
     """
 
     def __init__(self, in_channels: tuple[int, ...], mlp: tuple[int, ...]):

@@ -1,7 +1,8 @@
 """Point-cloud primitives of PointNet++: farthest point sampling, ball query, k-NN, gathering and
 3-NN inverse-distance interpolation.
 
-Every op is batched: points are ``(B, N, 3)`` float tensors, indices ``int64``. Each op has two
+Every op is batched: points are ``(B, N, 3)`` float tensors, indices ``int64``; k-NN, 3-NN weights,
+gather and interpolation also take a source of batch 1 shared by every target cloud. Each op has two
 paths with the same results:
 
 - ``native`` (CPU tensors): compiled libraries that do not bind to a torch version: ``fpsample``
@@ -25,6 +26,8 @@ import torch
 FPS_TREE_HEIGHT = 5
 #: Squared distances at or below this count as an exact hit in interpolation.
 EXACT_HIT_D2 = 1e-10
+#: Queries from which a native k-NN search uses torch's thread count.
+_THREADED_QUERIES = 16384
 #: Rows of centres per chunk on the dense torch path (bounds its memory to about 64 M floats).
 _CHUNK_ELEMS = 64 * 1024 * 1024
 
@@ -246,7 +249,9 @@ def _knn_native(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch
     idx = np.empty((len(qry), qry.shape[1], k), np.int64)
     d2 = np.empty(idx.shape, np.float32)
     for i in range(len(qry)):
-        _, j = cKDTree(pts[i]).query(qry[i], k=k, workers=torch.get_num_threads())
+        # threads pay off only for large queries (scipy starts them on every call)
+        workers = torch.get_num_threads() if len(qry[i]) >= _THREADED_QUERIES else 1
+        _, j = cKDTree(pts[i]).query(qry[i], k=k, workers=workers)
         j = np.asarray(j, np.int64).reshape(-1, k)
         d = _sq_dist_np(qry[i][:, None, :], pts[i][j])
         # re-sort by the shared float32 distance (stable, so equal distances keep the tree's order)
