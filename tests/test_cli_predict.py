@@ -65,10 +65,8 @@ def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
     mesh = tmp_path / "m.ply"
     if kind == "wall":
         v, f, c = grid_mesh(30, 50)
-        v = np.stack(
-            [v[:, 0], np.zeros(len(v), np.float32), v[:, 1]], 1
-        )  # one vertical wall, 3 x 5 m... scaled
-        write_ply(mesh, {"x": v[:, 0] * 1.0, "y": v[:, 1], "z": v[:, 2]}, f)
+        v = np.stack([v[:, 0], np.zeros(len(v), np.float32), v[:, 1]], 1)  # one 2.9 x 4.9 m wall in x-z
+        write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, f)
         n = len(v)
     elif kind == "cloud":
         v = np.random.default_rng(0).uniform(0, 2, (800, 3)).astype(np.float32)

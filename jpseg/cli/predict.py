@@ -77,8 +77,8 @@ def _shard(value: str | None) -> tuple[int, int] | None:
               "chunks: every vertex through the network.")  # fmt: skip
 @click.option("--batch-size", type=int, default=8, show_default=True, help="Network inputs per batch.")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--bf16", is_flag=True, help="bfloat16 point network (about 1.6x faster on AMX CPUs; "
-              "labels agree on ~99.5 % of vertices).")  # fmt: skip
+@click.option("--bf16", is_flag=True, help="bfloat16 point network (faster for wide networks on AMX CPUs "
+              "and GPUs; labels agree with float32 on ~99.5 % of vertices).")  # fmt: skip
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option(
     "--up", type=click.Choice(UP_AXES), default="z", show_default=True, help="Up axis of bare meshes."
