@@ -4,7 +4,8 @@ For each preset (all inputs on: normals, scene encoder, 256-d image features): t
 one window with its scene sample (batch 1, inference), the share of it spent in the point ops
 (FPS, ball query, 3-NN search), and one training step (forward, backward, Adam) at batch 1;
 the network's FLOP count and the achieved GFLOP/s overall and in the MLP work (forward time minus
-point ops), next to a plain float32 and bfloat16 matmul measured in the same run. Then bf16
+point ops), next to plain float32 and bfloat16 matmuls measured in the same run (a square one, and one
+of a typical layer's shape). Then bf16
 autocast: speed and agreement with float32.
 
     .venv/bin/python benchmarks/model_speed.py [--presets lite,paper,original] [--reps 2]
@@ -56,16 +57,18 @@ class OpTimer:
             setattr(ops, name, fn)
 
 
-def matmul_gflops(dtype: torch.dtype, n: int = 2048, reps: int = 3) -> float:
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    out = torch.empty(n, n, dtype=dtype)
+def matmul_gflops(dtype: torch.dtype, n: int = 2048, reps: int = 3, rows: int | None = None) -> float:
+    """GFLOP/s of a (rows × n) @ (n × n) matmul (rows = n: a square one)."""
+    rows = rows or n
+    a, b = torch.randn(rows, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    out = torch.empty(rows, n, dtype=dtype)
     torch.matmul(a, b, out=out)
     times = []
     for _ in range(reps):
         t = time.perf_counter()
         torch.matmul(a, b, out=out)
         times.append(time.perf_counter() - t)
-    return 2 * n**3 / statistics.median(times) / 1e9
+    return 2 * rows * n * n / statistics.median(times) / 1e9
 
 
 def inputs(cfg: network.JointNetConfig, batch: int = 1):
@@ -84,10 +87,13 @@ def main() -> None:
     s0 = steal()
     mm32 = matmul_gflops(torch.float32)
     mm16 = matmul_gflops(torch.bfloat16)
+    layer = matmul_gflops(torch.float32, n=256, rows=65536)  # the shape of a typical shared-MLP layer
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; matmul 2048³: float32 {mm32:.0f} "
-          f"GFLOP/s, bfloat16 {mm16:.0f} GFLOP/s")  # fmt: skip
+          f"GFLOP/s, bfloat16 {mm16:.0f} GFLOP/s; float32 65536×256 @ 256×256 (a layer): {layer:.0f} GFLOP/s")  # fmt: skip
+    print("forward: the BatchNorm-folded inference copy, as jpseg predict runs it; step: training")
     print(f"{'preset':9s} {'params':>9s} {'GFLOP':>7s} {'fwd ms':>8s} {'ops %':>6s} {'GFLOP/s':>8s} "
-          f"{'MLP GFLOP/s':>11s} {'MLP/matmul':>10s} {'step ms':>8s} {'bf16 fwd ms':>11s} {'bf16 agree':>10s}")  # fmt: skip
+          f"{'MLP GFLOP/s':>11s} {'/2048³':>6s} {'/layer':>6s} {'step ms':>8s} {'bf16 fwd ms':>11s} "
+          f"{'bf16 agree':>10s}")  # fmt: skip
     for name in args.presets.split(","):
         cfg = network.preset(name)
         torch.manual_seed(0)
@@ -95,21 +101,21 @@ def main() -> None:
         flops = network.flop_count(cfg)
         params = network.parameter_counts(net)["total"]
         xyz, f, sx, sf = inputs(cfg)
-        net.eval()
+        fast = net.eval().folded()
         fwd, op_s = [], []
         with torch.no_grad():
-            net(xyz, f, sx, sf)
+            fast(xyz, f, sx, sf)
             for _ in range(args.reps):
                 with OpTimer() as timer:
                     t = time.perf_counter()
-                    ref = net(xyz, f, sx, sf)
+                    ref = fast(xyz, f, sx, sf)
                     fwd.append(time.perf_counter() - t)
                 op_s.append(timer.seconds)
             bf = []
             for _ in range(args.reps):
                 t = time.perf_counter()
                 with torch.autocast("cpu", dtype=torch.bfloat16):
-                    out16 = net(xyz, f, sx, sf)
+                    out16 = fast(xyz, f, sx, sf)
                 bf.append(time.perf_counter() - t)
         agree = (out16.float().argmax(-1) == ref.argmax(-1)).float().mean().item()
         t_fwd, t_ops, t_bf = statistics.median(fwd), statistics.median(op_s), statistics.median(bf)
@@ -127,7 +133,7 @@ def main() -> None:
             steps.append(time.perf_counter() - t)
         mlp_rate = flops / max(t_fwd - t_ops, 1e-9) / 1e9
         print(f"{name:9s} {params:9,d} {flops / 1e9:7.2f} {t_fwd * 1e3:8.0f} {100 * t_ops / t_fwd:6.1f} "
-              f"{flops / t_fwd / 1e9:8.1f} {mlp_rate:11.1f} {mlp_rate / mm32:10.2f} "
+              f"{flops / t_fwd / 1e9:8.1f} {mlp_rate:11.1f} {mlp_rate / mm32:6.2f} {mlp_rate / layer:6.2f} "
               f"{statistics.median(steps) * 1e3:8.0f} {t_bf * 1e3:11.0f} {agree:10.4f}")  # fmt: skip
     s1 = steal()
     print(
