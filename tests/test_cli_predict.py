@@ -201,3 +201,24 @@ def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weigh
     assert len(read_labels(tmp_path / "predictions" / "scene1000_00.txt")) == n
     again = json.loads(run(*args).stdout)["scenes"][0]
     assert again["stages"]["render"]["reused"] and again["stages"]["backproject"]["skipped"]
+
+
+def test_colourless_mesh_through_the_image_branch_sees_grey_shading(tmp_path, full_weights):
+    import cv2
+
+    points, image = full_weights
+    mesh = tmp_path / "grey.ply"
+    n = room_mesh(mesh, colors=False)
+    res = run(mesh, "--out", tmp_path / "out", "--weights", points, "--image-weights", image,
+              "--view-size", "64x48", "--max-views", "3", "--json")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)["scenes"][0]
+    assert summary["uncovered_vertices"] == 0 and summary["inputs"]["image_features"]
+    assert len(read_labels(tmp_path / "out" / "predictions" / "grey.txt", n)) == n
+    # what the image network saw: headlight-shaded grey, no hue
+    views = sorted((tmp_path / "out" / "grey" / "views" / "synthetic" / "color").glob("*.jpg"))
+    assert len(views) == 3
+    rgb = cv2.imread(str(views[0])).astype(int)
+    hit = rgb.sum(axis=2) > 30
+    assert hit.mean() > 0.5 and np.abs(rgb[hit] - rgb[hit].mean(axis=1, keepdims=True)).max() <= 6
+    assert rgb[hit].std() > 2  # shaded, not flat
