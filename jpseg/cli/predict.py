@@ -69,7 +69,11 @@ def _shard(value: str | None) -> tuple[int, int] | None:
 @click.option("--window", type=float, default=1.5, show_default=True, help="Window core size (m).")
 @click.option("--stride", type=float, default=0.45, show_default=True, help="Window stride in x and y (m).")
 @click.option(
-    "--padding", type=float, default=0.5, show_default=True, help="Padding of the scene extent (m)."
+    "--padding",
+    type=float,
+    default=0.5,
+    show_default=True,
+    help="Padding of the scene extent (m; the paper's, the authors' code used 0.75).",
 )
 @click.option("--scene-samples", type=int, default=1, show_default=True, help="Scene samples, each voting.")
 @click.option("--cover", type=click.Choice(COVER_MODES), default="interpolate", show_default=True,
