@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.cli.common import common_options, console, data_root_option, print_json, reporter
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.train.common import choose_device
@@ -22,9 +22,7 @@ from jpseg.weights import BUNDLED_IMAGE, bundled_weights
 @click.option("--source", type=click.Choice(POSE_SOURCES), default="synthetic", show_default=True,
               help="Which rendered view set to use.")  # fmt: skip
 @click.option("--split", help="Back-project every scene of this split of --data-root.")
-@click.option(
-    "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
-)
+@data_root_option
 @click.option("--out", "out_root", type=click.Path(path_type=Path),
               help="Output root holding the views; features go beside them [$JPSEG_OUT].")  # fmt: skip
 @click.option("--labels", is_flag=True,

@@ -93,6 +93,12 @@ def common_options(func: Callable) -> Callable:
     return wrapper
 
 
+#: ``--data-root``, the same in every command that takes ``--split``.
+data_root_option = click.option(
+    "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
+)
+
+
 def training_scenes(val_split_help: str) -> Callable[[Callable], Callable]:
     """SCENES, ``--split``, ``--val``, ``--val-split`` and ``--data-root`` of the training commands."""
     options = [
@@ -102,11 +108,7 @@ def training_scenes(val_split_help: str) -> Callable[[Callable], Callable]:
             "--val", "val_paths", multiple=True, help="A validation scene (folder or mesh); repeatable."
         ),
         click.option("--val-split", help=val_split_help),
-        click.option(
-            "--data-root",
-            type=click.Path(path_type=Path),
-            help="Scene folders for splits [$JPSEG_DATA_ROOT].",
-        ),
+        data_root_option,
     ]
 
     def decorate(func: Callable) -> Callable:

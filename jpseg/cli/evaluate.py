@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.cli.common import common_options, console, data_root_option, print_json, reporter
 from jpseg.errors import InputError
 from jpseg.evaluate import RESULT_FILE, Evaluation, evaluate, official_report, prediction_files
 from jpseg.io.atomic import write_json, write_text
@@ -23,9 +23,7 @@ from jpseg.io.scannet import data_root_from, split_scenes
     "--gt", "gt_dir", type=click.Path(path_type=Path), help="Folder of ground-truth <scene>.txt files."
 )
 @click.option("--split", help="Take ground truth from the scenes of this split.")
-@click.option(
-    "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
-)
+@data_root_option
 @click.option(
     "--out",
     "out_root",

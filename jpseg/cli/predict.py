@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from jpseg.cli.common import common_options, console, print_json, reporter, size_option
+from jpseg.cli.common import common_options, console, data_root_option, print_json, reporter, size_option
 from jpseg.errors import InputError
 from jpseg.io.layout import output_root, predictions_dir
 from jpseg.io.scannet import data_root_from, resolve_scenes
@@ -39,9 +39,7 @@ def _shard(value: str | None) -> tuple[int, int] | None:
 
 @click.command("predict")
 @click.argument("paths", nargs=-1)
-@click.option(
-    "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
-)
+@data_root_option
 @click.option("--split", help="Predict every scene of this split (train, val, test).")
 @click.option(
     "--out", "out_root", type=click.Path(path_type=Path), help="Output root [$JPSEG_OUT, ./jpseg-out]."

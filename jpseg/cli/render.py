@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console, print_json, reporter, size_option
+from jpseg.cli.common import common_options, console, data_root_option, print_json, reporter, size_option
 from jpseg.errors import InputError
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
@@ -18,9 +18,7 @@ from jpseg.render.scene import RenderOptions, render_scene
 
 @click.command("render")
 @click.argument("scenes", nargs=-1)
-@click.option(
-    "--data-root", type=click.Path(path_type=Path), help="Scene folders for --split [$JPSEG_DATA_ROOT]."
-)
+@data_root_option
 @click.option("--split", help="Render every scene of this split of --data-root (train, val, test).")
 @click.option(
     "--poses",
