@@ -29,10 +29,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from model_speed import matmul_gflops  # noqa: E402
 from ops_speed import steal  # noqa: E402
 
+from jpseg.geometry import vertex_normals  # noqa: E402
 from jpseg.io.scannet import scene_from_path  # noqa: E402
-from jpseg.points.data import vertex_normals  # noqa: E402
 from jpseg.points.network import JointNet, flop_count, preset  # noqa: E402
-from jpseg.predict import WindowSettings, plan_chunks, sliding_window  # noqa: E402
+from jpseg.points.window import WindowSettings, plan_chunks, sliding_window  # noqa: E402
 from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
 
 

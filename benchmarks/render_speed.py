@@ -33,8 +33,8 @@ from jpseg.render.cameras import scan_camera, stored_pose, synthetic_poses
 from jpseg.render.coverage import VertexMarker, greedy_coverage, score_candidates
 from jpseg.render.images import Shader
 from jpseg.render.raycast import RayCaster, pinhole_rays
-from jpseg.render.scene import RenderOptions, render_scene
 from jpseg.render.views import write_view
+from jpseg.stages.render import RenderOptions, render_scene
 
 
 def pick_scene(target: int = 150_000) -> tuple[SceneRef, Path]:

@@ -11,24 +11,22 @@ import torch
 import torch.nn.functional as F
 from click.testing import CliRunner
 
-from jpseg.backproject import (
-    BackprojectOptions,
+from jpseg.cli.main import cli
+from jpseg.errors import InputError
+from jpseg.image.accumulate import (
     VertexAccumulator,
     axis_taps,
-    backproject_scene,
     dense_view_sums,
     gram_coefficients,
-    labels_from_probs,
     padded_features,
     pixel_norms,
 )
-from jpseg.cli.main import cli
-from jpseg.errors import InputError
 from jpseg.image.network import NetworkConfig, build_network
 from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
 from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.render.raycast import RayCaster
+from jpseg.stages.backproject import BackprojectOptions, backproject_scene, labels_from_probs
 from jpseg.weights import save_weights
 
 W, H = 16, 12

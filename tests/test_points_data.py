@@ -11,6 +11,7 @@ import pytest
 
 from jpseg.classes import IGNORE_INDEX, nyu40_to_index
 from jpseg.errors import InputError
+from jpseg.geometry import vertex_normals
 from jpseg.io.layout import features_dir
 from jpseg.io.mesh import write_labelled_ply, write_ply
 from jpseg.io.scannet import MESH_SUFFIX, scene_from_path
@@ -86,14 +87,14 @@ def test_vertex_normals_area_weighted_and_nan_safe():
     # two triangles sharing vertex 0: a big one in the z=0 plane, a small one in the x=0 plane
     v = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0, 0.1, 0], [0, 0, 0.1], [5, 5, 5]], np.float32)
     f = np.array([[0, 1, 2], [0, 3, 4], [5, 5, 5]])  # the last face is degenerate
-    n = data.vertex_normals(v, f)
+    n = vertex_normals(v, f)
     # vertex 0: cross products (0,0,4) and (0.01,0,0) → normalised (0.0025, 0, 1)
     expected = np.array([0.01, 0, 4.0]) / np.linalg.norm([0.01, 0, 4.0])
     np.testing.assert_allclose(n[0], expected, rtol=1e-6)
     np.testing.assert_allclose(n[1], [0, 0, 1])
     np.testing.assert_allclose(n[3], [1, 0, 0])
     assert (n[5] == 0).all() and np.isfinite(n).all()
-    assert (data.vertex_normals(v, np.zeros((0, 3))) == 0).all()  # a point cloud
+    assert (vertex_normals(v, np.zeros((0, 3))) == 0).all()  # a point cloud
 
 
 def test_load_scene_normals_point_into_the_room(tmp_path):

@@ -8,7 +8,7 @@ import torch
 
 from jpseg.points.data import box_points
 from jpseg.points.network import JointNet, preset
-from jpseg.predict import WindowSettings, plan_chunks, sliding_window, window_corners, window_points
+from jpseg.points.window import WindowSettings, plan_chunks, sliding_window, window_corners, window_points
 
 
 def test_window_corners_cover_the_padded_extent():
@@ -98,7 +98,7 @@ def test_bf16_windows_are_close_to_float32():
 
 
 def test_uncovered_vertices_take_the_nearest_label():
-    from jpseg.predict import WindowScores
+    from jpseg.points.window import WindowScores
 
     scores = np.zeros((3, 20), np.float32)
     scores[0, 4] = 1

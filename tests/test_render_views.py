@@ -23,8 +23,8 @@ from jpseg.render.coverage import greedy_coverage
 from jpseg.render.images import Shader, depth_mm
 from jpseg.render.preview import preview_camera, render_preview
 from jpseg.render.raycast import RayCaster, pinhole_rays
-from jpseg.render.scene import RenderOptions, render_scene
 from jpseg.render.views import read_view_set
+from jpseg.stages.render import RenderOptions, render_scene
 
 ALIGN = np.array([[0.0, -1.0, 0.0, 4.0], [1.0, 0.0, 0.0, -1.0], [0.0, 0.0, 1.0, 0.2], [0.0, 0.0, 0.0, 1.0]])
 K640 = np.array([[577.87, 0.0, 319.5], [0.0, 577.87, 239.5], [0.0, 0.0, 1.0]])
@@ -396,7 +396,7 @@ def test_interrupted_render_resumes(tmp_path, monkeypatch):
         calls.append(name)
         real(directory, name, *args, **kwargs)
 
-    import jpseg.render.scene as stage
+    import jpseg.stages.render as stage
 
     monkeypatch.setattr(stage, "write_view", failing)
     with pytest.raises(KeyboardInterrupt):
@@ -489,7 +489,7 @@ def test_rerun_through_another_spelling_of_the_path_is_skipped(tmp_path):
     from conftest import write_scannet_scene
 
     from jpseg.io.scannet import scene_from_path
-    from jpseg.render.scene import RenderOptions, render_scene
+    from jpseg.stages.render import RenderOptions, render_scene
 
     labels = np.array([1] * 40 + [2] * 41)
     write_scannet_scene(tmp_path / "data", "scene0000_00", labels)

@@ -50,7 +50,7 @@ def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: s
     Writes OUT/<scene>/features/<source>/{features.npy (N x 256 float16, unit rows, zero where no view
     saw the vertex), probs.npy, counts.npy, features.json}.
     """
-    from jpseg.backproject import BackprojectOptions, backproject_scene
+    from jpseg.stages.backproject import BackprojectOptions, backproject_scene
 
     if not scenes and not split:
         raise click.UsageError("give SCENE... or --split")

@@ -9,18 +9,18 @@ import click
 
 from jpseg.cli.common import common_options, console, data_root_option, print_json, reporter, size_option
 from jpseg.errors import InputError
+from jpseg.geometry import UP_AXES
 from jpseg.io.layout import output_root, predictions_dir
 from jpseg.io.scannet import data_root_from, resolve_scenes
-from jpseg.pipeline import (
-    UP_AXES,
+from jpseg.points.window import COVER_MODES, WindowSettings
+from jpseg.stages.predict import (
     PredictOptions,
     check_options,
     load_point_network,
     predict_scene,
     prediction_done,
 )  # fmt: skip
-from jpseg.predict import COVER_MODES, WindowSettings
-from jpseg.render.scene import RenderOptions
+from jpseg.stages.render import RenderOptions
 from jpseg.train.common import choose_device
 from jpseg.weights import BUNDLED_IMAGE, BUNDLED_POINTS, bundled_weights
 

@@ -13,7 +13,7 @@ from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.render.cameras import HEIGHT, WIDTH
 from jpseg.render.images import SHADINGS
-from jpseg.render.scene import RenderOptions, render_scene
+from jpseg.stages.render import RenderOptions, render_scene
 
 
 @click.command("render")

@@ -20,30 +20,12 @@ import torch
 
 from jpseg.classes import IGNORE_INDEX, NUM_CLASSES, nyu40_to_index
 from jpseg.errors import InputError
+from jpseg.geometry import vertex_normals
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef
 from jpseg.points.network import JointNetConfig
 
 FEATURES_FILE = "features.npy"
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (N, 3) float32: each face adds its cross product (twice its
-    area times its unit normal) to its three vertices, then each sum is normalised. Degenerate
-    faces add nothing; a vertex with no usable face (or a point cloud) gets (0, 0, 0), never NaN.
-    (The original weighted by squared area and could produce NaN.)"""
-    v = np.asarray(vertices, np.float64)
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
-    acc = np.zeros_like(v)
-    if len(f):
-        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        cross[~np.isfinite(cross).all(axis=1)] = 0.0
-        for k in range(3):
-            for d in range(3):
-                acc[:, d] += np.bincount(f[:, k], weights=cross[:, d], minlength=len(v))
-    norm = np.linalg.norm(acc, axis=1, keepdims=True)
-    out = np.divide(acc, norm, out=np.zeros_like(acc), where=norm > 1e-20)
-    return out.astype(np.float32)
 
 
 @dataclass

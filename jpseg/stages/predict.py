@@ -14,23 +14,22 @@ from typing import Any
 import numpy as np
 import torch
 
-from jpseg.backproject import BackprojectOptions, backproject_scene
 from jpseg.classes import index_to_nyu40
 from jpseg.errors import InputError
+from jpseg.geometry import UP_AXES, orientation_warnings, vertex_normals
 from jpseg.io.atomic import write_json, write_npy
 from jpseg.io.benchmark import write_labels
 from jpseg.io.layout import features_dir, predictions_dir, scene_dir, views_dir
 from jpseg.io.mesh import Mesh, write_labelled_ply, write_ply
 from jpseg.io.scannet import SceneRef
-from jpseg.points.data import SceneArrays, read_features, vertex_normals
+from jpseg.points.data import SceneArrays, read_features
 from jpseg.points.network import JointNet, JointNetConfig
-from jpseg.predict import WindowSettings, sliding_window
+from jpseg.points.window import WindowSettings, sliding_window
 from jpseg.progress import NULL, Reporter
-from jpseg.render.scene import RenderOptions, render_scene
 from jpseg.render.views import VIEWS_JSON
+from jpseg.stages.backproject import BackprojectOptions, backproject_scene
+from jpseg.stages.render import RenderOptions, render_scene
 from jpseg.weights import load_weights
-
-UP_AXES = ("z", "y")
 
 
 def load_point_network(path: str | Path, device: torch.device | str = "cpu") -> JointNet:
@@ -73,32 +72,6 @@ def prediction_done(root: Path, scene_id: str) -> bool:
     """True when a scene's predictions are complete (the JSON summary is written last)."""
     p = prediction_paths(root, scene_id)
     return p["json"].is_file() and p["txt"].is_file() and p["ply"].is_file()
-
-
-def orientation_warnings(mesh: Mesh) -> list[str]:
-    """Hints that a bare mesh is not in metres with z up, as jpseg assumes."""
-    out = []
-    extent = mesh.vertices.max(0) - mesh.vertices.min(0)
-    if extent.max() > 100:
-        out.append(f"the mesh is {extent.max():.0f} units across: if it is in millimetres or centimetres, "
-                   "pass --scale 0.001 or --scale 0.01")  # fmt: skip
-    if len(mesh.faces) and _floor_area(mesh, 1) > _floor_area(mesh, 2):
-        out.append(
-            "the largest flat surface at the bottom faces along y, not z: if the mesh is y-up, pass --up y"
-        )
-    return out
-
-
-def _floor_area(mesh: Mesh, axis: int, band: float = 0.1) -> float:
-    """Area of faces lying within ``band`` of the mesh's minimum along ``axis`` with normals along it:
-    the floor, when ``axis`` points up."""
-    v = mesh.vertices.astype(np.float64)
-    tri = v[mesh.faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = np.linalg.norm(cross, axis=1)
-    along = np.abs(cross[:, axis]) > 0.9 * np.maximum(area, 1e-20)
-    low = tri[:, :, axis].max(axis=1) < v[:, axis].min() + band
-    return float(area[along & low].sum() / 2)
 
 
 def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path) -> SceneRef:

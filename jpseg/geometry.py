@@ -1,0 +1,55 @@
+"""Mesh-level maths shared by the stages: vertex normals, the up axis and unit scale of a bare
+mesh, and hints that a mesh is not in jpseg's frame (metres, z up)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jpseg.io.mesh import Mesh
+
+UP_AXES = ("z", "y")
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (N, 3) float32: each face adds its cross product (twice its
+    area times its unit normal) to its three vertices, then each sum is normalised. Degenerate
+    faces add nothing; a vertex with no usable face (or a point cloud) gets (0, 0, 0), never NaN.
+    (The original weighted by squared area and could produce NaN.)"""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    acc = np.zeros_like(v)
+    if len(f):
+        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        cross[~np.isfinite(cross).all(axis=1)] = 0.0
+        for k in range(3):
+            for d in range(3):
+                acc[:, d] += np.bincount(f[:, k], weights=cross[:, d], minlength=len(v))
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    out = np.divide(acc, norm, out=np.zeros_like(acc), where=norm > 1e-20)
+    return out.astype(np.float32)
+
+
+def orientation_warnings(mesh: Mesh) -> list[str]:
+    """Hints that a bare mesh is not in metres with z up, as jpseg assumes."""
+    out = []
+    extent = mesh.vertices.max(0) - mesh.vertices.min(0)
+    if extent.max() > 100:
+        out.append(f"the mesh is {extent.max():.0f} units across: if it is in millimetres or centimetres, "
+                   "pass --scale 0.001 or --scale 0.01")  # fmt: skip
+    if len(mesh.faces) and _floor_area(mesh, 1) > _floor_area(mesh, 2):
+        out.append(
+            "the largest flat surface at the bottom faces along y, not z: if the mesh is y-up, pass --up y"
+        )
+    return out
+
+
+def _floor_area(mesh: Mesh, axis: int, band: float = 0.1) -> float:
+    """Area of faces lying within ``band`` of the mesh's minimum along ``axis`` with normals along it:
+    the floor, when ``axis`` points up."""
+    v = mesh.vertices.astype(np.float64)
+    tri = v[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.linalg.norm(cross, axis=1)
+    along = np.abs(cross[:, axis]) > 0.9 * np.maximum(area, 1e-20)
+    low = tri[:, :, axis].max(axis=1) < v[:, axis].min() + band
+    return float(area[along & low].sum() / 2)

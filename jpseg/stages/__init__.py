@@ -1,0 +1,1 @@
+"""Pipeline stages: each runs one step of the pipeline on one scene (render, backproject, predict, evaluate)."""
