@@ -17,6 +17,7 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +80,25 @@ def mean_iou(ious: Iterable[float]) -> float:
     return total / count if count else math.nan
 
 
+def summarize(confusion: np.ndarray) -> dict[str, Any]:
+    """The scores of a 41 x 41 confusion matrix, as ``jpseg eval`` and the training logs report them:
+    ``miou``, ``accuracy`` (over the counted vertices or pixels), ``mean_class_accuracy``, ``counted``
+    (how many had a benchmark ground-truth class), and per class name ``class_iou`` and
+    ``class_accuracy`` (None where undefined; the three means are NaN then)."""
+    scores = class_scores(confusion)
+    seen = confusion.astype(np.int64)[_IDS].sum(axis=1)  # ground truth of each class: tp + fn
+    acc = [s.tp / float(n) if n else math.nan for s, n in zip(scores, seen, strict=True)]
+    counted = int(seen.sum())
+    return {
+        "miou": mean_iou(s.iou for s in scores),
+        "accuracy": sum(s.tp for s in scores) / float(counted) if counted else math.nan,
+        "mean_class_accuracy": mean_iou(acc),
+        "counted": counted,
+        "class_iou": {s.name: _nan_to_none(s.iou) for s in scores},
+        "class_accuracy": {s.name: _nan_to_none(a) for s, a in zip(scores, acc, strict=True)},
+    }
+
+
 @dataclass
 class Evaluation:
     """The result of scoring a set of scenes."""
@@ -99,15 +119,12 @@ class Evaluation:
         return [s.name for s in self.scores if math.isnan(s.iou)]
 
     def to_json(self) -> dict:
-        scores = self.scores
-        seen = self.confusion.astype(np.int64)[_IDS].sum(axis=1)
-        tp = np.array([s.tp for s in scores])
-        acc = [float(t) / float(n) if n else math.nan for t, n in zip(tp, seen, strict=True)]
+        summary = summarize(self.confusion)
         return {
             "scenes": len(self.scenes),
-            "mean_iou": _nan_to_none(self.miou),
-            "accuracy": _nan_to_none(float(tp.sum()) / float(seen.sum()) if seen.sum() else math.nan),
-            "mean_class_accuracy": _nan_to_none(mean_iou(acc)),
+            "mean_iou": _nan_to_none(summary["miou"]),
+            "accuracy": _nan_to_none(summary["accuracy"]),
+            "mean_class_accuracy": _nan_to_none(summary["mean_class_accuracy"]),
             "classes": [
                 {
                     "nyu40_id": s.nyu40_id,
@@ -116,9 +133,9 @@ class Evaluation:
                     "tp": s.tp,
                     "fp": s.fp,
                     "fn": s.fn,
-                    "accuracy": _nan_to_none(a),
+                    "accuracy": summary["class_accuracy"][s.name],
                 }
-                for s, a in zip(scores, acc, strict=True)
+                for s in self.scores
             ],  # fmt: skip
             "absent_classes": self.absent_classes,
             "confusion_matrix": {

@@ -31,7 +31,7 @@ import torch.nn.functional as F
 
 from jpseg.classes import IGNORE_INDEX, index_to_nyu40
 from jpseg.errors import InputError
-from jpseg.evaluate import class_scores, confusion_matrix, mean_iou
+from jpseg.evaluate import confusion_matrix, summarize
 from jpseg.image.data import Augment, ImageSet
 from jpseg.image.network import DeepLab, NetworkConfig, build_network
 from jpseg.io.layout import views_dir
@@ -147,18 +147,7 @@ def evaluate_2d(model: DeepLab, images: ImageSet, device: torch.device, batch_si
             confusion += confusion_matrix(index_to_nyu40(lab[keep]), index_to_nyu40(pred[keep]))
             advance(len(idx))
     model.train(was_training)
-    return confusion_summary(confusion)
-
-
-def confusion_summary(confusion: np.ndarray) -> dict[str, Any]:
-    """mIoU, accuracy and per-class IoU of a 41×41 confusion matrix."""
-    scores = class_scores(confusion)
-    total = sum(s.tp + s.fn for s in scores)
-    return {
-        "miou": mean_iou(s.iou for s in scores),
-        "accuracy": sum(s.tp for s in scores) / total if total else math.nan,
-        "class_iou": {s.name: (None if math.isnan(s.iou) else s.iou) for s in scores},
-    }
+    return summarize(confusion)
 
 
 def majority_baseline(train: ImageSet, val: ImageSet) -> dict[str, Any]:
@@ -166,7 +155,7 @@ def majority_baseline(train: ImageSet, val: ImageSet) -> dict[str, Any]:
     majority = int(np.argmax(train.class_counts()))
     lab = val.labels[val.labels != IGNORE_INDEX]
     pred = np.full(lab.shape, majority)
-    out = confusion_summary(confusion_matrix(index_to_nyu40(lab), index_to_nyu40(pred)))
+    out = summarize(confusion_matrix(index_to_nyu40(lab), index_to_nyu40(pred)))
     out["class"] = int(index_to_nyu40(np.array([majority]))[0])
     return out
 
