@@ -186,19 +186,6 @@ def test_class_weights_formula():
     np.testing.assert_allclose(w[:3], [1 / np.log(1.95), 1 / np.log(1.45), 1 / np.log(1.2)], rtol=1e-6)
 
 
-def test_grid_windows_cover_the_scene(tmp_path):
-    ref = scene_from_path(write_room(tmp_path))
-    net = preset("lite", ablation="global", num_points=256)
-    scene = data.load_scene(ref, net)
-    windows = data.grid_windows(scene.xyz, net, np.random.default_rng(0), min_core=0.0)
-    extent = scene.xyz[:, :2].max(0) - scene.xyz[:, :2].min(0)
-    assert len(windows) == np.prod(np.ceil(extent / 1.5))  # ceil(4.0x / 1.5) × ceil(3.0x / 1.5)
-    cores = [set(w.points[w.core].tolist()) for w in windows]
-    for i in range(len(cores)):
-        for j in range(i):
-            assert not cores[i] & cores[j]  # non-overlapping cores
-
-
 def test_image_features_are_read_and_checked(tmp_path):
     ref = scene_from_path(write_room(tmp_path))
     net = preset("lite", ablation="full", image_feature_dim=8)

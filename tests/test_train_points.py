@@ -14,7 +14,10 @@ from test_points_data import write_room
 from test_points_network import tiny
 
 from jpseg.cli.main import cli
+from jpseg.errors import InputError
+from jpseg.io.layout import features_dir
 from jpseg.io.scannet import scene_from_path
+from jpseg.io.stamp import Stamp
 from jpseg.points.data import load_scene
 from jpseg.points.network import JointNet, JointNetConfig, preset
 from jpseg.train import points as tp
@@ -103,13 +106,11 @@ def test_resume_reproduces_the_uninterrupted_run(room, tmp_path):
     summary = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert summary["steps"] == 4 and summary["best_val_miou"] is not None
     # a finished folder is not silently overwritten
-    from jpseg.errors import InputError
-
     with pytest.raises(InputError, match="--resume"):
         tp.train_points(cfg, [room], [], tmp_path / "a")
 
 
-def test_evaluate_windows_perfect_model_scores_one(room):
+def test_validation_of_a_perfect_model_counts_every_annotated_vertex(room):
     cfg = tiny("global")
     scene = load_scene(room, cfg)
 
@@ -121,16 +122,37 @@ def test_evaluate_windows_perfect_model_scores_one(room):
 
             _, j = cKDTree(scene.xyz).query(xyz.reshape(-1, 3).numpy())
             lab = torch.from_numpy(scene.labels[j].astype(np.int64)).clamp_max(19).view(xyz.shape[:2])
-            return torch.nn.functional.one_hot(lab, 20).float()
+            return torch.nn.functional.one_hot(lab, 20).float() * 50
 
     oracle = Oracle(cfg)
-    res = tp.evaluate_windows(oracle, [scene], torch.device("cpu"))
+    res = tp.validate(oracle, [scene], torch.device("cpu"))
     assert oracle.training  # validation runs a folded copy; the training model stays in training mode
-    assert res["miou"] == pytest.approx(1.0) and res["accuracy"] == pytest.approx(1.0) and res["points"] > 0
-    # unannotated points (label 255) are left out, not scored
+    # every vertex is scored (not a sample); only the 3-NN interpolation of the windows' unsampled
+    # vertices (512 of ~1500 per window) blurs the class borders
+    assert res["counted"] == len(scene.xyz) and res["accuracy"] > 0.95 and res["miou"] > 0.9
+    # unannotated vertices are left out, not scored
     half = replace(scene, labels=np.where(scene.xyz[:, 0] < 2, 255, scene.labels).astype(np.uint8))
-    res_half = tp.evaluate_windows(Oracle(cfg), [half], torch.device("cpu"))
-    assert res_half["miou"] == pytest.approx(1.0) and 0 < res_half["points"] < res["points"]
+    res_half = tp.validate(Oracle(cfg), [half], torch.device("cpu"))
+    assert res_half["counted"] == int((scene.xyz[:, 0] >= 2).sum()) and res_half["accuracy"] > 0.95
+
+
+def test_validation_scores_what_predict_and_eval_report(room, tmp_path):
+    """best.safetensors is chosen on the number `jpseg eval` prints for `jpseg predict`'s labels."""
+    cfg = replace(_cfg(), steps=8, lr=1e-2, val_every=8, checkpoint_every=8)
+    summary = tp.train_points(cfg, [room], [room], tmp_path / "run")
+    runner, out = CliRunner(), tmp_path / "out"
+    res = runner.invoke(cli, ["predict", str(room.folder), "--weights", str(tmp_path / "run" / "last.safetensors"),
+                              "--out", str(out), "-q"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    (room.folder.parent / "scannetv2_val.txt").write_text(f"{room.id}\n")
+    res = runner.invoke(cli, ["eval", "--split", "val", "--data-root", str(room.folder.parent), "--out", str(out),
+                              "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    report = json.loads(res.stdout)
+    val = summary["last_val"]
+    assert 0 < val["accuracy"] < 1  # a model that labels the scene neither trivially nor perfectly
+    assert (val["miou"], val["accuracy"]) == (report["mean_iou"], report["accuracy"])
+    assert val["class_iou"] == {c["name"]: c["iou"] for c in report["classes"]}
 
 
 def test_cli_summary_and_errors(room, tmp_path):
@@ -174,3 +196,72 @@ def test_lite_overfits_one_generated_scene(room, tmp_path):
                                val_every=OVERFIT_STEPS, checkpoint_every=OVERFIT_STEPS)  # fmt: skip
     res = tp.train_points(cfg, [room], [room], tmp_path / "overfit")
     assert res["last_val"]["miou"] >= 0.9, res["last_val"]
+
+
+VIEWS = {"size": [320, 240], "max_views": 40, "coverage": 0.9, "shading": "lambert"}
+
+
+def _backprojected(out, ref, views=VIEWS, sha="ab" * 32):
+    """Hand-written back-projection outputs: features.npy and the stamp the backproject stage
+    writes next to it."""
+    folder = features_dir(out, ref.id, "synthetic")
+    folder.mkdir(parents=True, exist_ok=True)
+    n = ref.read_mesh().num_vertices
+    np.save(folder / "features.npy", np.random.default_rng(0).random((n, 5)).astype(np.float16))
+    Stamp("backproject", 3, settings={"source": "synthetic", "views": views},
+          weights={"image": {"name": "image.safetensors", "path": "/x/image.safetensors", "sha256": sha}}
+          ).write(folder)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def rooms(tmp_path_factory):
+    """Two more rooms in a generated data set's layout (``<root>/scans/<id>/``, ``<root>/synth.json``)."""
+    root = tmp_path_factory.mktemp("synth")
+    refs = [scene_from_path(write_room(root / "scans", f"scene100{i}_00", step=0.2, seed=i)) for i in (1, 2)]
+    entry = {"settings": {"generator": 7, "seed": 0}, "sceneType": "Bedroom / Hotel"}
+    (root / "synth.json").write_text(json.dumps({"scenes": {refs[0].id: entry, refs[1].id: entry}}))
+    return refs
+
+
+def test_weights_record_the_pipeline_of_their_features(rooms, tmp_path):
+    out = tmp_path / "out"
+    for ref in rooms:
+        _backprojected(out, ref)
+    cfg = replace(_cfg(), network=tiny("full"), steps=1)
+    tp.train_points(cfg, rooms[:1], rooms[1:], tmp_path / "run", out)
+    _, meta = load_weights(tmp_path / "run" / "last.safetensors", "points")
+    assert meta["training"]["pipeline"] == {
+        "source": "synthetic",
+        "views": VIEWS,
+        "image_weights": {"name": "image.safetensors", "sha256": "ab" * 32},
+        "features": {"version": 3},
+        "generator": 7,
+        "train_scenes": ["scene1001_00"],
+        "val_scenes": ["scene1002_00"],
+    }
+    # without image features no stamp is needed; real scans (no synth.json) have no generator
+    cfg = replace(_cfg(), steps=1)
+    tp.train_points(cfg, [room_ref := scene_from_path(write_room(tmp_path / "real"))], [], tmp_path / "g")
+    _, meta = load_weights(tmp_path / "g" / "last.safetensors", "points")
+    assert meta["training"]["pipeline"] == {"source": None, "views": None, "image_weights": None, "features": None,
+                                            "generator": None, "train_scenes": [room_ref.id], "val_scenes": []}  # fmt: skip
+
+
+def test_scenes_whose_features_differ_or_lack_a_stamp_are_refused(rooms, tmp_path):
+    cfg = replace(_cfg(), network=tiny("full"), steps=1)
+    out = tmp_path / "out"
+    _backprojected(out, rooms[0])
+    _backprojected(out, rooms[1], views={**VIEWS, "size": [640, 480]})
+    with pytest.raises(InputError) as err:
+        tp.train_points(cfg, rooms, [], tmp_path / "a", out)
+    msg = str(err.value)
+    assert "scene1002_00" in msg and "scene1001_00" in msg and "views.size 320x240 -> 640x480" in msg
+    assert "\n" not in msg and not (tmp_path / "a" / "last.safetensors").exists()
+    _backprojected(out, rooms[1], sha="cd" * 32)
+    with pytest.raises(InputError, match="scene1002_00.*image_weights.sha256 abab.* -> cdcd"):
+        tp.train_points(cfg, rooms, [], tmp_path / "b", out)
+    (
+        features_dir(out, rooms[1].id, "synthetic") / "stamp.json"
+    ).unlink()  # features by hand or an older jpseg
+    with pytest.raises(InputError, match="scene1002_00.*no back-projection stamp.*`jpseg backproject` again"):
+        tp.train_points(cfg, rooms, [], tmp_path / "c", out)

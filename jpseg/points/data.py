@@ -1,5 +1,5 @@
-"""Training data of the joint network: per-scene arrays, sub-volume and scene samples, windows for
-validation, and class weights.
+"""Training data of the joint network: per-scene arrays, sub-volume and scene samples, and class
+weights.
 
 A training sample follows the authors' code (``scannet_dataset.py``): the whole scene is rotated
 about z by a random angle; a 1.5 × 1.5 m column over the full scene height around a random vertex
@@ -222,40 +222,3 @@ def collate(samples: list[Sample], device: torch.device | str = "cpu") -> dict[s
         return torch.from_numpy(np.stack([getattr(s, name) for s in samples])).to(device)
 
     return {name: stack(name) for name in ("xyz", "feats", "labels", "weights", "scene_xyz", "scene_feats")}
-
-
-@dataclass
-class Window:
-    """A validation / inference window: point indices (with replacement) and their core mask."""
-
-    points: np.ndarray
-    core: np.ndarray
-
-
-def grid_windows(
-    xyz: np.ndarray, net: JointNetConfig, rng: np.random.Generator, block: float = 1.5, margin: float = 0.2,
-    stride: float | None = None, min_core: float = 0.1,
-) -> list[Window]:  # fmt: skip
-    """Windows over a scene on an xy grid from the scene's minimum corner: each core is
-    ``block`` wide (steps of ``stride``, default ``block``, i.e. non-overlapping cores that cover
-    the whole scene), widened by ``margin``; ``num_points`` are drawn with replacement from the
-    widened box. Windows with fewer than ``min_core × num_points`` core points are skipped (the
-    original's 819.2 of 8192)."""
-    stride = stride or block
-    lo, hi = xyz[:, :2].min(0), xyz[:, :2].max(0)
-    steps = [np.arange(lo[a], max(hi[a] - block, lo[a]) + stride * 0.999, stride) for a in range(2)]
-    boxes = [
-        box_points(xyz, np.array([x0, y0]) + block / 2, block / 2, margin)
-        for x0 in steps[0]
-        for y0 in steps[1]
-    ]
-    cores = np.array([m.sum() for _, m in boxes])
-    keep = np.flatnonzero(cores >= min_core * net.num_points)
-    if not len(keep):  # a scene too small or sparse for the rule: its fullest window
-        keep = [int(cores.argmax())]
-    out = []
-    for i in keep:
-        idx, mask = boxes[i]
-        pick = rng.integers(len(idx), size=net.num_points)
-        out.append(Window(idx[pick], mask[pick]))
-    return out

@@ -4,6 +4,8 @@ best/last weights.
 A run folder holds ``resume.pt`` (model, optimiser, scheduler, step, epoch, RNG: everything that
 ``--resume`` needs), ``last.safetensors`` and ``best.safetensors`` (jpseg weights files),
 ``log.csv`` (one row per logged step) and ``summary.json``.
+
+Under torchrun every process runs the loop; the helpers below are no-ops in a single process.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import csv
 import io
 import json
 import math
+import os
 import random
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +48,70 @@ def choose_device(option: str | None = None) -> torch.device:
     elif device.type != "cpu":
         raise InputError(f"--device {option!r}: use cpu, cuda, cuda:N or auto")
     return device
+
+
+def distributed() -> tuple[int, int, bool]:
+    """(rank, world size, whether this call started torch.distributed): under torchrun it
+    initialises the process group (NCCL on CUDA, else Gloo) unless the caller already has."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 0, 1, False
+    import torch.distributed as dist
+
+    started = not dist.is_initialized()
+    if started:
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist.get_rank(), world, started
+
+
+def end_distributed() -> None:
+    """Wait for every process (rank 0 writes the last files), then close the process group, so
+    that no process exits while a peer still talks to it."""
+    import torch.distributed as dist
+
+    dist.barrier()
+    dist.destroy_process_group()
+
+
+def _world() -> int:
+    import torch.distributed as dist
+
+    return dist.get_world_size() if dist.is_available() and dist.is_initialized() else 1
+
+
+def mean_over_ranks(value: torch.Tensor) -> float:
+    """A scalar averaged over all processes (for the log), or this process's value."""
+    world = _world()
+    if world > 1:
+        import torch.distributed as dist
+
+        value = value.clone()
+        dist.all_reduce(value)
+        value /= world
+    return float(value)
+
+
+def sum_over_ranks(counts: np.ndarray, device: torch.device) -> np.ndarray:
+    """Integer counts (a confusion matrix) summed over all processes, or ``counts`` themselves."""
+    if _world() == 1:
+        return counts
+    import torch.distributed as dist
+
+    total = torch.from_numpy(counts.astype(np.int64)).to(device)  # NCCL reduces CUDA tensors only
+    dist.all_reduce(total)
+    return total.cpu().numpy().astype(counts.dtype)
+
+
+def broadcast_buffers(model: torch.nn.Module) -> None:
+    """Copy rank 0's buffers (BatchNorm running statistics) to every process. DDP does so before
+    each forward, but each process then updates them from its own batch: after this call every
+    process holds the model that rank 0 saves and validates the same network."""
+    if _world() == 1:
+        return
+    import torch.distributed as dist
+
+    for b in _unwrap(model).buffers():
+        dist.broadcast(b, 0)
 
 
 def seed_everything(seed: int) -> np.random.Generator:

@@ -11,15 +11,17 @@ Determinism: sample ``g`` of the run (``g = step·B·world + rank·B + b``) is c
 training scenes assigns to it, so data never depends on what ran before; dropout draws from the
 torch RNG, which checkpoints capture. A resumed run therefore reproduces the uninterrupted one.
 
-Validation (every ``val_every`` steps and at the end) is a windowed estimate: each val scene is
-cut into non-overlapping 1.5 m windows (plus the 0.2 m margin) covering the whole scene, each
-resampled to ``num_points`` points with one fixed 16384-point scene sample per scene (fixed
-seed), and the confusion matrix counts the sampled core points (the original's val.py metric,
-but over every window instead of every other one). The best val mIoU keeps ``best.safetensors``.
+Validation (every ``val_every`` steps and at the end) labels each whole val scene exactly as
+``jpseg predict`` does (:func:`jpseg.points.window.sliding_window` with the default
+``WindowSettings``, uncovered vertices filled by ``WindowScores.labels``) and scores every vertex
+as ``jpseg eval`` does (:mod:`jpseg.evaluate`): the best val mIoU keeps ``best.safetensors``.
 
 Multi-GPU / multi-node: launch with ``torchrun --nproc-per-node N -m jpseg train points ...``;
 each process trains on its own slice of every step's samples under DistributedDataParallel
-(NCCL on CUDA, Gloo on CPU), and only rank 0 validates and writes files.
+(NCCL on CUDA, Gloo on CPU). Every process validates its share of the val scenes (scene
+``r``, ``r + N``, ...) with rank 0's BatchNorm statistics, and the confusion matrices are summed
+over the processes, so no process waits in a collective while another validates; only rank 0
+writes files.
 """
 
 from __future__ import annotations
@@ -38,21 +40,30 @@ import torch.nn.functional as F
 
 from jpseg.classes import IGNORE_INDEX, index_to_nyu40
 from jpseg.errors import InputError
-from jpseg.evaluate import class_scores, confusion_matrix, mean_iou
+from jpseg.evaluate import SIZE, confusion_matrix, summarize
 from jpseg.io.scannet import SceneRef
 from jpseg.points.data import (
     SampleConfig,
     SceneArrays,
     class_weights,
     collate,
-    grid_windows,
     label_counts,
     load_scene,
     make_sample,
 )
 from jpseg.points.network import JointNet, JointNetConfig
+from jpseg.points.window import WindowSettings, sliding_window
 from jpseg.progress import NULL, Reporter
-from jpseg.train.common import RunDir, seed_everything
+from jpseg.train.common import (
+    RunDir,
+    broadcast_buffers,
+    distributed,
+    end_distributed,
+    mean_over_ranks,
+    seed_everything,
+    sum_over_ranks,
+)
+from jpseg.train.pipeline import training_pipeline
 
 LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_accuracy"]
 BN_DECAY_STEP = 2000
@@ -138,77 +149,26 @@ def weighted_loss(logits: torch.Tensor, labels: torch.Tensor, weights: torch.Ten
     return (ce * w).sum() / (w > 0).sum().clamp_min(1)
 
 
-@torch.no_grad()
-def evaluate_windows(
-    model: JointNet, scenes: list[SceneArrays], device: torch.device, seed: int = 0, batch_size: int = 6,
-    bf16: bool = False, reporter: Reporter = NULL,
-) -> dict[str, float]:  # fmt: skip
-    """Windowed val estimate (module docstring): ``{"miou", "accuracy", "points"}``."""
-    net = model.config
-    model = model.folded()  # an eval-mode copy: the training model is left as it is
-    conf = None
+def validate(model: JointNet, scenes: list[SceneArrays], device: torch.device,
+             reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
+    """Label every vertex of each scene as ``jpseg predict`` does and score it as ``jpseg eval``
+    does (unannotated vertices do not count): :func:`jpseg.evaluate.summarize` of the confusion
+    matrix summed over all processes (each passes its share of the val scenes)."""
+    confusion = np.zeros((SIZE, SIZE), np.uint64)
     with reporter.task("validating", total=len(scenes)) as advance:
-        for k, scene in enumerate(scenes):
-            rng = np.random.default_rng([seed, 2, k])
-            windows = grid_windows(scene.xyz, net, rng)
-            encoding = None
-            if net.use_scene:
-                spts = rng.integers(len(scene.xyz), size=net.scene_points)
-                sx = torch.from_numpy(scene.xyz[spts])[None].to(device)
-                sf = torch.from_numpy(scene.point_features(spts, net))[None].to(device)
-                with _autocast(device, bf16):
-                    encoding = model.encode_scene(sx, sf)
-            for s in range(0, len(windows), batch_size):
-                chunk = windows[s : s + batch_size]
-                pts = np.stack([w.points for w in chunk])
-                xyz = torch.from_numpy(scene.xyz[pts]).to(device)
-                feats = torch.from_numpy(np.stack([scene.point_features(w.points, net) for w in chunk])).to(
-                    device
-                )
-                with _autocast(device, bf16):
-                    pred = model.forward_window(xyz, feats, encoding).argmax(-1).cpu().numpy()
-                core = np.stack([w.core for w in chunk])
-                lab = scene.labels[pts[core]]
-                keep = lab != IGNORE_INDEX  # unannotated points do not count (as in ScanNet's evaluator)
-                c = confusion_matrix(index_to_nyu40(lab[keep]), index_to_nyu40(pred[core][keep]))
-                conf = c if conf is None else conf + c
+        for scene in scenes:
+            feats = scene.point_features(np.arange(len(scene.xyz)), model.config)
+            pred = sliding_window(model, scene.xyz, feats, WindowSettings(), device).labels(scene.xyz)
+            annotated = scene.labels != IGNORE_INDEX
+            confusion += confusion_matrix(
+                index_to_nyu40(scene.labels[annotated]), index_to_nyu40(pred[annotated])
+            )
             advance()
-    if conf is None:
-        return {"miou": math.nan, "accuracy": math.nan, "points": 0}
-    scores = class_scores(conf)
-    total = sum(s.tp + s.fn for s in scores)
-    return {
-        "miou": mean_iou(s.iou for s in scores),
-        "accuracy": sum(s.tp for s in scores) / total if total else math.nan,
-        "points": int(total),
-    }
+    return summarize(sum_over_ranks(confusion, device))
 
 
 def _autocast(device: torch.device, bf16: bool):
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=bf16)
-
-
-def _distributed() -> tuple[int, int]:
-    """(rank, world size), initialising torch.distributed under torchrun."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return 0, 1
-    import torch.distributed as dist
-
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    return dist.get_rank(), world
-
-
-def _mean_over_ranks(value: torch.Tensor, world: int) -> float:
-    """The loss averaged over all processes (for the log), or this process's loss."""
-    if world > 1:
-        import torch.distributed as dist
-
-        value = value.clone()
-        dist.all_reduce(value)
-        value /= world
-    return float(value)
 
 
 def load_scenes(refs: list[SceneRef], net: JointNetConfig, out_root: Path | None, source: str,
@@ -231,15 +191,14 @@ def train_points(
     if not train_refs:
         raise InputError("no training scenes", run_dir)
     device = torch.device(device)
-    rank, world = _distributed()
+    rank, world, started = distributed()
     if world > 1 and device.type == "cuda":
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
     generator = seed_everything(cfg.seed + rank)
     train = load_scenes(train_refs, cfg.network, out_root, cfg.source, reporter, "training")
-    val = (
-        load_scenes(val_refs, cfg.network, out_root, cfg.source, reporter, "validation") if rank == 0 else []
-    )
+    val = load_scenes(val_refs[rank::world], cfg.network, out_root, cfg.source, reporter, "validation")
+    pipeline = training_pipeline(train_refs, val_refs, out_root, cfg.source, cfg.network.use_image_features)
     weights = class_weights(label_counts(train))
     stream = SampleStream(train, cfg, weights)
     total = total_steps(cfg, len(train), world)
@@ -255,8 +214,7 @@ def train_points(
             model, device_ids=[device.index] if device.type == "cuda" else None
         )
     log = run.log(LOG_FIELDS, resume_step=state.step if resume else None) if rank == 0 else None
-    training_info = {"class_weights": [float(w) for w in weights], "train_scenes": [s.scene_id for s in train],
-                     "val_scenes": [s.scene_id for s in val]}  # fmt: skip
+    training_info = {"class_weights": [float(w) for w in weights], "pipeline": pipeline}
     last_val: dict[str, float] = state.extra.get("last_val", {})
     losses: list[float] = []
     model.train()
@@ -277,18 +235,22 @@ def train_points(
             scheduler.step()
             state.step += 1
             state.epoch = state.step * cfg.batch_size * world // len(train)
-            loss_value = _mean_over_ranks(loss.detach(), world)
+            loss_value = mean_over_ranks(loss.detach())
             losses.append(loss_value)
             advance(loss=loss_value)
-            if rank != 0:
-                continue
             row: dict[str, Any] = {}
-            if val and (state.step % cfg.val_every == 0 or state.step == total):
-                last_val = evaluate_windows(model, val, device, cfg.seed, cfg.batch_size, cfg.bf16)
+            if val_refs and (state.step % cfg.val_every == 0 or state.step == total):
+                broadcast_buffers(model)  # every process validates (and rank 0 saves) rank 0's network
+                last_val = validate(model, val, device)
                 row = {"val_miou": last_val["miou"], "val_accuracy": last_val["accuracy"]}
                 if last_val["miou"] > state.best_score:
                     state.best_score = last_val["miou"]
-                    run.save_weights("best", model, {**training_info, "step": state.step, "val": last_val})
+                    if rank == 0:
+                        run.save_weights(
+                            "best", model, {**training_info, "step": state.step, "val": last_val}
+                        )
+            if rank != 0:
+                continue
             if row or state.step % cfg.log_every == 0 or state.step == total:
                 keep = (batch["weights"] > 0) & (batch["labels"] != IGNORE_INDEX)
                 acc = (logits.argmax(-1)[keep] == batch["labels"][keep]).float().mean()
@@ -297,6 +259,7 @@ def train_points(
             if state.step % cfg.checkpoint_every == 0 or state.step == total:
                 state.extra = {"last_val": last_val}
                 run.save_resume(model, optimizer, scheduler, state, generator)
+    broadcast_buffers(model)  # the final network is the same on every process
     summary: dict[str, Any] = {"steps": state.step, "epochs": state.epoch, "rank": rank,
                                "losses_this_session": losses}  # fmt: skip
     if rank == 0:
@@ -305,4 +268,6 @@ def train_points(
                         if math.isfinite(state.best_score) else None, "last_val": last_val,
                         "run_dir": str(run.path)})  # fmt: skip
         run.write_summary({k: v for k, v in summary.items() if k != "losses_this_session"})
+    if started:
+        end_distributed()
     return summary
