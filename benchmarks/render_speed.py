@@ -34,7 +34,8 @@ from jpseg.render.coverage import VertexMarker, greedy_coverage, score_candidate
 from jpseg.render.images import Shader
 from jpseg.render.raycast import RayCaster, pinhole_rays
 from jpseg.render.views import write_view
-from jpseg.stages.render import RenderOptions, render_scene
+from jpseg.render.options import RenderOptions
+from jpseg.stages.render import run as render_scene
 
 
 def pick_scene(target: int = 150_000) -> tuple[SceneRef, Path]:

@@ -16,3 +16,12 @@ class JpsegError(Exception):
 
 class InputError(JpsegError):
     """An input file is missing, unreadable or inconsistent."""
+
+
+class OptionError(JpsegError):
+    """A setting has a value that cannot work (the CLI reports it as a usage error, exit 2, naming
+    the option). ``option`` is the setting's command-line spelling, e.g. ``--max-views``."""
+
+    def __init__(self, option: str, message: str):
+        self.option = option
+        super().__init__(f"{option}: {message}")

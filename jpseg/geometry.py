@@ -4,10 +4,9 @@ mesh, and hints that a mesh is not in jpseg's frame (metres, z up)."""
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from jpseg.io.mesh import Mesh
-
-UP_AXES = ("z", "y")
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -53,3 +52,22 @@ def _floor_area(mesh: Mesh, axis: int, band: float = 0.1) -> float:
     along = np.abs(cross[:, axis]) > 0.9 * np.maximum(area, 1e-20)
     low = tri[:, :, axis].max(axis=1) < v[:, axis].min() + band
     return float(area[along & low].sum() / 2)
+
+
+def fill_uncovered(xyz: np.ndarray, labels: np.ndarray, covered: np.ndarray) -> np.ndarray:
+    """``labels`` with every vertex outside ``covered`` given its nearest covered vertex's label
+    (unchanged when all or none are covered)."""
+    labels = labels.copy()
+    if covered.any() and not covered.all():
+        _, nearest = cKDTree(xyz[covered]).query(xyz[~covered])
+        labels[~covered] = labels[covered][nearest]
+    return labels
+
+
+def to_metres_z_up(vertices: np.ndarray, up: str, scale: float) -> np.ndarray:
+    """Vertices (N, 3) of a mesh with ``up`` axis and unit ``scale`` in metres, z up (float64).
+    y-up (x, y, z) becomes (x, -z, y): a right-handed rotation about x."""
+    v = np.asarray(vertices, np.float64) * scale
+    if up == "y":
+        v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+    return v

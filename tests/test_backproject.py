@@ -26,7 +26,8 @@ from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
 from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.render.raycast import RayCaster
-from jpseg.stages.backproject import BackprojectOptions, backproject_scene, labels_from_probs
+from jpseg.stages.backproject import labels_from_probs, run
+from jpseg.stages.options import BackprojectOptions
 from jpseg.weights import save_weights
 
 W, H = 16, 12
@@ -190,8 +191,12 @@ def test_labels_from_probs_fill_unseen_vertices_from_the_nearest_seen_one() -> N
 
 def make_scene(tmp_path, views: bool = True):
     """A scene folder with the quad mesh and (optionally) a 2-view set under ``tmp_path/out``."""
+    from jpseg.io.layout import VIEWS_JSON
+    from jpseg.io.mesh import read_mesh
     from jpseg.render.images import ViewImages
-    from jpseg.render.views import FORMAT_VERSION, VIEWS_JSON, write_view
+    from jpseg.render.options import RenderOptions
+    from jpseg.render.views import FORMAT_VERSION, write_view
+    from jpseg.stages.render import render_stamp
 
     folder = tmp_path / "data" / "scene1000_00"
     folder.mkdir(parents=True)
@@ -214,6 +219,7 @@ def make_scene(tmp_path, views: bool = True):
         meta = {"format": FORMAT_VERSION, "scene_id": scene.id, "source": "synthetic", "num_vertices": len(v), "width": W,
                 "height": H, "intrinsic": K.tolist(), "label_images": False, "views": [{"name": n} for n in names]}  # fmt: skip
         (out / VIEWS_JSON).write_text(json.dumps(meta))
+        render_stamp(scene, read_mesh(mesh), RenderOptions(width=W, height=H)).write(out)
     return scene, root
 
 
@@ -230,7 +236,7 @@ def test_stage_writes_features_skips_reruns_and_labels(tmp_path) -> None:
     scene, root = make_scene(tmp_path)
     weights = tmp_path / "w.safetensors"
     make_weights(weights)
-    first = backproject_scene(scene, root, weights, BackprojectOptions(labels=True))
+    first = run(scene, root, BackprojectOptions(weights=weights, labels=True))
     out = features_dir(root, scene.id, "synthetic")
     feats = np.load(out / "features.npy")
     counts = np.load(out / "counts.npy")
@@ -246,9 +252,9 @@ def test_stage_writes_features_skips_reruns_and_labels(tmp_path) -> None:
     labels = (predictions_2d_dir(root) / "scene1000_00.txt").read_text().split()
     assert len(labels) == 8
     mtime = (out / "features.npy").stat().st_mtime_ns
-    again = backproject_scene(scene, root, weights, BackprojectOptions())
+    again = run(scene, root, BackprojectOptions(weights=weights))
     assert again.skipped and (out / "features.npy").stat().st_mtime_ns == mtime
-    forced = backproject_scene(scene, root, weights, BackprojectOptions(), force=True)
+    forced = run(scene, root, BackprojectOptions(weights=weights), force=True)
     assert not forced.skipped
     np.testing.assert_array_equal(np.load(out / "features.npy"), feats)
 
@@ -258,7 +264,7 @@ def test_scene_without_views_says_render_first(tmp_path) -> None:
     weights = tmp_path / "w.safetensors"
     make_weights(weights)
     with pytest.raises(InputError, match="jpseg render"):
-        backproject_scene(scene, root, weights)
+        run(scene, root, BackprojectOptions(weights=weights))
     result = CliRunner().invoke(cli, ["backproject", str(scene.folder), "--weights", str(weights),
                                       "--out", str(root)])  # fmt: skip
     assert result.exit_code == 1

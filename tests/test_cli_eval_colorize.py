@@ -41,9 +41,10 @@ def test_eval_gt_folder_writes_reports(gt_pred):
     assert (by_name["wall"]["tp"], by_name["wall"]["fn"]) == (12, 4) and by_name["wall"]["iou"] == 12 / 16
     assert by_name["floor"]["iou"] == 16 / 20 and by_name["bed"]["iou"] == 1.0
     assert by_name["sofa"]["iou"] is None and "sofa" in data["absent_classes"]
-    report = (pred / "semantic_label_evaluation.txt").read_text()
+    report = (pred.parent / "reports" / f"{pred.name}.txt").read_text()  # beside predictions/, not in it
     assert report.startswith("iou scores\nwall          (1 ): 0.750\n")
-    assert json.loads((pred / "semantic_label_evaluation.json").read_text())["mean_iou"] == data["mean_iou"]
+    assert json.loads((pred.parent / "reports" / f"{pred.name}.json").read_text())["mean_iou"] == data["mean_iou"]
+    assert sorted(p.name for p in pred.iterdir()) == ["scene0000_00.txt", "scene0001_00.txt"]
 
 
 def test_eval_bare_split_uses_environment(tmp_path, scene_labels):
@@ -64,7 +65,6 @@ def test_eval_bare_split_uses_environment(tmp_path, scene_labels):
         ("missing_gt", "has no ground-truth file"),
         ("count", "31 labels but the mesh has 30"),
         ("nonint", "line 3 is not an integer"),
-        ("split", "unknown split 'vall'"),
         ("nopred", "prediction folder does not exist"),
     ],
 )
@@ -77,8 +77,6 @@ def test_eval_errors_are_one_line_exit_1(gt_pred, setup, message, scene_labels):
         write_labels(pred / "scene0000_00.txt", np.append(scene_labels, 1))
     elif setup == "nonint":
         (pred / "scene0000_00.txt").write_text("1\n2\n3.0\n")
-    elif setup == "split":
-        args = ["eval", pred, "--split", "vall", "--data-root", gt]
     elif setup == "nopred":
         args = ["eval", pred / "nothing", "--gt", gt]
     res = run(*args)
@@ -86,11 +84,29 @@ def test_eval_errors_are_one_line_exit_1(gt_pred, setup, message, scene_labels):
     assert message in res.stderr and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
 
 
-@pytest.mark.parametrize("command", ["render", "backproject", "predict"])  # eval: above
+@pytest.mark.parametrize("command", ["render", "backproject", "predict", "eval"])
 def test_every_split_option_rejects_an_unknown_split_alike(gt_pred, command):
     res = run(command, "--data-root", gt_pred[0], "--split", "vall")
-    assert res.exit_code == 1, res.output
-    assert "unknown split 'vall'" in res.stderr and res.stderr.count("\n") == 1
+    assert res.exit_code == 2, res.output
+    assert "'--split'" in res.stderr and "unknown split 'vall'" in res.stderr and res.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["predict", "x.ply", "--batch-size", "0"], "--batch-size"),
+        (["predict", "x.ply", "--max-views", "0"], "--max-views"),
+        (["predict", "x.ply", "--scale", "-1"], "--scale"),
+        (["predict", "x.ply", "--stride", "0"], "--stride"),
+        (["render", "x.ply", "--max-views", "0"], "--max-views"),
+        (["render", "x.ply", "--view-size", "4x4"], "--view-size"),
+        (["backproject", "x.ply", "--batch-size", "0"], "--batch-size"),
+    ],
+)
+def test_bad_option_values_are_usage_errors_naming_the_option(args, option):
+    res = run(*args)
+    assert res.exit_code == 2, res.output
+    assert f"'{option}'" in res.stderr and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
 
 
 def test_eval_usage_error_is_exit_2(gt_pred):

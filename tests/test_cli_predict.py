@@ -14,7 +14,9 @@ import jpseg.cli.predict as predict_cli
 from jpseg.cli.main import cli
 from jpseg.io.benchmark import read_labels
 from jpseg.io.mesh import read_mesh, write_ply
+from jpseg.io.stamp import sha256
 from jpseg.points.network import JointNet, preset
+from jpseg.render.options import RenderOptions
 from jpseg.train.points import PointsTrainConfig
 from jpseg.weights import save_weights
 
@@ -107,7 +109,9 @@ def test_interrupted_run_resumes_with_continue(tmp_path, weights, scene_labels, 
         write_scannet_scene(root, f"scene100{i}_00", scene_labels, seed=i)
     (root / "scannetv2_val.txt").write_text("scene1000_00\nscene1001_00\nscene1002_00\n")
     out = tmp_path / "out"
-    real = predict_cli.predict_scene
+    from jpseg.stages import predict as predict_stage
+
+    real = predict_stage.run
     calls = []
 
     def interrupted(scene, *args, **kwargs):
@@ -116,7 +120,7 @@ def test_interrupted_run_resumes_with_continue(tmp_path, weights, scene_labels, 
             raise KeyboardInterrupt
         return real(scene, *args, **kwargs)
 
-    monkeypatch.setattr(predict_cli, "predict_scene", interrupted)
+    monkeypatch.setattr(predict_stage, "run", interrupted)
     res = run("--data-root", root, "--split", "val", "--out", out, "--weights", weights)
     assert res.exit_code == 130
     preds = out / "predictions"
@@ -126,7 +130,7 @@ def test_interrupted_run_resumes_with_continue(tmp_path, weights, scene_labels, 
         "scene1000_00_labels.ply",
     ]
     first = (preds / "scene1000_00.txt").stat().st_mtime_ns
-    monkeypatch.setattr(predict_cli, "predict_scene", real)
+    monkeypatch.setattr(predict_stage, "run", real)
     res = run(
         "--data-root", root, "--split", "val", "--out", out, "--weights", weights, "--continue", "--json"
     )
@@ -171,12 +175,15 @@ def full_weights(tmp_path_factory):
 
     torch.manual_seed(0)
     folder = tmp_path_factory.mktemp("wf")
-    cfg = PointsTrainConfig(network=preset("lite", ablation="full", num_points=256, scene_points=512))
-    save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict())
     icfg = ImageTrainConfig(image_size=[32, 24])
     save_weights(
         folder / "image.safetensors", build_network(icfg.network).state_dict(), "image", icfg.to_dict()
     )
+    cfg = PointsTrainConfig(network=preset("lite", ablation="full", num_points=256, scene_points=512))
+    pipeline = {"source": "synthetic", "views": RenderOptions(width=64, height=48, max_views=3).stamp_settings(),
+                "image_weights": {"name": "image.safetensors", "sha256": sha256(folder / "image.safetensors")}}  # fmt: skip
+    save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict(),
+                 {"pipeline": pipeline})  # fmt: skip
     return folder / "points.safetensors", folder / "image.safetensors"
 
 
@@ -186,8 +193,10 @@ def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weigh
 
     points, image = full_weights
     scene = Path(__file__).parent.parent / "examples" / "scene1000_00"
-    args = [scene, "--out", tmp_path, "--weights", points, "--image-weights", image, "--view-size", "64x48",
-            "--max-views", "3", "--source", source, "--json"]  # fmt: skip
+    # the view settings come from the point weights (64x48, 3 views); SfM views differ from them
+    args = [scene, "--out", tmp_path, "--weights", points, "--image-weights", image, "--source", source, "--json"]
+    if source == "sfm":
+        args.append("--allow-mismatch")
     res = run(*args)
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)["scenes"][0]
@@ -200,7 +209,7 @@ def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weigh
     assert feats.shape == (n, 256) and feats.dtype == np.float16
     assert len(read_labels(tmp_path / "predictions" / "scene1000_00.txt")) == n
     again = json.loads(run(*args).stdout)["scenes"][0]
-    assert again["stages"]["render"]["reused"] and again["stages"]["backproject"]["skipped"]
+    assert again["stages"]["render"]["skipped"] and again["stages"]["backproject"]["skipped"]
 
 
 def test_colourless_mesh_through_the_image_branch_sees_grey_shading(tmp_path, full_weights):

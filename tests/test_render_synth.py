@@ -8,9 +8,10 @@ import pytest
 
 from jpseg.io.mesh import read_mesh
 from jpseg.io.scannet import LABELS_SUFFIX, read_exported_poses, scene_from_path
+from jpseg.render.options import RenderOptions
 from jpseg.render.raycast import RayCaster
 from jpseg.render.views import read_view_set
-from jpseg.stages.render import RenderOptions, render_scene
+from jpseg.stages.render import run as render_scene
 from jpseg.synth.dataset import SynthSettings, generate_dataset
 
 

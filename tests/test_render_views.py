@@ -21,10 +21,11 @@ from jpseg.render import views as views_module
 from jpseg.render.cameras import look_at, scale_intrinsic, scan_camera, sfm_poses, synthetic_poses
 from jpseg.render.coverage import greedy_coverage
 from jpseg.render.images import Shader, depth_mm
+from jpseg.render.options import RenderOptions
 from jpseg.render.preview import preview_camera, render_preview
 from jpseg.render.raycast import RayCaster, pinhole_rays
 from jpseg.render.views import read_view_set
-from jpseg.stages.render import RenderOptions, render_scene
+from jpseg.stages.render import run as render_scene
 
 ALIGN = np.array([[0.0, -1.0, 0.0, 4.0], [1.0, 0.0, 0.0, -1.0], [0.0, 0.0, 1.0, 0.2], [0.0, 0.0, 0.0, 1.0]])
 K640 = np.array([[577.87, 0.0, 319.5], [0.0, 577.87, 239.5], [0.0, 0.0, 1.0]])
@@ -379,8 +380,12 @@ def test_rerun_skips_and_force_redoes(tmp_path):
     assert sorted(p.name for p in (first.dir / "color").iterdir()) == ["000000.jpg", "000001.jpg"]
     forced = render_scene(scene, out, RenderOptions(max_views=2, **SMALL), force=True)
     assert not forced.skipped and color.stat().st_mtime_ns != stamp
-    # A changed input (the mesh file) renders again without --force.
+    # A touched but unchanged mesh is the same input (content hash); a changed one renders again.
     scene.mesh_path.touch()
+    assert render_scene(scene, out, RenderOptions(max_views=2, **SMALL)).skipped
+    mesh = read_mesh(scene.mesh_path)
+    v = mesh.vertices + np.float32(0.001)
+    write_ply(scene.mesh_path, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, mesh.faces)
     assert not render_scene(scene, out, RenderOptions(max_views=2, **SMALL)).skipped
 
 
@@ -489,7 +494,8 @@ def test_rerun_through_another_spelling_of_the_path_is_skipped(tmp_path):
     from conftest import write_scannet_scene
 
     from jpseg.io.scannet import scene_from_path
-    from jpseg.stages.render import RenderOptions, render_scene
+    from jpseg.render.options import RenderOptions
+    from jpseg.stages.render import run as render_scene
 
     labels = np.array([1] * 40 + [2] * 41)
     write_scannet_scene(tmp_path / "data", "scene0000_00", labels)

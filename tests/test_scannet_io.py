@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import write_scannet_scene
 
-from jpseg.errors import InputError
+from jpseg.errors import InputError, OptionError
 from jpseg.io.scannet import (
     ground_truth_from_aggregation,
     label_map,
@@ -71,7 +71,7 @@ def test_scene_folder_ground_truth_meta_and_alignment(tmp_path, scene_labels):
 def test_splits_and_data_roots(tmp_path, scene_labels):
     val = read_split("val")
     assert len(val) == 312 and val[0].startswith("scene")
-    with pytest.raises(InputError, match="unknown split 'valid'"):
+    with pytest.raises(OptionError, match="unknown split 'valid'"):
         read_split("valid")
     write_scannet_scene(tmp_path / "scans", "scene1000_00", scene_labels)
     (tmp_path / "scannetv2_val.txt").write_text("scene1000_00\n")

@@ -311,9 +311,10 @@ def test_synthetic_views_cover_nearly_every_vertex(tmp_path: Path) -> None:
     """Only what a scanner saw is kept, so the paper's greedy synthetic views see >= 95 % of a
     scene's vertices (issue 4; this scene gave 88 % before the visibility step). Recounted from the
     written poses with a fresh ray caster."""
+    from jpseg.render.options import RenderOptions
     from jpseg.render.raycast import RayCaster
     from jpseg.render.views import read_view_set
-    from jpseg.stages.render import RenderOptions, render_scene
+    from jpseg.stages.render import run as render_scene
 
     generate_dataset(tmp_path / "data", SynthSettings(1, seed=0, spacing=0.06))
     scene = scene_from_path(tmp_path / "data" / "scene1000_00")

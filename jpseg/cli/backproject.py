@@ -2,16 +2,29 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console, data_root_option, print_json, reporter
+from jpseg.cli.common import (
+    common_options,
+    console,
+    data_root_option,
+    field_option,
+    for_each_scene,
+    print_json,
+    raise_failed,
+    reporter,
+    scene_id_option,
+    select_scenes,
+    shard_option,
+)
 from jpseg.io.layout import POSE_SOURCES, output_root
-from jpseg.io.scannet import data_root_from, resolve_scenes
-from jpseg.train.common import choose_device
-from jpseg.weights import BUNDLED_IMAGE, bundled_weights
+from jpseg.stages.options import BackprojectOptions
+
+B = BackprojectOptions
 
 
 @click.command("backproject")
@@ -19,57 +32,58 @@ from jpseg.weights import BUNDLED_IMAGE, bundled_weights
 @click.option(
     "--weights", type=click.Path(path_type=Path), help="Image-network weights [bundled demo weights]."
 )
-@click.option("--source", type=click.Choice(POSE_SOURCES), default="synthetic", show_default=True,
-              help="Which rendered view set to use.")  # fmt: skip
+@field_option(B, "source", "--source", type=click.Choice(POSE_SOURCES), help="Which rendered view set to use.")
 @click.option("--split", help="Back-project every scene of this split of --data-root.")
 @data_root_option
+@scene_id_option
 @click.option("--out", "out_root", type=click.Path(path_type=Path),
               help="Output root holding the views; features go beside them [$JPSEG_OUT].")  # fmt: skip
 @click.option("--labels", is_flag=True,
               help="Also write the 2D-only prediction (the paper's DeepLab baseline) to OUT/predictions-2d/.")  # fmt: skip
-@click.option(
-    "--batch-size", type=click.IntRange(1), default=8, show_default=True, help="Views per network batch."
-)
-@click.option(
-    "--threads", type=click.IntRange(0), default=0, show_default=True, help="Ray-casting threads (0 = all)."
-)
+@field_option(B, "batch_size", "--batch-size", type=int, help="Views per network batch.")
+@field_option(B, "threads", "--threads", type=int, help="Ray-casting threads (0 = all).")
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
+@shard_option
 @click.option("--force", is_flag=True, help="Redo scenes whose features are up to date.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @common_options
 def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: str | None, data_root: Path | None,
-            out_root: Path | None, labels: bool, batch_size: int, threads: int, device: str, force: bool,
-            as_json: bool, quiet: bool) -> None:  # fmt: skip
+            scene_id: str | None, out_root: Path | None, labels: bool, batch_size: int, threads: int, device: str,
+            shard: tuple[int, int] | None, force: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
     """Back-project the 2D network's 256-d features (and class probabilities) of every rendered view
     of SCENE... onto its vertices.
 
     \b
-    jpseg render data/scene1000_00 && jpseg backproject data/scene1000_00 --weights best.safetensors
+    jpseg render data/scans/scene1000_00 && jpseg backproject data/scans/scene1000_00 --weights best.safetensors
     jpseg backproject --data-root data --split val --weights W --labels && jpseg eval jpseg-out/predictions-2d --split val --data-root data
 
     Writes OUT/<scene>/features/<source>/{features.npy (N x 256 float16, unit rows, zero where no view
-    saw the vertex), probs.npy, counts.npy, features.json}.
+    saw the vertex), probs.npy, counts.npy, features.json, stamp.json}.
     """
-    from jpseg.stages.backproject import BackprojectOptions, backproject_scene
+    options = BackprojectOptions(weights=weights, source=source, labels=labels, batch_size=batch_size, threads=threads)
+    options.check()
+    refs = select_scenes(scenes, data_root, split, scene_id, shard)
+    from jpseg.stages import backproject
+    from jpseg.stages.common import claim_scene
+    from jpseg.train.common import choose_device
 
-    if not scenes and not split:
-        raise click.UsageError("give SCENE... or --split")
-    weights = weights or bundled_weights(BUNDLED_IMAGE)
-    refs = resolve_scenes(scenes, data_root_from(data_root), split)
+    options = replace(options, device=str(choose_device(device)))
     root = output_root(out_root)
-    options = BackprojectOptions(source=source, labels=labels, batch_size=batch_size, threads=threads)
     rep = reporter(quiet or as_json)
-    dev = choose_device(device)
-    results = [backproject_scene(s, root, weights, options, dev, force, rep).summary() for s in refs]
+
+    def work(scene) -> dict:
+        claim_scene(root, scene, force)
+        return backproject.run(scene, root, options, force, rep).summary()
+
+    results, failed = for_each_scene(refs, work, rep)
     if as_json:
         print_json(results)
-        return
-    if quiet:
-        return
-    table = Table(title=f"back-projection ({source} views, weights {weights})")
-    for col in ("scene", "views", "vertices", "coverage", "seconds", "status"):
-        table.add_column(col, justify="left" if col in ("scene", "status") else "right")
-    for r in results:
-        table.add_row(r["scene_id"], str(r["views"]), f"{r['num_vertices']:,}", f"{r['coverage']:.1%}",
-                      f"{r['seconds']:.1f}", "up to date" if r["skipped"] else "done")  # fmt: skip
-    console.print(table)
+    elif not quiet:
+        table = Table(title=f"back-projection ({source} views, weights {options.weights_path()})")
+        for col in ("scene", "views", "vertices", "coverage", "seconds", "status"):
+            table.add_column(col, justify="left" if col in ("scene", "status") else "right")
+        for r in results:
+            table.add_row(r["scene_id"], str(r["views"]), f"{r['num_vertices']:,}", f"{r['coverage']:.1%}",
+                          f"{r['seconds']:.1f}", "up to date" if r["skipped"] else "done")  # fmt: skip
+        console.print(table)
+    raise_failed(failed, len(refs))

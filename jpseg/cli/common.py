@@ -8,6 +8,7 @@ import json
 import math
 import sys
 from collections.abc import Callable, Iterator
+from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +25,18 @@ from rich.progress import (
 
 from jpseg.progress import NULL, Reporter
 
+
+def _console(stderr: bool) -> Console:
+    """A console that, when not writing to a terminal (a log file, a pipe), neither wraps nor cuts
+    lines at 80 columns: scene ids and class names come out whole."""
+    out = Console(stderr=stderr, highlight=False)
+    return out if out.is_terminal else Console(stderr=stderr, highlight=False, width=1000, soft_wrap=True)
+
+
 #: Where human-readable output goes (stdout stays free for ``--json``).
-console = Console(stderr=True, highlight=False)
+console = _console(stderr=True)
 #: Primary output of a command (tables the user asked for).
-stdout_console = Console(highlight=False)
+stdout_console = _console(stderr=False)
 
 
 class RichReporter:
@@ -143,3 +152,87 @@ def _finite(obj: Any) -> Any:
     if isinstance(obj, list | tuple):
         return [_finite(v) for v in obj]
     return obj
+
+
+def field_default(cls: type, name: str) -> Any:
+    """The default of dataclass ``cls``'s field ``name`` (the one place that default lives)."""
+    f = next(f for f in fields(cls) if f.name == name)
+    return f.default if f.default is not MISSING else f.default_factory()
+
+
+def field_option(cls: type, name: str, *decls: str, **kwargs: Any) -> Callable[[Callable], Callable]:
+    """A click option whose default is the dataclass field's (shown in --help unless None)."""
+    default = field_default(cls, name)
+    kwargs.setdefault("default", default)
+    kwargs.setdefault("show_default", default is not None and default is not False)
+    return click.option(*decls, **kwargs)
+
+
+def scene_id_option(func: Callable) -> Callable:
+    """``--id``: name the scene (one PATH) when its file name is not a unique id (``mesh.ply``)."""
+    return click.option("--id", "scene_id", help="Scene id for the one PATH (default: its folder or file name).")(func)
+
+
+def shard_option(func: Callable) -> Callable:
+    return click.option("--shard", callback=_shard,
+                        help="Take scenes I, I+N, I+2N, ... (I/N, 0-based) to spread a split over jobs.")(func)  # fmt: skip
+
+
+def _shard(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[int, int] | None:
+    if value is None:
+        return None
+    try:
+        i, n = (int(x) for x in value.split("/"))
+    except ValueError:
+        raise click.BadParameter("use I/N, e.g. 0/4") from None
+    if not 0 <= i < n:
+        raise click.BadParameter(f"need 0 <= I < N, got {value}")
+    return i, n
+
+
+def select_scenes(paths: tuple[str, ...], data_root: Path | None, split: str | None, scene_id: str | None = None,
+                  shard: tuple[int, int] | None = None) -> list:  # fmt: skip
+    """The scenes a command runs on: PATHS and/or a split, ``--id`` renaming the one PATH, a shard."""
+    from dataclasses import replace
+
+    from jpseg.io.scannet import data_root_from, resolve_scenes
+
+    if not paths and split is None:
+        raise click.UsageError("give scenes (PATHS) or --split")
+    if scene_id is not None and (len(paths) != 1 or split is not None):
+        raise click.UsageError("--id names one scene: give exactly one PATH and no --split")
+    scenes = resolve_scenes(paths, data_root_from(data_root), split)
+    if scene_id is not None:
+        scenes = [replace(scenes[0], id=scene_id)]
+    return scenes[shard[0] :: shard[1]] if shard else scenes
+
+
+def for_each_scene(scenes: list, work: Callable[[Any], dict[str, Any]], rep: Reporter,
+                   describe: Callable[[dict[str, Any]], str] | None = None) -> tuple[list[dict[str, Any]], list[str]]:  # fmt: skip
+    """Run ``work`` on every scene under one progress bar: (summaries, failed scene ids). With
+    several scenes a scene's input error is a warning and the loop goes on; with one it is raised."""
+    from jpseg.errors import InputError
+
+    summaries, failed = [], []
+    with rep.task("scenes", total=len(scenes)) as advance:
+        for scene in scenes:
+            try:
+                summary = work(scene)
+            except InputError as exc:
+                if len(scenes) == 1:
+                    raise
+                rep.warn(f"skipped {scene.id}: {exc}")
+                failed.append(scene.id)
+            else:
+                summaries.append(summary)
+                if describe is not None and not summary.get("skipped"):
+                    rep.info(describe(summary))
+            advance()
+    return summaries, failed
+
+
+def raise_failed(failed: list[str], total: int) -> None:
+    from jpseg.errors import InputError
+
+    if failed:
+        raise InputError(f"{len(failed)} of {total} scenes failed: {', '.join(failed)}")

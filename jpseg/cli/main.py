@@ -13,7 +13,7 @@ import click
 
 from jpseg import __version__
 from jpseg.cli.common import console
-from jpseg.errors import JpsegError
+from jpseg.errors import JpsegError, OptionError
 
 EXIT_USER_ERROR = 1
 EXIT_INTERNAL_ERROR = 3
@@ -57,6 +57,11 @@ class JpsegGroup(click.Group):
         except KeyboardInterrupt:
             console.print("interrupted; finished outputs are kept, rerun to resume")
             ctx.exit(EXIT_INTERRUPTED)
+        except OptionError as exc:  # a setting that cannot work: a usage error, naming the option
+            if (ctx.obj or {}).get("debug"):
+                raise
+            console.print(f"Error: Invalid value for '{exc.option}': {str(exc).split(': ', 1)[1]}", soft_wrap=True)
+            ctx.exit(click.UsageError.exit_code)
         except JpsegError as exc:
             if (ctx.obj or {}).get("debug"):
                 raise

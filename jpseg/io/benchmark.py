@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from jpseg.errors import InputError
-from jpseg.io.atomic import write_text
+from jpseg.io.atomic import write_json, write_text
+from jpseg.io.layout import PredictionFiles
+from jpseg.io.mesh import write_labelled_ply
 
 _ALLOWED = np.zeros(256, dtype=bool)
 _ALLOWED[list(b"0123456789+- \t\n")] = True
@@ -62,3 +64,15 @@ def write_labels(path: str | Path, labels: np.ndarray) -> None:
     if labels.ndim != 1 or labels.dtype.kind not in "iu":
         raise ValueError("labels must be a 1-D integer array")
     write_text(path, "\n".join(map(str, labels.tolist())) + "\n" if labels.size else "")
+
+
+def write_prediction(files: PredictionFiles, vertices: np.ndarray, faces: np.ndarray | None, labels: np.ndarray,
+                     summary: dict | None = None) -> None:  # fmt: skip
+    """Write one scene's labels as the benchmark ``.txt`` and a labelled PLY, then ``summary`` as
+    the JSON that marks the prediction complete. The old JSON goes first, so a run stopped in the
+    middle never leaves a complete-looking mix of old and new files."""
+    files.json.unlink(missing_ok=True)
+    write_labels(files.txt, labels)
+    write_labelled_ply(files.ply, vertices, faces, labels)
+    if summary is not None:
+        write_json(files.json, summary)

@@ -1,17 +1,28 @@
-"""Where jpseg writes things (DESIGN.md section 3).
+"""Every path and file name jpseg writes (DESIGN.md section 3).
 
+``<root>/<scene id>/scene.json``          which input owns this scene id
 ``<root>/<scene id>/views/<source>/``     rendered views of one pose source (``sfm``, ``synthetic``)
 ``<root>/<scene id>/features/<source>/``  back-projected per-vertex features of one view set
+``<root>/<scene id>/<id>_up<u>_scale<s>.ply`` a bare mesh converted to metres, z up
 ``<root>/predictions/``                   ``<id>.txt``, ``<id>_labels.ply``, ``<id>.json`` of every scene
 ``<root>/predictions-2d/``                the 2D-only baseline of ``jpseg backproject --labels``
+``<root>/reports/``                       ``jpseg eval``'s reports (kept out of predictions/)
+
+Each stage folder holds ``stamp.json`` (:mod:`jpseg.io.stamp`), written last.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 POSE_SOURCES = ("sfm", "synthetic")
+VIEWS_JSON = "views.json"
+STARTED_JSON = "started.json"
+FEATURE_FILES = ("features.npy", "probs.npy", "counts.npy")
+FEATURES_JSON = "features.json"
+EVAL_REPORT = "semantic_label_evaluation.txt"
 
 
 def output_root(option: str | Path | None = None) -> Path:
@@ -21,6 +32,15 @@ def output_root(option: str | Path | None = None) -> Path:
 
 def scene_dir(root: Path, scene_id: str) -> Path:
     return root / scene_id
+
+
+def scene_claim_file(root: Path, scene_id: str) -> Path:
+    """Which input owns the scene id under this root (see :func:`jpseg.stages.common.claim_scene`)."""
+    return root / scene_id / "scene.json"
+
+
+def converted_mesh(root: Path, scene_id: str, up: str, scale: float) -> Path:
+    return root / scene_id / f"{scene_id}_up{up}_scale{scale:g}.ply"
 
 
 def views_dir(root: Path, scene_id: str, source: str) -> Path:
@@ -41,7 +61,24 @@ def predictions_2d_dir(root: Path) -> Path:
     return root / "predictions-2d"
 
 
-def file_stamp(path: Path) -> list[int]:
-    """``[size, mtime_ns]`` of a file: how a stage's skip check records an input it read."""
-    st = path.stat()
-    return [st.st_size, st.st_mtime_ns]
+def reports_dir(root: Path) -> Path:
+    """Where ``jpseg eval`` writes its reports by default (never into predictions/)."""
+    return root / "reports"
+
+
+@dataclass(frozen=True)
+class PredictionFiles:
+    """The files of one scene's prediction in a predictions folder; the JSON is written last."""
+
+    txt: Path
+    ply: Path
+    json: Path
+    scores: Path
+
+    @classmethod
+    def of(cls, folder: Path, scene_id: str) -> PredictionFiles:
+        return cls(folder / f"{scene_id}.txt", folder / f"{scene_id}_labels.ply", folder / f"{scene_id}.json",
+                   folder / f"{scene_id}_scores.npy")  # fmt: skip
+
+    def complete(self) -> bool:
+        return self.json.is_file() and self.txt.is_file() and self.ply.is_file()

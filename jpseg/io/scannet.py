@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jpseg.errors import InputError
+from jpseg.errors import InputError, OptionError
 from jpseg.io.mesh import MESH_SUFFIXES, Mesh, read_mesh
 
 SPLITS = ("train", "val", "test")
@@ -234,11 +234,16 @@ def data_root_from(option: str | Path | None) -> Path | None:
     return Path(value) if value else None
 
 
+def check_split(split: str) -> None:
+    """OptionError unless ``split`` is one of ScanNet's splits."""
+    if split not in SPLITS:
+        raise OptionError("--split", f"unknown split {split!r} (choose from {', '.join(SPLITS)})")
+
+
 def read_split(split: str, data_root: Path | None = None) -> list[str]:
     """Scene ids of a split: the data root's own ``scannetv2_<split>.txt`` if present, else the
     official list shipped with jpseg."""
-    if split not in SPLITS:
-        raise InputError(f"unknown split {split!r} (choose from {', '.join(SPLITS)})")
+    check_split(split)
     own = data_root / f"scannetv2_{split}.txt" if data_root else None
     if own is not None and own.is_file():
         text = own.read_text()
@@ -256,13 +261,22 @@ def find_scene(data_root: Path, scene_id: str) -> SceneRef:
     raise InputError(f"scene {scene_id} not found (looked in ., scans/, scans_test/)", data_root)
 
 
-def split_scenes(split: str, data_root: Path | None) -> list[SceneRef]:
-    """All scenes of a split under a data root."""
+def split_scenes(split: str, data_root: Path | None, missing: list[str] | None = None) -> list[SceneRef]:
+    """All scenes of a split under a data root. With a ``missing`` list, scenes the data root lacks
+    are appended to it instead of raising InputError."""
     if data_root is None:
         raise InputError("--split needs a data root: pass --data-root or set JPSEG_DATA_ROOT")
     if not data_root.is_dir():
         raise InputError("data root is not a folder", data_root)
-    return [find_scene(data_root, sid) for sid in read_split(split, data_root)]
+    scenes = []
+    for sid in read_split(split, data_root):
+        try:
+            scenes.append(find_scene(data_root, sid))
+        except InputError:
+            if missing is None:
+                raise
+            missing.append(sid)
+    return scenes
 
 
 def resolve_scenes(paths: tuple[str, ...] | list[str], data_root: Path | None = None,
@@ -280,7 +294,8 @@ def resolve_scenes(paths: tuple[str, ...] | list[str], data_root: Path | None = 
     unique = []
     for s in scenes:
         if s.id in seen:
-            raise InputError(f"scene id {s.id} given twice ({s.mesh_path})")
+            raise InputError(f"scene id {s.id} given twice ({s.mesh_path}): run them one at a time, naming "
+                             "each with --id NAME")  # fmt: skip
         seen.add(s.id)
         unique.append(s)
     return unique

@@ -61,6 +61,11 @@ def file_record(path: str | Path) -> dict[str, Any]:
     return {"path": resolved, "size": st.st_size, "sha256": sha256(path)}
 
 
+def mesh_counts(mesh: Any) -> dict[str, int]:
+    """The vertex and face counts a stamp records of a mesh (:class:`jpseg.io.mesh.Mesh`)."""
+    return {"vertices": int(mesh.num_vertices), "faces": int(len(mesh.faces))}
+
+
 def weights_record(path: str | Path) -> dict[str, Any]:
     """How a stamp records a weights file: its name and content hash (the path is informative)."""
     path = Path(path)
@@ -86,50 +91,50 @@ class Stamp:
     def from_dict(cls, data: dict[str, Any]) -> Stamp:
         return cls(**{k: data[k] for k in ("stage", "version", "inputs", "mesh", "settings", "weights")})
 
-    def write(self, folder: Path) -> None:
-        """Write ``stamp.json`` into ``folder`` atomically (call it after every other output)."""
-        write_json(Path(folder) / STAMP_FILE, self.to_dict())
+    def write(self, folder: Path, name: str = STAMP_FILE) -> None:
+        """Write ``stamp.json`` (or ``name``) into ``folder`` atomically (after every other output)."""
+        write_json(Path(folder) / name, self.to_dict())
 
     def mismatch(self, done: Stamp | None) -> str | None:
         """None when ``done`` (the stamp on disk) equals this one; else what differs, in words:
-        ``"it was made from c/mesh.ply, this is d/mesh.ply"``."""
+        ``"made from c/mesh.ply, this is d/mesh.ply"``."""
         if done is None:
             return "there is no finished output"
         now, old = self.to_dict(), done.to_dict()
         if now == old:
             return None
         if old["stage"] != now["stage"] or old["version"] != now["version"]:
-            return f"it was made by {old['stage']} format {old['version']}, this jpseg writes format {now['version']}"
+            return f"made by {old['stage']} format {old['version']}, this jpseg writes format {now['version']}"
         for role, rec in now["inputs"].items():
             before = old["inputs"].get(role)
             if before is None:
-                return f"it was made without {role} {rec['path']}"
+                return f"made without {role} {rec['path']}"
             if before.get("path") != rec.get("path"):
-                return f"it was made from {before.get('path')}, this {role} is {rec.get('path')}"
+                return f"made from {before.get('path')}, this {role} is {rec.get('path')}"
             if before != rec:
-                return f"{role} {rec['path']} has changed since"
+                return f"made from {rec['path']} before it changed"
         for role in old["inputs"]:
             if role not in now["inputs"]:
                 return (
-                    f"it was made with {role} {old['inputs'][role].get('path')}, which this run does not use"
+                    f"made with {role} {old['inputs'][role].get('path')}, which this run does not use"
                 )
         if now["mesh"] != old["mesh"]:
-            return f"it was made from a mesh of {_counts(old['mesh'])}, this one has {_counts(now['mesh'])}"
+            return f"made from a mesh of {_counts(old['mesh'])}, this one has {_counts(now['mesh'])}"
         changed = _changed(old["settings"], now["settings"])
         if changed:
-            return "settings changed: " + ", ".join(changed)
+            return "made with other settings (" + ", ".join(changed) + ")"
         for role, rec in now["weights"].items():
             before = old["weights"].get(role)
             if before is None or before.get("sha256") != rec.get("sha256"):
                 was = before.get("name") if before else "none"
-                return f"it was made with {role} weights {was}, this run uses {rec.get('name')}"
-        return "its weights differ"
+                return f"made with {role} weights {was}, this run uses {rec.get('name')}"
+        return "made with other weights"
 
 
-def read_stamp(folder: Path) -> Stamp | None:
-    """The stamp in ``folder``, or None when there is none or it cannot be read."""
+def read_stamp(folder: Path, name: str = STAMP_FILE) -> Stamp | None:
+    """The stamp ``name`` in ``folder``, or None when there is none or it cannot be read."""
     try:
-        return Stamp.from_dict(json.loads((Path(folder) / STAMP_FILE).read_text("utf-8")))
+        return Stamp.from_dict(json.loads((Path(folder) / name).read_text("utf-8")))
     except (OSError, ValueError, KeyError, TypeError):
         return None
 

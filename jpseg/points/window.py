@@ -30,52 +30,30 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from jpseg.classes import NUM_CLASSES
+from jpseg.geometry import fill_uncovered
 from jpseg.points import ops
 from jpseg.points.data import box_points
 from jpseg.points.network import JointNet
+from jpseg.points.settings import COVER_MODES, WindowSettings
 from jpseg.progress import NULL, Reporter
-
-
-@dataclass(frozen=True)
-class WindowSettings:
-    """Sliding-window geometry and batching; defaults are the paper's numbers."""
-
-    window: float = 1.5
-    stride: float = 0.45
-    padding: float = 0.5
-    margin: float = 0.2
-    scene_samples: int = 1
-    batch_size: int = 8
-    cover: str = "interpolate"
-    seed: int = 0
-    bf16: bool = False  # bfloat16 autocast of the network (AMX CPUs, recent GPUs); sums stay float32
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def window_corners(xy_min: np.ndarray, xy_max: np.ndarray, s: WindowSettings) -> np.ndarray:
     """Lower-left corners (K, 2) of the window cores: from ``min - padding`` in steps of ``stride``
     until a core reaches ``max + padding`` (at least one window per axis)."""
-    lo = np.asarray(xy_min, np.float64) - s.padding
-    span = np.asarray(xy_max, np.float64) + s.padding - lo
-    counts = np.maximum(1, np.ceil(np.maximum(span - s.window, 0.0) / s.stride - 1e-9).astype(int) + 1)
+    lo, counts = _grid(xy_min, xy_max, s)
     xs = lo[0] + s.stride * np.arange(counts[0])
     ys = lo[1] + s.stride * np.arange(counts[1])
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
-
-
-COVER_MODES = ("interpolate", "chunks")
 
 
 @dataclass
@@ -105,6 +83,20 @@ def window_points(xyz: np.ndarray, s: WindowSettings) -> Iterator[tuple[int, np.
         cand = np.sort(by_x[lo:hi])
         inside, core = box_points(xyz[cand], corner + half, half, s.margin)
         yield w, cand[inside], core
+
+
+def _grid(xy_min: np.ndarray, xy_max: np.ndarray, s: WindowSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The grid's lower-left corner and its window count along x and y."""
+    lo = np.asarray(xy_min, np.float64) - s.padding
+    span = np.asarray(xy_max, np.float64) + s.padding - lo
+    return lo, np.maximum(1, np.ceil(np.maximum(span - s.window, 0.0) / s.stride - 1e-9).astype(np.int64) + 1)
+
+
+def window_count(xyz: np.ndarray, s: WindowSettings) -> int:
+    """How many windows the grid over this scene's extent has (empty ones included), without
+    building the grid."""
+    _, counts = _grid(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
+    return int(counts[0]) * int(counts[1])
 
 
 def plan_chunks(
@@ -147,12 +139,7 @@ class WindowScores:
 
     def labels(self, xyz: np.ndarray) -> np.ndarray:
         """Train-index argmax per vertex; a vertex no window covered takes its nearest covered vertex's."""
-        pred = self.scores.argmax(axis=1)
-        covered = self.votes > 0
-        if not covered.all() and covered.any():
-            _, nearest = cKDTree(xyz[covered]).query(xyz[~covered])
-            pred[~covered] = pred[covered][nearest]
-        return pred
+        return fill_uncovered(xyz, self.scores.argmax(axis=1), self.votes > 0)
 
 
 @torch.inference_mode()

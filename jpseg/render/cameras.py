@@ -14,8 +14,8 @@ import numpy as np
 from jpseg.errors import InputError
 from jpseg.io.scannet import SceneRef, format_matrix, pose_is_valid, read_exported_poses, read_matrix
 from jpseg.io.sens import SensFile
+from jpseg.render.options import HEIGHT, WIDTH
 
-WIDTH, HEIGHT = 640, 480
 #: ScanNet's usual depth intrinsics at 640x480, for meshes that come without a scan.
 DEFAULT_INTRINSIC = np.array([[577.87, 0.0, 319.5], [0.0, 577.87, 239.5], [0.0, 0.0, 1.0]])
 #: ScanNet's colour stream size, when a scan does not state it.

@@ -77,7 +77,8 @@ def score_candidates(caster: RayCaster, intrinsic: np.ndarray, poses: np.ndarray
         rays = pinhole_rays(k, poses[start:stop], w, h)
         hits = caster.cast_rays(rays)
         num_hits = hits.hit.sum(axis=(1, 2))
-        depth_fraction[start:stop] = (hits.depth > MIN_DEPTH).mean(axis=(1, 2))
+        # a ray that hits nothing counts as depth 0, as in the paper and the authors' code
+        depth_fraction[start:stop] = (hits.hit & (hits.depth > MIN_DEPTH)).mean(axis=(1, 2))
         back = back_facing(hits, rays[..., 3:]).sum(axis=(1, 2))
         back_fraction[start:stop] = np.where(num_hits > 0, back / np.maximum(num_hits, 1), 0.0)
         for j in range(stop - start):

@@ -11,9 +11,9 @@ import numpy as np
 import scipy.sparse
 
 from jpseg.io.atomic import write_bytes
+from jpseg.render.options import SHADINGS
 from jpseg.render.raycast import Hits
 
-SHADINGS = ("smooth", "flat")
 MIXED = 255  # face-label marker: the corners' labels differ (nyu40 ids stop at 40)
 #: Colour of a mesh that has no vertex colours (before headlight shading).
 GREY = 160

@@ -17,11 +17,11 @@ import numpy as np
 
 from jpseg.errors import InputError
 from jpseg.io.atomic import write_text
+from jpseg.io.layout import VIEWS_JSON
 from jpseg.io.scannet import format_matrix, read_matrix
 from jpseg.render.images import ViewImages, write_jpeg, write_png
 
-VIEWS_JSON = "views.json"
-FORMAT_VERSION = 2  # 2: greedy coverage counts the full-size views it picks
+FORMAT_VERSION = 3  # 2: greedy coverage counts the full-size views it picks; 3: misses are depth 0
 IMAGE_FILES = {"color": ".jpg", "label": ".png", "depth": ".png", "pose": ".txt"}
 
 

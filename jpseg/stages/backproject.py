@@ -6,54 +6,49 @@ from __future__ import annotations
 import json
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from jpseg.classes import index_to_nyu40
 from jpseg.errors import InputError
+from jpseg.geometry import fill_uncovered
 from jpseg.image.accumulate import VertexAccumulator
 from jpseg.image.data import read_color, resize_color
 from jpseg.image.network import network_from_weights
 from jpseg.io.atomic import write_json, write_npy
-from jpseg.io.benchmark import write_labels
-from jpseg.io.layout import features_dir, file_stamp, predictions_2d_dir, views_dir
-from jpseg.io.mesh import Mesh, write_labelled_ply
+from jpseg.io.benchmark import write_prediction
+from jpseg.io.layout import (
+    FEATURE_FILES,
+    FEATURES_JSON,
+    VIEWS_JSON,
+    PredictionFiles,
+    features_dir,
+    predictions_2d_dir,
+    views_dir,
+)
+from jpseg.io.mesh import Mesh
 from jpseg.io.scannet import SceneRef
+from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, read_stamp, weights_record
 from jpseg.progress import NULL, Reporter
 from jpseg.render.raycast import RayCaster
-from jpseg.render.views import VIEWS_JSON, ViewSet, read_view_set
-from jpseg.stages.render import RenderResult
+from jpseg.render.views import ViewSet, read_view_set
+from jpseg.stages.common import StageResult, reusable
+from jpseg.stages.options import BackprojectOptions
 
-FEATURES_JSON = "features.json"
-OUTPUT_FILES = ("features.npy", "probs.npy", "counts.npy")
-
-
-@dataclass(frozen=True)
-class BackprojectOptions:
-    """Settings of one back-projection (recorded in ``features.json``)."""
-
-    source: str = "synthetic"
-    labels: bool = False  # also write the 2D-only prediction (benchmark .txt + labelled PLY)
-    batch_size: int = 8
-    threads: int = 0  # ray-casting threads (0 = open3d's choice)
+FORMAT_VERSION = 2  # 2: stamp.json (inputs, views, image weights) replaces features.json's settings
 
 
-class BackprojectResult(RenderResult):
-    """What one scene's back-projection did, for summaries and ``--json`` (render's result shape)."""
-
-
-def open_view_set(scene: SceneRef, root: Path, source: str) -> ViewSet:
-    """The scene's finished view set, or an InputError telling the user to render it."""
+def open_view_set(scene: SceneRef, root: Path, source: str) -> tuple[ViewSet, Stamp]:
+    """The scene's finished view set and its stamp, or an InputError telling the user to render it."""
     folder = views_dir(root, scene.id, source)
-    if not (folder / VIEWS_JSON).is_file():
-        raise InputError(f"scene {scene.id} has no {source} view set: run `jpseg render {scene.folder or scene.mesh_path}"
-                         f"{' --poses sfm' if source == 'sfm' else ''}` first", folder)  # fmt: skip
-    return read_view_set(folder)
+    stamp = read_stamp(folder)
+    if stamp is None or not (folder / VIEWS_JSON).is_file():
+        raise InputError(f"scene {scene.id} has no finished {source} view set: run `jpseg render "
+                         f"{scene.folder or scene.mesh_path} --source {source}` first", folder)  # fmt: skip
+    return read_view_set(folder), stamp
 
 
 def network_size(meta: dict[str, Any], views: ViewSet) -> tuple[int, int]:
@@ -62,33 +57,44 @@ def network_size(meta: dict[str, Any], views: ViewSet) -> tuple[int, int]:
     return (int(size[0]), int(size[1])) if size else (views.width, views.height)
 
 
-def backproject_scene(scene: SceneRef, root: Path, weights: Path, options: BackprojectOptions = BackprojectOptions(),
-                      device: torch.device | str = "cpu", force: bool = False,
-                      reporter: Reporter = NULL) -> BackprojectResult:  # fmt: skip
-    """Back-project the network's features of every view of the scene's view set onto its vertices.
+def backproject_stamp(scene: SceneRef, mesh: Mesh, views: ViewSet, views_stamp: Stamp, weights: Path) -> Stamp:
+    """What the features of ``scene`` from ``views`` and the image network ``weights`` are made from."""
+    return Stamp(
+        "backproject", FORMAT_VERSION,
+        inputs={"mesh": file_record(scene.mesh_path), "views": file_record(views.dir / STAMP_FILE)},
+        mesh=mesh_counts(mesh), settings={"source": views.source, "views": views_stamp.settings},
+        weights={"image": weights_record(weights)},
+    )  # fmt: skip
 
-    Skips the work when ``features.json`` records the same view set, weights and settings (unless
-    ``force``); with ``options.labels`` the 2D-only prediction is (re)written from ``probs.npy``."""
-    views = open_view_set(scene, root, options.source)
+
+def run(scene: SceneRef, root: Path, options: BackprojectOptions = BackprojectOptions(), force: bool = False,
+        reporter: Reporter = NULL) -> StageResult:  # fmt: skip
+    """Back-project the image network's features of every view of the scene's view set onto its
+    vertices. Reuses finished features only when their stamp matches (unless ``force``); with
+    ``options.labels`` the 2D-only prediction is (re)written from ``probs.npy``."""
+    options.check()
+    weights = options.weights_path()
+    views, views_stamp = open_view_set(scene, root, options.source)
     out = features_dir(root, scene.id, options.source)
-    weights = Path(weights)
-    settings = {"views": str(Path(views.dir).resolve()), "views_json": file_stamp(views.dir / VIEWS_JSON),
-                "weights": str(Path(weights).resolve()), "weights_file": file_stamp(weights) if weights.is_file() else None,
-                "batch_size": options.batch_size}  # fmt: skip
     mesh = scene.read_mesh()
     if mesh.is_point_cloud:
         raise InputError("has no faces: back-projection needs a triangle mesh", scene.mesh_path)
-    expected = views.meta.get("num_vertices")
-    if expected is not None and int(expected) != mesh.num_vertices:
-        raise InputError(f"the view set was rendered from a mesh with {expected} vertices, this one has "
-                         f"{mesh.num_vertices}: run `jpseg render --force`", views.dir)  # fmt: skip
-    done = _finished(out, settings)
-    if done is not None and not force:
-        stats = done["stats"]
+    mesh_now = file_record(scene.mesh_path)
+    if views_stamp.inputs.get("mesh") != mesh_now or views_stamp.mesh != mesh_counts(mesh):
+        raise InputError(f"the {options.source} views were made from another mesh than "
+                         f"{mesh_now['path']} as it is now: run `jpseg render` again", views.dir)  # fmt: skip
+    stamp = backproject_stamp(scene, mesh, views, views_stamp, weights)
+    complete = all((out / f).is_file() for f in FEATURE_FILES)
+    reuse, redone = reusable(stamp, read_stamp(out), force, f"{scene.id}: {options.source} features",
+                             "back-projecting again", reporter, complete)  # fmt: skip
+    if reuse:
+        stats = json.loads((out / FEATURES_JSON).read_text("utf-8"))["stats"]
         if options.labels:
             stats = {**stats, **_write_prediction(scene, root, mesh, np.load(out / "probs.npy"),
                                                   np.load(out / "counts.npy"))}  # fmt: skip
-        return BackprojectResult(scene.id, out, True, stats)
+        return StageResult(scene.id, out, True, stats)
+    (out / STAMP_FILE).unlink(missing_ok=True)
+    device = options.device
     model, meta = network_from_weights(weights, device)
     model = model.to(memory_format=torch.channels_last)  # features come out (h, w, C) in memory
     start = time.perf_counter()
@@ -139,22 +145,11 @@ def backproject_scene(scene: SceneRef, root: Path, weights: Path, options: Backp
         "seconds": time.perf_counter() - start, "seconds_by_part": timing, "device": str(device),
     }  # fmt: skip
     write_json(out / FEATURES_JSON, {"scene_id": scene.id, "source": options.source, "mesh": str(scene.mesh_path),
-                                     "settings": settings, "options": asdict(options), "stats": stats})  # fmt: skip
+                                     "stats": stats})  # fmt: skip
+    stamp.write(out)
     if options.labels:
         stats.update(_write_prediction(scene, root, mesh, probs_v, counts))
-    return BackprojectResult(scene.id, out, False, stats)
-
-
-def _finished(out: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
-    """The recorded ``features.json`` if it matches ``settings`` and every output exists."""
-    path = out / FEATURES_JSON
-    if not path.is_file() or not all((out / f).is_file() for f in OUTPUT_FILES):
-        return None
-    try:
-        meta = json.loads(path.read_text("utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        return None
-    return meta if meta.get("settings") == settings else None
+    return StageResult(scene.id, out, False, stats, redone)
 
 
 def labels_from_probs(vertices: np.ndarray, probs: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -163,17 +158,12 @@ def labels_from_probs(vertices: np.ndarray, probs: np.ndarray, counts: np.ndarra
     seen = counts > 0
     if not seen.any():
         return np.zeros(len(vertices), dtype=np.int32)
-    index = np.asarray(probs, np.float32).argmax(axis=1)
-    if not seen.all():
-        _, nearest = cKDTree(vertices[seen]).query(vertices[~seen])
-        index[~seen] = index[seen][nearest]
+    index = fill_uncovered(vertices, np.asarray(probs, np.float32).argmax(axis=1), seen)
     return index_to_nyu40(index).astype(np.int32)
 
 
 def _write_prediction(scene: SceneRef, root: Path, mesh: Mesh, probs: np.ndarray,
                       counts: np.ndarray) -> dict[str, Any]:  # fmt: skip
-    labels = labels_from_probs(mesh.vertices, probs, counts)
-    folder = predictions_2d_dir(root)
-    write_labels(folder / f"{scene.id}.txt", labels)
-    write_labelled_ply(folder / f"{scene.id}_labels.ply", mesh.vertices, mesh.faces, labels)
-    return {"prediction": str(folder / f"{scene.id}.txt")}
+    files = PredictionFiles.of(predictions_2d_dir(root), scene.id)
+    write_prediction(files, mesh.vertices, mesh.faces, labels_from_probs(mesh.vertices, probs, counts))
+    return {"prediction": str(files.txt)}

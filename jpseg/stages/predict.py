@@ -1,13 +1,20 @@
-"""One command from a mesh to labels: run whatever earlier stage is missing (synthetic-pose render,
-back-projection with the image weights), then the point network's sliding window, and write the
-scene's predictions. Finished stages are reused (each stage skips work whose outputs match its
-inputs and settings); ``--continue`` skips whole scenes whose predictions exist.
+"""The predict stage: one scene from its mesh to labels. It runs the earlier stages it needs
+(render, back-projection: each reuses its finished output only when the stamp matches), then the
+point network's sliding window, and writes the scene's predictions.
+
+The point weights record the pipeline that made the features they were trained on (image
+network, pose source, view settings: ``training.pipeline``, see ``weights_format.md``); predict
+takes those as its defaults and refuses another combination unless ``allow_mismatch``.
+
+A bare mesh in another frame (``up`` y, ``scale`` millimetres) is converted to metres, z up, for
+the stages; the labelled PLY is written in the input's own frame and units.
 """
 
 from __future__ import annotations
 
+import json
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -16,168 +23,216 @@ import torch
 
 from jpseg.classes import index_to_nyu40
 from jpseg.errors import InputError
-from jpseg.geometry import UP_AXES, orientation_warnings, vertex_normals
-from jpseg.io.atomic import write_json, write_npy
-from jpseg.io.benchmark import write_labels
-from jpseg.io.layout import features_dir, predictions_dir, scene_dir, views_dir
-from jpseg.io.mesh import Mesh, write_labelled_ply, write_ply
+from jpseg.geometry import orientation_warnings, to_metres_z_up, vertex_normals
+from jpseg.io.atomic import write_npy
+from jpseg.io.benchmark import write_prediction
+from jpseg.io.layout import PredictionFiles, converted_mesh, features_dir, predictions_dir
+from jpseg.io.mesh import Mesh, write_ply
 from jpseg.io.scannet import SceneRef
+from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, sha256, weights_record
 from jpseg.points.data import SceneArrays, read_features
 from jpseg.points.network import JointNet, JointNetConfig
-from jpseg.points.window import WindowSettings, sliding_window
+from jpseg.points.window import sliding_window, window_count
 from jpseg.progress import NULL, Reporter
-from jpseg.render.views import VIEWS_JSON
-from jpseg.stages.backproject import BackprojectOptions, backproject_scene
-from jpseg.stages.render import RenderOptions, render_scene
-from jpseg.weights import load_weights
+from jpseg.render.options import RenderOptions
+from jpseg.stages import backproject, render
+from jpseg.stages.common import StageResult, claim_scene
+from jpseg.stages.options import PredictOptions
+from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights
+
+FORMAT_VERSION = 2  # 2: the prediction JSON holds its stamp; labelled PLY in the input's frame
+#: Views predict renders for point weights that record no pipeline (the bundled weights' setting).
+DEFAULT_VIEWS = RenderOptions(width=320, height=240, max_views=40)
 
 
-def load_point_network(path: str | Path, device: torch.device | str = "cpu") -> JointNet:
-    """A joint network from a jpseg ``points`` weights file, in eval mode on ``device``."""
-    state, meta = load_weights(path, "points", device)
-    config = meta.get("config", {})
-    try:
-        net = JointNet(JointNetConfig.from_dict(config.get("network", config)))
-        net.load_state_dict(state)
-    except (TypeError, ValueError, KeyError, RuntimeError) as exc:
-        raise InputError(
-            f"weights do not fit the point network they describe ({exc})".replace("\n", " "), path
-        ) from None
-    return net.to(device).eval()
+@dataclass(frozen=True)
+class Pipeline:
+    """What makes a scene's point-network inputs: resolved from the options and the point weights."""
 
-
-@dataclass
-class PredictOptions:
-    """Everything ``jpseg predict`` decides for a scene besides the scene itself."""
-
-    weights: Path
     image_weights: Path | None
-    source: str = "synthetic"
-    windows: WindowSettings = field(default_factory=WindowSettings)
-    render: RenderOptions = field(default_factory=RenderOptions)
-    up: str = "z"
-    scale: float = 1.0
-    save_scores: bool = False
-    device: str = "cpu"
-    force: bool = False
+    source: str | None
+    views: RenderOptions | None
 
 
-def prediction_paths(root: Path, scene_id: str) -> dict[str, Path]:
-    out = predictions_dir(root)
-    return {"txt": out / f"{scene_id}.txt", "ply": out / f"{scene_id}_labels.ply", "json": out / f"{scene_id}.json",
-            "scores": out / f"{scene_id}_scores.npy"}  # fmt: skip
+def load_point_network(path: str | Path, device: torch.device | str = "cpu") -> tuple[JointNet, dict[str, Any]]:
+    """A joint network from a jpseg ``points`` weights file, in eval mode on ``device``, and the
+    file's metadata. The last file loaded is kept, so a loop over scenes reads it once."""
+    key = (str(Path(path).resolve()), sha256(path), str(device))
+    if _loaded.get("key") != key:
+        state, meta = load_weights(path, "points", device)
+        config = meta.get("config", {})
+        try:
+            net = JointNet(JointNetConfig.from_dict(config.get("network", config)))
+            net.load_state_dict(state)
+        except (TypeError, ValueError, KeyError, RuntimeError) as exc:
+            raise InputError(
+                f"weights do not fit the point network they describe ({exc})".replace("\n", " "), path
+            ) from None
+        _loaded.update(key=key, net=net.to(device).eval(), meta=meta)
+    return _loaded["net"], _loaded["meta"]
 
 
-def prediction_done(root: Path, scene_id: str) -> bool:
-    """True when a scene's predictions are complete (the JSON summary is written last)."""
-    p = prediction_paths(root, scene_id)
-    return p["json"].is_file() and p["txt"].is_file() and p["ply"].is_file()
+_loaded: dict[str, Any] = {}
+
+
+def resolve_pipeline(options: PredictOptions, net: JointNet, meta: dict[str, Any], weights: Path,
+                     reporter: Reporter = NULL) -> Pipeline:  # fmt: skip
+    """The image network, pose source and view settings for these point weights: the recorded ones
+    unless the options say otherwise; a difference from the recording is an InputError unless
+    ``options.allow_mismatch`` (then a warning)."""
+    if not net.config.use_image_features:
+        return Pipeline(None, None, None)
+    recorded = (meta.get("training") or {}).get("pipeline") or {}
+    problems: list[str] = []
+    source = options.source or recorded.get("source") or "synthetic"
+    if recorded.get("source") not in (None, source):
+        problems.append(f"--source {source}: they were trained on {recorded['source']} views")
+    base = _render_options(recorded.get("views")) if recorded.get("views") else DEFAULT_VIEWS
+    views = replace(base, poses=source)
+    if source == "sfm":
+        views = replace(views, max_views=None, coverage=None)
+    if source == "synthetic" and options.max_views is not None and options.max_views != views.max_views:
+        problems.append(f"--max-views {options.max_views}: they were trained on features of {views.max_views} views")
+        views = replace(views, max_views=options.max_views)
+    if options.view_size is not None and tuple(options.view_size) != (views.width, views.height):
+        problems.append(f"--view-size {options.view_size[0]}x{options.view_size[1]}: they were trained on "
+                        f"{views.width}x{views.height} views")  # fmt: skip
+        views = replace(views, width=options.view_size[0], height=options.view_size[1])
+    image = _image_weights(options, recorded.get("image_weights") or {}, weights, problems)
+    if problems:
+        message = f"{weights}: these point weights do not match {'; '.join(problems)}"
+        if not options.allow_mismatch:
+            raise InputError(message + " (pass --allow-mismatch to run anyway)")
+        reporter.warn(message + " (--allow-mismatch)")
+    return Pipeline(image, source, views)
+
+
+def _render_options(settings: dict[str, Any]) -> RenderOptions:
+    known = {f.name for f in fields(RenderOptions)}
+    return RenderOptions(**{k: v for k, v in settings.items() if k in known})
+
+
+def _image_weights(options: PredictOptions, recorded: dict[str, Any], weights: Path, problems: list[str]) -> Path:
+    """The image weights: the option, else the bundled file when it is the recorded one."""
+    want = recorded.get("sha256")
+    if options.image_weights is not None:
+        path = Path(options.image_weights)
+        if want is not None and sha256(path) != want:
+            problems.append(f"--image-weights {path.name}: they were trained on features of {recorded.get('name')}")
+        return path
+    path = bundled_weights(BUNDLED_IMAGE)
+    if want is not None and sha256(path) != want:
+        raise InputError(f"these point weights were trained on features of the image network "
+                         f"{recorded.get('name')} (sha256 {want[:12]}...): pass --image-weights", weights)  # fmt: skip
+    return path
 
 
 def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path) -> SceneRef:
     """The scene with its mesh brought to metres, z up, under the scene's output folder (vertex
-    order unchanged). Written once: a converted mesh newer than its source is reused, so the later
-    stages see unchanged inputs and skip their finished work."""
+    order unchanged). Its header names the source's content hash, up axis and scale, so it is
+    rewritten only when one of them changes (the later stages' stamps name this file)."""
     if options.up == "z" and options.scale == 1.0:
         return scene
-    path = scene_dir(root, scene.id) / f"{scene.id}_up{options.up}_scale{options.scale:g}.ply"
-    if path.is_file() and path.stat().st_mtime_ns >= scene.mesh_path.stat().st_mtime_ns:
-        return SceneRef(scene.id, path, None)
-    v = mesh.vertices.astype(np.float64) * options.scale
-    if options.up == "y":  # (x, y, z) y-up -> (x, -z, y) z-up: a right-handed rotation about x
-        v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
-    fields = {
-        "x": v[:, 0].astype(np.float32),
-        "y": v[:, 1].astype(np.float32),
-        "z": v[:, 2].astype(np.float32),
-    }
-    if mesh.colors is not None:
-        fields.update(red=mesh.colors[:, 0], green=mesh.colors[:, 1], blue=mesh.colors[:, 2])
-    write_ply(path, fields, mesh.faces, comments=(f"{scene.mesh_path} converted by jpseg: up {options.up}, "
-                                                  f"scale {options.scale}",))  # fmt: skip
+    path = converted_mesh(root, scene.id, options.up, options.scale)
+    comment = f"converted by jpseg from sha256 {sha256(scene.mesh_path)}: up {options.up}, scale {options.scale!r}"
+    if not (path.is_file() and f"comment {comment}\n".encode() in _ply_header(path)):
+        v = to_metres_z_up(mesh.vertices, options.up, options.scale).astype(np.float32)
+        fields_ = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
+        if mesh.colors is not None:
+            fields_.update(red=mesh.colors[:, 0], green=mesh.colors[:, 1], blue=mesh.colors[:, 2])
+        write_ply(path, fields_, mesh.faces, comments=(comment,))
     return SceneRef(scene.id, path, None)
 
 
-def _views(scene: SceneRef, root: Path, options: PredictOptions, reporter: Reporter) -> dict[str, Any]:
-    """Make sure the scene has a finished view set of the source: one the user rendered (with any
-    settings) is used as it is; only a missing one is rendered, with predict's settings."""
-    done = views_dir(root, scene.id, options.source) / VIEWS_JSON
-    if done.is_file() and not options.force:
-        return {"scene_id": scene.id, "dir": str(done.parent), "skipped": True, "reused": True}
-    return render_scene(
-        scene, root, _render_options(options), force=options.force, reporter=reporter
-    ).summary()
+def _ply_header(path: Path) -> bytes:
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
+    return head.split(b"end_header", 1)[0]
 
 
-def _render_options(options: PredictOptions) -> RenderOptions:
-    """Predict's render settings for its pose source (SfM views are never capped)."""
-    render = replace(options.render, poses=options.source)
-    return replace(render, max_views=None, coverage=None) if options.source == "sfm" else render
+def predict_stamp(scene: SceneRef, mesh: Mesh, options: PredictOptions, pipeline: Pipeline, root: Path,
+                  weights: Path) -> Stamp:  # fmt: skip
+    """What a scene's prediction is made from (kept inside the prediction's JSON)."""
+    inputs = {"mesh": file_record(scene.mesh_path)}
+    weight_records = {"points": weights_record(weights)}
+    if pipeline.image_weights is not None:
+        inputs["features"] = file_record(features_dir(root, scene.id, pipeline.source) / STAMP_FILE)
+        weight_records["image"] = weights_record(pipeline.image_weights)
+    settings = {"windows": asdict(options.windows), "up": options.up, "scale": options.scale,
+                "source": pipeline.source, "views": pipeline.views.stamp_settings() if pipeline.views else None}  # fmt: skip
+    return Stamp("predict", FORMAT_VERSION, inputs, mesh_counts(mesh), settings, weight_records)
 
 
-def check_options(options: PredictOptions) -> None:
-    """Raise InputError for settings that cannot work, before any scene is touched."""
-    if options.up not in UP_AXES or not options.scale > 0:
-        raise InputError(f"--up must be one of {', '.join(UP_AXES)} and --scale positive")
-    _render_options(options).check()
+def finished_stamp(files: PredictionFiles) -> Stamp | None:
+    """The stamp of a complete prediction (inside its JSON), or None."""
+    if not files.complete():
+        return None
+    try:
+        return Stamp.from_dict(json.loads(files.json.read_text("utf-8"))["stamp"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
-def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: JointNet,
-                  reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
-    """Label every vertex of one scene; returns the JSON summary that is also written."""
-    check_options(options)
-    paths = prediction_paths(root, scene.id)
-    for stale in (paths["json"], paths["scores"]):  # the JSON marks finished predictions: drop it first
-        stale.unlink(missing_ok=True)
+def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(), force: bool = False,
+        reporter: Reporter = NULL) -> StageResult:  # fmt: skip
+    """Label every vertex of one scene into ``<root>/predictions/``; the result's stats are the
+    JSON summary that is also written there."""
+    options.check()
+    root = Path(root)
+    weights = options.weights_path()
+    net, meta = load_point_network(weights, options.device)
+    pipeline = resolve_pipeline(options, net, meta, weights, reporter)
+    files = PredictionFiles.of(predictions_dir(root), scene.id)
+    claim_scene(root, scene, force)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     mesh = scene.read_mesh()
+    stamp = predict_stamp(scene, mesh, options, pipeline, root, weights)
+    if options.resume and not force:
+        done = finished_stamp(files)
+        if done is not None and stamp.mismatch(done) is None:
+            return StageResult(scene.id, files.json.parent, True, {"scene_id": scene.id, "skipped": True})
+        if done is not None:
+            reporter.info(f"{scene.id}: the finished prediction was {stamp.mismatch(done)}: predicting again")
     if scene.folder is None and options.up == "z" and options.scale == 1.0:
         for w in orientation_warnings(mesh):
             reporter.warn(f"{scene.mesh_path}: {w}")
     work = _converted(scene, mesh, options, root)
-    if work is not scene:
-        mesh = work.read_mesh()
+    work_mesh = mesh if work is scene else work.read_mesh()
+    _check_window_count(work_mesh, options, scene)
     cfg = net.config
     stages: dict[str, Any] = {}
     image = None
     if cfg.use_image_features:
         if mesh.is_point_cloud:
             raise InputError("has no faces: image features need a triangle mesh to render", scene.mesh_path)
-        stages["render"] = _views(work, root, options, reporter)
+        views = replace(pipeline.views, threads=0)
+        stages["render"] = render.run(work, root, views, force, reporter).summary()
         timings["render"] = time.perf_counter() - t
         t = time.perf_counter()
-        bp = backproject_scene(work, root, options.image_weights, BackprojectOptions(source=options.source),
-                               device=options.device, force=options.force, reporter=reporter)  # fmt: skip
-        stages["backproject"] = bp.summary()
-        image = read_features(features_dir(root, scene.id, options.source) / "features.npy", mesh.num_vertices,
-                              cfg.image_feature_dim)  # fmt: skip
+        bp = backproject.BackprojectOptions(weights=pipeline.image_weights, source=pipeline.source,
+                                            device=options.device)  # fmt: skip
+        stages["backproject"] = backproject.run(work, root, bp, force, reporter).summary()
+        folder = features_dir(root, scene.id, pipeline.source)
+        image = read_features(folder / "features.npy", mesh.num_vertices, cfg.image_feature_dim)
         timings["backproject"] = time.perf_counter() - t
+        stamp = predict_stamp(scene, mesh, options, pipeline, root, weights)  # the features are known now
         t = time.perf_counter()
-    arrays = SceneArrays(scene.id, mesh.vertices, vertex_normals(mesh.vertices, mesh.faces),
-                         np.zeros(0, np.uint8), image)  # fmt: skip
+    xyz = work_mesh.vertices
+    arrays = SceneArrays(scene.id, xyz, vertex_normals(xyz, work_mesh.faces), np.zeros(0, np.uint8), image)
     feats = arrays.point_features(np.arange(mesh.num_vertices), cfg)
-    result = sliding_window(net, mesh.vertices, feats, options.windows, options.device, reporter)
+    result = sliding_window(net, xyz, feats, options.windows, options.device, reporter)
     timings["points"] = time.perf_counter() - t
-    labels = index_to_nyu40(result.labels(mesh.vertices))
-    write_labels(paths["txt"], labels)
-    write_labelled_ply(paths["ply"], mesh.vertices, mesh.faces, labels)
-    if options.save_scores:
-        votes = np.maximum(result.votes, 1)[:, None]
-        write_npy(paths["scores"], (result.scores / votes).astype(np.float16))
+    labels = index_to_nyu40(result.labels(xyz))
     summary = {
         "scene_id": scene.id,
         "mesh": str(scene.mesh_path),
         "num_vertices": mesh.num_vertices,
-        "weights": str(options.weights),
-        "image_weights": str(options.image_weights) if cfg.use_image_features else None,
+        "weights": str(weights),
+        "image_weights": str(pipeline.image_weights) if pipeline.image_weights else None,
         "network": cfg.preset,
-        "inputs": {
-            "normals": cfg.use_normals,
-            "global_context": cfg.use_scene,
-            "image_features": cfg.use_image_features,
-        },  # fmt: skip
-        "source": options.source if cfg.use_image_features else None,
+        "inputs": {"normals": cfg.use_normals, "global_context": cfg.use_scene, "image_features": cfg.use_image_features},
+        "source": pipeline.source,
         "window_settings": options.windows.to_dict(),  # (stats add "windows", their count)
         "device": str(options.device),
         "up": options.up,
@@ -185,7 +240,25 @@ def predict_scene(scene: SceneRef, root: Path, options: PredictOptions, net: Joi
         **result.stats,
         "stages": stages,
         "timings": {k: round(v, 3) for k, v in timings.items()},
-        "outputs": {k: str(p) for k, p in paths.items() if k != "scores" or options.save_scores},
-    }
-    write_json(paths["json"], summary)
-    return summary
+        "outputs": {"txt": str(files.txt), "ply": str(files.ply), "json": str(files.json)},
+        "stamp": stamp.to_dict(),
+    }  # fmt: skip
+    if options.save_scores:
+        summary["outputs"]["scores"] = str(files.scores)
+        write_npy(files.scores, (result.scores / np.maximum(result.votes, 1)[:, None]).astype(np.float16))
+    else:
+        files.scores.unlink(missing_ok=True)
+    # the labelled PLY keeps the input's own frame and units: the input mesh's vertices, as read
+    write_prediction(files, mesh.vertices, mesh.faces, labels, summary)
+    return StageResult(scene.id, files.json.parent, False, summary)
+
+
+def _check_window_count(mesh: Mesh, options: PredictOptions, scene: SceneRef) -> None:
+    """Refuse a scene whose extent needs more windows than ``max_windows`` (a millimetre mesh
+    without ``--scale`` would otherwise run for minutes and gigabytes)."""
+    count = window_count(mesh.vertices, options.windows)
+    if count > options.max_windows:
+        extent = mesh.vertices.max(0) - mesh.vertices.min(0)
+        raise InputError(f"the mesh is {extent[0]:.4g} x {extent[1]:.4g} units across and would need {count} "
+                         f"windows (more than --max-windows {options.max_windows}): if it is in millimetres or "
+                         "centimetres, pass --scale 0.001 or --scale 0.01", scene.mesh_path)  # fmt: skip

@@ -2,16 +2,16 @@
 
 Synthetic candidates are scored at reduced resolution; the greedy coverage then renders each view
 it picks at full size right away, and the vertices that full-size view sees count as covered.
-``started.json`` (settings and inputs) is written before the first image and ``views.json`` last,
-so an interrupted run resumes, keeping the views already written; a rerun with the same inputs and
-settings does nothing unless ``force``.
+``started.json`` (the stamp of the render under way) is written before the first image, then
+``views.json`` and ``stamp.json`` last, so an interrupted run resumes, keeping the views already
+written; a rerun whose stamp matches does nothing unless ``force``, and any other redoes the views,
+saying why.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,91 +19,35 @@ import numpy as np
 
 from jpseg.errors import InputError
 from jpseg.io.atomic import write_json
-from jpseg.io.layout import POSE_SOURCES, file_stamp, views_dir
+from jpseg.io.layout import STARTED_JSON, VIEWS_JSON, views_dir
 from jpseg.io.mesh import Mesh
 from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, SEGS_SUFFIX, SceneRef, format_matrix
+from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, read_stamp
 from jpseg.progress import NULL, Reporter
-from jpseg.render.cameras import HEIGHT, WIDTH, Camera, scan_camera, sfm_poses, stored_pose, synthetic_poses
+from jpseg.render.cameras import Camera, scan_camera, sfm_poses, stored_pose, synthetic_poses
 from jpseg.render.coverage import VertexMarker, greedy_coverage, score_candidates
-from jpseg.render.images import SHADINGS, Shader
+from jpseg.render.images import Shader
+from jpseg.render.options import RenderOptions
 from jpseg.render.raycast import RayCaster, pinhole_rays
-from jpseg.render.views import FORMAT_VERSION, VIEWS_JSON, remove_stale, view_complete, view_file, write_view
-
-STARTED_JSON = "started.json"
-
-
-@dataclass(frozen=True)
-class RenderOptions:
-    """Settings of one render; every field is recorded in ``views.json``."""
-
-    poses: str = "synthetic"
-    width: int = WIDTH
-    height: int = HEIGHT
-    intrinsics: str = "depth"
-    frame_skip: int = 20
-    shading: str = "smooth"
-    max_views: int | None = None
-    coverage: float | None = None
-    score_scale: int = 4
-    jpeg_quality: int = 95
-
-    def check(self) -> None:
-        """Raise InputError for settings that cannot work."""
-        if self.poses not in POSE_SOURCES:
-            raise InputError(f"unknown pose source {self.poses!r} (choose from {', '.join(POSE_SOURCES)})")
-        if self.intrinsics not in ("depth", "color"):
-            raise InputError(f"intrinsics must be 'depth' or 'color', got {self.intrinsics!r}")
-        if self.shading not in SHADINGS:
-            raise InputError(f"shading must be one of {', '.join(SHADINGS)}, got {self.shading!r}")
-        if self.width < 8 or self.height < 8:
-            raise InputError(f"image size {self.width}x{self.height} is too small")
-        if self.frame_skip < 1 or self.score_scale < 1 or self.max_views is not None and self.max_views < 1:
-            raise InputError("--frame-skip, --score-scale and --max-views must be at least 1")
-        if self.coverage is not None and not 0 < self.coverage <= 1:
-            raise InputError(f"--coverage must be in (0, 1], got {self.coverage}")
-        if self.poses == "sfm" and (self.max_views is not None or self.coverage is not None):
-            raise InputError(
-                "--max-views and --coverage select synthetic views; SfM renders every frame kept"
-            )
-        if not 1 <= self.jpeg_quality <= 100:
-            raise InputError(f"JPEG quality must be 1..100, got {self.jpeg_quality}")
+from jpseg.render.views import FORMAT_VERSION, remove_stale, view_complete, view_file, write_view
+from jpseg.stages.common import StageResult, reusable
 
 
-@dataclass
-class RenderResult:
-    """What one scene's render did, for summaries and ``--json``."""
-
-    scene_id: str
-    dir: Path
-    skipped: bool
-    stats: dict[str, Any] = field(default_factory=dict)
-
-    def summary(self) -> dict[str, Any]:
-        return {"scene_id": self.scene_id, "dir": str(self.dir), "skipped": self.skipped, **self.stats}
-
-
-def _fingerprint(paths: list[Path]) -> dict[str, list[int]]:
-    """Size and modification time of each input that exists (a folder: its file count)."""
-    out = {}
-    for p in paths:
-        if p.is_file():
-            out[str(p.resolve())] = file_stamp(p)
-        elif p.is_dir():
-            out[str(p.resolve())] = [sum(1 for _ in p.iterdir()), p.stat().st_mtime_ns]
-    return out
-
-
-def _inputs(scene: SceneRef, options: RenderOptions) -> dict[str, list[int]]:
-    paths = [scene.mesh_path]
+def render_stamp(scene: SceneRef, mesh: Mesh, options: RenderOptions) -> Stamp:
+    """What a view set of ``scene`` rendered with ``options`` is made from."""
+    inputs = {"mesh": file_record(scene.mesh_path)}
     if scene.folder is not None:
-        names = [f"{scene.id}{s}" for s in (LABELS_SUFFIX, SEGS_SUFFIX, AGGREGATION_SUFFIX, ".txt", ".sens")]
-        paths += [scene.folder / n for n in names]
-        paths += [
-            scene.folder / "intrinsic" / f"{k}_{options.intrinsics}.txt" for k in ("intrinsic", "extrinsic")
-        ]
-        if options.poses == "sfm":
-            paths.append(scene.folder / "pose")
-    return _fingerprint(paths)
+        for suffix in (LABELS_SUFFIX, SEGS_SUFFIX, AGGREGATION_SUFFIX, ".txt", ".sens"):
+            path = scene.folder / f"{scene.id}{suffix}"
+            if path.is_file():
+                inputs[suffix.lstrip(".")] = file_record(path)
+        for k in ("intrinsic", "extrinsic"):
+            path = scene.folder / "intrinsic" / f"{k}_{options.intrinsics}.txt"
+            if path.is_file():
+                inputs[k] = file_record(path)
+        if options.poses == "sfm" and (scene.folder / "pose").is_dir():
+            inputs["pose"] = file_record(scene.folder / "pose")
+    return Stamp("render", FORMAT_VERSION, inputs, mesh_counts(mesh), options.stamp_settings())
 
 
 def _labels(scene: SceneRef, mesh: Mesh) -> tuple[np.ndarray | None, str | None]:
@@ -119,21 +63,6 @@ def _labels(scene: SceneRef, mesh: Mesh) -> tuple[np.ndarray | None, str | None]
         where = scene.folder or scene.mesh_path
         raise InputError(f"ground truth has {len(labels)} labels for {mesh.num_vertices} vertices", where)
     return labels, source
-
-
-def _matches(path: Path, settings: dict, inputs: dict) -> dict | None:
-    """The JSON at ``path`` if it records the same settings and inputs, else None."""
-    try:
-        meta = json.loads(path.read_text("utf-8"))
-    except (OSError, ValueError):
-        return None
-    if (
-        meta.get("format") != FORMAT_VERSION
-        or meta.get("settings") != settings
-        or meta.get("inputs") != inputs
-    ):
-        return None
-    return meta
 
 
 class _ViewRenderer:
@@ -227,32 +156,32 @@ def _render_synthetic(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Ca
     }
 
 
-def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOptions(), force: bool = False,
-                 nthreads: int = 0, reporter: Reporter = NULL) -> RenderResult:  # fmt: skip
-    """Render one scene's view set into ``views_dir(root, scene.id, options.poses)``."""
+def run(scene: SceneRef, root: Path, options: RenderOptions = RenderOptions(), force: bool = False,
+        reporter: Reporter = NULL) -> StageResult:  # fmt: skip
+    """Render one scene's view set into ``views_dir(root, scene.id, options.poses)``; reuse a
+    finished one only when its stamp matches."""
     options.check()
     start = time.perf_counter()
     out = views_dir(Path(root), scene.id, options.poses)
-    settings = asdict(options)
-    inputs = _inputs(scene, options)
-    if not force and (out / VIEWS_JSON).is_file():
-        done = _matches(out / VIEWS_JSON, settings, inputs)
-        if done is not None and all(
-            view_complete(out, v["name"], done["label_images"]) for v in done["views"]
-        ):
-            return RenderResult(scene.id, out, True, _stats(done, time.perf_counter() - start))
-
     mesh = scene.read_mesh()
     if mesh.is_point_cloud:
         raise InputError("has no faces: rendering needs a triangle mesh", scene.mesh_path)
-    labels, label_source = _labels(scene, mesh)
-    caster = RayCaster(mesh.vertices, mesh.faces, nthreads)
-    camera = scan_camera(scene, options.intrinsics, options.width, options.height)
+    stamp = render_stamp(scene, mesh, options)
+    done = read_stamp(out)
+    meta = _read_meta(out) if done is not None else None
+    complete = meta is not None and all(view_complete(out, v["name"], meta["label_images"]) for v in meta["views"])
+    reuse, redone = reusable(stamp, done, force, f"{scene.id}: {options.poses} views", "rendering again",
+                             reporter, complete)  # fmt: skip
+    if reuse:
+        return StageResult(scene.id, out, True, _stats(meta, time.perf_counter() - start))
 
-    stamp = {"format": FORMAT_VERSION, "settings": settings, "inputs": inputs}
-    resume = not force and _matches(out / STARTED_JSON, settings, inputs) is not None
-    (out / VIEWS_JSON).unlink(missing_ok=True)
-    write_json(out / STARTED_JSON, stamp)
+    labels, label_source = _labels(scene, mesh)
+    caster = RayCaster(mesh.vertices, mesh.faces, options.threads)
+    camera = scan_camera(scene, options.intrinsics, options.width, options.height)
+    resume = not force and stamp.mismatch(read_stamp(out, STARTED_JSON)) is None
+    for stale in (STAMP_FILE, VIEWS_JSON):
+        (out / stale).unlink(missing_ok=True)
+    stamp.write(out, STARTED_JSON)
     shader = Shader(mesh.faces, mesh.colors, labels, options.shading)
     renderer = _ViewRenderer(out, caster, camera, shader, resume, options.jpeg_quality)
     if options.poses == "sfm":
@@ -278,12 +207,18 @@ def render_scene(scene: SceneRef, root: Path, options: RenderOptions = RenderOpt
         "selected": len(renderer.views),
         "coverage": renderer.coverage,
         "views": renderer.views,
-        "settings": settings,
-        "inputs": inputs,
     }
     write_json(out / VIEWS_JSON, meta)
+    stamp.write(out)
     (out / STARTED_JSON).unlink(missing_ok=True)
-    return RenderResult(scene.id, out, False, _stats(meta, time.perf_counter() - start))
+    return StageResult(scene.id, out, False, _stats(meta, time.perf_counter() - start), redone)
+
+
+def _read_meta(out: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((out / VIEWS_JSON).read_text("utf-8"))
+    except (OSError, ValueError):
+        return None
 
 
 def _stats(meta: dict[str, Any], seconds: float) -> dict[str, Any]:

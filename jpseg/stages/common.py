@@ -1,0 +1,81 @@
+"""What every stage shares: its result, the reuse rule over :class:`~jpseg.io.stamp.Stamp`, and
+the claim that keeps two inputs with the same scene id from writing over each other.
+
+Each stage module has the same shape: an Options dataclass (the single source of its defaults,
+with ``check()``) and ``run(scene, root, options, force=False, reporter=NULL) -> StageResult``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from jpseg.errors import InputError
+from jpseg.io.atomic import write_json
+from jpseg.io.layout import scene_claim_file
+from jpseg.io.scannet import SceneRef
+from jpseg.io.stamp import Stamp
+from jpseg.progress import Reporter
+
+
+@dataclass
+class StageResult:
+    """What one stage did to one scene, for summaries and ``--json``."""
+
+    scene_id: str
+    dir: Path
+    skipped: bool
+    stats: dict[str, Any] = field(default_factory=dict)
+    redone: str | None = None  # why finished work was redone (None: fresh, or reused)
+
+    def summary(self) -> dict[str, Any]:
+        out = {"scene_id": self.scene_id, "dir": str(self.dir), "skipped": self.skipped, **self.stats}
+        if self.redone:
+            out["redone"] = self.redone
+        return out
+
+
+def reusable(stamp: Stamp, done: Stamp | None, force: bool, what: str, action: str, reporter: Reporter,
+             complete: bool = True) -> tuple[bool, str | None]:  # fmt: skip
+    """Whether an output stamped ``done`` can stand for one that would be stamped ``stamp`` now.
+
+    When it cannot but an output was there, one line says why (``what`` names the output, e.g.
+    ``"scene0000_00: synthetic views"``, ``action`` what happens next, e.g. ``"rendering again"``).
+    Returns (reuse, reason it is redone)."""
+    if done is None:
+        return False, None
+    if force:
+        reason = "--force"
+    else:
+        reason = stamp.mismatch(done)
+        if reason is None and complete:
+            return True, None
+        reason = reason or "some of its files are missing"
+        reason = f"were {reason}" if reason.startswith("made") else f"are unusable: {reason}"
+    reporter.info(f"{what} {reason}: {action}")
+    return False, reason
+
+
+def claim_scene(root: Path, scene: SceneRef, force: bool = False) -> None:
+    """Record which input owns ``<root>/<scene id>/``; refuse a second input with the same id.
+
+    Exported scans are often all called ``mesh.ply``: without this, ``c/mesh.ply`` and
+    ``d/mesh.ply`` would share (and overwrite) one scene's views, features and predictions.
+    ``force`` hands the id over to this input."""
+    path = scene_claim_file(root, scene.id)
+    source = str((scene.folder or scene.mesh_path).resolve())
+    try:
+        owner = json.loads(path.read_text("utf-8")).get("source")
+    except (OSError, ValueError, AttributeError):
+        owner = None
+    if owner == source:
+        return
+    if owner is not None and not force:
+        raise InputError(
+            f"scene id {scene.id!r} under {root} belongs to {owner}: name this scene with --id NAME, "
+            "use another --out, or pass --force to replace that scene's outputs",
+            scene.folder or scene.mesh_path,
+        )
+    write_json(path, {"scene_id": scene.id, "source": source})
