@@ -20,6 +20,7 @@ from jpseg.io.scannet import scene_from_path
 from jpseg.io.stamp import Stamp
 from jpseg.points.data import load_scene
 from jpseg.points.network import JointNet, JointNetConfig, preset
+from jpseg.render.options import RenderOptions
 from jpseg.train import points as tp
 from jpseg.weights import load_weights
 
@@ -198,7 +199,7 @@ def test_lite_overfits_one_generated_scene(room, tmp_path):
     assert res["last_val"]["miou"] >= 0.9, res["last_val"]
 
 
-VIEWS = {"size": [320, 240], "max_views": 40, "coverage": 0.9, "shading": "lambert"}
+VIEWS = RenderOptions(width=320, height=240, max_views=40).stamp_settings()  # a render stamp's settings
 
 
 def _backprojected(out, ref, views=VIEWS, sha="ab" * 32):
@@ -251,11 +252,11 @@ def test_scenes_whose_features_differ_or_lack_a_stamp_are_refused(rooms, tmp_pat
     cfg = replace(_cfg(), network=tiny("full"), steps=1)
     out = tmp_path / "out"
     _backprojected(out, rooms[0])
-    _backprojected(out, rooms[1], views={**VIEWS, "size": [640, 480]})
+    _backprojected(out, rooms[1], views={**VIEWS, "width": 640})
     with pytest.raises(InputError) as err:
         tp.train_points(cfg, rooms, [], tmp_path / "a", out)
     msg = str(err.value)
-    assert "scene1002_00" in msg and "scene1001_00" in msg and "views.size 320x240 -> 640x480" in msg
+    assert "scene1002_00" in msg and "scene1001_00" in msg and "views.width 320 -> 640" in msg
     assert "\n" not in msg and not (tmp_path / "a" / "last.safetensors").exists()
     _backprojected(out, rooms[1], sha="cd" * 32)
     with pytest.raises(InputError, match="scene1002_00.*image_weights.sha256 abab.* -> cdcd"):

@@ -53,12 +53,11 @@ def training_pipeline(train: list[SceneRef], val: list[SceneRef], out_root: Path
             if first is None:
                 first, pipeline = ref, made
                 continue
-            # Stamp.mismatch words the difference ("views.size 320x240 -> 640x480")
+            # Stamp.mismatch words the difference ("made with other settings (views.width 320 -> 640)")
             differs = Stamp("features", 0, settings=made).mismatch(Stamp("features", 0, settings=pipeline))
             if differs:
-                raise InputError(f"its image features were made unlike {first.id}'s "
-                                 f"({differs.removeprefix('settings changed: ')}): back-project every scene "
-                                 "with the same views and image weights", features_dir(out_root, ref.id, source))  # fmt: skip
+                raise InputError(f"image features {differs} than those of {first.id}: back-project every "
+                                 "scene with the same views and image weights", features_dir(out_root, ref.id, source))  # fmt: skip
     versions = {ref.id: generator_version(ref) for ref in train}
     distinct = set(versions.values())
     return {
