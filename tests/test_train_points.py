@@ -17,12 +17,14 @@ from jpseg.cli.main import cli
 from jpseg.errors import InputError
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import scene_from_path
-from jpseg.io.stamp import Stamp
+from jpseg.io.stamp import Stamp, weights_record
 from jpseg.points.data import load_scene
 from jpseg.points.network import JointNet, JointNetConfig, preset
 from jpseg.render.options import RenderOptions
+from jpseg.stages.options import PredictOptions
+from jpseg.stages.predict import Pipeline, load_point_network, resolve_pipeline
 from jpseg.train import points as tp
-from jpseg.weights import load_weights
+from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights
 
 
 class StopAfter:
@@ -191,7 +193,8 @@ OVERFIT_STEPS = 150  # measured: val mIoU 0.935 at step 150, 0.921 at 200 (seed 
 @pytest.mark.slow
 def test_lite_overfits_one_generated_scene(room, tmp_path):
     """The acceptance check: the lite preset (normals + scene encoder) reaches train mIoU ≥ 0.9 on
-    one scene (measured by the windowed estimate on that scene). About 1.5 s per step on a quiet
+    one scene (measured as validation measures it: predict's sliding window over that scene, every
+    vertex scored). About 1.5 s per step on a quiet
     2-core host (4 min); 10-17 s per step when the host is shared."""
     cfg = tp.PointsTrainConfig(network=preset("lite", "global"), batch_size=6, steps=OVERFIT_STEPS,
                                val_every=OVERFIT_STEPS, checkpoint_every=OVERFIT_STEPS)  # fmt: skip
@@ -200,18 +203,19 @@ def test_lite_overfits_one_generated_scene(room, tmp_path):
 
 
 VIEWS = RenderOptions(width=320, height=240, max_views=40).stamp_settings()  # a render stamp's settings
+IMAGE = weights_record(bundled_weights(BUNDLED_IMAGE))  # {"name", "path", "sha256"}
 
 
-def _backprojected(out, ref, views=VIEWS, sha="ab" * 32):
+def _backprojected(out, ref, views=VIEWS, image=IMAGE):
     """Hand-written back-projection outputs: features.npy and the stamp the backproject stage
     writes next to it."""
     folder = features_dir(out, ref.id, "synthetic")
     folder.mkdir(parents=True, exist_ok=True)
     n = ref.read_mesh().num_vertices
     np.save(folder / "features.npy", np.random.default_rng(0).random((n, 5)).astype(np.float16))
-    Stamp("backproject", 3, settings={"source": "synthetic", "views": views},
-          weights={"image": {"name": "image.safetensors", "path": "/x/image.safetensors", "sha256": sha}}
-          ).write(folder)  # fmt: skip
+    Stamp("backproject", 3, settings={"source": "synthetic", "views": views}, weights={"image": image}).write(
+        folder
+    )
 
 
 @pytest.fixture(scope="module")
@@ -230,16 +234,23 @@ def test_weights_record_the_pipeline_of_their_features(rooms, tmp_path):
         _backprojected(out, ref)
     cfg = replace(_cfg(), network=tiny("full"), steps=1)
     tp.train_points(cfg, rooms[:1], rooms[1:], tmp_path / "run", out)
-    _, meta = load_weights(tmp_path / "run" / "last.safetensors", "points")
+    weights = tmp_path / "run" / "last.safetensors"
+    _, meta = load_weights(weights, "points")
     assert meta["training"]["pipeline"] == {
         "source": "synthetic",
         "views": VIEWS,
-        "image_weights": {"name": "image.safetensors", "sha256": "ab" * 32},
+        "image_weights": {"name": IMAGE["name"], "sha256": IMAGE["sha256"]},
         "features": {"version": 3},
         "generator": 7,
         "train_scenes": ["scene1001_00"],
         "val_scenes": ["scene1002_00"],
     }
+    # predict reads it back as its defaults, and refuses other view settings
+    net, meta = load_point_network(weights)
+    pipeline = resolve_pipeline(PredictOptions(), net, meta, weights)
+    assert pipeline == Pipeline(bundled_weights(BUNDLED_IMAGE), "synthetic", RenderOptions(**VIEWS))
+    with pytest.raises(InputError, match="--view-size 640x480: they were trained on 320x240 views"):
+        resolve_pipeline(PredictOptions(view_size=(640, 480)), net, meta, weights)
     # without image features no stamp is needed; real scans (no synth.json) have no generator
     cfg = replace(_cfg(), steps=1)
     tp.train_points(cfg, [room_ref := scene_from_path(write_room(tmp_path / "real"))], [], tmp_path / "g")
@@ -258,8 +269,8 @@ def test_scenes_whose_features_differ_or_lack_a_stamp_are_refused(rooms, tmp_pat
     msg = str(err.value)
     assert "scene1002_00" in msg and "scene1001_00" in msg and "views.width 320 -> 640" in msg
     assert "\n" not in msg and not (tmp_path / "a" / "last.safetensors").exists()
-    _backprojected(out, rooms[1], sha="cd" * 32)
-    with pytest.raises(InputError, match="scene1002_00.*image_weights.sha256 abab.* -> cdcd"):
+    _backprojected(out, rooms[1], image={**IMAGE, "name": "other.safetensors", "sha256": "cd" * 32})
+    with pytest.raises(InputError, match="scene1002_00.*image_weights.name image_demo.safetensors -> other"):
         tp.train_points(cfg, rooms, [], tmp_path / "b", out)
     (
         features_dir(out, rooms[1].id, "synthetic") / "stamp.json"
