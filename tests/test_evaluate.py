@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jpseg.classes import CLASS_NAMES, VALID_CLASS_IDS
-from jpseg.evaluate import Evaluation, class_scores, confusion_matrix, mean_iou, official_report
+from jpseg.evaluate import Evaluation, class_scores, confusion_matrix, mean_iou, official_report, summarize
 
 
 def scores_by_id(gt, pred):
@@ -84,3 +84,13 @@ def test_official_report_layout():
     assert lines[25].startswith("floor         (2 )\t0.000\t3.000\t0.000")
     assert len(lines) == 45 and lines[-1] == "" and text.endswith("0.000\t3.000\n")
     assert [ln[:14].rstrip() for ln in lines[1:21]] == list(CLASS_NAMES)
+
+
+def test_summarize_by_hand():
+    # wall: 2 of 3 right (one taken for floor); floor: 1 of 1; gt 0 is not counted (nor its pred 5)
+    s = summarize(confusion_matrix(np.array([1, 1, 1, 2, 0]), np.array([1, 1, 2, 2, 5])))
+    assert s["counted"] == 4 and s["accuracy"] == 3 / 4
+    assert (s["class_iou"]["wall"], s["class_iou"]["floor"], s["class_iou"]["chair"]) == (2 / 3, 1 / 2, None)
+    assert s["miou"] == (2 / 3 + 1 / 2) / 2
+    assert s["class_accuracy"]["wall"] == 2 / 3 and s["mean_class_accuracy"] == (2 / 3 + 1.0) / 2
+    assert math.isnan(summarize(confusion_matrix(np.array([0]), np.array([1])))["miou"])
