@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from jpseg.io.scannet import scene_from_path
-from jpseg.render.views import read_view_set
 from jpseg.render.options import RenderOptions
+from jpseg.render.views import read_view_set
 from jpseg.stages.render import run as render_scene
 
 FRACTIONS = (0.1, 0.3, 0.5, 1.0)

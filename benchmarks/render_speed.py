@@ -32,9 +32,9 @@ from jpseg.io.scannet import SceneRef, scene_from_path
 from jpseg.render.cameras import scan_camera, stored_pose, synthetic_poses
 from jpseg.render.coverage import VertexMarker, greedy_coverage, score_candidates
 from jpseg.render.images import Shader
+from jpseg.render.options import RenderOptions
 from jpseg.render.raycast import RayCaster, pinhole_rays
 from jpseg.render.views import write_view
-from jpseg.render.options import RenderOptions
 from jpseg.stages.render import run as render_scene
 
 

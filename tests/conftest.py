@@ -79,3 +79,31 @@ def isolated_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("JPSEG_OUT", raising=False)
     monkeypatch.delenv("JPSEG_DATA_ROOT", raising=False)
     monkeypatch.chdir(tmp_path)
+
+
+@pytest.fixture(scope="session")
+def full_weights(tmp_path_factory):
+    """A tiny point network that uses image features, and a small image network at 32x24; the point
+    weights record that image network and 3 synthetic views at 64x48 as their pipeline."""
+    import torch
+
+    from jpseg.image.network import build_network
+    from jpseg.io.stamp import sha256
+    from jpseg.points.network import JointNet, preset
+    from jpseg.render.options import RenderOptions
+    from jpseg.train.image import ImageTrainConfig
+    from jpseg.train.points import PointsTrainConfig
+    from jpseg.weights import save_weights
+
+    torch.manual_seed(0)
+    folder = tmp_path_factory.mktemp("wf")
+    icfg = ImageTrainConfig(image_size=[32, 24])
+    save_weights(
+        folder / "image.safetensors", build_network(icfg.network).state_dict(), "image", icfg.to_dict()
+    )
+    cfg = PointsTrainConfig(network=preset("lite", ablation="full", num_points=256, scene_points=512))
+    pipeline = {"source": "synthetic", "views": RenderOptions(width=64, height=48, max_views=3).stamp_settings(),
+                "image_weights": {"name": "image.safetensors", "sha256": sha256(folder / "image.safetensors")}}  # fmt: skip
+    save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict(),
+                 {"pipeline": pipeline})  # fmt: skip
+    return folder / "points.safetensors", folder / "image.safetensors"

@@ -43,7 +43,10 @@ def test_eval_gt_folder_writes_reports(gt_pred):
     assert by_name["sofa"]["iou"] is None and "sofa" in data["absent_classes"]
     report = (pred.parent / "reports" / f"{pred.name}.txt").read_text()  # beside predictions/, not in it
     assert report.startswith("iou scores\nwall          (1 ): 0.750\n")
-    assert json.loads((pred.parent / "reports" / f"{pred.name}.json").read_text())["mean_iou"] == data["mean_iou"]
+    assert (
+        json.loads((pred.parent / "reports" / f"{pred.name}.json").read_text())["mean_iou"]
+        == data["mean_iou"]
+    )
     assert sorted(p.name for p in pred.iterdir()) == ["scene0000_00.txt", "scene0001_00.txt"]
 
 

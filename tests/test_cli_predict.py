@@ -10,13 +10,10 @@ import torch
 from click.testing import CliRunner
 from conftest import grid_mesh, write_scannet_scene
 
-import jpseg.cli.predict as predict_cli
 from jpseg.cli.main import cli
 from jpseg.io.benchmark import read_labels
 from jpseg.io.mesh import read_mesh, write_ply
-from jpseg.io.stamp import sha256
 from jpseg.points.network import JointNet, preset
-from jpseg.render.options import RenderOptions
 from jpseg.train.points import PointsTrainConfig
 from jpseg.weights import save_weights
 
@@ -167,26 +164,6 @@ def test_bad_weights_and_inputs_are_one_line_errors(tmp_path, weights):
         assert res.exit_code == 1 and message in res.stderr and res.stderr.strip().count("\n") == 0
 
 
-@pytest.fixture(scope="module")
-def full_weights(tmp_path_factory):
-    """A tiny point network that uses image features, and a small image network at 32x24."""
-    from jpseg.image.network import build_network
-    from jpseg.train.image import ImageTrainConfig
-
-    torch.manual_seed(0)
-    folder = tmp_path_factory.mktemp("wf")
-    icfg = ImageTrainConfig(image_size=[32, 24])
-    save_weights(
-        folder / "image.safetensors", build_network(icfg.network).state_dict(), "image", icfg.to_dict()
-    )
-    cfg = PointsTrainConfig(network=preset("lite", ablation="full", num_points=256, scene_points=512))
-    pipeline = {"source": "synthetic", "views": RenderOptions(width=64, height=48, max_views=3).stamp_settings(),
-                "image_weights": {"name": "image.safetensors", "sha256": sha256(folder / "image.safetensors")}}  # fmt: skip
-    save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict(),
-                 {"pipeline": pipeline})  # fmt: skip
-    return folder / "points.safetensors", folder / "image.safetensors"
-
-
 @pytest.mark.parametrize("source", ["synthetic", "sfm"])
 def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weights, source):
     from pathlib import Path
@@ -194,7 +171,18 @@ def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weigh
     points, image = full_weights
     scene = Path(__file__).parent.parent / "examples" / "scene1000_00"
     # the view settings come from the point weights (64x48, 3 views); SfM views differ from them
-    args = [scene, "--out", tmp_path, "--weights", points, "--image-weights", image, "--source", source, "--json"]
+    args = [
+        scene,
+        "--out",
+        tmp_path,
+        "--weights",
+        points,
+        "--image-weights",
+        image,
+        "--source",
+        source,
+        "--json",
+    ]
     if source == "sfm":
         args.append("--allow-mismatch")
     res = run(*args)
