@@ -53,7 +53,9 @@ def predict(scene: str | Path | SceneRef, out: str | Path | None = None, force: 
             reporter: Reporter = NULL, scene_id: str | None = None, **options: Any) -> dict[str, Any]:  # fmt: skip
     """``jpseg predict``: label every vertex; returns the summary written to ``<out>/predictions/<id>.json``.
     ``options`` are :class:`PredictOptions` fields."""
-    return _predict.run(_scene(scene, scene_id), output_root(out), PredictOptions(**options), force, reporter).stats
+    return _predict.run(
+        _scene(scene, scene_id), output_root(out), PredictOptions(**options), force, reporter
+    ).stats
 
 
 def evaluate(reporter: Reporter = NULL, **options: Any) -> Evaluation:

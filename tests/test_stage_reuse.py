@@ -100,7 +100,11 @@ def test_view_settings_that_differ_from_the_weights_are_refused_or_rendered_agai
     assert code == 1 and "--max-views 2" in err and "--allow-mismatch" in err
     code, err, s = predict(EXAMPLE, "--out", out, "--max-views", "2", "--view-size", "48x36", "--allow-mismatch",
                            *image_args)  # fmt: skip
-    assert code == 0 and s["stages"]["render"]["views"] == 2 and "max_views 3 -> 2" in s["stages"]["render"]["redone"]
+    assert (
+        code == 0
+        and s["stages"]["render"]["views"] == 2
+        and "max_views 3 -> 2" in s["stages"]["render"]["redone"]
+    )
     assert "--allow-mismatch" in err  # the warning stays, even with --json
     views = json.loads((out / "scene1000_00" / "views" / "synthetic" / "views.json").read_text())
     assert (views["width"], views["height"]) == (48, 36) and not s["stages"]["backproject"]["skipped"]
@@ -120,7 +124,11 @@ def test_continue_redoes_a_scene_whose_mesh_changed(tmp_path):
     write_scannet_scene(data, "scene0000_00", np.ones(40, np.int64), seed=3)  # regenerated: 40 vertices
     res = CliRunner().invoke(cli, ["predict", str(data / "scene0000_00"), "--out", str(out), "--weights", str(xyz),
                                    "--continue", "--stride", "1.0"])  # fmt: skip
-    assert res.exit_code == 0 and "finished prediction was made from" in res.stderr and "before it changed" in res.stderr
+    assert (
+        res.exit_code == 0
+        and "finished prediction was made from" in res.stderr
+        and "before it changed" in res.stderr
+    )
     assert "predicting again" in res.stderr
     assert len(labels(out, "scene0000_00")) == 40
 
@@ -146,22 +154,24 @@ def test_other_image_weights_than_recorded_are_refused_and_old_outputs_stay_whol
     state, meta = load_weights(image, "image")
     save_weights(other, {k: v + 0.01 if v.is_floating_point() else v for k, v in state.items()}, "image",
                  meta["config"])  # fmt: skip
-    out = tmp_path / "out"
-    assert predict(EXAMPLE, "--out", out, "--weights", points, "--image-weights", image)[0] == 0
+    scene, out = tmp_path / "scene1000_00", tmp_path / "out"
+    shutil.copytree(EXAMPLE, scene)
+    assert predict(scene, "--out", out, "--weights", points, "--image-weights", image)[0] == 0
     before = {p.name: p.read_bytes() for p in (out / "predictions").iterdir()}
-    code, err, _ = predict(EXAMPLE, "--out", out, "--weights", points, "--image-weights", other)
+    code, err, _ = predict(scene, "--out", out, "--weights", points, "--image-weights", other)
     assert code == 1 and "--image-weights other.safetensors" in err and err.strip().count("\n") == 0
     assert {p.name: p.read_bytes() for p in (out / "predictions").iterdir()} == before
-    # a rerun that fails on its input leaves the previous outputs whole too
-    broken = tmp_path / "broken"
-    shutil.copytree(EXAMPLE, broken / "scene1000_00")
-    ply = broken / "scene1000_00" / "scene1000_00_vh_clean_2.ply"
-    ply.write_bytes(ply.read_bytes()[:5000])
-    code, err, _ = predict(broken / "scene1000_00", "--out", out, "--weights", points, "--image-weights", image,
-                           "--force")  # fmt: skip
-    assert code == 1 and "Traceback" not in err
+    # a rerun that fails on its input (a truncated mesh) leaves the previous outputs whole too
+    ply = scene / "scene1000_00_vh_clean_2.ply"
+    good = ply.read_bytes()
+    ply.write_bytes(good[:5000])
+    code, err, _ = predict(scene, "--out", out, "--weights", points, "--image-weights", image, "--force")
+    assert code == 1 and "Traceback" not in err and err.strip().count("\n") == 0
     assert {p.name: p.read_bytes() for p in (out / "predictions").iterdir()} == before
-    code, _, s = predict(EXAMPLE, "--out", out, "--weights", points, "--image-weights", other, "--allow-mismatch")
+    ply.write_bytes(good)
+    code, _, s = predict(
+        scene, "--out", out, "--weights", points, "--image-weights", other, "--allow-mismatch"
+    )
     assert code == 0 and not s["stages"]["backproject"]["skipped"]
 
 
@@ -173,7 +183,9 @@ def test_api_predict_gives_the_cli_labels(tmp_path, image_args):
     summary = api.predict(EXAMPLE, out=tmp_path / "api", weights=points, image_weights=image,
                           windows=WindowSettings(stride=1.0))  # fmt: skip
     assert summary["num_vertices"] == len(labels(tmp_path / "cli", "scene1000_00"))
-    np.testing.assert_array_equal(labels(tmp_path / "cli", "scene1000_00"), labels(tmp_path / "api", "scene1000_00"))
+    np.testing.assert_array_equal(
+        labels(tmp_path / "cli", "scene1000_00"), labels(tmp_path / "api", "scene1000_00")
+    )
 
 
 def test_a_millimetre_mesh_is_refused_at_once_with_the_scale_hint(tmp_path):
@@ -182,7 +194,9 @@ def test_a_millimetre_mesh_is_refused_at_once_with_the_scale_hint(tmp_path):
     m = read_mesh(room)
     v = m.vertices * 1000
     write_ply(tmp_path / "mm.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, m.faces)
-    code, err, _ = predict(tmp_path / "mm.ply", "--out", tmp_path / "out", "--weights", _xyz_weights(tmp_path / "w"))
+    code, err, _ = predict(
+        tmp_path / "mm.ply", "--out", tmp_path / "out", "--weights", _xyz_weights(tmp_path / "w")
+    )
     assert code == 1 and "--scale 0.001" in err and "--max-windows" in err
 
 

@@ -32,7 +32,9 @@ B = BackprojectOptions
 @click.option(
     "--weights", type=click.Path(path_type=Path), help="Image-network weights [bundled demo weights]."
 )
-@field_option(B, "source", "--source", type=click.Choice(POSE_SOURCES), help="Which rendered view set to use.")
+@field_option(
+    B, "source", "--source", type=click.Choice(POSE_SOURCES), help="Which rendered view set to use."
+)
 @click.option("--split", help="Back-project every scene of this split of --data-root.")
 @data_root_option
 @scene_id_option
@@ -60,7 +62,9 @@ def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: s
     Writes OUT/<scene>/features/<source>/{features.npy (N x 256 float16, unit rows, zero where no view
     saw the vertex), probs.npy, counts.npy, features.json, stamp.json}.
     """
-    options = BackprojectOptions(weights=weights, source=source, labels=labels, batch_size=batch_size, threads=threads)
+    options = BackprojectOptions(
+        weights=weights, source=source, labels=labels, batch_size=batch_size, threads=threads
+    )
     options.check()
     refs = select_scenes(scenes, data_root, split, scene_id, shard)
     from jpseg.stages import backproject

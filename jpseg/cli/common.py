@@ -170,7 +170,9 @@ def field_option(cls: type, name: str, *decls: str, **kwargs: Any) -> Callable[[
 
 def scene_id_option(func: Callable) -> Callable:
     """``--id``: name the scene (one PATH) when its file name is not a unique id (``mesh.ply``)."""
-    return click.option("--id", "scene_id", help="Scene id for the one PATH (default: its folder or file name).")(func)
+    return click.option(
+        "--id", "scene_id", help="Scene id for the one PATH (default: its folder or file name)."
+    )(func)
 
 
 def shard_option(func: Callable) -> Callable:

@@ -60,7 +60,9 @@ class JpsegGroup(click.Group):
         except OptionError as exc:  # a setting that cannot work: a usage error, naming the option
             if (ctx.obj or {}).get("debug"):
                 raise
-            console.print(f"Error: Invalid value for '{exc.option}': {str(exc).split(': ', 1)[1]}", soft_wrap=True)
+            console.print(
+                f"Error: Invalid value for '{exc.option}': {str(exc).split(': ', 1)[1]}", soft_wrap=True
+            )
             ctx.exit(click.UsageError.exit_code)
         except JpsegError as exc:
             if (ctx.obj or {}).get("debug"):

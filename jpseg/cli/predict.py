@@ -40,7 +40,9 @@ FROM_WEIGHTS = "[default: what the point weights record]"
 @click.option("--weights", type=click.Path(path_type=Path), help="Point-network weights [bundled demo].")
 @click.option("--image-weights", type=click.Path(path_type=Path),
               help=f"Image-network weights {FROM_WEIGHTS} (the bundled demo file when it is the recorded one).")  # fmt: skip
-@click.option("--source", type=click.Choice(POSE_SOURCES), help=f"Views whose image features are used {FROM_WEIGHTS}.")
+@click.option(
+    "--source", type=click.Choice(POSE_SOURCES), help=f"Views whose image features are used {FROM_WEIGHTS}."
+)
 @click.option("--max-views", type=int, help=f"At most this many synthetic views {FROM_WEIGHTS}.")
 @click.option("--view-size", callback=lambda c, p, v: None if v is None else size_option(c, p, v),
               help=f"WIDTHxHEIGHT of rendered views {FROM_WEIGHTS}; the paper used 640x480.")  # fmt: skip
@@ -111,7 +113,9 @@ def command(paths: tuple[str, ...], data_root: Path | None, split: str | None, s
         return (f"{s['scene_id']}: {s['num_vertices']} vertices, {s['windows']} windows, "
                 f"{s['uncovered_vertices']} uncovered, {sum(s['timings'].values()):.1f} s")  # fmt: skip
 
-    summaries, failed = for_each_scene(scenes, lambda s: predict.run(s, root, options, force, rep).stats, rep, describe)
+    summaries, failed = for_each_scene(
+        scenes, lambda s: predict.run(s, root, options, force, rep).stats, rep, describe
+    )
     if as_json:
         print_json({"predictions": str(predictions_dir(root)), "scenes": summaries, "failed": failed})
     elif not quiet:

@@ -44,8 +44,16 @@ R = RenderOptions
 @field_option(R, "shading", "--shading", type=click.Choice(SHADINGS),
               help="smooth: barycentric vertex colours; flat: mean face colour (the reference renderer).")  # fmt: skip
 @field_option(R, "max_views", "--max-views", type=int, help="Synthetic: keep at most N views (greedy order).")
-@field_option(R, "coverage", "--coverage", type=float, help="Synthetic: stop once the views see this fraction of vertices.")
-@field_option(R, "score_scale", "--score-scale", type=int, help="Synthetic: score candidates at 1/N of the image size.")
+@field_option(
+    R,
+    "coverage",
+    "--coverage",
+    type=float,
+    help="Synthetic: stop once the views see this fraction of vertices.",
+)
+@field_option(
+    R, "score_scale", "--score-scale", type=int, help="Synthetic: score candidates at 1/N of the image size."
+)
 @click.option("--view-size", default=f"{field_default(R, 'width')}x{field_default(R, 'height')}", show_default=True,
               callback=size_option, help="WIDTHxHEIGHT of the views (the paper's; predict renders what its weights record).")  # fmt: skip
 @field_option(R, "jpeg_quality", "--jpeg-quality", type=int, help="JPEG quality of the colour images.")

@@ -104,7 +104,9 @@ class Stamp:
         if now == old:
             return None
         if old["stage"] != now["stage"] or old["version"] != now["version"]:
-            return f"made by {old['stage']} format {old['version']}, this jpseg writes format {now['version']}"
+            return (
+                f"made by {old['stage']} format {old['version']}, this jpseg writes format {now['version']}"
+            )
         for role, rec in now["inputs"].items():
             before = old["inputs"].get(role)
             if before is None:
@@ -115,9 +117,7 @@ class Stamp:
                 return f"made from {rec['path']} before it changed"
         for role in old["inputs"]:
             if role not in now["inputs"]:
-                return (
-                    f"made with {role} {old['inputs'][role].get('path')}, which this run does not use"
-                )
+                return f"made with {role} {old['inputs'][role].get('path')}, which this run does not use"
         if now["mesh"] != old["mesh"]:
             return f"made from a mesh of {_counts(old['mesh'])}, this one has {_counts(now['mesh'])}"
         changed = _changed(old["settings"], now["settings"])

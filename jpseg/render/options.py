@@ -33,7 +33,9 @@ class RenderOptions:
     def check(self) -> None:
         """Raise OptionError (naming the option) for settings that cannot work."""
         if self.poses not in POSE_SOURCES:
-            raise OptionError("--source", f"unknown pose source {self.poses!r} (choose from {', '.join(POSE_SOURCES)})")
+            raise OptionError(
+                "--source", f"unknown pose source {self.poses!r} (choose from {', '.join(POSE_SOURCES)})"
+            )
         if self.intrinsics not in ("depth", "color"):
             raise OptionError("--intrinsics", f"must be 'depth' or 'color', not {self.intrinsics!r}")
         if self.shading not in SHADINGS:
@@ -47,7 +49,10 @@ class RenderOptions:
         if self.coverage is not None and not 0 < self.coverage <= 1:
             raise OptionError("--coverage", f"must be in (0, 1], not {self.coverage}")
         if self.poses == "sfm" and (self.max_views is not None or self.coverage is not None):
-            raise OptionError("--max-views", "--max-views and --coverage select synthetic views; SfM renders every frame kept")
+            raise OptionError(
+                "--max-views",
+                "--max-views and --coverage select synthetic views; SfM renders every frame kept",
+            )
         if not 1 <= self.jpeg_quality <= 100:
             raise OptionError("--jpeg-quality", f"must be 1..100, not {self.jpeg_quality}")
         if self.threads < 0:

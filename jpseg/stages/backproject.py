@@ -57,7 +57,9 @@ def network_size(meta: dict[str, Any], views: ViewSet) -> tuple[int, int]:
     return (int(size[0]), int(size[1])) if size else (views.width, views.height)
 
 
-def backproject_stamp(scene: SceneRef, mesh: Mesh, views: ViewSet, views_stamp: Stamp, weights: Path) -> Stamp:
+def backproject_stamp(
+    scene: SceneRef, mesh: Mesh, views: ViewSet, views_stamp: Stamp, weights: Path
+) -> Stamp:
     """What the features of ``scene`` from ``views`` and the image network ``weights`` are made from."""
     return Stamp(
         "backproject", FORMAT_VERSION,

@@ -50,7 +50,9 @@ def run(options: EvaluateOptions, reporter: Reporter = NULL) -> EvaluateResult:
                              f"{unpredicted[0]}); use --partial to score the others", pred_dir)  # fmt: skip
         skipped = (absent or []) + unpredicted
         if absent:
-            reporter.warn(f"skipping {len(absent)} {options.split} scenes missing from the data root (first: {absent[0]})")
+            reporter.warn(
+                f"skipping {len(absent)} {options.split} scenes missing from the data root (first: {absent[0]})"
+            )
         if unpredicted:
             reporter.warn(f"skipping {len(unpredicted)} {options.split} scenes without predictions")
         pairs = [(s.id, preds[s.id], s.ground_truth) for s in scenes if s.id in preds]

@@ -73,7 +73,9 @@ class PredictOptions:
         if self.max_views is not None and self.max_views < 1:
             raise OptionError("--max-views", f"must be at least 1, not {self.max_views}")
         if self.view_size is not None and min(self.view_size) < 8:
-            raise OptionError("--view-size", f"{self.view_size[0]}x{self.view_size[1]} is too small (at least 8x8)")
+            raise OptionError(
+                "--view-size", f"{self.view_size[0]}x{self.view_size[1]} is too small (at least 8x8)"
+            )
         if self.max_windows < 1:
             raise OptionError("--max-windows", f"must be at least 1, not {self.max_windows}")
         self.windows.check()
@@ -108,7 +110,11 @@ class EvaluateOptions:
     def report_paths(self) -> tuple[Path, Path]:
         """The official-layout report and its JSON twin."""
         pred = self.pred_dir()
-        report = Path(self.output_file) if self.output_file else reports_dir(pred.resolve().parent) / f"{pred.resolve().name}.txt"
+        report = (
+            Path(self.output_file)
+            if self.output_file
+            else reports_dir(pred.resolve().parent) / f"{pred.resolve().name}.txt"
+        )
         json_path = report.with_suffix(".json")
         if json_path == report:
             json_path = report.with_name(report.name + ".summary.json")

@@ -54,7 +54,9 @@ class Pipeline:
     views: RenderOptions | None
 
 
-def load_point_network(path: str | Path, device: torch.device | str = "cpu") -> tuple[JointNet, dict[str, Any]]:
+def load_point_network(
+    path: str | Path, device: torch.device | str = "cpu"
+) -> tuple[JointNet, dict[str, Any]]:
     """A joint network from a jpseg ``points`` weights file, in eval mode on ``device``, and the
     file's metadata. The last file loaded is kept, so a loop over scenes reads it once."""
     key = (str(Path(path).resolve()), sha256(path), str(device))
@@ -92,7 +94,9 @@ def resolve_pipeline(options: PredictOptions, net: JointNet, meta: dict[str, Any
     if source == "sfm":
         views = replace(views, max_views=None, coverage=None)
     if source == "synthetic" and options.max_views is not None and options.max_views != views.max_views:
-        problems.append(f"--max-views {options.max_views}: they were trained on features of {views.max_views} views")
+        problems.append(
+            f"--max-views {options.max_views}: they were trained on features of {views.max_views} views"
+        )
         views = replace(views, max_views=options.max_views)
     if options.view_size is not None and tuple(options.view_size) != (views.width, views.height):
         problems.append(f"--view-size {options.view_size[0]}x{options.view_size[1]}: they were trained on "
@@ -112,13 +116,17 @@ def _render_options(settings: dict[str, Any]) -> RenderOptions:
     return RenderOptions(**{k: v for k, v in settings.items() if k in known})
 
 
-def _image_weights(options: PredictOptions, recorded: dict[str, Any], weights: Path, problems: list[str]) -> Path:
+def _image_weights(
+    options: PredictOptions, recorded: dict[str, Any], weights: Path, problems: list[str]
+) -> Path:
     """The image weights: the option, else the bundled file when it is the recorded one."""
     want = recorded.get("sha256")
     if options.image_weights is not None:
         path = Path(options.image_weights)
         if want is not None and sha256(path) != want:
-            problems.append(f"--image-weights {path.name}: they were trained on features of {recorded.get('name')}")
+            problems.append(
+                f"--image-weights {path.name}: they were trained on features of {recorded.get('name')}"
+            )
         return path
     path = bundled_weights(BUNDLED_IMAGE)
     if want is not None and sha256(path) != want:
@@ -134,7 +142,9 @@ def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path)
     if options.up == "z" and options.scale == 1.0:
         return scene
     path = converted_mesh(root, scene.id, options.up, options.scale)
-    comment = f"converted by jpseg from sha256 {sha256(scene.mesh_path)}: up {options.up}, scale {options.scale!r}"
+    comment = (
+        f"converted by jpseg from sha256 {sha256(scene.mesh_path)}: up {options.up}, scale {options.scale!r}"
+    )
     if not (path.is_file() and f"comment {comment}\n".encode() in _ply_header(path)):
         v = to_metres_z_up(mesh.vertices, options.up, options.scale).astype(np.float32)
         fields_ = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
@@ -183,10 +193,10 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
     net, meta = load_point_network(weights, options.device)
     pipeline = resolve_pipeline(options, net, meta, weights, reporter)
     files = PredictionFiles.of(predictions_dir(root), scene.id)
-    claim_scene(root, scene, force)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     mesh = scene.read_mesh()
+    claim_scene(root, scene, force)
     stamp = predict_stamp(scene, mesh, options, pipeline, root, weights)
     if options.resume and not force:
         done = finished_stamp(files)

@@ -169,7 +169,9 @@ def run(scene: SceneRef, root: Path, options: RenderOptions = RenderOptions(), f
     stamp = render_stamp(scene, mesh, options)
     done = read_stamp(out)
     meta = _read_meta(out) if done is not None else None
-    complete = meta is not None and all(view_complete(out, v["name"], meta["label_images"]) for v in meta["views"])
+    complete = meta is not None and all(
+        view_complete(out, v["name"], meta["label_images"]) for v in meta["views"]
+    )
     reuse, redone = reusable(stamp, done, force, f"{scene.id}: {options.poses} views", "rendering again",
                              reporter, complete)  # fmt: skip
     if reuse:
