@@ -181,3 +181,17 @@ def test_malformed_aggregation_is_an_input_error(tmp_path, scene_labels):
     (folder / "scene0000_00.aggregation.json").write_text(json.dumps({"segGroups": [{"segments": [0]}]}))
     with pytest.raises(InputError, match="malformed"):
         scene_from_path(folder).ground_truth()
+
+
+def test_output_is_not_wrapped_or_cut_when_it_is_not_a_terminal(gt_pred):
+    """Piped to a log, long paths and table rows stay whole, one per line (no 80-column wrapping)."""
+    gt, pred = gt_pred
+    deep = pred.parent / ("a_long_folder_name_" * 4) / "predictions"
+    deep.parent.mkdir()
+    pred.rename(deep)
+    res = run("eval", deep, "--gt", gt)
+    assert res.exit_code == 0, res.output
+    report = deep.parent / "reports" / "predictions.txt"
+    assert len(str(report)) > 100 and f"wrote {report} and predictions.json" in res.stderr.splitlines()
+    rows = [line for line in res.stderr.splitlines() if line.startswith("│") and "shower curtain" in line]
+    assert len(rows) == 1 and " 28 " in rows[0]

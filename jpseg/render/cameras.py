@@ -139,7 +139,7 @@ def sfm_poses(scene: SceneRef, frame_skip: int = 20, camera: Camera | None = Non
         poses = np.array([p for _, p in exported], dtype=np.float64).reshape(-1, 4, 4)
     else:
         where = scene.folder or scene.mesh_path
-        raise InputError("no .sens file and no pose/ folder for SfM poses (try --poses synthetic)", where)
+        raise InputError("no .sens file and no pose/ folder for SfM poses (try --source synthetic)", where)
     if not frames:
         raise InputError("the scan holds no poses", source)
     keep, next_frame = [], frames[0]
