@@ -503,3 +503,19 @@ def test_rerun_through_another_spelling_of_the_path_is_skipped(tmp_path):
     first = render_scene(scene_from_path("data/scene0000_00"), tmp_path / "out", options)
     again = render_scene(scene_from_path(tmp_path / "data" / "scene0000_00"), tmp_path / "out", options)
     assert not first.skipped and again.skipped
+
+
+def test_candidate_filter_counts_a_ray_that_hits_nothing_as_depth_zero():
+    """The paper's "insufficient context" rule: more than half of the pixels must hit at over 0.5 m.
+    A camera 2 m from a 2 x 2 m quad with a 90° field of view sees it in the middle quarter of the
+    image only: 1/4 of its pixels are deep, the misses count as depth 0, so it is invalid."""
+    from jpseg.render.coverage import score_candidates
+
+    v, faces = _quad()
+    faces = faces[:, ::-1].copy()  # facing the cameras
+    k = np.array([[8.0, 0, 7.5], [0, 8.0, 7.5], [0, 0, 1]])  # 16 x 16 pixels, 90° field of view
+    near = np.eye(4)
+    near[2, 3] = 1.0  # 1 m from the quad: it fills the whole view
+    scores = score_candidates(RayCaster(v, faces), k, np.stack([np.eye(4), near]), 16, 16, scale=1)
+    np.testing.assert_allclose(scores.depth_fraction, [0.25, 1.0])
+    assert scores.valid.tolist() == [False, True] and scores.invalid_depth == 1
