@@ -241,7 +241,7 @@ def test_weights_record_the_pipeline_of_their_features(rooms, tmp_path):
         "views": VIEWS,
         "image_weights": {"name": IMAGE["name"], "sha256": IMAGE["sha256"]},
         "features": {"version": 3},
-        "generator": 7,
+        "generator_version": 7,
         "train_scenes": ["scene1001_00"],
         "val_scenes": ["scene1002_00"],
     }
@@ -256,7 +256,7 @@ def test_weights_record_the_pipeline_of_their_features(rooms, tmp_path):
     tp.train_points(cfg, [room_ref := scene_from_path(write_room(tmp_path / "real"))], [], tmp_path / "g")
     _, meta = load_weights(tmp_path / "g" / "last.safetensors", "points")
     assert meta["training"]["pipeline"] == {"source": None, "views": None, "image_weights": None, "features": None,
-                                            "generator": None, "train_scenes": [room_ref.id], "val_scenes": []}  # fmt: skip
+                                            "generator_version": None, "train_scenes": [room_ref.id], "val_scenes": []}  # fmt: skip
 
 
 def test_scenes_whose_features_differ_or_lack_a_stamp_are_refused(rooms, tmp_path):

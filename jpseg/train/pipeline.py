@@ -62,7 +62,7 @@ def training_pipeline(train: list[SceneRef], val: list[SceneRef], out_root: Path
     distinct = set(versions.values())
     return {
         **pipeline,
-        "generator": distinct.pop() if len(distinct) == 1 else versions,
+        "generator_version": distinct.pop() if len(distinct) == 1 else versions,
         "train_scenes": [r.id for r in train],
         "val_scenes": [r.id for r in val],
     }
