@@ -127,9 +127,9 @@ def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) ->
         aligned = _aligned(scene)
         stored = scene.read_mesh().vertices
         gt = scene.ground_truth()
-        assert np.abs(aligned[gt == 2, 2]).max() < 0.02, "floor at z = 0"
-        assert 0.0007 < aligned[gt == 2, 2].std() < 0.006, "a few millimetres of noise and warp"
-        assert np.abs(stored[gt == 2, 2] - stored[gt == 2, 2].mean()).max() < 0.02, "rotation is about z only"
+        assert np.abs(aligned[gt == 2, 2]).max() < 0.025, "floor at z = 0"
+        assert 0.001 < aligned[gt == 2, 2].std() < 0.012, "millimetres of noise, a centimetre of warp"
+        assert np.abs(stored[gt == 2, 2] - stored[gt == 2, 2].mean()).max() < 0.04, "rotation is about z only"
         for raw, idx in _instances(scene):
             if raw != "wall":
                 continue

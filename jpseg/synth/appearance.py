@@ -1,8 +1,10 @@
-"""Surface colours: materials with procedural textures, and the scene lighting applied to them.
+"""Surface materials: procedural textures evaluated per vertex at the mesh's own resolution.
 
-A material turns per-vertex (u, v) coordinates (metres in the surface plane) into an albedo in
-0..1; lighting then shades the albedo by the vertex normal and the distance to the room's lights,
-and adds sensor noise, so the vertex colours look like a fused RGB-D scan.
+Real scans carry the look of real materials, washed out by fusion: wood with grain and knots,
+off-white, beige or grey paint with faint mottling, woven fabrics, carpets, tiles with grout and
+grime, printed pictures. A material turns per-vertex (u, v) coordinates (metres in the surface
+plane) into an albedo in 0..1; every texture adds value noise at a few centimetres (the detail a
+2-3 cm mesh can hold) and a faint large-scale stain. Lighting is baked later (``lighting``).
 """
 
 from __future__ import annotations
@@ -11,7 +13,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-TEXTURES = ("plain", "grain", "stripes", "checks", "print", "tiles", "books", "glass", "panels")
+TEXTURES = (
+    "plain",
+    "grain",
+    "stripes",
+    "checks",
+    "print",
+    "tiles",
+    "books",
+    "glass",
+    "panels",
+    "fabric",
+    "carpet",
+)
 
 
 @dataclass(frozen=True)
@@ -26,40 +40,79 @@ class Material:
     seed: int = 0
 
 
+def value_noise(seed: int, u: np.ndarray, v: np.ndarray, cell: float) -> np.ndarray:
+    """Smooth value noise in -1..1 on a lattice of ``cell`` metres (bilinear, hashed corners)."""
+    x, y = u / cell, v / cell
+    i, j = np.floor(x), np.floor(y)
+    fx, fy = x - i, y - j
+    fx, fy = fx * fx * (3 - 2 * fx), fy * fy * (3 - 2 * fy)
+
+    def corner(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        h = np.sin(a * 127.1 + b * 311.7 + (seed % 9973) * 74.7) * 43758.5453
+        return 2.0 * (h - np.floor(h)) - 1.0
+
+    top = corner(i, j) * (1 - fx) + corner(i + 1, j) * fx
+    bottom = corner(i, j + 1) * (1 - fx) + corner(i + 1, j + 1) * fx
+    return top * (1 - fy) + bottom * fy
+
+
 def albedo(material: Material, uv: np.ndarray) -> np.ndarray:
     """Per-vertex albedo (N, 3) in 0..1 of ``material`` at surface coordinates ``uv`` (N, 2)."""
+    u, v = uv[:, 0], uv[:, 1]
+    out = _pattern(material, u, v)
+    seed = material.seed
+    fine = 0.03 * value_noise(seed, u, v, 0.03) + 0.02 * value_noise(seed + 1, u, v, 0.011)
+    stain = 0.06 * value_noise(seed + 2, u, v, 0.7)
+    return np.clip(out * (1.0 + fine + stain)[:, None], 0.0, 1.0)
+
+
+def _pattern(material: Material, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     base = np.asarray(material.color, np.float64)
     accent = np.asarray(material.accent, np.float64)
-    u, v = uv[:, 0], uv[:, 1]
     rng = np.random.default_rng(material.seed)
     s = max(material.scale, 1e-3)
+    seed = material.seed
     kind = material.texture
     if kind == "plain":
-        ph = rng.uniform(0, 2 * np.pi, 2)
-        t = 0.04 * np.sin(u / s * 2.1 + ph[0]) * np.sin(v / s * 1.7 + ph[1])
+        t = 0.04 * value_noise(seed + 3, u, v, s * 0.5)
         return base[None, :] * (1.0 + t[:, None])
     if kind == "grain":
-        ph = rng.uniform(0, 2 * np.pi)
-        t = 0.08 * np.sin(2 * np.pi * v / s + 2.5 * np.sin(u * 3.0 + ph)) + 0.03 * np.sin(u * 40.0 + ph)
+        # rings across v, bent by noise; planks of slightly different tone; dark knots
+        warp = 0.5 * value_noise(seed + 4, u * 0.3, v, 0.25)
+        rings = np.sin(
+            2 * np.pi * (v + 0.02 * warp * 10) / (s * 0.12) + 3 * value_noise(seed + 5, u * 0.2, v, 0.4)
+        )
+        plank = value_noise(seed + 6, np.floor(v / max(s * 0.6, 0.08)), 0 * u, 1.0)
+        t = 0.07 * rings + 0.08 * plank + 0.04 * value_noise(seed + 7, u * 0.15, v * 3, 0.02)
+        return base[None, :] * (1.0 + t[:, None])
+    if kind == "fabric":
+        weave = 0.05 * np.sin(u * 2 * np.pi / 0.006) * np.sin(v * 2 * np.pi / 0.006)
+        t = weave + 0.06 * value_noise(seed + 8, u, v, 0.15)
+        return base[None, :] * (1.0 + t[:, None])
+    if kind == "carpet":
+        t = 0.1 * value_noise(seed + 9, u, v, 0.015) + 0.05 * value_noise(seed + 10, u, v, 0.3)
         return base[None, :] * (1.0 + t[:, None])
     if kind == "stripes":
-        m = (np.sin(2 * np.pi * u / s + rng.uniform(0, 6.3)) > 0.3).astype(np.float64)
+        m = 0.5 + 0.5 * np.tanh(6 * (np.sin(2 * np.pi * u / s + rng.uniform(0, 6.3)) - 0.3))
         return _mix(base, accent, m)
     if kind == "checks":
         m = ((np.floor(u / s) + np.floor(v / s)) % 2).astype(np.float64)
-        return _mix(base, accent, m)
+        return _mix(base, accent, 0.6 * m)
     if kind == "tiles":
         fu, fv = (u / s) % 1.0, (v / s) % 1.0
-        grout = ((fu < 0.05) | (fv < 0.05)).astype(np.float64)
-        return _mix(base, accent, grout)
+        grout = ((fu < 0.04) | (fv < 0.04)).astype(np.float64)
+        tile_tone = 0.06 * value_noise(seed + 11, np.floor(u / s), np.floor(v / s), 1.0)
+        grime = np.clip(value_noise(seed + 12, u, v, 0.25), 0, 1) * 0.15
+        out = _mix(base, accent, np.clip(grout + grime * 0.5, 0, 1))
+        return out * (1.0 + tile_tone - grime)[:, None]
     if kind == "panels":
         fu = (u / s) % 1.0
         gap = ((fu < 0.02) | (fu > 0.98)).astype(np.float64)
-        return _mix(base, base * 0.35, gap)
+        return _mix(base, base * 0.45, gap)
     if kind == "books":
         width = rng.uniform(0.02, 0.05)
         slot = np.floor(u / width).astype(np.int64)
-        colours = rng.uniform(0.1, 0.9, size=(256, 3))
+        colours = 0.55 * rng.uniform(0.1, 0.9, size=(256, 3)) + 0.45 * rng.uniform(0.2, 0.7, size=(256, 1))
         return colours[slot % 256] * (0.85 + 0.15 * (v / max(v.max(initial=0.0), 1e-6)))[:, None]
     if kind == "print":
         return _print(rng, base, u, v, s)
@@ -85,40 +138,6 @@ def _print(
         out = out * (1 - w[:, None]) + rng.uniform(0.0, 1.0, 3)[None, :] * w[:, None]
     band = (np.sin(2 * np.pi * (u + 0.5 * v) / (size * rng.uniform(0.2, 0.6))) > 0.6).astype(np.float64)
     return out * (1 - 0.3 * band[:, None]) + 0.3 * band[:, None] * rng.uniform(0, 1, 3)[None, :]
-
-
-@dataclass(frozen=True)
-class Lighting:
-    """Room lighting: a key direction, point lights (x, y, z) and their reach, ambient level."""
-
-    direction: np.ndarray
-    lights: np.ndarray
-    reach: float
-    ambient: float
-    noise: float
-
-
-def shade(lighting: Lighting, points: np.ndarray, normals: np.ndarray, albedo_rgb: np.ndarray,
-          rng: np.random.Generator) -> np.ndarray:  # fmt: skip
-    """Vertex colours (N, 3) uint8: albedo under the lighting, with per-vertex sensor noise."""
-    lam = np.clip(normals @ lighting.direction, 0.0, 1.0)
-    d2 = ((points[:, None, :] - lighting.lights[None, :, :]) ** 2).sum(-1).min(axis=1)
-    falloff = 1.0 / (1.0 + d2 / lighting.reach**2)
-    light = lighting.ambient + 0.25 * lam + 0.45 * falloff
-    rgb = albedo_rgb * light[:, None] * 1.15
-    rgb = rgb + rng.normal(0.0, lighting.noise, size=rgb.shape)
-    return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
-
-
-def random_lighting(rng: np.random.Generator, size: np.ndarray, height: float) -> Lighting:
-    """Lighting for a room of extent ``size`` (x, y): 1-3 ceiling lights and a slanted key light."""
-    n = int(rng.integers(1, 4))
-    lights = np.stack([rng.uniform(0.2, 0.8, n) * size[0], rng.uniform(0.2, 0.8, n) * size[1],
-                       np.full(n, height - 0.1)], 1)  # fmt: skip
-    az = rng.uniform(0, 2 * np.pi)
-    direction = np.array([np.cos(az) * 0.6, np.sin(az) * 0.6, 0.8])
-    return Lighting(direction / np.linalg.norm(direction), lights, float(rng.uniform(1.5, 3.0)),
-                    float(rng.uniform(0.45, 0.6)), float(rng.uniform(0.012, 0.025)))  # fmt: skip
 
 
 def jitter_color(

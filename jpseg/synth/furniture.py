@@ -12,10 +12,11 @@ import numpy as np
 from jpseg.synth.appearance import Material, jitter_color
 from jpseg.synth.parts import Box, Cylinder, Group, Item, Sheet, compose, shift_item, shifted
 
-WOODS = ((0.55, 0.38, 0.22), (0.72, 0.55, 0.36), (0.38, 0.25, 0.15), (0.82, 0.7, 0.52), (0.3, 0.2, 0.14))
-FABRICS = ((0.35, 0.38, 0.45), (0.55, 0.2, 0.18), (0.25, 0.35, 0.25), (0.6, 0.55, 0.48), (0.2, 0.2, 0.22),
-           (0.45, 0.5, 0.62), (0.7, 0.62, 0.3))  # fmt: skip
-LAMINATES = ((0.92, 0.92, 0.9), (0.75, 0.75, 0.74), (0.3, 0.3, 0.32), (0.85, 0.8, 0.7))
+#: Low-saturation palettes, as fused scans show them: oak, beech, walnut, birch, dark stain.
+WOODS = ((0.52, 0.4, 0.29), (0.66, 0.54, 0.4), (0.4, 0.3, 0.22), (0.76, 0.67, 0.54), (0.3, 0.23, 0.18))
+FABRICS = ((0.42, 0.43, 0.46), (0.5, 0.37, 0.34), (0.38, 0.42, 0.37), (0.62, 0.58, 0.52), (0.26, 0.26, 0.28),
+           (0.43, 0.46, 0.53), (0.6, 0.56, 0.45), (0.74, 0.72, 0.68), (0.55, 0.5, 0.47))  # fmt: skip
+LAMINATES = ((0.88, 0.88, 0.86), (0.72, 0.72, 0.71), (0.32, 0.32, 0.33), (0.8, 0.76, 0.68))
 METALS = ((0.7, 0.72, 0.75), (0.25, 0.25, 0.27), (0.85, 0.86, 0.88))
 CERAMIC = (0.93, 0.93, 0.92)
 
@@ -34,9 +35,16 @@ def mat(rng: np.random.Generator, options, texture: str = "plain", scale: float 
 
 
 def box(x0: float, x1: float, y0: float, y1: float, z0: float, z1: float, m: Material,
-        skip: tuple[str, ...] = ()) -> Box:  # fmt: skip
-    """A box part from its x, y and z ranges."""
-    return Box((x0, y0, z0), (x1, y1, z1), m, skip)
+        skip: tuple[str, ...] = (), rounding: float = 0.004, sag: float = 0.0) -> Box:  # fmt: skip
+    """A box part from its x, y and z ranges (edges bevelled by ``rounding``, top sagging by ``sag``)."""
+    return Box((x0, y0, z0), (x1, y1, z1), m, skip, 0.0, rounding, sag)
+
+
+def soft(rng: np.random.Generator, x0: float, x1: float, y0: float, y1: float, z0: float, z1: float,
+         m: Material, skip: tuple[str, ...] = ()) -> Box:  # fmt: skip
+    """An upholstered box: round edges, a top that sags where it is sat on."""
+    r = float(rng.uniform(0.03, 0.07))
+    return box(x0, x1, y0, y1, z0, z1, m, skip, r, float(rng.uniform(0.005, 0.025)))
 
 
 def legs(hx: float, hy: float, z1: float, t: float, m: Material, inset: float = 0.02) -> list[Box]:
@@ -69,13 +77,13 @@ def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
     kind = kind or choice(rng, ("chair", "chair", "office chair", "armchair"))
     if kind == "armchair":
         w, d = rng.uniform(0.7, 0.9), rng.uniform(0.7, 0.9)
-        fab = mat(rng, FABRICS, "plain", 0.3)
+        fab = mat(rng, FABRICS, "fabric", 0.3)
         seat = rng.uniform(0.38, 0.45)
         return Item("armchair", [
-            box(-w / 2, w / 2, -d / 2, d / 2, 0.05, seat, fab),
-            box(-w / 2, w / 2, -d / 2, -d / 2 + 0.18, seat, seat + rng.uniform(0.35, 0.5), fab),
-            box(-w / 2, -w / 2 + 0.14, -d / 2 + 0.18, d / 2, seat, seat + 0.2, fab),
-            box(w / 2 - 0.14, w / 2, -d / 2 + 0.18, d / 2, seat, seat + 0.2, fab),
+            soft(rng, -w / 2, w / 2, -d / 2, d / 2, 0.05, seat, fab),
+            soft(rng, -w / 2, w / 2, -d / 2, -d / 2 + 0.18, seat - 0.05, seat + rng.uniform(0.35, 0.5), fab),
+            soft(rng, -w / 2, -w / 2 + 0.14, -d / 2 + 0.18, d / 2, seat - 0.05, seat + 0.2, fab),
+            soft(rng, w / 2 - 0.14, w / 2, -d / 2 + 0.18, d / 2, seat - 0.05, seat + 0.2, fab),
         ], hides_floor=True)  # fmt: skip
     w, d = rng.uniform(0.42, 0.55), rng.uniform(0.42, 0.55)
     seat = rng.uniform(0.43, 0.5)
@@ -88,48 +96,131 @@ def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
             cx, cy = 0.17 * np.cos(a), 0.17 * np.sin(a)
             parts.append(box(cx - 0.04, cx + 0.04, cy - 0.04, cy + 0.04, 0.02, 0.08, metal))
         parts += [
-            box(-w / 2, w / 2, -d / 2, d / 2, seat - 0.06, seat + 0.02, fab),
-            box(-w / 2 + 0.03, w / 2 - 0.03, -d / 2, -d / 2 + 0.06, seat + 0.08, seat + 0.08 + back_h, fab),
+            box(-w / 2, w / 2, -d / 2, d / 2, seat - 0.06, seat + 0.02, fab, (), 0.03, 0.01),
+            box(
+                -w / 2 + 0.03,
+                w / 2 - 0.03,
+                -d / 2,
+                -d / 2 + 0.07,
+                seat + 0.06,
+                seat + 0.08 + back_h,
+                fab,
+                (),
+                0.03,
+            ),
         ]
+        if rng.random() < 0.7:  # armrests on posts
+            for sx in (-1, 1):
+                x = sx * (w / 2 + 0.02)
+                parts += [box(x - 0.025, x + 0.025, -0.05, 0.03, seat, seat + 0.2, metal),
+                          box(x - 0.04, x + 0.04, -d / 2 + 0.05, d / 2 - 0.08, seat + 0.2, seat + 0.24, fab, (), 0.015)]  # fmt: skip
         return Item("office chair", parts)
     wood = mat(rng, WOODS + METALS[1:2], "grain", 0.2)
     seat_m = mat(rng, FABRICS + WOODS[:2], "plain", 0.3) if rng.random() < 0.6 else wood
     parts = legs(w / 2, d / 2, seat - 0.04, 0.035, wood)
     parts += [
-        box(-w / 2, w / 2, -d / 2, d / 2, seat - 0.04, seat, seat_m),
-        box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood),
+        box(
+            -w / 2,
+            w / 2,
+            -d / 2,
+            d / 2,
+            seat - 0.04,
+            seat + (0.02 if seat_m is not wood else 0.0),
+            seat_m,
+            (),
+            0.015,
+        )
     ]
+    if rng.random() < 0.5:  # a solid back
+        parts.append(box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood, (), 0.01))
+    else:  # two posts and a top rail
+        parts += [box(-w / 2, -w / 2 + 0.035, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood),
+                  box(w / 2 - 0.035, w / 2, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood),
+                  box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, seat + back_h * 0.55, seat + back_h, wood, (), 0.01)]  # fmt: skip
     return Item("chair", parts)
 
 
-def _pillow(rng: np.random.Generator, cx: float, cy: float, z: float, w: float) -> Item:
-    fab = mat(rng, FABRICS + ((0.9, 0.9, 0.88),), "plain", 0.2)
-    return Item(
-        choice(rng, ("pillow", "pillows", "cushion")),
-        [box(cx - w / 2, cx + w / 2, cy - 0.2, cy + 0.2, z, z + rng.uniform(0.08, 0.14), fab)],
-    )
+def pillow(rng: np.random.Generator, cx: float, cy: float, z: float, w: float, d: float = 0.4) -> Item:
+    """A pillow or cushion: a puffed box (round edges, a top that bulges)."""
+    fab = mat(rng, FABRICS + ((0.86, 0.85, 0.82),), choice(rng, ("fabric", "fabric", "stripes")), 0.1,
+              accent=pick(rng, FABRICS))  # fmt: skip
+    t = rng.uniform(0.1, 0.18)
+    return Item(choice(rng, ("pillow", "pillows", "cushion")),
+                [box(cx - w / 2, cx + w / 2, cy - d / 2, cy + d / 2, z, z + t, fab, (), t * 0.45, -0.03)])  # fmt: skip
+
+
+def clothes(rng: np.random.Generator, cx: float, cy: float, z: float, w: float, d: float) -> Item:
+    """A heap of clothes (or a jacket, a towel): a low, lumpy, sagging pile."""
+    m = mat(rng, FABRICS, "fabric", 0.2)
+    t = rng.uniform(0.04, 0.12)
+    return Item(choice(rng, ("clothes", "clothing", "clothes", "jacket", "towel")),
+                [box(cx - w / 2, cx + w / 2, cy - d / 2, cy + d / 2, z, z + t, m, (), t * 0.45, -t * 0.5)])  # fmt: skip
 
 
 def bed(rng: np.random.Generator, nightstands: bool = True) -> Group:
-    """A bed with headboard, mattress and pillows; nightstands (and lamps) beside it."""
+    """A bed: frame, a rounded mattress that sags, a headboard (panel, padded or tall), pillows, often
+    a blanket hanging over the sides and clothes on it; nightstands (and lamps) beside it."""
     w = float(rng.choice([0.95, 1.4, 1.6, 1.8])) + rng.uniform(-0.05, 0.05)
     length = rng.uniform(1.95, 2.15)
     hy = length / 2
     frame = mat(rng, WOODS + FABRICS[:3], "grain", 0.3)
-    linen = mat(rng, FABRICS + ((0.92, 0.92, 0.9),) * 3, choice(rng, ("plain", "stripes", "checks")), 0.12)
+    linen = mat(rng, FABRICS + ((0.86, 0.86, 0.84),) * 3, choice(rng, ("fabric", "stripes", "checks")), 0.12)
     mattress_top = rng.uniform(0.45, 0.6)
-    parts = [box(-w / 2, w / 2, -hy, hy, 0.05, mattress_top - 0.2, frame),
-             box(-w / 2 + 0.02, w / 2 - 0.02, -hy + 0.06, hy - 0.02, mattress_top - 0.2, mattress_top, linen),
-             box(-w / 2, w / 2, -hy, -hy + 0.06, 0.05, mattress_top + rng.uniform(0.35, 0.7), frame)]  # fmt: skip
-    items = [Item(choice(rng, ("bed", "bed", "mattress")), parts, hides_floor=True)]
-    n_pillows = 1 if w < 1.2 else 2
+    head = mattress_top + rng.uniform(0.3, 0.75)
+    parts = [
+        box(-w / 2, w / 2, -hy, hy, 0.05, mattress_top - 0.2, frame, (), 0.01),
+        soft(
+            rng, -w / 2 + 0.02, w / 2 - 0.02, -hy + 0.06, hy - 0.02, mattress_top - 0.22, mattress_top, linen
+        ),
+    ]
+    family = choice(rng, ("panel", "padded", "tall"))
+    if family == "padded":
+        parts.append(
+            soft(
+                rng,
+                -w / 2 - 0.03,
+                w / 2 + 0.03,
+                -hy - 0.02,
+                -hy + 0.09,
+                0.05,
+                head,
+                mat(rng, FABRICS, "fabric", 0.2),
+            )
+        )
+    else:
+        parts.append(
+            box(
+                -w / 2,
+                w / 2,
+                -hy,
+                -hy + 0.06,
+                0.05,
+                head + (0.3 if family == "tall" else 0.0),
+                frame,
+                (),
+                0.01,
+            )
+        )
+        if rng.random() < 0.5:  # a footboard
+            parts.append(box(-w / 2, w / 2, hy - 0.05, hy, 0.05, mattress_top + 0.1, frame, (), 0.01))
+    items = [Item(choice(rng, ("bed", "bed", "mattress")), parts, hides_floor=True)]  # fmt: skip
+    n_pillows = int(rng.integers(1, 3)) * (1 if w < 1.2 else 2)
     for k in range(n_pillows):
-        cx = 0.0 if n_pillows == 1 else (k - 0.5) * w / 2
-        items.append(_pillow(rng, cx, -hy + 0.32, mattress_top, min(0.6, w / n_pillows - 0.1)))
-    if rng.random() < 0.5:
-        blanket = mat(rng, FABRICS, "checks", 0.15, accent=pick(rng, FABRICS))
-        items.append(Item("blanket", [box(-w / 2 + 0.01, w / 2 - 0.01, hy - 0.6, hy - 0.01, mattress_top,
-                                          mattress_top + 0.03, blanket)]))  # fmt: skip
+        cols = 1 if w < 1.2 else 2
+        cx = 0.0 if cols == 1 else ((k % cols) - 0.5) * w / 2
+        items.append(pillow(rng, cx + rng.normal(0, 0.03), -hy + 0.3 + 0.12 * (k // cols), mattress_top - 0.01 + 0.08 * (k // cols),
+                            min(0.6, w / cols - 0.1), 0.38))  # fmt: skip
+    if rng.random() < 0.75:
+        y0 = rng.uniform(-hy + 0.45, 0.2)
+        blanket = mat(
+            rng, FABRICS, choice(rng, ("fabric", "checks", "stripes")), 0.15, accent=pick(rng, FABRICS)
+        )
+        items.append(Item("blanket", [
+            box(-w / 2 - 0.03, w / 2 + 0.03, y0, hy + 0.03, mattress_top - rng.uniform(0.15, 0.3), mattress_top + 0.04,
+                blanket, (), 0.035, 0.015)]))  # fmt: skip
+    if rng.random() < 0.3:
+        items.append(clothes(rng, rng.uniform(-w / 4, w / 4), rng.uniform(0.0, hy - 0.3), mattress_top + 0.03, rng.uniform(0.3, 0.6),
+                             rng.uniform(0.25, 0.5)))  # fmt: skip
     half_w = w / 2
     sides = [s for s in (-1, 1) if rng.random() < 0.75 and nightstands]
     for s in sides:
@@ -153,48 +244,74 @@ def nightstand(rng: np.random.Generator, w: float) -> list[Item]:
     return items
 
 
-def lamp(rng: np.random.Generator, z: float) -> Item:
+def lamp(rng: np.random.Generator, z: float, at: tuple[float, float] = (0.0, 0.0)) -> Item:
+    """A table lamp standing at ``at`` on a surface at height ``z``."""
     base = mat(rng, METALS + WOODS[:2])
-    shade = mat(rng, ((0.95, 0.92, 0.8), (0.9, 0.85, 0.75), (0.3, 0.3, 0.3)))
+    shade = mat(rng, ((0.9, 0.87, 0.78), (0.85, 0.82, 0.74), (0.3, 0.3, 0.3)), "fabric", 0.1)
     r = rng.uniform(0.1, 0.16)
     return Item(choice(rng, ("lamp", "table lamp")), [
-        Cylinder((0.0, 0.0), 0.06, z, z + 0.03, base),
-        Cylinder((0.0, 0.0), 0.015, z + 0.03, z + 0.3, base, top=False),
-        Cylinder((0.0, 0.0), r, z + 0.25, z + 0.45, shade),
+        Cylinder(at, 0.06, z, z + 0.03, base),
+        Cylinder(at, 0.015, z + 0.03, z + 0.3, base, top=False),
+        Cylinder(at, r, z + 0.25, z + 0.45, shade),
     ])  # fmt: skip
 
 
-def sofa(rng: np.random.Generator) -> Item:
-    """A sofa: base, seat cushions, back and arms."""
+def sofa(rng: np.random.Generator) -> list[Item]:
+    """A sofa (straight, or L-shaped with a chaise) of rounded, sagging upholstery, with cushions
+    against its back."""
     seats = int(rng.integers(2, 4))
     w = seats * rng.uniform(0.6, 0.75) + 0.4
     d = rng.uniform(0.85, 1.0)
-    fab = mat(rng, FABRICS, "plain", 0.3)
+    fab = mat(rng, FABRICS, "fabric", 0.3)
     seat = rng.uniform(0.4, 0.46)
     arm = rng.uniform(0.15, 0.25)
-    parts = [box(-w / 2, w / 2, -d / 2, d / 2, 0.05, seat - 0.12, fab),
-             box(-w / 2, w / 2, -d / 2, -d / 2 + 0.22, seat - 0.12, seat + rng.uniform(0.35, 0.5), fab),
-             box(-w / 2, -w / 2 + arm, -d / 2 + 0.22, d / 2, seat - 0.12, seat + 0.18, fab),
-             box(w / 2 - arm, w / 2, -d / 2 + 0.22, d / 2, seat - 0.12, seat + 0.18, fab)]  # fmt: skip
-    cw = (w - 2 * arm) / seats
+    back = seat + rng.uniform(0.35, 0.5)
+    parts = [soft(rng, -w / 2, w / 2, -d / 2, d / 2, 0.05, seat - 0.12, fab),
+             soft(rng, -w / 2, w / 2, -d / 2, -d / 2 + 0.22, seat - 0.12, back, fab),
+             soft(rng, -w / 2, -w / 2 + arm, -d / 2 + 0.22, d / 2, seat - 0.12, seat + 0.18, fab)]  # fmt: skip
+    chaise = rng.random() < 0.4
+    cw = (w - arm * (1 if chaise else 2)) / seats
+    if chaise:  # an L: the right-hand seat runs forward
+        reach = rng.uniform(0.6, 0.9)
+        parts += [soft(rng, w / 2 - cw, w / 2, d / 2, d / 2 + reach, 0.05, seat - 0.12, fab),
+                  soft(rng, w / 2 - cw + 0.01, w / 2 - 0.01, d / 2, d / 2 + reach - 0.02, seat - 0.12, seat, fab),
+                  soft(rng, w / 2 - 0.2, w / 2, -d / 2 + 0.22, d / 2 + reach, seat - 0.12, seat + 0.12, fab)]  # fmt: skip
+    else:
+        parts.append(soft(rng, w / 2 - arm, w / 2, -d / 2 + 0.22, d / 2, seat - 0.12, seat + 0.18, fab))
     for k in range(seats):
         x0 = -w / 2 + arm + k * cw
-        parts.append(box(x0 + 0.01, x0 + cw - 0.01, -d / 2 + 0.22, d / 2 - 0.02, seat - 0.12, seat, fab))
-    return Item(choice(rng, ("sofa", "couch")), parts, hides_floor=True)
+        parts.append(
+            soft(rng, x0 + 0.01, x0 + cw - 0.01, -d / 2 + 0.22, d / 2 - 0.02, seat - 0.12, seat, fab)
+        )
+    items = [Item(choice(rng, ("sofa", "couch")), parts, hides_floor=True)]
+    for _ in range(int(rng.integers(0, seats + 2))):
+        x = -w / 2 + arm + rng.uniform(0.2, w - 2 * arm - 0.2)
+        items.append(pillow(rng, x, -d / 2 + 0.32, seat, rng.uniform(0.35, 0.5), 0.18))
+    return items
+
+
+def items_group(items: list[Item], against_wall: bool, name: str, clearance: float = 0.1) -> Group:
+    """A group of items, its footprint their joint extent around the origin."""
+    lo = np.min([it.extent()[0] for it in items], axis=0)
+    hi = np.max([it.extent()[1] for it in items], axis=0)
+    half = (float(max(-lo[0], hi[0])), float(max(-lo[1], hi[1])))
+    return Group(items, half, against_wall, clearance, name)
 
 
 def sofa_set(rng: np.random.Generator) -> Group:
-    """A sofa against a wall with a coffee table in front and sometimes a pillow on it."""
-    s = sofa(rng)
-    lo, hi = s.extent()
-    items = [s]
-    if rng.random() < 0.5:
-        items.append(_pillow(rng, lo[0] + 0.45, lo[1] + 0.35, 0.45, 0.4))
+    """A sofa against a wall with a coffee table in front (with things on it)."""
+    items = sofa(rng)
+    lo, hi = items[0].extent()
     front = hi[1]
     if rng.random() < 0.85:
         t = table(rng, "coffee table")
-        t.pose = (0.0, front + 0.4 + 0.3, 0.0)
+        t.pose = (-0.4 if hi[1] - lo[1] > 1.2 else 0.0, front + 0.4 + 0.3, 0.0)
         items.append(t)
+        top = float(t.extent()[1][2])
+        for _ in range(int(rng.integers(0, 4))):
+            items.append(
+                small_prop(rng, t.pose[0] + rng.uniform(-0.3, 0.3), t.pose[1] + rng.uniform(-0.15, 0.15), top)
+            )
         front = front + 0.4 + 0.6
     shift = (lo[1] + front) / 2
     for it in items:
@@ -506,7 +623,7 @@ def bathtub(rng: np.random.Generator, length: float) -> Group:
              box(-w / 2, -w / 2 + t, -d / 2, d / 2, 0.0, h, m), box(w / 2 - t, w / 2, -d / 2, d / 2, 0.0, h, m),
              box(-w / 2 + t, w / 2 - t, -d / 2 + t, d / 2 - t, 0.0, 0.1, m)]  # fmt: skip
     items = [Item("bathtub", parts, hides_floor=True)]
-    if rng.random() < 0.9:
+    if rng.random() < 0.95:
         items.append(curtain_item(rng, "shower curtain", -w / 2, -w / 2 + w * rng.uniform(0.35, 1.0),
                                   d / 2 + 0.01, h + 0.05, rng.uniform(1.85, 2.0)))  # fmt: skip
     return Group(items, (w / 2, d / 2 + 0.06), True, 0.5, "bathtub")
@@ -610,34 +727,135 @@ def other_furniture(rng: np.random.Generator, kind: str | None = None) -> Group:
     return group
 
 
-PROPS = ("object", "box", "bottle", "plant", "backpack", "laptop", "bag", "cup", "telephone", "books")
+#: What stands on tables, desks, counters and shelves (None-labelled "object"s stay unannotated).
+PROPS = ("object", "object", "box", "bottle", "plant", "laptop", "bag", "cup", "telephone", "books", "books",
+         "paper", "lamp", "basket")  # fmt: skip
 
 
 def small_prop(
     rng: np.random.Generator, x: float, y: float, z: float, kinds: tuple[str, ...] = PROPS
 ) -> Item:
-    """A small prop standing at (x, y) on a surface at height z; 'object' ones stay unannotated."""
+    """A small prop standing at (x, y) on a surface at height z; most 'object' ones stay unannotated."""
     kind = choice(rng, kinds)
     m = mat(rng, FABRICS + WOODS + LAMINATES + METALS)
     if kind in ("bottle", "cup", "kettle"):
         r, h = (0.04, 0.25) if kind == "bottle" else (0.045, 0.1) if kind == "cup" else (0.08, 0.22)
         return Item(kind, [Cylinder((x, y), r, z, z + h, m)])
     if kind == "plant":
-        green = mat(rng, ((0.2, 0.45, 0.15), (0.3, 0.5, 0.2)), "checks", 0.04, accent=(0.1, 0.3, 0.1))
+        green = mat(rng, ((0.25, 0.36, 0.2), (0.32, 0.4, 0.25)), "carpet", 0.04)
+        return Item(kind, [Cylinder((x, y), 0.08, z, z + 0.15, m),
+                           box(x - 0.14, x + 0.14, y - 0.14, y + 0.14, z + 0.15, z + 0.45, green, (), 0.12, -0.05)])  # fmt: skip
+    if kind == "lamp":
+        return lamp(rng, z, (x, y))
+    if kind == "books":
+        books = Material((0.5, 0.5, 0.5), "books", 0.03, seed=int(rng.integers(1 << 30)))
+        w, h = rng.uniform(0.15, 0.4), rng.uniform(0.04, 0.25)
         return Item(
-            kind, [Cylinder((x, y), 0.08, z, z + 0.15, m), Cylinder((x, y), 0.13, z + 0.15, z + 0.4, green)]
+            choice(rng, ("books", "book")), [box(x - w / 2, x + w / 2, y - 0.12, y + 0.12, z, z + h, books)]
         )
-    sx, sy, sz = rng.uniform(0.1, 0.4), rng.uniform(0.1, 0.3), rng.uniform(0.05, 0.35)
+    if kind == "paper":
+        return Item(
+            choice(rng, ("paper", "papers")),
+            [box(x - 0.15, x + 0.15, y - 0.11, y + 0.11, z, z + 0.01, mat(rng, LAMINATES[:1]))],
+        )
+    sx, sy, sz = rng.uniform(0.1, 0.45), rng.uniform(0.1, 0.35), rng.uniform(0.05, 0.4)
     if kind == "microwave":
         sx, sy, sz = 0.5, 0.35, 0.3
-    raw = None if kind == "object" and rng.random() < 0.7 else kind
-    return Item(raw, [box(x - sx / 2, x + sx / 2, y - sy / 2, y + sy / 2, z, z + sz, m)])
+    raw = None if kind == "object" and rng.random() < 0.8 else kind
+    if kind in ("bag", "backpack"):
+        return Item(raw, [box(x - sx / 2, x + sx / 2, y - sy / 2, y + sy / 2, z, z + sz, mat(rng, FABRICS, "fabric", 0.1), (),
+                              min(sx, sy) * 0.3, -0.02)])  # fmt: skip
+    return Item(raw, [box(x - sx / 2, x + sx / 2, y - sy / 2, y + sy / 2, z, z + sz, m, (), 0.006)])
 
 
 def floor_clutter(rng: np.random.Generator) -> Group:
-    """A few boxes, bags or plants on the floor; some stay unannotated."""
-    item = small_prop(rng, 0.0, 0.0, 0.0, ("box", "object", "bag", "plant", "backpack", "object"))
-    return single(item, rng.random() < 0.5, "clutter", 0.05)
+    """Things on the floor: boxes (sometimes stacked), bags, clothes, baskets, plants, a floor lamp;
+    some stay unannotated."""
+    kind = choice(
+        rng, ("box", "box", "object", "bag", "backpack", "object", "clothes", "basket", "plant", "lamp")
+    )
+    if kind == "clothes":
+        return single(
+            clothes(rng, 0.0, 0.0, 0.0, rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.6)), False, "clutter", 0.05
+        )
+    if kind == "lamp":
+        return single(floor_lamp(rng), rng.random() < 0.7, "lamp", 0.1)
+    items = [small_prop(rng, 0.0, 0.0, 0.0, (kind,))]
+    if kind == "box":
+        items[0] = Item(choice(rng, ("box", "boxes", "storage box")), items[0].parts)
+        z = float(items[0].extent()[1][2])
+        for _ in range(int(rng.integers(0, 3))):
+            item = small_prop(rng, rng.normal(0, 0.03), rng.normal(0, 0.03), z, ("box",))
+            items.append(Item("box", item.parts))
+            z = float(item.extent()[1][2])
+    return items_group(items, rng.random() < 0.6, "clutter", 0.05)
+
+
+def floor_lamp(rng: np.random.Generator) -> Item:
+    """A floor lamp: base, pole and a shade at 1.3-1.7 m."""
+    base = mat(rng, METALS + WOODS[:2])
+    shade = mat(rng, ((0.9, 0.87, 0.78), (0.85, 0.82, 0.74), (0.3, 0.3, 0.3)), "fabric", 0.1)
+    top = rng.uniform(1.3, 1.7)
+    r = rng.uniform(0.15, 0.25)
+    return Item("lamp", [Cylinder((0.0, 0.0), 0.14, 0.0, 0.03, base), Cylinder((0.0, 0.0), 0.015, 0.03, top - 0.1, base, top=False),
+                         Cylinder((0.0, 0.0), r, top - 0.3, top, shade, top=False)])  # fmt: skip
+
+
+def shelf_unit(rng: np.random.Generator) -> Group:
+    """Open shelving (nyu40 'shelves'): uprights and boards holding boxes, books and objects."""
+    w, h, d = rng.uniform(0.7, 1.8), rng.uniform(0.9, 2.0), rng.uniform(0.3, 0.5)
+    m = mat(rng, METALS + WOODS + LAMINATES[:1], "plain", 0.3)
+    n = max(2, int(h // 0.4))
+    parts = [box(x, x + 0.03, -d / 2, d / 2, 0.0, h, m) for x in (-w / 2, w / 2 - 0.03)]
+    items = []
+    for k in range(n + 1):
+        z = 0.05 + k * (h - 0.08) / n
+        parts.append(box(-w / 2 + 0.03, w / 2 - 0.03, -d / 2, d / 2, z, z + 0.025, m))
+        if k < n:
+            x = -w / 2 + 0.1
+            while x < w / 2 - 0.2 and rng.random() < 0.8:
+                item = small_prop(
+                    rng,
+                    x + 0.1,
+                    rng.uniform(-0.05, 0.05),
+                    z + 0.025,
+                    ("box", "books", "object", "basket", "bottle"),
+                )
+                items.append(item)
+                x += float(item.extent()[1][0] - item.extent()[0][0]) + rng.uniform(0.02, 0.2)
+    shelf = Item(choice(rng, ("shelf", "shelf", "organizer shelf")), parts, hides_floor=True)
+    return Group([shelf, *items], (w / 2, d / 2), True, 0.1, "shelves")
+
+
+def wall_shelf(rng: np.random.Generator) -> Item:
+    """A board on brackets on the wall, built from z = 0 (hung by the room); things on it are not
+    separate instances (annotators often took them with the shelf)."""
+    w, d = rng.uniform(0.6, 1.5), rng.uniform(0.2, 0.3)
+    m = mat(rng, WOODS + LAMINATES[:1], "grain", 0.3)
+    parts = [box(-w / 2, w / 2, 0.0, d, 0.0, 0.025, m)]
+    for x in np.arange(-w / 2 + 0.05, w / 2 - 0.1, rng.uniform(0.1, 0.3)):
+        h = rng.uniform(0.08, 0.3)
+        parts.append(
+            box(
+                x,
+                x + rng.uniform(0.05, 0.2),
+                0.03,
+                d - 0.03,
+                0.025,
+                0.025 + h,
+                mat(rng, FABRICS + WOODS + LAMINATES),
+            )
+        )
+    return Item("shelf", parts)
+
+
+def column(rng: np.random.Generator, height: float) -> Item:
+    """A column or a boxed-in pipe against the wall (nyu40 'otherstructure')."""
+    w, d = rng.uniform(0.2, 0.6), rng.uniform(0.15, 0.5)
+    return Item(
+        choice(rng, ("column", "pillar", "pipes")),
+        [box(-w / 2, w / 2, -d / 2, d / 2, 0.0, height, mat(rng, LAMINATES[:1]))],
+    )
 
 
 def rug(rng: np.random.Generator, w: float, d: float) -> Group:

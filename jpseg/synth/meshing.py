@@ -94,16 +94,22 @@ def _compact(surface: Surface, keep: np.ndarray) -> Surface | None:
 def holes(
     rng: np.random.Generator, lu: float, lv: float, rate: float, radius: tuple[float, float] = (0.04, 0.2)
 ) -> FaceMask:
-    """A keep mask with elliptical holes (missing scan data), ``rate`` per m^2 on average, in a
-    surface of size lu x lv."""
+    """A keep mask with ragged holes (missing scan data: ellipses with a wobbling rim), ``rate`` per
+    m^2 on average, in a surface of size lu x lv."""
     n = int(rng.poisson(rate * lu * lv))
     centres = rng.uniform(0, 1, (n, 2)) * [lu, lv]
     radii = rng.uniform(*radius, (n, 2))
+    wobble = rng.uniform(0, 2 * np.pi, (n, 2))
 
     def keep(uv: np.ndarray) -> np.ndarray:
         ok = np.ones(len(uv), bool)
-        for c, r in zip(centres, radii, strict=True):
-            ok &= (((uv - c) / r) ** 2).sum(axis=1) > 1.0
+        for c, r, ph in zip(centres, radii, wobble, strict=True):
+            d = (uv - c) / r
+            near = np.abs(d).max(axis=1) < 1.6
+            dn = d[near]
+            angle = np.arctan2(dn[:, 1], dn[:, 0])
+            rim = 1.0 + 0.25 * np.sin(3 * angle + ph[0]) + 0.15 * np.sin(5 * angle + ph[1])
+            ok[np.flatnonzero(near)[(dn**2).sum(axis=1) < rim**2]] = False
         return ok
 
     return keep

@@ -29,6 +29,8 @@ class Box:
     material: Material
     skip: tuple[str, ...] = ()
     missing: float = 0.0  # holes per m^2 (glass that the sensor did not see)
+    rounding: float = 0.0  # edge radius (m): upholstery and mattresses are round, boards bevelled
+    sag: float = 0.0  # how far the top sinks in the middle (m); negative: it bulges (pillows)
 
 
 @dataclass(frozen=True)
@@ -164,8 +166,35 @@ def box_surfaces(part: Box, spacing: float, skip: set[str]) -> list[Surface]:
             )
         s = plane(origin, eu_a, ev_a, breakpoints(lu, spacing), breakpoints(lv, spacing), keep)
         if s is not None:
-            out.append(s)
+            out.append(_soften(s, lo, hi, part.rounding, part.sag))
     return out
+
+
+def _soften(surface: Surface, lo: np.ndarray, hi: np.ndarray, radius: float, sag: float) -> Surface:
+    """Round the box's edges (each vertex projected onto the rounded box of ``radius``) and let
+    its top sag. Both are functions of the position alone, so the faces' shared edges stay welded."""
+    if radius <= 0 and sag == 0:
+        return surface
+    p = surface.points
+    normals = surface.normals
+    r = min(radius, 0.45 * float(np.min(hi - lo)))
+    if r > 1e-4:
+        q = np.clip(p, lo + r, hi - r)
+        d = p - q
+        length = np.linalg.norm(d, axis=1)
+        edge = length > 1e-9
+        normals = normals.copy()
+        normals[edge] = d[edge] / length[edge, None]
+        p = p.copy()
+        p[edge] = q[edge] + r * normals[edge]
+    if sag:
+        half = np.maximum((hi - lo)[:2] / 2, 1e-6)
+        x, y = ((p[:, :2] - (lo + hi)[:2] / 2) / half).T
+        up = np.clip((p[:, 2] - lo[2]) / max(hi[2] - lo[2], 1e-6), 0.0, 1.0) ** 2
+        p = p.copy()
+        p[:, 2] -= sag * up * np.clip(1 - x * x, 0, 1) * np.clip(1 - y * y, 0, 1)
+    surface.points, surface.normals = p, np.ascontiguousarray(normals)
+    return surface
 
 
 def part_surfaces(part: Part, spacing: float, against_wall_back: float | None) -> list[Surface]:
@@ -185,9 +214,9 @@ def part_surfaces(part: Part, spacing: float, against_wall_back: float | None) -
         if part.top and part.z1 <= UNSEEN_TOP:
             out.append(disk(np.array([part.centre[0], part.centre[1], part.z1]), part.radius, spacing))
         return out
-    origin = np.array([part.x0, part.y, part.z0])
+    origin = np.array([part.x1, part.y, part.z0])  # u runs along -x so that the normal faces +y
     us, vs = breakpoints(part.x1 - part.x0, spacing), breakpoints(part.z1 - part.z0, spacing)
-    return [wavy(origin, np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), us, vs, part.amplitude,
+    return [wavy(origin, np.array([-1.0, 0, 0]), np.array([0, 0, 1.0]), us, vs, part.amplitude,
                  part.wavelength, 0.0)]  # fmt: skip
 
 

@@ -61,11 +61,23 @@ def build_room(rng: np.random.Generator, kind: str) -> Room:
     _windows(room, rng, int(rng.integers(spec.windows[0], spec.windows[1] + 1)), spec.curtain_p)
     rest(room, rng)
     _pictures(room, rng, kind)
-    for _ in range(int(rng.integers(1, 6))):
+    _storage_and_clutter(room, rng)
+    return room
+
+
+def _storage_and_clutter(room: Room, rng: np.random.Generator) -> None:
+    """What every real room has besides its furniture: open shelving, wall shelves, a column or a
+    boxed-in pipe, and things on the floor."""
+    for _ in range(int(rng.integers(0, 3))):
+        room.place_against_wall(F.shelf_unit(rng), rng, 20)
+    for _ in range(int(rng.integers(0, 3))):
+        room.place_on_wall(F.wall_shelf(rng), rng, (1.0, 1.8), 0.005)
+    if rng.random() < 0.3:
+        room.place_against_wall(F.single(F.column(rng, room.height), True, "column", 0.05), rng, 20)
+    for _ in range(int(rng.integers(3, 11))):
         room.place_against_wall(F.floor_clutter(rng), rng, 10) or room.place_free(
             F.floor_clutter(rng), rng, 10, True
         )
-    return room
 
 
 # ------------------------------------------------------------------------------ doors and windows
@@ -159,6 +171,8 @@ def _windows(room: Room, rng: np.random.Generator, count: int, curtain_p: float)
             )
         if rng.random() < curtain_p:
             _curtains(room, rng, wi, t, w, z0, z1)
+        elif rng.random() < 0.4:
+            room.wall_items.append((blinds(rng, w, z0, z1, rng.random() < 0.5), pose, wi))
         elif room.kind != "bathroom" and rng.random() < 0.3:
             room.place_on_wall(F.radiator(rng, min(w, 1.4)), rng, (0.0, 0.0), 0.05, [wi], t_range=(t, t))
 
@@ -184,6 +198,15 @@ def window_item(rng: np.random.Generator, w: float, z0: float, z1: float, depth:
     for zz in (z0, z1 - 0.05):
         parts.append(Box((x0, y, zz), (x1, y + 0.05, zz + 0.05), frame, ("-y",)))
     return Item("window", parts)
+
+
+def blinds(rng: np.random.Generator, w: float, z0: float, z1: float, down: bool) -> Item:
+    """Window blinds: slats across the opening (let down, or rolled up under the lintel)."""
+    m = F.mat(
+        rng, ((0.9, 0.89, 0.86), (0.8, 0.78, 0.72), (0.6, 0.6, 0.6)), "stripes", 0.03, (0.7, 0.69, 0.66)
+    )
+    bottom = z0 + 0.02 if down else z1 - rng.uniform(0.08, 0.3)
+    return Item("blinds", [F.box(-w / 2, w / 2, 0.005, 0.03, bottom, z1, m, ("+y",))])
 
 
 def _curtains(
@@ -272,7 +295,7 @@ def _kitchen_runs(room: Room, rng: np.random.Generator) -> None:
 
 
 def _bathtub(room: Room, rng: np.random.Generator) -> None:
-    if rng.random() < 0.85:
+    if rng.random() < 0.95:
         longest = max(room.walls, key=lambda w: w.length)
         room.place_against_wall(F.bathtub(rng, longest.length - 0.2), rng, 60)
 
@@ -321,21 +344,23 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
     "bedroom": (_bed, _steps(
         Step(0.6, lambda rng, room: F.wardrobe(rng)), Step(0.5, lambda rng, room: F.dresser(rng)),
         Step(0.35, lambda rng, room: F.desk(rng)), Step(0.3, lambda rng, room: F.bookshelf(rng)),
-        Step(0.35, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((0, 2), _other()))),
+        Step(0.6, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((0, 2), _other()))),
     "living room": (_steps(Step(1.0, lambda rng, room: F.sofa_set(rng), tries=60)), _steps(
-        Step(0.3, _one(F.sofa, True, 0.4)), Step((1, 2), _one(lambda rng: F.chair(rng, "armchair"), False, 0.3), "turned"),
+        Step(0.3, lambda rng, room: F.items_group(F.sofa(rng), True, "sofa", 0.4)),
+        Step((1, 3), _one(lambda rng: F.chair(rng, F.choice(rng, ("armchair", "chair"))), False, 0.3), "turned"),
         Step(0.7, _other("tv stand")), Step((0, 2), lambda rng, room: F.bookshelf(rng)), Step(0.4, _CABINET),
-        Step(0.35, lambda rng, room: F.dining_set(rng)), Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
+        Step(0.5, lambda rng, room: F.dining_set(rng)), Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
         Step(0.6, _rug, "free", tries=20), Step((0, 2), _other()))),
     "office": (_steps(Step(1.0, lambda rng, room: F.desk(rng), tries=40)), _steps(
         Step((0, 3), lambda rng, room: F.desk(rng), tries=40), Step((0, 2), lambda rng, room: F.bookshelf(rng)),
         Step((1, 2), _one(lambda rng: F.cabinet(rng, raw=F.choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True, 0.4)),
         Step(0.3, lambda rng, room: F.dining_set(rng, "table")), Step(0.8, _TRASH),
         Step(0.15, lambda rng, room: F.refrigerator(rng)), Step(0.4, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
-        Step(0.3, _CHAIR, "turned"))),
+        Step((1, 4), _CHAIR, "turned"))),
     "kitchen": (_kitchen_runs, _steps(
         Step(0.9, lambda rng, room: F.refrigerator(rng), tries=40),
-        Step(0.6, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
+        Step(0.85, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
+        Step((0, 2), _CHAIR, "turned"),
         Step(0.7, _TRASH), Step(0.3, _CABINET))),
     "bathroom": (_bathtub, _steps(
         Step(1.0, lambda rng, room: F.toilet(rng), tries=60), _sink_and_mirror,
@@ -343,7 +368,7 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
         Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
         Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01))),
     "conference room": (_meeting_table, _steps(
-        Step((1, 6), _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
+        Step((3, 10), _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
         Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F.choice(rng, ("tv stand", "stand", "bench")))),
         Step(0.25, lambda rng, room: F.desk(rng)), Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
         Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH))),

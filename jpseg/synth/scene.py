@@ -12,10 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from jpseg.io.scannet import label_map
-from jpseg.synth.appearance import Material, albedo, random_lighting, shade
+from jpseg.synth.appearance import Material, albedo
 from jpseg.synth.furniture import FABRICS, LAMINATES, WOODS, mat
 from jpseg.synth.layout import Footprint, Room
-from jpseg.synth.meshing import Chunk, breakpoints, holes, plane, weld
+from jpseg.synth.lighting import bake, scene_lights
+from jpseg.synth.meshing import Chunk, WeldedMesh, breakpoints, holes, plane, weld
 from jpseg.synth.parts import Box, Cylinder, Item, compose, mesh_item, rotation
 from jpseg.synth.rooms import SCENE_TYPES, build_room
 from jpseg.synth.trajectory import scan_trajectory
@@ -23,6 +24,8 @@ from jpseg.synth.visibility import cull_unseen
 
 #: Grid spacing range (m): triangle edges of 2-4 cm, the density of ``vh_clean_2``.
 SPACING = (0.0200, 0.0266)
+#: ``vh_clean_2`` is decimated: large flat walls and floors keep fewer vertices per m^2 than objects.
+SHELL_COARSER = 1.25
 MAX_VERTICES = 400_000
 
 
@@ -58,7 +61,7 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
     spacing = natural if spacing is None else spacing  # an override changes the density, not the room
     instances: list[str | None] = []
     chunks: list[Chunk] = []
-    _mesh_shell(room, placements, spacing, rng, instances, chunks)
+    _mesh_shell(room, placements, spacing * SHELL_COARSER, rng, instances, chunks)
     part = len(chunks)
     for item, pose, back in placements:
         inst = len(instances)
@@ -67,9 +70,10 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
         chunks += new
         part += len(item.parts)
     poses = scan_trajectory(room, room.footprints, rng, frames)
-    mesh = cull_unseen(weld(chunks), room, poses, rng)
+    mesh = _fragments(cull_unseen(weld(chunks), room, poses, rng), rng, instances)
     points = _scan_noise(mesh.vertices, mesh.normals, rng)
-    colors = shade(random_lighting(rng, room.size, room.height), points, mesh.normals, mesh.albedo, rng)
+    lights = scene_lights(rng, room.size, room.height, _windows(room), _lamps(placements))
+    colors = bake(points, mesh.normals, mesh.faces, mesh.albedo, mesh.instance, lights, rng)
     segments = _segments(mesh.patch)
     labels, groups = _annotate(instances, mesh.instance, segments, rng)
     centre = np.array([room.width / 2, room.depth / 2, 0.0])
@@ -103,13 +107,36 @@ def _placements(room: Room) -> list[tuple[Item, tuple[float, float, float], floa
     return out
 
 
+def _windows(room: Room) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Every window's centre, the inward normal of its wall, and its area."""
+    out = []
+    for wall in room.walls:
+        for o in wall.openings:
+            if o.kind == "window":
+                c = wall.point((o.t0 + o.t1) / 2)
+                out.append((np.array([c[0], c[1], (o.z0 + o.z1) / 2]), np.array([*wall.normal, 0.0]),
+                            (o.t1 - o.t0) * (o.z1 - o.z0)))  # fmt: skip
+    return out
+
+
+def _lamps(placements) -> list[np.ndarray]:
+    """The shade centre of every lamp in the room (lamps are lit)."""
+    out = []
+    for item, pose, _ in placements:
+        if item.raw in ("lamp", "table lamp"):
+            lo, hi = item.extent()
+            c = rotation(pose[2]) @ np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] - 0.1])
+            out.append(c + np.array([pose[0], pose[1], 0.0]))
+    return out
+
+
 def _surface_area(room: Room, placements) -> float:
     """Approximate meshed area (m^2), to pick a grid spacing that bounds the vertex count."""
     perimeter = sum(w.length for w in room.walls)
     floor = room.width * room.depth - (
         0 if room.notch is None else (room.notch[2] - room.notch[0]) * (room.notch[3] - room.notch[1])
     )
-    area = floor * 1.6 + perimeter * room.height
+    area = (floor * 1.6 + perimeter * room.height) / SHELL_COARSER**2
     for item, _, _ in placements:
         for p in item.parts:
             if isinstance(p, Box):
@@ -198,8 +225,13 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
         if wi == unscanned:
             rects.append((stretch[0], stretch[1], -1.0, h + 1.0))
         # the top of a wall is often left unscanned: an uneven upper edge
-        top = (rng.uniform(1.9, h), rng.uniform(0.05, 0.2), rng.uniform(1, 4), rng.uniform(0, 2 * np.pi))
-        if rng.random() < 0.5:
+        top = (
+            rng.uniform(1.5, h - 0.1),
+            rng.uniform(0.05, 0.3),
+            rng.uniform(1, 4),
+            rng.uniform(0, 2 * np.pi),
+        )
+        if rng.random() < 0.15:
             top = (h + 1.0, 0.0, 1.0, 0.0)
 
         def keep(uv: np.ndarray, rects=rects, wall_holes=wall_holes, top=top) -> np.ndarray:
@@ -222,9 +254,9 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
             plane(origin, eu, np.array([0, 0, 1.0]), wall_us, wall_vs, keep, flip=True),
             m,
         )
-    if rng.random() < 0.25:
+    if rng.random() < 0.6:  # the ceiling: scanned in part, if at all
         blobs = holes(rng, w, d, 0.8, (0.1, 0.4))
-        cut = rng.uniform(0.3, 0.8)
+        cut = rng.uniform(0.2, 0.8)
         axis = int(rng.integers(2))
 
         def ceiling_keep(uv: np.ndarray) -> np.ndarray:
@@ -256,12 +288,43 @@ def _add(chunks: list[Chunk], instances: list[str | None], raw: str, surface, ma
 
 
 def _scan_noise(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Surfaces not perfectly planar (a few mm of low-frequency warp) plus per-vertex jitter."""
-    k = rng.normal(0, 1, (2, 3)) * 2 * np.pi / 1.5
-    ph = rng.uniform(0, 2 * np.pi, 2)
-    warp = rng.uniform(0.002, 0.006) * np.sin(points @ k[0] + ph[0]) * np.cos(points @ k[1] + ph[1])
-    along = warp + rng.normal(0, 0.0015, len(points))
+    """Surfaces not planar, as fusion leaves them: a warp of 0.5-1.5 cm over metres, a ripple of a few
+    mm over decimetres, and per-vertex jitter."""
+    k = rng.normal(0, 1, (4, 3)) * 2 * np.pi / np.array([[2.0], [2.0], [0.3], [0.3]])
+    ph = rng.uniform(0, 2 * np.pi, 4)
+    warp = rng.uniform(0.005, 0.015) * np.sin(points @ k[0] + ph[0]) * np.cos(points @ k[1] + ph[1])
+    ripple = rng.uniform(0.001, 0.003) * np.sin(points @ k[2] + ph[2]) * np.cos(points @ k[3] + ph[3])
+    along = warp + ripple + rng.normal(0, 0.0015, len(points))
     return points + along[:, None] * normals + rng.normal(0, 0.0008, points.shape)
+
+
+def _fragments(mesh: WeldedMesh, rng: np.random.Generator, instances: list[str | None]) -> WeldedMesh:
+    """Floating fragments (reconstruction debris): a few small patches of the mesh copied a few cm
+    to dm off their surface, each an unannotated instance of its own."""
+    pieces = []
+    for _ in range(int(rng.integers(3, 12))):
+        centre = mesh.vertices[int(rng.integers(len(mesh.vertices)))]
+        near = np.flatnonzero(np.abs(mesh.vertices - centre).max(axis=1) < rng.uniform(0.1, 0.3))
+        keep = np.isin(mesh.faces, near).all(axis=1)
+        if keep.sum() < 4:
+            continue
+        piece = mesh.subset(keep)
+        piece.vertices = (
+            piece.vertices + mesh.normals[near[0]] * rng.uniform(0.03, 0.15) + rng.normal(0, 0.02, 3)
+        )
+        piece.instance = np.full(len(piece.vertices), len(instances))
+        piece.patch = np.full(len(piece.vertices), int(mesh.patch.max()) + 1 + len(pieces))
+        instances.append(None)
+        pieces.append(piece)
+    return _concat([mesh, *pieces])
+
+
+def _concat(meshes: list[WeldedMesh]) -> WeldedMesh:
+    starts = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    cat = lambda name: np.concatenate([getattr(m, name) for m in meshes])  # noqa: E731
+    faces = np.concatenate([m.faces + s for m, s in zip(meshes, starts, strict=True)]).astype(np.int32)
+    return WeldedMesh(cat("vertices"), cat("normals"), cat("albedo"), cat("instance"), cat("patch"), faces,
+                      cat("face_patch"))  # fmt: skip
 
 
 def _segments(patch: np.ndarray) -> np.ndarray:
@@ -283,7 +346,7 @@ def _annotate(instances: list[str | None], vertex_instance: np.ndarray, segments
     seg_instance = vertex_instance[first]
     annotated = np.ones(len(seg_ids), bool)
     structural = np.array([raw in ("wall", "floor") for raw in instances])
-    miss = np.where(structural[seg_instance], 0.04, 0.01)
+    miss = np.where(structural[seg_instance], 0.1, 0.03)
     annotated &= rng.random(len(seg_ids)) >= miss
     seg_label = np.zeros(len(seg_ids), np.int32)
     groups = []

@@ -1,0 +1,187 @@
+"""Baked lighting and the colour a fused scan ends up with.
+
+A real scan's vertex colours are the average of many auto-exposed, auto-white-balanced video frames:
+corners and the floor under furniture are dark (ambient occlusion), surfaces near windows and lamps
+are bright with soft falloff and soft shadows, every stretch of wall was fused from frames of a
+different exposure, the whole scan has a colour cast, colours are washed out, and fusion blurs them
+over a few centimetres and leaves noise.
+
+The generator bakes that per vertex: an occupancy grid of the mesh gives ambient occlusion (rays
+over the normal's hemisphere) and shadows (rays to each light, several points of the light for soft
+edges); lights are the windows (area lights facing into the room), ceiling lamps and the scene's
+lamps; a smooth random exposure field, a per-object exposure offset, a white balance, a global
+exposure and a soft shoulder follow; then colours are desaturated, blurred over mesh neighbours and
+noised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+#: Occupancy voxel size (m) and the distances (m) sampled along each occlusion ray.
+VOXEL = 0.08
+AO_STEPS = (0.1, 0.2, 0.35, 0.6, 0.9)
+#: Unit directions (z = up in the normal's frame) of the hemisphere rays: a cosine-weighted spiral.
+_K = 10
+_PHI = np.arange(_K) * np.pi * (3 - np.sqrt(5))
+_RHO = np.sqrt((np.arange(_K) + 0.5) / _K)
+HEMISPHERE = np.stack([_RHO * np.cos(_PHI), _RHO * np.sin(_PHI), np.sqrt(1 - _RHO**2)], 1)
+
+
+@dataclass(frozen=True)
+class Light:
+    """A light source: position, RGB power, reach (m) and, for windows, the direction it faces."""
+
+    position: np.ndarray
+    power: np.ndarray
+    reach: float
+    facing: np.ndarray | None = None
+    size: float = 0.2
+
+
+#: Margin (m) of free voxels around the mesh: every ray sample stays within it.
+MARGIN = 1.2
+#: Lighting is computed once per cell of this size (m) and normal direction, then spread to its vertices.
+CELL = 0.04
+
+
+class Occupancy:
+    """Which voxels of the room's bounding box (with a free margin) hold mesh vertices."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        self.origin = points.min(axis=0) - MARGIN
+        idx = ((points - self.origin) / VOXEL).astype(np.int64)
+        self.shape = idx.max(axis=0) + int(MARGIN / VOXEL) + 2
+        self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
+        self.grid = np.zeros(int(np.prod(self.shape)), bool)
+        self.grid[idx @ self.strides] = True
+
+    def hit(self, points: np.ndarray) -> np.ndarray:
+        """Occupied (True) at ``points`` (..., 3), which lie within the margin of the mesh."""
+        return self.grid[((points - self.origin) * (1.0 / VOXEL)).astype(np.int64) @ self.strides]
+
+
+def _tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.where(np.abs(normals[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    t = np.cross(normals, helper)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    return t, np.cross(normals, t)
+
+
+def ambient_occlusion(occ: Occupancy, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Fraction (0..1) of the hemisphere above each vertex that is open, nearer hits weighing more."""
+    t, b = _tangent_frames(normals)
+    start = points + normals * (VOXEL * 0.9)
+    open_ = np.zeros(len(points))
+    for d in HEMISPHERE:
+        ray = t * d[0] + b * d[1] + normals * d[2]
+        free = np.ones(len(points))
+        for k, step in enumerate(AO_STEPS):
+            blocked = occ.hit(start + ray * step)
+            free = np.where(blocked, np.minimum(free, k / len(AO_STEPS)), free)
+        open_ += free
+    return open_ / len(HEMISPHERE)
+
+
+def direct(occ: Occupancy, points: np.ndarray, normals: np.ndarray, light: Light,
+           rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+    """Irradiance (N,) from one light: Lambert term, soft falloff, soft shadow (4 light samples)."""
+    to = light.position[None, :] - points
+    dist = np.linalg.norm(to, axis=1) + 1e-6
+    ldir = to / dist[:, None]
+    lam = np.clip((normals * ldir).sum(axis=1), 0.0, 1.0) * 0.8 + 0.2
+    value = lam / (1.0 + (dist / light.reach) ** 2)
+    if light.facing is not None:
+        value *= np.clip(-(ldir @ light.facing), 0.0, 1.0) ** 0.7
+    lit = np.zeros(len(points))
+    start = points + normals * (VOXEL * 0.9)
+    for _ in range(4):
+        target = light.position + rng.normal(0, light.size, 3)
+        seg = target[None, :] - start
+        blocked = np.zeros(len(points), bool)
+        for f in (0.12, 0.25, 0.4, 0.55, 0.7, 0.85):
+            blocked |= occ.hit(start + seg * f)
+        lit += ~blocked
+    return value * (0.25 + 0.75 * lit / 4)
+
+
+def smooth_field(
+    rng: np.random.Generator, points: np.ndarray, wavelength: float, terms: int = 4
+) -> np.ndarray:
+    """A smooth random field (about -1..1) over 3D space: a sum of random plane waves."""
+    k = rng.normal(0, 1, (terms, 3))
+    k = (
+        k
+        / np.linalg.norm(k, axis=1, keepdims=True)
+        * 2
+        * np.pi
+        / (wavelength * rng.uniform(0.6, 1.4, (terms, 1)))
+    )
+    return np.sin(points @ k.T + rng.uniform(0, 2 * np.pi, terms)).sum(axis=1) / np.sqrt(terms / 2)
+
+
+def blur(values: np.ndarray, faces: np.ndarray, passes: int) -> np.ndarray:
+    """Average each vertex with its mesh neighbours, ``passes`` times (fusion's colour blur)."""
+    n = len(values)
+    a = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2], np.arange(n)])
+    b = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0], np.arange(n)])
+    adjacency = sparse.coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)).tocsr()
+    adjacency = adjacency + adjacency.T
+    adjacency.data[:] = 1.0
+    adjacency = sparse.diags(1.0 / np.asarray(adjacency.sum(axis=1)).ravel()) @ adjacency
+    out = values
+    for _ in range(passes):
+        out = adjacency @ out
+    return out
+
+
+def bake(points: np.ndarray, normals: np.ndarray, faces: np.ndarray, albedo: np.ndarray,
+         instance: np.ndarray, lights: list[Light], rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+    """Vertex colours (N, 3) uint8 of a fused scan of the mesh under ``lights``."""
+    occ = Occupancy(points)
+    # one lighting sample per small cell and normal direction
+    axis = np.abs(normals).argmax(axis=1)
+    side = np.take_along_axis(normals, axis[:, None], 1)[:, 0] > 0
+    q = ((points - occ.origin) / CELL).astype(np.int64)
+    key = ((q[:, 0] * 4096 + q[:, 1]) * 4096 + q[:, 2]) * 6 + axis * 2 + side
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    p, n = points[first], normals[first]
+    ao = ambient_occlusion(occ, p, n)
+    light = np.zeros((len(p), 3))
+    for source in lights:
+        light += direct(occ, p, n, source, rng)[:, None] * source.power[None, :]
+    ambient = rng.uniform(0.25, 0.4)
+    light = (light + ambient * (0.25 + 0.75 * ao)[:, None])[inverse]
+    # fusion averages auto-exposed frames: the exposure drifts over the room and differs per object
+    exposure = np.exp(0.12 * smooth_field(rng, points, rng.uniform(1.5, 4.0)))
+    exposure *= np.exp(rng.normal(0, 0.07, int(instance.max()) + 1))[instance]
+    white = np.exp(rng.normal(0, 1) * np.array([0.05, 0.0, -0.06]) + rng.normal(0, 0.02, 3))
+    rgb = albedo * light * (exposure * rng.uniform(0.9, 1.25))[:, None] * white[None, :]
+    rgb = 1.0 - np.exp(-1.6 * rgb)  # soft shoulder, as auto exposure keeps highlights from clipping
+    rgb /= 1.0 - np.exp(-1.6)
+    luma = rgb @ np.array([0.299, 0.587, 0.114])
+    rgb = luma[:, None] + rng.uniform(0.6, 0.85) * (rgb - luma[:, None])
+    rgb = blur(rgb, faces, int(rng.integers(1, 3)))
+    rgb += rng.normal(0, rng.uniform(0.008, 0.02), rgb.shape)
+    return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def scene_lights(rng: np.random.Generator, size: np.ndarray, height: float, windows: list[tuple[np.ndarray, np.ndarray, float]],
+                 lamps: list[np.ndarray]) -> list[Light]:  # fmt: skip
+    """The room's lights: its windows (centre, inward normal, area), 0-3 ceiling lamps, its lamps."""
+    daylight = rng.uniform(0.0, 1.0)  # from a dark evening to a bright afternoon
+    sky = np.array([0.92, 0.97, 1.08])
+    warm = np.array([1.1, 0.98, 0.82])
+    out = [
+        Light(c + n * 0.3, sky * daylight * (0.9 + 0.6 * area), 1.5 + area, n, 0.4) for c, n, area in windows
+    ]
+    n_ceiling = int(rng.integers(0 if windows else 1, 4))
+    for _ in range(n_ceiling):
+        pos = np.array([*(rng.uniform(0.2, 0.8, 2) * size), height - 0.15])
+        out.append(Light(pos, warm * rng.uniform(0.5, 0.9), rng.uniform(1.8, 3.0), None, 0.3))
+    for p in lamps:
+        out.append(Light(p, warm * rng.uniform(0.25, 0.5), rng.uniform(0.8, 1.5), None, 0.1))
+    return out
