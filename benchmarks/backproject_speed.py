@@ -31,7 +31,7 @@ def scene_mesh(path: str | None, seed: int) -> tuple[np.ndarray, np.ndarray]:
     if path is None:
         with tempfile.TemporaryDirectory(prefix="jpseg-bench-") as tmp:
             generate_dataset(Path(tmp), SynthSettings(scenes=1, seed=seed, fractions=(1.0, 0.0, 0.0)))
-            mesh = scene_from_path(next(Path(tmp).glob("scene*"))).read_mesh()
+            mesh = scene_from_path(next(Path(tmp).glob("scans/scene*"))).read_mesh()
     else:
         mesh = scene_from_path(path).read_mesh()
     return mesh.vertices, mesh.faces

@@ -37,10 +37,10 @@ from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
 
 
 def generated_scene(tmp: Path) -> Path:
-    """The generated scene (of 6, seed 0) whose vertex count is closest to 150k (scene1004_00, 162,537)."""
+    """The generated scene (of 6, seed 0) whose vertex count is closest to 150k."""
     subprocess.run([sys.executable, "-m", "jpseg", "synth", str(tmp / "data"), "--scenes", "6", "--seed", "0",
                     "--quiet"], check=True)  # fmt: skip
-    folders = sorted(p for p in (tmp / "data").iterdir() if p.is_dir())
+    folders = sorted(p for p in (tmp / "data" / "scans").iterdir() if p.is_dir())
     return min(folders, key=lambda f: abs(scene_from_path(f).read_mesh().num_vertices - 150_000))
 
 

@@ -42,7 +42,7 @@ def pick_scene(target: int = 150_000) -> tuple[SceneRef, Path]:
 
     root = Path(tempfile.mkdtemp(prefix="jpseg-render-bench-"))
     generate_dataset(root / "data", SynthSettings(scenes=8, seed=0))
-    scenes = [scene_from_path(p) for p in sorted((root / "data").glob("scene*"))]
+    scenes = [scene_from_path(p) for p in sorted((root / "data").glob("scans/scene*"))]
     sizes = [s.read_mesh().num_vertices for s in scenes]
     return scenes[int(np.argmin([abs(n - target) for n in sizes]))], root
 

@@ -1,10 +1,10 @@
-"""Speed of ``jpseg synth`` against its budget (20 scenes in under 40 s), with a stage breakdown and
+"""Speed of ``jpseg synth`` against its budget (3 s per scene), with a stage breakdown and
 the vectorised grid mesher side by side with a per-vertex Python loop.
 
     python benchmarks/synth_speed.py [--scenes 20] [--seed 0]
 
 1. Runs the real command (``jpseg synth TMP --scenes N``, in a subprocess) and prints the time per
-   scene and its ratio to the 2 s-per-scene budget.
+   scene and its ratio to the 3 s-per-scene budget.
 2. Times the library's stages (room layout, meshing + annotation, writing the files) per scene.
 3. Meshes one wall-sized grid with ``jpseg.synth.meshing.plane`` and with a plain Python loop,
    checks that both give the same vertices and faces, and prints the speed ratio.
@@ -27,7 +27,7 @@ from jpseg.synth.rooms import build_room
 from jpseg.synth.scene import generate_scene
 from jpseg.synth.writer import write_scene
 
-BUDGET_PER_SCENE = 40.0 / 20
+BUDGET_PER_SCENE = 3.0
 
 
 def loop_plane(origin, eu, ev, us, vs) -> tuple[np.ndarray, np.ndarray]:

@@ -112,7 +112,7 @@ def synth_scene(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("synth")
     generate_dataset(root, SynthSettings(1, seed=0, spacing=0.1, frames=5))
-    return scene_from_path(root / "scene1000_00")
+    return scene_from_path(root / "scans" / "scene1000_00")
 
 
 @pytest.mark.parametrize("source", ["room", "synth"])

@@ -18,7 +18,7 @@ from jpseg.synth.dataset import SynthSettings, generate_dataset
 def synth_render(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("synth")
     generate_dataset(tmp / "data", SynthSettings(scenes=1, seed=3, spacing=0.08))
-    scene = scene_from_path(tmp / "data" / "scene1000_00")
+    scene = scene_from_path(tmp / "data" / "scans" / "scene1000_00")
     size = {"width": 160, "height": 120}
     syn = render_scene(scene, tmp / "out", RenderOptions(score_scale=4, **size))
     sfm = render_scene(scene, tmp / "out", RenderOptions(poses="sfm", **size))

@@ -11,6 +11,7 @@ from click.testing import CliRunner
 
 from jpseg.classes import NUM_CLASSES, VALID_CLASS_IDS
 from jpseg.cli.main import cli
+from jpseg.errors import InputError
 from jpseg.io.benchmark import write_labels
 from jpseg.io.mesh import read_mesh
 from jpseg.io.scannet import (
@@ -39,7 +40,7 @@ def tiny_root(tmp_path_factory) -> Path:
 
 
 def _scenes(root: Path):
-    return [scene_from_path(p) for p in sorted(root.glob("scene*_00"))]
+    return [scene_from_path(p) for p in sorted(root.glob("scans/scene*_00"))]
 
 
 def _aligned(scene) -> np.ndarray:
@@ -316,7 +317,7 @@ def test_synthetic_views_cover_nearly_every_vertex(tmp_path: Path) -> None:
     from jpseg.render.views import read_view_set
 
     generate_dataset(tmp_path / "data", SynthSettings(1, seed=0, spacing=0.06))
-    scene = scene_from_path(tmp_path / "data" / "scene1000_00")
+    scene = scene_from_path(tmp_path / "data" / "scans" / "scene1000_00")
     views = read_view_set(render_scene(scene, tmp_path / "out", RenderOptions(width=160, height=120)).dir)
     mesh = scene.read_mesh()
     caster = RayCaster(mesh.vertices, mesh.faces)
@@ -339,19 +340,22 @@ def test_same_seed_same_bytes_and_reruns_skip(tmp_path: Path) -> None:
     assert files_a == files_b and len(files_a) > 40
     for rel in files_a:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
-    mesh = tmp_path / "a" / "scene1000_00" / "scene1000_00_vh_clean_2.ply"
+    mesh = tmp_path / "a" / "scans" / "scene1000_00" / "scene1000_00_vh_clean_2.ply"
     before = mesh.stat().st_mtime_ns
     again = generate_dataset(tmp_path / "a", settings)
     assert again["skipped"] == 2 and again["generated"] == 0 and mesh.stat().st_mtime_ns == before
     more = generate_dataset(tmp_path / "a", SynthSettings(3, seed=9, **TINY))
     assert more["generated"] == 1 and more["skipped"] == 2
-    other = generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY))
-    assert other["generated"] == 2
-    assert (tmp_path / "a" / "scene1000_00" / "scene1000_00.txt").read_bytes() != (
-        tmp_path / "b" / "scene1000_00" / "scene1000_00.txt"
-    ).read_bytes()
+    with pytest.raises(InputError, match="other settings .*seed 9.*now .*seed 10"):
+        generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY))
+    with pytest.raises(InputError, match="other settings"):
+        generate_dataset(tmp_path / "a", SynthSettings(2, seed=9, spacing=0.3, frames=TINY["frames"]))
+    assert mesh.stat().st_mtime_ns == before, "a refused run writes nothing"
     forced = generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY), force=True)
     assert forced["generated"] == 2
+    assert (tmp_path / "a" / "scans" / "scene1000_00" / "scene1000_00.txt").read_bytes() != (
+        tmp_path / "b" / "scans" / "scene1000_00" / "scene1000_00.txt"
+    ).read_bytes()
 
 
 def test_cli(tmp_path: Path) -> None:
@@ -365,6 +369,13 @@ def test_cli(tmp_path: Path) -> None:
     assert (out / "scannetv2_train.txt").is_file()
     result = runner.invoke(cli, [*args, "-q"])
     assert result.exit_code == 0 and result.output == ""
+    assert sorted(p.name for p in (out / "scans").iterdir()) == ["scene1000_00", "scene1001_00"]
+    assert not list(out.glob("scene*")), "scenes live under scans/, as ScanNet ships them"
+    other = [*args[:5], "2", *args[6:]]  # --seed 2
+    bad = runner.invoke(cli, other)
+    assert bad.exit_code == 1 and len(bad.output.strip().splitlines()) == 1
+    assert "other settings" in bad.output and "--force" in bad.output
+    assert runner.invoke(cli, [*other, "--force", "-q"]).exit_code == 0
     bad = runner.invoke(cli, ["synth", str(tmp_path / "x"), "--train", "0.9", "--val", "0.3"])
     assert bad.exit_code == 1 and "sum to 1" in bad.output and len(bad.output.strip().splitlines()) == 1
     (tmp_path / "file").write_text("x")
@@ -380,7 +391,7 @@ def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None
     from jpseg.render.raycast import RayCaster
 
     generate_dataset(tmp_path, SynthSettings(1, seed=2, sens=True, spacing=0.1, frames=4))
-    folder = tmp_path / "scene1000_00"
+    folder = tmp_path / "scans" / "scene1000_00"
     sens = SensFile(folder / "scene1000_00.sens")
     h = sens.header
     assert (h.color_width, h.color_height, h.depth_width, h.depth_height) == (1296, 968, 640, 480)

@@ -45,18 +45,24 @@ def _fraction(split: str, default: float | None, note: str = ""):
     type=click.IntRange(min=1),
     help="Trajectory frames per scene (default: from the path length).",
 )
-@click.option("--force", is_flag=True, help="Regenerate scenes that are already there.")
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Regenerate scenes that are already there, also over scenes made with another seed or settings.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print a summary of every scene as JSON on stdout.")
 @common_options
 def command(out_dir: Path, scenes: int, seed: int, train_f: float | None, val_f: float, test_f: float, sens: bool,
             spacing: float | None, frames: int | None, force: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
-    """Generate SCENES ScanNet-like rooms and the split lists scannetv2_{train,val,test}.txt in OUT_DIR.
+    """Generate SCENES ScanNet-like rooms under OUT_DIR/scans/ and the split lists scannetv2_{train,val,test}.txt in OUT_DIR.
 
     \b
     jpseg synth data --scenes 20 --seed 0
     jpseg render --data-root data --split val
 
-    Scene ids run from scene1000_00 upward; every folder holds the ScanNet files of a scan.
+    Scene ids run from scene1000_00 upward; every OUT_DIR/scans/<id>/ folder holds the ScanNet files of
+    a scan. A rerun completes the data set; it refuses to write over scenes made with other settings
+    unless told --force.
     """
     train_f = max(0.0, 1.0 - val_f - test_f) if train_f is None else train_f
     settings = SynthSettings(scenes, seed, (train_f, val_f, test_f), sens, spacing, frames)

@@ -2,8 +2,10 @@
 
 Scene ``i`` depends only on (seed, i), so a run with more scenes extends a smaller one and a rerun
 reproduces the same bytes. Room types cycle through a shuffled order in blocks of six, so every
-six consecutive scenes hold one room of each type. ``synth.json`` at the root records what was
-generated with which settings; a rerun skips scenes already written with the same settings.
+six consecutive scenes hold one room of each type. Scenes go under ``scans/<id>/`` and the split
+lists at the root, as ScanNet's download lays them out. ``synth.json`` at the root records what was
+generated with which settings; a rerun skips scenes already written with the same settings and
+refuses (without ``--force``) to write over scenes made with other ones.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from jpseg.synth.writer import scene_files, write_scene
 GENERATOR_VERSION = 5
 FIRST_SCENE = 1000
 MANIFEST = "synth.json"
+SCANS = "scans"
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,21 @@ def _finished(out: Path, sid: str, manifest: dict, settings: SynthSettings) -> b
     if entry is None or entry.get("settings") != settings.key():
         return False
     names = scene_files(sid) + ([f"{sid}.sens"] if settings.sens else [])
-    return all((out / sid / name).is_file() for name in names)
+    return all((out / SCANS / sid / name).is_file() for name in names)
+
+
+def _describe(key: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in key.items() if v is not None)
+
+
+def check_settings(out: Path, manifest: dict, settings: SynthSettings) -> None:
+    """Raise when the folder holds scenes generated with other settings (seed, spacing, ...)."""
+    others = {json.dumps(e.get("settings"), sort_keys=True) for e in manifest.get("scenes", {}).values()}
+    others.discard(json.dumps(settings.key(), sort_keys=True))
+    if others:
+        old = _describe(json.loads(sorted(others)[0]) or {})
+        raise InputError(f"holds scenes made with other settings ({old}; now {_describe(settings.key())}); "
+                         "choose another folder, or pass --force to replace them", out)  # fmt: skip
 
 
 def read_manifest(out: Path) -> dict:
@@ -104,6 +121,7 @@ def generate_dataset(
         raise InputError(f"holds split lists that jpseg synth did not write ({', '.join(foreign)}); "
                          "choose an empty folder, or pass --force to replace them", out)  # fmt: skip
     manifest = {} if force else read_manifest(out)
+    check_settings(out, manifest, settings)
     scenes = dict(manifest.get("scenes", {}))
     generated = skipped = 0
     with reporter.task("generating scenes", total=settings.scenes) as advance:
@@ -116,11 +134,11 @@ def generate_dataset(
             kind = room_kind(settings.seed, i)
             rng = np.random.default_rng([settings.seed, i])
             scene = generate_scene(sid, kind, rng, settings.spacing, settings.frames)
-            write_scene(out / sid, scene)
+            write_scene(out / SCANS / sid, scene)
             if settings.sens:
                 from jpseg.synth.sensor import write_scene_sens  # loads open3d: only when asked
 
-                write_scene_sens(out / sid / f"{sid}.sens", scene, reporter)
+                write_scene_sens(out / SCANS / sid / f"{sid}.sens", scene, reporter)
             scenes[sid] = {"settings": settings.key(), "sceneType": scene.scene_type, "vertices": int(len(scene.vertices)),
                            "faces": int(len(scene.faces)), "frames": int(len(scene.poses))}  # fmt: skip
             write_json(out / MANIFEST, {"scenes": scenes})
