@@ -93,7 +93,7 @@ def test_augmentation_is_reproducible_and_keeps_labels_aligned() -> None:
     labels = np.kron(rng.integers(0, 20, (3, 4)), np.ones((4, 4)))[None].astype(np.uint8)  # 4×4 blocks
     colors = np.repeat((labels * 10)[..., None], 3, axis=-1).astype(np.uint8)
     images = ImageSet(colors, labels)
-    aug = Augment(scale=(0.5, 2.0), flip=True, jitter=0.0)
+    aug = Augment(scale=(0.5, 2.0), flip=True, jitter=0.0, photometric=0.0)
     a = images.batch(np.array([0, 0]), aug, [np.random.default_rng(5), np.random.default_rng(6)])
     b = images.batch(np.array([0, 0]), aug, [np.random.default_rng(5), np.random.default_rng(6)])
     torch.testing.assert_close(a[0], b[0])
@@ -105,7 +105,9 @@ def test_augmentation_is_reproducible_and_keeps_labels_aligned() -> None:
     keep = lab != IGNORE_INDEX
     assert np.mean(col[keep] == lab[keep] * 10) > 0.6  # misaligned blocks would match ~5 %
     flipped = images.batch(
-        np.array([0]), Augment(scale=(1.0, 1.0), flip=True, jitter=0.0), [np.random.default_rng(2)]
+        np.array([0]),
+        Augment(scale=(1.0, 1.0), flip=True, jitter=0.0, photometric=0.0),
+        [np.random.default_rng(2)],
     )  # this seed flips
     assert (flipped[1][0].numpy() == labels[0, :, ::-1]).all()
     np.testing.assert_array_equal(flipped[0][0, 0].numpy(), labels[0, :, ::-1] * 10)

@@ -39,6 +39,9 @@ from jpseg.train.common import choose_device
 @click.option("--no-flip", is_flag=True, help="No random horizontal flips.")
 @click.option("--jitter", type=click.FloatRange(0, 1), default=0.25, show_default=True,
               help="Colour jitter amount (brightness, contrast, saturation).")  # fmt: skip
+@click.option("--photometric", type=click.FloatRange(0, 2), default=1.0, show_default=True,
+              help="Strength of the camera-like augmentation: exposure, white balance, saturation, blur, "
+                   "sensor noise and JPEG re-encoding (0: off).")  # fmt: skip
 @click.option("--val-stride", type=click.IntRange(1), default=1, show_default=True,
               help="Validate on every N-th view of each val scene.")  # fmt: skip
 @click.option("--init", type=click.Path(path_type=Path), help="Start from these image weights.")
@@ -55,7 +58,7 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
             data_root: Path | None, out_root: Path | None, run_dir: Path | None, sources: tuple[str, ...],
             encoder: str, image_size: list[int], batch_size: int, epochs: int, optimizer: str,
             lr: float | None, weight_decay: float, class_weighted: bool, scale: tuple[float, float],
-            no_flip: bool, jitter: float, val_stride: int, init: Path | None, seed: int, device: str,
+            no_flip: bool, jitter: float, photometric: float, val_stride: int, init: Path | None, seed: int, device: str,
             bf16: bool, threads: int, resume: bool, force: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
     """Train the 2D network on the rendered colour + label views of SCENES (or a --split).
 
@@ -80,7 +83,7 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
         network=NetworkConfig.preset(encoder).to_dict(), image_size=image_size,
         sources=list(sources or ("synthetic",)), batch_size=batch_size, epochs=epochs, optimizer=optimizer,
         lr=lr if lr is not None else (1e-3 if optimizer == "adam" else 1e-2), weight_decay=weight_decay,
-        class_weighted=class_weighted, scale=list(scale), flip=not no_flip, jitter=jitter,
+        class_weighted=class_weighted, scale=list(scale), flip=not no_flip, jitter=jitter, photometric=photometric,
         val_stride=val_stride, bf16=bf16, seed=seed, init=str(init) if init else None,
     )  # fmt: skip
     run = run_dir or out / "runs" / f"image-{encoder}"

@@ -4,8 +4,10 @@ Every view is decoded once and kept in memory at the network's base size (``imag
 whole view resized to it), so an epoch costs no disk reads. Labels become train indices 0..19
 with 255 ignored (nyu40 0 = no hit or unannotated, and classes outside the benchmark's 20).
 Augmentation (training only, per image, from one numpy Generator so a seed reproduces it): random
-scale then crop or pad back to the base size (padding is ignored), horizontal flip, and colour
-jitter (brightness, contrast, saturation).
+scale then crop or pad back to the base size (padding is ignored), horizontal flip, colour jitter
+(brightness, contrast, saturation) and the photometric changes a real camera and fusion bring, which
+rendered views of generated rooms lack: exposure, white balance, saturation, blur, sensor noise and
+JPEG re-encoding (``photometric`` scales their strength; 0 turns them off).
 """
 
 from __future__ import annotations
@@ -29,10 +31,11 @@ class Augment:
     scale: tuple[float, float] = (0.75, 1.5)
     flip: bool = True
     jitter: float = 0.25
+    photometric: float = 1.0
 
     @classmethod
     def none(cls) -> Augment:
-        return cls(scale=(1.0, 1.0), flip=False, jitter=0.0)
+        return cls(scale=(1.0, 1.0), flip=False, jitter=0.0, photometric=0.0)
 
 
 def read_color(path: Path) -> np.ndarray:
@@ -104,6 +107,8 @@ class ImageSet:
             color, label = color[:, ::-1], label[:, ::-1]
         if augment.jitter > 0:
             color = _jitter(color, augment.jitter, rng)
+        if augment.photometric > 0:
+            color = photometric(color, augment.photometric, rng)
         return np.ascontiguousarray(color), np.ascontiguousarray(label)
 
     def batch(self, indices: np.ndarray, augment: Augment,
@@ -131,6 +136,30 @@ def _crop_or_pad(color: np.ndarray, label: np.ndarray, w: int, h: int,
     out_c[oy : oy + ch, ox : ox + cw] = color[y : y + ch, x : x + cw]
     out_l[oy : oy + ch, ox : ox + cw] = label[y : y + ch, x : x + cw]
     return out_c, out_l
+
+
+def photometric(color: np.ndarray, strength: float, rng: np.random.Generator) -> np.ndarray:
+    """A camera's look, drawn at random (``strength`` 1 = the default ranges): exposure (a gain of
+    ``exp(N(0, 0.3))``), white balance (warm or cool, and a small tint), saturation (0.5-1.2), a
+    Gaussian blur (half the images, sigma 0.3-1.5 px), sensor noise (sigma up to 6 of 255) and a
+    JPEG re-encode (half the images, quality 30-95)."""
+    img = color.astype(np.float32) / 255.0
+    gain = np.exp(rng.normal(0, 0.3 * strength))
+    temperature = rng.normal(0, strength)
+    white = np.exp(temperature * np.array([0.06, 0.0, -0.07]) + rng.normal(0, 0.02 * strength, 3))
+    img = np.clip(img * (gain * white).astype(np.float32), 0, 1)
+    saturation = rng.uniform(1 - 0.5 * min(strength, 1.5), 1 + 0.2 * strength)
+    gray = img @ np.array([0.299, 0.587, 0.114], np.float32)
+    img = gray[..., None] + (img - gray[..., None]) * saturation
+    if rng.random() < 0.5 * min(strength, 2.0):
+        img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.5)))
+    img = img + rng.normal(0, rng.uniform(0, 6 / 255 * strength), img.shape).astype(np.float32)
+    out = np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+    if rng.random() < 0.5 * min(strength, 2.0):
+        quality = int(rng.integers(30, 96))
+        ok, buf = cv2.imencode(".jpg", out[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+        out = cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1]
+    return np.ascontiguousarray(out)
 
 
 def _jitter(color: np.ndarray, amount: float, rng: np.random.Generator) -> np.ndarray:

@@ -64,6 +64,7 @@ class ImageTrainConfig:
     scale: list[float] = field(default_factory=lambda: [0.75, 1.5])
     flip: bool = True
     jitter: float = 0.25
+    photometric: float = 1.0  # strength of exposure/white balance/saturation/blur/noise/JPEG; 0 = off
     val_stride: int = 1
     log_every: int = 20
     checkpoint_every: int = 200
@@ -86,7 +87,8 @@ class ImageTrainConfig:
 
     @property
     def augment(self) -> Augment:
-        return Augment(scale=(self.scale[0], self.scale[1]), flip=self.flip, jitter=self.jitter)
+        return Augment(scale=(self.scale[0], self.scale[1]), flip=self.flip, jitter=self.jitter,
+                       photometric=self.photometric)  # fmt: skip
 
 
 def labelled_views(scenes: list[SceneRef], root: Path, sources: list[str], stride: int = 1,
