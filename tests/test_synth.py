@@ -431,3 +431,77 @@ def test_refuses_to_replace_split_lists_it_did_not_write(tmp_path):
     )
     assert res.exit_code == 1 and "did not write" in res.stderr
     assert (tmp_path / "scannetv2_val.txt").read_text() == "scene0011_00\n"
+
+
+# ------------------------------------------------------------------------------ v5 geometry and colour
+
+
+def test_rounded_box_lies_on_its_rounded_surface_and_sags_by_its_amount() -> None:
+    """Every vertex of a 1 x 0.6 x 0.4 box rounded by 5 cm lies 5 cm from the inner box (the box
+    shrunk by 5 cm), its normal points away from it; a 3 cm sag lowers the top's centre by 3 cm and
+    leaves its rim and the bottom where they were."""
+    from jpseg.synth.appearance import Material
+    from jpseg.synth.parts import Box, box_surfaces
+
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.6, 0.4])
+    round_box = Box(tuple(lo), tuple(hi), Material((0.5, 0.5, 0.5)), rounding=0.05)
+    for s in box_surfaces(round_box, 0.02, set()):
+        inner = np.clip(s.points, lo + 0.05, hi - 0.05)
+        np.testing.assert_allclose(np.linalg.norm(s.points - inner, axis=1), 0.05, atol=1e-9)
+        np.testing.assert_allclose(s.normals, (s.points - inner) / 0.05, atol=1e-9)
+    sagging = Box(tuple(lo), tuple(hi), Material((0.5, 0.5, 0.5)), sag=0.03)
+    top = box_surfaces(sagging, 0.02, set())[4]  # +z
+    assert np.allclose(top.normals, [0, 0, 1])
+    centre = np.argmin(np.linalg.norm(top.points[:, :2] - [0.5, 0.3], axis=1))
+    assert top.points[centre, 2] == pytest.approx(0.37, abs=1e-3)
+    rim = (top.points[:, 0] < 1e-9) | (top.points[:, 1] > 0.6 - 1e-9)
+    np.testing.assert_allclose(top.points[rim, 2], 0.4)
+    bottom = box_surfaces(sagging, 0.02, set())[5]  # -z
+    np.testing.assert_allclose(bottom.points[:, 2], 0.0)
+
+
+def test_lighting_darkens_corners_and_shadows_and_blur_keeps_flat_colours() -> None:
+    """On a floor with a wall along x = 0 and a 0.4 m cube, ambient occlusion is lower at the wall's
+    foot than in the open; a lamp behind the cube lights the far side of the floor less; blurring a
+    constant colour keeps it."""
+    from jpseg.synth.lighting import Light, Occupancy, ambient_occlusion, blur, direct
+    from jpseg.synth.meshing import breakpoints, plane
+
+    g = breakpoints(3.0, 0.04)
+    floor = plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), g, g)
+    wall = plane(np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), g, g)
+    cube = [plane(np.array([1.5, 1.3, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), *[breakpoints(0.4, 0.04)] * 2),
+            plane(np.array([1.3, 1.3, 0.4]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), *[breakpoints(0.4, 0.04)] * 2)]  # fmt: skip
+    points = np.concatenate([floor.points, wall.points, *[c.points for c in cube]])
+    occ = Occupancy(points)
+    p = np.array([[0.02, 1.5, 0.0], [2.5, 2.5, 0.0]])
+    n = np.array([[0.0, 0, 1], [0.0, 0, 1]])
+    ao = ambient_occlusion(occ, p, n)
+    assert ao[0] < ao[1] - 0.1 and ao[1] > 0.9
+    lamp = Light(np.array([2.5, 1.5, 0.3]), np.ones(3), 2.0, None, 0.02)
+    shadowed, lit = np.array([[1.0, 1.5, 0.0]]), np.array([[2.5, 0.5, 0.0]])  # both 1.5 m from the lamp
+    rng = np.random.default_rng(0)
+    assert direct(occ, shadowed, n[:1], lamp, rng)[0] < 0.5 * direct(occ, lit, n[:1], lamp, rng)[0]
+    flat = np.full((len(floor.points), 3), 0.4)
+    np.testing.assert_allclose(blur(flat, floor.faces, 2), 0.4)
+    spike = flat.copy()
+    spike[len(spike) // 2] = 1.0
+    out = blur(spike, floor.faces, 1)[:, 0]
+    # the spike's six faces each average it with two 0.4 corners: (1 + 0.4 + 0.4) / 3 = 0.6
+    assert out[len(spike) // 2] == pytest.approx(0.6) and out.max() == pytest.approx(0.6)
+    assert 5 <= (out > 0.41).sum() <= 7, "it spread to its neighbours"
+
+
+def test_clutter_and_fragments_carry_nyu40_ids_outside_the_benchmark() -> None:
+    """A generated room holds clutter labelled with its nyu40 ids (pillows, boxes, books, lamps,
+    ceiling, ...) and unannotated (id 0) fragments floating off the surfaces."""
+    seen: set[int] = set()
+    for i, kind in enumerate(("bedroom", "living room", "office")):
+        scene = generate_scene("scene1000_00", kind, np.random.default_rng([21, i]), spacing=0.08, frames=24)
+        seen |= set(np.unique(scene.labels).tolist())
+        annotated = {raw for raw, _ in scene.groups}
+        assert annotated <= set(label_map()), annotated - set(label_map())
+    outside = seen - set(VALID_CLASS_IDS)
+    assert 0 in outside and 40 in outside and len(outside & {15, 18, 21, 22, 23, 29, 35, 37, 38}) >= 4, (
+        outside
+    )

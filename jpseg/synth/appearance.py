@@ -135,7 +135,8 @@ def _print(
         cu, cv = rng.uniform(0, size, 2)
         r = rng.uniform(0.05, 0.35) * size
         w = np.exp(-((u - cu) ** 2 + (v - cv) ** 2) / (2 * r * r))
-        out = out * (1 - w[:, None]) + rng.uniform(0.0, 1.0, 3)[None, :] * w[:, None]
+        tone = 0.55 * rng.uniform(0.0, 1.0, 3) + 0.45 * rng.uniform(0.2, 0.8)  # prints fuse muted
+        out = out * (1 - w[:, None]) + tone[None, :] * w[:, None]
     band = (np.sin(2 * np.pi * (u + 0.5 * v) / (size * rng.uniform(0.2, 0.6))) > 0.6).astype(np.float64)
     return out * (1 - 0.3 * band[:, None]) + 0.3 * band[:, None] * rng.uniform(0, 1, 3)[None, :]
 

@@ -629,6 +629,18 @@ def bathtub(rng: np.random.Generator, length: float) -> Group:
     return Group(items, (w / 2, d / 2 + 0.06), True, 0.5, "bathtub")
 
 
+def shower(rng: np.random.Generator) -> Group:
+    """A walk-in shower: a tray on the floor ('shower floor', annotated as floor) and a shower
+    curtain along its open side."""
+    w, d = rng.uniform(0.8, 1.0), rng.uniform(0.8, 1.0)
+    m = Material(jitter_color(rng, CERAMIC, 0.02), "tiles", 0.1, (0.6, 0.6, 0.6), int(rng.integers(1 << 30)))
+    tray = Item("shower floor", [box(-w / 2, w / 2, -d / 2, d / 2, 0.0, 0.05, m)], hides_floor=True)
+    curtain = curtain_item(
+        rng, "shower curtain", -w / 2, -w / 2 + w * rng.uniform(0.5, 1.0), d / 2, 0.1, rng.uniform(1.85, 2.0)
+    )
+    return Group([tray, curtain], (w / 2, d / 2 + 0.06), True, 0.4, "shower")
+
+
 # ------------------------------------------------------------------------------ curtains, wall items
 
 

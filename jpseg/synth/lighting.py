@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
+from scipy import ndimage
 
 #: Occupancy voxel size (m) and the distances (m) sampled along each occlusion ray.
 VOXEL = 0.08
@@ -49,7 +49,8 @@ CELL = 0.04
 
 
 class Occupancy:
-    """Which voxels of the room's bounding box (with a free margin) hold mesh vertices."""
+    """Which voxels of the room's bounding box (with a free margin) hold mesh vertices; ``thick``
+    also marks their neighbours, so that sparse shadow-ray samples do not step over a thin surface."""
 
     def __init__(self, points: np.ndarray) -> None:
         self.origin = points.min(axis=0) - MARGIN
@@ -58,10 +59,19 @@ class Occupancy:
         self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
         self.grid = np.zeros(int(np.prod(self.shape)), bool)
         self.grid[idx @ self.strides] = True
+        self.thick = ndimage.binary_dilation(self.grid.reshape(self.shape), np.ones((3, 3, 3), bool)).ravel()
+
+    def _index(self, points: np.ndarray) -> np.ndarray:
+        q = ((points - self.origin) * (1.0 / VOXEL)).astype(np.int64)
+        return q[..., 0] * self.strides[0] + q[..., 1] * self.strides[1] + q[..., 2]
 
     def hit(self, points: np.ndarray) -> np.ndarray:
         """Occupied (True) at ``points`` (..., 3), which lie within the margin of the mesh."""
-        return self.grid[((points - self.origin) * (1.0 / VOXEL)).astype(np.int64) @ self.strides]
+        return self.grid[self._index(points)]
+
+    def blocks(self, points: np.ndarray) -> np.ndarray:
+        """Within a voxel of an occupied one (for shadow rays)."""
+        return self.thick[self._index(points)]
 
 
 def _tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -88,7 +98,8 @@ def ambient_occlusion(occ: Occupancy, points: np.ndarray, normals: np.ndarray) -
 
 def direct(occ: Occupancy, points: np.ndarray, normals: np.ndarray, light: Light,
            rng: np.random.Generator) -> np.ndarray:  # fmt: skip
-    """Irradiance (N,) from one light: Lambert term, soft falloff, soft shadow (4 light samples)."""
+    """Irradiance (N,) from one light: Lambert term, soft falloff, soft shadow (rays to 3 points of
+    the light, each sampled every few voxels; the last 35 cm before the light, its own shade, is skipped)."""
     to = light.position[None, :] - points
     dist = np.linalg.norm(to, axis=1) + 1e-6
     ldir = to / dist[:, None]
@@ -97,15 +108,16 @@ def direct(occ: Occupancy, points: np.ndarray, normals: np.ndarray, light: Light
     if light.facing is not None:
         value *= np.clip(-(ldir @ light.facing), 0.0, 1.0) ** 0.7
     lit = np.zeros(len(points))
-    start = points + normals * (VOXEL * 0.9)
-    for _ in range(4):
+    start = points + normals * (VOXEL * 2.2)
+    for _ in range(3):
         target = light.position + rng.normal(0, light.size, 3)
         seg = target[None, :] - start
+        reach = np.clip(1.0 - 0.35 / (np.linalg.norm(seg, axis=1) + 1e-6), 0.0, 1.0)[:, None]
         blocked = np.zeros(len(points), bool)
-        for f in (0.12, 0.25, 0.4, 0.55, 0.7, 0.85):
-            blocked |= occ.hit(start + seg * f)
+        for f in np.linspace(0.0, 1.0, 14):
+            blocked |= occ.blocks(start + seg * (reach * f))
         lit += ~blocked
-    return value * (0.25 + 0.75 * lit / 4)
+    return value * (0.25 + 0.75 * lit / 3)
 
 
 def smooth_field(
@@ -124,17 +136,17 @@ def smooth_field(
 
 
 def blur(values: np.ndarray, faces: np.ndarray, passes: int) -> np.ndarray:
-    """Average each vertex with its mesh neighbours, ``passes`` times (fusion's colour blur)."""
+    """Fusion's colour blur: each pass averages every face's corners and gives every vertex the mean
+    of its faces (a vertex without faces keeps its value)."""
     n = len(values)
-    a = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2], np.arange(n)])
-    b = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0], np.arange(n)])
-    adjacency = sparse.coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)).tocsr()
-    adjacency = adjacency + adjacency.T
-    adjacency.data[:] = 1.0
-    adjacency = sparse.diags(1.0 / np.asarray(adjacency.sum(axis=1)).ravel()) @ adjacency
+    corners = faces.ravel()
+    count = np.bincount(corners, minlength=n).astype(np.float64)
     out = values
     for _ in range(passes):
-        out = adjacency @ out
+        face_mean = out[faces].mean(axis=1)
+        spread = np.repeat(face_mean, 3, axis=0)
+        summed = np.stack([np.bincount(corners, spread[:, c], n) for c in range(out.shape[1])], 1)
+        out = np.where(count[:, None] > 0, summed / np.maximum(count, 1)[:, None], out)
     return out
 
 
@@ -154,10 +166,10 @@ def bake(points: np.ndarray, normals: np.ndarray, faces: np.ndarray, albedo: np.
     for source in lights:
         light += direct(occ, p, n, source, rng)[:, None] * source.power[None, :]
     ambient = rng.uniform(0.25, 0.4)
-    light = (light + ambient * (0.25 + 0.75 * ao)[:, None])[inverse]
     # fusion averages auto-exposed frames: the exposure drifts over the room and differs per object
-    exposure = np.exp(0.12 * smooth_field(rng, points, rng.uniform(1.5, 4.0)))
-    exposure *= np.exp(rng.normal(0, 0.07, int(instance.max()) + 1))[instance]
+    drift = np.exp(0.12 * smooth_field(rng, p, rng.uniform(1.5, 4.0)))
+    light = ((light + ambient * (0.25 + 0.75 * ao)[:, None]) * drift[:, None])[inverse]
+    exposure = np.exp(rng.normal(0, 0.07, int(instance.max()) + 1))[instance]
     white = np.exp(rng.normal(0, 1) * np.array([0.05, 0.0, -0.06]) + rng.normal(0, 0.02, 3))
     rgb = albedo * light * (exposure * rng.uniform(0.9, 1.25))[:, None] * white[None, :]
     rgb = 1.0 - np.exp(-1.6 * rgb)  # soft shoulder, as auto exposure keeps highlights from clipping

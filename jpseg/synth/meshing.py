@@ -104,12 +104,13 @@ def holes(
     def keep(uv: np.ndarray) -> np.ndarray:
         ok = np.ones(len(uv), bool)
         for c, r, ph in zip(centres, radii, wobble, strict=True):
-            d = (uv - c) / r
-            near = np.abs(d).max(axis=1) < 1.6
-            dn = d[near]
+            near = np.flatnonzero(
+                (np.abs(uv[:, 0] - c[0]) < 1.6 * r[0]) & (np.abs(uv[:, 1] - c[1]) < 1.6 * r[1])
+            )
+            dn = (uv[near] - c) / r
             angle = np.arctan2(dn[:, 1], dn[:, 0])
             rim = 1.0 + 0.25 * np.sin(3 * angle + ph[0]) + 0.15 * np.sin(5 * angle + ph[1])
-            ok[np.flatnonzero(near)[(dn**2).sum(axis=1) < rim**2]] = False
+            ok[near[(dn**2).sum(axis=1) < rim**2]] = False
         return ok
 
     return keep

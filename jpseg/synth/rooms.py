@@ -294,10 +294,17 @@ def _kitchen_runs(room: Room, rng: np.random.Generator) -> None:
             room.place_against_wall(F.kitchen_run(rng, 1.8), rng, 30)
 
 
-def _bathtub(room: Room, rng: np.random.Generator) -> None:
-    if rng.random() < 0.95:
-        longest = max(room.walls, key=lambda w: w.length)
-        room.place_against_wall(F.bathtub(rng, longest.length - 0.2), rng, 60)
+def _toilet(room: Room, rng: np.random.Generator) -> None:
+    """Every bathroom has a toilet: against a wall, else wherever it fits."""
+    room.place_against_wall(F.toilet(rng), rng, 80) or room.place_free(F.toilet(rng), rng, 60)
+
+
+def _bath_or_shower(room: Room, rng: np.random.Generator) -> None:
+    """A bathtub with its shower curtain, or (where none fits) a walk-in shower."""
+    longest = max(room.walls, key=lambda w: w.length)
+    if rng.random() < 0.85 and room.place_against_wall(F.bathtub(rng, longest.length - 0.2), rng, 60):
+        return
+    room.place_against_wall(F.shower(rng), rng, 60)
 
 
 def _sink_and_mirror(room: Room, rng: np.random.Generator) -> None:
@@ -362,8 +369,8 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
         Step(0.85, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
         Step((0, 2), _CHAIR, "turned"),
         Step(0.7, _TRASH), Step(0.3, _CABINET))),
-    "bathroom": (_bathtub, _steps(
-        Step(1.0, lambda rng, room: F.toilet(rng), tries=60), _sink_and_mirror,
+    "bathroom": (_steps(_toilet, _bath_or_shower), _steps(
+        _sink_and_mirror,
         Step(0.6, _TRASH), Step(0.25, _other("washing machine")),
         Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
         Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01))),

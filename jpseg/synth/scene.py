@@ -23,7 +23,7 @@ from jpseg.synth.trajectory import scan_trajectory
 from jpseg.synth.visibility import cull_unseen
 
 #: Grid spacing range (m): triangle edges of 2-4 cm, the density of ``vh_clean_2``.
-SPACING = (0.0200, 0.0266)
+SPACING = (0.0185, 0.025)
 #: ``vh_clean_2`` is decimated: large flat walls and floors keep fewer vertices per m^2 than objects.
 SHELL_COARSER = 1.25
 MAX_VERTICES = 400_000
@@ -294,18 +294,19 @@ def _scan_noise(points: np.ndarray, normals: np.ndarray, rng: np.random.Generato
     ph = rng.uniform(0, 2 * np.pi, 4)
     warp = rng.uniform(0.005, 0.015) * np.sin(points @ k[0] + ph[0]) * np.cos(points @ k[1] + ph[1])
     ripple = rng.uniform(0.001, 0.003) * np.sin(points @ k[2] + ph[2]) * np.cos(points @ k[3] + ph[3])
-    along = warp + ripple + rng.normal(0, 0.0015, len(points))
-    return points + along[:, None] * normals + rng.normal(0, 0.0008, points.shape)
+    along = warp + ripple + rng.normal(0, 0.0006, len(points))
+    return points + along[:, None] * normals + rng.normal(0, 0.0003, points.shape)
 
 
 def _fragments(mesh: WeldedMesh, rng: np.random.Generator, instances: list[str | None]) -> WeldedMesh:
     """Floating fragments (reconstruction debris): a few small patches of the mesh copied a few cm
     to dm off their surface, each an unannotated instance of its own."""
     pieces = []
-    for _ in range(int(rng.integers(3, 12))):
+    for _ in range(int(rng.integers(2, 9))):
         centre = mesh.vertices[int(rng.integers(len(mesh.vertices)))]
-        near = np.flatnonzero(np.abs(mesh.vertices - centre).max(axis=1) < rng.uniform(0.1, 0.3))
-        keep = np.isin(mesh.faces, near).all(axis=1)
+        mark = np.abs(mesh.vertices - centre).max(axis=1) < rng.uniform(0.1, 0.3)
+        near = np.flatnonzero(mark)
+        keep = mark[mesh.faces].all(axis=1)
         if keep.sum() < 4:
             continue
         piece = mesh.subset(keep)
