@@ -623,9 +623,8 @@ def bathtub(rng: np.random.Generator, length: float) -> Group:
              box(-w / 2, -w / 2 + t, -d / 2, d / 2, 0.0, h, m), box(w / 2 - t, w / 2, -d / 2, d / 2, 0.0, h, m),
              box(-w / 2 + t, w / 2 - t, -d / 2 + t, d / 2 - t, 0.0, 0.1, m)]  # fmt: skip
     items = [Item("bathtub", parts, hides_floor=True)]
-    if rng.random() < 0.95:
-        items.append(curtain_item(rng, "shower curtain", -w / 2, -w / 2 + w * rng.uniform(0.35, 1.0),
-                                  d / 2 + 0.01, h + 0.05, rng.uniform(1.85, 2.0)))  # fmt: skip
+    items.append(curtain_item(rng, "shower curtain", -w / 2, -w / 2 + w * rng.uniform(0.35, 1.0),
+                              d / 2 + 0.01, h + 0.05, rng.uniform(1.85, 2.0)))  # fmt: skip
     return Group(items, (w / 2, d / 2 + 0.06), True, 0.5, "bathtub")
 
 

@@ -74,7 +74,7 @@ def _storage_and_clutter(room: Room, rng: np.random.Generator) -> None:
         room.place_on_wall(F.wall_shelf(rng), rng, (1.0, 1.8), 0.005)
     if rng.random() < 0.3:
         room.place_against_wall(F.single(F.column(rng, room.height), True, "column", 0.05), rng, 20)
-    for _ in range(int(rng.integers(3, 11))):
+    for _ in range(int(rng.integers(4, 15))):
         room.place_against_wall(F.floor_clutter(rng), rng, 10) or room.place_free(
             F.floor_clutter(rng), rng, 10, True
         )
@@ -300,16 +300,20 @@ def _toilet(room: Room, rng: np.random.Generator) -> None:
 
 
 def _bath_or_shower(room: Room, rng: np.random.Generator) -> None:
-    """A bathtub with its shower curtain, or (where none fits) a walk-in shower."""
+    """A bathtub with its shower curtain (a long one, else a short one), or a walk-in shower."""
     longest = max(room.walls, key=lambda w: w.length)
-    if rng.random() < 0.85 and room.place_against_wall(F.bathtub(rng, longest.length - 0.2), rng, 60):
-        return
+    if rng.random() < 0.9:
+        for length in (longest.length - 0.2, 1.45):
+            if room.place_against_wall(F.bathtub(rng, length), rng, 80):
+                return
     room.place_against_wall(F.shower(rng), rng, 60)
 
 
 def _sink_and_mirror(room: Room, rng: np.random.Generator) -> None:
     sink = F.vanity(rng) if rng.random() < 0.6 else F.pedestal_sink(rng)
-    if room.place_against_wall(sink, rng, 60):
+    if room.place_against_wall(sink, rng, 60) or room.place_against_wall(
+        sink := F.pedestal_sink(rng), rng, 60
+    ):
         placed = room.placed[-1]
         wall = room.walls[placed.wall]
         t = float(np.dot(np.array(placed.pose[:2]) - wall.p0, wall.direction))
@@ -369,7 +373,7 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
         Step(0.85, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
         Step((0, 2), _CHAIR, "turned"),
         Step(0.7, _TRASH), Step(0.3, _CABINET))),
-    "bathroom": (_steps(_toilet, _bath_or_shower), _steps(
+    "bathroom": (_steps(_bath_or_shower, _toilet), _steps(
         _sink_and_mirror,
         Step(0.6, _TRASH), Step(0.25, _other("washing machine")),
         Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),

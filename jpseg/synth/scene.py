@@ -347,7 +347,7 @@ def _annotate(instances: list[str | None], vertex_instance: np.ndarray, segments
     seg_instance = vertex_instance[first]
     annotated = np.ones(len(seg_ids), bool)
     structural = np.array([raw in ("wall", "floor") for raw in instances])
-    miss = np.where(structural[seg_instance], 0.1, 0.03)
+    miss = np.where(structural[seg_instance], 0.12, 0.05)
     annotated &= rng.random(len(seg_ids)) >= miss
     seg_label = np.zeros(len(seg_ids), np.int32)
     groups = []
