@@ -43,13 +43,16 @@ class Material:
 def value_noise(seed: int, u: np.ndarray, v: np.ndarray, cell: float) -> np.ndarray:
     """Smooth value noise in -1..1 on a lattice of ``cell`` metres (bilinear, hashed corners)."""
     x, y = u / cell, v / cell
-    i, j = np.floor(x), np.floor(y)
-    fx, fy = x - i, y - j
+    fi, fj = np.floor(x), np.floor(y)
+    fx, fy = x - fi, y - fj
     fx, fy = fx * fx * (3 - 2 * fx), fy * fy * (3 - 2 * fy)
+    i, j = fi.astype(np.int64), fj.astype(np.int64)
+    salt = (seed * 2654435761) & 0xFFFFFFFF
 
     def corner(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        h = np.sin(a * 127.1 + b * 311.7 + (seed % 9973) * 74.7) * 43758.5453
-        return 2.0 * (h - np.floor(h)) - 1.0
+        h = (a * 374761393 + b * 668265263 + salt) & 0xFFFFFFFF  # an integer hash of the lattice point
+        h = ((h ^ (h >> 13)) * 1274126177) & 0xFFFFFFFF
+        return (h ^ (h >> 16)) * (2.0 / 0xFFFFFFFF) - 1.0
 
     top = corner(i, j) * (1 - fx) + corner(i + 1, j) * fx
     bottom = corner(i, j + 1) * (1 - fx) + corner(i + 1, j + 1) * fx
@@ -61,7 +64,7 @@ def albedo(material: Material, uv: np.ndarray) -> np.ndarray:
     u, v = uv[:, 0], uv[:, 1]
     out = _pattern(material, u, v)
     seed = material.seed
-    fine = 0.03 * value_noise(seed, u, v, 0.03) + 0.02 * value_noise(seed + 1, u, v, 0.011)
+    fine = 0.035 * value_noise(seed, u, v, 0.03)
     stain = 0.06 * value_noise(seed + 2, u, v, 0.7)
     return np.clip(out * (1.0 + fine + stain)[:, None], 0.0, 1.0)
 

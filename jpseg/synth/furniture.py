@@ -809,7 +809,7 @@ def floor_lamp(rng: np.random.Generator) -> Item:
     top = rng.uniform(1.3, 1.7)
     r = rng.uniform(0.15, 0.25)
     return Item("lamp", [Cylinder((0.0, 0.0), 0.14, 0.0, 0.03, base), Cylinder((0.0, 0.0), 0.015, 0.03, top - 0.1, base, top=False),
-                         Cylinder((0.0, 0.0), r, top - 0.3, top, shade, top=False)])  # fmt: skip
+                         Cylinder((0.0, 0.0), r, top - 0.3, top, shade)])  # fmt: skip
 
 
 def shelf_unit(rng: np.random.Generator) -> Group:

@@ -9,7 +9,8 @@ over a few centimetres and leaves noise.
 The generator bakes that per vertex: an occupancy grid of the mesh gives ambient occlusion (rays
 over the normal's hemisphere) and shadows (rays to each light, several points of the light for soft
 edges); lights are the windows (area lights facing into the room), ceiling lamps and the scene's
-lamps; a smooth random exposure field, a per-object exposure offset, a white balance, a global
+lamps; a smooth random exposure field (and a fainter one per colour channel: the white balance of
+the frames drifted too), a per-object exposure offset, a white balance, a global
 exposure and a soft shoulder follow; then colours are desaturated, blurred over mesh neighbours and
 noised.
 """
@@ -45,7 +46,7 @@ class Light:
 #: Margin (m) of free voxels around the mesh: every ray sample stays within it.
 MARGIN = 1.2
 #: Lighting is computed once per cell of this size (m) and normal direction, then spread to its vertices.
-CELL = 0.04
+CELL = 0.05
 
 
 class Occupancy:
@@ -53,7 +54,7 @@ class Occupancy:
     also marks their neighbours, so that sparse shadow-ray samples do not step over a thin surface."""
 
     def __init__(self, points: np.ndarray) -> None:
-        self.origin = points.min(axis=0) - MARGIN
+        self.origin = (points.min(axis=0) - MARGIN).astype(np.float32)
         idx = ((points - self.origin) / VOXEL).astype(np.int64)
         self.shape = idx.max(axis=0) + int(MARGIN / VOXEL) + 2
         self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
@@ -62,8 +63,8 @@ class Occupancy:
         self.thick = ndimage.binary_dilation(self.grid.reshape(self.shape), np.ones((3, 3, 3), bool)).ravel()
 
     def _index(self, points: np.ndarray) -> np.ndarray:
-        q = ((points - self.origin) * (1.0 / VOXEL)).astype(np.int64)
-        return q[..., 0] * self.strides[0] + q[..., 1] * self.strides[1] + q[..., 2]
+        q = ((points - self.origin) * (1.0 / VOXEL)).astype(np.int32)  # grids hold far fewer than 2^31 voxels
+        return q[..., 0] * np.int32(self.strides[0]) + q[..., 1] * np.int32(self.strides[1]) + q[..., 2]
 
     def hit(self, points: np.ndarray) -> np.ndarray:
         """Occupied (True) at ``points`` (..., 3), which lie within the margin of the mesh."""
@@ -99,7 +100,8 @@ def ambient_occlusion(occ: Occupancy, points: np.ndarray, normals: np.ndarray) -
 def direct(occ: Occupancy, points: np.ndarray, normals: np.ndarray, light: Light,
            rng: np.random.Generator) -> np.ndarray:  # fmt: skip
     """Irradiance (N,) from one light: Lambert term, soft falloff, soft shadow (rays to 3 points of
-    the light, each sampled every few voxels; the last 35 cm before the light, its own shade, is skipped)."""
+    the light, each sampled every few voxels; the last 35 cm before the light, its own shade, is
+    skipped). Beyond three reaches, where a lamp adds little, its shadows are not traced."""
     to = light.position[None, :] - points
     dist = np.linalg.norm(to, axis=1) + 1e-6
     ldir = to / dist[:, None]
@@ -107,16 +109,18 @@ def direct(occ: Occupancy, points: np.ndarray, normals: np.ndarray, light: Light
     value = lam / (1.0 + (dist / light.reach) ** 2)
     if light.facing is not None:
         value *= np.clip(-(ldir @ light.facing), 0.0, 1.0) ** 0.7
-    lit = np.zeros(len(points))
-    start = points + normals * (VOXEL * 2.2)
+    traced = np.flatnonzero((dist < 3 * light.reach) | (light.facing is not None))
+    lit = np.full(len(points), 3.0)
+    lit[traced] = 0.0
+    start = points[traced] + normals[traced] * (VOXEL * 2.2)
     for _ in range(3):
         target = light.position + rng.normal(0, light.size, 3)
         seg = target[None, :] - start
         reach = np.clip(1.0 - 0.35 / (np.linalg.norm(seg, axis=1) + 1e-6), 0.0, 1.0)[:, None]
-        blocked = np.zeros(len(points), bool)
-        for f in np.linspace(0.0, 1.0, 14):
+        blocked = np.zeros(len(traced), bool)
+        for f in np.linspace(0.0, 1.0, 12):
             blocked |= occ.blocks(start + seg * (reach * f))
-        lit += ~blocked
+        lit[traced] += ~blocked
     return value * (0.25 + 0.75 * lit / 3)
 
 
@@ -160,15 +164,18 @@ def bake(points: np.ndarray, normals: np.ndarray, faces: np.ndarray, albedo: np.
     q = ((points - occ.origin) / CELL).astype(np.int64)
     key = ((q[:, 0] * 4096 + q[:, 1]) * 4096 + q[:, 2]) * 6 + axis * 2 + side
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-    p, n = points[first], normals[first]
+    p, n = points[first].astype(np.float32), normals[first].astype(np.float32)
     ao = ambient_occlusion(occ, p, n)
     light = np.zeros((len(p), 3))
     for source in lights:
         light += direct(occ, p, n, source, rng)[:, None] * source.power[None, :]
     ambient = rng.uniform(0.25, 0.4)
     # fusion averages auto-exposed frames: the exposure drifts over the room and differs per object
-    drift = np.exp(0.12 * smooth_field(rng, p, rng.uniform(1.5, 4.0)))
-    light = ((light + ambient * (0.25 + 0.75 * ao)[:, None]) * drift[:, None])[inverse]
+    drift = np.exp(0.12 * smooth_field(rng, p, rng.uniform(1.5, 4.0)))[:, None]
+    drift = drift * np.exp(
+        0.035 * np.stack([smooth_field(rng, p, rng.uniform(0.8, 2.0)) for _ in range(3)], 1)
+    )
+    light = ((light + ambient * (0.25 + 0.75 * ao)[:, None]) * drift)[inverse]
     exposure = np.exp(rng.normal(0, 0.07, int(instance.max()) + 1))[instance]
     white = np.exp(rng.normal(0, 1) * np.array([0.05, 0.0, -0.06]) + rng.normal(0, 0.02, 3))
     rgb = albedo * light * (exposure * rng.uniform(0.9, 1.25))[:, None] * white[None, :]
@@ -176,7 +183,7 @@ def bake(points: np.ndarray, normals: np.ndarray, faces: np.ndarray, albedo: np.
     rgb /= 1.0 - np.exp(-1.6)
     luma = rgb @ np.array([0.299, 0.587, 0.114])
     rgb = luma[:, None] + rng.uniform(0.6, 0.85) * (rgb - luma[:, None])
-    rgb = blur(rgb, faces, int(rng.integers(1, 3)))
+    rgb = blur(rgb, faces, 1)
     rgb += rng.normal(0, rng.uniform(0.008, 0.02), rgb.shape)
     return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
 

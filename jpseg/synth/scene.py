@@ -153,13 +153,18 @@ def _surface_area(room: Room, placements) -> float:
 
 
 def _floor_hiders(placements) -> list[Footprint]:
+    """Where furniture stands on the floor (the floor under it is never scanned): the footprint of
+    every box part of a floor-hiding item that reaches down to the floor (an L-shaped sofa hides an L)."""
     out = []
     for item, pose, _ in placements:
         if not item.hides_floor:
             continue
-        lo, hi = item.extent()
-        c = rotation(pose[2])[:2, :2] @ ((lo[:2] + hi[:2]) / 2) + np.array(pose[:2])
-        out.append(Footprint(c, (hi[:2] - lo[:2]) / 2, pose[2]))
+        for part in item.parts:
+            if not isinstance(part, Box) or part.lo[2] > 0.1:
+                continue
+            lo, hi = np.asarray(part.lo), np.asarray(part.hi)
+            c = rotation(pose[2])[:2, :2] @ ((lo[:2] + hi[:2]) / 2) + np.array(pose[:2])
+            out.append(Footprint(c, (hi[:2] - lo[:2]) / 2, pose[2]))
     return out
 
 
@@ -182,7 +187,11 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
     def floor_keep(uv: np.ndarray) -> np.ndarray:
         ok = room.floor_contains(uv) & floor_holes(uv)
         for fp in hiders:
-            ok &= ~fp.contains(uv, 0.04)
+            r = float(np.linalg.norm(fp.half))
+            near = np.flatnonzero(
+                (np.abs(uv[:, 0] - fp.centre[0]) < r) & (np.abs(uv[:, 1] - fp.centre[1]) < r)
+            )
+            ok[near[fp.contains(uv[near], 0.04)]] = False
         if unscanned >= 0:
             wall = room.walls[unscanned]
             t, off = (uv - wall.p0) @ wall.direction, (uv - wall.p0) @ wall.normal
@@ -347,7 +356,7 @@ def _annotate(instances: list[str | None], vertex_instance: np.ndarray, segments
     seg_instance = vertex_instance[first]
     annotated = np.ones(len(seg_ids), bool)
     structural = np.array([raw in ("wall", "floor") for raw in instances])
-    miss = np.where(structural[seg_instance], 0.12, 0.05)
+    miss = np.where(structural[seg_instance], 0.09, 0.05)
     annotated &= rng.random(len(seg_ids)) >= miss
     seg_label = np.zeros(len(seg_ids), np.int32)
     groups = []
