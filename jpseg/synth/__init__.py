@@ -1,7 +1,8 @@
 """Procedural ScanNet-like indoor scenes in the exact ScanNet scan layout (``jpseg synth``).
 
-Modules, from the bottom up: ``meshing`` (triangle grids, welding), ``appearance`` (materials,
-textures, lighting), ``parts`` (boxes, cylinders, sheets; items and groups), ``furniture`` (the
+Modules, from the bottom up: ``meshing`` (triangle grids, welding), ``appearance`` (materials and
+their textures), ``lighting`` (baked lighting and the colour fusion leaves), ``parts`` (boxes,
+cylinders, sheets, rounded and sagging; items and groups), ``furniture`` (the
 per-class builders), ``layout`` (floor plan, walls, openings, non-overlapping placement),
 ``rooms`` (room types and their furnishing programs), ``trajectory`` (the hand-held camera path),
 ``visibility`` (dropping the faces no scanner position sees), ``scene`` (one annotated, aligned

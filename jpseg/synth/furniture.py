@@ -1,8 +1,13 @@
 """Furniture and props built from parts, with per-class variation in size, shape and colour.
 
-Every builder takes a random generator and returns a :class:`Group` in its own frame: footprint
-centred on the origin, front towards +y, the back edge at ``y = -half[1]`` (the wall side).
-Raw category names are keys of ScanNet's label map (checked by the tests).
+Real rooms hold furniture of many shapes (straight and L-shaped sofas, beds with different
+headboards, dining, office and arm chairs, kitchen runs, vanities, open shelving) in washed-out
+real materials, with clutter on almost every surface: pillows and blankets on beds and sofas,
+books, boxes, lamps and objects on tables, desks and shelves, boxes, bags and clothes on the
+floor. Every builder takes a random generator and returns a :class:`Group` in its own frame:
+footprint centred on the origin, front towards +y, the back edge at ``y = -half[1]`` (the wall
+side). Raw category names are keys of ScanNet's label map (checked by the tests), so clutter
+carries its real nyu40 id (pillow, box, books, lamp, clothes, bag, shelves, otherprop, ...).
 """
 
 from __future__ import annotations

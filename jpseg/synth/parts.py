@@ -4,7 +4,10 @@ An :class:`Item` is one annotated instance (or an unannotated prop) made of part
 x to the right, y to the front, z up from the floor. A :class:`Group` places items relative to
 each other (a bed with its nightstands, a desk with its chair) and is placed in the room as one
 footprint. Meshing applies what a hand-held scan cannot see: bottoms of low parts, tops of tall
-ones and the backs of objects standing against a wall are left out.
+ones and the backs of objects standing against a wall are left out. Real furniture is not made of
+sharp boxes: a box part can be rounded (every vertex projected onto the box with rounded edges,
+for upholstery and mattresses; boards get a few millimetres of bevel) and its top can sag where it
+is sat or lain on, or bulge (pillows).
 """
 
 from __future__ import annotations

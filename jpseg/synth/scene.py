@@ -1,6 +1,14 @@
 """One generated scene: a furnished room meshed like a ScanNet reconstruction, its annotation
 (instances, over-segmentation, nyu40 labels), its axis alignment and its camera trajectory.
 
+Real reconstructions are decimated (flat walls and floors keep fewer vertices than objects), warped
+by a centimetre over metres, incomplete (holes, wall tops and stretches the operator never
+scanned, a ceiling seen in part, the floor under furniture) and littered with floating fragments;
+annotators leave some segments unlabelled. The generator meshes the room shell coarser than the
+objects, cuts the same gaps, copies a few small patches off their surfaces as unannotated
+fragments, warps and jitters every vertex along its normal, bakes the lighting (``lighting``) and
+leaves out a share of the segments from the annotation.
+
 The room is built in its aligned frame and stored rotated about z and shifted, as real scans
 are; ``axis_alignment`` maps stored coordinates back to the aligned frame.
 """
