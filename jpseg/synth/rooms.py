@@ -38,12 +38,12 @@ class RoomSpec:
 
 
 SPECS = {
-    "bedroom": RoomSpec((3.0, 5.5), (3.0, 5.0), (0, 2), 0.8),
-    "living room": RoomSpec((4.0, 9.0), (3.5, 7.0), (1, 2), 0.7),
-    "office": RoomSpec((2.5, 8.0), (2.5, 6.5), (0, 2), 0.3),
-    "kitchen": RoomSpec((3.0, 6.0), (2.5, 5.0), (0, 2), 0.3),
-    "bathroom": RoomSpec((2.5, 3.8), (2.5, 3.2), (0, 1), 0.15),
-    "conference room": RoomSpec((5.0, 9.0), (4.0, 8.0), (1, 3), 0.6),
+    "bedroom": RoomSpec((3.0, 5.5), (3.0, 5.0), (0, 2), 0.6),
+    "living room": RoomSpec((4.0, 9.0), (3.5, 7.0), (1, 2), 0.55),
+    "office": RoomSpec((2.5, 8.0), (2.5, 6.5), (0, 2), 0.2),
+    "kitchen": RoomSpec((3.0, 6.0), (2.5, 5.0), (0, 2), 0.2),
+    "bathroom": RoomSpec((2.5, 3.8), (2.5, 3.2), (0, 1), 0.1),
+    "conference room": RoomSpec((5.0, 9.0), (4.0, 8.0), (1, 3), 0.4),
 }
 
 
@@ -55,7 +55,9 @@ def build_room(rng: np.random.Generator, kind: str) -> Room:
         width, depth = depth, width
     l_shaped = min(width, depth) >= 3.5 and kind != "bathroom" and rng.random() < 0.35
     room = make_room(rng, kind, float(width), float(depth), float(rng.uniform(2.4, 3.0)), l_shaped)
-    _doors(room, rng, 2 if kind == "conference room" and rng.random() < 0.5 else 1 + int(rng.random() < 0.25))
+    # a quarter of the scans never got to the door (it is not in the mesh)
+    doors = 2 if kind == "conference room" and rng.random() < 0.5 else 1 + int(rng.random() < 0.25)
+    _doors(room, rng, 0 if rng.random() < 0.25 else doors)
     anchor, rest = PROGRAMS[kind]
     anchor(room, rng)
     _windows(room, rng, int(rng.integers(spec.windows[0], spec.windows[1] + 1)), spec.curtain_p)
@@ -355,24 +357,24 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
     "bedroom": (_bed, _steps(
         Step(0.6, lambda rng, room: F.wardrobe(rng)), Step(0.5, lambda rng, room: F.dresser(rng)),
         Step(0.35, lambda rng, room: F.desk(rng)), Step(0.3, lambda rng, room: F.bookshelf(rng)),
-        Step(0.6, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((0, 2), _other()))),
+        Step(0.6, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((1, 3), _other()))),
     "living room": (_steps(Step(1.0, lambda rng, room: F.sofa_set(rng), tries=60)), _steps(
         Step(0.3, lambda rng, room: F.items_group(F.sofa(rng), True, "sofa", 0.4)),
         Step((1, 3), _one(lambda rng: F.chair(rng, F.choice(rng, ("armchair", "chair"))), False, 0.3), "turned"),
         Step(0.7, _other("tv stand")), Step((0, 2), lambda rng, room: F.bookshelf(rng)), Step(0.4, _CABINET),
         Step(0.5, lambda rng, room: F.dining_set(rng)), Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
-        Step(0.6, _rug, "free", tries=20), Step((0, 2), _other()))),
+        Step(0.6, _rug, "free", tries=20), Step((1, 3), _other()))),
     "office": (_steps(Step(1.0, lambda rng, room: F.desk(rng), tries=40)), _steps(
         Step((0, 3), lambda rng, room: F.desk(rng), tries=40), Step((0, 2), lambda rng, room: F.bookshelf(rng)),
         Step((1, 2), _one(lambda rng: F.cabinet(rng, raw=F.choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True, 0.4)),
         Step(0.3, lambda rng, room: F.dining_set(rng, "table")), Step(0.8, _TRASH),
         Step(0.15, lambda rng, room: F.refrigerator(rng)), Step(0.4, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
-        Step((1, 4), _CHAIR, "turned"))),
+        Step((1, 4), _CHAIR, "turned"), Step((0, 2), _other()))),
     "kitchen": (_kitchen_runs, _steps(
         Step(0.9, lambda rng, room: F.refrigerator(rng), tries=40),
         Step(0.85, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
         Step((0, 2), _CHAIR, "turned"),
-        Step(0.7, _TRASH), Step(0.3, _CABINET))),
+        Step(0.7, _TRASH), Step(0.3, _CABINET), Step((0, 2), _other()))),
     "bathroom": (_steps(_bath_or_shower, _toilet), _steps(
         _sink_and_mirror,
         Step(0.6, _TRASH), Step(0.25, _other("washing machine")),
@@ -382,11 +384,11 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
         Step((3, 10), _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
         Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F.choice(rng, ("tv stand", "stand", "bench")))),
         Step(0.25, lambda rng, room: F.desk(rng)), Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
-        Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH))),
+        Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH), Step((0, 2), _other()))),
 }  # fmt: skip
 
-_PICTURES = {"bedroom": (1, 4), "living room": (2, 6), "office": (0, 3), "kitchen": (0, 2), "bathroom": (0, 1),
-             "conference room": (0, 3)}  # fmt: skip
+_PICTURES = {"bedroom": (0, 3), "living room": (0, 4), "office": (0, 2), "kitchen": (0, 1), "bathroom": (0, 1),
+             "conference room": (0, 2)}  # fmt: skip
 
 
 def _pictures(room: Room, rng: np.random.Generator, kind: str) -> None:
