@@ -11,6 +11,7 @@ from click.testing import CliRunner
 
 from jpseg.classes import NUM_CLASSES, VALID_CLASS_IDS
 from jpseg.cli.main import cli
+from jpseg.errors import InputError
 from jpseg.io.benchmark import write_labels
 from jpseg.io.mesh import read_mesh
 from jpseg.io.scannet import (
@@ -39,7 +40,7 @@ def tiny_root(tmp_path_factory) -> Path:
 
 
 def _scenes(root: Path):
-    return [scene_from_path(p) for p in sorted(root.glob("scene*_00"))]
+    return [scene_from_path(p) for p in sorted(root.glob("scans/scene*_00"))]
 
 
 def _aligned(scene) -> np.ndarray:
@@ -127,9 +128,14 @@ def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) ->
         aligned = _aligned(scene)
         stored = scene.read_mesh().vertices
         gt = scene.ground_truth()
-        assert np.abs(aligned[gt == 2, 2]).max() < 0.02, "floor at z = 0"
-        assert 0.0007 < aligned[gt == 2, 2].std() < 0.006, "a few millimetres of noise and warp"
-        assert np.abs(stored[gt == 2, 2] - stored[gt == 2, 2].mean()).max() < 0.02, "rotation is about z only"
+        floor = gt == 2
+        for raw, idx in _instances(scene):
+            if raw == "shower floor":  # a shower tray (top and sides 0-5 cm up), annotated as floor
+                assert np.abs(aligned[idx, 2] - 0.025).max() < 0.05
+                floor[idx] = False
+        assert np.abs(aligned[floor, 2]).max() < 0.025, "floor at z = 0"
+        assert 0.001 < aligned[floor, 2].std() < 0.012, "millimetres of noise, a centimetre of warp"
+        assert np.abs(stored[floor, 2] - stored[floor, 2].mean()).max() < 0.04, "rotation is about z only"
         for raw, idx in _instances(scene):
             if raw != "wall":
                 continue
@@ -228,8 +234,9 @@ def test_normal_scenes_have_scan_density_and_poses_that_look_at_the_room(tmp_pat
         assert heights.min() >= 1.19 and heights.max() <= 1.81
         rays = np.concatenate([poses[:, :3, 3], poses[:, :3, 2]], axis=1)
         hits = RayCaster(scene.vertices, scene.faces).cast_rays(rays.astype(np.float32))
-        # most principal rays hit the mesh; the rest leave through holes and unscanned wall stretches
-        assert hits.hit.mean() > 0.8, "principal rays hit the scene"
+        # most principal rays hit the mesh; the rest leave through holes, windows, open doors, unscanned
+        # wall tops (often below 2 m) and stretches
+        assert hits.hit.mean() > 0.65, "principal rays hit the scene"
         aligned = scene.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
         size = aligned.max(axis=0) - aligned.min(axis=0)
         assert np.median(hits.depth[hits.hit]) < np.linalg.norm(size[:2])
@@ -317,7 +324,7 @@ def test_synthetic_views_cover_nearly_every_vertex(tmp_path: Path) -> None:
     from jpseg.stages.render import run as render_scene
 
     generate_dataset(tmp_path / "data", SynthSettings(1, seed=0, spacing=0.06))
-    scene = scene_from_path(tmp_path / "data" / "scene1000_00")
+    scene = scene_from_path(tmp_path / "data" / "scans" / "scene1000_00")
     views = read_view_set(render_scene(scene, tmp_path / "out", RenderOptions(width=160, height=120)).dir)
     mesh = scene.read_mesh()
     caster = RayCaster(mesh.vertices, mesh.faces)
@@ -340,19 +347,22 @@ def test_same_seed_same_bytes_and_reruns_skip(tmp_path: Path) -> None:
     assert files_a == files_b and len(files_a) > 40
     for rel in files_a:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
-    mesh = tmp_path / "a" / "scene1000_00" / "scene1000_00_vh_clean_2.ply"
+    mesh = tmp_path / "a" / "scans" / "scene1000_00" / "scene1000_00_vh_clean_2.ply"
     before = mesh.stat().st_mtime_ns
     again = generate_dataset(tmp_path / "a", settings)
     assert again["skipped"] == 2 and again["generated"] == 0 and mesh.stat().st_mtime_ns == before
     more = generate_dataset(tmp_path / "a", SynthSettings(3, seed=9, **TINY))
     assert more["generated"] == 1 and more["skipped"] == 2
-    other = generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY))
-    assert other["generated"] == 2
-    assert (tmp_path / "a" / "scene1000_00" / "scene1000_00.txt").read_bytes() != (
-        tmp_path / "b" / "scene1000_00" / "scene1000_00.txt"
-    ).read_bytes()
+    with pytest.raises(InputError, match="other settings .*seed 9.*now .*seed 10"):
+        generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY))
+    with pytest.raises(InputError, match="other settings"):
+        generate_dataset(tmp_path / "a", SynthSettings(2, seed=9, spacing=0.3, frames=TINY["frames"]))
+    assert mesh.stat().st_mtime_ns == before, "a refused run writes nothing"
     forced = generate_dataset(tmp_path / "a", SynthSettings(2, seed=10, **TINY), force=True)
     assert forced["generated"] == 2
+    assert (tmp_path / "a" / "scans" / "scene1000_00" / "scene1000_00.txt").read_bytes() != (
+        tmp_path / "b" / "scans" / "scene1000_00" / "scene1000_00.txt"
+    ).read_bytes()
 
 
 def test_cli(tmp_path: Path) -> None:
@@ -366,6 +376,13 @@ def test_cli(tmp_path: Path) -> None:
     assert (out / "scannetv2_train.txt").is_file()
     result = runner.invoke(cli, [*args, "-q"])
     assert result.exit_code == 0 and result.output == ""
+    assert sorted(p.name for p in (out / "scans").iterdir()) == ["scene1000_00", "scene1001_00"]
+    assert not list(out.glob("scene*")), "scenes live under scans/, as ScanNet ships them"
+    other = [*args[:5], "2", *args[6:]]  # --seed 2
+    bad = runner.invoke(cli, other)
+    assert bad.exit_code == 1 and len(bad.output.strip().splitlines()) == 1
+    assert "other settings" in bad.output and "--force" in bad.output
+    assert runner.invoke(cli, [*other, "--force", "-q"]).exit_code == 0
     bad = runner.invoke(cli, ["synth", str(tmp_path / "x"), "--train", "0.9", "--val", "0.3"])
     assert bad.exit_code == 1 and "sum to 1" in bad.output and len(bad.output.strip().splitlines()) == 1
     (tmp_path / "file").write_text("x")
@@ -381,7 +398,7 @@ def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None
     from jpseg.render.raycast import RayCaster
 
     generate_dataset(tmp_path, SynthSettings(1, seed=2, sens=True, spacing=0.1, frames=4))
-    folder = tmp_path / "scene1000_00"
+    folder = tmp_path / "scans" / "scene1000_00"
     sens = SensFile(folder / "scene1000_00.sens")
     h = sens.header
     assert (h.color_width, h.color_height, h.depth_width, h.depth_height) == (1296, 968, 640, 480)
@@ -421,3 +438,77 @@ def test_refuses_to_replace_split_lists_it_did_not_write(tmp_path):
     )
     assert res.exit_code == 1 and "did not write" in res.stderr
     assert (tmp_path / "scannetv2_val.txt").read_text() == "scene0011_00\n"
+
+
+# ------------------------------------------------------------------------------ v5 geometry and colour
+
+
+def test_rounded_box_lies_on_its_rounded_surface_and_sags_by_its_amount() -> None:
+    """Every vertex of a 1 x 0.6 x 0.4 box rounded by 5 cm lies 5 cm from the inner box (the box
+    shrunk by 5 cm), its normal points away from it; a 3 cm sag lowers the top's centre by 3 cm and
+    leaves its rim and the bottom where they were."""
+    from jpseg.synth.appearance import Material
+    from jpseg.synth.parts import Box, box_surfaces
+
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.6, 0.4])
+    round_box = Box(tuple(lo), tuple(hi), Material((0.5, 0.5, 0.5)), rounding=0.05)
+    for s in box_surfaces(round_box, 0.02, set()):
+        inner = np.clip(s.points, lo + 0.05, hi - 0.05)
+        np.testing.assert_allclose(np.linalg.norm(s.points - inner, axis=1), 0.05, atol=1e-9)
+        np.testing.assert_allclose(s.normals, (s.points - inner) / 0.05, atol=1e-9)
+    sagging = Box(tuple(lo), tuple(hi), Material((0.5, 0.5, 0.5)), sag=0.03)
+    top = box_surfaces(sagging, 0.02, set())[4]  # +z
+    assert np.allclose(top.normals, [0, 0, 1])
+    centre = np.argmin(np.linalg.norm(top.points[:, :2] - [0.5, 0.3], axis=1))
+    assert top.points[centre, 2] == pytest.approx(0.37, abs=1e-3)
+    rim = (top.points[:, 0] < 1e-9) | (top.points[:, 1] > 0.6 - 1e-9)
+    np.testing.assert_allclose(top.points[rim, 2], 0.4)
+    bottom = box_surfaces(sagging, 0.02, set())[5]  # -z
+    np.testing.assert_allclose(bottom.points[:, 2], 0.0)
+
+
+def test_lighting_darkens_corners_and_shadows_and_blur_keeps_flat_colours() -> None:
+    """On a floor with a wall along x = 0 and a 0.4 m cube, ambient occlusion is lower at the wall's
+    foot than in the open; a lamp behind the cube lights the far side of the floor less; blurring a
+    constant colour keeps it."""
+    from jpseg.synth.lighting import Light, Occupancy, ambient_occlusion, blur, direct
+    from jpseg.synth.meshing import breakpoints, plane
+
+    g = breakpoints(3.0, 0.04)
+    floor = plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), g, g)
+    wall = plane(np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), g, g)
+    cube = [plane(np.array([1.5, 1.3, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), *[breakpoints(0.4, 0.04)] * 2),
+            plane(np.array([1.3, 1.3, 0.4]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), *[breakpoints(0.4, 0.04)] * 2)]  # fmt: skip
+    points = np.concatenate([floor.points, wall.points, *[c.points for c in cube]])
+    occ = Occupancy(points)
+    p = np.array([[0.02, 1.5, 0.0], [2.5, 2.5, 0.0]])
+    n = np.array([[0.0, 0, 1], [0.0, 0, 1]])
+    ao = ambient_occlusion(occ, p, n)
+    assert ao[0] < ao[1] - 0.1 and ao[1] > 0.9
+    lamp = Light(np.array([2.5, 1.5, 0.3]), np.ones(3), 2.0, None, 0.02)
+    shadowed, lit = np.array([[1.0, 1.5, 0.0]]), np.array([[2.5, 0.5, 0.0]])  # both 1.5 m from the lamp
+    rng = np.random.default_rng(0)
+    assert direct(occ, shadowed, n[:1], lamp, rng)[0] < 0.5 * direct(occ, lit, n[:1], lamp, rng)[0]
+    flat = np.full((len(floor.points), 3), 0.4)
+    np.testing.assert_allclose(blur(flat, floor.faces, 2), 0.4)
+    spike = flat.copy()
+    spike[len(spike) // 2] = 1.0
+    out = blur(spike, floor.faces, 1)[:, 0]
+    # the spike's six faces each average it with two 0.4 corners: (1 + 0.4 + 0.4) / 3 = 0.6
+    assert out[len(spike) // 2] == pytest.approx(0.6) and out.max() == pytest.approx(0.6)
+    assert 5 <= (out > 0.41).sum() <= 7, "it spread to its neighbours"
+
+
+def test_clutter_and_fragments_carry_nyu40_ids_outside_the_benchmark() -> None:
+    """A generated room holds clutter labelled with its nyu40 ids (pillows, boxes, books, lamps,
+    ceiling, ...) and unannotated (id 0) fragments floating off the surfaces."""
+    seen: set[int] = set()
+    for i, kind in enumerate(("bedroom", "living room", "office")):
+        scene = generate_scene("scene1000_00", kind, np.random.default_rng([21, i]), spacing=0.08, frames=24)
+        seen |= set(np.unique(scene.labels).tolist())
+        annotated = {raw for raw, _ in scene.groups}
+        assert annotated <= set(label_map()), annotated - set(label_map())
+    outside = seen - set(VALID_CLASS_IDS)
+    assert 0 in outside and 40 in outside and len(outside & {15, 18, 21, 22, 23, 29, 35, 37, 38}) >= 4, (
+        outside
+    )

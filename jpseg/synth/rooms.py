@@ -38,12 +38,12 @@ class RoomSpec:
 
 
 SPECS = {
-    "bedroom": RoomSpec((3.0, 5.5), (3.0, 5.0), (0, 2), 0.8),
-    "living room": RoomSpec((4.0, 9.0), (3.5, 7.0), (1, 2), 0.7),
-    "office": RoomSpec((2.5, 8.0), (2.5, 6.5), (0, 2), 0.3),
-    "kitchen": RoomSpec((3.0, 6.0), (2.5, 5.0), (0, 2), 0.3),
-    "bathroom": RoomSpec((2.5, 3.8), (2.5, 3.2), (0, 1), 0.15),
-    "conference room": RoomSpec((5.0, 9.0), (4.0, 8.0), (1, 3), 0.6),
+    "bedroom": RoomSpec((3.0, 5.5), (3.0, 5.0), (0, 2), 0.6),
+    "living room": RoomSpec((4.0, 9.0), (3.5, 7.0), (1, 2), 0.55),
+    "office": RoomSpec((2.5, 8.0), (2.5, 6.5), (0, 2), 0.2),
+    "kitchen": RoomSpec((3.0, 6.0), (2.5, 5.0), (0, 2), 0.2),
+    "bathroom": RoomSpec((2.5, 3.8), (2.5, 3.2), (0, 1), 0.1),
+    "conference room": RoomSpec((5.0, 9.0), (4.0, 8.0), (1, 3), 0.4),
 }
 
 
@@ -55,17 +55,31 @@ def build_room(rng: np.random.Generator, kind: str) -> Room:
         width, depth = depth, width
     l_shaped = min(width, depth) >= 3.5 and kind != "bathroom" and rng.random() < 0.35
     room = make_room(rng, kind, float(width), float(depth), float(rng.uniform(2.4, 3.0)), l_shaped)
-    _doors(room, rng, 2 if kind == "conference room" and rng.random() < 0.5 else 1 + int(rng.random() < 0.25))
+    # a quarter of the scans never got to the door (it is not in the mesh)
+    doors = 2 if kind == "conference room" and rng.random() < 0.5 else 1 + int(rng.random() < 0.25)
+    _doors(room, rng, 0 if rng.random() < 0.25 else doors)
     anchor, rest = PROGRAMS[kind]
     anchor(room, rng)
     _windows(room, rng, int(rng.integers(spec.windows[0], spec.windows[1] + 1)), spec.curtain_p)
     rest(room, rng)
     _pictures(room, rng, kind)
-    for _ in range(int(rng.integers(1, 6))):
+    _storage_and_clutter(room, rng)
+    return room
+
+
+def _storage_and_clutter(room: Room, rng: np.random.Generator) -> None:
+    """What every real room has besides its furniture: open shelving, wall shelves, a column or a
+    boxed-in pipe, and things on the floor."""
+    for _ in range(int(rng.integers(0, 3))):
+        room.place_against_wall(F.shelf_unit(rng), rng, 20)
+    for _ in range(int(rng.integers(0, 3))):
+        room.place_on_wall(F.wall_shelf(rng), rng, (1.0, 1.8), 0.005)
+    if rng.random() < 0.3:
+        room.place_against_wall(F.single(F.column(rng, room.height), True, "column", 0.05), rng, 20)
+    for _ in range(int(rng.integers(4, 15))):
         room.place_against_wall(F.floor_clutter(rng), rng, 10) or room.place_free(
             F.floor_clutter(rng), rng, 10, True
         )
-    return room
 
 
 # ------------------------------------------------------------------------------ doors and windows
@@ -159,6 +173,8 @@ def _windows(room: Room, rng: np.random.Generator, count: int, curtain_p: float)
             )
         if rng.random() < curtain_p:
             _curtains(room, rng, wi, t, w, z0, z1)
+        elif rng.random() < 0.4:
+            room.wall_items.append((blinds(rng, w, z0, z1, rng.random() < 0.5), pose, wi))
         elif room.kind != "bathroom" and rng.random() < 0.3:
             room.place_on_wall(F.radiator(rng, min(w, 1.4)), rng, (0.0, 0.0), 0.05, [wi], t_range=(t, t))
 
@@ -184,6 +200,15 @@ def window_item(rng: np.random.Generator, w: float, z0: float, z1: float, depth:
     for zz in (z0, z1 - 0.05):
         parts.append(Box((x0, y, zz), (x1, y + 0.05, zz + 0.05), frame, ("-y",)))
     return Item("window", parts)
+
+
+def blinds(rng: np.random.Generator, w: float, z0: float, z1: float, down: bool) -> Item:
+    """Window blinds: slats across the opening (let down, or rolled up under the lintel)."""
+    m = F.mat(
+        rng, ((0.9, 0.89, 0.86), (0.8, 0.78, 0.72), (0.6, 0.6, 0.6)), "stripes", 0.03, (0.7, 0.69, 0.66)
+    )
+    bottom = z0 + 0.02 if down else z1 - rng.uniform(0.08, 0.3)
+    return Item("blinds", [F.box(-w / 2, w / 2, 0.005, 0.03, bottom, z1, m, ("+y",))])
 
 
 def _curtains(
@@ -271,15 +296,26 @@ def _kitchen_runs(room: Room, rng: np.random.Generator) -> None:
             room.place_against_wall(F.kitchen_run(rng, 1.8), rng, 30)
 
 
-def _bathtub(room: Room, rng: np.random.Generator) -> None:
-    if rng.random() < 0.85:
-        longest = max(room.walls, key=lambda w: w.length)
-        room.place_against_wall(F.bathtub(rng, longest.length - 0.2), rng, 60)
+def _toilet(room: Room, rng: np.random.Generator) -> None:
+    """Every bathroom has a toilet: against a wall, else wherever it fits."""
+    room.place_against_wall(F.toilet(rng), rng, 80) or room.place_free(F.toilet(rng), rng, 60)
+
+
+def _bath_or_shower(room: Room, rng: np.random.Generator) -> None:
+    """A bathtub with its shower curtain (a long one, else a short one), or a walk-in shower."""
+    longest = max(room.walls, key=lambda w: w.length)
+    if rng.random() < 0.9:
+        for length in (longest.length - 0.2, 1.45):
+            if room.place_against_wall(F.bathtub(rng, length), rng, 80):
+                return
+    room.place_against_wall(F.shower(rng), rng, 60)
 
 
 def _sink_and_mirror(room: Room, rng: np.random.Generator) -> None:
     sink = F.vanity(rng) if rng.random() < 0.6 else F.pedestal_sink(rng)
-    if room.place_against_wall(sink, rng, 60):
+    if room.place_against_wall(sink, rng, 60) or room.place_against_wall(
+        sink := F.pedestal_sink(rng), rng, 60
+    ):
         placed = room.placed[-1]
         wall = room.walls[placed.wall]
         t = float(np.dot(np.array(placed.pose[:2]) - wall.p0, wall.direction))
@@ -321,36 +357,38 @@ PROGRAMS: dict[str, tuple[Program, Program]] = {
     "bedroom": (_bed, _steps(
         Step(0.6, lambda rng, room: F.wardrobe(rng)), Step(0.5, lambda rng, room: F.dresser(rng)),
         Step(0.35, lambda rng, room: F.desk(rng)), Step(0.3, lambda rng, room: F.bookshelf(rng)),
-        Step(0.35, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((0, 2), _other()))),
+        Step(0.6, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((1, 3), _other()))),
     "living room": (_steps(Step(1.0, lambda rng, room: F.sofa_set(rng), tries=60)), _steps(
-        Step(0.3, _one(F.sofa, True, 0.4)), Step((1, 2), _one(lambda rng: F.chair(rng, "armchair"), False, 0.3), "turned"),
+        Step(0.3, lambda rng, room: F.items_group(F.sofa(rng), True, "sofa", 0.4)),
+        Step((1, 3), _one(lambda rng: F.chair(rng, F.choice(rng, ("armchair", "chair"))), False, 0.3), "turned"),
         Step(0.7, _other("tv stand")), Step((0, 2), lambda rng, room: F.bookshelf(rng)), Step(0.4, _CABINET),
-        Step(0.35, lambda rng, room: F.dining_set(rng)), Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
-        Step(0.6, _rug, "free", tries=20), Step((0, 2), _other()))),
+        Step(0.5, lambda rng, room: F.dining_set(rng)), Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
+        Step(0.6, _rug, "free", tries=20), Step((1, 3), _other()))),
     "office": (_steps(Step(1.0, lambda rng, room: F.desk(rng), tries=40)), _steps(
         Step((0, 3), lambda rng, room: F.desk(rng), tries=40), Step((0, 2), lambda rng, room: F.bookshelf(rng)),
         Step((1, 2), _one(lambda rng: F.cabinet(rng, raw=F.choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True, 0.4)),
         Step(0.3, lambda rng, room: F.dining_set(rng, "table")), Step(0.8, _TRASH),
         Step(0.15, lambda rng, room: F.refrigerator(rng)), Step(0.4, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
-        Step(0.3, _CHAIR, "turned"))),
+        Step((1, 4), _CHAIR, "turned"), Step((0, 2), _other()))),
     "kitchen": (_kitchen_runs, _steps(
         Step(0.9, lambda rng, room: F.refrigerator(rng), tries=40),
-        Step(0.6, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
-        Step(0.7, _TRASH), Step(0.3, _CABINET))),
-    "bathroom": (_bathtub, _steps(
-        Step(1.0, lambda rng, room: F.toilet(rng), tries=60), _sink_and_mirror,
+        Step(0.85, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
+        Step((0, 2), _CHAIR, "turned"),
+        Step(0.7, _TRASH), Step(0.3, _CABINET), Step((0, 2), _other()))),
+    "bathroom": (_steps(_bath_or_shower, _toilet), _steps(
+        _sink_and_mirror,
         Step(0.6, _TRASH), Step(0.25, _other("washing machine")),
         Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
         Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01))),
     "conference room": (_meeting_table, _steps(
-        Step((1, 6), _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
+        Step((3, 10), _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
         Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F.choice(rng, ("tv stand", "stand", "bench")))),
         Step(0.25, lambda rng, room: F.desk(rng)), Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
-        Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH))),
+        Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH), Step((0, 2), _other()))),
 }  # fmt: skip
 
-_PICTURES = {"bedroom": (1, 4), "living room": (2, 6), "office": (0, 3), "kitchen": (0, 2), "bathroom": (0, 1),
-             "conference room": (0, 3)}  # fmt: skip
+_PICTURES = {"bedroom": (0, 3), "living room": (0, 4), "office": (0, 2), "kitchen": (0, 1), "bathroom": (0, 1),
+             "conference room": (0, 2)}  # fmt: skip
 
 
 def _pictures(room: Room, rng: np.random.Generator, kind: str) -> None:
