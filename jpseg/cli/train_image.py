@@ -7,11 +7,22 @@ from pathlib import Path
 
 import click
 
-from jpseg.cli.common import common_options, console, print_json, reporter, size_option, training_scenes
-from jpseg.image.network import ENCODERS, NetworkConfig
+from jpseg.cli.common import (
+    common_options,
+    console,
+    field_default,
+    field_option,
+    print_json,
+    reporter,
+    size_option,
+    training_scenes,
+)
+from jpseg.image.config import ENCODERS, NetworkConfig
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
-from jpseg.train.common import choose_device
+from jpseg.train.config import DEFAULT_LR, OPTIMIZERS, ImageTrainConfig
+
+C = ImageTrainConfig
 
 
 @click.command("image")
@@ -22,30 +33,29 @@ from jpseg.train.common import choose_device
               help="Run folder: checkpoints, weights, log [OUT/runs/image-ENCODER].")  # fmt: skip
 @click.option("--source", "sources", type=click.Choice(POSE_SOURCES), multiple=True,
               help="View sets to train on; repeatable [synthetic].")  # fmt: skip
-@click.option("--encoder", type=click.Choice(ENCODERS), default="small", show_default=True,
+@field_option(NetworkConfig, "encoder", "--encoder", type=click.Choice(ENCODERS),
               help="small: CPU default; large: ResNet-34-style, for GPUs.")  # fmt: skip
-@click.option("--image-size", default="160x120", show_default=True, callback=size_option,
+@click.option("--image-size", default="x".join(map(str, field_default(C, "image_size"))), show_default=True, callback=size_option,
               help="Network input WIDTHxHEIGHT; views are resized to it (backproject uses it too).")  # fmt: skip
-@click.option("--batch-size", type=click.IntRange(1), default=8, show_default=True)
-@click.option("--epochs", type=click.IntRange(1), default=20, show_default=True)
-@click.option("--optimizer", type=click.Choice(["adam", "sgd"]), default="adam", show_default=True)
-@click.option(
-    "--lr", type=click.FloatRange(min=0, min_open=True), help="Base learning rate [adam 1e-3, sgd 1e-2]."
-)
-@click.option("--weight-decay", type=click.FloatRange(min=0), default=1e-4, show_default=True)
+@field_option(C, "batch_size", "--batch-size", type=int)
+@field_option(C, "epochs", "--epochs", type=int)
+@field_option(C, "optimizer", "--optimizer", type=click.Choice(OPTIMIZERS))
+@click.option("--lr", type=click.FloatRange(min=0, min_open=True),
+              help="Base learning rate [" + ", ".join(f"{k} {v:g}" for k, v in DEFAULT_LR.items()) + "].")  # fmt: skip
+@field_option(C, "weight_decay", "--weight-decay", type=click.FloatRange(min=0))
 @click.option("--class-weighted", is_flag=True, help="Weight the loss by 1/ln(1.2 + class pixel share).")
-@click.option("--scale", nargs=2, type=float, default=(0.75, 1.5), show_default=True,
+@field_option(C, "scale", "--scale", nargs=2, type=float,
               help="Random scale range of the augmentation (1 1: none).")  # fmt: skip
 @click.option("--no-flip", is_flag=True, help="No random horizontal flips.")
-@click.option("--jitter", type=click.FloatRange(0, 1), default=0.25, show_default=True,
+@field_option(C, "jitter", "--jitter", type=click.FloatRange(0, 1),
               help="Colour jitter amount (brightness, contrast, saturation).")  # fmt: skip
-@click.option("--photometric", type=click.FloatRange(0, 2), default=1.0, show_default=True,
+@field_option(C, "photometric", "--photometric", type=click.FloatRange(0, 2),
               help="Strength of the camera-like augmentation: exposure, white balance, saturation, blur, "
                    "sensor noise and JPEG re-encoding (0: off).")  # fmt: skip
-@click.option("--val-stride", type=click.IntRange(1), default=1, show_default=True,
+@field_option(C, "val_stride", "--val-stride", type=int,
               help="Validate on every N-th view of each val scene.")  # fmt: skip
 @click.option("--init", type=click.Path(path_type=Path), help="Start from these image weights.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@field_option(C, "seed", "--seed", type=int)
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
 @click.option("--bf16", is_flag=True, help="bfloat16 autocast (fast on AMX CPUs and recent GPUs).")
 @click.option("--threads", type=click.IntRange(0), default=0, show_default=True,
@@ -69,9 +79,18 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
 
     Each epoch ends with the 2D val mIoU; the run keeps best.safetensors and last.safetensors.
     """
+    cfg = ImageTrainConfig(
+        network=NetworkConfig.preset(encoder).to_dict(), image_size=image_size,
+        sources=list(sources or ("synthetic",)), batch_size=batch_size, epochs=epochs, optimizer=optimizer,
+        lr=lr if lr is not None else DEFAULT_LR.get(optimizer, DEFAULT_LR["adam"]), weight_decay=weight_decay,
+        class_weighted=class_weighted, scale=list(scale), flip=not no_flip, jitter=jitter, photometric=photometric,
+        val_stride=val_stride, bf16=bf16, seed=seed, init=str(init) if init else None,
+    )  # fmt: skip
+    cfg.check()
     import torch
 
-    from jpseg.train.image import ImageTrainConfig, train_image
+    from jpseg.train.common import choose_device
+    from jpseg.train.image import train_image
 
     if threads:
         torch.set_num_threads(threads)
@@ -79,13 +98,6 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     train_refs = resolve_scenes(scenes, root, split or (None if scenes else "train"))
     val_refs = resolve_scenes(val_paths, root, val_split or (None if val_paths or scenes else "val"))
     out = output_root(out_root)
-    cfg = ImageTrainConfig(
-        network=NetworkConfig.preset(encoder).to_dict(), image_size=image_size,
-        sources=list(sources or ("synthetic",)), batch_size=batch_size, epochs=epochs, optimizer=optimizer,
-        lr=lr if lr is not None else (1e-3 if optimizer == "adam" else 1e-2), weight_decay=weight_decay,
-        class_weighted=class_weighted, scale=list(scale), flip=not no_flip, jitter=jitter, photometric=photometric,
-        val_stride=val_stride, bf16=bf16, seed=seed, init=str(init) if init else None,
-    )  # fmt: skip
     run = run_dir or out / "runs" / f"image-{encoder}"
     result = train_image(cfg, train_refs, val_refs, run, out, choose_device(device), resume=resume, force=force,
                          reporter=reporter(quiet or as_json))  # fmt: skip

@@ -12,7 +12,6 @@ JPEG re-encoding (``photometric`` scales their strength; 0 turns them off).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -21,21 +20,8 @@ import torch
 
 from jpseg.classes import IGNORE_INDEX, NUM_CLASSES, nyu40_to_index
 from jpseg.errors import InputError
+from jpseg.image.config import Augment
 from jpseg.progress import NULL, Reporter
-
-
-@dataclass(frozen=True)
-class Augment:
-    """Training augmentation; ``Augment.none()`` for evaluation."""
-
-    scale: tuple[float, float] = (0.75, 1.5)
-    flip: bool = True
-    jitter: float = 0.25
-    photometric: float = 1.0
-
-    @classmethod
-    def none(cls) -> Augment:
-        return cls(scale=(1.0, 1.0), flip=False, jitter=0.0, photometric=0.0)
 
 
 def read_color(path: Path) -> np.ndarray:

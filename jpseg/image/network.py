@@ -21,7 +21,6 @@ Cost (``count_flops``, convolutions only, 2 FLOPs per multiply-add; times on thi
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -29,48 +28,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from jpseg.classes import NUM_CLASSES
 from jpseg.errors import InputError
+from jpseg.image.config import ENCODERS, FEATURE_CHANNELS, NetworkConfig  # noqa: F401 (re-exported)
 from jpseg.weights import load_weights
-
-#: The channel count of the feature map back-projection uses (the joint network's input width).
-FEATURE_CHANNELS = 256
-ENCODERS = ("small", "large")
-
-
-@dataclass
-class NetworkConfig:
-    """Shape of the network; saved inside weights files so they rebuild the same module."""
-
-    encoder: str = "small"
-    aspp_channels: int = 128
-    aspp_rates: list[int] = field(default_factory=lambda: [6, 12, 18])
-    low_level_channels: int = 48
-    decoder_channels: int = 128
-    feature_channels: int = FEATURE_CHANNELS
-    num_classes: int = NUM_CLASSES
-    dropout: float = 0.1
-
-    @classmethod
-    def preset(cls, encoder: str) -> NetworkConfig:
-        """The default config of an encoder: ``small`` narrows ASPP/decoder to 128 channels for the
-        CPU; ``large`` keeps the paper's 256 everywhere."""
-        if encoder not in ENCODERS:
-            raise ValueError(f"encoder must be one of {ENCODERS}, got {encoder!r}")
-        if encoder == "large":
-            return cls(encoder="large", aspp_channels=256, decoder_channels=256)
-        return cls()
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> NetworkConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown network settings: {sorted(unknown)}")
-        return cls(**data)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def _conv_bn(cin: int, cout: int, kernel: int = 3, stride: int = 1, dilation: int = 1, groups: int = 1,

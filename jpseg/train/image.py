@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,62 +32,17 @@ from jpseg.classes import IGNORE_INDEX, index_to_nyu40
 from jpseg.errors import InputError
 from jpseg.evaluate import confusion_matrix, summarize
 from jpseg.image.data import Augment, ImageSet
-from jpseg.image.network import DeepLab, NetworkConfig, build_network
+from jpseg.image.network import DeepLab, build_network
 from jpseg.io.layout import views_dir
 from jpseg.io.scannet import SceneRef
 from jpseg.points.data import class_weights
 from jpseg.progress import NULL, Reporter
 from jpseg.render.views import read_view_set
 from jpseg.train.common import ResumeState, RunDir, seed_everything
+from jpseg.train.config import ImageTrainConfig
 from jpseg.weights import load_weights
 
 LOG_FIELDS = ["epoch", "lr", "loss", "images_per_s", "val_miou", "val_accuracy"]
-OPTIMIZERS = ("adam", "sgd")
-
-
-@dataclass
-class ImageTrainConfig:
-    """Settings of one run (saved in the run folder and inside the weights; ``backproject`` reads
-    ``network`` and ``image_size`` from there)."""
-
-    network: dict[str, Any] = field(default_factory=lambda: NetworkConfig().to_dict())
-    image_size: list[int] = field(default_factory=lambda: [160, 120])  # network input (width, height)
-    sources: list[str] = field(default_factory=lambda: ["synthetic"])
-    batch_size: int = 8
-    epochs: int = 20
-    optimizer: str = "adam"
-    lr: float = 1e-3
-    weight_decay: float = 1e-4
-    power: float = 0.9
-    class_weighted: bool = False
-    scale: list[float] = field(default_factory=lambda: [0.75, 1.5])
-    flip: bool = True
-    jitter: float = 0.25
-    photometric: float = 1.0  # strength of exposure/white balance/saturation/blur/noise/JPEG; 0 = off
-    val_stride: int = 1
-    log_every: int = 20
-    checkpoint_every: int = 200
-    bf16: bool = False
-    seed: int = 0
-    init: str | None = None  # weights file the network started from
-
-    def check(self) -> None:
-        if self.optimizer not in OPTIMIZERS:
-            raise InputError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
-        w, h = self.image_size
-        if w < 16 or h < 16:
-            raise InputError(f"image size {w}x{h} is too small (at least 16x16)")
-        lo, hi = self.scale
-        if not 0 < lo <= hi:
-            raise InputError(f"scale range {lo}..{hi} is not a valid range")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @property
-    def augment(self) -> Augment:
-        return Augment(scale=(self.scale[0], self.scale[1]), flip=self.flip, jitter=self.jitter,
-                       photometric=self.photometric)  # fmt: skip
 
 
 def labelled_views(scenes: list[SceneRef], root: Path, sources: list[str], stride: int = 1,
