@@ -7,8 +7,15 @@ the N input points and gathers the result into the M×K groups (instead of trans
 gathered copies), and a feature propagation applies each input's share of its first layer on that
 input's own (coarser) points before interpolating. The result equals concatenate-then-MLP, and
 the parameters are the original's (one weight matrix and one bias per layer, then BN). The parts
-of a first layer are accumulated in place into one buffer. For inference, ``fold_norms`` folds
-each eval-mode BN into the linear layer before it (``JointNet.folded``).
+of a first layer are accumulated in place into one buffer (in a set abstraction by a custom
+autograd function, so training keeps that one buffer too: no copy of the M×K×C groups for the
+in-place step, and a backward pass of one row scatter and one small matmul). The max over each
+group takes its gradient through the winners' indices. For inference, ``fold_norms`` folds each
+eval-mode BN into the linear layer before it (``JointNet.folded``).
+
+The index work of a set abstraction (FPS, ball query) depends on coordinates only:
+:meth:`SetAbstraction.index` computes it apart, so training can prepare it ahead in a data
+worker and pass it in (``forward(..., index=...)``); the result is the same.
 """
 
 from __future__ import annotations
@@ -46,6 +53,38 @@ def _fold(norm: nn.Module, linears: list[nn.Linear], biased: nn.Linear) -> nn.Mo
         linear.weight.mul_(scale[:, None])
     biased.bias.mul_(scale).add_(norm.bias - norm.running_mean * scale)
     return nn.Identity()
+
+
+class _GroupedFirstLayer(torch.autograd.Function):
+    """``table[rows] + offsets @ weight_t`` in one buffer: ``table`` (R, C) rows gathered at ``rows``
+    (B, M, K), plus the (B, M, K, 3) offsets' part accumulated in place. The offsets carry no
+    gradient; backward is the gather's row scatter (as ``embedding``'s) and ``offsetsᵀ @ grad``."""
+
+    @staticmethod
+    def forward(ctx, table: torch.Tensor, rows: torch.Tensor, offsets: torch.Tensor, weight_t: torch.Tensor):
+        h = nn.functional.embedding(rows, table)
+        h.view(-1, h.shape[-1]).addmm_(offsets.reshape(-1, 3), weight_t)
+        ctx.save_for_backward(rows, offsets)
+        ctx.num_rows = table.shape[0]
+        return h
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        rows, offsets = ctx.saved_tensors
+        grad = grad.contiguous()
+        g_table = g_weight = None
+        if ctx.needs_input_grad[0]:
+            g_table = torch.ops.aten.embedding_dense_backward(grad, rows, ctx.num_rows, -1, False)
+        if ctx.needs_input_grad[3]:
+            g_weight = offsets.reshape(-1, 3).t() @ grad.view(-1, grad.shape[-1])
+        return g_table, None, None, g_weight
+
+
+def _group_max(h: torch.Tensor) -> torch.Tensor:
+    """Max over the group dimension (2) of (B, M, K, C). With gradient, ``max`` with indices: its
+    backward scatters into the winners (ties, which only identical rows or ReLU zeros produce, go
+    to the first; the parameter gradients are the same as ``amax``'s, which splits them)."""
+    return h.max(dim=2).values if h.requires_grad else h.amax(dim=2)
 
 
 class SharedMLP(nn.Module):
@@ -96,10 +135,18 @@ class SetAbstraction(nn.Module):
         self.first_norm = _fold(self.first_norm, firsts, self.first_xyz)
         self.mlp.fold_norms()
 
-    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
-        centre_idx = ops.farthest_point_sample(xyz, self.npoint)
-        centres = ops.gather(xyz, centre_idx)
-        group = ops.ball_query(xyz, centres, self.radius, self.nsample)
+    @torch.no_grad()
+    def index(self, xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The coordinates-only part: ``(centres (B, npoint, 3), groups (B, npoint, nsample))``."""
+        centres = ops.gather(xyz, ops.farthest_point_sample(xyz, self.npoint))
+        return centres, ops.ball_query(xyz, centres, self.radius, self.nsample)
+
+    def forward(
+        self, xyz: torch.Tensor, feats: torch.Tensor | None,
+        index: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+        """``index``: this layer's :meth:`index` of ``xyz`` when computed ahead."""
+        centres, group = self.index(xyz) if index is None else index
         offsets = ops.gather(xyz, group) - centres.unsqueeze(2)
         if self.first_feat is None:
             h = self.first_xyz(offsets)
@@ -110,12 +157,13 @@ class SetAbstraction(nn.Module):
             # the offsets' part accumulated in place: no second M×K×C temporary (the two Linear
             # modules hold the parameters; their forward is not called)
             table = nn.functional.linear(feats, self.first_feat.weight, self.first_xyz.bias)
-            h = ops.gather(table, group)
+            rows = ops.flat_index(table, group)
+            table = table.reshape(-1, table.shape[-1])
             # (in place, so autocast does not cast for it: match the table's dtype by hand)
-            w = self.first_xyz.weight.t().to(h.dtype)
-            h.view(-1, h.shape[-1]).addmm_(offsets.reshape(-1, 3).to(h.dtype), w)
+            w = self.first_xyz.weight.t().to(table.dtype)
+            h = _GroupedFirstLayer.apply(table, rows, offsets.to(table.dtype), w)
         h = self.mlp(_normed_relu(self.first_norm, h))
-        return centres, h.amax(dim=2)
+        return centres, _group_max(h)
 
 
 class FeaturePropagation(nn.Module):

@@ -15,6 +15,10 @@ Typical use (the sliding-window predictor computes the scene encoding once per s
     net = JointNet(preset("paper"))
     scene = net.encode_scene(scene_xyz, scene_feats)        # (1, S, 3), (1, S, C)
     logits = net.forward_window(xyz, feats, scene)           # (B, N, 3), (B, N, C) → (B, N, 20)
+
+Training computes the index work of a batch ahead, in its data worker (:meth:`JointNet.plan`: FPS,
+ball queries and 3-NN weights depend on coordinates only) and passes it in; the logits are the
+same as without a plan.
 """
 
 from __future__ import annotations
@@ -170,6 +174,27 @@ class SceneEncoding:
             raise ValueError(f"scene encoding of batch {b} for {batch} windows")
 
 
+Index = tuple[torch.Tensor, torch.Tensor]
+
+
+@dataclass
+class Plan:
+    """The coordinates-only work of one forward pass (:meth:`JointNet.plan`): per encoder level its
+    :meth:`SetAbstraction.index` (window and scene), and per decoder level (in decoder order) the
+    3-NN weights of the target points from the coarser window level and from the scene level."""
+
+    local: list[Index]
+    scene: list[Index] | None
+    window_nn: list[Index]
+    scene_nn: list[Index] | None
+
+    def to(self, device: torch.device | str) -> Plan:
+        def move(items: list[Index] | None) -> list[Index] | None:
+            return None if items is None else [(a.to(device), b.to(device)) for a, b in items]
+
+        return Plan(move(self.local), move(self.scene), move(self.window_nn), move(self.scene_nn))
+
+
 class Encoder(nn.Module):
     """A stack of set-abstraction levels; returns every level's (xyz, features)."""
 
@@ -180,12 +205,20 @@ class Encoder(nn.Module):
             self.layers.append(SetAbstraction(lv.npoint, lv.radius, lv.nsample, in_channels, lv.mlp))
             in_channels = lv.mlp[-1]
 
-    def forward(
-        self, xyz: torch.Tensor, feats: torch.Tensor | None
-    ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    def index(self, xyz: torch.Tensor) -> list[Index]:
+        """Every level's :meth:`SetAbstraction.index`, each on the previous level's centres."""
         out = []
         for layer in self.layers:
-            xyz, feats = layer(xyz, feats)
+            out.append(layer.index(xyz))
+            xyz = out[-1][0]
+        return out
+
+    def forward(
+        self, xyz: torch.Tensor, feats: torch.Tensor | None, index: list[Index] | None = None
+    ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        out = []
+        for i, layer in enumerate(self.layers):
+            xyz, feats = layer(xyz, feats, None if index is None else index[i])
             out.append((xyz, feats))
         return out
 
@@ -247,16 +280,38 @@ class JointNet(nn.Module):
             got = None if feats is None else tuple(feats.shape)
             raise ValueError(f"{what} features must be (B, N, {c}), got {got}")
 
-    def encode_scene(self, scene_xyz: torch.Tensor, scene_feats: torch.Tensor | None) -> SceneEncoding | None:
+    @torch.no_grad()
+    def plan(self, xyz: torch.Tensor, scene_xyz: torch.Tensor | None = None) -> Plan:
+        """The index work of ``forward(xyz, ..., scene_xyz, ...)``, from coordinates alone (it reads
+        no parameters, so a data thread may run it while the network trains)."""
+        local = self.local_encoder.index(xyz)
+        scene = None
+        if self.scene_encoder is not None:
+            if scene_xyz is None:
+                raise ValueError("this network uses global context: plan it with the scene sample")
+            scene = self.scene_encoder.index(scene_xyz)
+        level_xyz = [xyz] + [c for c, _ in local]
+        targets = range(len(local) - 1, -1, -1)
+        window_nn = [ops.three_nn_weights(level_xyz[t], level_xyz[t + 1]) for t in targets]
+        scene_nn = (
+            None if scene is None else [ops.three_nn_weights(level_xyz[t], scene[t][0]) for t in targets]
+        )
+        return Plan(local, scene, window_nn, scene_nn)
+
+    def encode_scene(
+        self, scene_xyz: torch.Tensor, scene_feats: torch.Tensor | None, plan: Plan | None = None
+    ) -> SceneEncoding | None:
         """Run the scene encoder once on a scene sample ((B, S, 3), (B, S, C)); None without one."""
         if self.scene_encoder is None:
             return None
         self._check(scene_xyz, scene_feats, "scene")
-        return SceneEncoding(self.scene_encoder(scene_xyz, scene_feats if self.config.in_channels else None))
+        feats = scene_feats if self.config.in_channels else None
+        return SceneEncoding(self.scene_encoder(scene_xyz, feats, None if plan is None else plan.scene))
 
     def forward_window(
-        self, xyz: torch.Tensor, feats: torch.Tensor | None, scene: SceneEncoding | None
-    ) -> torch.Tensor:
+        self, xyz: torch.Tensor, feats: torch.Tensor | None, scene: SceneEncoding | None,
+        plan: Plan | None = None,
+    ) -> torch.Tensor:  # fmt: skip
         """Per-point class logits (B, N, num_classes) of windows (B, N, 3) with features (B, N, C)."""
         self._check(xyz, feats, "window")
         if self.config.in_channels == 0:
@@ -265,16 +320,18 @@ class JointNet(nn.Module):
             if scene is None:
                 raise ValueError("this network uses global context: pass encode_scene(...)'s result")
             scene.check_batch(xyz.shape[0])
-        levels = [(xyz, feats), *self.local_encoder(xyz, feats)]
+        levels = [(xyz, feats), *self.local_encoder(xyz, feats, None if plan is None else plan.local)]
         h = levels[-1][1]
         n = len(levels) - 1
         for i, fp in enumerate(self.decoder):
             target = n - 1 - i
             t_xyz, t_feats = levels[target]
-            parts = [(h, ops.three_nn_weights(t_xyz, levels[target + 1][0]))]
+            nn_w = ops.three_nn_weights(t_xyz, levels[target + 1][0]) if plan is None else plan.window_nn[i]
+            parts = [(h, nn_w)]
             if scene is not None:
                 s_xyz, s_feats = scene.levels[target]
-                parts.append((s_feats, ops.three_nn_weights(t_xyz, s_xyz)))
+                nn_w = ops.three_nn_weights(t_xyz, s_xyz) if plan is None else plan.scene_nn[i]
+                parts.append((s_feats, nn_w))
             if t_feats is not None:
                 parts.append((t_feats, None))
             h = fp(parts)
@@ -283,10 +340,12 @@ class JointNet(nn.Module):
     def forward(
         self, xyz: torch.Tensor, feats: torch.Tensor | None,
         scene_xyz: torch.Tensor | None = None, scene_feats: torch.Tensor | None = None,
+        plan: Plan | None = None,
     ) -> torch.Tensor:  # fmt: skip
-        """Training form: encode the scene samples and label the windows in one call."""
-        scene = self.encode_scene(scene_xyz, scene_feats) if self.config.use_scene else None
-        return self.forward_window(xyz, feats, scene)
+        """Training form: encode the scene samples and label the windows in one call (``plan``:
+        :meth:`plan` of the same coordinates, computed ahead)."""
+        scene = self.encode_scene(scene_xyz, scene_feats, plan) if self.config.use_scene else None
+        return self.forward_window(xyz, feats, scene, plan)
 
 
 def parameter_counts(net: JointNet) -> dict[str, int]:

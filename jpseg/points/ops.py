@@ -265,7 +265,7 @@ def _knn_native(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch
 # --------------------------------------------------------------------------- gather and interpolate
 
 
-def _flat_index(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+def flat_index(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     """Indices into ``values.reshape(-1, C)``: per-cloud offsets, none for a shared (batch 1) cloud."""
     b, n, _ = values.shape
     if b == 1:
@@ -279,7 +279,7 @@ def gather(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     """``values`` (B, N, C) at ``idx`` (B, *S) → (B, *S, C); differentiable in ``values``.
     ``values`` of batch 1 is shared by every index cloud."""
     # embedding is torch's fastest row gather on the CPU (and an index_select on CUDA)
-    return torch.nn.functional.embedding(_flat_index(values, idx), values.reshape(-1, values.shape[-1]))
+    return torch.nn.functional.embedding(flat_index(values, idx), values.reshape(-1, values.shape[-1]))
 
 
 def three_nn_weights(
@@ -314,7 +314,7 @@ def interpolate(features: torch.Tensor, idx: torch.Tensor, weight: torch.Tensor)
     c = features.shape[-1]
     # one fused gather-and-weight pass (several times faster than gather + bmm on the CPU)
     out = torch.nn.functional.embedding_bag(
-        _flat_index(features, idx).reshape(b * nt, k), features.reshape(-1, c),
+        flat_index(features, idx).reshape(b * nt, k), features.reshape(-1, c),
         per_sample_weights=weight.to(features.dtype).reshape(b * nt, k), mode="sum",
     )  # fmt: skip
     return out.view(b, nt, c)

@@ -40,7 +40,9 @@ from jpseg.classes import IGNORE_INDEX, index_to_nyu40
 from jpseg.errors import InputError
 from jpseg.evaluate import class_scores, confusion_matrix, mean_iou
 from jpseg.io.scannet import SceneRef
+from jpseg.memory import keep_freed_memory
 from jpseg.points.data import (
+    Prefetcher,
     SampleConfig,
     SceneArrays,
     class_weights,
@@ -128,6 +130,12 @@ class SampleStream:
         b = self.cfg.batch_size
         first = (step * world + rank) * b
         return [self.sample(first + i) for i in range(b)]
+
+    def prepared(self, model: JointNet, step: int, rank: int = 0, world: int = 1):
+        """A step's batch tensors (CPU) and the network's index plan of them (what the data
+        thread prepares ahead): ``(batch, plan)``."""
+        batch = collate(self.batch(step, rank, world))
+        return batch, model.plan(batch["xyz"], batch["scene_xyz"] if model.config.use_scene else None)
 
 
 def weighted_loss(logits: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -236,6 +244,7 @@ def train_points(
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
     generator = seed_everything(cfg.seed + rank)
+    keep_freed_memory()
     train = load_scenes(train_refs, cfg.network, out_root, cfg.source, reporter, "training")
     val = (
         load_scenes(val_refs, cfg.network, out_root, cfg.source, reporter, "validation") if rank == 0 else []
@@ -260,16 +269,20 @@ def train_points(
     last_val: dict[str, float] = state.extra.get("last_val", {})
     losses: list[float] = []
     model.train()
-    with reporter.task("training", total=total) as advance:
+    data = Prefetcher(lambda step: stream.prepared(model, step, rank, world), total)
+    with reporter.task("training", total=total) as advance, data:
         advance(state.step)
         while state.step < total:
             t0 = time.perf_counter()
             for m in model.modules():
                 if isinstance(m, torch.nn.BatchNorm1d):
                     m.momentum = bn_momentum(state.step)
-            batch = collate(stream.batch(state.step, rank, world), device)
+            batch, plan = data.get(state.step)
+            batch, plan = {k: v.to(device) for k, v in batch.items()}, plan.to(device)
             with _autocast(device, cfg.bf16):
-                logits = train_model(batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"])
+                logits = train_model(
+                    batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"], plan
+                )
             loss = weighted_loss(logits, batch["labels"], batch["weights"])
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
