@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -172,3 +173,16 @@ def test_prefetcher_returns_each_index_once_in_order_and_recovers_from_skips():
         assert p.get(4) == 16  # not the prepared index (3): computed in place
         assert p.get(5) == 25
     assert calls == [0, 1, 2, 3, 4, 5]  # index 3 was prepared, then dropped; nothing past stop
+
+
+def test_samples_turn_the_scene_as_rotate_z(room):
+    from jpseg.points.data import rotate_z, z_rotation
+
+    net = tiny("global")
+    scene = load_scene(room, net)
+    idx = np.arange(0, len(scene.xyz), 7)
+    for angle in (0.3, 2.0, 5.5):
+        xyz, normals = rotate_z(scene.xyz, angle, scene.normals)
+        rot = z_rotation(angle)
+        assert np.array_equal(scene.centred() @ np.ascontiguousarray(rot.T), xyz)
+        np.testing.assert_allclose(scene.point_features(idx, net, rot), normals[idx], rtol=0, atol=1e-6)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,17 +41,24 @@ class SceneArrays:
     normals: np.ndarray
     labels: np.ndarray
     features: np.ndarray | None = None
+    _centred: np.ndarray | None = field(default=None, repr=False, compare=False)
 
-    def point_features(self, idx: np.ndarray, config: JointNetConfig, normals: np.ndarray | None = None):
-        """The network's per-point input (len(idx), C) float32: normals then image features."""
-        parts = []
+    def point_features(self, idx: np.ndarray, config: JointNetConfig, rotation: np.ndarray | None = None):
+        """The network's per-point input (len(idx), C) float32: normals (turned by ``rotation``, a
+        3×3 matrix, when given) then image features, written into one array."""
+        out = np.empty((len(idx), config.in_channels), np.float32)
         if config.use_normals:
-            parts.append(self.normals[idx] if normals is None else normals[idx])
+            normals = self.normals[idx]
+            out[:, :3] = normals if rotation is None else normals @ rotation.T
         if config.use_image_features:
-            parts.append(np.asarray(self.features[idx], np.float32))
-        if not parts:
-            return np.zeros((len(idx), 0), np.float32)
-        return np.concatenate(parts, axis=1).astype(np.float32, copy=False)
+            out[:, 3 * config.use_normals :] = self.features[idx]
+        return out
+
+    def centred(self) -> np.ndarray:
+        """xyz less the centre of its xy bounding box (what :func:`rotate_z` turns; kept)."""
+        if self._centred is None:
+            self._centred = self.xyz - _xy_centre(self.xyz)
+        return self._centred
 
 
 def load_scene(
@@ -127,22 +134,31 @@ class SampleConfig:
     rotate: bool = True  # random rotation of the whole scene about z
 
 
-def rotate_z(xyz: np.ndarray, angle: float, normals: np.ndarray | None = None):
-    """Rotate points about the z axis through their xy bounding-box centre (and normals alike)."""
+def z_rotation(angle: float) -> np.ndarray:
+    """The 3×3 float32 rotation about z by ``angle``."""
     c, s = np.cos(angle), np.sin(angle)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
+
+
+def _xy_centre(xyz: np.ndarray) -> np.ndarray:
     centre = np.zeros(3, np.float32)
     centre[:2] = (xyz[:, :2].min(0) + xyz[:, :2].max(0)) / 2
-    out = (xyz - centre) @ rot.T
+    return centre
+
+
+def rotate_z(xyz: np.ndarray, angle: float, normals: np.ndarray | None = None):
+    """Rotate points about the z axis through their xy bounding-box centre (and normals alike)."""
+    rot = z_rotation(angle)
+    out = (xyz - _xy_centre(xyz)) @ rot.T
     return out.astype(np.float32), None if normals is None else (normals @ rot.T).astype(np.float32)
 
 
 def box_points(xyz: np.ndarray, centre_xy: np.ndarray, half: float, margin: float):
     """Indices of the points in the column ``centre ± (half + margin)`` (full height), and the mask
     of those inside the core ``centre ± half``."""
-    d = np.abs(xyz[:, :2] - centre_xy)
-    inside = np.flatnonzero((d <= half + margin).all(axis=1))
-    mask = (d[inside] <= half).all(axis=1)
+    dx, dy = np.abs(xyz[:, 0] - centre_xy[0]), np.abs(xyz[:, 1] - centre_xy[1])
+    inside = np.flatnonzero((dx <= half + margin) & (dy <= half + margin))
+    mask = (dx[inside] <= half) & (dy[inside] <= half)
     return inside, mask
 
 
@@ -192,9 +208,11 @@ def make_sample(
     scene: SceneArrays, net: JointNetConfig, cfg: SampleConfig, weights: np.ndarray, rng: np.random.Generator
 ) -> Sample:
     """Cut one training sample from a scene (see the module docstring for the recipe)."""
-    xyz, normals = scene.xyz, scene.normals
-    if cfg.rotate:
-        xyz, normals = rotate_z(xyz, rng.uniform(0, 2 * np.pi), normals)
+    xyz, rot = scene.xyz, None
+    if cfg.rotate:  # as rotate_z; normals are turned only where they are used
+        rot = z_rotation(rng.uniform(0, 2 * np.pi))
+        # (a contiguous transpose: numpy's faster matmul path, the same float32 results)
+        xyz = (scene.centred() @ np.ascontiguousarray(rot.T)).astype(np.float32, copy=False)
     sub = choose_subvolume(xyz, scene.labels, rng, cfg)
     pick = rng.integers(len(sub.points), size=net.num_points)
     pts, core = sub.points[pick], sub.core[pick]
@@ -210,12 +228,10 @@ def make_sample(
     w = np.where(valid, weights[np.minimum(labels, NUM_CLASSES - 1)], 0.0) * core * ~dropped
     if net.use_scene:
         spts = rng.integers(len(xyz), size=net.scene_points)
-        s_xyz, s_feats = xyz[spts], scene.point_features(spts, net, normals)
+        s_xyz, s_feats = xyz[spts], scene.point_features(spts, net, rot)
     else:
         s_xyz, s_feats = np.zeros((0, 3), np.float32), np.zeros((0, net.in_channels), np.float32)
-    return Sample(
-        xyz[pts], scene.point_features(pts, net, normals), labels, w.astype(np.float32), s_xyz, s_feats
-    )
+    return Sample(xyz[pts], scene.point_features(pts, net, rot), labels, w.astype(np.float32), s_xyz, s_feats)
 
 
 def collate(samples: list[Sample], device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
