@@ -139,52 +139,32 @@ def child_points(args) -> dict:
 
 
 def child_image(args) -> dict:
-    """Steps of the 2D training loop on random views (its own data path and model)."""
+    """``train_image`` itself (the real loop) on random views held in memory (its view loading
+    is replaced: no files), one epoch; the median step time leaves out the first and the last
+    (which writes weights)."""
+    from types import SimpleNamespace
+
     import numpy as np
     import torch
 
+    from jpseg.image.data import ImageSet
     from jpseg.train import image as ti
 
     torch.set_num_threads(args.threads)
     w, h = args.size
     rng = np.random.default_rng(0)
-    n = 8 * (args.steps + 1)
-    colors = rng.integers(0, 256, (n, h, w, 3), dtype=np.uint8)
-    labels = rng.integers(0, 20, (n, h, w), dtype=np.uint8)
-    cfg = ti.ImageTrainConfig(image_size=[w, h], batch_size=8, epochs=1, bf16=args.bf16) if _has_field(
-        ti.ImageTrainConfig, "bf16") else ti.ImageTrainConfig(image_size=[w, h], batch_size=8, epochs=1)  # fmt: skip
-    times = ti.benchmark_steps(cfg, colors, labels, args.steps) if hasattr(ti, "benchmark_steps") else (
-        _image_steps(ti, cfg, colors, labels, args.steps))  # fmt: skip
-    step_s = float(np.median(np.diff(times)))
+    n = 8 * (args.steps + 2)
+    views = ImageSet(
+        rng.integers(0, 256, (n, h, w, 3), dtype=np.uint8), rng.integers(0, 20, (n, h, w), dtype=np.uint8)
+    )
+    ti.labelled_views = lambda *a, **k: [None] * n
+    ti.ImageSet = SimpleNamespace(load=lambda *a, **k: views)
+    cfg = ti.ImageTrainConfig(image_size=[w, h], batch_size=8, epochs=1, bf16=args.bf16)
+    clock = _clock()
+    with tempfile.TemporaryDirectory() as run:
+        ti.train_image(cfg, [SimpleNamespace(id="random")], [], Path(run) / "run", Path(run), reporter=clock)
+    step_s = float(np.median(np.diff(clock.times)[:-1]))
     return {"step_s": step_s, "images_s": 8 / step_s}
-
-
-def _has_field(cls, name: str) -> bool:
-    return name in getattr(cls, "__dataclass_fields__", {})
-
-
-def _image_steps(ti, cfg, colors, labels, steps: int) -> list[float]:
-    """The base's step, rebuilt from its parts (forward, loss, backward, Adam), as its loop runs it."""
-    import numpy as np
-    import torch
-
-    from jpseg.image.data import ImageSet
-    from jpseg.image.network import build_network
-
-    torch.manual_seed(0)
-    model = build_network(cfg.network).train()
-    opt = ti._optimizer(cfg, model)
-    data = ImageSet(colors, labels)
-    aug = cfg.augment()
-    times = [time.perf_counter()]
-    for s in range(steps + 1):
-        x, y = data.batch(np.arange(8 * s, 8 * s + 8), aug, np.random.default_rng([0, s]))
-        loss = ti.segmentation_loss(model(x)[1], y, None)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        times.append(time.perf_counter())
-    return times[1:]
 
 
 # --------------------------------------------------------------------------- parent side

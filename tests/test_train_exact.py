@@ -144,7 +144,9 @@ def test_gradients_equal_the_reference(room, monkeypatch, ablation):
     for k, g in ref.items():
         if not _before_batch_norm(k):  # (those are zero up to rounding)
             # float32 sums over thousands of rows in another order: ~1e-5 of the gradient's scale
-            torch.testing.assert_close(fast[k], g, rtol=1e-4, atol=1e-4 * float(g.abs().max()), msg=k)
+            torch.testing.assert_close(
+                fast[k], g, rtol=1e-4, atol=1e-4 * float(g.abs().max()), msg=lambda m, k=k: f"{k}: {m}"
+            )
 
 
 def test_plan_gives_the_logits_of_inline_index_work():
@@ -160,7 +162,7 @@ def test_plan_gives_the_logits_of_inline_index_work():
 
 
 def test_prefetcher_returns_each_index_once_in_order_and_recovers_from_skips():
-    from jpseg.points.data import Prefetcher
+    from jpseg.train.prefetch import Prefetcher
 
     calls = []
 
@@ -186,3 +188,33 @@ def test_samples_turn_the_scene_as_rotate_z(room):
         rot = z_rotation(angle)
         assert np.array_equal(scene.centred() @ np.ascontiguousarray(rot.T), xyz)
         np.testing.assert_allclose(scene.point_features(idx, net, rot), normals[idx], rtol=0, atol=1e-6)
+
+
+def test_image_training_step_in_channels_last_is_as_exact_as_the_contiguous_one(monkeypatch):
+    """Both float32 layouts against a float64 run: channels last errs no more than the contiguous
+    layout does (the small network's gradients at initialisation carry ~1 % float32 rounding)."""
+    from jpseg.image import network
+    from jpseg.train.image import segmentation_loss
+
+    torch.manual_seed(0)
+    net = network.build_network({"encoder": "small", "dropout": 0.0}).train()
+    colors = torch.randint(0, 256, (3, 3, 64, 96), dtype=torch.uint8)
+    labels = torch.randint(0, 20, (3, 64, 96))
+
+    def grads(fmt, dtype=torch.float32):
+        monkeypatch.setattr(
+            network.DeepLab, "normalise_input", staticmethod(lambda im: im.to(dtype) * (2 / 255) - 1)
+        )
+        model = copy.deepcopy(net).to(dtype=dtype, memory_format=fmt)
+        loss = segmentation_loss(model(colors.contiguous(memory_format=fmt))[1], labels, None)
+        loss.backward()
+        return float(loss.detach()), {k: p.grad.double() for k, p in model.named_parameters()}
+
+    loss, fast = grads(torch.channels_last)
+    plain_loss, plain = grads(torch.contiguous_format)
+    ref_loss, ref = grads(torch.contiguous_format, torch.float64)
+    assert loss == pytest.approx(ref_loss, rel=1e-5) and plain_loss == pytest.approx(ref_loss, rel=1e-5)
+    scale = max(float(g.abs().max()) for g in ref.values())  # errors on the whole gradient's scale
+    for k, g in ref.items():
+        err, plain_err = float((fast[k] - g).abs().max()) / scale, float((plain[k] - g).abs().max()) / scale
+        assert err <= 3 * plain_err + 1e-4, (k, err, plain_err)

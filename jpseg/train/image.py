@@ -36,10 +36,12 @@ from jpseg.image.data import Augment, ImageSet
 from jpseg.image.network import DeepLab, NetworkConfig, build_network
 from jpseg.io.layout import views_dir
 from jpseg.io.scannet import SceneRef
+from jpseg.memory import keep_freed_memory
 from jpseg.points.data import class_weights
 from jpseg.progress import NULL, Reporter
 from jpseg.render.views import read_view_set
 from jpseg.train.common import ResumeState, RunDir, seed_everything
+from jpseg.train.prefetch import Prefetcher
 from jpseg.weights import load_weights
 
 LOG_FIELDS = ["epoch", "lr", "loss", "images_per_s", "val_miou", "val_accuracy"]
@@ -139,7 +141,7 @@ def evaluate_2d(model: DeepLab, images: ImageSet, device: torch.device, batch_si
             idx = np.arange(start, min(start + batch_size, len(images)))
             colors, labels = images.batch(idx, Augment.none())
             with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=bf16):
-                _, logits = model(colors.to(device))
+                _, logits = model(colors.to(device, memory_format=torch.channels_last))
             up = F.interpolate(logits.float(), size=labels.shape[1:], mode="bilinear", align_corners=False)
             pred = up.argmax(1).cpu().numpy()
             lab = labels.numpy()
@@ -192,6 +194,7 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
         raise InputError("no training scenes", run_dir)
     device = torch.device(device)
     seed_everything(cfg.seed)
+    keep_freed_memory()
     generator = np.random.default_rng(cfg.seed)  # checkpoints carry it; the data use per-step seeds
     size = (cfg.image_size[0], cfg.image_size[1])
     train = ImageSet.load(labelled_views(train_refs, views_root, cfg.sources, 1, reporter), size, reporter,
@@ -203,7 +206,8 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     counts = train.class_counts()
     weights = torch.from_numpy(class_weights(counts)).to(device) if cfg.class_weighted else None
 
-    model = build_network(cfg.network).to(device)
+    # channels last: oneDNN's fast convolution layout on the CPU (and tensor cores' on CUDA)
+    model = build_network(cfg.network).to(device, memory_format=torch.channels_last)
     if cfg.init:
         state, _ = load_weights(cfg.init, "image")
         try:
@@ -229,16 +233,14 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     model.train()
     losses: list[float] = []
     t_mark, n_mark = time.perf_counter(), 0
-    with reporter.task("training", total=total) as advance:
+    data = Prefetcher(lambda step: step_batch(cfg, train, step, steps_per_epoch), total)
+    with reporter.task("training", total=total) as advance, data:
         advance(state.step)
         while state.step < total:
-            epoch, within = divmod(state.step, steps_per_epoch)
-            order = np.random.default_rng([cfg.seed, epoch]).permutation(len(train))
-            idx = order[within * cfg.batch_size : (within + 1) * cfg.batch_size]
-            rngs = [np.random.default_rng([cfg.seed, state.step, b]) for b in range(len(idx))]
-            colors, labels = train.batch(idx, cfg.augment, rngs)
+            epoch = state.step // steps_per_epoch
+            colors, labels = data.get(state.step)
             with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
-                _, logits = model(colors.to(device))
+                _, logits = model(colors.to(device, memory_format=torch.channels_last))
             loss = segmentation_loss(logits, labels.to(device), weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -246,7 +248,7 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
             scheduler.step()
             state.step += 1
             losses.append(float(loss.detach()))
-            n_mark += len(idx)
+            n_mark += len(colors)
             speed = n_mark / max(time.perf_counter() - t_mark, 1e-9)
             advance(1, epoch=epoch, loss=float(np.mean(losses[-20:])), img_s=speed)
             end_of_epoch = state.step % steps_per_epoch == 0
@@ -279,6 +281,15 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     }  # fmt: skip
     run.write_summary(summary)
     return summary
+
+
+def step_batch(cfg: ImageTrainConfig, train: ImageSet, step: int, steps_per_epoch: int):
+    """Step ``step``'s augmented batch (module docstring: it depends on the step alone)."""
+    epoch, within = divmod(step, steps_per_epoch)
+    order = np.random.default_rng([cfg.seed, epoch]).permutation(len(train))
+    idx = order[within * cfg.batch_size : (within + 1) * cfg.batch_size]
+    rngs = [np.random.default_rng([cfg.seed, step, b]) for b in range(len(idx))]
+    return train.batch(idx, cfg.augment, rngs)
 
 
 def _training(state: ResumeState, epoch: int, info: dict[str, Any]) -> dict[str, Any]:

@@ -42,7 +42,6 @@ from jpseg.evaluate import class_scores, confusion_matrix, mean_iou
 from jpseg.io.scannet import SceneRef
 from jpseg.memory import keep_freed_memory
 from jpseg.points.data import (
-    Prefetcher,
     SampleConfig,
     SceneArrays,
     class_weights,
@@ -55,6 +54,7 @@ from jpseg.points.data import (
 from jpseg.points.network import JointNet, JointNetConfig
 from jpseg.progress import NULL, Reporter
 from jpseg.train.common import RunDir, seed_everything
+from jpseg.train.prefetch import Prefetcher
 
 LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_accuracy"]
 BN_DECAY_STEP = 2000
