@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from jpseg.image.accumulate import VertexAccumulator, dense_view_sums, finish
 from jpseg.image.network import NetworkConfig, build_network, count_flops
 from jpseg.io.scannet import scene_from_path
 from jpseg.render.cameras import look_at
 from jpseg.render.raycast import RayCaster
-from jpseg.stages.backproject import VertexAccumulator, dense_view_sums, finish
 from jpseg.synth.dataset import SynthSettings, generate_dataset
 
 

@@ -56,3 +56,12 @@ def test_outputs_get_the_usual_permissions(tmp_path):
         os.umask(old)
     assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
     assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]  # no temporary file left
+
+
+def test_error_lines_are_found_by_the_byte_scans():
+    for data, message in [(b"1\n2\n\n3\n", "line 3 is empty"), (b"\n1\n", "line 1 is empty"),
+                          (b"1\r\n2\r\nx\r\n", "line 3 is not an integer"),
+                          (b"1\n2.5\n", "line 2 is not an integer")]:  # fmt: skip
+        with pytest.raises(InputError, match=message):
+            parse_labels(data)
+    assert parse_labels(b" 7\r\n+3\n010").tolist() == [7, 3, 10]

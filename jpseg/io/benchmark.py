@@ -12,37 +12,44 @@ from jpseg.io.atomic import write_text
 
 _ALLOWED = np.zeros(256, dtype=bool)
 _ALLOWED[list(b"0123456789+- \t\n")] = True
+_ALLOWED_BYTES = bytes(np.flatnonzero(_ALLOWED).tolist())
 
 
 def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
     """Parse label-file bytes as the official evaluator does (Python ``int`` on each line of
     ``splitlines``): surrounding blanks, signs and leading zeros are accepted; empty lines, floats and
-    other text are errors. Vectorised; returns int64."""
-    data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    other text are errors. Vectorised; returns int64.
+
+    The checks run as C-speed byte scans (``translate``, ``in``, ``count``), one parse of all
+    numbers follows; only an error's line number is searched for by numpy."""
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     if data.endswith(b"\n"):
         data = data[:-1]
     if not data:
         raise InputError("label file is empty", path)
-    raw = np.frombuffer(data, dtype=np.uint8)
-    bad = np.flatnonzero(~_ALLOWED[raw])
-    if bad.size:
-        line = int(np.count_nonzero(raw[: bad[0]] == 10)) + 1
-        raise InputError(f"line {line} is not an integer", path)
-    newlines = np.flatnonzero(raw == 10)
-    starts = np.concatenate(([0], newlines + 1))
-    ends = np.concatenate((newlines, [raw.size]))
-    blank = ends - starts == 0
-    if blank.any():
-        raise InputError(f"line {int(np.flatnonzero(blank)[0]) + 1} is empty", path)
+    if data.translate(None, _ALLOWED_BYTES):  # something is left: a byte no integer line holds
+        raw = np.frombuffer(data, dtype=np.uint8)
+        bad = int(np.flatnonzero(~_ALLOWED[raw])[0])
+        raise InputError(f"line {_line_of(data, bad)} is not an integer", path)
+    if data.startswith(b"\n") or b"\n\n" in data:
+        blank = 0 if data.startswith(b"\n") else data.find(b"\n\n") + 1
+        raise InputError(f"line {_line_of(data, blank)} is empty", path)
+    lines = data.count(b"\n") + 1
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
             values = np.fromstring(data, dtype=np.int64, sep="\n")
     except ValueError:
         values = None
-    if values is None or values.size != starts.size:
-        raise InputError(f"cannot parse {starts.size} lines as one integer each", path)
+    if values is None or values.size != lines:
+        raise InputError(f"cannot parse {lines} lines as one integer each", path)
     return values
+
+
+def _line_of(data: bytes, offset: int) -> int:
+    """The 1-based line number of byte ``offset``."""
+    return data.count(b"\n", 0, offset) + 1
 
 
 def read_labels(path: str | Path, num_vertices: int | None = None) -> np.ndarray:
