@@ -51,6 +51,28 @@ def steal() -> int:
         return int(fh.readline().split()[8])
 
 
+def copy_bandwidth(megabytes: int = 256, reps: int = 5) -> float:
+    """Bytes per second of a large float32 copy (read + write counted), median of ``reps``."""
+    src = np.ones(megabytes * 2**20 // 4, np.float32)
+    dst = np.empty_like(src)
+    times = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        np.copyto(dst, src)
+        times.append(time.perf_counter() - t)
+    return 2 * src.nbytes / float(np.median(times))
+
+
+def floor_bytes(
+    h: int, w: int, low: tuple[int, int], seen: int, channels: int = 256, classes: int = 20
+) -> int:
+    """What one view's accumulation must move at the least: the hits read (triangle int64, bary
+    3 float32 per pixel), the padded low-resolution features and probabilities read once, and
+    every seen vertex's feature and probability row read and written once (float32)."""
+    cells = (low[0] + 1) * (low[1] + 1)
+    return h * w * (8 + 12) + cells * (channels + classes) * 4 + seen * (channels + classes) * 4 * 2
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--views", type=int, default=6)
@@ -77,7 +99,7 @@ def main() -> None:
         memory_format=torch.channels_last
     )
     steal0 = time.time(), steal()
-    t_net, t_sparse, t_dense, t_cast, errors = [], [], [], [], []
+    t_net, t_sparse, t_dense, t_cast, errors, seen = [], [], [], [], [], []
     sparse_acc = VertexAccumulator(len(vertices), faces, 256, 20)
     dense_sum = np.zeros((len(vertices), 256))
     with torch.inference_mode():
@@ -89,7 +111,7 @@ def main() -> None:
             t1 = time.perf_counter()
             feats, logits = model(image)
             t2 = time.perf_counter()
-            sparse_acc.add(hits.triangle, hits.bary, feats[0], logits[0].softmax(0))
+            seen.append(sparse_acc.add(hits.triangle, hits.bary, feats[0], logits[0].softmax(0)))
             t3 = time.perf_counter()
             dense_sum += dense_view_sums(hits.triangle, hits.bary, faces, feats[0], len(vertices))
             t4 = time.perf_counter()
@@ -115,6 +137,13 @@ def main() -> None:
         f"seen vertices: {int((counts > 0).sum())}; max |sparse - dense| after normalisation: {errors:.2e} "
         f"(float16 outputs differ by {np.abs(sparse_f.astype(np.float32) - dense_f.astype(np.float32)).max():.1e})"
     )
+    bandwidth = copy_bandwidth()
+    seen_per_view = float(np.median(seen))
+    low = (feats.shape[2], feats.shape[3])
+    floor_ms = floor_bytes(h, w, low, int(seen_per_view)) / bandwidth * 1000
+    print(f"memory-bound floor: {floor_bytes(h, w, low, int(seen_per_view)) / 1e6:.1f} MB per view "
+          f"({seen_per_view:.0f} vertices seen) at {bandwidth / 1e9:.1f} GB/s copy bandwidth = {floor_ms:.1f} ms")  # fmt: skip
+    print(f"ratio sparse / floor: {med['sparse'] / floor_ms:.2f} (target <= 2)")
     print(f"ratio sparse / network forward: {med['sparse'] / med['net']:.3f} (target <= 0.25)")
     print(f"ratio dense / sparse: {med['dense'] / med['sparse']:.1f}x (target >= 10x)")
     print(f"CPU steal during the run: {st / max(wall, 1e-9):.1f} ticks/s (100 = one whole core)")
