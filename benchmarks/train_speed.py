@@ -95,11 +95,13 @@ def child_points(args) -> dict:
                                checkpoint_every=10**9, log_every=10**9, seed=0, bf16=args.bf16)  # fmt: skip
     clock = _clock()
     with tempfile.TemporaryDirectory() as run:
-        res = tp.train_points(cfg, refs, [], Path(run) / "run", out_root, reporter=clock)
+        res = tp.train_points(cfg, refs, [], Path(run) / "run", out_root, device=args.device, reporter=clock)
     dt = np.diff(clock.times)  # step k's time = between the ends of steps k-1 and k (first dropped)
     step_s = float(np.median(dt)) if len(dt) else float("nan")
     out = {"step_s": step_s, "losses": res["losses_this_session"],
            "gflops": 3 * 6 * flop_count(net) / step_s / 1e9}  # fmt: skip
+    if args.device != "cpu" or args.no_parts:
+        return out
     # one manual step in parts (the loop's own functions; the base has no plan: its point ops are
     # timed inside the forward pass)
     scenes = tp.load_scenes(refs, net, out_root, "synthetic", tp.NULL, "")
@@ -198,6 +200,8 @@ def main() -> None:
     ap.add_argument("--size", type=int, nargs=2)
     ap.add_argument("--data")
     ap.add_argument("--bf16", action="store_true")
+    ap.add_argument("--device", default="cpu", help="child: the training device (points)")
+    ap.add_argument("--no-parts", action="store_true", help="child: the loop's steps/s only")
     args = ap.parse_args()
     if args.child:
         out = child_points(args) if args.child == "points" else child_image(args)

@@ -79,3 +79,15 @@ def isolated_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("JPSEG_OUT", raising=False)
     monkeypatch.delenv("JPSEG_DATA_ROOT", raising=False)
     monkeypatch.chdir(tmp_path)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``cuda`` are skipped where torch sees no CUDA device."""
+    import torch
+
+    if torch.cuda.is_available():
+        return
+    skip = pytest.mark.skip(reason="no CUDA device")
+    for item in items:
+        if "cuda" in item.keywords:
+            item.add_marker(skip)
