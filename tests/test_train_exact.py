@@ -218,3 +218,39 @@ def test_image_training_step_in_channels_last_is_as_exact_as_the_contiguous_one(
     for k, g in ref.items():
         err, plain_err = float((fast[k] - g).abs().max()) / scale, float((plain[k] - g).abs().max()) / scale
         assert err <= 3 * plain_err + 1e-4, (k, err, plain_err)
+
+
+def _reference_sample(scene, net, cfg, weights, rng):
+    """make_sample as first written: the whole scene turned by rotate_z, columns by box_points."""
+    from jpseg.classes import IGNORE_INDEX, NUM_CLASSES
+    from jpseg.points.data import choose_subvolume, rotate_z
+
+    xyz, normals = rotate_z(scene.xyz, rng.uniform(0, 2 * np.pi), scene.normals)
+    sub = choose_subvolume(xyz, scene.labels, rng, cfg)
+    pick = rng.integers(len(sub.points), size=net.num_points)
+    pts, core = sub.points[pick], sub.core[pick]
+    ratio = rng.uniform(0, cfg.max_dropout)
+    dropped = rng.random(net.num_points) <= ratio
+    pts, core = np.where(dropped, pts[0], pts), np.where(dropped, core[0], core)
+    labels = scene.labels[pts].astype(np.int64)
+    w = np.where(labels != IGNORE_INDEX, weights[np.minimum(labels, NUM_CLASSES - 1)], 0.0) * core * ~dropped
+    spts = rng.integers(len(xyz), size=net.scene_points)
+    feats = lambda idx: np.concatenate([normals[idx]], axis=1)  # noqa: E731 (normals only: "global")
+    return xyz[pts], feats(pts), labels, w.astype(np.float32), xyz[spts], feats(spts)
+
+
+def test_samples_equal_those_of_the_whole_turned_scene(room):
+    from jpseg.points.data import SampleConfig, make_sample
+
+    net, cfg = tiny("global"), SampleConfig()
+    scene = load_scene(room, net)
+    weights = class_weights(label_counts([scene]))
+    for seed in range(4):
+        got = make_sample(scene, net, cfg, weights, np.random.default_rng(seed))
+        ref = _reference_sample(scene, net, cfg, weights, np.random.default_rng(seed))
+        for name, value in zip(
+            ("xyz", "feats", "labels", "weights", "scene_xyz", "scene_feats"), ref, strict=True
+        ):
+            np.testing.assert_allclose(
+                getattr(got, name), value, rtol=0, atol=1e-6 if "feats" in name else 0, err_msg=name
+            )

@@ -12,6 +12,7 @@ point with u ≤ r is replaced by the first drawn point and gets weight 0.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +40,7 @@ class SceneArrays:
     labels: np.ndarray
     features: np.ndarray | None = None
     _centred: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _xy_tree: object = field(default=None, repr=False, compare=False)
 
     def point_features(self, idx: np.ndarray, config: JointNetConfig, rotation: np.ndarray | None = None):
         """The network's per-point input (len(idx), C) float32: normals (turned by ``rotation``, a
@@ -50,6 +52,14 @@ class SceneArrays:
         if config.use_image_features:
             out[:, 3 * config.use_normals :] = self.features[idx]
         return out
+
+    def xy_tree(self):
+        """A KD-tree of :meth:`centred`'s xy (kept)."""
+        if self._xy_tree is None:
+            from scipy.spatial import cKDTree
+
+            self._xy_tree = cKDTree(self.centred()[:, :2])
+        return self._xy_tree
 
     def centred(self) -> np.ndarray:
         """xyz less the centre of its xy bounding box (what :func:`rotate_z` turns; kept)."""
@@ -171,18 +181,28 @@ class SubVolume:
     tries: int
 
 
+Column = Callable[[int], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
 def choose_subvolume(
-    xyz: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: SampleConfig
-) -> SubVolume:
+    xyz: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: SampleConfig,
+    column: Column | None = None,
+) -> SubVolume:  # fmt: skip
     """Try up to ``cfg.tries`` random vertex centres until the annotated core points are at least
-    ``min_annotated`` of the widened box's points; else keep the last try (as the original)."""
+    ``min_annotated`` of the widened box's points; else keep the last try (as the original).
+    ``column(vertex)``: ``(points, core mask, centre xy)`` of the column around that vertex, as
+    :func:`box_points` on ``xyz`` gives them (the default)."""
     half = cfg.block / 2
     annotated = labels != IGNORE_INDEX
+    if column is None:
+
+        def column(v: int):
+            return (*box_points(xyz, xyz[v, :2], half, cfg.margin), xyz[v, :2])
+
     attempt = 0
     while attempt < max(cfg.tries, 1):
         attempt += 1
-        centre = xyz[rng.integers(len(xyz)), :2]
-        idx, mask = box_points(xyz, centre, half, cfg.margin)
+        idx, mask, centre = column(rng.integers(len(xyz)))
         share = float((annotated[idx] & mask).sum()) / max(len(idx), 1)
         if share >= cfg.min_annotated:
             break
@@ -201,16 +221,42 @@ class Sample:
     scene_feats: np.ndarray  # (s, C)
 
 
+class _Turned:
+    """A scene's xyz turned about z as :func:`rotate_z` turns it, computed only for the rows used
+    (a row of the matmul does not depend on the others: the same float32 values)."""
+
+    def __init__(self, scene: SceneArrays, rot: np.ndarray):
+        self.scene, self.rot_t = scene, np.ascontiguousarray(rot.T)
+
+    def __getitem__(self, idx: np.ndarray) -> np.ndarray:
+        return self.scene.centred()[idx] @ self.rot_t
+
+    def column(self, half: float, margin: float) -> Column:
+        """:func:`choose_subvolume`'s ``column`` in the turned frame: the candidates within the
+        column's circumscribed circle (distances do not change when turning) from a KD-tree of
+        the scene, then :func:`box_points`' exact test on them (ascending, as over all points)."""
+        reach = (half + margin) * np.sqrt(2) * (1 + 1e-5) + 1e-4
+
+        def column(v: int):
+            centre = self[np.array([v])][0, :2]
+            cand = np.sort(np.asarray(self.scene.xy_tree().query_ball_point(self.scene.centred()[v, :2], reach),
+                                      np.int64))  # fmt: skip
+            idx, mask = box_points(self[cand], centre, half, margin)
+            return cand[idx], mask, centre
+
+        return column
+
+
 def make_sample(
     scene: SceneArrays, net: JointNetConfig, cfg: SampleConfig, weights: np.ndarray, rng: np.random.Generator
 ) -> Sample:
     """Cut one training sample from a scene (see the module docstring for the recipe)."""
-    xyz, rot = scene.xyz, None
-    if cfg.rotate:  # as rotate_z; normals are turned only where they are used
+    xyz, rot, column = scene.xyz, None, None
+    if cfg.rotate:  # as rotate_z, but only where used: the column's points, the drawn points, normals
         rot = z_rotation(rng.uniform(0, 2 * np.pi))
-        # (a contiguous transpose: numpy's faster matmul path, the same float32 results)
-        xyz = (scene.centred() @ np.ascontiguousarray(rot.T)).astype(np.float32, copy=False)
-    sub = choose_subvolume(xyz, scene.labels, rng, cfg)
+        xyz = _Turned(scene, rot)
+        column = xyz.column(cfg.block / 2, cfg.margin)
+    sub = choose_subvolume(scene.xyz, scene.labels, rng, cfg, column)
     pick = rng.integers(len(sub.points), size=net.num_points)
     pts, core = sub.points[pick], sub.core[pick]
     if cfg.max_dropout > 0:
@@ -224,7 +270,7 @@ def make_sample(
     valid = labels != IGNORE_INDEX
     w = np.where(valid, weights[np.minimum(labels, NUM_CLASSES - 1)], 0.0) * core * ~dropped
     if net.use_scene:
-        spts = rng.integers(len(xyz), size=net.scene_points)
+        spts = rng.integers(len(scene.xyz), size=net.scene_points)
         s_xyz, s_feats = xyz[spts], scene.point_features(spts, net, rot)
     else:
         s_xyz, s_feats = np.zeros((0, 3), np.float32), np.zeros((0, net.in_channels), np.float32)
