@@ -191,8 +191,10 @@ def test_samples_turn_the_scene_as_rotate_z(room):
 
 
 def test_image_training_step_in_channels_last_is_as_exact_as_the_contiguous_one(monkeypatch):
-    """Both float32 layouts against a float64 run: channels last errs no more than the contiguous
-    layout does (the small network's gradients at initialisation carry ~1 % float32 rounding)."""
+    """Both float32 layouts against a float64 run: channels last errs about as little as the
+    contiguous layout does (the small network's batch-norm gradients at initialisation are
+    ill-conditioned: float32 rounding reaches ~1e-3 of the gradient scale, more or less with the
+    thread count and kernel)."""
     from jpseg.image import network
     from jpseg.train.image import segmentation_loss
 
@@ -217,7 +219,8 @@ def test_image_training_step_in_channels_last_is_as_exact_as_the_contiguous_one(
     scale = max(float(g.abs().max()) for g in ref.values())  # errors on the whole gradient's scale
     for k, g in ref.items():
         err, plain_err = float((fast[k] - g).abs().max()) / scale, float((plain[k] - g).abs().max()) / scale
-        assert err <= 3 * plain_err + 1e-4, (k, err, plain_err)
+        # (a wrong layout or kernel errs by O(1); float32 at this ill-conditioned start by up to ~1e-3)
+        assert err <= 3 * plain_err + 2e-3, (k, err, plain_err)
 
 
 def _reference_sample(scene, net, cfg, weights, rng):

@@ -44,7 +44,8 @@ from jpseg.train.common import choose_device
 @click.option("--log-every", type=click.IntRange(1), default=10, show_default=True)
 @click.option("--checkpoint-every", type=click.IntRange(1), default=100, show_default=True)
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
-@click.option("--bf16", is_flag=True, help="bfloat16 autocast (fast on AMX CPUs and recent GPUs).")
+@click.option("--bf16", is_flag=True,
+              help="bfloat16 autocast: pays for wide networks (paper: 1.7x on a 2-core CPU), little for lite.")  # fmt: skip
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder.")
 @click.option("--force", is_flag=True, help="Start over even if the run folder holds a run.")
 @click.option("--summary", is_flag=True, help="Print the presets' parameter counts and FLOPs, then exit.")
@@ -64,6 +65,8 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     torchrun --nproc-per-node 4 -m jpseg train points --split train --val-split val   # DDP
 
     Image features (--ablation full) come from `jpseg backproject` under --out.
+    On a 2-core CPU (batch 6, 2 threads) a step takes about 0.7 s with --preset lite and 5.4 s
+    with paper (3.2 s with --bf16).
     """
     if summary:
         _print_summary(ablation, as_json)
