@@ -41,7 +41,6 @@ from jpseg.points.data import class_weights
 from jpseg.progress import NULL, Reporter
 from jpseg.render.views import read_view_set
 from jpseg.train.common import ResumeState, RunDir, seed_everything
-from jpseg.train.prefetch import Prefetcher
 from jpseg.weights import load_weights
 
 LOG_FIELDS = ["epoch", "lr", "loss", "images_per_s", "val_miou", "val_accuracy"]
@@ -233,12 +232,12 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     model.train()
     losses: list[float] = []
     t_mark, n_mark = time.perf_counter(), 0
-    data = Prefetcher(lambda step: step_batch(cfg, train, step, steps_per_epoch), total)
-    with reporter.task("training", total=total) as advance, data:
+    with reporter.task("training", total=total) as advance:
         advance(state.step)
         while state.step < total:
             epoch = state.step // steps_per_epoch
-            colors, labels = data.get(state.step)
+            # (inline: a data thread measured slower here, its torch copies contend with the step's)
+            colors, labels = step_batch(cfg, train, state.step, steps_per_epoch)
             with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
                 _, logits = model(colors.to(device, memory_format=torch.channels_last))
             loss = segmentation_loss(logits, labels.to(device), weights)
