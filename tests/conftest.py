@@ -107,3 +107,14 @@ def full_weights(tmp_path_factory):
     save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict(),
                  {"pipeline": pipeline})  # fmt: skip
     return folder / "points.safetensors", folder / "image.safetensors"
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``cuda`` are skipped where torch sees no CUDA device."""
+    import torch
+
+    if torch.cuda.is_available():
+        return
+    skip = pytest.mark.skip(reason="no CUDA device")
+    for item in items:
+        if "cuda" in item.keywords:
+            item.add_marker(skip)

@@ -42,6 +42,7 @@ from jpseg.classes import IGNORE_INDEX, index_to_nyu40
 from jpseg.errors import InputError
 from jpseg.evaluate import SIZE, confusion_matrix, summarize
 from jpseg.io.scannet import SceneRef
+from jpseg.memory import keep_freed_memory
 from jpseg.points.data import (
     SampleConfig,
     SceneArrays,
@@ -64,6 +65,7 @@ from jpseg.train.common import (
     sum_over_ranks,
 )
 from jpseg.train.pipeline import training_pipeline
+from jpseg.train.prefetch import Prefetcher
 
 LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_accuracy"]
 BN_DECAY_STEP = 2000
@@ -140,6 +142,12 @@ class SampleStream:
         first = (step * world + rank) * b
         return [self.sample(first + i) for i in range(b)]
 
+    def prepared(self, model: JointNet, step: int, rank: int = 0, world: int = 1):
+        """A step's batch tensors (CPU) and the network's index plan of them (what the data
+        thread prepares ahead): ``(batch, plan)``."""
+        batch = collate(self.batch(step, rank, world))
+        return batch, model.plan(batch["xyz"], batch["scene_xyz"] if model.config.use_scene else None)
+
 
 def weighted_loss(logits: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """Σ w·CE / #(w > 0) over all points of the batch (labels 255 have weight 0)."""
@@ -196,6 +204,7 @@ def train_points(
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
     generator = seed_everything(cfg.seed + rank)
+    keep_freed_memory()
     train = load_scenes(train_refs, cfg.network, out_root, cfg.source, reporter, "training")
     val = load_scenes(val_refs[rank::world], cfg.network, out_root, cfg.source, reporter, "validation")
     pipeline = training_pipeline(train_refs, val_refs, out_root, cfg.source, cfg.network.use_image_features)
@@ -218,16 +227,20 @@ def train_points(
     last_val: dict[str, float] = state.extra.get("last_val", {})
     losses: list[float] = []
     model.train()
-    with reporter.task("training", total=total) as advance:
+    data = Prefetcher(lambda step: stream.prepared(model, step, rank, world), total)
+    with reporter.task("training", total=total) as advance, data:
         advance(state.step)
         while state.step < total:
             t0 = time.perf_counter()
             for m in model.modules():
                 if isinstance(m, torch.nn.BatchNorm1d):
                     m.momentum = bn_momentum(state.step)
-            batch = collate(stream.batch(state.step, rank, world), device)
+            batch, plan = data.get(state.step)
+            batch, plan = {k: v.to(device) for k, v in batch.items()}, plan.to(device)
             with _autocast(device, cfg.bf16):
-                logits = train_model(batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"])
+                logits = train_model(
+                    batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"], plan
+                )
             loss = weighted_loss(logits, batch["labels"], batch["weights"])
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
