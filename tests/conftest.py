@@ -108,6 +108,7 @@ def full_weights(tmp_path_factory):
                  {"pipeline": pipeline})  # fmt: skip
     return folder / "points.safetensors", folder / "image.safetensors"
 
+
 def pytest_collection_modifyitems(config, items):
     """Tests marked ``cuda`` are skipped where torch sees no CUDA device."""
     import torch

@@ -200,10 +200,13 @@ def test_a_millimetre_mesh_is_refused_at_once_with_the_scale_hint(tmp_path):
     assert code == 1 and "--scale 0.001" in err and "--max-windows" in err
 
 
-@pytest.mark.parametrize("command", ["predict", "render", "backproject", "eval"])
+@pytest.mark.parametrize(
+    "command",
+    ["predict", "render", "backproject", "eval", "train points", "train image", "synth", "colorize", "train"],
+)
 def test_help_loads_neither_torch_nor_open3d(command):
     code = ("import sys; from click.testing import CliRunner; from jpseg.cli.main import cli; "
-            f"r = CliRunner().invoke(cli, ['{command}', '--help']); assert r.exit_code == 0, r.output; "
+            f"r = CliRunner().invoke(cli, {command.split()!r} + ['--help']); assert r.exit_code == 0, r.output; "
             "print(sorted(m for m in ('torch', 'open3d') if m in sys.modules))")  # fmt: skip
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]"

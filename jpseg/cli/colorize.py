@@ -10,7 +10,6 @@ from rich.table import Table
 from jpseg.cli.common import common_options, console, stdout_console
 from jpseg.colorize import colorize, display_colors, legend, load_labelled
 from jpseg.errors import InputError
-from jpseg.render.preview import render_preview, write_preview
 
 
 @click.command("colorize")
@@ -61,6 +60,8 @@ def command(mesh: Path | None, output: Path | None, labels_path: Path | None, pr
         if not quiet:
             console.print(f"wrote {output} ({labelled.num_vertices} vertices)")
     if preview is not None:
+        from jpseg.render.preview import render_preview, write_preview
+
         if labelled.is_point_cloud:
             raise InputError("has no faces: a preview needs a triangle mesh", mesh)
         write_preview(preview, render_preview(labelled.vertices, labelled.faces, display_colors(labelled)))

@@ -7,7 +7,6 @@ from pathlib import Path
 import click
 
 from jpseg.cli.common import common_options, console, print_json, reporter
-from jpseg.synth import SynthSettings, generate_dataset
 
 
 def _fraction(split: str, default: float | None, note: str = ""):
@@ -65,6 +64,8 @@ def command(out_dir: Path, scenes: int, seed: int, train_f: float | None, val_f:
     unless told --force.
     """
     train_f = max(0.0, 1.0 - val_f - test_f) if train_f is None else train_f
+    from jpseg.synth import SynthSettings, generate_dataset
+
     settings = SynthSettings(scenes, seed, (train_f, val_f, test_f), sens, spacing, frames)
     summary = generate_dataset(out_dir, settings, force, reporter(quiet or as_json))
     if as_json:

@@ -7,11 +7,21 @@ from pathlib import Path
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console, print_json, reporter, training_scenes
+from jpseg.cli.common import (
+    common_options,
+    console,
+    field_default,
+    field_option,
+    print_json,
+    reporter,
+    training_scenes,
+)
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
-from jpseg.points.network import ABLATIONS, PRESETS, JointNet, flop_count, parameter_counts, preset
-from jpseg.train.common import choose_device
+from jpseg.points.config import ABLATIONS, PRESETS, preset
+from jpseg.train.config import PointsTrainConfig
+
+C = PointsTrainConfig
 
 
 @click.command("points")
@@ -23,26 +33,19 @@ from jpseg.train.common import choose_device
 @click.option("--preset", "preset_name", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
 @click.option("--ablation", type=click.Choice(list(ABLATIONS)), default="full", show_default=True,
               help="Table 3 inputs: xyz (PointNet++), normal, global (+scene encoder), full (+image features).")  # fmt: skip
-@click.option("--source", type=click.Choice(POSE_SOURCES), default="synthetic", show_default=True,
+@field_option(C, "source", "--source", type=click.Choice(POSE_SOURCES),
               help="Which view set's back-projected features to read.")  # fmt: skip
-@click.option(
-    "--batch-size",
-    type=click.IntRange(1),
-    default=6,
-    show_default=True,
-    help="Samples per step (per process).",
-)
-@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True)
-@click.option("--lr-schedule", type=click.Choice(["step", "poly"]), default="step", show_default=True,
+@field_option(C, "batch_size", "--batch-size", type=click.IntRange(1), help="Samples per step (per process).")
+@field_option(C, "lr", "--lr", type=click.FloatRange(min=0, min_open=True))
+@field_option(C, "lr_schedule", "--lr-schedule", type=click.Choice(["step", "poly"]),
               help="step: x0.9 every 2000 steps (paper); poly: (1-t/T)^0.9 (authors' code).")  # fmt: skip
 @click.option("--steps", type=click.IntRange(1), help="Training steps.")
-@click.option("--epochs", type=click.IntRange(1), help="Epochs (one sample per training scene each) [501].")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option(
-    "--val-every", type=click.IntRange(1), default=500, show_default=True, help="Steps between validations."
-)
-@click.option("--log-every", type=click.IntRange(1), default=10, show_default=True)
-@click.option("--checkpoint-every", type=click.IntRange(1), default=100, show_default=True)
+@click.option("--epochs", type=click.IntRange(1),
+              help=f"Epochs (one sample per training scene each) [{field_default(C, 'epochs')}].")  # fmt: skip
+@field_option(C, "seed", "--seed", type=int)
+@field_option(C, "val_every", "--val-every", type=click.IntRange(1), help="Steps between validations.")
+@field_option(C, "log_every", "--log-every", type=click.IntRange(1))
+@field_option(C, "checkpoint_every", "--checkpoint-every", type=click.IntRange(1))
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
 @click.option("--bf16", is_flag=True,
               help="bfloat16 autocast: pays for wide networks (paper: 1.7x on a 2-core CPU), little for lite.")  # fmt: skip
@@ -71,7 +74,8 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     if summary:
         _print_summary(ablation, as_json)
         return
-    from jpseg.train.points import PointsTrainConfig, train_points
+    from jpseg.train.common import choose_device
+    from jpseg.train.points import train_points
 
     if steps is not None and epochs is not None:
         raise click.UsageError("give --steps or --epochs, not both")
@@ -81,7 +85,7 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     out = output_root(out_root)
     cfg = PointsTrainConfig(
         network=preset(preset_name, ablation), batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
-        steps=steps, epochs=None if steps is not None else (epochs or 501), seed=seed,
+        steps=steps, epochs=epochs or field_default(C, "epochs"), seed=seed,
         source=source, val_every=val_every, log_every=log_every, checkpoint_every=checkpoint_every, bf16=bf16,
     )  # fmt: skip
     run = run_dir or out / "runs" / f"points-{preset_name}"
@@ -99,6 +103,8 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
 
 
 def _print_summary(ablation: str, as_json: bool) -> None:
+    from jpseg.points.network import JointNet, flop_count, parameter_counts
+
     rows = []
     for name in PRESETS:
         cfg = preset(name, ablation)

@@ -24,7 +24,7 @@ from jpseg.errors import InputError
 from jpseg.geometry import vertex_normals
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef
-from jpseg.points.network import JointNetConfig
+from jpseg.points.config import JointNetConfig, SampleConfig  # noqa: F401 (SampleConfig re-exported)
 
 FEATURES_FILE = "features.npy"
 
@@ -127,18 +127,6 @@ def label_counts(scenes: list[SceneArrays]) -> np.ndarray:
         lab = s.labels[s.labels != IGNORE_INDEX].astype(np.int64)
         total += np.bincount(lab, minlength=NUM_CLASSES)[:NUM_CLASSES]
     return total
-
-
-@dataclass(frozen=True)
-class SampleConfig:
-    """How training samples are cut (defaults: the authors' code)."""
-
-    block: float = 1.5  # core window side in x and y (m)
-    margin: float = 0.2  # context margin around the core (zero loss weight)
-    min_annotated: float = 0.7  # required share of annotated core points among the box's points
-    tries: int = 10
-    max_dropout: float = 0.875  # input dropout ratio ~ U[0, max_dropout); 0 disables
-    rotate: bool = True  # random rotation of the whole scene about z
 
 
 def z_rotation(angle: float) -> np.ndarray:

@@ -3,11 +3,13 @@ torch). Each is saved in the run folder and inside the weights it produces."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from jpseg.errors import OptionError
 from jpseg.image.config import Augment, NetworkConfig
+from jpseg.points.config import JointNetConfig, SampleConfig
 
 OPTIMIZERS = ("adam", "sgd")
 #: The base learning rate of each optimizer when none is given.
@@ -66,3 +68,28 @@ class ImageTrainConfig:
     def augment(self) -> Augment:
         return Augment(scale=(self.scale[0], self.scale[1]), flip=self.flip, jitter=self.jitter,
                        photometric=self.photometric)  # fmt: skip
+
+
+@dataclass
+class PointsTrainConfig:
+    """Settings of one training run (saved in the run folder and inside the weights)."""
+
+    network: JointNetConfig = field(default_factory=JointNetConfig)
+    sample: SampleConfig = field(default_factory=SampleConfig)
+    batch_size: int = 6
+    lr: float = 1e-3
+    lr_schedule: str = "step"  # "step": × lr_decay every lr_step steps; "poly": (1 − t/T)^0.9
+    lr_decay: float = 0.9
+    lr_step: int = 2000
+    steps: int | None = None
+    epochs: int = 501  # one sample per training scene each; ``steps``, when given, overrides it
+    seed: int = 0
+    source: str = "synthetic"  # pose source of the image features (features_dir)
+    val_every: int = 500
+    log_every: int = 10
+    checkpoint_every: int = 100
+    bf16: bool = False  # bfloat16 autocast (CPU AMX / CUDA)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types (tuples as lists), as the run folder and the weights store it."""
+        return json.loads(json.dumps(asdict(self)))

@@ -26,11 +26,9 @@ writes files.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +42,6 @@ from jpseg.evaluate import SIZE, confusion_matrix, summarize
 from jpseg.io.scannet import SceneRef
 from jpseg.memory import keep_freed_memory
 from jpseg.points.data import (
-    SampleConfig,
     SceneArrays,
     class_weights,
     collate,
@@ -64,6 +61,7 @@ from jpseg.train.common import (
     seed_everything,
     sum_over_ranks,
 )
+from jpseg.train.config import PointsTrainConfig
 from jpseg.train.pipeline import training_pipeline
 from jpseg.train.prefetch import Prefetcher
 
@@ -71,37 +69,10 @@ LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_acc
 BN_DECAY_STEP = 2000
 
 
-@dataclass
-class PointsTrainConfig:
-    """Settings of one training run (saved in the run folder and inside the weights)."""
-
-    network: JointNetConfig = field(default_factory=JointNetConfig)
-    sample: SampleConfig = field(default_factory=SampleConfig)
-    batch_size: int = 6
-    lr: float = 1e-3
-    lr_schedule: str = "step"  # "step": × lr_decay every lr_step steps; "poly": (1 − t/T)^0.9
-    lr_decay: float = 0.9
-    lr_step: int = 2000
-    steps: int | None = None
-    epochs: int | None = None
-    seed: int = 0
-    source: str = "synthetic"  # pose source of the image features (features_dir)
-    val_every: int = 500
-    log_every: int = 10
-    checkpoint_every: int = 100
-    bf16: bool = False  # bfloat16 autocast (CPU AMX / CUDA)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain JSON types (tuples as lists), as the run folder and the weights store it."""
-        return json.loads(json.dumps(asdict(self)))
-
-
 def total_steps(cfg: PointsTrainConfig, num_scenes: int, world: int = 1) -> int:
     """``steps``, or enough steps for ``epochs`` passes (one sample per scene per epoch)."""
     if cfg.steps is not None:
         return cfg.steps
-    if cfg.epochs is None:
-        raise ValueError("give steps or epochs")
     return max(1, math.ceil(cfg.epochs * num_scenes / (cfg.batch_size * world)))
 
 
