@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from jpseg.classes import NUM_CLASSES
+from jpseg.points.settings import WindowSettings
 
 
 @dataclass(frozen=True)
@@ -138,8 +139,8 @@ def preset(name: str, ablation: str | None = None, **overrides: Any) -> JointNet
 class SampleConfig:
     """How training samples are cut (defaults: the authors' code)."""
 
-    block: float = 1.5  # core window side in x and y (m)
-    margin: float = 0.2  # context margin around the core (zero loss weight)
+    block: float = WindowSettings.window  # core window side in x and y (m), predict's window
+    margin: float = WindowSettings.margin  # context margin around the core (zero loss weight)
     min_annotated: float = 0.7  # required share of annotated core points among the box's points
     tries: int = 10
     max_dropout: float = 0.875  # input dropout ratio ~ U[0, max_dropout); 0 disables
