@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from jpseg.errors import OptionError
 from jpseg.evaluate import Evaluation
 from jpseg.io.layout import output_root
 from jpseg.io.scannet import SceneRef, scene_from_path
@@ -30,6 +31,8 @@ from jpseg.stages.options import BackprojectOptions, EvaluateOptions, PredictOpt
 
 def _scene(scene: str | Path | SceneRef, scene_id: str | None) -> SceneRef:
     ref = scene if isinstance(scene, SceneRef) else scene_from_path(scene)
+    if scene_id and ref.folder is not None:
+        raise OptionError("--id", "names a bare mesh; a scene folder's id is its folder name")
     return replace(ref, id=scene_id) if scene_id else ref
 
 
@@ -37,7 +40,7 @@ def render(scene: str | Path | SceneRef, out: str | Path | None = None, force: b
            reporter: Reporter = NULL, scene_id: str | None = None, **options: Any) -> dict[str, Any]:  # fmt: skip
     """``jpseg render``: the scene's view set; ``options`` are :class:`RenderOptions` fields."""
     ref, root = _scene(scene, scene_id), output_root(out)
-    claim_scene(root, ref, force)
+    claim_scene(root, ref, force, reporter)
     return _render.run(ref, root, RenderOptions(**options), force, reporter).summary()
 
 
@@ -45,7 +48,7 @@ def backproject(scene: str | Path | SceneRef, out: str | Path | None = None, for
                 reporter: Reporter = NULL, scene_id: str | None = None, **options: Any) -> dict[str, Any]:  # fmt: skip
     """``jpseg backproject``: per-vertex image features; ``options`` are :class:`BackprojectOptions` fields."""
     ref, root = _scene(scene, scene_id), output_root(out)
-    claim_scene(root, ref, force)
+    claim_scene(root, ref, force, reporter)
     return _backproject.run(ref, root, BackprojectOptions(**options), force, reporter).summary()
 
 

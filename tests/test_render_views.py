@@ -519,3 +519,42 @@ def test_candidate_filter_counts_a_ray_that_hits_nothing_as_depth_zero():
     scores = score_candidates(RayCaster(v, faces), k, np.stack([np.eye(4), near]), 16, 16, scale=1)
     np.testing.assert_allclose(scores.depth_fraction, [0.25, 1.0])
     assert scores.valid.tolist() == [False, True] and scores.invalid_depth == 1
+
+
+def test_a_resumed_render_never_keeps_views_of_an_earlier_render(tmp_path, monkeypatch):
+    """Finished 32x24 SfM views, then a 48x36 render interrupted after one view: the resumed
+    48x36 render must not take the old 32x24 files (same poses, same names) for its own."""
+    import cv2
+
+    import jpseg.stages.render as stage
+
+    scene = scene_from_path(write_room(tmp_path / "data"))
+    out = tmp_path / "out"
+    render_scene(scene, out, RenderOptions(poses="sfm", width=32, height=24))
+    real, calls = views_module.write_view, []
+
+    def failing(directory, name, *args, **kwargs):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(name)
+        real(directory, name, *args, **kwargs)
+
+    monkeypatch.setattr(stage, "write_view", failing)
+    with pytest.raises(KeyboardInterrupt):
+        render_scene(scene, out, RenderOptions(poses="sfm", width=48, height=36))
+    monkeypatch.setattr(stage, "write_view", real)
+    result = render_scene(scene, out, RenderOptions(poses="sfm", width=48, height=36))
+    shapes = {cv2.imread(str(p)).shape[:2] for p in (result.dir / "color").iterdir()}
+    assert shapes == {(36, 48)} and len(list((result.dir / "color").iterdir())) == result.stats["views"]
+
+
+def test_a_pose_file_rewritten_in_place_renders_the_sfm_views_again(tmp_path):
+    scene = scene_from_path(write_room(tmp_path / "data"))
+    options = RenderOptions(poses="sfm", width=32, height=24)
+    assert not render_scene(scene, tmp_path / "out", options).skipped
+    assert render_scene(scene, tmp_path / "out", options).skipped
+    pose = scene.folder / "pose" / "0.txt"
+    m = np.loadtxt(pose)
+    m[0, 3] += 0.5
+    np.savetxt(pose, m)  # same folder, same file count: only this file's size/mtime tell
+    assert not render_scene(scene, tmp_path / "out", options).skipped

@@ -210,3 +210,15 @@ def test_help_loads_neither_torch_nor_open3d(command):
             "print(sorted(m for m in ('torch', 'open3d') if m in sys.modules))")  # fmt: skip
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]"
+
+
+def test_continue_with_save_scores_writes_the_scores_and_id_renames_only_bare_meshes(tmp_path):
+    from conftest import write_scannet_scene
+
+    folder = write_scannet_scene(tmp_path / "data", "scene0000_00", np.ones(30, np.int64))
+    xyz, out = _xyz_weights(tmp_path / "xyz.safetensors"), tmp_path / "out"
+    assert predict(folder, "--out", out, "--weights", xyz)[0] == 0
+    code, _, s = predict(folder, "--out", out, "--weights", xyz, "--continue", "--save-scores")
+    assert code == 0 and not s.get("skipped") and (out / "predictions" / "scene0000_00_scores.npy").is_file()
+    res = CliRunner().invoke(cli, ["predict", str(folder), "--id", "other", "--weights", str(xyz)])
+    assert res.exit_code == 2 and "--id names a bare mesh" in res.stderr

@@ -76,7 +76,7 @@ def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: s
     rep = reporter(quiet or as_json)
 
     def work(scene) -> dict:
-        claim_scene(root, scene, force)
+        claim_scene(root, scene, force, rep)
         return backproject.run(scene, root, options, force, rep).summary()
 
     results, failed = for_each_scene(refs, work, rep)

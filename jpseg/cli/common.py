@@ -205,6 +205,8 @@ def select_scenes(paths: tuple[str, ...], data_root: Path | None, split: str | N
         raise click.UsageError("--id names one scene: give exactly one PATH and no --split")
     scenes = resolve_scenes(paths, data_root_from(data_root), split)
     if scene_id is not None:
+        if scenes[0].folder is not None:
+            raise click.UsageError("--id names a bare mesh; a scene folder's id is its folder name")
         scenes = [replace(scenes[0], id=scene_id)]
     return scenes[shard[0] :: shard[1]] if shard else scenes
 

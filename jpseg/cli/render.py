@@ -86,7 +86,7 @@ def command(scenes: tuple[str, ...], data_root: str | None, split: str | None, s
     rep = reporter(quiet or as_json)
 
     def work(scene) -> dict:
-        claim_scene(root, scene, force)
+        claim_scene(root, scene, force, rep)
         return render.run(scene, root, options, force, rep).summary()
 
     results, failed = for_each_scene(refs, work, rep)

@@ -78,7 +78,8 @@ def write_prediction(files: PredictionFiles, vertices: np.ndarray, faces: np.nda
     """Write one scene's labels as the benchmark ``.txt`` and a labelled PLY, then ``summary`` as
     the JSON that marks the prediction complete. The old JSON goes first, so a run stopped in the
     middle never leaves a complete-looking mix of old and new files."""
-    files.json.unlink(missing_ok=True)
+    for old in (files.json, files.txt, files.ply):
+        old.unlink(missing_ok=True)
     write_labels(files.txt, labels)
     write_labelled_ply(files.ply, vertices, faces, labels)
     if summary is not None:

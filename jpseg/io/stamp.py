@@ -43,16 +43,16 @@ def sha256(path: str | Path) -> str:
 
 def file_record(path: str | Path) -> dict[str, Any]:
     """How a stamp records one input: ``{"path", "size", "sha256"}`` for a file (``mtime_ns``
-    instead of the hash past :data:`HASH_LIMIT`), ``{"path", "files", "mtime_ns"}`` for a folder,
+    instead of the hash past :data:`HASH_LIMIT`), ``{"path", "files", "digest"}`` for a folder (its files' names, sizes and mtimes),
     ``{"path", "missing": True}`` for a path that does not exist."""
     path = Path(path)
     resolved = str(path.resolve())
-    if path.is_dir():
-        return {
-            "path": resolved,
-            "files": sum(1 for _ in path.iterdir()),
-            "mtime_ns": path.stat().st_mtime_ns,
-        }
+    if path.is_dir():  # every file's name, size and mtime: a file rewritten in place changes the digest
+        entries = sorted(
+            (p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in path.iterdir() if p.is_file()
+        )
+        digest = hashlib.sha256(json.dumps(entries).encode()).hexdigest()
+        return {"path": resolved, "files": len(entries), "digest": digest}
     if not path.is_file():
         return {"path": resolved, "missing": True}
     st = path.stat()
@@ -67,9 +67,10 @@ def mesh_counts(mesh: Any) -> dict[str, int]:
 
 
 def weights_record(path: str | Path) -> dict[str, Any]:
-    """How a stamp records a weights file: its name and content hash (the path is informative)."""
+    """How a stamp records a weights file: its name and content hash (the same bytes elsewhere are
+    the same weights)."""
     path = Path(path)
-    return {"name": path.name, "path": str(path.resolve()), "sha256": sha256(path)}
+    return {"name": path.name, "sha256": sha256(path)}
 
 
 @dataclass
@@ -127,6 +128,8 @@ class Stamp:
             before = old["weights"].get(role)
             if before is None or before.get("sha256") != rec.get("sha256"):
                 was = before.get("name") if before else "none"
+                if was == rec.get("name"):
+                    return f"made with other {role} weights of the same name, {was}"
                 return f"made with {role} weights {was}, this run uses {rec.get('name')}"
         return "made with other weights"
 

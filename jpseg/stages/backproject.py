@@ -86,7 +86,7 @@ def run(scene: SceneRef, root: Path, options: BackprojectOptions = BackprojectOp
         raise InputError(f"the {options.source} views were made from another mesh than "
                          f"{mesh_now['path']} as it is now: run `jpseg render` again", views.dir)  # fmt: skip
     stamp = backproject_stamp(scene, mesh, views, views_stamp, weights)
-    complete = all((out / f).is_file() for f in FEATURE_FILES)
+    complete = all((out / f).is_file() for f in (*FEATURE_FILES, FEATURES_JSON))
     reuse, redone = reusable(stamp, read_stamp(out), force, f"{scene.id}: {options.source} features",
                              "back-projecting again", reporter, complete)  # fmt: skip
     if reuse:

@@ -17,7 +17,7 @@ from jpseg.io.atomic import write_json
 from jpseg.io.layout import scene_claim_file
 from jpseg.io.scannet import SceneRef
 from jpseg.io.stamp import Stamp
-from jpseg.progress import Reporter
+from jpseg.progress import NULL, Reporter
 
 
 @dataclass
@@ -58,14 +58,14 @@ def reusable(stamp: Stamp, done: Stamp | None, force: bool, what: str, action: s
     return False, reason
 
 
-def claim_scene(root: Path, scene: SceneRef, force: bool = False) -> None:
+def claim_scene(root: Path, scene: SceneRef, force: bool = False, reporter: Reporter = NULL) -> None:
     """Record which input owns ``<root>/<scene id>/``; refuse a second input with the same id.
 
     Exported scans are often all called ``mesh.ply``: without this, ``c/mesh.ply`` and
     ``d/mesh.ply`` would share (and overwrite) one scene's views, features and predictions.
     ``force`` hands the id over to this input."""
     path = scene_claim_file(root, scene.id)
-    source = str((scene.folder or scene.mesh_path).resolve())
+    source = str(scene.mesh_path.resolve())
     try:
         owner = json.loads(path.read_text("utf-8")).get("source")
     except (OSError, ValueError, AttributeError):
@@ -78,4 +78,6 @@ def claim_scene(root: Path, scene: SceneRef, force: bool = False) -> None:
             "use another --out, or pass --force to replace that scene's outputs",
             scene.folder or scene.mesh_path,
         )
+    if owner is not None:
+        reporter.warn(f"scene id {scene.id!r} under {root} passes from {owner} to {source} (--force)")
     write_json(path, {"scene_id": scene.id, "source": source})

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from jpseg.classes import index_to_nyu40
-from jpseg.errors import InputError
+from jpseg.errors import InputError, OptionError
 from jpseg.geometry import orientation_warnings, to_metres_z_up, vertex_normals
 from jpseg.io.atomic import write_npy
 from jpseg.io.benchmark import write_prediction
@@ -85,6 +85,9 @@ def resolve_pipeline(options: PredictOptions, net: JointNet, meta: dict[str, Any
     if not net.config.use_image_features:
         return Pipeline(None, None, None)
     recorded = (meta.get("training") or {}).get("pipeline") or {}
+    if not recorded:
+        reporter.warn(f"{weights}: these point weights do not record the image network and views of their "
+                      "training; using the bundled image network and 40 synthetic views at 320x240")  # fmt: skip
     problems: list[str] = []
     source = options.source or recorded.get("source") or "synthetic"
     if recorded.get("source") not in (None, source):
@@ -92,10 +95,13 @@ def resolve_pipeline(options: PredictOptions, net: JointNet, meta: dict[str, Any
     base = _render_options(recorded.get("views")) if recorded.get("views") else DEFAULT_VIEWS
     views = replace(base, poses=source)
     if source == "sfm":
+        if options.max_views is not None:
+            raise OptionError("--max-views", "selects synthetic views; SfM views are every frame kept")
         views = replace(views, max_views=None, coverage=None)
     if source == "synthetic" and options.max_views is not None and options.max_views != views.max_views:
         problems.append(
-            f"--max-views {options.max_views}: they were trained on features of {views.max_views} views"
+            f"--max-views {options.max_views}: they were trained on features of "
+            + (f"{views.max_views} views" if views.max_views else "every view the greedy coverage picks")
         )
         views = replace(views, max_views=options.max_views)
     if options.view_size is not None and tuple(options.view_size) != (views.width, views.height):
@@ -196,14 +202,19 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
     timings: dict[str, float] = {}
     t = time.perf_counter()
     mesh = scene.read_mesh()
-    claim_scene(root, scene, force)
+    claim_scene(root, scene, force, reporter)
     stamp = predict_stamp(scene, mesh, options, pipeline, root, weights)
     if options.resume and not force:
         done = finished_stamp(files)
-        if done is not None and stamp.mismatch(done) is None:
+        wanted = files.scores.is_file() or not options.save_scores
+        if done is not None and stamp.mismatch(done) is None and wanted:
             return StageResult(scene.id, files.json.parent, True, {"scene_id": scene.id, "skipped": True})
         if done is not None:
             reporter.info(f"{scene.id}: the finished prediction was {stamp.mismatch(done)}: predicting again")
+    if scene.folder is not None and (options.up != "z" or options.scale != 1.0):
+        raise OptionError(
+            "--up", "--up and --scale convert bare meshes; a ScanNet scene folder is in metres, z up"
+        )
     if scene.folder is None and options.up == "z" and options.scale == 1.0:
         for w in orientation_warnings(mesh):
             reporter.warn(f"{scene.mesh_path}: {w}")

@@ -183,6 +183,8 @@ def run(scene: SceneRef, root: Path, options: RenderOptions = RenderOptions(), f
     resume = not force and stamp.mismatch(read_stamp(out, STARTED_JSON)) is None
     for stale in (STAMP_FILE, VIEWS_JSON):
         (out / stale).unlink(missing_ok=True)
+    if not resume:  # files left from another render must never pass for this one's on a later resume
+        remove_stale(out, [], True)
     stamp.write(out, STARTED_JSON)
     shader = Shader(mesh.faces, mesh.colors, labels, options.shading)
     renderer = _ViewRenderer(out, caster, camera, shader, resume, options.jpeg_quality)
