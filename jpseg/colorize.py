@@ -26,13 +26,21 @@ def load_labelled(
 
 
 def colorize(mesh: Mesh, out: str | Path) -> None:
-    """Write ``mesh`` coloured by its labels with the NYU40 palette (labels kept)."""
-    write_labelled_ply(out, mesh.vertices, mesh.faces, mesh.labels)
+    """Write ``mesh`` coloured by its labels with the NYU40 palette (labels and confidence kept)."""
+    write_labelled_ply(out, mesh.vertices, mesh.faces, mesh.labels, mesh.confidence)
 
 
-def display_colors(mesh: Mesh) -> np.ndarray | None:
-    """Colours to show a mesh in: the palette colours of its labels, else its own colours."""
-    return palette_colors(mesh.labels) if mesh.labels is not None else mesh.colors
+def display_colors(mesh: Mesh, confidence: bool = False) -> np.ndarray | None:
+    """Colours to show a mesh in: the palette colours of its labels, else its own colours. With
+    ``confidence`` the colours are darkened where the prediction is unsure: scaled by
+    0.15 + 0.85 · confidence, so a vertex at confidence 0 is near black."""
+    colors = palette_colors(mesh.labels) if mesh.labels is not None else mesh.colors
+    if not confidence:
+        return colors
+    if colors is None:
+        colors = np.full((mesh.num_vertices, 3), 255, np.uint8)
+    shade = 0.15 + 0.85 * np.clip(mesh.confidence, 0.0, 1.0)[:, None]
+    return (colors * shade + 0.5).astype(np.uint8)
 
 
 def legend(benchmark_only: bool = True) -> list[tuple[int, str, tuple[int, int, int]]]:

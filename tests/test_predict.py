@@ -130,3 +130,32 @@ def test_interpolate_mode_runs_one_input_per_window_and_covers_everything():
     result = sliding_window(JointNet(cfg), xyz, np.zeros((3000, 3), np.float32), s)
     assert result.stats["uncovered_vertices"] == 0
     assert np.allclose(result.scores.sum(axis=1), result.votes, atol=1e-4)  # interpolated rows sum to 1
+
+
+def test_confidence_is_the_winning_class_mean_probability_and_uncovered_take_the_nearest():
+    from jpseg.points.window import WindowScores
+
+    xyz = np.array([[0, 0, 0], [0.1, 0, 0], [5, 0, 0]], np.float32)
+    scores = np.zeros((3, 20), np.float32)
+    scores[0, 3], scores[0, 4] = 1.6, 0.4  # two votes: 0.8 and 0.2 on average
+    scores[2, 5], scores[2, 6] = 0.4, 0.35  # one vote
+    result = WindowScores(scores, np.array([2, 0, 1]), {})
+    np.testing.assert_allclose(result.confidence(xyz), [0.8, 0.8, 0.4], rtol=1e-6)  # vertex 1 from vertex 0
+    assert result.labels(xyz).tolist() == [3, 3, 5]
+
+
+def test_labelled_ply_round_trips_confidence_and_colorize_darkens_the_unsure(tmp_path):
+    from jpseg.classes import palette_colors
+    from jpseg.colorize import display_colors
+    from jpseg.io.mesh import read_mesh, write_labelled_ply
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    labels = np.array([1, 5, 5])
+    write_labelled_ply(tmp_path / "l.ply", v, np.array([[0, 1, 2]]), labels, np.array([1.0, 0.5, 0.0]))
+    mesh = read_mesh(tmp_path / "l.ply")
+    np.testing.assert_array_equal(mesh.labels, labels)
+    np.testing.assert_array_equal(mesh.confidence, [1.0, 0.5, 0.0])
+    shaded = display_colors(mesh, confidence=True).astype(int)
+    full = palette_colors(labels).astype(int)
+    np.testing.assert_allclose(shaded, np.round(full * np.array([1.0, 0.575, 0.15])[:, None]), atol=1)
+    assert (display_colors(mesh) == palette_colors(labels)).all()

@@ -220,5 +220,10 @@ def test_continue_with_save_scores_writes_the_scores_and_id_renames_only_bare_me
     assert predict(folder, "--out", out, "--weights", xyz)[0] == 0
     code, _, s = predict(folder, "--out", out, "--weights", xyz, "--continue", "--save-scores")
     assert code == 0 and not s.get("skipped") and (out / "predictions" / "scene0000_00_scores.npy").is_file()
+    confidence = read_mesh(out / "predictions" / "scene0000_00_labels.ply").confidence
+    assert s["low_confidence_share"] == pytest.approx(float((confidence < 0.5).mean()), abs=1e-4)
+    res = CliRunner().invoke(cli, ["colorize", str(out / "predictions" / "scene0000_00_labels.ply"), "--preview",
+                                   str(tmp_path / "c.png"), "--confidence"])  # fmt: skip
+    assert res.exit_code == 0 and (tmp_path / "c.png").is_file()
     res = CliRunner().invoke(cli, ["predict", str(folder), "--id", "other", "--weights", str(xyz)])
     assert res.exit_code == 2 and "--id names a bare mesh" in res.stderr

@@ -26,19 +26,23 @@ from jpseg.errors import InputError
     type=click.Path(path_type=Path),
     help="Also write a PNG: an oblique bird's-eye view with the ceiling cut away (labels, else mesh colours).",
 )
+@click.option("--confidence", "by_confidence", is_flag=True,
+              help="With --preview: darken each vertex by how unsure the prediction is (jpseg predict's "
+              "'confidence' property): where to look first when fixing labels.")  # fmt: skip
 @click.option("--legend", "show_legend", is_flag=True, help="Print the colour table.")
 @click.option(
     "--all-classes", is_flag=True, help="With --legend: all 41 nyu40 ids, not only the 20 benchmark classes."
 )
 @common_options
 def command(mesh: Path | None, output: Path | None, labels_path: Path | None, preview: Path | None,
-            show_legend: bool, all_classes: bool, quiet: bool) -> None:  # fmt: skip
+            by_confidence: bool, show_legend: bool, all_classes: bool, quiet: bool) -> None:  # fmt: skip
     """Colour MESH (a labelled PLY, or any mesh with --labels) with ScanNet's NYU40 palette.
 
     \b
     jpseg colorize scene_labels.ply -o colored.ply
     jpseg colorize scene.ply --labels scene.txt -o colored.ply
     jpseg colorize scene_labels.ply --preview scene.png
+    jpseg colorize scene_labels.ply --preview unsure.png --confidence   # dark = low confidence
     jpseg colorize --legend
     """
     if show_legend:
@@ -64,6 +68,11 @@ def command(mesh: Path | None, output: Path | None, labels_path: Path | None, pr
 
         if labelled.is_point_cloud:
             raise InputError("has no faces: a preview needs a triangle mesh", mesh)
-        write_preview(preview, render_preview(labelled.vertices, labelled.faces, display_colors(labelled)))
+        if by_confidence and labelled.confidence is None:
+            raise InputError("mesh has no 'confidence' vertex property (jpseg predict writes one)", mesh)
+        write_preview(
+            preview,
+            render_preview(labelled.vertices, labelled.faces, display_colors(labelled, by_confidence)),
+        )
         if not quiet:
             console.print(f"wrote {preview}")

@@ -74,13 +74,13 @@ def write_labels(path: str | Path, labels: np.ndarray) -> None:
 
 
 def write_prediction(files: PredictionFiles, vertices: np.ndarray, faces: np.ndarray | None, labels: np.ndarray,
-                     summary: dict | None = None) -> None:  # fmt: skip
+                     summary: dict | None = None, confidence: np.ndarray | None = None) -> None:  # fmt: skip
     """Write one scene's labels as the benchmark ``.txt`` and a labelled PLY, then ``summary`` as
     the JSON that marks the prediction complete. The old JSON goes first, so a run stopped in the
     middle never leaves a complete-looking mix of old and new files."""
     for old in (files.json, files.txt, files.ply):
         old.unlink(missing_ok=True)
     write_labels(files.txt, labels)
-    write_labelled_ply(files.ply, vertices, faces, labels)
+    write_labelled_ply(files.ply, vertices, faces, labels, confidence)
     if summary is not None:
         write_json(files.json, summary)

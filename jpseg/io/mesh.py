@@ -31,7 +31,8 @@ class Mesh:
     """A triangle mesh or a point cloud (``faces`` with zero rows).
 
     vertices: (N, 3) float32 metres; faces: (F, 3) int32; colors: (N, 3) uint8 or None;
-    labels: (N,) int32 nyu40 ids or None (from a ``label`` vertex property).
+    labels: (N,) int32 nyu40 ids or None (from a ``label`` vertex property); confidence: (N,)
+    float32 in [0, 1] or None (from a ``confidence`` property, as jpseg's labelled PLY has).
     """
 
     vertices: np.ndarray
@@ -39,6 +40,7 @@ class Mesh:
     colors: np.ndarray | None = None
     labels: np.ndarray | None = None
     path: Path | None = None
+    confidence: np.ndarray | None = None
 
     @property
     def num_vertices(self) -> int:
@@ -211,9 +213,10 @@ def _mesh_from_vertex_records(vertex: np.ndarray, faces: np.ndarray | None, path
             colors = rgb.astype(np.uint8)
             break
     labels = np.asarray(vertex["label"]).astype(np.int32) if "label" in fields else None
+    confidence = np.asarray(vertex["confidence"]).astype(np.float32) if "confidence" in fields else None
     if faces is None:
         faces = np.zeros((0, 3), np.int32)
-    return Mesh(xyz, np.ascontiguousarray(faces, np.int32), colors, labels)
+    return Mesh(xyz, np.ascontiguousarray(faces, np.int32), colors, labels, confidence=confidence)
 
 
 # ------------------------------------------------------------------------------------------ trimesh
@@ -288,9 +291,11 @@ def write_ply(
 
 
 def write_labelled_ply(
-    path: str | Path, vertices: np.ndarray, faces: np.ndarray | None, labels: np.ndarray
-) -> None:
-    """Write a mesh with palette colours and an ``int label`` (nyu40 id) per vertex.
+    path: str | Path, vertices: np.ndarray, faces: np.ndarray | None, labels: np.ndarray,
+    confidence: np.ndarray | None = None,
+) -> None:  # fmt: skip
+    """Write a mesh with palette colours and an ``int label`` (nyu40 id) per vertex, and a
+    ``float confidence`` in [0, 1] when given.
 
     Readable by MeshLab, CloudCompare, open3d, trimesh and plyfile; the layout is that of ScanNet's
     ``_vh_clean_2.labels.ply`` without alpha and with an int (not ushort) label, which open3d reads too.
@@ -299,17 +304,15 @@ def write_labelled_ply(
     if labels.shape != (len(vertices),):
         raise ValueError(f"{len(labels)} labels for {len(vertices)} vertices")
     rgb = palette_colors(labels)
-    write_ply(
-        path,
-        {
-            "x": vertices[:, 0].astype(np.float32),
-            "y": vertices[:, 1].astype(np.float32),
-            "z": vertices[:, 2].astype(np.float32),
-            "red": rgb[:, 0],
-            "green": rgb[:, 1],
-            "blue": rgb[:, 2],
-            "label": labels.astype(np.int32),
-        },  # fmt: skip
-        faces,
-        comments=("jpseg labels (nyu40 ids)",),
-    )
+    fields = {
+        "x": vertices[:, 0].astype(np.float32),
+        "y": vertices[:, 1].astype(np.float32),
+        "z": vertices[:, 2].astype(np.float32),
+        "red": rgb[:, 0],
+        "green": rgb[:, 1],
+        "blue": rgb[:, 2],
+        "label": labels.astype(np.int32),
+    }
+    if confidence is not None:
+        fields["confidence"] = np.asarray(confidence, np.float32)
+    write_ply(path, fields, faces, comments=("jpseg labels (nyu40 ids)",))

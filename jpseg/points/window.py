@@ -141,6 +141,12 @@ class WindowScores:
         """Train-index argmax per vertex; a vertex no window covered takes its nearest covered vertex's."""
         return fill_uncovered(xyz, self.scores.argmax(axis=1), self.votes > 0)
 
+    def confidence(self, xyz: np.ndarray) -> np.ndarray:
+        """Per vertex, the winning class's probability summed over the vertex's votes, divided by
+        the votes (float32 in [0, 1]); an uncovered vertex takes its nearest covered vertex's."""
+        best = self.scores.max(axis=1) / np.maximum(self.votes, 1)
+        return fill_uncovered(xyz, best.astype(np.float32), self.votes > 0)
+
 
 @torch.inference_mode()
 def sliding_window(

@@ -41,6 +41,8 @@ from jpseg.stages.options import PredictOptions
 from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights
 
 FORMAT_VERSION = 2  # 2: the prediction JSON holds its stamp; labelled PLY in the input's frame
+#: A vertex whose winning class has less than this mean probability counts as low-confidence.
+LOW_CONFIDENCE = 0.5
 #: Views predict renders for point weights that record no pipeline (the bundled weights' setting).
 DEFAULT_VIEWS = RenderOptions(width=320, height=240, max_views=40)
 
@@ -245,6 +247,7 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
     result = sliding_window(net, xyz, feats, options.windows, options.device, reporter)
     timings["points"] = time.perf_counter() - t
     labels = index_to_nyu40(result.labels(xyz))
+    confidence = result.confidence(xyz)
     summary = {
         "scene_id": scene.id,
         "mesh": str(scene.mesh_path),
@@ -259,6 +262,8 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
         "up": options.up,
         "scale": options.scale,
         **result.stats,
+        "mean_confidence": round(float(confidence.mean()), 4) if len(confidence) else None,
+        "low_confidence_share": round(float((confidence < LOW_CONFIDENCE).mean()), 4) if len(confidence) else None,
         "stages": stages,
         "timings": {k: round(v, 3) for k, v in timings.items()},
         "outputs": {"txt": str(files.txt), "ply": str(files.ply), "json": str(files.json)},
@@ -270,7 +275,7 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
     else:
         files.scores.unlink(missing_ok=True)
     # the labelled PLY keeps the input's own frame and units: the input mesh's vertices, as read
-    write_prediction(files, mesh.vertices, mesh.faces, labels, summary)
+    write_prediction(files, mesh.vertices, mesh.faces, labels, summary, confidence)
     return StageResult(scene.id, files.json.parent, False, summary)
 
 
