@@ -8,7 +8,7 @@ import json
 import math
 import sys
 from collections.abc import Callable, Iterator
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,8 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from jpseg.errors import InputError
+from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.progress import NULL, Reporter
 
 
@@ -195,10 +197,6 @@ def _shard(_ctx: click.Context, _param: click.Parameter, value: str | None) -> t
 def select_scenes(paths: tuple[str, ...], data_root: Path | None, split: str | None, scene_id: str | None = None,
                   shard: tuple[int, int] | None = None) -> list:  # fmt: skip
     """The scenes a command runs on: PATHS and/or a split, ``--id`` renaming the one PATH, a shard."""
-    from dataclasses import replace
-
-    from jpseg.io.scannet import data_root_from, resolve_scenes
-
     if not paths and split is None:
         raise click.UsageError("give scenes (PATHS) or --split")
     if scene_id is not None and (len(paths) != 1 or split is not None):
@@ -215,8 +213,6 @@ def for_each_scene(scenes: list, work: Callable[[Any], dict[str, Any]], rep: Rep
                    describe: Callable[[dict[str, Any]], str] | None = None) -> tuple[list[dict[str, Any]], list[str]]:  # fmt: skip
     """Run ``work`` on every scene under one progress bar: (summaries, failed scene ids). With
     several scenes a scene's input error is a warning and the loop goes on; with one it is raised."""
-    from jpseg.errors import InputError
-
     summaries, failed = [], []
     with rep.task("scenes", total=len(scenes)) as advance:
         for scene in scenes:
@@ -236,7 +232,5 @@ def for_each_scene(scenes: list, work: Callable[[Any], dict[str, Any]], rep: Rep
 
 
 def raise_failed(failed: list[str], total: int) -> None:
-    from jpseg.errors import InputError
-
     if failed:
         raise InputError(f"{len(failed)} of {total} scenes failed: {', '.join(failed)}")
