@@ -114,11 +114,16 @@ PRESETS: dict[str, JointNetConfig] = {
     ),
 }
 
-#: The paper's Table 3 rows as feature switches (normals, scene encoder, image features).
+#: The paper's Table 3 rows as feature switches (normals, scene encoder, image features): ``xyz``
+#: ($xyz$, PointNet++), ``xyz+gc`` (+ global context, no normals), ``normal`` ($xyz$ + n),
+#: ``global`` ($xyz$ + n + gc), ``xyz+n+d`` (+ image features, no scene encoder) and ``full``
+#: ($xyz$ + n + d + gc). The two rows missing before keep the paper's names.
 ABLATIONS: dict[str, dict[str, bool]] = {
     "xyz": {"use_normals": False, "use_scene": False, "use_image_features": False},
+    "xyz+gc": {"use_normals": False, "use_scene": True, "use_image_features": False},
     "normal": {"use_normals": True, "use_scene": False, "use_image_features": False},
     "global": {"use_normals": True, "use_scene": True, "use_image_features": False},
+    "xyz+n+d": {"use_normals": True, "use_scene": False, "use_image_features": True},
     "full": {"use_normals": True, "use_scene": True, "use_image_features": True},
 }
 

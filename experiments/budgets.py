@@ -1,0 +1,72 @@
+"""How big each experiment is: the corpus, the views, the two trainings and the seeds.
+
+``cpu`` is sized for this project's shared 2-core CPU; ``full`` is the paper's setting for a GPU;
+``--dry-run`` shrinks either to a tiny corpus and a few steps (same preset, same code paths).
+
+cpu: 80 generated rooms (40 train / 20 val / 20 test), views 160x120, at most 40 greedy views a
+scene (the bundled pipeline's count), the small image encoder for 20 epochs (about 200 steps an
+epoch, 0.16 s a step: ~11 min), the ``lite`` joint network for 2000 steps (0.7 s a step: ~25 min
+with validation), 2 seeds. Estimated CPU time, shared steps counted once (they are reused):
+corpus ~10 min; a view set (render + back-project of 80 rooms) ~15-20 min; a point model ~25 min
+a seed; predict + eval of 20 test rooms ~2-3 min a row and seed.
+  table1: 2 view sets (synthetic, SfM), image network, 3 point models x 2 seeds: ~4 h.
+  table3: SfM view set, image network, 6 point models x 2 seeds: ~6 h (~5 h after table1).
+  table4: inference only on table3's xyz+n+gc models: 4 rows x 2 seeds x ~3 min: ~25 min.
+  table5: 3 more view sets, 3 more point models x 2 seeds: ~4 h.
+full: 400 rooms (240 / 80 / 80), the paper's 640x480 views and every greedy pick, the large image
+encoder at 640x480, the ``paper`` joint network for the default 501 epochs, 2 seeds (a GPU).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+
+@dataclass(frozen=True)
+class Budget:
+    name: str
+    scenes: int
+    val: float  # share of the scenes in val
+    test: float  # share of the scenes in test
+    seed: int = 0  # the corpus's seed
+    spacing: float | None = None  # mesh grid spacing (None: the generator's default)
+    frames: int | None = None  # trajectory frames a scene (None: from the path length)
+    view_size: str = "640x480"
+    max_views: int | None = None  # cap on the greedy synthetic views (None: every pick)
+    encoder: str = "large"  # `jpseg train image --encoder`
+    image_args: tuple[str, ...] = ()  # further `jpseg train image` options
+    preset: str = "paper"
+    points_args: tuple[str, ...] = ()  # `jpseg train points` options
+    seeds: int = 2
+
+    def dry(self) -> Budget:
+        """The same budget (image encoder, point preset) on 4 coarse rooms, tiny views, 2 steps."""
+        image = ("--image-size", "64x48", "--epochs", "1", "--batch-size", "2")
+        points = ("--steps", "2", "--val-every", "2", "--checkpoint-every", "1", "--batch-size", "2")
+        return replace(self, name=self.name, scenes=4, val=0.25, test=0.25, spacing=0.15, frames=40,
+                       view_size="64x48", max_views=4, image_args=image, points_args=points, seeds=1)  # fmt: skip
+
+
+BUDGETS = {
+    "cpu": Budget(
+        "cpu",
+        scenes=80,
+        val=0.25,
+        test=0.25,
+        view_size="160x120",
+        max_views=40,
+        encoder="small",
+        image_args=("--image-size", "160x120", "--epochs", "20"),
+        preset="lite",
+        points_args=("--steps", "2000", "--val-every", "500"),
+    ),  # fmt: skip
+    "full": Budget(
+        "full",
+        scenes=400,
+        val=0.2,
+        test=0.2,
+        image_args=("--image-size", "640x480", "--epochs", "20"),
+        preset="paper",
+        points_args=("--val-every", "2000"),
+    ),  # fmt: skip
+}

@@ -1,0 +1,298 @@
+"""The paper's Tables 1, 3, 4 and 5 on generated rooms, through the public ``jpseg`` commands only.
+
+    python experiments/paper.py table3 --budget cpu               # fill Table 3 (resumable)
+    python experiments/paper.py all --budget full --dry-run       # every row, a few steps, exits 0
+    python experiments/paper.py table1 --rows deeplab --seeds 3 --commit
+
+Steps, each skipped when done (a marker under ``WORK/steps/``; trainings resume from ``resume.pt``
+and are skipped once ``summary.json`` exists): ``jpseg synth`` (fixed seed and generator version,
+train/val/test split), ``render`` of every split per view set, ``train image`` (shared by every
+row), ``backproject`` (``--labels`` on test: the DeepLab baseline), ``train points`` per model and
+seed (val picks ``best.safetensors``), ``predict`` on test, ``eval --json``. Every number is on the
+test split. A row writes ``results/<budget>/<table>/<row>.json`` and is skipped when that exists;
+RESULTS.md is regenerated after every row (``report.py``). Sizes and CPU times: ``budgets.py``;
+the rows and the paper's numbers: ``tables.py``.
+
+``--dry-run`` runs every asked row on 4 tiny rooms with 2 training steps under ``--work`` (default:
+a temporary folder) and writes its results there, never into ``experiments/results/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path[:0] = [str(HERE), str(REPO)]
+
+from budgets import BUDGETS, Budget  # noqa: E402
+from tables import TABLES, Row  # noqa: E402
+
+SPLITS = ("train", "val", "test")
+
+
+def jpseg_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "jpseg", *map(str, args)]
+
+
+class Runner:
+    """Runs the steps of rows under ``work``; every command line it runs or reuses is recorded."""
+
+    def __init__(self, budget: Budget, work: Path, results: Path, seeds: int) -> None:
+        self.budget, self.work, self.results, self.seeds = budget, work, results, seeds
+        self.data = work / "data"
+        self.commands: list[dict] = []  # of the row being run
+
+    # -- running commands ------------------------------------------------------------------
+    def run(self, args: list[str], marker: str | None = None, capture: bool = False) -> str:
+        """Run a jpseg command (skipped when ``marker`` was written by an earlier success)."""
+        line = " ".join(map(str, args[3:]))
+        done = self.work / "steps" / f"{marker}.json" if marker else None
+        if done is not None and done.exists():
+            self.commands.append({**json.loads(done.read_text()), "reused": True})
+            return ""
+        print(f"  $ jpseg {line}", flush=True)
+        start = time.monotonic()
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+        proc = subprocess.run(
+            args, cwd=self.work, env=env, stdout=subprocess.PIPE if capture else None, text=True
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(f"exit {proc.returncode}: jpseg {line}")
+        record = {"command": "jpseg " + line, "seconds": round(time.monotonic() - start, 1)}
+        self.commands.append(record)
+        if done is not None:
+            done.parent.mkdir(parents=True, exist_ok=True)
+            done.write_text(json.dumps(record))
+        return proc.stdout or ""
+
+    # -- shared steps ------------------------------------------------------------------------
+    def corpus(self) -> None:
+        b = self.budget
+        args = ["synth", self.data, "--scenes", b.scenes, "--seed", b.seed, "--val", b.val, "--test", b.test]
+        args += ["--spacing", b.spacing] if b.spacing else []
+        args += ["--frames", b.frames] if b.frames else []
+        self.run(jpseg_cmd(*args, "--quiet"), marker="synth")
+
+    def view_count(self, share: float) -> int | None:
+        """``--max-views`` for the first ``share`` of the greedy order (None: every pick)."""
+        if share >= 1:
+            return self.budget.max_views
+        full = self.budget.max_views or statistics.mean(
+            json.loads(p.read_text())["selected"] for p in self.view_files(self.views("synthetic", 1.0))
+        )
+        return max(1, math.ceil(share * full))
+
+    def view_files(self, out: Path, splits=SPLITS) -> list[Path]:
+        source = "sfm" if out.name == "sfm" else "synthetic"
+        return [out / s / "views" / source / "views.json" for split in splits for s in self.split(split)]
+
+    def split(self, name: str) -> list[str]:
+        return (self.data / f"scannetv2_{name}.txt").read_text().split()
+
+    def views(self, source: str, share: float) -> Path:
+        """Render every split into this view set's output root (``WORK/out/<set>``)."""
+        count = None if source == "sfm" else self.view_count(share)
+        key = "sfm" if source == "sfm" else f"synthetic-{count or 'all'}"
+        out = self.work / "out" / key
+        for split in SPLITS:
+            args = ["render", "--data-root", self.data, "--split", split, "--out", out, "--source", source,
+                    "--view-size", self.budget.view_size]  # fmt: skip
+            args += ["--max-views", count] if count else []
+            self.run(jpseg_cmd(*args, "--quiet"), marker=f"render-{key}-{split}")
+        return out
+
+    def image_weights(self) -> Path:
+        out, run = self.views("synthetic", 1.0), self.work / "runs" / "image"
+        self.train(["train", "image", "--data-root", self.data, "--split", "train", "--val-split", "val",
+                    "--out", out, "--run", run, "--encoder", self.budget.encoder, *self.budget.image_args], run)  # fmt: skip
+        return run / "best.safetensors"
+
+    def features(self, source: str, share: float) -> Path:
+        weights, out = self.image_weights(), self.views(source, share)
+        for split in SPLITS:
+            args = ["backproject", "--data-root", self.data, "--split", split, "--out", out, "--source", source,
+                    "--weights", weights] + (["--labels"] if split == "test" else [])  # fmt: skip
+            self.run(jpseg_cmd(*args, "--quiet"), marker=f"backproject-{out.name}-{split}")
+        return out
+
+    def train(self, args: list[str], run: Path) -> None:
+        """A training: skipped once it finished, resumed when interrupted."""
+        if (run / "summary.json").exists():
+            self.commands.append({"command": "jpseg " + " ".join(map(str, args)), "reused": True})  # fmt: skip
+            return
+        resume = ["--resume"] if (run / "resume.pt").exists() else []
+        self.run(jpseg_cmd(*args, *resume, "--quiet"))
+
+    def point_weights(self, row: Row, seed: int) -> tuple[Path, Path]:
+        """The row's model for ``seed`` (trained once, shared by rows that ask for the same) and
+        the output root predict reads its features from."""
+        from jpseg.points.config import ABLATIONS  # light: no torch
+
+        uses_images = ABLATIONS[row.ablation]["use_image_features"]
+        out = self.features(row.source, row.views) if uses_images else self.work / "out" / "geometry"
+        run = self.work / "runs" / f"points-{row.ablation}-{out.name}-s{seed}"
+        self.train(["train", "points", "--data-root", self.data, "--split", "train", "--val-split", "val",
+                    "--out", out, "--run", run, "--preset", self.budget.preset, "--ablation", row.ablation,
+                    "--source", row.source, "--seed", seed, *self.budget.points_args], run)  # fmt: skip
+        return run / "best.safetensors", out
+
+    # -- one row -------------------------------------------------------------------------------
+    def row(self, row: Row) -> dict:
+        self.commands = []
+        start = time.monotonic()
+        self.corpus()
+        folder = self.work / "rows" / row.table / row.key
+        per_seed = []
+        for seed in range(1 if not row.trained else self.seeds):
+            done = folder / f"seed{seed}" / "eval.json"
+            if not done.exists():
+                preds = self.predict(row, seed, folder / f"seed{seed}")
+                text = self.run(jpseg_cmd("eval", preds, "--split", "test", "--data-root", self.data, "--json",
+                                          "--quiet"), capture=True)  # fmt: skip
+                done.write_text(text)
+            scores = json.loads(done.read_text())
+            per_seed.append({"seed": seed, "miou": scores["mean_iou"],
+                             "classes": {c["name"]: c["iou"] for c in scores["classes"]}})  # fmt: skip
+        return self.record(row, per_seed, time.monotonic() - start)
+
+    def predict(self, row: Row, seed: int, folder: Path) -> Path:
+        """Predict the test split; returns the folder of the row's ``<scene>.txt`` files."""
+        target = folder / "predictions"
+        shutil.rmtree(target, ignore_errors=True)
+        folder.mkdir(parents=True, exist_ok=True)
+        if not row.trained:  # the 2D network alone: backproject --labels wrote predictions-2d
+            out = self.features(row.source, row.views)
+            shutil.copytree(out / "predictions-2d", target)
+            return target
+        weights, out = self.point_weights(row, seed)
+        args = ["predict", "--data-root", self.data, "--split", "test", "--out", out, "--weights", weights,
+                "--stride", row.stride, "--quiet"]  # fmt: skip
+        from jpseg.points.config import ABLATIONS
+
+        if ABLATIONS[row.ablation]["use_image_features"]:
+            args += ["--image-weights", self.image_weights()]
+        shutil.rmtree(out / "predictions", ignore_errors=True)
+        self.run(jpseg_cmd(*args))
+        shutil.move(out / "predictions", target)
+        return target
+
+    def record(self, row: Row, per_seed: list[dict], seconds: float) -> dict:
+        from jpseg.synth.dataset import GENERATOR_VERSION
+
+        mious = [s["miou"] for s in per_seed]
+        classes = {name: _mean([s["classes"][name] for s in per_seed]) for name in per_seed[0]["classes"]}
+        result = {
+            "table": row.table, "row": row.key, "name": row.name, "budget": self.budget.name,
+            "paper": {"miou": row.paper, "classes": row.paper_classes, **row.paper_extra},
+            "settings": {"ablation": row.ablation, "source": row.source, "views": row.views,
+                         "max_views": None if row.source == "sfm" else self.view_count(row.views),
+                         "stride": row.stride, "preset": self.budget.preset if row.trained else None},
+            "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--", "jpseg")),
+            "generator_version": GENERATOR_VERSION,
+            "corpus": {"scenes": self.budget.scenes, "seed": self.budget.seed,
+                       **{split: len(self.split(split)) for split in SPLITS}},
+            "seeds": [s["seed"] for s in per_seed], "per_seed": per_seed,
+            "miou": _mean(mious), "miou_min": min(mious), "miou_max": max(mious),
+            "miou_std": statistics.stdev(mious) if len(mious) > 1 else 0.0,
+            "classes": classes, "views": self.view_stats(row), "commands": self.commands,
+            "seconds": round(seconds, 1),
+        }  # fmt: skip
+        path = self.results / row.table / f"{row.key}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=1) + "\n")
+        return result
+
+    def view_stats(self, row: Row) -> dict | None:
+        """Views a test scene and the vertex coverage they reach (Table 5's columns)."""
+        if row.ablation is not None and not _uses_images(row.ablation):
+            return None
+        source = row.source if row.source == "sfm" else "synthetic"
+        key = "sfm" if source == "sfm" else f"synthetic-{self.view_count(row.views) or 'all'}"
+        metas = [json.loads(p.read_text()) for p in self.view_files(self.work / "out" / key, ("test",))]
+        return {"views_per_scene": _mean([m["selected"] for m in metas]),
+                "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def _uses_images(ablation: str) -> bool:
+    from jpseg.points.config import ABLATIONS
+
+    return ABLATIONS[ablation]["use_image_features"]
+
+
+def _mean(values: list) -> float | None:
+    values = [v for v in values if v is not None]
+    return statistics.mean(values) if values else None
+
+
+def _git(*args: str) -> str:
+    proc = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
+    return proc.stdout.strip()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("table", choices=[*TABLES, "all"])
+    parser.add_argument("--budget", choices=list(BUDGETS), default="cpu")
+    parser.add_argument("--dry-run", action="store_true", help="4 tiny rooms, 2 steps; results under --work")
+    parser.add_argument(
+        "--work", type=Path, help="work folder [experiments/work/<budget>; dry run: a temp folder]"
+    )
+    parser.add_argument("--seeds", type=int, help="seeds of every trained row [the budget's; dry run: 1]")
+    parser.add_argument("--rows", nargs="+", help="only these rows (keys as in tables.py)")
+    parser.add_argument("--commit", action="store_true", help="git commit each row's result and RESULTS.md")
+    args = parser.parse_args(argv)
+
+    budget = BUDGETS[args.budget].dry() if args.dry_run else BUDGETS[args.budget]
+    if args.dry_run:
+        work = args.work or Path(tempfile.mkdtemp(prefix=f"jpseg-dry-{args.budget}-"))
+        results = work / "results" / args.budget
+    else:
+        work = args.work or HERE / "work" / args.budget
+        results = HERE / "results" / args.budget
+    work = work.resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    runner = Runner(budget, work, results, args.seeds or budget.seeds)
+    rows = [r for t in (TABLES if args.table == "all" else [args.table]) for r in TABLES[t]]
+    rows = [r for r in rows if not args.rows or r.key in args.rows]
+    print(f"{len(rows)} rows, budget {args.budget}{' (dry run)' if args.dry_run else ''}, work {work}")
+    failed, start = [], time.monotonic()
+    for row in rows:
+        path = results / row.table / f"{row.key}.json"
+        if path.exists():
+            print(f"{row.table} {row.key}: done ({path}), skipped")
+            continue
+        print(f"{row.table} {row.key}: started", flush=True)
+        try:
+            result = runner.row(row)
+        except (RuntimeError, OSError, KeyError, ValueError) as exc:
+            print(f"{row.table} {row.key}: FAILED: {exc}", flush=True)
+            failed.append(row.key)
+            continue
+        print(f"{row.table} {row.key}: mIoU {100 * (result['miou'] or 0):.1f} (paper {row.paper}), "
+              f"{result['seconds']:.0f} s", flush=True)  # fmt: skip
+        import report
+
+        report.write(results.parent, work / "RESULTS.md" if args.dry_run else HERE / "RESULTS.md")
+        if args.commit and not args.dry_run:
+            subprocess.run(["git", "add", str(path), str(HERE / "RESULTS.md"), *map(str, results.glob("*.png"))],
+                           cwd=REPO, check=True)  # fmt: skip
+            subprocess.run(["git", "commit", "-q", "-m", f"experiments: {args.budget} {row.table} {row.key}"],
+                           cwd=REPO, check=True)  # fmt: skip
+    print(f"{len(rows) - len(failed)} of {len(rows)} rows ok in {time.monotonic() - start:.0f} s"
+          + (f"; failed: {', '.join(failed)}" if failed else ""))  # fmt: skip
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""The paper's Tables 1, 3, 4 and 5 as rows: what each row trains or infers and the paper's numbers.
+
+A row names its point-network inputs (``ablation``: a key of ``jpseg.points.config.ABLATIONS``, or
+None for the 2D network alone through ``jpseg backproject --labels``), its pose source, the share
+of the greedy synthetic view order it uses (``views``) and predict's window stride. Rows that ask
+for the same ablation, source and views share one trained model per seed (Table 1's PointNet++ is
+Table 3's xyz model; Table 1's joint row with synthetic poses, Table 3's full row and Table 5's
+100 % row are one model), so Table 4 only runs inference.
+
+Table 4 runs on the ``global`` model ($xyz$ + n + gc): the paper's 0.45 m number (62.2) is that row
+of Table 3, not the full model's 68.2, so that is the model its strides were measured on.
+
+Table 5 takes the first 10/30/50/100 % of the greedy view order as ``--max-views``: the paper varies
+the number of images (6144 ... 61447, about 4 ... 41 a scene) and reports the vertex coverage that
+results, so the count is the knob and ``--coverage`` (which fixes the outcome) is not. The image
+network is the one trained on the full view set; the joint rows retrain the point network on the
+features of each view set (as the paper's numbers come from networks trained on them), the
+DeepLab-only rows only back-project.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+#: The paper's column order (Tables 1-3) in jpseg's class names.
+PAPER_CLASSES = ("floor", "wall", "chair", "sofa", "table", "door", "cabinet", "bed", "desk", "toilet",
+                 "sink", "window", "picture", "bookshelf", "curtain", "shower curtain", "counter",
+                 "refrigerator", "bathtub", "otherfurniture")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Row:
+    table: str
+    key: str  # file name of the row's result
+    name: str  # as the paper names it
+    paper: float  # the paper's mIoU (%), ScanNet val
+    ablation: str | None = "full"  # None: the 2D network alone (backproject --labels)
+    source: str = "synthetic"
+    views: float = 1.0  # share of the greedy synthetic view order
+    stride: float = 0.45  # predict's window stride (m)
+    paper_classes: tuple[float, ...] | None = None  # per-class IoU (%) in PAPER_CLASSES order
+    paper_extra: dict = field(default_factory=dict)
+
+    @property
+    def trained(self) -> bool:
+        return self.ablation is not None
+
+
+def _c(text: str) -> tuple[float, ...]:
+    values = tuple(float(x) for x in text.split())
+    assert len(values) == 20, text
+    return values
+
+
+# The full SfM row's per-class IoUs (Tables 1 and 3 print the same) average 68.7, the paper states 68.2.
+XYZ = _c("93.7 72.2 80.7 66.0 62.1 34.1 43.4 66.2 48.0 81.7 54.3 39.6 8.1 67.1 30.8 34.2 50.2 30.9 73.9 34.3")
+FULL_SFM = _c(
+    "95.4 82.4 86.9 73.0 71.2 58.4 57.1 80.5 60.7 90.8 60.7 62.8 35.6 77.3 68.5 63.1 59.7 50.3 83.7 55.8"
+)
+
+TABLE1 = (  # Table 1: ScanNet val, the joint network against its parts
+    Row("table1", "deeplab", "DeepLab", 55.5, ablation=None, paper_classes=_c(
+        "82.4 70.9 61.6 59.2 52.5 48.8 48.1 67.3 47.2 72.9 53.9 55.1 33.6 60.9 54.7 45.5 52.8 38.2 66.5 38.4")),
+    Row("table1", "pointnet2", "PointNet++", 53.5, ablation="xyz", paper_classes=XYZ),
+    Row("table1", "ours-sfm", "Ours w/ SfM poses", 68.2, source="sfm", paper_classes=FULL_SFM),
+    Row("table1", "ours-syn", "Ours w/ syn poses", 69.2, paper_classes=_c(
+        "95.5 84.0 87.9 72.5 71.1 60.1 65.5 80.9 61.0 87.0 60.4 63.2 39.2 78.0 72.4 64.4 60.1 46.1 77.5 57.4")),
+)  # fmt: skip
+
+TABLE3 = (  # Table 3: the joint network's inputs; its full row is Table 1's SfM row (68.2), so SfM poses
+    Row("table3", "xyz", "xyz", 53.5, ablation="xyz", paper_classes=XYZ),
+    Row("table3", "xyz+gc", "xyz + gc", 57.1, ablation="xyz+gc", paper_classes=_c(
+        "93.8 72.0 80.8 72.9 60.5 39.6 48.3 69.9 51.9 74.0 54.0 41.4 9.8 63.1 53.7 50.9 55.0 40.2 77.7 33.4")),
+    Row("table3", "xyz+n", "xyz + n", 60.0, ablation="normal", paper_classes=_c(
+        "94.0 75.4 83.9 69.5 65.2 38.1 51.4 68.4 51.7 82.9 55.9 47.5 17.3 73.3 59.2 42.1 58.7 42.1 80.3 42.3")),
+    Row("table3", "xyz+n+gc", "xyz + n + gc", 62.2, ablation="global", paper_classes=_c(
+        "94.9 76.5 84.2 77.0 64.7 43.9 55.5 75.5 55.8 82.7 57.1 46.8 18.8 72.9 61.1 51.1 59.8 44.1 82.4 40.6")),
+    Row("table3", "xyz+n+d", "xyz + n + d", 66.3, ablation="xyz+n+d", source="sfm", paper_classes=_c(
+        "94.6 80.7 85.2 71.4 69.0 56.3 55.3 79.1 57.9 86.2 60.9 59.8 34.4 75.9 66.4 58.4 59.3 49.1 76.3 50.7")),
+    Row("table3", "xyz+n+d+gc", "xyz + n + d + gc", 68.2, ablation="full", source="sfm", paper_classes=FULL_SFM),
+)  # fmt: skip
+
+TABLE4 = tuple(  # Table 4: predict's window stride (window 1.5 m), inference only
+    Row("table4", f"stride-{s}", f"{s} m", miou, ablation="global", stride=s)
+    for s, miou in ((1.5, 59.5), (1.05, 60.8), (0.75, 61.8), (0.45, 62.2))
+)
+
+TABLE5 = tuple(  # Table 5: the first share of the greedy synthetic view order
+    Row("table5", f"{kind}-{round(100 * share)}", f"{label} {round(100 * share)} %", miou,
+        ablation=ablation, views=share, paper_extra={"images": images, "coverage": coverage})
+    for share, images, coverage, joint, deeplab in ((0.1, 6144, 95.2, 66.8, 50.3), (0.3, 18433, 98.3, 68.1, 56.3),
+                                                    (0.5, 30723, 98.6, 68.7, 58.3), (1.0, 61447, 98.8, 69.2, 59.5))
+    for kind, label, ablation, miou in (("deeplab", "DeepLab", None, deeplab), ("joint", "Ours", "full", joint))
+)  # fmt: skip
+
+TABLES: dict[str, tuple[Row, ...]] = {"table1": TABLE1, "table3": TABLE3, "table4": TABLE4, "table5": TABLE5}
+
+TITLES = {
+    "table1": "Table 1: joint network against PointNet++ and the 2D network",
+    "table3": "Table 3: the joint network's inputs",
+    "table4": "Table 4: sliding-window stride",
+    "table5": "Table 5: number of synthetic views (DeepLab-only numbers: the authors' logs)",
+}

@@ -1,0 +1,105 @@
+"""experiments/: the Table 3 ablation switches, the table definitions, and one row end to end on a
+tiny corpus (second run skips it)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from jpseg.points.config import ABLATIONS, preset
+from jpseg.points.network import JointNet
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "experiments"))
+
+import report  # noqa: E402
+import tables  # noqa: E402
+
+SWITCHES = {  # the paper's Table 3 rows: (normals, scene encoder / gc, image features / d)
+    "xyz": (False, False, False),
+    "xyz+gc": (False, True, False),
+    "normal": (True, False, False),
+    "global": (True, True, False),
+    "xyz+n+d": (True, False, True),
+    "full": (True, True, True),
+}
+
+
+@pytest.mark.parametrize("name", ["lite", "paper"])
+def test_every_table3_row_has_its_switches(name):
+    assert set(ABLATIONS) == set(SWITCHES)
+    for ablation, (normals, scene, images) in SWITCHES.items():
+        cfg = preset(name, ablation)
+        assert (cfg.use_normals, cfg.use_scene, cfg.use_image_features) == (normals, scene, images)
+        assert cfg.in_channels == 3 * normals + 256 * images
+        assert cfg.local_levels == preset(name).local_levels  # only the switches change
+
+
+@pytest.mark.parametrize("ablation", list(SWITCHES))
+def test_every_ablation_builds_and_runs_forward(ablation):
+    cfg = preset("lite", ablation, num_points=256, scene_points=512, image_feature_dim=4)
+    torch.manual_seed(0)
+    net = JointNet(cfg).eval()
+    g = torch.Generator().manual_seed(0)
+    xyz, sxyz = torch.rand(1, 256, 3, generator=g) * 1.5, torch.rand(1, 512, 3, generator=g) * 4
+    feats = torch.randn(1, 256, cfg.in_channels, generator=g)
+    sfeats = torch.randn(1, 512, cfg.in_channels, generator=g)
+    with torch.no_grad():
+        logits = net(xyz, feats, sxyz, sfeats)
+    assert logits.shape == (1, 256, 20) and torch.isfinite(logits).all()
+
+
+def test_tables_name_every_row_and_use_known_ablations():
+    keys = [(r.table, r.key) for rows in tables.TABLES.values() for r in rows]
+    assert len(keys) == len(set(keys)) == 4 + 6 + 4 + 8
+    for rows in tables.TABLES.values():
+        for r in rows:
+            assert r.ablation is None or r.ablation in ABLATIONS
+            assert r.paper_classes is None or len(r.paper_classes) == 20
+    t3 = {r.name: r.paper for r in tables.TABLE3}
+    assert t3 == {"xyz": 53.5, "xyz + gc": 57.1, "xyz + n": 60.0, "xyz + n + gc": 62.2, "xyz + n + d": 66.3,
+                  "xyz + n + d + gc": 68.2}  # fmt: skip
+    for r in (*tables.TABLE1, *tables.TABLE3):  # the per-class rows average to the paper's mIoU ...
+        mean = sum(r.paper_classes) / 20
+        # ... but the full SfM row's, printed twice, averages 68.7 against the 68.2 the paper states
+        assert mean == pytest.approx(68.695 if r.paper_classes == tables.FULL_SFM else r.paper, abs=0.08)
+
+
+def test_report_shows_rows_not_run(tmp_path):
+    out = tmp_path / "RESULTS.md"
+    report.write(tmp_path / "results", out)
+    text = out.read_text()
+    assert text.count("not run") >= 2 * 22 and "xyz + n + d + gc" in text
+
+
+def test_one_row_end_to_end_then_skipped(tmp_path):
+    """Table 4's 1.5 m row on 4 coarse rooms: synth, train points (2 steps), predict, eval."""
+    cmd = [sys.executable, str(REPO / "experiments" / "paper.py"), "table4", "--budget", "cpu", "--dry-run",
+           "--rows", "stride-1.5", "--work", str(tmp_path)]  # fmt: skip
+    env_path = {"PYTHONPATH": str(REPO)}
+    first = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
+    assert first.returncode == 0, first.stdout + first.stderr
+    result = json.loads((tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").read_text())
+    for key in ("commands", "commit", "generator_version", "seeds", "per_seed", "miou", "miou_min", "miou_max",
+                "classes", "seconds", "corpus", "paper", "settings"):  # fmt: skip
+        assert key in result, key
+    assert result["settings"]["stride"] == 1.5 and result["settings"]["ablation"] == "global"
+    assert result["corpus"]["test"] == 1 and result["seeds"] == [0]
+    assert 0 <= result["miou"] <= 1 and set(result["classes"]) == set(tables.PAPER_CLASSES)
+    assert any(c["command"].startswith("jpseg predict") and "--stride 1.5" in c["command"]
+               for c in result["commands"])  # fmt: skip
+    assert not (REPO / "experiments" / "results" / "cpu" / "table4" / "stride-1.5.json").exists()
+    assert "| 1.5 m | 59.5 |" in (tmp_path / "RESULTS.md").read_text()
+    second = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
+    assert second.returncode == 0 and "skipped" in second.stdout, second.stdout + second.stderr
+
+
+def _env() -> dict[str, str]:
+    import os
+
+    return dict(os.environ)
