@@ -10,7 +10,8 @@ train/val/test split), ``render`` of every split per view set, ``train image`` (
 row), ``backproject`` (``--labels`` on test: the DeepLab baseline), ``train points`` per model and
 seed (val picks ``best.safetensors``), ``predict`` on test, ``eval --json``. Every number is on the
 test split. A row writes ``results/<budget>/<table>/<row>.json`` and is skipped when that exists;
-RESULTS.md is regenerated after every row (``report.py``). Sizes and CPU times: ``budgets.py``;
+RESULTS.md is regenerated after every row (``report.py``). A result made with another generator version is
+rerun, in a work folder of its own (``experiments/work/<budget>-g<version>``). Sizes and CPU times: ``budgets.py``;
 the rows and the paper's numbers: ``tables.py``.
 
 ``--dry-run`` runs every asked row on 4 tiny rooms with 2 training steps under ``--work`` (default:
@@ -37,6 +38,8 @@ sys.path[:0] = [str(HERE), str(REPO)]
 
 from budgets import BUDGETS, Budget  # noqa: E402
 from tables import TABLES, Row  # noqa: E402
+
+from jpseg.synth.dataset import GENERATOR_VERSION  # noqa: E402
 
 SPLITS = ("train", "val", "test")
 
@@ -82,7 +85,7 @@ class Runner:
         args = ["synth", self.data, "--scenes", b.scenes, "--seed", b.seed, "--val", b.val, "--test", b.test]
         args += ["--spacing", b.spacing] if b.spacing else []
         args += ["--frames", b.frames] if b.frames else []
-        self.run(jpseg_cmd(*args, "--quiet"), marker="synth")
+        self.run(jpseg_cmd(*args, "--quiet"), marker=f"synth-g{GENERATOR_VERSION}")
 
     def view_count(self, share: float) -> int | None:
         """``--max-views`` for the first ``share`` of the greedy order (None: every pick)."""
@@ -188,8 +191,6 @@ class Runner:
         return target
 
     def record(self, row: Row, per_seed: list[dict], seconds: float) -> dict:
-        from jpseg.synth.dataset import GENERATOR_VERSION
-
         mious = [s["miou"] for s in per_seed]
         classes = {name: _mean([s["classes"][name] for s in per_seed]) for name in per_seed[0]["classes"]}
         result = {
@@ -258,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
         work = args.work or Path(tempfile.mkdtemp(prefix=f"jpseg-dry-{args.budget}-"))
         results = work / "results" / args.budget
     else:
-        work = args.work or HERE / "work" / args.budget
+        work = args.work or HERE / "work" / f"{args.budget}-g{GENERATOR_VERSION}"
         results = HERE / "results" / args.budget
     work = work.resolve()
     work.mkdir(parents=True, exist_ok=True)
@@ -269,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     failed, start = [], time.monotonic()
     for row in rows:
         path = results / row.table / f"{row.key}.json"
-        if path.exists():
+        if path.exists() and json.loads(path.read_text())["generator_version"] == GENERATOR_VERSION:
             print(f"{row.table} {row.key}: done ({path}), skipped")
             continue
         print(f"{row.table} {row.key}: started", flush=True)

@@ -103,3 +103,24 @@ def _env() -> dict[str, str]:
     import os
 
     return dict(os.environ)
+
+
+def test_table5_takes_shares_of_the_greedy_views(tmp_path):
+    """With a cap, a share of it; without, a share of the mean count the full greedy render picked."""
+    import budgets
+    import paper
+
+    data = tmp_path / "data"
+    data.mkdir()
+    for split, scenes in (("train", ["a", "b"]), ("val", ["c"]), ("test", ["d"])):
+        (data / f"scannetv2_{split}.txt").write_text("\n".join(scenes))
+        (tmp_path / "steps").mkdir(exist_ok=True)
+        (tmp_path / "steps" / f"render-synthetic-all-{split}.json").write_text('{"command": "jpseg render"}')
+    for scene, picked in zip("abcd", (30, 50, 40, 40), strict=True):
+        meta = tmp_path / "out" / "synthetic-all" / scene / "views" / "synthetic" / "views.json"
+        meta.parent.mkdir(parents=True)
+        meta.write_text(json.dumps({"selected": picked, "coverage": 0.9}))
+    full = paper.Runner(budgets.BUDGETS["full"], tmp_path, tmp_path / "results", 1)
+    assert [full.view_count(s) for s in (0.1, 0.3, 0.5, 1.0)] == [4, 12, 20, None]
+    cpu = paper.Runner(budgets.BUDGETS["cpu"], tmp_path, tmp_path / "results", 1)
+    assert [cpu.view_count(s) for s in (0.1, 0.3, 0.5, 1.0)] == [4, 12, 20, 40]
