@@ -155,14 +155,19 @@ class Runner:
         self.commands = []
         start = time.monotonic()
         self.corpus()
-        folder = self.work / "rows" / row.table / row.key
+        # rows with the same settings (Table 1's PointNet++ and Table 3's xyz, ...) share their scores
+        folder = self.work / "scores" / f"{row.ablation or '2d'}-{row.source}-{row.views}-{row.stride}"
         per_seed = []
         for seed in range(1 if not row.trained else self.seeds):
-            done = folder / f"seed{seed}" / "eval.json"
-            if not done.exists():
+            done, log = folder / f"seed{seed}" / "eval.json", folder / f"seed{seed}" / "commands.json"
+            if done.exists():
+                self.commands += [{**c, "reused": True} for c in json.loads(log.read_text())]
+            else:
+                first = len(self.commands)
                 preds = self.predict(row, seed, folder / f"seed{seed}")
                 text = self.run(jpseg_cmd("eval", preds, "--split", "test", "--data-root", self.data, "--json",
                                           "--quiet"), capture=True)  # fmt: skip
+                log.write_text(json.dumps(self.commands[first:], indent=1))
                 done.write_text(text)
             scores = json.loads(done.read_text())
             per_seed.append({"seed": seed, "miou": scores["mean_iou"],
