@@ -4,15 +4,16 @@
 ``--dry-run`` shrinks either to a tiny corpus and a few steps (same preset, same code paths).
 
 cpu: 80 generated rooms (40 train / 20 val / 20 test), views 160x120, at most 40 greedy views a
-scene (the bundled pipeline's count), the small image encoder for 20 epochs (about 200 steps an
-epoch, 0.16 s a step: ~11 min), the ``lite`` joint network for 2000 steps (0.7 s a step: ~25 min
-with validation), 2 seeds. Estimated CPU time, shared steps counted once (they are reused):
-corpus ~10 min; a view set (render + back-project of 80 rooms) ~15-20 min; a point model ~25 min
-a seed; predict + eval of 20 test rooms ~2-3 min a row and seed.
-  table1: 2 view sets (synthetic, SfM), image network, 3 point models x 2 seeds: ~4 h.
-  table3: SfM view set, image network, 6 point models x 2 seeds: ~6 h (~5 h after table1).
-  table4: inference only on table3's xyz+n+gc models: 4 rows x 2 seeds x ~3 min: ~25 min.
-  table5: 3 more view sets, 3 more point models x 2 seeds: ~4 h.
+scene (the bundled pipeline's count), the small image encoder for 20 epochs at 160x120 (200 steps
+an epoch at 0.16 s, val on every 3rd view: ~15 min), the ``lite`` joint network for 2000 steps
+(0.7 s a step, 4 validations on 20 rooms: ~30 min a seed), 2 seeds. Estimated CPU time on the
+quiet 2-core machine (a busy one: up to twice), shared steps counted once: corpus ~5 min; a view
+set (render + back-project 80 rooms) ~10-15 min; predict + eval of 20 test rooms ~2 min a row
+and seed (less at larger strides).
+  table1: corpus, synthetic and SfM view sets, image network, 3 point models x 2 seeds: ~4 h.
+  table3: 4 more point models x 2 seeds after table1: ~4.5 h (alone: ~6.5 h).
+  table4: after table3, 3 more strides on its xyz+n+gc models x 2 seeds: ~15 min.
+  table5: 3 more view sets, 3 more point models x 2 seeds: ~3.5-4 h. All four: ~12-13 h.
 full: 400 rooms (240 / 80 / 80), the paper's 640x480 views and every greedy pick, the large image
 encoder at 640x480, the ``paper`` joint network for the default 501 epochs, 2 seeds (a GPU).
 """
@@ -56,7 +57,7 @@ BUDGETS = {
         view_size="160x120",
         max_views=40,
         encoder="small",
-        image_args=("--image-size", "160x120", "--epochs", "20"),
+        image_args=("--image-size", "160x120", "--epochs", "20", "--val-stride", "3"),
         preset="lite",
         points_args=("--steps", "2000", "--val-every", "500"),
     ),  # fmt: skip

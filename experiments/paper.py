@@ -21,6 +21,7 @@ a temporary folder) and writes its results there, never into ``experiments/resul
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -58,9 +59,11 @@ class Runner:
 
     # -- running commands ------------------------------------------------------------------
     def run(self, args: list[str], marker: str | None = None, capture: bool = False) -> str:
-        """Run a jpseg command (skipped when ``marker`` was written by an earlier success)."""
+        """Run a jpseg command (skipped when an earlier success of the same command line wrote
+        ``marker``; a changed setting reruns it, and the stage's own stamps decide what is redone)."""
         line = " ".join(map(str, args[3:]))
-        done = self.work / "steps" / f"{marker}.json" if marker else None
+        digest = hashlib.sha1(line.encode()).hexdigest()[:10]
+        done = self.work / "steps" / f"{marker}-{digest}.json" if marker else None
         if done is not None and done.exists():
             self.commands.append({**json.loads(done.read_text()), "reused": True})
             return ""

@@ -3,6 +3,7 @@ tiny corpus (second run skips it)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
@@ -115,7 +116,11 @@ def test_table5_takes_shares_of_the_greedy_views(tmp_path):
     for split, scenes in (("train", ["a", "b"]), ("val", ["c"]), ("test", ["d"])):
         (data / f"scannetv2_{split}.txt").write_text("\n".join(scenes))
         (tmp_path / "steps").mkdir(exist_ok=True)
-        (tmp_path / "steps" / f"render-synthetic-all-{split}.json").write_text('{"command": "jpseg render"}')
+        line = f"render --data-root {data} --split {split} --out {tmp_path / 'out' / 'synthetic-all'} --source synthetic --view-size 640x480 --quiet"
+        digest = hashlib.sha1(line.encode()).hexdigest()[:10]
+        (tmp_path / "steps" / f"render-synthetic-all-{split}-{digest}.json").write_text(
+            '{"command": "jpseg render"}'
+        )
     for scene, picked in zip("abcd", (30, 50, 40, 40), strict=True):
         meta = tmp_path / "out" / "synthetic-all" / scene / "views" / "synthetic" / "views.json"
         meta.parent.mkdir(parents=True)
