@@ -214,7 +214,7 @@ class Runner:
             "seeds": [s["seed"] for s in per_seed], "per_seed": per_seed,
             "miou": _mean(mious), "miou_min": min(mious), "miou_max": max(mious),
             "miou_std": statistics.stdev(mious) if len(mious) > 1 else 0.0,
-            "classes": classes, "views": self.view_stats(row), "commands": self.commands,
+            "classes": classes, "views": self.view_stats(row), "commands": _first_of_each(self.commands),
             "seconds": round(seconds, 1),
         }  # fmt: skip
         path = self.results / row.table / f"{row.key}.json"
@@ -231,6 +231,14 @@ class Runner:
         metas = [json.loads(p.read_text()) for p in self.view_files(self.work / "out" / key, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def _first_of_each(commands: list[dict]) -> list[dict]:
+    """The commands in order, each command line once (shared steps are reached from several)."""
+    seen: dict[str, dict] = {}
+    for c in commands:
+        seen.setdefault(c["command"], c)
+    return list(seen.values())
 
 
 def _uses_images(ablation: str) -> bool:
