@@ -32,7 +32,8 @@ C = PointsTrainConfig
               help="Run folder: checkpoints, weights, log [OUT/runs/points-PRESET].")  # fmt: skip
 @click.option("--preset", "preset_name", type=click.Choice(list(PRESETS)), default="paper", show_default=True)
 @click.option("--ablation", type=click.Choice(list(ABLATIONS)), default="full", show_default=True,
-              help="Table 3 inputs: xyz (PointNet++), normal, global (+scene encoder), full (+image features).")  # fmt: skip
+              help="Table 3 inputs: xyz (PointNet++), xyz+gc (+scene encoder), normal (xyz+n), global (xyz+n+gc), "
+              "xyz+n+d (+image features, no scene encoder), full (all).")  # fmt: skip
 @field_option(C, "source", "--source", type=click.Choice(POSE_SOURCES),
               help="Which view set's back-projected features to read.")  # fmt: skip
 @field_option(C, "batch_size", "--batch-size", type=click.IntRange(1), help="Samples per step (per process).")
