@@ -31,24 +31,25 @@ def output_root(option: str | Path | None = None) -> Path:
 
 
 def scene_dir(root: Path, scene_id: str) -> Path:
+    """A scene's own output folder: its views, features and claim."""
     return root / scene_id
 
 
 def scene_claim_file(root: Path, scene_id: str) -> Path:
     """Which input owns the scene id under this root (see :func:`jpseg.stages.common.claim_scene`)."""
-    return root / scene_id / "scene.json"
+    return scene_dir(root, scene_id) / "scene.json"
 
 
 def converted_mesh(root: Path, scene_id: str, up: str, scale: float) -> Path:
-    return root / scene_id / f"{scene_id}_up{up}_scale{scale:g}.ply"
+    return scene_dir(root, scene_id) / f"{scene_id}_up{up}_scale{scale:g}.ply"
 
 
 def views_dir(root: Path, scene_id: str, source: str) -> Path:
-    return root / scene_id / "views" / source
+    return scene_dir(root, scene_id) / "views" / source
 
 
 def features_dir(root: Path, scene_id: str, source: str) -> Path:
-    return root / scene_id / "features" / source
+    return scene_dir(root, scene_id) / "features" / source
 
 
 def predictions_dir(root: Path) -> Path:
