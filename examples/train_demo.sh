@@ -1,53 +1,80 @@
 #!/usr/bin/env bash
-# The recipe of jpseg's bundled demo weights (jpseg/data/weights/), from generated scenes, on a CPU.
+# The recipe of jpseg's bundled demo weights (jpseg/data/weights/), from generated v5 rooms, on a CPU.
 #
 #   bash examples/train_demo.sh [WORK_DIR]        # default: ./demo-train; then copy the two files
 #
-# Every step is seeded and skips finished work, so an interrupted run continues where it stopped.
-# The same jpseg version gives the same scenes and views; the weights match to the last bits only
+# Every step is seeded and skips finished work, so an interrupted run continues where it stopped
+# (a training resumes from its resume.pt). Each step's wall time goes to WORK_DIR/times.tsv.
+# The same jpseg version gives the same rooms and views; the weights match to the last bits only
 # on the same machine and thread count (torch's CPU kernels differ elsewhere).
 set -euo pipefail
 WORK=${1:-demo-train}
+mkdir -p "$WORK"
+HERE=$(cd "$(dirname "$0")" && pwd)
 
-# jpseg train RUN_DIR ARGS...: a finished run is kept, an interrupted one resumes.
+# step NAME CMD...: run CMD once; a finished step (marker file) is skipped, its time recorded.
+step() {
+  local name=$1
+  shift
+  if [ -f "$WORK/steps/$name.done" ]; then
+    echo "kept $name"
+    return
+  fi
+  echo "== $name: $*"
+  local start=$SECONDS
+  "$@"
+  mkdir -p "$WORK/steps"
+  printf '%s\t%s\n' "$name" "$((SECONDS - start))" >>"$WORK/times.tsv"
+  touch "$WORK/steps/$name.done"
+}
+
+# train RUN_DIR ARGS...: a finished run is kept, an interrupted one resumes.
 train() {
   local run=$1
   shift
-  if [ -f "$run/summary.json" ]; then
-    echo "kept finished run $run"
-  elif [ -f "$run/resume.pt" ]; then
-    jpseg train "$@" --run "$run" --resume
+  if [ -f "$run/resume.pt" ]; then
+    jpseg train "$@" --run "$run" --resume --quiet
   else
-    jpseg train "$@" --run "$run"
+    jpseg train "$@" --run "$run" --quiet
   fi
 }
 
-# 1. The 2D network: 60 generated rooms (42 train, 12 val), 60 synthetic views each at 320x240,
-#    10 epochs at 160x120 (about 25 min in all on a quiet 2-core machine; one torch thread for
-#    training, which is also the faster setting on a busy host).
+# 1. The 2D network on its own 60 rooms (48 train, 12 val), so that the point network's training
+#    rooms get features from a network that never saw them: 60 synthetic views a room at 320x240,
+#    the small encoder at 160x120, class-weighted loss, 12 epochs.
 IMG=$WORK/image
-jpseg synth "$IMG/data" --scenes 60 --seed 11
+step image-synth jpseg synth "$IMG/data" --scenes 60 --seed 11 --val 0.2 --test 0 --quiet
 for split in train val; do
-  jpseg render --data-root "$IMG/data" --split "$split" --out "$IMG/out" --view-size 320x240 --max-views 60
+  step "image-render-$split" jpseg render --data-root "$IMG/data" --split "$split" --out "$IMG/out" \
+    --view-size 320x240 --max-views 60 --quiet
 done
-train "$IMG/run" image --data-root "$IMG/data" --out "$IMG/out" --image-size 160x120 \
-  --batch-size 8 --epochs 10 --threads 1 --val-stride 3 --seed 0
+step image-train train "$IMG/run" image --data-root "$IMG/data" --out "$IMG/out" --image-size 160x120 \
+  --batch-size 8 --epochs 12 --class-weighted --val-stride 3 --seed 0
 
-# 2. The joint point network: 30 other rooms (21 train, 6 val, 3 test), 40 views each at 320x240
-#    (predict's defaults), image features from step 1, the lite preset with all inputs, 1500 steps
-#    (about 30 min in all).
+# 2. The joint point network on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30
+#    test rooms that nothing looks at before step 3. 40 views a room at 320x240 (what predict
+#    renders for these weights), the lite preset with all inputs, 2000 steps, poly learning rate.
 PTS=$WORK/points
-jpseg synth "$PTS/data" --scenes 30 --seed 2019 --train 0.7 --val 0.2 --test 0.1
+step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --quiet
 for split in train val test; do
-  jpseg render --data-root "$PTS/data" --split "$split" --out "$PTS/out" --view-size 320x240 --max-views 40
-  jpseg backproject --data-root "$PTS/data" --split "$split" --out "$PTS/out" --weights "$IMG/run/best.safetensors"
+  step "points-render-$split" jpseg render --data-root "$PTS/data" --split "$split" --out "$PTS/out" \
+    --view-size 320x240 --max-views 40 --quiet
+  step "points-backproject-$split" jpseg backproject --data-root "$PTS/data" --split "$split" \
+    --out "$PTS/out" --weights "$IMG/run/best.safetensors" --labels --quiet
 done
-train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" \
-  --preset lite --ablation full --steps 1500 --val-split val --val-every 500 --seed 0
+step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
+  --ablation full --steps 2000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
+# the PointNet++ baseline (xyz only) on the same rooms, for the report (a shorter training)
+step points-train-xyz train "$PTS/run-xyz" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
+  --ablation xyz --steps 1200 --lr-schedule poly --val-split val --val-every 1200 --seed 0
 
-# 3. Score them on the val rooms with the full pipeline, as the README reports it.
-jpseg predict --data-root "$PTS/data" --split val --out "$PTS/out" \
-  --weights "$PTS/run/best.safetensors" --image-weights "$IMG/run/best.safetensors"
-jpseg eval --split val --data-root "$PTS/data" --out "$PTS/out"
+# 3. The held-out test rooms, once: the joint network, the 2D network alone (from step 2's
+#    backproject --labels) and the xyz-only network; the report and the curves.
+step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
+  --weights "$PTS/run/best.safetensors" --image-weights "$IMG/run/best.safetensors" --quiet
+step test-predict-xyz jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-xyz" \
+  --weights "$PTS/run-xyz/best.safetensors" --quiet
+mkdir -p "$WORK/test"
+step test-eval python "$HERE/demo_report.py" "$WORK"
 echo "weights: $IMG/run/best.safetensors -> jpseg/data/weights/image_demo.safetensors,"
 echo "         $PTS/run/best.safetensors -> jpseg/data/weights/points_demo.safetensors"

@@ -97,7 +97,7 @@ def test_resume_reproduces_the_uninterrupted_run(room, tmp_path):
 
     def rows(d):
         with open(d / "log.csv") as fh:
-            return [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(fh)]
+            return [{k: v for k, v in r.items() if k not in ("seconds", "elapsed_s")} for r in csv.DictReader(fh)]
 
     assert rows(tmp_path / "a") == rows(tmp_path / "b")
     a, meta = load_weights(tmp_path / "a" / "last.safetensors", "points")
@@ -277,3 +277,18 @@ def test_scenes_whose_features_differ_or_lack_a_stamp_are_refused(rooms, tmp_pat
     ).unlink()  # features by hand or an older jpseg
     with pytest.raises(InputError, match="scene1002_00.*no back-projection stamp.*`jpseg backproject` again"):
         tp.train_points(cfg, rooms, [], tmp_path / "c", out)
+
+
+def test_log_clock_continues_over_a_resume(tmp_path, monkeypatch) -> None:
+    from jpseg.train import common
+
+    now = iter([100.0, 103.5, 110.0, 500.0, 502.0])  # perf_counter readings, one per call
+    monkeypatch.setattr(common.time, "perf_counter", lambda: next(now))
+    log = common.CsvLog(tmp_path / "log.csv", ["loss"])  # clock starts at 100
+    log.log(1, loss=0.5)  # 3.5 s in
+    log.log(2, loss=0.4)  # 10 s in
+    resumed = common.CsvLog(tmp_path / "log.csv", ["loss"], resume_step=1)  # at 500: step 2 dropped
+    resumed.log(2, loss=0.3)  # 2 s after the resume, on top of step 1's 3.5 s
+    with open(tmp_path / "log.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["step"], r["loss"], r["elapsed_s"]) for r in rows] == [("1", "0.5", "3.5"), ("2", "0.3", "5.5")]

@@ -16,6 +16,7 @@ import json
 import math
 import os
 import random
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -244,21 +245,25 @@ def _unwrap(model: torch.nn.Module) -> torch.nn.Module:
 
 
 class CsvLog:
-    """``log.csv`` with a fixed header; on resume, rows after the resumed step are dropped so that
-    the log reads as one uninterrupted run."""
+    """``log.csv`` with a fixed header and a last column ``elapsed_s``, the run's wall-clock seconds
+    so far (learning curves against training time); on resume, rows after the resumed step are
+    dropped so that the log reads as one uninterrupted run, and the clock continues from the last
+    kept row."""
 
     def __init__(self, path: str | Path, fields: list[str], resume_step: int | None = None):
         self.path = Path(path)
-        self.fields = ["step", *fields]
+        self.fields = ["step", *fields, "elapsed_s"]
         rows: list[dict[str, str]] = []
         if resume_step is not None and self.path.is_file():
             with open(self.path, newline="") as fh:
                 rows = [r for r in csv.DictReader(fh) if int(r["step"]) <= resume_step]
         self._rows = rows
+        self._clock = time.perf_counter() - (float(rows[-1].get("elapsed_s") or 0) if rows else 0.0)
         self._flush()
 
     def log(self, step: int, **values: Any) -> None:
-        self._rows.append({"step": str(step), **{k: _fmt(v) for k, v in values.items()}})
+        row = {k: _fmt(v) for k, v in values.items()}
+        self._rows.append({"step": str(step), **row, "elapsed_s": f"{time.perf_counter() - self._clock:.1f}"})
         self._flush()
 
     def _flush(self) -> None:
