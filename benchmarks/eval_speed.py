@@ -26,8 +26,9 @@ from jpseg.io.benchmark import read_labels, write_labels
 
 def loop_confusion(pairs: list[tuple[Path, Path]]) -> np.ndarray:
     """The official script's rules, written as it writes them: parse each line with ``int``, then
-    visit one vertex at a time and add to a 41 x 41 numpy matrix."""
-    valid = set(VALID_CLASS_IDS)
+    visit one vertex at a time, test it against the numpy array of valid ids and add to a 41 x 41
+    numpy matrix (the reference notes measured that script at ~64 k vertices/s on this machine)."""
+    valid = np.array(VALID_CLASS_IDS)
     confusion = np.zeros((41, 41), dtype=np.uint64)
     for pred_path, gt_path in pairs:
         pred = np.array([int(x) for x in pred_path.read_text().splitlines()])
@@ -84,6 +85,9 @@ def main() -> None:
             f"identical confusion matrices: {same}; mIoU {np.mean([s.iou for s in class_scores(result.confusion)]):.4f}"
         )
         print(f"ratio (loop time / jpseg time, per vertex): {loop_s / lib_s:.0f}x")
+        loop_rate = sub / loop_s
+        print(f"official-style loop {loop_rate / 1e3:.0f} k vertices/s; jpseg eval CLI over it: "
+              f"{total / cli_s / loop_rate:.0f}x (target >= 150x, and >= 20 M vertices/s)")  # fmt: skip
         print(
             f"projected loop time for all scenes: {loop_s * total / sub / 60:.1f} min vs jpseg CLI {cli_s:.1f} s"
         )

@@ -38,7 +38,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="Output root (default: a temporary folder).")
     args = parser.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="jpseg-coverage-"))
-    folders = sorted(p for p in [*args.data_root.glob("scene*"), *args.data_root.glob("scans/scene*")] if p.is_dir())[: args.scenes]
+    folders = sorted(
+        p for p in [*args.data_root.glob("scene*"), *args.data_root.glob("scans/scene*")] if p.is_dir()
+    )[: args.scenes]
     header = ["scene", "vertices", "SfM views", "SfM cov", "valid/2700", "seconds"]
     header += [f"{int(f * 100)}% views: n / cov" for f in FRACTIONS]
     print(" | ".join(header))

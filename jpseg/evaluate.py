@@ -28,20 +28,23 @@ from jpseg.io.mesh import read_mesh
 from jpseg.progress import NULL, Reporter
 
 SIZE = UNKNOWN_ID + 1  # the official 41 x 41 matrix, indexed [gt][pred]
+_IDS_OR_EDGES = np.arange(-1, SIZE + 1)  # the ids -1..SIZE that confusion_matrix clips to
+_GT_ROW = (np.where(is_valid_id(_IDS_OR_EDGES), _IDS_OR_EDGES, SIZE) * SIZE).astype(np.intp)  # row offsets
+_PRED_COLUMN = np.where(is_valid_id(_IDS_OR_EDGES), _IDS_OR_EDGES, UNKNOWN_ID).astype(np.intp)
 RESULT_FILE = "semantic_label_evaluation.txt"
 _IDS = np.array(VALID_CLASS_IDS)
 
 
 def confusion_matrix(gt: np.ndarray, pred: np.ndarray) -> np.ndarray:
     """The 41 x 41 uint64 confusion matrix [gt][pred] of one scene."""
-    gt, pred = np.asarray(gt, np.int64), np.asarray(pred, np.int64)
+    gt, pred = np.asarray(gt), np.asarray(pred)
     if gt.shape != pred.shape:
         raise ValueError(f"{pred.size} predictions for {gt.size} vertices")
-    keep = is_valid_id(gt)
-    g = gt[keep]
-    p = pred[keep]
-    p = np.where(is_valid_id(p), p, UNKNOWN_ID)
-    return np.bincount(g * SIZE + p, minlength=SIZE * SIZE).astype(np.uint64).reshape(SIZE, SIZE)
+    # lookup tables over ids clipped to -1..SIZE: ground truth outside the classes goes to an extra
+    # row SIZE that is dropped, a prediction outside them counts as UNKNOWN_ID
+    index = _GT_ROW[np.clip(gt, -1, SIZE) + 1] + _PRED_COLUMN[np.clip(pred, -1, SIZE) + 1]
+    counts = np.bincount(index, minlength=(SIZE + 1) * SIZE)
+    return counts[: SIZE * SIZE].astype(np.uint64).reshape(SIZE, SIZE)
 
 
 @dataclass

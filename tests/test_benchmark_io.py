@@ -65,3 +65,13 @@ def test_error_lines_are_found_by_the_byte_scans():
         with pytest.raises(InputError, match=message):
             parse_labels(data)
     assert parse_labels(b" 7\r\n+3\n010").tolist() == [7, 3, 10]
+
+
+@pytest.mark.parametrize("high", [10, 41, 100, 1000])  # 1000: some lines of 3 digits (the general parser)
+def test_digit_files_parse_as_python_int(high):
+    rng = np.random.default_rng(high)
+    lines = [str(v) for v in rng.integers(0, high, 5000)] + ["07", "00", "9"]  # leading zeros, 1-digit end
+    data = "\n".join(lines).encode()
+    for text in (data, data + b"\n"):
+        assert parse_labels(text).tolist() == [int(x) for x in lines]
+    assert parse_labels(b"3").tolist() == [3] and parse_labels(b"12\n").tolist() == [12]

@@ -97,7 +97,9 @@ def test_resume_reproduces_the_uninterrupted_run(room, tmp_path):
 
     def rows(d):
         with open(d / "log.csv") as fh:
-            return [{k: v for k, v in r.items() if k not in ("seconds", "elapsed_s")} for r in csv.DictReader(fh)]
+            return [
+                {k: v for k, v in r.items() if k not in ("seconds", "elapsed_s")} for r in csv.DictReader(fh)
+            ]
 
     assert rows(tmp_path / "a") == rows(tmp_path / "b")
     a, meta = load_weights(tmp_path / "a" / "last.safetensors", "points")
@@ -291,4 +293,7 @@ def test_log_clock_continues_over_a_resume(tmp_path, monkeypatch) -> None:
     resumed.log(2, loss=0.3)  # 2 s after the resume, on top of step 1's 3.5 s
     with open(tmp_path / "log.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert [(r["step"], r["loss"], r["elapsed_s"]) for r in rows] == [("1", "0.5", "3.5"), ("2", "0.3", "5.5")]
+    assert [(r["step"], r["loss"], r["elapsed_s"]) for r in rows] == [
+        ("1", "0.5", "3.5"),
+        ("2", "0.3", "5.5"),
+    ]

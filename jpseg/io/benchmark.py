@@ -15,6 +15,7 @@ from jpseg.io.mesh import write_labelled_ply
 _ALLOWED = np.zeros(256, dtype=bool)
 _ALLOWED[list(b"0123456789+- \t\n")] = True
 _ALLOWED_BYTES = bytes(np.flatnonzero(_ALLOWED).tolist())
+_DIGITS_NL = b"0123456789\n"
 
 
 def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
@@ -30,6 +31,10 @@ def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
         data = data[:-1]
     if not data:
         raise InputError("label file is empty", path)
+    if not data.translate(None, _DIGITS_NL):  # the usual file: digits and line ends only
+        values = _parse_short_lines(data)
+        if values is not None:
+            return values
     if data.translate(None, _ALLOWED_BYTES):  # something is left: a byte no integer line holds
         raw = np.frombuffer(data, dtype=np.uint8)
         bad = int(np.flatnonzero(~_ALLOWED[raw])[0])
@@ -47,6 +52,25 @@ def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
     if values is None or values.size != lines:
         raise InputError(f"cannot parse {lines} lines as one integer each", path)
     return values
+
+
+def _parse_short_lines(data: bytes) -> np.ndarray | None:
+    """Digits-and-newlines ``data`` whose lines are all one or two digits long (every nyu40 id) as
+    int64, by byte arithmetic; None when a line is empty or longer (the general parser decides)."""
+    raw = np.frombuffer(data, dtype=np.uint8)
+    digit = raw != 10
+    if not (digit[0] and digit[-1]) or (~digit[1:] & ~digit[:-1]).any():  # an empty line
+        return None
+    if len(raw) > 2 and (digit[2:] & digit[1:-1] & digit[:-2]).any():  # three digits in a row
+        return None
+    value = raw - np.uint8(48)  # uint8 throughout: a line's value is at most 99
+    value[1:] += (
+        value[:-1] * np.uint8(10) * digit[:-1]
+    )  # at a line's last digit: plus ten times the one before
+    last = np.empty_like(digit)
+    last[:-1] = ~digit[1:]
+    last[-1] = True
+    return np.compress(last, value).astype(np.int64)  # compress: several times faster than value[last]
 
 
 def _line_of(data: bytes, offset: int) -> int:

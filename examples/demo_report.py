@@ -1,0 +1,165 @@
+"""The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
+
+    python examples/demo_report.py WORK_DIR [--into DIR]      # default DIR: WORK_DIR/test
+
+Scores the recipe's three predictions of the held-out test rooms with ``jpseg eval`` (the joint
+network, the 2D network alone from ``backproject --labels``, the xyz-only PointNet++ baseline),
+and writes into DIR: ``report.json`` (every score, the costliest confusion pairs, training times),
+``report.md`` (the tables, beside the paper's ScanNet val numbers) and ``curves.png`` (val mIoU
+against training time for every training of the recipe; needs matplotlib, the ``experiments`` extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(REPO / "experiments"), str(REPO)]
+
+from tables import PAPER_CLASSES, TABLE1  # noqa: E402
+
+from jpseg import api  # noqa: E402
+from jpseg.classes import CLASS_NAMES, VALID_CLASS_IDS  # noqa: E402
+
+ROWS = {  # report column -> (predictions folder under WORK, the paper's Table 1 row)
+    "joint": ("points/out/predictions", "ours-syn"),
+    "2D only": ("points/out/predictions-2d", "deeplab"),
+    "xyz only": ("points/out-xyz/predictions", "pointnet2"),
+}
+RUNS = {
+    "image network": "image/run",
+    "joint (lite, all inputs)": "points/run",
+    "xyz only (lite)": "points/run-xyz",
+}
+
+
+def score(work: Path, folder: str) -> dict:
+    evaluation = api.evaluate(pred=work / folder, split="test", data_root=work / "points" / "data")
+    result = evaluation.to_json()
+    result["vertex_accuracy"] = result.pop("accuracy")
+    return result
+
+
+def costly_pairs(confusion: np.ndarray, top: int = 8) -> list[dict]:
+    """The off-diagonal (ground truth, predicted) benchmark-class pairs with the most vertices."""
+    ids = np.array(VALID_CLASS_IDS)
+    sub = confusion[np.ix_(ids, ids)].astype(np.int64)
+    np.fill_diagonal(sub, 0)
+    order = np.argsort(sub, axis=None)[::-1][:top]
+    truth = confusion[ids].sum(axis=1)
+    pairs = []
+    for flat in order:
+        i, j = np.unravel_index(flat, sub.shape)
+        pairs.append({"truth": CLASS_NAMES[i], "predicted": CLASS_NAMES[j], "vertices": int(sub[i, j]),
+                      "share_of_truth": float(sub[i, j] / truth[i]) if truth[i] else None})  # fmt: skip
+    return pairs
+
+
+def curve(run: Path) -> list[tuple[float, float]]:
+    """(elapsed seconds, val mIoU) of every validation in the run's log."""
+    with open(run / "log.csv", newline="") as fh:
+        return [
+            (float(r["elapsed_s"]), float(r["val_miou"])) for r in csv.DictReader(fh) if r.get("val_miou")
+        ]
+
+
+def summary(run: Path) -> dict:
+    return json.loads((run / "summary.json").read_text())
+
+
+def plot(work: Path, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, run in RUNS.items():
+        points = curve(work / run)
+        if points:
+            ax.plot([t / 60 for t, _ in points], [100 * m for _, m in points], marker="o", label=name)
+    ax.set_xlabel("training time (min, this 2-core CPU)")
+    ax.set_ylabel("val mIoU (%)")
+    ax.set_title("demo weights: val mIoU against training time (2D: pixels, 3D: vertices)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def markdown(report: dict) -> str:
+    rows = report["rows"]
+    paper = {r.key: r for r in TABLE1}
+    head = [
+        "class",
+        *[f"{name} (test)" for name in rows],
+        *[f"paper {paper[k].name}" for _, k in ROWS.values()],
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    ious = {name: {c["name"]: c["iou"] for c in r["classes"]} for name, r in rows.items()}
+    for i, cls in enumerate(PAPER_CLASSES):
+        ours = [f"{100 * ious[n][cls]:.1f}" if ious[n][cls] is not None else "absent" for n in rows]
+        theirs = [f"{paper[k].paper_classes[i]:.1f}" for _, k in ROWS.values()]
+        lines.append(f"| {cls} | " + " | ".join(ours + theirs) + " |")
+    miou = [f"**{100 * r['mean_iou']:.1f}**" for r in rows.values()]
+    lines.append(
+        "| **mIoU** | " + " | ".join(miou + [f"**{paper[k].paper:.1f}**" for _, k in ROWS.values()]) + " |"
+    )
+    acc = [f"{100 * r['vertex_accuracy']:.1f}" for r in rows.values()]
+    lines.append("| vertex accuracy | " + " | ".join(acc + ["", "", ""]) + " |")
+    pairs = ["| ground truth | predicted as | vertices | share of the class |", "|---|---|---|---|"]
+    pairs += [f"| {p['truth']} | {p['predicted']} | {p['vertices']:,} | {100 * (p['share_of_truth'] or 0):.1f} % |"
+              for p in report["confusion_pairs"]]  # fmt: skip
+    runs = ["| training | time (min) | steps | best val mIoU |", "|---|---|---|---|"]
+    for name, r in report["trainings"].items():
+        runs.append(f"| {name} | {r['minutes']:.1f} | {r['steps']} | {100 * r['best_val_miou']:.1f} |")
+    return "\n".join([
+        f"# Demo weights: held-out test rooms ({report['test_rooms']} generated v{report['generator_version']} rooms)",
+        "", "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1).", "", *lines,
+        "", "## The confusions that cost the joint network most", "", *pairs,
+        "", "## Trainings", "", *runs, "", "![val mIoU against training time](curves.png)", "",
+    ])  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("work", type=Path)
+    parser.add_argument("--into", type=Path, help="output folder [WORK/test]")
+    args = parser.parse_args(argv)
+    work, into = args.work, args.into or args.work / "test"
+    into.mkdir(parents=True, exist_ok=True)
+    from jpseg.synth.dataset import GENERATOR_VERSION
+
+    rows = {name: score(work, folder) for name, (folder, _) in ROWS.items()}
+    joint_confusion = np.array(rows["joint"]["confusion_matrix"]["rows_gt_cols_pred"])
+    trainings = {}
+    for name, run in RUNS.items():
+        s, points = summary(work / run), curve(work / run)
+        trainings[name] = {"minutes": (points[-1][0] if points else 0) / 60, "steps": s.get("steps"),
+                           "best_val_miou": max((m for _, m in points), default=float("nan"))}  # fmt: skip
+    report = {
+        "generator_version": GENERATOR_VERSION,
+        "test_rooms": rows["joint"]["scenes"],
+        "rows": {n: {k: v for k, v in r.items() if k != "confusion_matrix"} for n, r in rows.items()},
+        "confusion_pairs": costly_pairs(joint_confusion),
+        "trainings": trainings,
+    }
+    (into / "report.json").write_text(json.dumps(report, indent=1) + "\n")
+    (into / "report.md").write_text(markdown(report))
+    plot(work, into / "curves.png")
+    for name, r in rows.items():
+        print(
+            f"{name}: test mIoU {100 * r['mean_iou']:.1f} %, vertex accuracy {100 * r['vertex_accuracy']:.1f} %"
+        )
+    print(f"wrote {into / 'report.md'}, report.json, curves.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
