@@ -6,7 +6,9 @@ Scores the recipe's three predictions of the held-out test rooms with ``jpseg ev
 network, the 2D network alone from ``backproject --labels``, the xyz-only PointNet++ baseline),
 and writes into DIR: ``report.json`` (every score, the costliest confusion pairs, training times),
 ``report.md`` (the tables, beside the paper's ScanNet val numbers) and ``curves.png`` (val mIoU
-against training time for every training of the recipe; needs matplotlib, the ``experiments`` extra).
+against training time for every training of the recipe; needs matplotlib, the ``experiments`` extra);
+and into ``WORK_DIR/ship/`` the two files to bundle: the image network as trained, and the joint
+network with these test scores added to its metadata (``training.test``; tensors unchanged).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -127,6 +130,29 @@ def markdown(report: dict) -> str:
     ])  # fmt: skip
 
 
+def ship(work: Path, report: dict) -> Path:
+    """``WORK/ship/``: the image weights as trained, the joint weights with ``training.test``."""
+    from jpseg.weights import load_weights, save_weights
+
+    folder = work / "ship"
+    folder.mkdir(exist_ok=True)
+    shutil.copyfile(work / "image/run/best.safetensors", folder / "image_demo.safetensors")
+    state, meta = load_weights(work / "points/run/best.safetensors", "points")
+    rows = report["rows"]
+    test = {"scenes": rows["joint"]["scene_ids"], "generator_version": report["generator_version"],
+            **{key: {"miou": rows[name]["mean_iou"], "vertex_accuracy": rows[name]["vertex_accuracy"],
+                     "class_iou": {c["name"]: c["iou"] for c in rows[name]["classes"]}}
+               for key, name in (("joint", "joint"), ("image_only", "2D only"), ("xyz_only", "xyz only"))}}  # fmt: skip
+    save_weights(
+        folder / "points_demo.safetensors",
+        state,
+        "points",
+        meta["config"],
+        {**meta["training"], "test": test},
+    )
+    return folder
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("work", type=Path)
@@ -153,11 +179,12 @@ def main(argv: list[str] | None = None) -> int:
     (into / "report.json").write_text(json.dumps(report, indent=1) + "\n")
     (into / "report.md").write_text(markdown(report))
     plot(work, into / "curves.png")
+    shipped = ship(work, report)
     for name, r in rows.items():
         print(
             f"{name}: test mIoU {100 * r['mean_iou']:.1f} %, vertex accuracy {100 * r['vertex_accuracy']:.1f} %"
         )
-    print(f"wrote {into / 'report.md'}, report.json, curves.png")
+    print(f"wrote {into / 'report.md'}, report.json, curves.png; weights to bundle in {shipped}")
     return 0
 
 
