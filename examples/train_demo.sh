@@ -64,9 +64,9 @@ for split in train val test; do
 done
 step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --steps 2000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
-# the PointNet++ baseline (xyz only) on the same rooms, for the report (a shorter training)
+# the PointNet++ baseline (xyz only) on the same rooms and steps, for the report
 step points-train-xyz train "$PTS/run-xyz" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
-  --ablation xyz --steps 1200 --lr-schedule poly --val-split val --val-every 1200 --seed 0
+  --ablation xyz --steps 2000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
 # 3. The held-out test rooms, once: the joint network, the 2D network alone (from step 2's
 #    backproject --labels) and the xyz-only network; the report and the curves.
