@@ -63,10 +63,10 @@ def _parse_short_lines(data: bytes) -> np.ndarray | None:
         return None
     if len(raw) > 2 and (digit[2:] & digit[1:-1] & digit[:-2]).any():  # three digits in a row
         return None
-    value = raw - np.uint8(48)  # uint8 throughout: a line's value is at most 99
-    value[1:] += (
-        value[:-1] * np.uint8(10) * digit[:-1]
-    )  # at a line's last digit: plus ten times the one before
+    # uint8 throughout (a line's value is at most 99): at a line's last digit, that digit plus ten
+    # times the digit before it when the line has two
+    value = raw - np.uint8(48)
+    value[1:] += value[:-1] * np.uint8(10) * digit[:-1]
     last = np.empty_like(digit)
     last[:-1] = ~digit[1:]
     last[-1] = True
