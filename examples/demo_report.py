@@ -1,6 +1,6 @@
 """The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
 
-    python examples/demo_report.py WORK_DIR [--into DIR]      # default DIR: WORK_DIR/test
+    python examples/demo_report.py WORK_DIR [--into DIR] [--candidate NAME=RUN ...]   # DIR: WORK_DIR/test
 
 Scores the recipe's three predictions of the held-out test rooms with ``jpseg eval`` (the joint
 network, the 2D network alone from ``backproject --labels``, the xyz-only PointNet++ baseline),
@@ -76,14 +76,14 @@ def summary(run: Path) -> dict:
     return json.loads((run / "summary.json").read_text())
 
 
-def plot(work: Path, path: Path) -> None:
+def plot(work: Path, runs: dict[str, str], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    for name, run in RUNS.items():
+    for name, run in runs.items():
         points = curve(work / run)
         if points:
             ax.plot([t / 60 for t, _ in points], [100 * m for _, m in points], marker="o", label=name)
@@ -157,7 +157,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("work", type=Path)
     parser.add_argument("--into", type=Path, help="output folder [WORK/test]")
+    parser.add_argument("--candidate", action="append", default=[], metavar="NAME=RUN",
+                        help="another training (run folder under WORK) for the curves and the trainings table")  # fmt: skip
     args = parser.parse_args(argv)
+    runs = {**RUNS, **dict(c.split("=", 1) for c in args.candidate)}
     work, into = args.work, args.into or args.work / "test"
     into.mkdir(parents=True, exist_ok=True)
     from jpseg.synth.dataset import GENERATOR_VERSION
@@ -165,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = {name: score(work, folder) for name, (folder, _) in ROWS.items()}
     joint_confusion = np.array(rows["joint"]["confusion_matrix"]["rows_gt_cols_pred"])
     trainings = {}
-    for name, run in RUNS.items():
+    for name, run in runs.items():
         s, points = summary(work / run), curve(work / run)
         trainings[name] = {"minutes": (points[-1][0] if points else 0) / 60, "steps": s.get("steps"),
                            "best_val_miou": max((m for _, m in points), default=float("nan"))}  # fmt: skip
@@ -178,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     (into / "report.json").write_text(json.dumps(report, indent=1) + "\n")
     (into / "report.md").write_text(markdown(report))
-    plot(work, into / "curves.png")
+    plot(work, runs, into / "curves.png")
     shipped = ship(work, report)
     for name, r in rows.items():
         print(
