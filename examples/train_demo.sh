@@ -53,7 +53,7 @@ step image-train train "$IMG/run" image --data-root "$IMG/data" --out "$IMG/out"
 
 # 2. The joint point network on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30
 #    test rooms that nothing looks at before step 3. 40 views a room at 320x240 (what predict
-#    renders for these weights), the lite preset with all inputs, 2000 steps, poly learning rate.
+#    renders for these weights), the lite preset with all inputs, 3000 steps, poly learning rate.
 PTS=$WORK/points
 step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --quiet
 for split in train val test; do
@@ -63,7 +63,7 @@ for split in train val test; do
     --out "$PTS/out" --weights "$IMG/run/best.safetensors" --labels --quiet
 done
 step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
-  --ablation full --steps 2000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
+  --ablation full --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 # the PointNet++ baseline (xyz only) on the same rooms and steps, for the report
 step points-train-xyz train "$PTS/run-xyz" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation xyz --steps 2000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
