@@ -28,7 +28,7 @@ step() {
   touch "$WORK/steps/$name.done"
 }
 
-# train RUN_DIR ARGS...: a finished run is kept, an interrupted one resumes.
+# train RUN_DIR ARGS...: start the run, or resume it where it was interrupted.
 train() {
   local run=$1
   shift
@@ -74,7 +74,6 @@ step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS
   --weights "$PTS/run/best.safetensors" --image-weights "$IMG/run/best.safetensors" --quiet
 step test-predict-xyz jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-xyz" \
   --weights "$PTS/run-xyz/best.safetensors" --quiet
-mkdir -p "$WORK/test"
 step test-eval python "$HERE/demo_report.py" "$WORK"
 echo "weights: $IMG/run/best.safetensors -> jpseg/data/weights/image_demo.safetensors,"
 echo "         $PTS/run/best.safetensors -> jpseg/data/weights/points_demo.safetensors"
