@@ -5,8 +5,8 @@ Each measurement runs in its own subprocess (so each has its own peak memory) wi
 pointing at this tree (``new``) or at a git worktree of the base commit (``base``); new and base
 alternate, round after round, and the table gives the median of the rounds. Rows:
 
-- ``points``: the real training loop (``train_points`` on generated rooms with 256-d image
-  features, full ablation, batch 6, no validation), steps/s over the steps after the first, with
+- ``points``: the real training loop (``train_points`` on 3 generated rooms with the bundled 2D
+  network's features from 10 views at 160×120, full ablation, batch 6, no validation), steps/s over the steps after the first, with
   windows/s (= 6 × steps/s), GFLOP/s (3 × the forward FLOPs per step / step time) and the
   process's peak memory; then one manual step split into parts: sampling and data (cut + collate),
   point ops (FPS, ball query, 3-NN; new: the plan that the data thread prepares), forward (less
@@ -42,20 +42,11 @@ ROOMS = 3
 
 
 def _scenes(data: Path):
-    """Generated rooms (``jpseg synth``) with random float16 image features, and their refs."""
-    import numpy as np
-
-    from jpseg.io.layout import features_dir
+    """The generated rooms (``jpseg synth``) and the output root of their features."""
     from jpseg.io.scannet import scene_from_path
 
-    refs = [scene_from_path(p) for p in sorted(data.glob("scene*")) if p.is_dir()]
-    for i, ref in enumerate(refs):
-        path = features_dir(data.parent / "out", ref.id, "synthetic") / "features.npy"
-        if not path.is_file():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            n = ref.read_mesh().num_vertices
-            np.save(path, np.random.default_rng(i).standard_normal((n, 256)).astype(np.float16))
-    return refs, data.parent / "out"
+    folders = sorted(p for p in data.glob("scans/scene*") if p.is_dir())  # as `jpseg synth` writes them
+    return [scene_from_path(p) for p in folders], data.parent / "out"
 
 
 def _clock():
@@ -135,7 +126,10 @@ def child_points(args) -> dict:
             parts[k].append(v)
     out["parts"] = {k: v[-1] for k, v in parts.items()}
     t = time.perf_counter()
-    tp.evaluate_windows(model, scenes[:1], torch.device("cpu"), 0, 6, args.bf16)
+    if hasattr(tp, "validate"):
+        tp.validate(model, scenes[:1], torch.device("cpu"))
+    else:  # the base commit's name and arguments
+        tp.evaluate_windows(model, scenes[:1], torch.device("cpu"), 0, 6, args.bf16)
     out["parts"]["validation (1 scene)"] = time.perf_counter() - t
     return out
 
@@ -230,8 +224,25 @@ def _compare(args, tmp: Path, base: Path) -> None:
     print(f"torch {torch.__version__}, {args.threads} threads, {os.cpu_count()} cores; base {args.base}; "
           f"median of {args.rounds} rounds, new and base alternating")  # fmt: skip
     data = tmp / "data"
-    subprocess.run([sys.executable, "-m", "jpseg", "synth", str(data), "--scenes", str(ROOMS), "--seed", "0",
-                    "--val", "0", "--test", "0", "--quiet"], check=True, env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    env, out = {**os.environ, "PYTHONPATH": str(ROOT)}, str(tmp / "out")
+    for cmd in (
+        ["synth", data, "--scenes", ROOMS, "--seed", 0, "--val", 0, "--test", 0],
+        [
+            "render",
+            "--data-root",
+            data,
+            "--split",
+            "train",
+            "--out",
+            out,
+            "--view-size",
+            "160x120",
+            "--max-views",
+            10,
+        ],
+        ["backproject", "--data-root", data, "--split", "train", "--out", out],
+    ):  # bundled 2D weights
+        subprocess.run([sys.executable, "-m", "jpseg", *map(str, cmd), "--quiet"], check=True, env=env)
     common = ["--threads", str(args.threads), "--data", str(data)]
     jobs = []  # (label, tree, mode, extra)
     if "points" in args.only:
