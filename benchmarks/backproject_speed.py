@@ -1,8 +1,9 @@
-"""Back-projection speed: sparse accumulation vs the default network's forward pass and vs a direct
+"""Back-projection speed: the compiled accumulation vs the default network's forward pass and vs a direct
 dense implementation (upsample to full resolution, normalise, scatter-add per pixel).
 
 Targets (issue 5): per view, accumulation ≤ 25 % of the network's forward time and ≥ 10× faster
-than dense, with equal results (≤ 1e-5 after the final normalisation). Everything is measured
+than dense, with equal results (≤ 1e-5 after the final normalisation); (issue 12) within 2× of the
+memory-bound floor printed below. Everything is measured
 side by side in one run (this machine's CPU time is shared and noisy), so read the ratios.
 
     .venv/bin/python benchmarks/backproject_speed.py [--views 6] [--width 640 --height 480]
@@ -99,8 +100,8 @@ def main() -> None:
         memory_format=torch.channels_last
     )
     steal0 = time.time(), steal()
-    t_net, t_sparse, t_dense, t_cast, errors, seen = [], [], [], [], [], []
-    sparse_acc = VertexAccumulator(len(vertices), faces, 256, 20)
+    t_net, t_acc, t_dense, t_cast, errors, seen = [], [], [], [], [], []
+    acc = VertexAccumulator(len(vertices), faces, 256, 20)
     dense_sum = np.zeros((len(vertices), 256))
     with torch.inference_mode():
         model(image)  # warm-up
@@ -111,31 +112,31 @@ def main() -> None:
             t1 = time.perf_counter()
             feats, logits = model(image)
             t2 = time.perf_counter()
-            seen.append(sparse_acc.add(hits.triangle, hits.bary, feats[0], logits[0].softmax(0)))
+            seen.append(acc.add(hits.triangle, hits.bary, feats[0], logits[0].softmax(0)))
             t3 = time.perf_counter()
             dense_sum += dense_view_sums(hits.triangle, hits.bary, faces, feats[0], len(vertices))
             t4 = time.perf_counter()
             t_cast.append(t1 - t0)
             t_net.append(t2 - t1)
-            t_sparse.append(t3 - t2)
+            t_acc.append(t3 - t2)
             t_dense.append(t4 - t3)
-    sparse_f, _, counts = sparse_acc.result()
+    acc_f, _, counts = acc.result()
     dense_f = finish(dense_sum, np.zeros((len(vertices), 1)), counts)[0]
 
     def unit(x: np.ndarray) -> np.ndarray:
         return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-30)
 
-    errors = float(np.abs(unit(sparse_acc.features) - unit(dense_sum)).max())
+    errors = float(np.abs(unit(acc.features) - unit(dense_sum)).max())
     wall, st = time.time() - steal0[0], steal() - steal0[1]
     med = {k: float(np.median(v)) * 1000 for k, v in
-           {"cast": t_cast, "net": t_net, "sparse": t_sparse, "dense": t_dense}.items()}  # fmt: skip
+           {"cast": t_cast, "net": t_net, "acc": t_acc, "dense": t_dense}.items()}  # fmt: skip
     print(
         f"per view (median of {args.views}, ms): ray cast {med['cast']:.1f}, network forward "
-        f"{med['net']:.1f}, sparse accumulation {med['sparse']:.1f}, dense reference {med['dense']:.1f}"
+        f"{med['net']:.1f}, accumulation {med['acc']:.1f}, dense reference {med['dense']:.1f}"
     )
     print(
-        f"seen vertices: {int((counts > 0).sum())}; max |sparse - dense| after normalisation: {errors:.2e} "
-        f"(float16 outputs differ by {np.abs(sparse_f.astype(np.float32) - dense_f.astype(np.float32)).max():.1e})"
+        f"seen vertices: {int((counts > 0).sum())}; max |accumulated - dense| after normalisation: {errors:.2e} "
+        f"(float16 outputs differ by {np.abs(acc_f.astype(np.float32) - dense_f.astype(np.float32)).max():.1e})"
     )
     bandwidth = copy_bandwidth()
     seen_per_view = float(np.median(seen))
@@ -143,9 +144,9 @@ def main() -> None:
     floor_ms = floor_bytes(h, w, low, int(seen_per_view)) / bandwidth * 1000
     print(f"memory-bound floor: {floor_bytes(h, w, low, int(seen_per_view)) / 1e6:.1f} MB per view "
           f"({seen_per_view:.0f} vertices seen) at {bandwidth / 1e9:.1f} GB/s copy bandwidth = {floor_ms:.1f} ms")  # fmt: skip
-    print(f"ratio sparse / floor: {med['sparse'] / floor_ms:.2f} (target <= 2)")
-    print(f"ratio sparse / network forward: {med['sparse'] / med['net']:.3f} (target <= 0.25)")
-    print(f"ratio dense / sparse: {med['dense'] / med['sparse']:.1f}x (target >= 10x)")
+    print(f"ratio accumulation / floor: {med['acc'] / floor_ms:.2f} (target <= 2)")
+    print(f"ratio accumulation / network forward: {med['acc'] / med['net']:.3f} (target <= 0.25)")
+    print(f"ratio dense / accumulation: {med['dense'] / med['acc']:.1f}x (target >= 10x)")
     print(f"CPU steal during the run: {st / max(wall, 1e-9):.1f} ticks/s (100 = one whole core)")
 
 

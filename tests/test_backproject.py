@@ -16,10 +16,8 @@ from jpseg.errors import InputError
 from jpseg.image.accumulate import (
     VertexAccumulator,
     axis_taps,
+    cell_ranges,
     dense_view_sums,
-    gram_coefficients,
-    padded_features,
-    pixel_norms,
 )
 from jpseg.image.network import NetworkConfig, build_network
 from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
@@ -135,15 +133,12 @@ def test_sparse_map_equals_dense_reference(size: tuple[int, int, int, int]) -> N
     np.testing.assert_array_equal(acc.counts, touched.astype(np.int32))
 
 
-def test_pixel_norms_equal_norms_of_the_upsampled_map() -> None:
-    rng = np.random.default_rng(1)
-    feats = torch.from_numpy(rng.normal(size=(8, 5, 7)).astype(np.float32))
-    ty, tx = axis_taps(19, 5), axis_taps(27, 7)
-    cells = torch.from_numpy(np.repeat(ty.lo, 27) * 7 + np.tile(tx.lo, 19))
-    coef = gram_coefficients(torch.from_numpy(np.repeat(ty.frac, 27)), torch.from_numpy(np.tile(tx.frac, 19)))
-    norms = pixel_norms(padded_features(feats), cells, coef).numpy().reshape(19, 27)
-    up = F.interpolate(feats[None].double(), size=(19, 27), mode="bilinear", align_corners=False)[0]
-    np.testing.assert_allclose(norms, up.norm(dim=0).numpy(), rtol=1e-5)
+def test_cell_ranges_hold_the_pixels_that_read_each_cell() -> None:
+    # 10 pixels from 4 features (scale 0.4): sources -0.3→0 (clamped), 0.1, 0.5, 0.9, 1.3, 1.7, 2.1,
+    # 2.5, 2.9, 3.3 → floors 0 0 0 0 1 1 2 2 2 3 (the last clamped to the final feature)
+    np.testing.assert_array_equal(axis_taps(10, 4).lo, [0, 0, 0, 0, 1, 1, 2, 2, 2, 3])
+    np.testing.assert_array_equal(cell_ranges(10, 4), [0, 4, 6, 9, 10])
+    np.testing.assert_array_equal(cell_ranges(5, 5), [0, 1, 2, 3, 4, 5])
 
 
 def test_repeated_vertices_are_summed_not_overwritten() -> None:

@@ -8,24 +8,23 @@ unit-normalised. Vertices no pixel saw keep zeros, and a view count records how 
 vertex. Softmax class probabilities are accumulated the same way (without the per-pixel
 normalisation) and averaged, for the 2D-only "DeepLab" baseline.
 
-Speed: the full-resolution 256-channel map is never built. Bilinear upsampling and barycentric
-weights compose into one sparse linear map from low-resolution feature pixels to vertices
-(:func:`view_map`); the per-pixel L2 norm of the upsampled feature comes from dot products of
-neighbouring low-resolution features (:func:`pixel_norms`). Pixels of one triangle inside one
-bilinear cell are merged first, then the sparse matrix sums the remaining repeated
-(vertex, feature pixel) pairs, so a view costs one small sparse-dense product.
+Speed: the full-resolution 256-channel map is never built. One compiled pass (numba) walks the
+view cell by cell of the bilinear grid (the pixels that read the same four low-resolution
+features): a pixel's norm comes from the 10 dot products of its cell's four corners, every pixel's
+barycentric × bilinear weights are summed per vertex inside the cell, and each vertex the cell saw
+then gets one 4-term combination of the corners added to its row. A view costs one read of its
+hits and of the feature map, and one update of each (vertex, cell) pair.
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.sparse as sp
 import torch
 import torch.nn.functional as F
+from numba import njit
 
 #: The per-pixel normalisation divides by ``max(norm, NORM_EPS)`` (torch's ``F.normalize``).
 NORM_EPS = 1e-12
@@ -35,7 +34,7 @@ NORM_EPS = 1e-12
 class AxisTaps:
     """Bilinear upsampling along one axis, as ``F.interpolate(mode="bilinear", align_corners=False)``:
     output index ``i`` reads input ``lo[i]`` with weight ``1 - frac[i]`` and ``lo[i] + 1`` with
-    ``frac[i]``, indices into the input padded by one replicated sample at the end."""
+    ``frac[i]`` (at the last input, ``frac`` is 0)."""
 
     lo: np.ndarray
     frac: np.ndarray
@@ -53,151 +52,133 @@ def axis_taps(out_size: int, in_size: int) -> AxisTaps:
     return AxisTaps(lo, frac)
 
 
-def padded_features(features: torch.Tensor) -> torch.Tensor:
-    """(C, h, w) → channels-last (h + 1, w + 1, C) float32 with the last row and column replicated,
-    so every bilinear cell ``(y, x)`` reads its four corners at ``(y|y+1, x|x+1)`` without clamping,
-    and the rows of ``reshape(-1, C)`` are the columns' values of the sparse map."""
-    c, h, w = features.shape
-    padded = torch.empty(h + 1, w + 1, c, dtype=torch.float32)
-    padded[:h, :w] = features.permute(1, 2, 0)  # a plain copy when the network ran channels-last
-    padded[:h, w] = padded[:h, w - 1]
-    padded[h] = padded[h - 1]
-    return padded
+def _channels_last(values: torch.Tensor) -> np.ndarray:
+    """(C, h, w) → (h, w, C) float32 numpy; no copy when the network ran channels-last."""
+    return np.ascontiguousarray(values.detach().permute(1, 2, 0).float().numpy())
 
 
-def gram_coefficients(ly: torch.Tensor, lx: torch.Tensor) -> torch.Tensor:
-    """(P, 10) float32 weights of the 10 Gram terms of :func:`cell_gram` in a pixel's squared norm,
-    for bilinear fractions ``(ly, lx)``: the products ``a_j a_k`` of its corner weights."""
-    ly, lx = ly.double(), lx.double()
-    a00, a01, a10, a11 = (1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx
-    return torch.stack([a00 * a00, a01 * a01, a10 * a10, a11 * a11, 2 * a00 * a01, 2 * a10 * a11,
-                        2 * a00 * a10, 2 * a01 * a11, 2 * a00 * a11, 2 * a01 * a10], dim=1).float()  # fmt: skip
+@lru_cache(maxsize=16)
+def cell_ranges(out_size: int, in_size: int) -> np.ndarray:
+    """(in_size + 1,) start of each cell's output indices along one axis (the taps' ``lo`` is
+    non-decreasing, so a cell's pixels are one run): cell ``c`` is ``start[c]:start[c + 1]``."""
+    starts = np.searchsorted(axis_taps(out_size, in_size).lo, np.arange(in_size + 1)).astype(np.int64)
+    starts.setflags(write=False)
+    return starts
 
 
-def cell_gram(padded: torch.Tensor) -> torch.Tensor:
-    """(h·w, 10) dot products of each bilinear cell's corners 00, 01, 10, 11 (from channels-last
-    :func:`padded_features`): the four squared norms, then 00·01, 10·11, 00·10, 01·11, 00·11, 01·10.
-    Five products of shifted maps give all ten."""
-    p = padded
-    dot = torch.linalg.vecdot
-    sq = dot(p, p)  # (h+1, w+1)
-    right = dot(p[:, :-1], p[:, 1:])  # (h+1, w): ⟨F[y,x], F[y,x+1]⟩
-    down = dot(p[:-1], p[1:])  # (h, w+1): ⟨F[y,x], F[y+1,x]⟩
-    diag = dot(p[:-1, :-1], p[1:, 1:])  # ⟨F[y,x], F[y+1,x+1]⟩
-    anti = dot(p[:-1, 1:], p[1:, :-1])  # ⟨F[y,x+1], F[y+1,x]⟩
-    return torch.stack([
-        sq[:-1, :-1], sq[:-1, 1:], sq[1:, :-1], sq[1:, 1:],
-        right[:-1], right[1:], down[:, :-1], down[:, 1:], diag, anti,
-    ], dim=-1).reshape(-1, 10)  # fmt: skip
+@njit(cache=True, nogil=True, fastmath=True)
+def _corner_gram(a, b, d, e):
+    """The 10 dot products of a cell's corners 00, 01, 10, 11: the four squared norms, then
+    00·01, 10·11, 00·10, 01·11, 00·11, 01·10 (float32 partial sums, reassociated)."""
+    g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = g9 = np.float32(0.0)
+    for c in range(len(a)):
+        g0 += a[c] * a[c]
+        g1 += b[c] * b[c]
+        g2 += d[c] * d[c]
+        g3 += e[c] * e[c]
+        g4 += a[c] * b[c]
+        g5 += d[c] * e[c]
+        g6 += a[c] * d[c]
+        g7 += b[c] * e[c]
+        g8 += a[c] * e[c]
+        g9 += b[c] * d[c]
+    return g0, g1, g2, g3, g4, g5, g6, g7, g8, g9
 
 
-def pixel_norms(padded: torch.Tensor, cells: torch.Tensor, coefficients: torch.Tensor) -> torch.Tensor:
-    """L2 norms of the bilinearly upsampled features of pixels in cells ``cells``
-    (``y0·w + x0``) with :func:`gram_coefficients` ``coefficients``:
-    ``‖Σ a_j F_j‖² = Σ_j Σ_k a_j a_k ⟨F_j, F_k⟩``, so no full-resolution map is built."""
-    terms = cell_gram(padded)[cells]
-    return (terms * coefficients).sum(1).clamp_min(0.0).sqrt()
+@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"}, inline="always")
+def _combine(row, a, b, d, e, f00, f01, f10, f11) -> None:
+    """``row += a·f00 + b·f01 + d·f10 + e·f11`` (vectorised: the sum may be reassociated)."""
+    for c in range(len(row)):
+        row[c] += a * f00[c] + b * f01[c] + d * f10[c] + e * f11[c]
 
 
-@dataclass(frozen=True)
-class PixelGrid:
-    """What only the image and feature-map sizes decide, computed once per size pair: the pixels
-    ordered by bilinear cell (row-major inside a cell), and for each, in that order, its padded-grid
-    corner-00 index ``cell``, its cell index ``gram_cell``, its 4 bilinear corner weights and its
-    10 Gram coefficients."""
-
-    order: torch.Tensor
-    cell: torch.Tensor
-    gram_cell: torch.Tensor
-    corner: torch.Tensor
-    coefficients: torch.Tensor
+@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"})
+def _add_rows(out, rows, buffer) -> None:
+    """``out[rows[s]] += buffer[s]`` for every s (rows unique)."""
+    for s in range(len(rows)):
+        o, r = out[rows[s]], buffer[s]
+        for c in range(len(o)):
+            o[c] += r[c]
 
 
-@lru_cache(maxsize=4)
-def pixel_grid(height: int, width: int, low_h: int, low_w: int) -> PixelGrid:
-    ty, tx = axis_taps(height, low_h), axis_taps(width, low_w)
-    cell = (ty.lo[:, None] * (low_w + 1) + tx.lo[None, :]).ravel()
-    order = torch.from_numpy(np.argsort(cell, kind="stable"))
-    row, col = order // width, order % width
-    y0, x0 = torch.tensor(ty.lo)[row], torch.tensor(tx.lo)[col]  # (copies of the read-only cached taps)
-    ly, lx = torch.tensor(ty.frac)[row], torch.tensor(tx.frac)[col]
-    corner = torch.stack([(1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx], dim=1).float()
-    return PixelGrid(order, y0 * (low_w + 1) + x0, y0 * low_w + x0, corner, gram_coefficients(ly, lx))
-
-
-@dataclass
-class ViewMap:
-    """One view's sparse linear map from padded low-resolution feature pixels to the vertices it saw.
-
-    Row ``r`` belongs to vertex ``vertices[r]``; ``feature_weights`` carry the per-pixel
-    normalisation, ``prob_weights`` do not (same sparsity pattern, CSR ``indptr``/``indices``).
-    """
-
-    vertices: np.ndarray
-    indptr: np.ndarray
-    indices: np.ndarray
-    feature_weights: np.ndarray
-    prob_weights: np.ndarray
-    num_columns: int
-
-    def apply(self, values: torch.Tensor, weights: np.ndarray) -> torch.Tensor:
-        """``M @ values`` for channels-last padded ``values`` (h + 1, w + 1, C) → (rows, C)."""
-        dense = values.reshape(-1, values.shape[-1])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
-            matrix = torch.sparse_csr_tensor(
-                torch.from_numpy(self.indptr), torch.from_numpy(self.indices),
-                torch.from_numpy(weights), size=(len(self.vertices), self.num_columns),
-                check_invariants=False,
-            )  # fmt: skip
-            return matrix @ dense
-
-
-def view_map(triangle: np.ndarray, bary: np.ndarray, faces: torch.Tensor, low_shape: tuple[int, int],
-             padded: torch.Tensor | None, num_vertices: int) -> ViewMap:  # fmt: skip
-    """The sparse map of one view from ``triangle`` (H, W) hit faces (−1 miss), ``bary`` (H, W, 3)
-    and ``faces`` (F, 3) int64, to a feature map of ``low_shape``; ``padded`` is that map (see
-    :func:`padded_features`) whose per-pixel norms the feature weights divide by (``None``: ones)."""
-    height, width = triangle.shape
-    low_h, low_w = low_shape
-    num_columns = (low_h + 1) * (low_w + 1)
-    grid = pixel_grid(height, width, low_h, low_w)
-    tri = torch.from_numpy(triangle.reshape(-1))[grid.order]
-    keep = torch.nonzero(tri >= 0).ravel()
-    if len(keep) == 0:
-        empty = np.zeros(0, np.float32)
-        return ViewMap(np.zeros(0, np.int64), np.zeros(1, np.int32), np.zeros(0, np.int32), empty, empty,
-                       num_columns)  # fmt: skip
-    pix, tri, cell, corner = grid.order[keep], tri[keep], grid.cell[keep], grid.corner[keep]
-    b = torch.from_numpy(bary.reshape(-1, 3))[pix].float()
-    if padded is None:
-        scaled = b
-    else:
-        norms = pixel_norms(padded, grid.gram_cell[keep], grid.coefficients[keep])
-        scaled = b / norms.clamp_min(NORM_EPS)[:, None]
-    # per pixel: vertex k × corner j weights, with (feature) and without (probability) normalisation
-    weights = (torch.cat([scaled, b], dim=1)[:, :, None] * corner[:, None, :]).reshape(len(pix), 24)
-    # merge runs of pixels with the same (triangle, cell): same 3 vertices and 4 feature pixels
-    start = torch.ones(len(pix), dtype=torch.bool)
-    start[1:] = (tri[1:] != tri[:-1]) | (cell[1:] != cell[:-1])
-    first = torch.nonzero(start).ravel()
-    lengths = torch.diff(first, append=torch.tensor([len(pix)]))
-    summed = torch.segment_reduce(weights, "sum", lengths=lengths, axis=0).reshape(-1, 2, 12)
-    rows = faces[tri[first]].repeat_interleave(4, dim=1).reshape(-1)  # vertex k for corner j
-    cols = (cell[first][:, None] + torch.tensor([0, 1, low_w + 1, low_w + 2])).repeat(1, 3).reshape(-1)
-    # compact the rows to the vertices this view saw
-    seen = torch.zeros(num_vertices, dtype=torch.bool)
-    seen[rows] = True
-    vertices = torch.nonzero(seen).ravel()
-    local = torch.cumsum(seen, 0) - 1
-    # one CSR build sums both weight sets: features ride in the real part, probabilities in the imaginary
-    data = torch.complex(summed[:, 0].reshape(-1), summed[:, 1].reshape(-1)).numpy()
-    matrix = sp.csr_matrix((data, (local[rows].numpy(), cols.numpy())), shape=(len(vertices), num_columns))
-    return ViewMap(
-        vertices=vertices.numpy(), indptr=matrix.indptr, indices=matrix.indices.astype(matrix.indptr.dtype, copy=False),
-        feature_weights=np.ascontiguousarray(matrix.data.real), prob_weights=np.ascontiguousarray(matrix.data.imag),
-        num_columns=num_columns,
-    )  # fmt: skip
+@njit(cache=True, nogil=True)
+def _add_view(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_frac,
+              out_feats, out_probs, counts, mark, slot, vertices, feat_rows, prob_rows, view) -> int:  # fmt: skip
+    """Add one view's weighted features (per-pixel normalised) and probabilities (not normalised)
+    into ``out_feats`` / ``out_probs`` and count each vertex seen once. The sums are first made in
+    ``feat_rows`` / ``prob_rows``, one row per vertex in the order the view meets them (so the
+    rows a cell updates sit together), and added to the output once: ``mark[v] == view`` flags a
+    vertex seen, ``slot[v]`` is its row, ``vertices`` lists them. Returns the number seen."""
+    low_h, low_w = len(y_start) - 1, len(x_start) - 1
+    classes = probs.shape[2]
+    most = 3 * int(np.max(np.diff(y_start))) * int(np.max(np.diff(x_start)))
+    local = np.empty(most, np.int64)  # the cell's vertices' rows
+    weights = np.empty(8 * most)  # theirs: 4 corners' feature weights, then 4 probability weights
+    offsets = np.empty(3, np.int64)  # the current triangle's vertices' offsets into ``weights``
+    seen = 0
+    for cy in range(low_h):
+        for cx in range(low_w):
+            cy1, cx1 = min(cy + 1, low_h - 1), min(cx + 1, low_w - 1)  # (the far corner has weight 0 there)
+            f00, f01, f10, f11 = feats[cy, cx], feats[cy, cx1], feats[cy1, cx], feats[cy1, cx1]
+            n, last, gram = 0, -1, False
+            g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = g9 = 0.0
+            for i in range(y_start[cy], y_start[cy + 1]):
+                ly = y_frac[i]
+                for j in range(x_start[cx], x_start[cx + 1]):
+                    t = triangle[i, j]
+                    if t < 0:
+                        continue
+                    if not gram:  # the corners' dot products, once per cell that has a hit
+                        g0, g1, g2, g3, g4, g5, g6, g7, g8, g9 = _corner_gram(f00, f01, f10, f11)
+                        gram = True
+                    lx = x_frac[j]
+                    w0, w1, w2, w3 = (1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx
+                    sq = (w0 * w0 * g0 + w1 * w1 * g1 + w2 * w2 * g2 + w3 * w3 * g3
+                          + 2 * (w0 * w1 * g4 + w2 * w3 * g5 + w0 * w2 * g6 + w1 * w3 * g7 + w0 * w3 * g8 + w1 * w2 * g9))  # fmt: skip
+                    inv = 1.0 / max(np.sqrt(max(sq, 0.0)), NORM_EPS)
+                    if t != last:  # a new triangle in this cell: find (or add) its vertices' entries
+                        last = t
+                        for k in range(3):
+                            v = faces[t, k]
+                            if mark[v] != view:  # first seen in this view: a zeroed row of its own
+                                mark[v], slot[v], vertices[seen] = view, seen, v
+                                feat_rows[seen] = 0.0
+                                prob_rows[seen] = 0.0
+                                seen += 1
+                            r = slot[v]
+                            q = 0
+                            while q < n and local[q] != r:
+                                q += 1
+                            if q == n:
+                                local[n] = r
+                                for c in range(8 * n, 8 * n + 8):
+                                    weights[c] = 0.0
+                                n += 1
+                            offsets[k] = 8 * q
+                    for k in range(3):
+                        b, q = bary[i, j, k], offsets[k]
+                        bn = b * inv
+                        weights[q] += bn * w0
+                        weights[q + 1] += bn * w1
+                        weights[q + 2] += bn * w2
+                        weights[q + 3] += bn * w3
+                        weights[q + 4] += b * w0
+                        weights[q + 5] += b * w1
+                        weights[q + 6] += b * w2
+                        weights[q + 7] += b * w3
+            for q in range(n):
+                r, o = local[q], 8 * q
+                _combine(feat_rows[r], np.float32(weights[o]), np.float32(weights[o + 1]),
+                         np.float32(weights[o + 2]), np.float32(weights[o + 3]), f00, f01, f10, f11)  # fmt: skip
+                if classes:
+                    _combine(prob_rows[r], np.float32(weights[o + 4]), np.float32(weights[o + 5]),
+                             np.float32(weights[o + 6]), np.float32(weights[o + 7]),
+                             probs[cy, cx], probs[cy, cx1], probs[cy1, cx], probs[cy1, cx1])  # fmt: skip
+    _add_rows(out_feats, vertices[:seen], feat_rows)
+    _add_rows(out_probs, vertices[:seen], prob_rows)
+    for s in range(seen):
+        counts[vertices[s]] += 1
+    return seen
 
 
 class VertexAccumulator:
@@ -205,26 +186,33 @@ class VertexAccumulator:
 
     def __init__(self, num_vertices: int, faces: np.ndarray, feature_channels: int, num_classes: int):
         self.num_vertices = int(num_vertices)
-        self.faces = torch.from_numpy(np.asarray(faces, dtype=np.int64))
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
         self.features = np.zeros((self.num_vertices, feature_channels), dtype=np.float32)
         self.probs = np.zeros((self.num_vertices, num_classes), dtype=np.float32)
         self.counts = np.zeros(self.num_vertices, dtype=np.int32)
+        # the kernel's per-view scratch: last view that saw each vertex, its row, the vertices seen and
+        # their rows (np.empty: only the rows a view uses are ever touched)
+        n = self.num_vertices
+        self._view_buffers = (np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64),
+                              np.empty((n, feature_channels), np.float32), np.empty((n, num_classes), np.float32))  # fmt: skip
         self.views = 0
 
     def add(self, triangle: np.ndarray, bary: np.ndarray, features: torch.Tensor,
             probs: torch.Tensor | None = None) -> int:  # fmt: skip
         """Add one view: hits (H, W) and (H, W, 3), features (C, h, w), probabilities (K, h, w).
         Returns the number of vertices the view saw."""
-        feats = padded_features(features)
-        vmap = view_map(triangle, bary, self.faces, tuple(features.shape[1:]), feats, self.num_vertices)
-        index = vmap.vertices  # unique, so fancy-index += adds every row once (torch's index_add_ is slower)
-        if len(index):
-            self.features[index] += vmap.apply(feats, vmap.feature_weights).numpy()
-            if probs is not None:
-                self.probs[index] += vmap.apply(padded_features(probs), vmap.prob_weights).numpy()
-        self.counts[vmap.vertices] += 1
+        height, width = triangle.shape
+        low_h, low_w = features.shape[1:]
+        feats = _channels_last(features)
+        prob = _channels_last(probs) if probs is not None else np.zeros((low_h, low_w, 0), np.float32)
+        seen = _add_view(
+            triangle, np.ascontiguousarray(bary, dtype=np.float32), self.faces, feats, prob,
+            cell_ranges(height, low_h), axis_taps(height, low_h).frac,
+            cell_ranges(width, low_w), axis_taps(width, low_w).frac,
+            self.features, self.probs, self.counts, *self._view_buffers, self.views,
+        )  # fmt: skip
         self.views += 1
-        return len(vmap.vertices)
+        return int(seen)
 
     def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(features N×C float16 unit rows, probabilities N×K float16 rows summing to 1, counts);
