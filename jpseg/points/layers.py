@@ -58,7 +58,7 @@ def _fold(norm: nn.Module, linears: list[nn.Linear], biased: nn.Linear) -> nn.Mo
 class _GroupedFirstLayer(torch.autograd.Function):
     """``table[rows] + offsets @ weight_t`` in one buffer: ``table`` (R, C) rows gathered at ``rows``
     (B, M, K), plus the (B, M, K, 3) offsets' part accumulated in place. The offsets carry no
-    gradient; backward is the gather's row scatter (as ``embedding``'s) and ``offsetsᵀ @ grad``."""
+    gradient; backward is the gather's row scatter-add and ``offsetsᵀ @ grad``."""
 
     @staticmethod
     def forward(ctx, table: torch.Tensor, rows: torch.Tensor, offsets: torch.Tensor, weight_t: torch.Tensor):
@@ -73,8 +73,9 @@ class _GroupedFirstLayer(torch.autograd.Function):
         rows, offsets = ctx.saved_tensors
         grad = grad.contiguous()
         g_table = g_weight = None
-        if ctx.needs_input_grad[0]:
-            g_table = torch.ops.aten.embedding_dense_backward(grad, rows, ctx.num_rows, -1, False)
+        if ctx.needs_input_grad[0]:  # (index_add_ is several times faster than embedding's backward here)
+            flat = grad.view(-1, grad.shape[-1])
+            g_table = flat.new_zeros(ctx.num_rows, flat.shape[1]).index_add_(0, rows.reshape(-1), flat)
         if ctx.needs_input_grad[3]:
             g_weight = offsets.reshape(-1, 3).t() @ grad.view(-1, grad.shape[-1])
         return g_table, None, None, g_weight
