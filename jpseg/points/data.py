@@ -12,6 +12,7 @@ point with u ≤ r is replaced by the first drawn point and gets weight 0.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +42,7 @@ class SceneArrays:
     features: np.ndarray | None = None
     _centred: np.ndarray | None = field(default=None, repr=False, compare=False)
     _xy_tree: object = field(default=None, repr=False, compare=False)
+    _features_t: torch.Tensor | None = field(default=None, repr=False, compare=False)
 
     def point_features(self, idx: np.ndarray, config: JointNetConfig, rotation: np.ndarray | None = None):
         """The network's per-point input (len(idx), C) float32: normals (turned by ``rotation``, a
@@ -49,9 +51,19 @@ class SceneArrays:
         if config.use_normals:
             normals = self.normals[idx]
             out[:, :3] = normals if rotation is None else normals @ rotation.T
-        if config.use_image_features:
-            out[:, 3 * config.use_normals :] = self.features[idx]
+        if config.use_image_features:  # torch's gather and float16 conversion: ~2.5x numpy's
+            torch.from_numpy(out[:, 3 * config.use_normals :]).copy_(
+                self.features_tensor().index_select(0, torch.from_numpy(np.asarray(idx, np.int64)))
+            )
         return out
+
+    def features_tensor(self) -> torch.Tensor:
+        """:attr:`features` as a tensor sharing its memory (kept; never written)."""
+        if self._features_t is None:
+            with warnings.catch_warnings():  # a read-only memory map: torch warns that it is not writable
+                warnings.simplefilter("ignore", UserWarning)
+                self._features_t = torch.from_numpy(self.features)
+        return self._features_t
 
     def xy_tree(self):
         """A KD-tree of :meth:`centred`'s xy (kept)."""

@@ -5,8 +5,8 @@ Every op is batched: points are ``(B, N, 3)`` float tensors, indices ``int64``; 
 gather and interpolation also take a source of batch 1 shared by every target cloud. Each op has two
 paths with the same results:
 
-- ``native`` (CPU tensors): compiled libraries that do not bind to a torch version: ``fpsample``
-  (bucket / KD-line FPS) and scipy's ``cKDTree``;
+- ``native`` (CPU tensors): compiled code that does not bind to a torch version: ``fpsample``
+  (bucket / KD-line FPS), scipy's ``cKDTree`` (k-NN) and a grid ball query compiled by numba;
 - ``torch`` (any device, used on CUDA): dense distance computations in plain torch, chunked to
   bound memory.
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from numba import njit
 
 #: Tree height of fpsample's bucket FPS (the fastest setting measured on this machine).
 FPS_TREE_HEIGHT = 5
@@ -182,28 +183,86 @@ def _pad_first(idx: torch.Tensor, n: int) -> torch.Tensor:
 
 
 def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, nsample: int) -> torch.Tensor:
-    """All (centre, point) pairs within the radius from two KD-trees (scipy's sparse distance
-    matrix, no Python per pair), the shared float32 test, then the lowest ``nsample`` point indices
-    of each centre by one sort of the pair keys."""
-    from scipy.spatial import cKDTree
-
+    """:func:`_ball_grid` (compiled) on each cloud: the shared float32 test on the points of the
+    27 grid cells around each centre, the lowest ``nsample`` indices kept."""
     b, n, _ = xyz.shape
-    m = centres.shape[1]
-    pts, ctr = _np32(xyz), _np32(centres)
-    r2 = np.float32(radius * radius)
-    # a slightly larger bound so rounding in the tree never drops a pair the float32 test keeps
-    bound = radius * (1 + 1e-5) + 1e-7
-    out = np.full((b, m, nsample), n, np.int64)
+    out = np.empty((b, centres.shape[1], nsample), np.int64)
+    # a cell a little wider than the radius, so that rounding never puts a pair the float32 test
+    # keeps two cells apart
+    _ball_grid(_np32(xyz), _np32(centres), np.float32(radius * radius), radius * (1 + 1e-5) + 1e-7, out)
+    return torch.from_numpy(out).to(xyz.device)
+
+
+@njit(cache=True, nogil=True)
+def _ball_grid(pts, ctr, r2, reach, out) -> None:
+    """Ball query of every cloud: points bucketed into a grid of cells at least ``reach`` wide
+    (counting sort: ascending indices within a cell), candidates from the 3×3×3 cells around each
+    centre, kept when ``dx*dx + dy*dy + dz*dz < r2`` in float32, the lowest ``nsample`` in
+    ascending order padded by the first (0 when none)."""
+    b, n = pts.shape[0], pts.shape[1]
+    m, nsample = ctr.shape[1], out.shape[2]
+    found = np.empty(n, np.int64)
     for i in range(b):
-        pairs = cKDTree(ctr[i]).sparse_distance_matrix(cKDTree(pts[i]), bound, output_type="ndarray")
-        ci, pj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-        keep = _sq_dist_np(ctr[i][ci], pts[i][pj]) < r2
-        key = np.sort(ci[keep] * n + pj[keep])
-        ci, pj = key // n, key % n
-        rank = np.arange(len(key)) - np.searchsorted(ci, np.arange(m))[ci]
-        first = rank < nsample
-        out[i, ci[first], rank[first]] = pj[first]
-    return _pad_first(torch.from_numpy(out), n).to(xyz.device)
+        p = pts[i]
+        lo = np.empty(3)
+        hi = np.empty(3)
+        for a in range(3):
+            lo[a], hi[a] = p[:, a].min(), p[:, a].max()
+        # cells at least ``reach`` wide, and not many more than there are points
+        volume = max((hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]), 1e-30)
+        size = max(reach, (volume / max(n, 1)) ** (1.0 / 3.0))
+        dims = np.empty(3, np.int64)
+        for a in range(3):
+            dims[a] = min(int((hi[a] - lo[a]) / size) + 1, 1 << 20)
+        while dims[0] * dims[1] * dims[2] > 8 * n + 64:  # flat clouds: coarser cells
+            size *= 2.0
+            for a in range(3):
+                dims[a] = int((hi[a] - lo[a]) / size) + 1
+        cell = np.empty(n, np.int64)
+        for j in range(n):
+            cx = min(int((p[j, 0] - lo[0]) / size), dims[0] - 1)
+            cy = min(int((p[j, 1] - lo[1]) / size), dims[1] - 1)
+            cz = min(int((p[j, 2] - lo[2]) / size), dims[2] - 1)
+            cell[j] = (cx * dims[1] + cy) * dims[2] + cz
+        start = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
+        for j in range(n):
+            start[cell[j] + 1] += 1
+        for c in range(1, len(start)):
+            start[c] += start[c - 1]
+        fill = start[:-1].copy()
+        order = np.empty(n, np.int64)
+        for j in range(n):
+            order[fill[cell[j]]] = j
+            fill[cell[j]] += 1
+        for c in range(m):
+            q0, q1, q2 = ctr[i, c, 0], ctr[i, c, 1], ctr[i, c, 2]
+            k = 0
+            # the centre's cell (clamped first: a centre far outside the cloud still converts)
+            g0 = int(min(max(np.floor((q0 - lo[0]) / size), -2.0), dims[0] + 1.0))
+            g1 = int(min(max(np.floor((q1 - lo[1]) / size), -2.0), dims[1] + 1.0))
+            g2 = int(min(max(np.floor((q2 - lo[2]) / size), -2.0), dims[2] + 1.0))
+            for x in range(max(g0 - 1, 0), min(g0 + 1, dims[0] - 1) + 1):
+                for y in range(max(g1 - 1, 0), min(g1 + 1, dims[1] - 1) + 1):
+                    for z in range(max(g2 - 1, 0), min(g2 + 1, dims[2] - 1) + 1):
+                        cid = (x * dims[1] + y) * dims[2] + z
+                        for t in range(start[cid], start[cid + 1]):
+                            j = order[t]
+                            dx, dy, dz = q0 - p[j, 0], q1 - p[j, 1], q2 - p[j, 2]
+                            if dx * dx + dy * dy + dz * dz < r2:
+                                found[k] = j
+                                k += 1
+            if k > 64:
+                found[:k] = np.sort(found[:k])
+            else:  # insertion sort (each cell's run is ascending already)
+                for u in range(1, k):
+                    v, w = found[u], u - 1
+                    while w >= 0 and found[w] > v:
+                        found[w + 1] = found[w]
+                        w -= 1
+                    found[w + 1] = v
+            first = found[0] if k else 0
+            for u in range(nsample):
+                out[i, c, u] = found[u] if u < k else first
 
 
 # --------------------------------------------------------------------------- k nearest neighbours
