@@ -1,9 +1,9 @@
 """jpseg eval against a straightforward per-vertex Python loop of the same rules, on the same files.
 
-    python benchmarks/eval_speed.py [--scenes 312] [--vertices 150000] [--loop-scenes 4]
+    python benchmarks/eval_speed.py [--scenes 312] [--vertices 150000] [--loop-scenes 4] [--cli-runs 3]
 
 Writes random ground truth / predictions (benchmark .txt files) to a temporary folder, times
-``jpseg eval PRED --gt GT`` (the real command, in a subprocess) on all scenes, times the library
+``jpseg eval PRED --gt GT`` (the real command, in a subprocess; median of ``--cli-runs``) on all scenes, times the library
 and the Python loop on the first ``--loop-scenes`` scenes, checks that both give identical counts,
 and prints the per-vertex speed ratio.
 """
@@ -46,6 +46,7 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=312)
     ap.add_argument("--vertices", type=int, default=150_000)
     ap.add_argument("--loop-scenes", type=int, default=4)
+    ap.add_argument("--cli-runs", type=int, default=3, help="CLI runs (the median is used)")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     ids = np.array([0, 22, 40, *VALID_CLASS_IDS])
@@ -61,11 +62,15 @@ def main() -> None:
         total = sum(len(p.read_bytes().splitlines()) for p in gt_dir.glob("*.txt"))
         print(f"wrote {args.scenes} scenes, {total:,} vertices, in {time.perf_counter() - t:.1f} s")
 
-        t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "jpseg", "eval", str(pred_dir), "--gt", str(gt_dir), "--quiet"],
-                       check=True)  # fmt: skip
-        cli_s = time.perf_counter() - t
-        print(f"jpseg eval (CLI, all scenes): {cli_s:.2f} s = {total / cli_s / 1e6:.1f} M vertices/s")
+        runs = []
+        for _ in range(args.cli_runs):
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "jpseg", "eval", str(pred_dir), "--gt", str(gt_dir), "--quiet"],
+                           check=True)  # fmt: skip
+            runs.append(time.perf_counter() - t)
+        cli_s = float(np.median(runs))
+        print(f"jpseg eval (CLI, all scenes; median of {', '.join(f'{r:.2f}' for r in runs)} s): {cli_s:.2f} s "
+              f"= {total / cli_s / 1e6:.1f} M vertices/s")  # fmt: skip
 
         names = sorted(p.name for p in pred_dir.glob("*.txt") if p.name.startswith("scene"))[
             : args.loop_scenes

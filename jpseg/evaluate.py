@@ -14,7 +14,9 @@ mIoU is the left-to-right float64 sum of the defined IoUs in benchmark order div
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +35,7 @@ _GT_ROW = (np.where(is_valid_id(_IDS_OR_EDGES), _IDS_OR_EDGES, SIZE) * SIZE).ast
 _PRED_COLUMN = np.where(is_valid_id(_IDS_OR_EDGES), _IDS_OR_EDGES, UNKNOWN_ID).astype(np.intp)
 RESULT_FILE = "semantic_label_evaluation.txt"
 _IDS = np.array(VALID_CLASS_IDS)
+_PAIR = 100  # ids below this are counted as (gt, pred) pairs directly
 
 
 def confusion_matrix(gt: np.ndarray, pred: np.ndarray) -> np.ndarray:
@@ -40,10 +43,20 @@ def confusion_matrix(gt: np.ndarray, pred: np.ndarray) -> np.ndarray:
     gt, pred = np.asarray(gt), np.asarray(pred)
     if gt.shape != pred.shape:
         raise ValueError(f"{pred.size} predictions for {gt.size} vertices")
-    # lookup tables over ids clipped to -1..SIZE: ground truth outside the classes goes to an extra
-    # row SIZE that is dropped, a prediction outside them counts as UNKNOWN_ID
+    if gt.size and min(gt.min(), pred.min()) >= 0 and max(gt.max(), pred.max()) < _PAIR:
+        # ids below 100 (every label file's): count the (gt, pred) pairs, then keep the valid
+        # ground-truth rows and fold the columns outside the classes into UNKNOWN_ID
+        pairs = np.bincount((gt.astype(np.intp) * _PAIR + pred).ravel(), minlength=_PAIR * _PAIR)
+        pairs = pairs.reshape(_PAIR, _PAIR)
+        out = np.zeros((SIZE, SIZE), np.uint64)
+        rows = pairs[_IDS]
+        out[_IDS[:, None], _IDS] = rows[:, _IDS]
+        out[_IDS, UNKNOWN_ID] = rows.sum(1) - rows[:, _IDS].sum(1)
+        return out
+    # otherwise lookup tables over ids clipped to -1..SIZE: ground truth outside the classes goes
+    # to an extra row SIZE that is dropped, a prediction outside them counts as UNKNOWN_ID
     index = _GT_ROW[np.clip(gt, -1, SIZE) + 1] + _PRED_COLUMN[np.clip(pred, -1, SIZE) + 1]
-    counts = np.bincount(index, minlength=(SIZE + 1) * SIZE)
+    counts = np.bincount(index.ravel(), minlength=(SIZE + 1) * SIZE)
     return counts[: SIZE * SIZE].astype(np.uint64).reshape(SIZE, SIZE)
 
 
@@ -205,14 +218,24 @@ def evaluate(
 ) -> Evaluation:
     """Score (scene id, prediction file, ground-truth loader) triples; the counts are exact integers."""
     confusion = np.zeros((SIZE, SIZE), np.uint64)
-    scenes = []
-    with reporter.task("evaluating", total) as advance:
-        for scene_id, pred_path, load_gt in pairs:
-            gt = load_gt()
-            pred = read_prediction(pred_path, gt.size)
-            confusion += confusion_matrix(gt, pred)
-            scenes.append(scene_id)
-            advance()
+    pairs = list(pairs)
+    scenes = [scene_id for scene_id, _, _ in pairs]
+
+    def count(pair: tuple[str, Path, Callable[[], np.ndarray]]) -> np.ndarray:
+        _, pred_path, load_gt = pair
+        gt = load_gt()
+        return confusion_matrix(gt, read_prediction(pred_path, gt.size))
+
+    # scenes in parallel (reading, parsing and counting release the GIL), summed in order; the
+    # first bad file in order raises, and the scenes not yet started are dropped
+    pool = ThreadPoolExecutor(min(4, os.cpu_count() or 1))
+    try:
+        with reporter.task("evaluating", total) as advance:
+            for matrix in pool.map(count, pairs):
+                confusion += matrix
+                advance()
+    finally:
+        pool.shutdown(cancel_futures=True)
     if not scenes:
         raise InputError("no scenes to evaluate")
     return Evaluation(confusion, scenes)

@@ -51,11 +51,21 @@ def test_ground_truth_against_itself_is_one():
     assert result.miou == 1.0
 
 
-def test_confusion_counts_match_per_class_masks():
+@pytest.mark.parametrize(
+    "low, high, dtype",
+    [(-2, 45, np.int64), (0, 45, np.int64), (0, 45, np.uint8), (0, 100, np.uint8), (0, 130, np.int32)],
+)  # ids below 100 take the pair-count path, others the lookup tables
+def test_confusion_counts_match_per_class_masks(low, high, dtype):
     rng = np.random.default_rng(1)
-    gt = rng.integers(-2, 45, 20000)
-    pred = rng.integers(-2, 45, 20000)
+    gt = rng.integers(low, high, 20000).astype(dtype)
+    pred = rng.integers(low, high, 20000).astype(dtype)
     valid = np.isin(gt, VALID_CLASS_IDS)
+    matrix = confusion_matrix(gt, pred)
+    for c in VALID_CLASS_IDS:  # every cell of a valid row, by a mask
+        for p in VALID_CLASS_IDS:
+            assert matrix[c, p] == np.sum((gt == c) & (pred == p))
+        assert matrix[c, 40] == np.sum((gt == c) & ~np.isin(pred, VALID_CLASS_IDS))
+    assert matrix.sum() == valid.sum()
     for s in class_scores(confusion_matrix(gt, pred)):
         c = s.nyu40_id
         assert s.tp == np.sum(valid & (gt == c) & (pred == c))

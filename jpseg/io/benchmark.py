@@ -15,7 +15,6 @@ from jpseg.io.mesh import write_labelled_ply
 _ALLOWED = np.zeros(256, dtype=bool)
 _ALLOWED[list(b"0123456789+- \t\n")] = True
 _ALLOWED_BYTES = bytes(np.flatnonzero(_ALLOWED).tolist())
-_DIGITS_NL = b"0123456789\n"
 
 
 def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
@@ -23,18 +22,18 @@ def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
     ``splitlines``): surrounding blanks, signs and leading zeros are accepted; empty lines, floats and
     other text are errors. Vectorised; returns int64.
 
-    The checks run as C-speed byte scans (``translate``, ``in``, ``count``), one parse of all
-    numbers follows; only an error's line number is searched for by numpy."""
+    The usual file (lines of one or two digits) is parsed by numpy byte arithmetic; other files are
+    checked by C-speed byte scans (``translate``, ``in``, ``count``) and parsed in one call; only an
+    error's line number is searched for."""
     if b"\r" in data:
         data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     if data.endswith(b"\n"):
         data = data[:-1]
     if not data:
         raise InputError("label file is empty", path)
-    if not data.translate(None, _DIGITS_NL):  # the usual file: digits and line ends only
-        values = _parse_short_lines(data)
-        if values is not None:
-            return values
+    values = _parse_short_lines(data)  # the usual file
+    if values is not None:
+        return values
     if data.translate(None, _ALLOWED_BYTES):  # something is left: a byte no integer line holds
         raw = np.frombuffer(data, dtype=np.uint8)
         bad = int(np.flatnonzero(~_ALLOWED[raw])[0])
@@ -55,17 +54,20 @@ def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
 
 
 def _parse_short_lines(data: bytes) -> np.ndarray | None:
-    """Digits-and-newlines ``data`` whose lines are all one or two digits long (every nyu40 id) as
-    int64, by byte arithmetic; None when a line is empty or longer (the general parser decides)."""
+    """``data`` of digits and newlines whose lines are all one or two digits long (every nyu40 id)
+    as int64, by byte arithmetic; None when another byte, an empty line or a longer one is found
+    (the general parser then decides)."""
     raw = np.frombuffer(data, dtype=np.uint8)
     digit = raw != 10
+    value = raw - np.uint8(48)
+    if ((value > 9) & digit).any():  # a byte that is neither a digit nor a newline
+        return None
     if not (digit[0] and digit[-1]) or (~digit[1:] & ~digit[:-1]).any():  # an empty line
         return None
     if len(raw) > 2 and (digit[2:] & digit[1:-1] & digit[:-2]).any():  # three digits in a row
         return None
     # uint8 throughout (a line's value is at most 99): at a line's last digit, that digit plus ten
     # times the digit before it when the line has two
-    value = raw - np.uint8(48)
     value[1:] += value[:-1] * np.uint8(10) * digit[:-1]
     last = np.empty_like(digit)
     last[:-1] = ~digit[1:]
