@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import cv2
 import numpy as np
-import scipy.sparse
+from numba import njit
 
 from jpseg.io.atomic import write_bytes
 from jpseg.render.options import SHADINGS
@@ -32,9 +31,9 @@ class Shader:
     ``smooth`` interpolates vertex colours with the barycentric weights; ``flat`` gives each face
     the integer mean of its vertex colours (the reference renderer). A mesh without colours is grey,
     lit by a light at the camera. The label of a pixel is the nyu40 id of the hit face's vertex
-    with the largest weight (ties to the lower corner). Per-mesh tables are built once; per view,
-    colours are one sparse (pixels x vertices) product and labels one gather per pixel, plus the
-    weight comparison on the few pixels whose face straddles a label border.
+    with the largest weight (ties to the lower corner). Per-mesh tables are built once; per view, a
+    coloured smooth mesh takes one compiled pass over the pixels (colour, label, depth), the others
+    a few gathers.
     """
 
     def __init__(self, faces: np.ndarray, colors: np.ndarray | None, labels: np.ndarray | None = None,
@@ -70,15 +69,17 @@ class Shader:
         shape = hits.triangle.shape
         tri = hits.triangle.ravel()
         w = hits.bary.reshape(-1, 3)
-        if self.colors is not None:
-            # Interpolation as a sparse (pixels x vertices) matrix with the 3 weights per row.
-            corners = np.take(self.faces, tri, axis=0, mode="wrap").ravel()
-            weights = scipy.sparse.csr_array((w.ravel(), corners, _row_starts(len(tri))),
-                                             shape=(len(tri), len(self.colors)), copy=False)  # fmt: skip
-            mixed = weights @ self.colors
-            mixed += 0.5
-            color = np.minimum(mixed, 255.0, out=mixed).astype(np.uint8)
-        elif self.face_colors is not None:
+        if self.colors is not None:  # the usual mesh: colour, label and depth in one compiled pass
+            n = len(tri)
+            color, label, depth = np.empty((n, 3), np.uint8), np.empty(n, np.uint8), np.empty(n, np.uint16)
+            labelled = self.face_labels is not None
+            _shade_smooth(tri, np.ascontiguousarray(w, np.float32), self.faces, self.colors,
+                          self.face_labels if labelled else _NO_LABELS, self.corner_labels if labelled else _NO_LABELS,
+                          np.ascontiguousarray(hits.depth, np.float32).ravel(), color, label, depth)  # fmt: skip
+            return ViewImages(
+                color.reshape(*shape, 3), depth.reshape(shape), label.reshape(shape) if labelled else None
+            )
+        if self.face_colors is not None:
             color = np.take(self.face_colors, tri, axis=0, mode="wrap")
         else:
             if directions is None:
@@ -95,12 +96,34 @@ class Shader:
         return ViewImages(color.reshape(*shape, 3), depth_mm(hits.depth), label)
 
 
-@lru_cache(maxsize=4)
-def _row_starts(rows: int) -> np.ndarray:
-    """CSR row pointer of a matrix with 3 entries per row."""
-    starts = np.arange(0, 3 * rows + 1, 3, dtype=np.int32 if 3 * rows < 2**31 else np.int64)
-    starts.setflags(write=False)
-    return starts
+_NO_LABELS = np.zeros(1, np.uint8)
+
+
+@njit(cache=True, nogil=True)
+def _shade_smooth(tri, w, faces, colors, face_labels, corner_labels, depth, color, label, depth_out) -> None:
+    """Per pixel: the weights' float32 sum of the corner colours (+ 0.5, capped at 255, truncated),
+    the face's label (the largest weight's corner where the corners differ; ``face_labels`` of one
+    entry: no labels) and the depth in millimetres as :func:`depth_mm`; misses are 0."""
+    labelled = len(face_labels) > 1
+    for i in range(len(tri)):
+        t = tri[i]
+        d = depth[i] * np.float32(1000.0)
+        depth_out[i] = np.uint16(min(d + np.float32(0.5), np.float32(65535.0))) if np.isfinite(d) else 0
+        if t < 0:
+            color[i, 0] = color[i, 1] = color[i, 2] = 0
+            label[i] = 0
+            continue
+        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+        w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
+        for ch in range(3):
+            v = w0 * colors[a, ch] + w1 * colors[b, ch] + w2 * colors[c, ch] + np.float32(0.5)
+            color[i, ch] = np.uint8(min(v, np.float32(255.0)))
+        if labelled:
+            f = face_labels[t]
+            if f == MIXED:  # the corner of the largest weight (ties: the first)
+                k = 0 if w0 >= w1 and w0 >= w2 else (1 if w1 >= w2 else 2)
+                f = corner_labels[3 * t + k]
+            label[i] = f
 
 
 def headlight(normals: np.ndarray, directions: np.ndarray, base: np.ndarray | int) -> np.ndarray:

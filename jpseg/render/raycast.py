@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 import open3d.core as o3c
+from numba import njit
 
 from jpseg.errors import InputError
 
@@ -108,13 +109,9 @@ class RayCaster:
         shape = rays.shape[:-1]
         result = self._scene.cast_rays(o3c.Tensor.from_numpy(rays.reshape(-1, 6)), nthreads=self.nthreads)
         # A miss has primitive id INVALID_ID (2**32 - 1, i.e. -1 as int32), uv 0, normal 0, t inf.
-        triangle = result["primitive_ids"].numpy().view(np.int32).astype(np.int64)
-        uv = result["primitive_uvs"].numpy()
-        bary = np.empty((len(triangle), 3), dtype=np.float32)
-        np.subtract(triangle >= 0, uv[:, 0], out=bary[:, 0])
-        bary[:, 0] -= uv[:, 1]
-        bary[:, 1] = uv[:, 0]
-        bary[:, 2] = uv[:, 1]
+        ids = result["primitive_ids"].numpy().view(np.int32)
+        triangle, bary = np.empty(len(ids), np.int64), np.empty((len(ids), 3), np.float32)
+        _triangles_and_weights(ids, result["primitive_uvs"].numpy(), triangle, bary)
         return Hits(
             triangle=triangle.reshape(shape),
             bary=bary.reshape(*shape, 3),
@@ -133,3 +130,15 @@ class RayCaster:
         points = np.einsum("...k,...kc->...c", hits.bary, corners)
         points[~hits.hit] = np.nan
         return points
+
+
+@njit(cache=True, nogil=True)
+def _triangles_and_weights(ids, uv, triangle, bary) -> None:
+    """open3d's hits as ``Hits`` wants them: int64 face ids (-1 on a miss) and the weights
+    ``(1 - u - v, u, v)`` of the face's three corners in float32 (0 on a miss), in one pass."""
+    for i in range(len(ids)):
+        triangle[i] = ids[i]
+        u, v = uv[i, 0], uv[i, 1]
+        bary[i, 0] = (np.float32(1.0 if ids[i] >= 0 else 0.0) - u) - v
+        bary[i, 1] = u
+        bary[i, 2] = v
