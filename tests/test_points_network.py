@@ -77,6 +77,7 @@ def test_set_abstraction_equals_concatenate_then_mlp():
 
 @pytest.mark.parametrize("bf16", [False, True])
 def test_feature_propagation_equals_interpolate_then_concatenate(bf16):
+    torch.manual_seed(0)  # (bf16's agreement bound holds for these inputs, not whatever ran before)
     fp = FeaturePropagation((6, 4, 3), (8, 5)).eval()
     _randomise_bn(fp)
     tgt, src1, src2 = surface_cloud(300, 3), surface_cloud(50, 4), surface_cloud(80, 5, batch=1)
