@@ -103,12 +103,15 @@ def _add_rows(out, rows, buffer) -> None:
 
 @njit(cache=True, nogil=True)
 def _add_view(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_frac,
-              out_feats, out_probs, counts, mark, slot, vertices, feat_rows, prob_rows, view) -> int:  # fmt: skip
+              out_feats, out_probs, counts, mark, slot, vertices, feat_rows, prob_rows, cell_of, entry, counter,
+              view) -> int:  # fmt: skip
     """Add one view's weighted features (per-pixel normalised) and probabilities (not normalised)
     into ``out_feats`` / ``out_probs`` and count each vertex seen once. The sums are first made in
     ``feat_rows`` / ``prob_rows``, one row per vertex in the order the view meets them (so the
     rows a cell updates sit together), and added to the output once: ``mark[v] == view`` flags a
-    vertex seen, ``slot[v]`` is its row, ``vertices`` lists them. Returns the number seen."""
+    vertex seen, ``slot[v]`` is its row, ``vertices`` lists them; inside a cell, ``cell_of[v]``
+    holds the stamp of the last cell that met it (``counter`` counts cells) and ``entry[v]`` its
+    entry there. Returns the number seen."""
     low_h, low_w = len(y_start) - 1, len(x_start) - 1
     classes = probs.shape[2]
     most = 3 * int(np.max(np.diff(y_start))) * int(np.max(np.diff(x_start)))
@@ -121,6 +124,8 @@ def _add_view(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_f
             cy1, cx1 = min(cy + 1, low_h - 1), min(cx + 1, low_w - 1)  # (the far corner has weight 0 there)
             f00, f01, f10, f11 = feats[cy, cx], feats[cy, cx1], feats[cy1, cx], feats[cy1, cx1]
             n, last, gram = 0, -1, False
+            counter[0] += 1
+            stamp = counter[0]  # this cell's, unique over the accumulator's views
             g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = g9 = 0.0
             for i in range(y_start[cy], y_start[cy + 1]):
                 ly = y_frac[i]
@@ -145,16 +150,12 @@ def _add_view(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_f
                                 feat_rows[seen] = 0.0
                                 prob_rows[seen] = 0.0
                                 seen += 1
-                            r = slot[v]
-                            q = 0
-                            while q < n and local[q] != r:
-                                q += 1
-                            if q == n:
-                                local[n] = r
+                            if cell_of[v] != stamp:  # first met in this cell: an entry of its own
+                                cell_of[v], entry[v], local[n] = stamp, n, slot[v]
                                 for c in range(8 * n, 8 * n + 8):
                                     weights[c] = 0.0
                                 n += 1
-                            offsets[k] = 8 * q
+                            offsets[k] = 8 * entry[v]
                     for k in range(3):
                         b, q = bary[i, j, k], offsets[k]
                         bn = b * inv
@@ -190,11 +191,12 @@ class VertexAccumulator:
         self.features = np.zeros((self.num_vertices, feature_channels), dtype=np.float32)
         self.probs = np.zeros((self.num_vertices, num_classes), dtype=np.float32)
         self.counts = np.zeros(self.num_vertices, dtype=np.int32)
-        # the kernel's per-view scratch: last view that saw each vertex, its row, the vertices seen and
-        # their rows (np.empty: only the rows a view uses are ever touched)
+        # the kernel's scratch: last view that saw each vertex, its row, the vertices seen and their
+        # rows (np.empty: only the rows a view uses are ever touched), then the cell stamps and entries
         n = self.num_vertices
         self._view_buffers = (np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64),
-                              np.empty((n, feature_channels), np.float32), np.empty((n, num_classes), np.float32))  # fmt: skip
+                              np.empty((n, feature_channels), np.float32), np.empty((n, num_classes), np.float32),
+                              np.full(n, -1, np.int64), np.empty(n, np.int64), np.zeros(1, np.int64))  # fmt: skip
         self.views = 0
 
     def add(self, triangle: np.ndarray, bary: np.ndarray, features: torch.Tensor,
