@@ -3,8 +3,8 @@
 #   1. install (a venv in .venv-gpu with pip install -e ".[test]"; JPSEG_PYTHON=path/to/python
 #      uses an existing environment instead),
 #   2. the CUDA-marked tests (pytest -m cuda),
-#   3. STEPS training steps of the paper preset (full ablation, batch 6, random image features on
-#      generated rooms), float32 and --bf16, with s/step,
+#   3. STEPS training steps of the paper preset (full ablation, batch 6, on 3 generated rooms with
+#      the bundled 2D network's features from 10 views at 160x120), float32 and --bf16, with s/step,
 #   4. predict on a generated room on CUDA and on the CPU, with the share of vertices whose labels
 #      agree, and the timings of every part.
 # Without CUDA it runs the same on the CPU (JPSEG_GPU_CHECK_STEPS=3 keeps it short there).
@@ -37,8 +37,11 @@ print(torch.cuda.get_device_name(0) if torch.cuda.is_available() else 'no CUDA: 
 lap "CUDA-marked tests"
 "$PY" -m pytest -q -m cuda tests/test_cuda.py -p no:cacheprovider
 
-lap "generating 3 rooms"
+lap "generating 3 rooms, their views and features"
 "$PY" -m jpseg synth "$WORK/data" --scenes 3 --seed 0 --val 0 --test 0 --quiet
+"$PY" -m jpseg render --data-root "$WORK/data" --split train --out "$WORK/out" --view-size 160x120 \
+  --max-views 10 --quiet
+"$PY" -m jpseg backproject --data-root "$WORK/data" --split train --out "$WORK/out" --device "$DEVICE" --quiet
 for bf in "" "--bf16"; do
   lap "train points --preset paper, $STEPS steps ${bf:-float32}"
   "$PY" benchmarks/train_speed.py --child points --preset paper --steps "$STEPS" --data "$WORK/data" \
@@ -48,7 +51,7 @@ print(f\"  {r['step_s']:.3f} s/step, {1 / r['step_s']:.2f} steps/s, {r['gflops']
 peak host memory {r['peak_mb']:.0f} MB, loss {r['losses'][0]:.3f} -> {r['losses'][-1]:.3f}\")"
 done
 
-ROOM="$WORK/data/scene1000_00"
+ROOM="$WORK/data/scans/scene1000_00"
 for dev in "$DEVICE" cpu; do
   lap "predict on $dev"
   "$PY" -m jpseg predict "$ROOM" --out "$WORK/out-$dev" --device "$dev" --quiet
