@@ -93,6 +93,15 @@ def test_ball_query_equals_brute_force(device, radius, k):
         np.testing.assert_array_equal(got.cpu().numpy(), ref, err_msg=backend)
 
 
+def test_ball_query_of_no_points_is_index_zero_on_both_paths():
+    centres = torch.rand(2, 4, 3)
+    for backend in ("native", "torch"):
+        assert (
+            ops.ball_query(torch.zeros(2, 0, 3), centres, 0.5, 3, backend=backend).tolist()
+            == [[[0] * 3] * 4] * 2
+        )
+
+
 def test_ball_query_empty_ball_pads_with_zero():
     xyz = torch.zeros(1, 5, 3)
     far = torch.full((1, 1, 3), 9.0)

@@ -186,10 +186,13 @@ def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, 
     """:func:`_ball_grid` (compiled) on each cloud: the shared float32 test on the points of the
     27 grid cells around each centre, the lowest ``nsample`` indices kept."""
     b, n, _ = xyz.shape
+    pts, ctr = _np32(xyz), _np32(centres)
+    if not (np.isfinite(pts).all() and np.isfinite(ctr).all()):
+        raise ValueError("ball query of non-finite coordinates")
     out = np.empty((b, centres.shape[1], nsample), np.int64)
     # a cell a little wider than the radius, so that rounding never puts a pair the float32 test
     # keeps two cells apart
-    _ball_grid(_np32(xyz), _np32(centres), np.float32(radius * radius), radius * (1 + 1e-5) + 1e-7, out)
+    _ball_grid(pts, ctr, np.float32(radius * radius), radius * (1 + 1e-5) + 1e-7, out)
     return torch.from_numpy(out).to(xyz.device)
 
 
@@ -202,6 +205,9 @@ def _ball_grid(pts, ctr, r2, reach, out) -> None:
     b, n = pts.shape[0], pts.shape[1]
     m, nsample = ctr.shape[1], out.shape[2]
     found = np.empty(n, np.int64)
+    if n == 0:  # no points: every group is index 0, as on the torch path
+        out[:] = 0
+        return
     for i in range(b):
         p = pts[i]
         lo = np.empty(3)
@@ -220,9 +226,9 @@ def _ball_grid(pts, ctr, r2, reach, out) -> None:
                 dims[a] = int((hi[a] - lo[a]) / size) + 1
         cell = np.empty(n, np.int64)
         for j in range(n):
-            cx = min(int((p[j, 0] - lo[0]) / size), dims[0] - 1)
-            cy = min(int((p[j, 1] - lo[1]) / size), dims[1] - 1)
-            cz = min(int((p[j, 2] - lo[2]) / size), dims[2] - 1)
+            cx = max(min(int((p[j, 0] - lo[0]) / size), dims[0] - 1), 0)
+            cy = max(min(int((p[j, 1] - lo[1]) / size), dims[1] - 1), 0)
+            cz = max(min(int((p[j, 2] - lo[2]) / size), dims[2] - 1), 0)
             cell[j] = (cx * dims[1] + cy) * dims[2] + cz
         start = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
         for j in range(n):
