@@ -14,6 +14,8 @@ and seed (less at larger strides).
   table3: 4 more point models x 2 seeds after table1: ~4.5 h (alone: ~6.5 h).
   table4: after table3, 3 more strides on its xyz+n+gc models x 2 seeds: ~15 min.
   table5: 3 more view sets, 3 more point models x 2 seeds: ~3.5-4 h. All four: ~12-13 h.
+  Measured (2026-12-16, beside other work): corpus 93 s; the synthetic view set 2.5 min to render
+  and 3.3 min to back-project (80 rooms); the image network 45 min; an xyz model ~0.7 s a step.
 full: 400 rooms (240 / 80 / 80), the paper's 640x480 views and every greedy pick, the large image
 encoder at 640x480, the ``paper`` joint network for the default 501 epochs, 2 seeds (a GPU).
 """
