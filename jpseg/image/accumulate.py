@@ -12,12 +12,14 @@ Speed: the full-resolution 256-channel map is never built. One compiled pass (nu
 view cell by cell of the bilinear grid (the pixels that read the same four low-resolution
 features): a pixel's norm comes from the 10 dot products of its cell's four corners, every pixel's
 barycentric × bilinear weights are summed per vertex inside the cell, and each vertex the cell saw
-then gets one 4-term combination of the corners added to its row. A view costs one read of its
-hits and of the feature map, and one update of each (vertex, cell) pair.
+then gets one 4-term combination of the corners added to its row (the two halves of the cell
+rows in two threads, each into rows of its own, added to the output in order). A view costs one
+read of its hits and of the feature map, and one update of each (vertex, cell) pair.
 """
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -102,16 +104,14 @@ def _add_rows(out, rows, buffer) -> None:
 
 
 @njit(cache=True, nogil=True)
-def _add_view(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_frac,
-              out_feats, out_probs, counts, mark, slot, vertices, feat_rows, prob_rows, cell_of, entry, counter,
-              view) -> int:  # fmt: skip
-    """Add one view's weighted features (per-pixel normalised) and probabilities (not normalised)
-    into ``out_feats`` / ``out_probs`` and count each vertex seen once. The sums are first made in
-    ``feat_rows`` / ``prob_rows``, one row per vertex in the order the view meets them (so the
-    rows a cell updates sit together), and added to the output once: ``mark[v] == view`` flags a
-    vertex seen, ``slot[v]`` is its row, ``vertices`` lists them; inside a cell, ``cell_of[v]``
-    holds the stamp of the last cell that met it (``counter`` counts cells) and ``entry[v]`` its
-    entry there. Returns the number seen."""
+def _sum_cells(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_frac, rows_from, rows_to,
+               mark, slot, vertices, feat_rows, prob_rows, cell_of, entry, counter, view) -> int:  # fmt: skip
+    """Sum the cells of rows ``rows_from:rows_to`` of one view: weighted features (per-pixel
+    normalised) and probabilities (not normalised) into ``feat_rows`` / ``prob_rows``, one row per
+    vertex in the order the cells meet them (so the rows a cell updates sit together).
+    ``mark[v] == view`` flags a vertex met, ``slot[v]`` is its row, ``vertices`` lists them; inside
+    a cell, ``cell_of[v]`` holds the stamp of the last cell that met it (``counter`` counts cells)
+    and ``entry[v]`` its entry there. Returns the number of vertices met."""
     low_h, low_w = len(y_start) - 1, len(x_start) - 1
     classes = probs.shape[2]
     most = 3 * int(np.max(np.diff(y_start))) * int(np.max(np.diff(x_start)))
@@ -119,7 +119,7 @@ def _add_view(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_f
     weights = np.empty(8 * most)  # theirs: 4 corners' feature weights, then 4 probability weights
     offsets = np.empty(3, np.int64)  # the current triangle's vertices' offsets into ``weights``
     seen = 0
-    for cy in range(low_h):
+    for cy in range(rows_from, rows_to):
         for cx in range(low_w):
             cy1, cx1 = min(cy + 1, low_h - 1), min(cx + 1, low_w - 1)  # (the far corner has weight 0 there)
             f00, f01, f10, f11 = feats[cy, cx], feats[cy, cx1], feats[cy1, cx], feats[cy1, cx1]
@@ -175,11 +175,33 @@ def _add_view(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_f
                     _combine(prob_rows[r], np.float32(weights[o + 4]), np.float32(weights[o + 5]),
                              np.float32(weights[o + 6]), np.float32(weights[o + 7]),
                              probs[cy, cx], probs[cy, cx1], probs[cy1, cx], probs[cy1, cx1])  # fmt: skip
-    _add_rows(out_feats, vertices[:seen], feat_rows)
-    _add_rows(out_probs, vertices[:seen], prob_rows)
-    for s in range(seen):
-        counts[vertices[s]] += 1
     return seen
+
+
+@njit(cache=True, nogil=True)
+def _merge(out_feats, out_probs, counts, first, first_seen, second, second_seen, view) -> int:
+    """Add both halves' rows (``first`` / ``second``: a half's scratch, as :func:`_sum_cells`
+    fills it) to the output and count each vertex once; returns the number the view saw."""
+    mark, _, vertices, feat_rows, prob_rows = first[0], first[1], first[2], first[3], first[4]
+    _add_rows(out_feats, vertices[:first_seen], feat_rows)
+    _add_rows(out_probs, vertices[:first_seen], prob_rows)
+    for s in range(first_seen):
+        counts[vertices[s]] += 1
+    seen = first_seen
+    vertices, feat_rows, prob_rows = second[2], second[3], second[4]
+    _add_rows(out_feats, vertices[:second_seen], feat_rows)
+    _add_rows(out_probs, vertices[:second_seen], prob_rows)
+    for s in range(second_seen):
+        if mark[vertices[s]] != view:  # not met by the first half
+            counts[vertices[s]] += 1
+            seen += 1
+    return seen
+
+
+@lru_cache(maxsize=1)
+def _pool() -> ThreadPoolExecutor:
+    """The thread that sums the second half of a view's cells (one per process)."""
+    return ThreadPoolExecutor(1, thread_name_prefix="jpseg-accumulate")
 
 
 class VertexAccumulator:
@@ -191,12 +213,15 @@ class VertexAccumulator:
         self.features = np.zeros((self.num_vertices, feature_channels), dtype=np.float32)
         self.probs = np.zeros((self.num_vertices, num_classes), dtype=np.float32)
         self.counts = np.zeros(self.num_vertices, dtype=np.int32)
-        # the kernel's scratch: last view that saw each vertex, its row, the vertices seen and their
-        # rows (np.empty: only the rows a view uses are ever touched), then the cell stamps and entries
+        # the scratch of each half of a view's cells (:func:`_sum_cells`; np.empty: only the rows a
+        # view uses are ever touched)
         n = self.num_vertices
-        self._view_buffers = (np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64),
-                              np.empty((n, feature_channels), np.float32), np.empty((n, num_classes), np.float32),
-                              np.full(n, -1, np.int64), np.empty(n, np.int64), np.zeros(1, np.int64))  # fmt: skip
+        self._halves = tuple(
+            (np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64),
+             np.empty((n, feature_channels), np.float32), np.empty((n, num_classes), np.float32),
+             np.full(n, -1, np.int64), np.empty(n, np.int64), np.zeros(1, np.int64))
+            for _ in range(2)
+        )  # fmt: skip
         self.views = 0
 
     def add(self, triangle: np.ndarray, bary: np.ndarray, features: torch.Tensor,
@@ -207,12 +232,16 @@ class VertexAccumulator:
         low_h, low_w = features.shape[1:]
         feats = _channels_last(features)
         prob = _channels_last(probs) if probs is not None else np.zeros((low_h, low_w, 0), np.float32)
-        seen = _add_view(
-            triangle, np.ascontiguousarray(bary, dtype=np.float32), self.faces, feats, prob,
-            cell_ranges(height, low_h), axis_taps(height, low_h).frac,
-            cell_ranges(width, low_w), axis_taps(width, low_w).frac,
-            self.features, self.probs, self.counts, *self._view_buffers, self.views,
-        )  # fmt: skip
+        args = (triangle, np.ascontiguousarray(bary, dtype=np.float32), self.faces, feats, prob,
+                cell_ranges(height, low_h), axis_taps(height, low_h).frac,
+                cell_ranges(width, low_w), axis_taps(width, low_w).frac)  # fmt: skip
+        # the two halves of the cell rows in two threads (always two halves: the same sums on
+        # any machine), then merged in order
+        mid = low_h // 2
+        second = _pool().submit(_sum_cells, *args, mid, low_h, *self._halves[1], self.views)
+        first_seen = _sum_cells(*args, 0, mid, *self._halves[0], self.views)
+        seen = _merge(self.features, self.probs, self.counts, self._halves[0][:5], first_seen,
+                      self._halves[1][:5], second.result(), self.views)  # fmt: skip
         self.views += 1
         return int(seen)
 
