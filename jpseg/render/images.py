@@ -31,9 +31,9 @@ class Shader:
     ``smooth`` interpolates vertex colours with the barycentric weights; ``flat`` gives each face
     the integer mean of its vertex colours (the reference renderer). A mesh without colours is grey,
     lit by a light at the camera. The label of a pixel is the nyu40 id of the hit face's vertex
-    with the largest weight (ties to the lower corner). Per-mesh tables are built once; per view, a
-    coloured smooth mesh takes one compiled pass over the pixels (colour, label, depth), the others
-    a few gathers.
+    with the largest weight (ties to the lower corner). Per-mesh tables are built once; per view,
+    one compiled pass over the pixels gives the labels and smooth colours (flat and lit colours are
+    gathers).
     """
 
     def __init__(self, faces: np.ndarray, colors: np.ndarray | None, labels: np.ndarray | None = None,
@@ -68,59 +68,53 @@ class Shader:
         """
         shape = hits.triangle.shape
         tri = hits.triangle.ravel()
-        w = hits.bary.reshape(-1, 3)
-        if self.colors is not None:  # the usual mesh: colour, label and depth in one compiled pass
-            n = len(tri)
-            color, label, depth = np.empty((n, 3), np.uint8), np.empty(n, np.uint8), np.empty(n, np.uint16)
-            labelled = self.face_labels is not None
-            _shade_smooth(tri, np.ascontiguousarray(w, np.float32), self.faces, self.colors,
-                          self.face_labels if labelled else _NO_LABELS, self.corner_labels if labelled else _NO_LABELS,
-                          np.ascontiguousarray(hits.depth, np.float32).ravel(), color, label, depth)  # fmt: skip
-            return ViewImages(
-                color.reshape(*shape, 3), depth.reshape(shape), label.reshape(shape) if labelled else None
-            )
-        if self.face_colors is not None:
+        n = len(tri)
+        if self.colors is not None:  # filled by the compiled pass below
+            color = np.empty((n, 3), np.uint8)
+        elif self.face_colors is not None:
             color = np.take(self.face_colors, tri, axis=0, mode="wrap")
         else:
             if directions is None:
                 raise ValueError("a mesh without colours needs the ray directions to be lit")
             lit = headlight(hits.normal.reshape(-1, 3), directions.reshape(-1, 3), GREY)
             color = lit * (tri >= 0)[:, None]
-        label = None
-        if self.face_labels is not None:
-            flat_label = np.take(self.face_labels, tri, mode="wrap")
-            mixed = np.flatnonzero(flat_label == MIXED)  # faces across a label border: a few pixels
-            nearest = 3 * tri[mixed] + np.argmax(w[mixed], axis=1)
-            flat_label[mixed] = self.corner_labels[nearest]
-            label = flat_label.reshape(shape)
-        return ViewImages(color.reshape(*shape, 3), depth_mm(hits.depth), label)
+        labelled = self.face_labels is not None
+        label = np.empty(n, np.uint8)
+        smooth = self.colors is not None
+        _shade_pixels(tri, np.ascontiguousarray(hits.bary.reshape(-1, 3), np.float32), self.faces,
+                      smooth, self.colors if smooth else _NO_COLORS, labelled,
+                      self.face_labels if labelled else _NO_LABELS, self.corner_labels if labelled else _NO_LABELS,
+                      color, label)  # fmt: skip
+        return ViewImages(
+            color.reshape(*shape, 3), depth_mm(hits.depth), label.reshape(shape) if labelled else None
+        )
 
 
-_NO_LABELS = np.zeros(1, np.uint8)
+_NO_LABELS = np.zeros(1, np.uint8)  # (typed stand-ins where a mesh has no labels or colours)
+_NO_COLORS = np.zeros((1, 3), np.float32)
 
 
 @njit(cache=True, nogil=True)
-def _shade_smooth(tri, w, faces, colors, face_labels, corner_labels, depth, color, label, depth_out) -> None:
-    """Per pixel: the weights' float32 sum of the corner colours (+ 0.5, capped at 255, truncated),
-    the face's label (the largest weight's corner where the corners differ; ``face_labels`` of one
-    entry: no labels) and the depth in millimetres as :func:`depth_mm`; misses are 0."""
-    labelled = len(face_labels) > 1
+def _shade_pixels(tri, w, faces, smooth, colors, labelled, face_labels, corner_labels, color, label) -> None:
+    """Per pixel, in one pass: with ``smooth``, the weights' float32 sum of the corner ``colors``
+    (+ 0.5, capped at 255, truncated); with ``labelled``, the face's label (the largest weight's
+    corner where the corners differ, ties to the first). Misses (-1) are 0."""
     for i in range(len(tri)):
         t = tri[i]
-        d = depth[i] * np.float32(1000.0)
-        depth_out[i] = np.uint16(min(d + np.float32(0.5), np.float32(65535.0))) if np.isfinite(d) else 0
         if t < 0:
-            color[i, 0] = color[i, 1] = color[i, 2] = 0
+            if smooth:
+                color[i, 0] = color[i, 1] = color[i, 2] = 0
             label[i] = 0
             continue
-        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
         w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
-        for ch in range(3):
-            v = w0 * colors[a, ch] + w1 * colors[b, ch] + w2 * colors[c, ch] + np.float32(0.5)
-            color[i, ch] = np.uint8(min(v, np.float32(255.0)))
+        if smooth:
+            a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+            for ch in range(3):
+                v = w0 * colors[a, ch] + w1 * colors[b, ch] + w2 * colors[c, ch] + np.float32(0.5)
+                color[i, ch] = np.uint8(min(v, np.float32(255.0)))
         if labelled:
             f = face_labels[t]
-            if f == MIXED:  # the corner of the largest weight (ties: the first)
+            if f == MIXED:
                 k = 0 if w0 >= w1 and w0 >= w2 else (1 if w1 >= w2 else 2)
                 f = corner_labels[3 * t + k]
             label[i] = f
