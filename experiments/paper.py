@@ -9,7 +9,8 @@ and are skipped once ``summary.json`` exists): ``jpseg synth`` (fixed seed and g
 train/val/test split), ``render`` of every split per view set, ``train image`` (shared by every
 row), ``backproject`` (``--labels`` on test: the DeepLab baseline), ``train points`` per model and
 seed (val picks ``best.safetensors``), ``predict`` on test, ``eval --json``. Every number is on the
-test split. A row writes ``results/<budget>/<table>/<row>.json`` and is skipped when that exists;
+test split; rows compare by the mean IoU over the classes the test rooms hold (``miou_test_classes``:
+the same classes for every row), beside the benchmark's rule (``miou``). A row writes ``results/<budget>/<table>/<row>.json`` and is skipped when that exists;
 RESULTS.md is regenerated after every row (``report.py``). A result made with another generator version is
 rerun, in a work folder of its own (``experiments/work/<budget>-g<version>``). Sizes and CPU times: ``budgets.py``;
 the rows and the paper's numbers: ``tables.py``.
@@ -172,9 +173,7 @@ class Runner:
                                           "--quiet"), capture=True)  # fmt: skip
                 log.write_text(json.dumps(self.commands[first:], indent=1))
                 done.write_text(text)
-            scores = json.loads(done.read_text())
-            per_seed.append({"seed": seed, "miou": scores["mean_iou"],
-                             "classes": {c["name"]: c["iou"] for c in scores["classes"]}})  # fmt: skip
+            per_seed.append(seed_scores(seed, json.loads(done.read_text())))
         return self.record(row, per_seed, time.monotonic() - start)
 
     def predict(self, row: Row, seed: int, folder: Path) -> Path:
@@ -200,6 +199,7 @@ class Runner:
 
     def record(self, row: Row, per_seed: list[dict], seconds: float) -> dict:
         mious = [s["miou"] for s in per_seed]
+        held = [s["miou_test_classes"] for s in per_seed]
         classes = {name: _mean([s["classes"][name] for s in per_seed]) for name in per_seed[0]["classes"]}
         result = {
             "table": row.table, "row": row.key, "name": row.name, "budget": self.budget.name,
@@ -214,6 +214,8 @@ class Runner:
             "seeds": [s["seed"] for s in per_seed], "per_seed": per_seed,
             "miou": _mean(mious), "miou_min": min(mious), "miou_max": max(mious),
             "miou_std": statistics.stdev(mious) if len(mious) > 1 else 0.0,
+            "miou_test_classes": _mean(held), "miou_test_classes_min": min(held), "miou_test_classes_max": max(held),
+            "absent_from_test": per_seed[0]["absent_from_test"],
             "classes": classes, "views": self.view_stats(row), "commands": _first_of_each(self.commands),
             "seconds": round(seconds, 1),
         }  # fmt: skip
@@ -231,6 +233,17 @@ class Runner:
         metas = [json.loads(p.read_text()) for p in self.view_files(self.work / "out" / key, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def seed_scores(seed: int, scores: dict) -> dict:
+    """One seed's numbers from ``jpseg eval --json``: the benchmark's mIoU (a class the test rooms
+    lack counts 0 when predicted, nothing when not), the mean over the classes the test rooms hold
+    (the same classes for every row, so rows compare), per-class IoU and the classes absent."""
+    held = [c for c in scores["classes"] if c["tp"] + c["fn"] > 0]
+    return {"seed": seed, "miou": scores["mean_iou"],
+            "miou_test_classes": statistics.mean(c["iou"] for c in held) if held else None,
+            "absent_from_test": [c["name"] for c in scores["classes"] if c["tp"] + c["fn"] == 0],
+            "classes": {c["name"]: c["iou"] for c in scores["classes"]}}  # fmt: skip
 
 
 def _first_of_each(commands: list[dict]) -> list[dict]:

@@ -87,7 +87,7 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     assert first.returncode == 0, first.stdout + first.stderr
     result = json.loads((tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").read_text())
     for key in ("commands", "commit", "generator_version", "seeds", "per_seed", "miou", "miou_min", "miou_max",
-                "classes", "seconds", "corpus", "paper", "settings"):  # fmt: skip
+                "miou_test_classes", "absent_from_test", "classes", "seconds", "corpus", "paper", "settings"):  # fmt: skip
         assert key in result, key
     assert result["settings"]["stride"] == 1.5 and result["settings"]["ablation"] == "global"
     assert result["corpus"]["test"] == 1 and result["seeds"] == [0]
@@ -129,3 +129,14 @@ def test_table5_takes_shares_of_the_greedy_views(tmp_path):
     assert [full.view_count(s) for s in (0.1, 0.3, 0.5, 1.0)] == [4, 12, 20, None]
     cpu = paper.Runner(budgets.BUDGETS["cpu"], tmp_path, tmp_path / "results", 1)
     assert [cpu.view_count(s) for s in (0.1, 0.3, 0.5, 1.0)] == [4, 12, 20, 40]
+
+
+def test_rows_compare_over_the_classes_the_test_rooms_hold():
+    import paper
+
+    classes = [{"name": "wall", "iou": 0.5, "tp": 5, "fn": 3}, {"name": "floor", "iou": 0.9, "tp": 9, "fn": 1},
+               {"name": "bed", "iou": 0.0, "tp": 0, "fn": 0},  # absent from test, predicted: 0 by the benchmark
+               {"name": "sink", "iou": None, "tp": 0, "fn": 0}]  # absent and not predicted: NaN
+    got = paper.seed_scores(1, {"mean_iou": (0.5 + 0.9 + 0.0) / 3, "classes": classes})
+    assert got["miou_test_classes"] == pytest.approx(0.7) and got["miou"] == pytest.approx(1.4 / 3)
+    assert got["absent_from_test"] == ["bed", "sink"] and got["classes"]["bed"] == 0.0 and got["seed"] == 1
