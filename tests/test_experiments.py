@@ -134,9 +134,12 @@ def test_table5_takes_shares_of_the_greedy_views(tmp_path):
 def test_rows_compare_over_the_classes_the_test_rooms_hold():
     import paper
 
-    classes = [{"name": "wall", "iou": 0.5, "tp": 5, "fn": 3}, {"name": "floor", "iou": 0.9, "tp": 9, "fn": 1},
-               {"name": "bed", "iou": 0.0, "tp": 0, "fn": 0},  # absent from test, predicted: 0 by the benchmark
-               {"name": "sink", "iou": None, "tp": 0, "fn": 0}]  # absent and not predicted: NaN
+    classes = [
+        {"name": "wall", "iou": 0.5, "tp": 5, "fn": 3},
+        {"name": "floor", "iou": 0.9, "tp": 9, "fn": 1},
+        {"name": "bed", "iou": 0.0, "tp": 0, "fn": 0},  # absent from test, predicted: 0 by the benchmark
+        {"name": "sink", "iou": None, "tp": 0, "fn": 0},
+    ]  # absent and not predicted: NaN
     got = paper.seed_scores(1, {"mean_iou": (0.5 + 0.9 + 0.0) / 3, "classes": classes})
     assert got["miou_test_classes"] == pytest.approx(0.7) and got["miou"] == pytest.approx(1.4 / 3)
     assert got["absent_from_test"] == ["bed", "sink"] and got["classes"]["bed"] == 0.0 and got["seed"] == 1
