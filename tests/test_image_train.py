@@ -141,3 +141,18 @@ def test_no_view_sets_says_render_first(tmp_path) -> None:
 def test_cli_rejects_a_bad_image_size(tmp_path) -> None:
     result = CliRunner().invoke(cli, ["train", "image", "x", "--image-size", "big"])
     assert result.exit_code == 2 and "WIDTHxHEIGHT" in result.output
+
+
+@pytest.mark.parametrize(
+    "shape, size", [((2, 5, 6, 8), (24, 32)), ((1, 3, 7, 5), (30, 19)), ((1, 2, 4, 4), (4, 4))]
+)
+def test_upsample_equals_bilinear_interpolation(shape, size):
+    from jpseg.train.image import upsample
+
+    x = torch.randn(*shape, dtype=torch.float64).float().requires_grad_()
+    ref = torch.nn.functional.interpolate(x, size=size, mode="bilinear", align_corners=False)
+    got = upsample(x, size)
+    torch.testing.assert_close(got, ref, rtol=1e-5, atol=1e-6)
+    cot = torch.randn_like(ref)  # and its gradient
+    torch.testing.assert_close(torch.autograd.grad((got * cot).sum(), x)[0], torch.autograd.grad((ref * cot).sum(), x)[0],
+                               rtol=1e-5, atol=1e-5)  # fmt: skip

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -80,8 +81,25 @@ def segmentation_loss(
 ) -> torch.Tensor:
     """Cross entropy of 1/4-resolution logits upsampled to the labels' size; 255 ignored; with
     class weights the sum is divided by the summed weights of the counted pixels."""
-    up = F.interpolate(logits.float(), size=labels.shape[1:], mode="bilinear", align_corners=False)
-    return F.cross_entropy(up, labels, weight=weights, ignore_index=IGNORE_INDEX)
+    return F.cross_entropy(upsample(logits.float(), labels.shape[1:]), labels, weight=weights,
+                           ignore_index=IGNORE_INDEX)  # fmt: skip
+
+
+def upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Bilinear upsampling of (B, C, h, w) to ``size`` as ``F.interpolate(..., align_corners=False)``,
+    as two matrix products ``Ay @ x @ Axᵀ`` (equal to float rounding; with its backward, about twice
+    as fast on the CPU)."""
+    height, width = size
+    ay, ax = _bilinear_matrix(height, x.shape[2], x.device), _bilinear_matrix(width, x.shape[3], x.device)
+    return ay @ x @ ax.t()
+
+
+@lru_cache(maxsize=16)
+def _bilinear_matrix(out_size: int, in_size: int, device: torch.device) -> torch.Tensor:
+    """(out_size, in_size) weights of bilinear upsampling along one axis (torch's own rule: the
+    interpolation of an identity)."""
+    eye = torch.eye(in_size, device=device)[None, None]
+    return F.interpolate(eye, size=(out_size, in_size), mode="bilinear", align_corners=False)[0, 0]
 
 
 @torch.inference_mode()
@@ -97,8 +115,7 @@ def evaluate_2d(model: DeepLab, images: ImageSet, device: torch.device, batch_si
             colors, labels = images.batch(idx, Augment.none())
             with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=bf16):
                 _, logits = model(colors.to(device, memory_format=torch.channels_last))
-            up = F.interpolate(logits.float(), size=labels.shape[1:], mode="bilinear", align_corners=False)
-            pred = up.argmax(1).cpu().numpy()
+            pred = upsample(logits.float(), labels.shape[1:]).argmax(1).cpu().numpy()
             lab = labels.numpy()
             keep = lab != IGNORE_INDEX
             confusion += confusion_matrix(index_to_nyu40(lab[keep]), index_to_nyu40(pred[keep]))
