@@ -26,7 +26,8 @@ from functools import lru_cache
 import numpy as np
 import torch
 import torch.nn.functional as F
-from numba import njit
+
+from jpseg.compiled import kernel
 
 #: The per-pixel normalisation divides by ``max(norm, NORM_EPS)`` (torch's ``F.normalize``).
 NORM_EPS = 1e-12
@@ -68,7 +69,7 @@ def cell_ranges(out_size: int, in_size: int) -> np.ndarray:
     return starts
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+@kernel(fastmath=True)
 def _corner_gram(a, b, d, e):
     """The 10 dot products of a cell's corners 00, 01, 10, 11: the four squared norms, then
     00·01, 10·11, 00·10, 01·11, 00·11, 01·10 (float32 partial sums, reassociated)."""
@@ -87,14 +88,14 @@ def _corner_gram(a, b, d, e):
     return g0, g1, g2, g3, g4, g5, g6, g7, g8, g9
 
 
-@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"}, inline="always")
+@kernel(fastmath={"contract", "reassoc"}, inline="always")
 def _combine(row, a, b, d, e, f00, f01, f10, f11) -> None:
     """``row += a·f00 + b·f01 + d·f10 + e·f11`` (vectorised: the sum may be reassociated)."""
     for c in range(len(row)):
         row[c] += a * f00[c] + b * f01[c] + d * f10[c] + e * f11[c]
 
 
-@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"})
+@kernel(fastmath={"contract", "reassoc"})
 def _add_rows(out, rows, buffer) -> None:
     """``out[rows[s]] += buffer[s]`` for every s (rows unique)."""
     for s in range(len(rows)):
@@ -103,7 +104,7 @@ def _add_rows(out, rows, buffer) -> None:
             o[c] += r[c]
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _sum_cells(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_frac, rows_from, rows_to,
                mark, slot, vertices, feat_rows, prob_rows, cell_of, entry, counter, view) -> int:  # fmt: skip
     """Sum the cells of rows ``rows_from:rows_to`` of one view: weighted features (per-pixel
@@ -178,7 +179,7 @@ def _sum_cells(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_
     return seen
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _merge(out_feats, out_probs, counts, first, first_seen, second, second_seen, view) -> int:
     """Add both halves' rows (``first`` / ``second``: a half's scratch, as :func:`_sum_cells`
     fills it) to the output and count each vertex once; returns the number the view saw."""

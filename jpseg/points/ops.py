@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from numba import njit
+
+from jpseg.compiled import kernel
 
 #: Tree height of fpsample's bucket FPS (the fastest setting measured on this machine).
 FPS_TREE_HEIGHT = 5
@@ -196,7 +197,7 @@ def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, 
     return torch.from_numpy(out).to(xyz.device)
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _ball_grid(pts, ctr, r2, reach, out) -> None:
     """Ball query of every cloud: points bucketed into a grid of cells at least ``reach`` wide
     (counting sort: ascending indices within a cell), candidates from the 3×3×3 cells around each

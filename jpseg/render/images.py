@@ -7,8 +7,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from numba import njit
 
+from jpseg.compiled import kernel
 from jpseg.io.atomic import write_bytes
 from jpseg.render.options import SHADINGS
 from jpseg.render.raycast import Hits
@@ -94,7 +94,7 @@ _NO_LABELS = np.zeros(1, np.uint8)  # (typed stand-ins where a mesh has no label
 _NO_COLORS = np.zeros((1, 3), np.float32)
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _shade_pixels(tri, w, faces, smooth, colors, labelled, face_labels, corner_labels, color, label) -> None:
     """Per pixel, in one pass: with ``smooth``, the weights' float32 sum of the corner ``colors``
     (+ 0.5, capped at 255, truncated); with ``labelled``, the face's label (the largest weight's

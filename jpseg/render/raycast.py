@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 import open3d.core as o3c
-from numba import njit
 
+from jpseg.compiled import kernel
 from jpseg.errors import InputError
 
 
@@ -132,7 +132,7 @@ class RayCaster:
         return points
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _triangles_and_weights(ids, uv, triangle, bary) -> None:
     """open3d's hits as ``Hits`` wants them: int64 face ids (-1 on a miss) and the weights
     ``(1 - u - v, u, v)`` of the face's three corners in float32 (0 on a miss), in one pass."""
