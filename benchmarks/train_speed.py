@@ -225,23 +225,10 @@ def _compare(args, tmp: Path, base: Path) -> None:
           f"median of {args.rounds} rounds, new and base alternating")  # fmt: skip
     data = tmp / "data"
     env, out = {**os.environ, "PYTHONPATH": str(ROOT)}, str(tmp / "out")
-    for cmd in (
-        ["synth", data, "--scenes", ROOMS, "--seed", 0, "--val", 0, "--test", 0],
-        [
-            "render",
-            "--data-root",
-            data,
-            "--split",
-            "train",
-            "--out",
-            out,
-            "--view-size",
-            "160x120",
-            "--max-views",
-            10,
-        ],
-        ["backproject", "--data-root", data, "--split", "train", "--out", out],
-    ):  # bundled 2D weights
+    for cmd in (["synth", data, "--scenes", ROOMS, "--seed", 0, "--val", 0, "--test", 0],
+                ["render", "--data-root", data, "--split", "train", "--out", out, "--view-size", "160x120",
+                 "--max-views", 10],
+                ["backproject", "--data-root", data, "--split", "train", "--out", out]):  # bundled 2D weights  # fmt: skip
         subprocess.run([sys.executable, "-m", "jpseg", *map(str, cmd), "--quiet"], check=True, env=env)
     common = ["--threads", str(args.threads), "--data", str(data)]
     jobs = []  # (label, tree, mode, extra)

@@ -180,23 +180,20 @@ def _sum_cells(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_
 
 
 @kernel()
-def _merge(out_feats, out_probs, counts, first, first_seen, second, second_seen, view) -> int:
-    """Add both halves' rows (``first`` / ``second``: a half's scratch, as :func:`_sum_cells`
-    fills it) to the output and count each vertex once; returns the number the view saw."""
-    mark, _, vertices, feat_rows, prob_rows = first[0], first[1], first[2], first[3], first[4]
-    _add_rows(out_feats, vertices[:first_seen], feat_rows)
-    _add_rows(out_probs, vertices[:first_seen], prob_rows)
-    for s in range(first_seen):
-        counts[vertices[s]] += 1
-    seen = first_seen
-    vertices, feat_rows, prob_rows = second[2], second[3], second[4]
-    _add_rows(out_feats, vertices[:second_seen], feat_rows)
-    _add_rows(out_probs, vertices[:second_seen], prob_rows)
-    for s in range(second_seen):
-        if mark[vertices[s]] != view:  # not met by the first half
-            counts[vertices[s]] += 1
-            seen += 1
-    return seen
+def _merge(out_feats, out_probs, counts, halves, seen, view) -> int:
+    """Add both halves' rows to the output (``halves``: each half's mark, slot, vertices, feature
+    and probability rows as :func:`_sum_cells` fills them; ``seen``: how many each met) and count
+    each vertex once; returns the number the view saw."""
+    total = 0
+    for h in range(2):
+        vertices = halves[h][2][: seen[h]]
+        _add_rows(out_feats, vertices, halves[h][3])
+        _add_rows(out_probs, vertices, halves[h][4])
+        for v in vertices:
+            if h == 0 or halves[0][0][v] != view:  # the second half: not met by the first
+                counts[v] += 1
+                total += 1
+    return total
 
 
 @lru_cache(maxsize=1)
@@ -241,8 +238,8 @@ class VertexAccumulator:
         mid = low_h // 2
         second = _pool().submit(_sum_cells, *args, mid, low_h, *self._halves[1], self.views)
         first_seen = _sum_cells(*args, 0, mid, *self._halves[0], self.views)
-        seen = _merge(self.features, self.probs, self.counts, self._halves[0][:5], first_seen,
-                      self._halves[1][:5], second.result(), self.views)  # fmt: skip
+        seen = _merge(self.features, self.probs, self.counts, tuple(h[:5] for h in self._halves),
+                      np.array([first_seen, second.result()]), self.views)  # fmt: skip
         self.views += 1
         return int(seen)
 
