@@ -28,7 +28,7 @@ sys.path[:0] = [str(REPO / "experiments"), str(REPO)]
 from tables import PAPER_CLASSES, TABLE1  # noqa: E402
 
 from jpseg import api  # noqa: E402
-from jpseg.classes import CLASS_NAMES, VALID_CLASS_IDS  # noqa: E402
+from jpseg.evaluate import confusion_pairs  # noqa: E402
 
 ROWS = {  # report column -> (predictions folder under WORK, the paper's Table 1 row)
     "joint": ("points/out/predictions", "ours-syn"),
@@ -47,21 +47,6 @@ def score(work: Path, folder: str) -> dict:
     result = evaluation.to_json()
     result["vertex_accuracy"] = result.pop("accuracy")
     return result
-
-
-def costly_pairs(confusion: np.ndarray, top: int = 8) -> list[dict]:
-    """The off-diagonal (ground truth, predicted) benchmark-class pairs with the most vertices."""
-    ids = np.array(VALID_CLASS_IDS)
-    sub = confusion[np.ix_(ids, ids)].astype(np.int64)
-    np.fill_diagonal(sub, 0)
-    order = np.argsort(sub, axis=None)[::-1][:top]
-    truth = confusion[ids].sum(axis=1)
-    pairs = []
-    for flat in order:
-        i, j = np.unravel_index(flat, sub.shape)
-        pairs.append({"truth": CLASS_NAMES[i], "predicted": CLASS_NAMES[j], "vertices": int(sub[i, j]),
-                      "share_of_truth": float(sub[i, j] / truth[i]) if truth[i] else None})  # fmt: skip
-    return pairs
 
 
 def curve(run: Path) -> list[tuple[float, float]]:
@@ -176,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         "generator_version": GENERATOR_VERSION,
         "test_rooms": rows["joint"]["scenes"],
         "rows": {n: {k: v for k, v in r.items() if k != "confusion_matrix"} for n, r in rows.items()},
-        "confusion_pairs": costly_pairs(joint_confusion),
+        "confusion_pairs": confusion_pairs(joint_confusion),
         "trainings": trainings,
     }
     (into / "report.json").write_text(json.dumps(report, indent=1) + "\n")

@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path[:0] = [str(HERE), str(REPO)]
@@ -198,6 +200,7 @@ class Runner:
         return target
 
     def record(self, row: Row, per_seed: list[dict], seconds: float) -> dict:
+        confusion = np.sum([s.pop("confusion") for s in per_seed], axis=0).tolist()  # over the seeds
         mious = [s["miou"] for s in per_seed]
         held = [s["miou_test_classes"] for s in per_seed]
         classes = {name: _mean([s["classes"][name] for s in per_seed]) for name in per_seed[0]["classes"]}
@@ -216,7 +219,8 @@ class Runner:
             "miou_std": statistics.stdev(mious) if len(mious) > 1 else 0.0,
             "miou_test_classes": _mean(held), "miou_test_classes_min": min(held), "miou_test_classes_max": max(held),
             "absent_from_test": per_seed[0]["absent_from_test"],
-            "classes": classes, "views": self.view_stats(row), "commands": _first_of_each(self.commands),
+            "classes": classes, "confusion": confusion, "views": self.view_stats(row),
+            "commands": _first_of_each(self.commands),
             "seconds": round(seconds, 1),
         }  # fmt: skip
         path = self.results / row.table / f"{row.key}.json"
@@ -238,12 +242,14 @@ class Runner:
 def seed_scores(seed: int, scores: dict) -> dict:
     """One seed's numbers from ``jpseg eval --json``: the benchmark's mIoU (a class the test rooms
     lack counts 0 when predicted, nothing when not), the mean over the classes the test rooms hold
-    (the same classes for every row, so rows compare), per-class IoU and the classes absent."""
+    (the same classes for every row, so rows compare), per-class IoU, the classes absent and the
+    41 × 41 confusion matrix (nyu40 ids, [ground truth][predicted])."""
     held = [c for c in scores["classes"] if c["tp"] + c["fn"] > 0]
     return {"seed": seed, "miou": scores["mean_iou"],
             "miou_test_classes": statistics.mean(c["iou"] for c in held) if held else None,
             "absent_from_test": [c["name"] for c in scores["classes"] if c["tp"] + c["fn"] == 0],
-            "classes": {c["name"]: c["iou"] for c in scores["classes"]}}  # fmt: skip
+            "classes": {c["name"]: c["iou"] for c in scores["classes"]},
+            "confusion": scores["confusion_matrix"]["rows_gt_cols_pred"]}  # fmt: skip
 
 
 def _first_of_each(commands: list[dict]) -> list[dict]:

@@ -10,13 +10,18 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from tables import PAPER_CLASSES, TABLES, TITLES  # noqa: E402
 
+from jpseg.evaluate import confusion_pairs  # noqa: E402
+
 SHORT = ("floor", "wall", "chair", "sofa", "table", "door", "cab", "bed", "desk", "toil", "sink", "wind",
          "pic", "bkshf", "curt", "show", "cntr", "fridg", "bath", "other")  # fmt: skip
+PAIRS = 5  # confusion pairs shown per row
 
 
 def _pct(v: float | None) -> str:
@@ -63,6 +68,15 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
         r = results.get((table, row.key))
         measured = [_pct(r["classes"].get(c)) for c in PAPER_CLASSES] if r else ["not run"] + [""] * 19
         lines.append(f"| {row.name} | measured | " + " | ".join(measured) + " |")
+    confused = [(row, results[(table, row.key)]) for row in TABLES[table]
+                if "confusion" in results.get((table, row.key), {})]  # fmt: skip
+    if confused:
+        lines += ["", "Largest confusions (ground truth → predicted: the share of the class's test vertices, all seeds):",
+                  "", "| row | " + " | ".join(f"{k + 1}." for k in range(PAIRS)) + " |", "|" + " --- |" * (PAIRS + 1)]  # fmt: skip
+    for row, r in confused:
+        pairs = [f"{p['truth']} → {p['predicted']} {_pct(p['share_of_truth'])} %"
+                 for p in confusion_pairs(np.array(r["confusion"]), PAIRS, by_share=True)]  # fmt: skip
+        lines.append(f"| {row.name} | " + " | ".join(pairs + [""] * (PAIRS - len(pairs))) + " |")
     return lines + [""]
 
 

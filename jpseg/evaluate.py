@@ -86,6 +86,25 @@ def class_scores(confusion: np.ndarray) -> list[ClassScore]:
     return out
 
 
+def confusion_pairs(confusion: np.ndarray, top: int = 8, by_share: bool = False) -> list[dict[str, Any]]:
+    """The ``top`` off-diagonal (ground truth, predicted) pairs of benchmark classes with the most
+    vertices, or with ``by_share`` the largest shares of their ground-truth class's vertices (those
+    predicted outside the classes included; what costs a class's IoU most). Ties in benchmark order,
+    empty pairs left out."""
+    sub = confusion[np.ix_(_IDS, _IDS)].astype(np.int64)
+    np.fill_diagonal(sub, 0)
+    truth = confusion[_IDS].astype(np.int64).sum(axis=1)
+    key = sub / np.maximum(truth, 1)[:, None] if by_share else sub
+    pairs = []
+    for flat in np.argsort(-key, axis=None, kind="stable")[:top]:
+        i, j = np.unravel_index(flat, sub.shape)
+        if sub[i, j] == 0:
+            break
+        pairs.append({"truth": CLASS_NAMES[i], "predicted": CLASS_NAMES[j], "vertices": int(sub[i, j]),
+                      "share_of_truth": float(sub[i, j] / truth[i])})  # fmt: skip
+    return pairs
+
+
 def mean_iou(ious: Iterable[float]) -> float:
     """Left-to-right sum of the defined (non-NaN) IoUs divided by their count."""
     total, count = 0.0, 0

@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from jpseg.classes import CLASS_NAMES, VALID_CLASS_IDS
-from jpseg.evaluate import Evaluation, class_scores, confusion_matrix, mean_iou, official_report, summarize
+from jpseg.evaluate import (
+    Evaluation,
+    class_scores,
+    confusion_matrix,
+    confusion_pairs,
+    mean_iou,
+    official_report,
+    summarize,
+)
 
 
 def scores_by_id(gt, pred):
@@ -104,3 +112,21 @@ def test_summarize_by_hand():
     assert s["miou"] == (2 / 3 + 1 / 2) / 2
     assert s["class_accuracy"]["wall"] == 2 / 3 and s["mean_class_accuracy"] == (2 / 3 + 1.0) / 2
     assert math.isnan(summarize(confusion_matrix(np.array([0]), np.array([1])))["miou"])
+
+
+def test_confusion_pairs_by_hand():
+    confusion = np.zeros((41, 41), np.uint64)  # nyu40 ids [gt][pred]
+    confusion[5, 5], confusion[5, 6] = 30, 10  # chair: 30 right, 10 as sofa
+    confusion[1, 2] = 5  # wall: 5 as floor
+    confusion[1, 40] = 50  # wall predicted outside the classes: not a pair, but in the wall's share
+    confusion[7, 7], confusion[7, 14], confusion[7, 6] = 1, 3, 3  # table: 3 as desk, 3 as sofa (a tie)
+    pairs = confusion_pairs(confusion, top=4)
+    assert [(p["truth"], p["predicted"], p["vertices"]) for p in pairs] == [
+        ("chair", "sofa", 10), ("wall", "floor", 5), ("table", "sofa", 3), ("table", "desk", 3)
+    ]  # fmt: skip
+    assert [p["share_of_truth"] for p in pairs] == [10 / 40, 5 / 55, 3 / 7, 3 / 7]
+    assert len(confusion_pairs(confusion, top=10)) == 4  # no empty pairs
+    by_share = confusion_pairs(confusion, top=4, by_share=True)  # table 3/7 each, chair 10/40, wall 5/55
+    assert [(p["truth"], p["predicted"]) for p in by_share] == [
+        ("table", "sofa"), ("table", "desk"), ("chair", "sofa"), ("wall", "floor")
+    ]  # fmt: skip

@@ -9,9 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
+from jpseg.evaluate import class_scores
 from jpseg.points.config import ABLATIONS, preset
 from jpseg.points.network import JointNet
 
@@ -78,6 +80,19 @@ def test_report_shows_rows_not_run(tmp_path):
     assert text.count("not run") >= 2 * 22 and "xyz + n + d + gc" in text
 
 
+def test_report_lists_the_largest_confusions(tmp_path):
+    confusion = np.zeros((41, 41), int)
+    confusion[5, 5], confusion[5, 6], confusion[11, 1] = 30, 10, 4  # chair 10 as sofa; picture 4 as wall
+    row = {"commit": "0" * 40, "generator_version": 5, "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
+           "absent_from_test": [], "seeds": [0], "miou": 0.5, "miou_min": 0.5, "miou_max": 0.5,
+           "classes": {}, "confusion": confusion.tolist()}  # fmt: skip
+    (tmp_path / "results" / "cpu" / "table1").mkdir(parents=True)
+    (tmp_path / "results" / "cpu" / "table1" / "deeplab.json").write_text(json.dumps(row))
+    report.write(tmp_path / "results", tmp_path / "RESULTS.md")
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| DeepLab | picture → wall 100.0 % | chair → sofa 25.0 % |  |  |  |" in text
+
+
 def test_one_row_end_to_end_then_skipped(tmp_path):
     """Table 4's 1.5 m row on 4 coarse rooms: synth, train points (2 steps), predict, eval."""
     cmd = [sys.executable, str(REPO / "experiments" / "paper.py"), "table4", "--budget", "cpu", "--dry-run",
@@ -92,6 +107,10 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     assert result["settings"]["stride"] == 1.5 and result["settings"]["ablation"] == "global"
     assert result["corpus"]["test"] == 1 and result["seeds"] == [0]
     assert 0 <= result["miou"] <= 1 and set(result["classes"]) == set(tables.PAPER_CLASSES)
+    confusion = np.array(result["confusion"])  # the seed's own, whose IoUs the row reports
+    assert confusion.shape == (41, 41) and "confusion" not in result["per_seed"][0]
+    for cls in class_scores(confusion):
+        assert result["classes"][cls.name] == (cls.iou if cls.tp + cls.fp + cls.fn else None), cls.name
     assert any(c["command"].startswith("jpseg predict") and "--stride 1.5" in c["command"]
                for c in result["commands"])  # fmt: skip
     assert not (REPO / "experiments" / "results" / "cpu" / "table4" / "stride-1.5.json").exists()
@@ -140,6 +159,9 @@ def test_rows_compare_over_the_classes_the_test_rooms_hold():
         {"name": "bed", "iou": 0.0, "tp": 0, "fn": 0},  # absent from test, predicted: 0 by the benchmark
         {"name": "sink", "iou": None, "tp": 0, "fn": 0},
     ]  # absent and not predicted: NaN
-    got = paper.seed_scores(1, {"mean_iou": (0.5 + 0.9 + 0.0) / 3, "classes": classes})
+    confusion = {"ids": list(range(41)), "rows_gt_cols_pred": [[0] * 41] * 41}
+    got = paper.seed_scores(
+        1, {"mean_iou": (0.5 + 0.9 + 0.0) / 3, "classes": classes, "confusion_matrix": confusion}
+    )
     assert got["miou_test_classes"] == pytest.approx(0.7) and got["miou"] == pytest.approx(1.4 / 3)
     assert got["absent_from_test"] == ["bed", "sink"] and got["classes"]["bed"] == 0.0 and got["seed"] == 1
