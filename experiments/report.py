@@ -15,7 +15,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from tables import PAPER_CLASSES, TABLES, TITLES  # noqa: E402
+from tables import ORDERINGS, PAPER_CLASSES, TABLES, TITLES, Ordering  # noqa: E402
 
 from jpseg.evaluate import confusion_pairs  # noqa: E402
 
@@ -77,6 +77,37 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
         pairs = [f"{p['truth']} → {p['predicted']} {_pct(p['share_of_truth'])} %"
                  for p in confusion_pairs(np.array(r["confusion"]), PAIRS, by_share=True)]  # fmt: skip
         lines.append(f"| {row.name} | " + " | ".join(pairs + [""] * (PAIRS - len(pairs))) + " |")
+    return lines + [""]
+
+
+def verdict(lower: dict | None, higher: dict | None) -> str:
+    """Whether the measured rows keep the paper's order: their seed ranges (min–max) apart."""
+    if lower is None or higher is None:
+        return "not run"
+    if score(higher, "_min") > score(lower, "_max"):
+        return "holds"
+    if score(higher, "_max") < score(lower, "_min"):
+        return "reversed"
+    return "within the spread"
+
+
+def orderings_md(
+    results: dict[tuple[str, str], dict], orderings: tuple[Ordering, ...] = ORDERINGS
+) -> list[str]:
+    """The paper's orderings, each with both rows' numbers and whether it holds."""
+    rows = {(r.table, r.key): r for table in TABLES.values() for r in table}
+    lines = ["### Orderings", "", "An ordering holds when the higher row's worst seed beats the lower row's best; "
+             "reversed when the opposite holds; otherwise the seeds' ranges overlap.", "",
+             "| table | claim | paper | measured (lower vs higher) | verdict |", "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    for o in orderings:
+        lo, hi = rows[(o.table, o.lower)], rows[(o.table, o.higher)]
+        got = [results.get((o.table, o.lower)), results.get((o.table, o.higher))]
+        measured = " vs ".join(
+            f"{_pct(score(r))} ({_pct(score(r, '_min'))}–{_pct(score(r, '_max'))})" if r else "–" for r in got
+        )
+        lines.append(
+            f"| {o.table[-1]} | {o.claim} | {lo.paper:.1f} < {hi.paper:.1f} | {measured} | {verdict(*got)} |"
+        )
     return lines + [""]
 
 
@@ -142,6 +173,7 @@ def write(results_root: Path, out: Path) -> None:
                 ]
         else:
             lines += ["No row measured yet.", ""]
+        lines += orderings_md(results)
         for table in TABLES:
             lines += table_md(table, results)
     out.write_text("\n".join(lines))

@@ -95,6 +95,37 @@ TABLE5 = tuple(  # Table 5: the first share of the greedy synthetic view order
 
 TABLES: dict[str, tuple[Row, ...]] = {"table1": TABLE1, "table3": TABLE3, "table4": TABLE4, "table5": TABLE5}
 
+
+@dataclass(frozen=True)
+class Ordering:
+    """A claim the paper's numbers make: row ``higher`` scores above row ``lower`` (keys of one table)."""
+
+    table: str
+    lower: str
+    higher: str
+    claim: str
+
+
+ORDERINGS = (
+    Ordering("table1", "pointnet2", "ours-sfm", "joint (SfM poses) beats PointNet++"),
+    Ordering("table1", "deeplab", "ours-sfm", "joint (SfM poses) beats the 2D network alone"),
+    Ordering("table1", "pointnet2", "ours-syn", "joint (synthetic poses) beats PointNet++"),
+    Ordering("table1", "deeplab", "ours-syn", "joint (synthetic poses) beats the 2D network alone"),
+    Ordering("table1", "ours-sfm", "ours-syn", "synthetic poses beat SfM poses"),
+    Ordering("table3", "xyz", "xyz+gc", "the scene encoder (gc) helps xyz"),
+    Ordering("table3", "xyz", "xyz+n", "normals help"),
+    Ordering("table3", "xyz+n", "xyz+n+gc", "the scene encoder helps xyz + n"),
+    Ordering("table3", "xyz+n", "xyz+n+d", "image features help"),
+    Ordering("table3", "xyz+n+gc", "xyz+n+d+gc", "image features help with the scene encoder"),
+    Ordering("table3", "xyz+n+d", "xyz+n+d+gc", "the scene encoder helps with image features"),
+    *(Ordering("table4", f"stride-{a}", f"stride-{b}", f"stride {b} m beats {a} m")
+      for a, b in ((1.5, 1.05), (1.05, 0.75), (0.75, 0.45))),
+    *(Ordering("table5", f"{kind}-{a}", f"{kind}-{b}", f"{label}: {b} % of the views beat {a} %")
+      for kind, label in (("deeplab", "DeepLab"), ("joint", "joint")) for a, b in ((10, 30), (30, 50), (50, 100))),
+    *(Ordering("table5", f"deeplab-{a}", f"joint-{a}", f"joint beats DeepLab at {a} % of the views")
+      for a in (10, 30, 50, 100)),
+)  # fmt: skip
+
 TITLES = {
     "table1": "Table 1: joint network against PointNet++ and the 2D network",
     "table3": "Table 3: the joint network's inputs",

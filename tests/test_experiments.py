@@ -165,3 +165,25 @@ def test_rows_compare_over_the_classes_the_test_rooms_hold():
     )
     assert got["miou_test_classes"] == pytest.approx(0.7) and got["miou"] == pytest.approx(1.4 / 3)
     assert got["absent_from_test"] == ["bed", "sink"] and got["classes"]["bed"] == 0.0 and got["seed"] == 1
+
+
+def test_orderings_name_rows_the_paper_puts_in_that_order():
+    rows = {(r.table, r.key): r for table in tables.TABLES.values() for r in table}
+    for o in tables.ORDERINGS:
+        assert rows[(o.table, o.lower)].paper < rows[(o.table, o.higher)].paper, o
+
+
+def test_verdict_compares_the_seed_ranges():
+    def row(low, high):
+        return {"miou_test_classes": (low + high) / 2, "miou_test_classes_min": low, "miou_test_classes_max": high,
+                "miou": 0.0, "miou_min": 0.0, "miou_max": 0.0}  # fmt: skip
+
+    assert report.verdict(row(0.20, 0.26), row(0.27, 0.30)) == "holds"
+    assert report.verdict(row(0.20, 0.26), row(0.25, 0.40)) == "within the spread"  # ranges overlap
+    assert report.verdict(row(0.20, 0.26), row(0.18, 0.19)) == "reversed"
+    assert report.verdict(row(0.2, 0.2), None) == "not run"
+    lines = report.orderings_md({("table1", "deeplab"): row(0.18, 0.18), ("table1", "ours-sfm"): row(0.3, 0.32)},
+                                tables.ORDERINGS[1:2])  # fmt: skip
+    assert lines[-2] == (
+        "| 1 | joint (SfM poses) beats the 2D network alone | 55.5 < 68.2 | 18.0 (18.0–18.0) vs 31.0 (30.0–32.0) | holds |"
+    )
