@@ -140,6 +140,8 @@ class Evaluation:
 
     confusion: np.ndarray
     scenes: list[str] = field(default_factory=list)
+    #: prediction files holding ids outside nyu40's 0..40: (file, how many, of how many, one of them)
+    foreign_ids: list[tuple[Path, int, int, int]] = field(default_factory=list)
 
     @property
     def scores(self) -> list[ClassScore]:
@@ -240,10 +242,18 @@ def evaluate(
     pairs = list(pairs)
     scenes = [scene_id for scene_id, _, _ in pairs]
 
+    foreign: list[tuple[Path, int, int, int]] = []
+
     def count(pair: tuple[str, Path, Callable[[], np.ndarray]]) -> np.ndarray:
         _, pred_path, load_gt = pair
         gt = load_gt()
-        return confusion_matrix(gt, read_prediction(pred_path, gt.size))
+        pred = read_prediction(pred_path, gt.size)
+        outside = pred.view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round to huge ones)
+        if outside.any():
+            foreign.append(
+                (pred_path, int(np.count_nonzero(outside)), pred.size, int(pred[outside.argmax()]))
+            )
+        return confusion_matrix(gt, pred)
 
     # scenes in parallel (reading, parsing and counting release the GIL), summed in order; the
     # first bad file in order raises, and the scenes not yet started are dropped
@@ -257,4 +267,5 @@ def evaluate(
         pool.shutdown(cancel_futures=True)
     if not scenes:
         raise InputError("no scenes to evaluate")
-    return Evaluation(confusion, scenes)
+    order = {path: i for i, (_, path, _) in enumerate(pairs)}
+    return Evaluation(confusion, scenes, sorted(foreign, key=lambda f: order[f[0]]))

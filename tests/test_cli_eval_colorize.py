@@ -50,6 +50,24 @@ def test_eval_gt_folder_writes_reports(gt_pred):
     assert sorted(p.name for p in pred.iterdir()) == ["scene0000_00.txt", "scene0001_00.txt"]
 
 
+def test_eval_warns_of_ids_outside_nyu40_and_scores_them_as_wrong(gt_pred, scene_labels):
+    gt, pred = gt_pred
+    odd = scene_labels.copy()
+    odd[:3] = [77, 41, 77]  # three wall vertices given ids that are not nyu40 ids
+    write_labels(pred / "scene0000_00.txt", odd)
+    res = run("eval", pred, "--gt", gt, "--json", "--quiet")
+    assert res.exit_code == 0, res.output
+    warning = [line for line in res.stderr.splitlines() if "not nyu40 ids" in line]
+    assert warning == [f"warning: {pred / 'scene0000_00.txt'}: 3 of 30 predictions are not nyu40 ids (0-40), "
+                       "e.g. 77; they count as wrong for their vertices' classes, as in the official script"]  # fmt: skip
+    wall = {c["name"]: c for c in json.loads(res.stdout)["classes"]}["wall"]
+    assert (wall["tp"], wall["fn"], wall["fp"]) == (
+        16 - 3 - 4,
+        3 + 4,
+        0,
+    )  # 3 here, 4 as floor in the other scene
+
+
 def test_eval_bare_split_uses_environment(tmp_path, scene_labels):
     root, out = tmp_path / "data", tmp_path / "out"
     write_scannet_scene(root, "scene1000_00", scene_labels)

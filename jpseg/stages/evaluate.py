@@ -62,6 +62,11 @@ def run(options: EvaluateOptions, reporter: Reporter = NULL) -> EvaluateResult:
     report, json_path = options.report_paths()
     write_text(report, official_report(result))
     write_json(json_path, result.to_json())
+    if result.foreign_ids:
+        path, count, total, example = result.foreign_ids[0]
+        more = f" (and {len(result.foreign_ids) - 1} more files)" if len(result.foreign_ids) > 1 else ""
+        reporter.warn(f"{path}: {count} of {total} predictions are not nyu40 ids (0-40), e.g. {example}{more}; "
+                      "they count as wrong for their vertices' classes, as in the official script")  # fmt: skip
     if result.absent_classes:
         reporter.warn(f"no ground truth and no prediction for: {', '.join(result.absent_classes)}; "
                       "IoU NaN, left out of the mean")  # fmt: skip
