@@ -76,7 +76,7 @@ def _validate(mesh: Mesh, path: Path) -> None:
         raise InputError("mesh has no vertices", path)
     if not np.isfinite(mesh.vertices).all():
         bad = int((~np.isfinite(mesh.vertices)).any(axis=1).sum())
-        raise InputError(f"{bad} vertices have NaN or infinite coordinates", path)
+        raise InputError(f"{bad} of {n} vertices have NaN or infinite coordinates", path)
     if mesh.faces.size:
         lo, hi = int(mesh.faces.min()), int(mesh.faces.max())
         if lo < 0 or hi >= n:
