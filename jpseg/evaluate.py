@@ -175,6 +175,10 @@ class Evaluation:
                 for s in self.scores
             ],  # fmt: skip
             "absent_classes": self.absent_classes,
+            "foreign_ids": [
+                {"file": str(path), "count": count, "of": total, "example": example}
+                for path, count, total, example in self.foreign_ids
+            ],  # fmt: skip
             "confusion_matrix": {
                 "ids": list(range(SIZE)),
                 "rows_gt_cols_pred": self.confusion.astype(np.int64).tolist(),

@@ -60,7 +60,11 @@ def test_eval_warns_of_ids_outside_nyu40_and_scores_them_as_wrong(gt_pred, scene
     warning = [line for line in res.stderr.splitlines() if "not nyu40 ids" in line]
     assert warning == [f"warning: {pred / 'scene0000_00.txt'}: 3 of 30 predictions are not nyu40 ids (0-40), "
                        "e.g. 77; they count as wrong for their vertices' classes, as in the official script"]  # fmt: skip
-    wall = {c["name"]: c for c in json.loads(res.stdout)["classes"]}["wall"]
+    data = json.loads(res.stdout)
+    assert data["foreign_ids"] == [
+        {"file": str(pred / "scene0000_00.txt"), "count": 3, "of": 30, "example": 77}
+    ]
+    wall = {c["name"]: c for c in data["classes"]}["wall"]
     assert (wall["tp"], wall["fn"], wall["fp"]) == (
         16 - 3 - 4,
         3 + 4,

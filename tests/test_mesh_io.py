@@ -113,7 +113,7 @@ def bad_inputs(tmp_path):
     (tmp_path / "garbage.ply").write_bytes(b"not a ply at all\n")
     return {
         "empty.ply": "empty", "truncated.ply": "truncated", "novertex.ply": "no vertex element",
-        "zero.ply": "no vertices", "nan.ply": r": 1 of \d+ vertices have NaN", "range.ply": "out of range", "garbage.ply": "not a PLY",
+        "zero.ply": "no vertices", "nan.ply": "1 of 16 vertices have NaN", "range.ply": "out of range", "garbage.ply": "not a PLY",
         "missing.ply": "no such file",
     }  # fmt: skip
 
