@@ -26,6 +26,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -225,7 +226,7 @@ class Runner:
         }  # fmt: skip
         path = self.results / row.table / f"{row.key}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result, indent=1) + "\n")
+        path.write_text(dumps(result))
         return result
 
     def view_stats(self, row: Row) -> dict | None:
@@ -237,6 +238,14 @@ class Runner:
         metas = [json.loads(p.read_text()) for p in self.view_files(self.work / "out" / key, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def dumps(result: dict) -> str:
+    """A row as indented JSON, each list of plain numbers on one line (the confusion matrix: one
+    line per ground-truth class)."""
+    text = json.dumps(result, indent=1)
+    # (a raw newline never occurs inside a JSON string, so only indented lists match)
+    return re.sub(r"\[\n[-+0-9.eE,\s]*\]", lambda m: json.dumps(json.loads(m.group(0))), text) + "\n"
 
 
 def seed_scores(seed: int, scores: dict) -> dict:

@@ -187,3 +187,18 @@ def test_verdict_compares_the_seed_ranges():
     assert lines[-2] == (
         "| 1 | joint (SfM poses) beats the 2D network alone | 55.5 < 68.2 | 18.0 (18.0–18.0) vs 31.0 (30.0–32.0) | holds |"
     )
+
+
+def test_row_json_keeps_each_list_of_numbers_on_one_line():
+    import paper
+
+    row = {
+        "confusion": [[1, 0], [2, 3]],
+        "seeds": [0, 1],
+        "small": 2.5e-05,
+        "command": "jpseg x [\n 1 ]",
+        "none": [],
+    }
+    text = paper.dumps(row)
+    assert json.loads(text) == row
+    assert "  [1, 0],\n  [2, 3]\n" in text and '"seeds": [0, 1]' in text and text.endswith("}\n")
