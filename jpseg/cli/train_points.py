@@ -49,7 +49,8 @@ C = PointsTrainConfig
 @field_option(C, "checkpoint_every", "--checkpoint-every", type=click.IntRange(1))
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
 @click.option("--bf16", is_flag=True,
-              help="bfloat16 autocast: pays for wide networks (paper: 1.7x on a 2-core CPU), little for lite.")  # fmt: skip
+              help="bfloat16 autocast (AMX CPUs, GPUs): on a 2-core CPU 1.5x faster for paper, 1.3x for "
+                   "lite; the loss runs a few % above float32's.")  # fmt: skip
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder.")
 @click.option("--force", is_flag=True, help="Start over even if the run folder holds a run.")
 @click.option("--summary", is_flag=True, help="Print the presets' parameter counts and FLOPs, then exit.")
