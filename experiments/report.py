@@ -1,5 +1,6 @@
-"""RESULTS.md from the row JSONs: each table beside the paper's numbers, per-class rows, rows not
-yet measured as "not run", and a plot (mIoU per row with the seed spread) when matplotlib is there.
+"""RESULTS.md from the row JSONs: whether each of the paper's orderings holds (``tables.ORDERINGS``),
+each table beside the paper's numbers, per-class rows, each row's largest confusions, rows not yet
+measured as "not run", and a plot (mIoU per row with the seed spread) when matplotlib is there.
 
     python experiments/report.py            # regenerate experiments/RESULTS.md from results/
 """
