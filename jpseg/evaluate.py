@@ -252,7 +252,7 @@ def evaluate(
         _, pred_path, load_gt = pair
         gt = load_gt()
         pred = read_prediction(pred_path, gt.size)
-        outside = pred.view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round to huge ones)
+        outside = np.asarray(pred, np.int64).view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round)
         if outside.any():
             foreign.append(
                 (pred_path, int(np.count_nonzero(outside)), pred.size, int(pred[outside.argmax()]))

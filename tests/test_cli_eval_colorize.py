@@ -13,7 +13,7 @@ from conftest import write_scannet_scene
 
 from jpseg.cli.main import cli
 from jpseg.io.benchmark import write_labels
-from jpseg.io.mesh import read_mesh
+from jpseg.io.mesh import read_mesh, write_labelled_ply
 
 
 def run(*args, env=None):
@@ -70,6 +70,20 @@ def test_eval_warns_of_ids_outside_nyu40_and_scores_them_as_wrong(gt_pred, scene
         3 + 4,
         0,
     )  # 3 here, 4 as floor in the other scene
+
+
+def test_eval_counts_negative_ids_in_labelled_plys_as_foreign(tmp_path, scene_labels):
+    gt, pred = tmp_path / "gt", tmp_path / "pred"
+    write_labels(gt / "scene0000_00.txt", scene_labels)
+    odd = scene_labels.copy()
+    odd[[2, 5]] = [-1, 41]  # a signed PLY label can be negative
+    vertices = np.zeros((len(odd), 3), np.float32)
+    write_labelled_ply(pred / "scene0000_00_labels.ply", vertices, None, odd)
+    res = run("eval", pred, "--gt", gt, "--json", "--quiet")
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["foreign_ids"] == [
+        {"file": str(pred / "scene0000_00_labels.ply"), "count": 2, "of": 30, "example": -1}
+    ]
 
 
 def test_eval_bare_split_uses_environment(tmp_path, scene_labels):
