@@ -156,3 +156,14 @@ def test_upsample_equals_bilinear_interpolation(shape, size):
     cot = torch.randn_like(ref)  # and its gradient
     torch.testing.assert_close(torch.autograd.grad((got * cot).sum(), x)[0], torch.autograd.grad((ref * cot).sum(), x)[0],
                                rtol=1e-5, atol=1e-5)  # fmt: skip
+
+
+def test_upsample_first_used_in_inference_mode_still_trains():
+    from jpseg.train.image import upsample
+
+    with torch.inference_mode():  # the 2D validation caches the matrices of a size first
+        upsample(torch.zeros(1, 2, 3, 5), (13, 17))
+    x = torch.randn(1, 2, 3, 5, requires_grad=True)
+    (grad,) = torch.autograd.grad(upsample(x, (13, 17)).sum(), x)
+    ref = torch.nn.functional.interpolate(x, size=(13, 17), mode="bilinear", align_corners=False)
+    torch.testing.assert_close(grad, torch.autograd.grad(ref.sum(), x)[0], rtol=1e-5, atol=1e-5)

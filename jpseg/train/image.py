@@ -97,9 +97,11 @@ def upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
 @lru_cache(maxsize=16)
 def _bilinear_matrix(out_size: int, in_size: int, device: torch.device) -> torch.Tensor:
     """(out_size, in_size) weights of bilinear upsampling along one axis (torch's own rule: the
-    interpolation of an identity)."""
-    eye = torch.eye(in_size, device=device)[None, None]
-    return F.interpolate(eye, size=(out_size, in_size), mode="bilinear", align_corners=False)[0, 0]
+    interpolation of an identity). Made outside inference mode, so that a matrix first cached by
+    the 2D validation can still enter training's autograd."""
+    with torch.inference_mode(False):
+        eye = torch.eye(in_size, device=device)[None, None]
+        return F.interpolate(eye, size=(out_size, in_size), mode="bilinear", align_corners=False)[0, 0]
 
 
 @torch.inference_mode()
