@@ -248,28 +248,28 @@ def evaluate(
 
     foreign: list[tuple[Path, int, int, int]] = []
 
-    def count(pair: tuple[str, Path, Callable[[], np.ndarray]]) -> np.ndarray:
+    def count(pair: tuple[str, Path, Callable[[], np.ndarray]]) -> tuple[np.ndarray, tuple | None]:
         _, pred_path, load_gt = pair
         gt = load_gt()
         pred = read_prediction(pred_path, gt.size)
         outside = np.asarray(pred, np.int64).view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round)
+        odd = None
         if outside.any():
-            foreign.append(
-                (pred_path, int(np.count_nonzero(outside)), pred.size, int(pred[outside.argmax()]))
-            )
-        return confusion_matrix(gt, pred)
+            odd = (pred_path, int(np.count_nonzero(outside)), pred.size, int(pred[outside.argmax()]))
+        return confusion_matrix(gt, pred), odd
 
     # scenes in parallel (reading, parsing and counting release the GIL), summed in order; the
     # first bad file in order raises, and the scenes not yet started are dropped
     pool = ThreadPoolExecutor(min(4, os.cpu_count() or 1))
     try:
         with reporter.task("evaluating", total) as advance:
-            for matrix in pool.map(count, pairs):
+            for matrix, odd in pool.map(count, pairs):
                 confusion += matrix
+                if odd is not None:
+                    foreign.append(odd)
                 advance()
     finally:
         pool.shutdown(cancel_futures=True)
     if not scenes:
         raise InputError("no scenes to evaluate")
-    order = {path: i for i, (_, path, _) in enumerate(pairs)}
-    return Evaluation(confusion, scenes, sorted(foreign, key=lambda f: order[f[0]]))
+    return Evaluation(confusion, scenes, foreign)
