@@ -113,13 +113,12 @@ class Runner:
     def views(self, source: str, share: float) -> Path:
         """Render every split into this view set's output root (``WORK/out/<set>``)."""
         count = None if source == "sfm" else self.view_count(share)
-        key = "sfm" if source == "sfm" else f"synthetic-{count or 'all'}"
-        out = self.work / "out" / key
+        out = self.work / "out" / view_set(source, count)
         for split in SPLITS:
             args = ["render", "--data-root", self.data, "--split", split, "--out", out, "--source", source,
                     "--view-size", self.budget.view_size]  # fmt: skip
             args += ["--max-views", count] if count else []
-            self.run(jpseg_cmd(*args, "--quiet"), marker=f"render-{key}-{split}")
+            self.run(jpseg_cmd(*args, "--quiet"), marker=f"render-{out.name}-{split}")
         return out
 
     def image_weights(self) -> Path:
@@ -162,8 +161,7 @@ class Runner:
         self.commands = []
         start = time.monotonic()
         self.corpus()
-        # rows with the same settings (Table 1's PointNet++ and Table 3's xyz, ...) share their scores
-        folder = self.work / "scores" / f"{row.ablation or '2d'}-{row.source}-{row.views}-{row.stride}"
+        folder = scores_folder(self.work, row)
         per_seed = []
         for seed in range(1 if not row.trained else self.seeds):
             done, log = folder / f"seed{seed}" / "eval.json", folder / f"seed{seed}" / "commands.json"
@@ -234,10 +232,22 @@ class Runner:
         if row.ablation is not None and not _uses_images(row.ablation):
             return None
         source = row.source if row.source == "sfm" else "synthetic"
-        key = "sfm" if source == "sfm" else f"synthetic-{self.view_count(row.views) or 'all'}"
-        metas = [json.loads(p.read_text()) for p in self.view_files(self.work / "out" / key, ("test",))]
+        out = self.work / "out" / view_set(source, self.view_count(row.views))
+        metas = [json.loads(p.read_text()) for p in self.view_files(out, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def view_set(source: str, count: int | None) -> str:
+    """The output root (under ``WORK/out``) of a view set: ``sfm``, or ``synthetic-<views per
+    scene>`` (``synthetic-all`` when uncapped)."""
+    return "sfm" if source == "sfm" else f"synthetic-{count or 'all'}"
+
+
+def scores_folder(work: Path, row: Row) -> Path:
+    """Where a row's seeds keep their predictions and scores; rows with the same settings share it
+    (Table 1's PointNet++ and Table 3's xyz, ...)."""
+    return work / "scores" / f"{row.ablation or '2d'}-{row.source}-{row.views}-{row.stride}"
 
 
 def dumps(result: dict) -> str:

@@ -36,7 +36,40 @@ def score(r: dict, key: str = "") -> float | None:
 
 
 def load(budget_dir: Path) -> dict[tuple[str, str], dict]:
-    return {(p.parent.name, p.stem): json.loads(p.read_text()) for p in sorted(budget_dir.glob("*/*.json"))}
+    """The rows measured under one budget, by (table, row key)."""
+    return {(p.parent.name, p.stem): json.loads(p.read_text())
+            for p in sorted(budget_dir.glob("*/*.json")) if p.parent.name in TABLES}  # fmt: skip
+
+
+def _spread(values: list[float | None]) -> str:
+    got = [v for v in values if v is not None]
+    if not got:
+        return "–"
+    mean = sum(got) / len(got)
+    return _pct(mean) if len(got) == 1 else f"{_pct(mean)} ({_pct(min(got))}–{_pct(max(got))})"
+
+
+def coverage_md(path: Path) -> list[str]:
+    """Table 1's rows per vertex group of the two view sets (``coverage.py``'s JSON), with whether
+    synthetic poses beat SfM poses within each group by the orderings' rule."""
+    if not path.exists():
+        return []
+    c = json.loads(path.read_text())
+    names = {row.key: row.name for row in TABLES["table1"] if row.key in c["rows"]}
+    lines = ["#### Synthetic against SfM poses, by the views that saw each vertex", "",
+             f"Written by `python experiments/coverage.py`: the {c['scenes']} test rooms' vertices grouped by which view "
+             "set saw them (the SfM views: the scan's trajectory; the synthetic: the greedy placement); mIoU over "
+             "the classes each group holds, mean (min–max) of the seeds. A vertex no view saw has no image feature.",
+             "", "| vertices seen by | share | views / vertex (SfM, syn) | "
+             + " | ".join(names.values()) + " | syn beats SfM |", "|" + " --- |" * (len(names) + 4)]  # fmt: skip
+    for group, g in c["groups"].items():
+        per = {key: c["rows"][key][group] for key in names}
+        sfm, syn = ([v for v in per[k] if v is not None] for k in ("ours-sfm", "ours-syn"))
+        rows = [{"miou_min": min(v), "miou_max": max(v), "miou": 0} if v else None for v in (sfm, syn)]
+        views = g["views_per_vertex"]
+        lines.append(f"| {group} | {_pct(g['share'])} % | {views['sfm']:.1f}, {views['synthetic']:.1f} | "
+                     + " | ".join(_spread(per[k]) for k in names) + f" | {verdict(*rows)} |")  # fmt: skip
+    return lines + [""]
 
 
 def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
@@ -177,6 +210,8 @@ def write(results_root: Path, out: Path) -> None:
         lines += orderings_md(results)
         for table in TABLES:
             lines += table_md(table, results)
+            if table == "table1":
+                lines += coverage_md(results_root / budget / "investigations" / "coverage.json")
     out.write_text("\n".join(lines))
 
 

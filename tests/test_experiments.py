@@ -202,3 +202,43 @@ def test_row_json_keeps_each_list_of_numbers_on_one_line():
     text = paper.dumps(row)
     assert json.loads(text) == row
     assert "  [1, 0],\n  [2, 3]\n" in text and '"seeds": [0, 1]' in text and text.endswith("}\n")
+
+
+def test_coverage_scores_each_group_of_vertices(tmp_path):
+    """Six vertices: SfM views see 0, 2, 4; synthetic views 0, 1, 4, 5; every row is right
+    everywhere but vertex 5 (a chair called wall), which only the synthetic views saw."""
+    import coverage
+    from paper import scores_folder, view_set
+
+    from jpseg.io.benchmark import write_labels
+    from jpseg.io.layout import features_dir
+    from jpseg.io.mesh import write_labelled_ply
+
+    scene, truth = "scene0000_00", np.array([1, 1, 2, 2, 5, 5])  # wall, wall, floor, floor, chair, chair
+    data = tmp_path / "data"
+    (data / "scans" / scene).mkdir(parents=True)
+    (data / "scannetv2_test.txt").write_text(scene + "\n")
+    vertices, faces = np.eye(6, 3, dtype=np.float32) + np.arange(6)[:, None], np.array([[0, 1, 2], [3, 4, 5]])
+    for suffix in ("_vh_clean_2.ply", "_vh_clean_2.labels.ply"):
+        write_labelled_ply(data / "scans" / scene / f"{scene}{suffix}", vertices, faces, truth)
+    for source, count, seen in (("sfm", None, [1, 0, 3, 0, 1, 0]), ("synthetic", 7, [2, 1, 0, 0, 2, 1])):
+        folder = features_dir(tmp_path / "out" / view_set(source, count), scene, source)
+        folder.mkdir(parents=True)
+        np.save(folder / "counts.npy", np.array(seen, np.int32))
+    for row in tables.TABLE1:
+        folder = scores_folder(tmp_path, row) / "seed0" / "predictions"
+        folder.mkdir(parents=True)
+        write_labels(folder / f"{scene}.txt", [1, 1, 2, 2, 5, 1])
+    got = coverage.measure(tmp_path, 7)
+    assert {g: v["vertices"] for g, v in got["groups"].items()} == {
+        "both": 2, "synthetic only": 2, "SfM only": 1, "neither": 1}  # fmt: skip
+    assert got["groups"]["both"]["views_per_vertex"] == {"sfm": 1.0, "synthetic": 2.0}
+    assert got["groups"]["SfM only"]["views_per_vertex"] == {"sfm": 3.0, "synthetic": 0.0}
+    # synthetic only: wall 1 of 2 (1 right, 1 chair called wall), chair 0 → (0.5 + 0) / 2
+    expected = {"both": [1.0], "synthetic only": [0.25], "SfM only": [1.0], "neither": [1.0]}
+    assert got["rows"] == {row.key: expected for row in tables.TABLE1}
+    (tmp_path / "results" / "cpu" / "investigations").mkdir(parents=True)
+    (tmp_path / "results" / "cpu" / "investigations" / "coverage.json").write_text(json.dumps(got))
+    report.write(tmp_path / "results", tmp_path / "RESULTS.md")
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| synthetic only | 33.3 % | 0.0, 1.0 | 25.0 | 25.0 | 25.0 | 25.0 | within the spread |" in text
