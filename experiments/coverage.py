@@ -42,14 +42,15 @@ def held_miou(confusion: np.ndarray) -> float | None:
     return statistics.mean(ious) if ious else None
 
 
-def measure(work: Path, synthetic_views: int | None) -> dict:
-    """Table 1's rows' mIoU per vertex group and seed (confusions summed over the test scenes), and
-    each group's size and mean views per vertex in both view sets (``synthetic_views``: the
-    synthetic set's cap, as the synthetic row ran)."""
+def measure(work: Path, seeds: dict[str, list[int]], synthetic_views: int | None) -> dict:
+    """Table 1's rows' mIoU per vertex group and seed (``seeds``: each row's, as its result lists
+    them; confusions summed over the test scenes), and each group's size and mean views per vertex
+    in both view sets (``synthetic_views``: the synthetic set's cap, as the synthetic row ran)."""
     data = work / "data"
     scenes = (data / "scannetv2_test.txt").read_text().split()
     roots = {"sfm": view_set("sfm", None), "synthetic": view_set("synthetic", synthetic_views)}
-    folders = {row.key: sorted(scores_folder(work, row).glob("seed*/predictions")) for row in TABLE1}
+    folders = {row.key: [scores_folder(work, row) / f"seed{seed}" / "predictions" for seed in seeds[row.key]]
+               for row in TABLE1}  # fmt: skip
     confusion = {(key, s, g[0]): np.zeros((41, 41), np.int64)
                  for key in folders for s in range(len(folders[key])) for g in GROUPS}  # fmt: skip
     sizes = dict.fromkeys((g[0] for g in GROUPS), 0)
@@ -87,8 +88,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", type=Path, required=True, help="paper.py's --work folder")
     parser.add_argument("--budget", default="cpu")
     args = parser.parse_args(argv)
-    synthetic = json.loads((HERE / "results" / args.budget / "table1" / "ours-syn.json").read_text())
-    result = measure(args.work, synthetic["settings"]["max_views"])
+    rows = {row.key: json.loads((HERE / "results" / args.budget / "table1" / f"{row.key}.json").read_text())
+            for row in TABLE1}  # fmt: skip
+    seeds = {key: r["seeds"] for key, r in rows.items()}
+    result = measure(args.work, seeds, rows["ours-syn"]["settings"]["max_views"])
     path = HERE / "results" / args.budget / "investigations" / "coverage.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")

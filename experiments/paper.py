@@ -12,7 +12,9 @@ seed (val picks ``best.safetensors``), ``predict`` on test, ``eval --json``. Eve
 test split; rows compare by the mean IoU over the classes the test rooms hold (``miou_test_classes``:
 the same classes for every row), beside the benchmark's rule (``miou``). A row writes ``results/<budget>/<table>/<row>.json`` and is skipped when that exists;
 RESULTS.md is regenerated after every row (``report.py``). A result made with another generator version is
-rerun, in a work folder of its own (``experiments/work/<budget>-g<version>``). Sizes and CPU times: ``budgets.py``;
+rerun, in a work folder of its own (``experiments/work/<budget>-g<version>``); one made with other budget
+settings is rerun too. A work folder keeps the budget it was made with (``WORK/budget.json``) and refuses
+another (its steps would not match): use a fresh ``--work``. Sizes and CPU times: ``budgets.py``;
 the rows and the paper's numbers: ``tables.py``.
 
 ``--dry-run`` runs every asked row on 4 tiny rooms with 2 training steps under ``--work`` (default:
@@ -22,6 +24,7 @@ a temporary folder) and writes its results there, never into ``experiments/resul
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import math
@@ -207,10 +210,10 @@ class Runner:
             "table": row.table, "row": row.key, "name": row.name, "budget": self.budget.name,
             "paper": {"miou": row.paper, "classes": row.paper_classes, **row.paper_extra},
             "settings": {"ablation": row.ablation, "source": row.source, "views": row.views,
-                         "max_views": None if row.source == "sfm" else self.view_count(row.views),
+                         "max_views": self.view_count(row.views) if _row_views(row) == "synthetic" else None,
                          "stride": row.stride, "preset": self.budget.preset if row.trained else None},
             "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--", "jpseg")),
-            "generator_version": GENERATOR_VERSION,
+            "generator_version": GENERATOR_VERSION, "budget_settings": budget_settings(self.budget),
             "corpus": {"scenes": self.budget.scenes, "seed": self.budget.seed,
                        **{split: len(self.split(split)) for split in SPLITS}},
             "seeds": [s["seed"] for s in per_seed], "per_seed": per_seed,
@@ -229,10 +232,10 @@ class Runner:
 
     def view_stats(self, row: Row) -> dict | None:
         """Views a test scene and the vertex coverage they reach (Table 5's columns)."""
-        if row.ablation is not None and not _uses_images(row.ablation):
+        source = _row_views(row)
+        if source is None:
             return None
-        source = row.source if row.source == "sfm" else "synthetic"
-        out = self.work / "out" / view_set(source, self.view_count(row.views))
+        out = self.work / "out" / view_set(source, None if source == "sfm" else self.view_count(row.views))
         metas = [json.loads(p.read_text()) for p in self.view_files(out, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
@@ -279,10 +282,29 @@ def _first_of_each(commands: list[dict]) -> list[dict]:
     return list(seen.values())
 
 
-def _uses_images(ablation: str) -> bool:
-    from jpseg.points.config import ABLATIONS
+def _row_views(row: Row) -> str | None:
+    """The view source a row's labels come from (``sfm`` / ``synthetic``), None for geometry alone."""
+    from jpseg.points.config import ABLATIONS  # light: no torch
 
-    return ABLATIONS[ablation]["use_image_features"]
+    if row.ablation is not None and not ABLATIONS[row.ablation]["use_image_features"]:
+        return None
+    return row.source
+
+
+def budget_settings(budget: Budget) -> dict:
+    """Everything a budget sets, as the work folder and each row record it."""
+    return json.loads(json.dumps(dataclasses.asdict(budget)))  # (tuples as lists, as read back)
+
+
+def claim_work(work: Path, budget: Budget) -> str | None:
+    """Record the budget a work folder is made with, or say how it differs from the one it was."""
+    path, settings = work / "budget.json", budget_settings(budget)
+    if not path.exists():
+        path.write_text(json.dumps(settings, indent=1) + "\n")
+        return None
+    made = json.loads(path.read_text())
+    changed = "; ".join(f"{k} {made.get(k)!r} → {v!r}" for k, v in settings.items() if made.get(k) != v)
+    return f"{path}: made with other budget settings ({changed}); use a fresh --work" if changed else None
 
 
 def _mean(values: list) -> float | None:
@@ -317,6 +339,10 @@ def main(argv: list[str] | None = None) -> int:
         results = HERE / "results" / args.budget
     work = work.resolve()
     work.mkdir(parents=True, exist_ok=True)
+    problem = claim_work(work, budget)
+    if problem:
+        print(f"paper.py: {problem}", file=sys.stderr)
+        return 2
     runner = Runner(budget, work, results, args.seeds or budget.seeds)
     rows = [r for t in (TABLES if args.table == "all" else [args.table]) for r in TABLES[t]]
     rows = [r for r in rows if not args.rows or r.key in args.rows]
@@ -324,9 +350,13 @@ def main(argv: list[str] | None = None) -> int:
     failed, start = [], time.monotonic()
     for row in rows:
         path = results / row.table / f"{row.key}.json"
-        if path.exists() and json.loads(path.read_text())["generator_version"] == GENERATOR_VERSION:
+        made = json.loads(path.read_text()) if path.exists() else None
+        same = made and made["generator_version"] == GENERATOR_VERSION
+        if same and made.get("budget_settings") == budget_settings(budget):
             print(f"{row.table} {row.key}: done ({path}), skipped")
             continue
+        if made:
+            print(f"{row.table} {row.key}: {path} was made with another generator version or budget, rerun")
         print(f"{row.table} {row.key}: started", flush=True)
         try:
             result = runner.row(row)

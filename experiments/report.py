@@ -187,7 +187,8 @@ def write(results_root: Path, out: Path) -> None:
              "split of generated rooms; the paper's: ScanNet val. mIoU is the mean IoU over the classes the test",
              "rooms hold (the same classes for every row); \"benchmark rule\" is `jpseg eval`'s mIoU, where a class",
              "the test rooms lack counts 0 for a row that predicts it. An ordering counts as reproduced when the",
-             "difference exceeds the seed spread (min–max).", ""]  # fmt: skip
+             "difference exceeds the seed spread (min–max). DeepLab-only rows give a vertex no view saw the label",
+             "of the nearest seen vertex (`jpseg backproject --labels`); the authors' code counted it wrong.", ""]  # fmt: skip
     for budget in budgets:
         results = load(results_root / budget)
         lines += [f"## Budget `{budget}`", ""]

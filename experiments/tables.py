@@ -7,6 +7,12 @@ for the same ablation, source and views share one trained model per seed (Table 
 Table 3's xyz model; Table 1's joint row with synthetic poses, Table 3's full row and Table 5's
 100 % row are one model), so Table 4 only runs inference.
 
+Table 1's DeepLab row labels the scan's own (SfM) views: the paper predicts "one frame sampled from
+every 20 frames" of the trajectory, and 55.5 matches none of the authors' logged synthetic-view runs
+(those are Table 5's DeepLab column, 50.3 ... 59.5). ``backproject --labels`` gives a vertex no view
+saw the label of the nearest seen vertex; the authors' code left it at argmax 0, which counts as
+wrong, so jpseg's DeepLab-only numbers gain where coverage is low.
+
 Table 4 runs on the ``global`` model ($xyz$ + n + gc): the paper's 0.45 m number (62.2) is that row
 of Table 3, not the full model's 68.2, so that is the model its strides were measured on.
 
@@ -59,7 +65,7 @@ FULL_SFM = _c(
 )
 
 TABLE1 = (  # Table 1: ScanNet val, the joint network against its parts
-    Row("table1", "deeplab", "DeepLab", 55.5, ablation=None, paper_classes=_c(
+    Row("table1", "deeplab", "DeepLab", 55.5, ablation=None, source="sfm", paper_classes=_c(
         "82.4 70.9 61.6 59.2 52.5 48.8 48.1 67.3 47.2 72.9 53.9 55.1 33.6 60.9 54.7 45.5 52.8 38.2 66.5 38.4")),
     Row("table1", "pointnet2", "PointNet++", 53.5, ablation="xyz", paper_classes=XYZ),
     Row("table1", "ours-sfm", "Ours w/ SfM poses", 68.2, source="sfm", paper_classes=FULL_SFM),

@@ -229,7 +229,7 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
         folder = scores_folder(tmp_path, row) / "seed0" / "predictions"
         folder.mkdir(parents=True)
         write_labels(folder / f"{scene}.txt", [1, 1, 2, 2, 5, 1])
-    got = coverage.measure(tmp_path, 7)
+    got = coverage.measure(tmp_path, {row.key: [0] for row in tables.TABLE1}, 7)
     assert {g: v["vertices"] for g, v in got["groups"].items()} == {
         "both": 2, "synthetic only": 2, "SfM only": 1, "neither": 1}  # fmt: skip
     assert got["groups"]["both"]["views_per_vertex"] == {"sfm": 1.0, "synthetic": 2.0}
@@ -242,3 +242,16 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
     report.write(tmp_path / "results", tmp_path / "RESULTS.md")
     text = (tmp_path / "RESULTS.md").read_text()
     assert "| synthetic only | 33.3 % | 0.0, 1.0 | 25.0 | 25.0 | 25.0 | 25.0 | within the spread |" in text
+
+
+def test_a_work_folder_refuses_another_budget(tmp_path):
+    from dataclasses import replace
+
+    import budgets
+    import paper
+
+    cpu = budgets.BUDGETS["cpu"]
+    assert paper.claim_work(tmp_path, cpu) is None and (tmp_path / "budget.json").exists()
+    assert paper.claim_work(tmp_path, cpu) is None  # the same settings, read back from the file
+    problem = paper.claim_work(tmp_path, replace(cpu, seeds=3, points_args=("--steps", "10")))
+    assert "seeds 2 → 3" in problem and "'--steps', '2000'" in problem and "fresh --work" in problem
