@@ -16,7 +16,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from tables import ORDERINGS, PAPER_CLASSES, TABLES, TITLES, Ordering  # noqa: E402
+from tables import ORDERINGS, PAPER_CLASSES, TABLES, TITLES, Ordering, Row  # noqa: E402
 
 from jpseg.evaluate import confusion_pairs  # noqa: E402
 
@@ -125,23 +125,42 @@ def verdict(lower: dict | None, higher: dict | None) -> str:
     return "within the spread"
 
 
+def paired(lower: Row, higher: Row, got: list[dict | None]) -> str:
+    """For rows that run the same trained models (Table 4's strides: one model per seed, only the
+    inference differs), each seed's difference, higher − lower, and whether all agree: the model's
+    own variance, common to both rows, then drops out. "–" for rows with models of their own."""
+
+    def model(row: Row) -> tuple:
+        return row.ablation, row.source, row.views
+
+    if not lower.trained or model(lower) != model(higher) or None in got:
+        return "–"
+    scores = [{s["seed"]: s["miou_test_classes"] for s in r["per_seed"]} for r in got]
+    diffs = [scores[1][seed] - scores[0][seed] for seed in sorted(scores[0].keys() & scores[1].keys())]
+    if not diffs:
+        return "–"
+    agree = "holds" if min(diffs) > 0 else "reversed" if max(diffs) < 0 else "mixed"
+    return ", ".join(f"{100 * d:+.1f}" for d in diffs) + f" ({agree})"
+
+
 def orderings_md(
     results: dict[tuple[str, str], dict], orderings: tuple[Ordering, ...] = ORDERINGS
 ) -> list[str]:
     """The paper's orderings, each with both rows' numbers and whether it holds."""
     rows = {(r.table, r.key): r for table in TABLES.values() for r in table}
     lines = ["### Orderings", "", "An ordering holds when the higher row's worst seed beats the lower row's best; "
-             "reversed when the opposite holds; otherwise the seeds' ranges overlap.", "",
-             "| table | claim | paper | measured (lower vs higher) | verdict |", "| --- | --- | --- | --- | --- |"]  # fmt: skip
+             "reversed when the opposite holds; otherwise the seeds' ranges overlap. Rows that run the same "
+             "models (Table 4) also compare seed by seed: each seed's difference, higher − lower.", "",
+             "| table | claim | paper | measured (lower vs higher) | verdict | per seed, same models |",
+             "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for o in orderings:
         lo, hi = rows[(o.table, o.lower)], rows[(o.table, o.higher)]
         got = [results.get((o.table, o.lower)), results.get((o.table, o.higher))]
         measured = " vs ".join(
             f"{_pct(score(r))} ({_pct(score(r, '_min'))}–{_pct(score(r, '_max'))})" if r else "–" for r in got
         )
-        lines.append(
-            f"| {o.table[-1]} | {o.claim} | {lo.paper:.1f} < {hi.paper:.1f} | {measured} | {verdict(*got)} |"
-        )
+        lines.append(f"| {o.table[-1]} | {o.claim} | {lo.paper:.1f} < {hi.paper:.1f} | {measured} | {verdict(*got)} "
+                     f"| {paired(lo, hi, got)} |")  # fmt: skip
     return lines + [""]
 
 

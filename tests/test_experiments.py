@@ -185,8 +185,23 @@ def test_verdict_compares_the_seed_ranges():
     lines = report.orderings_md({("table1", "deeplab"): row(0.18, 0.18), ("table1", "ours-sfm"): row(0.3, 0.32)},
                                 tables.ORDERINGS[1:2])  # fmt: skip
     assert lines[-2] == (
-        "| 1 | joint (SfM poses) beats the 2D network alone | 55.5 < 68.2 | 18.0 (18.0–18.0) vs 31.0 (30.0–32.0) | holds |"
+        "| 1 | joint (SfM poses) beats the 2D network alone | 55.5 < 68.2 | 18.0 (18.0–18.0) vs 31.0 (30.0–32.0) | holds | – |"
     )
+
+
+def test_rows_of_the_same_models_compare_seed_by_seed():
+    """Table 4's strides share one model per seed: seed 0 gains 2 points, seed 1 loses 1, although
+    the seed ranges (model variance) overlap either way."""
+
+    def row(*per_seed):
+        return {"per_seed": [{"seed": s, "miou_test_classes": v} for s, v in enumerate(per_seed)]}
+
+    wide, narrow = (next(r for r in tables.TABLE4 if r.key == k) for k in ("stride-1.5", "stride-1.05"))
+    assert report.paired(wide, narrow, [row(0.40, 0.50), row(0.42, 0.51)]) == "+2.0, +1.0 (holds)"
+    assert report.paired(wide, narrow, [row(0.40, 0.50), row(0.42, 0.49)]) == "+2.0, -1.0 (mixed)"
+    assert report.paired(wide, narrow, [row(0.40, 0.50), None]) == "–"
+    xyz, gc = (next(r for r in tables.TABLE3 if r.key == k) for k in ("xyz", "xyz+gc"))  # models of their own
+    assert report.paired(xyz, gc, [row(0.40, 0.50), row(0.42, 0.51)]) == "–"
 
 
 def test_row_json_keeps_each_list_of_numbers_on_one_line():
