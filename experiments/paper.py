@@ -139,12 +139,15 @@ class Runner:
         return out
 
     def train(self, args: list[str], run: Path) -> None:
-        """A training: skipped once it finished, resumed when interrupted."""
+        """A training: skipped once it finished, resumed when interrupted; its time is its log's
+        (every resumed part summed)."""
         if (run / "summary.json").exists():
-            self.commands.append({"command": "jpseg " + " ".join(map(str, args)), "reused": True})  # fmt: skip
+            self.commands.append({"command": "jpseg " + " ".join(map(str, args)), "reused": True,
+                                  "seconds": training_seconds(run)})  # fmt: skip
             return
         resume = ["--resume"] if (run / "resume.pt").exists() else []
         self.run(jpseg_cmd(*args, *resume, "--quiet"))
+        self.commands[-1]["seconds"] = training_seconds(run)
 
     def point_weights(self, row: Row, seed: int) -> tuple[Path, Path]:
         """The row's model for ``seed`` (trained once, shared by rows that ask for the same) and
@@ -239,6 +242,15 @@ class Runner:
         metas = [json.loads(p.read_text()) for p in self.view_files(out, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def training_seconds(run: Path) -> float | None:
+    """A finished training's time by its log (``log.csv``'s last ``elapsed_s``, resumed parts included)."""
+    try:
+        lines = (run / "log.csv").read_text().split()
+        return float(lines[-1].split(",")[lines[0].split(",").index("elapsed_s")])
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def view_set(source: str, count: int | None) -> str:

@@ -76,7 +76,14 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
     extra = table == "table5"
     head = "| row | paper mIoU | mIoU (mean of seeds) | min–max | seeds | benchmark rule |" + (
         " views / scene | vertex coverage | paper coverage |" if extra else "")  # fmt: skip
-    lines = [f"### {TITLES[table]}", "", head, "|" + " --- |" * (head.count("|") - 1)]
+    time = table_time(table, results)
+    lines = [
+        f"### {TITLES[table]}",
+        "",
+        *([time, ""] if time else []),
+        head,
+        "|" + " --- |" * (head.count("|") - 1),
+    ]
     for row in TABLES[table]:
         r = results.get((table, row.key))
         if r is None:
@@ -112,6 +119,22 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
                  for p in confusion_pairs(np.array(r["confusion"]), PAIRS, by_share=True)]  # fmt: skip
         lines.append(f"| {row.name} | " + " | ".join(pairs + [""] * (PAIRS - len(pairs))) + " |")
     return lines + [""]
+
+
+def table_time(table: str, results: dict[tuple[str, str], dict]) -> str:
+    """The time a table's measured rows took: each distinct command they ran or reused counted once
+    (shared steps included: the corpus, the views, the image network, models other tables share)."""
+    seconds: dict[str, float | None] = {}
+    for row in TABLES[table]:
+        for c in results.get((table, row.key), {}).get("commands", []):
+            line = c["command"].replace(" --resume", "").replace(" --quiet", "")
+            seconds.setdefault(line, c.get("seconds"))
+    if not seconds:
+        return ""
+    missing = sum(v is None for v in seconds.values())
+    total = sum(v for v in seconds.values() if v is not None) / 3600
+    return (f"Time of the rows measured: {total:.1f} h of wall time over {len(seconds)} distinct commands, the shared "
+            "ones included" + (f" ({missing} without a recorded time)" if missing else "") + ".")  # fmt: skip
 
 
 def verdict(lower: dict | None, higher: dict | None) -> str:

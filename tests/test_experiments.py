@@ -270,3 +270,28 @@ def test_a_work_folder_refuses_another_budget(tmp_path):
     assert paper.claim_work(tmp_path, cpu) is None  # the same settings, read back from the file
     problem = paper.claim_work(tmp_path, replace(cpu, seeds=3, points_args=("--steps", "10")))
     assert "seeds 2 → 3" in problem and "'--steps', '2000'" in problem and "fresh --work" in problem
+
+
+def test_table_time_counts_each_command_once():
+    """Two rows share the corpus (reused in the second) and a training that one ran with --resume."""
+    a = {
+        "commands": [
+            {"command": "jpseg synth data --quiet", "seconds": 60.0},
+            {"command": "jpseg train points --run r --resume --quiet", "seconds": 1740.0},
+        ]
+    }
+    b = {"commands": [{"command": "jpseg synth data --quiet", "seconds": 60.0, "reused": True},
+                      {"command": "jpseg train points --run r", "seconds": 1740.0, "reused": True},
+                      {"command": "jpseg eval p --json --quiet"}]}  # fmt: skip
+    text = report.table_time("table1", {("table1", "deeplab"): a, ("table1", "ours-sfm"): b})
+    assert text.startswith("Time of the rows measured: 0.5 h of wall time over 3 distinct commands")
+    assert "(1 without a recorded time)" in text
+    assert report.table_time("table4", {}) == ""
+
+
+def test_training_seconds_reads_the_log(tmp_path):
+    import paper
+
+    (tmp_path / "log.csv").write_text("step,loss,val_miou,elapsed_s\n10,2.0,,12.5\n20,1.5,0.3,30.25\n")
+    assert paper.training_seconds(tmp_path) == 30.25
+    assert paper.training_seconds(tmp_path / "missing") is None
