@@ -65,10 +65,10 @@ def coverage_md(path: Path) -> list[str]:
     for group, g in c["groups"].items():
         per = {key: c["rows"][key][group] for key in names}
         sfm, syn = ([v for v in per[k] if v is not None] for k in ("ours-sfm", "ours-syn"))
-        rows = [{"miou_min": min(v), "miou_max": max(v), "miou": 0} if v else None for v in (sfm, syn)]
+        beats = compare((min(sfm), max(sfm)), (min(syn), max(syn))) if sfm and syn else "not run"
         views = g["views_per_vertex"]
         lines.append(f"| {group} | {_pct(g['share'])} % | {views['sfm']:.1f}, {views['synthetic']:.1f} | "
-                     + " | ".join(_spread(per[k]) for k in names) + f" | {verdict(*rows)} |")  # fmt: skip
+                     + " | ".join(_spread(per[k]) for k in names) + f" | {beats} |")  # fmt: skip
     return lines + [""]
 
 
@@ -137,26 +137,28 @@ def table_time(table: str, results: dict[tuple[str, str], dict]) -> str:
             "ones included" + (f" ({missing} without a recorded time)" if missing else "") + ".")  # fmt: skip
 
 
+def compare(lower: tuple[float, float], higher: tuple[float, float]) -> str:
+    """Whether two seed ranges (min, max) keep the order lower < higher: apart, apart the other way,
+    or overlapping."""
+    if higher[0] > lower[1]:
+        return "holds"
+    if higher[1] < lower[0]:
+        return "reversed"
+    return "within the spread"
+
+
 def verdict(lower: dict | None, higher: dict | None) -> str:
     """Whether the measured rows keep the paper's order: their seed ranges (min–max) apart."""
     if lower is None or higher is None:
         return "not run"
-    if score(higher, "_min") > score(lower, "_max"):
-        return "holds"
-    if score(higher, "_max") < score(lower, "_min"):
-        return "reversed"
-    return "within the spread"
+    return compare(*((score(r, "_min"), score(r, "_max")) for r in (lower, higher)))
 
 
 def paired(lower: Row, higher: Row, got: list[dict | None]) -> str:
     """For rows that run the same trained models (Table 4's strides: one model per seed, only the
     inference differs), each seed's difference, higher − lower, and whether all agree: the model's
     own variance, common to both rows, then drops out. "–" for rows with models of their own."""
-
-    def model(row: Row) -> tuple:
-        return row.ablation, row.source, row.views
-
-    if not lower.trained or model(lower) != model(higher) or None in got:
+    if not lower.trained or lower.model != higher.model or None in got:
         return "–"
     scores = [{s["seed"]: s["miou_test_classes"] for s in r["per_seed"]} for r in got]
     diffs = [scores[1][seed] - scores[0][seed] for seed in sorted(scores[0].keys() & scores[1].keys())]

@@ -51,6 +51,11 @@ class Row:
     def trained(self) -> bool:
         return self.ablation is not None
 
+    @property
+    def model(self) -> tuple:
+        """What picks a row's trained point models (one per seed): rows alike here share them."""
+        return self.ablation, self.source, self.views
+
 
 def _c(text: str) -> tuple[float, ...]:
     values = tuple(float(x) for x in text.split())
