@@ -49,27 +49,58 @@ def _spread(values: list[float | None]) -> str:
     return _pct(mean) if len(got) == 1 else f"{_pct(mean)} ({_pct(min(got))}–{_pct(max(got))})"
 
 
+def _group_table(c: dict, table: str, head: str, extra: list[str], last: str, judge) -> list[str]:
+    """An investigation's table: per vertex group its share, ``extra`` cells, every row's mIoU
+    (mean and seed range) and ``judge``'s verdict (``judge(per-seed scores by row key)``)."""
+    names = {row.key: row.name for row in TABLES[table] if row.key in c["rows"]}
+    lines = [f"| {head} | share | " + " | ".join([*extra[:1], *names.values()]) + f" | {last} |",
+             "|" + " --- |" * (len(names) + 3 + bool(extra))]  # fmt: skip
+    for i, (group, g) in enumerate(c["groups"].items()):
+        per = {key: [v for v in c["rows"][key][group] if v is not None] for key in names}
+        cells = [*extra[1 + i : 2 + i], *(_spread(per[k]) for k in names)]
+        lines.append(f"| {group} | {_pct(g['share'])} % | " + " | ".join(cells) + f" | {judge(per)} |")
+    return lines + [""]
+
+
 def coverage_md(path: Path) -> list[str]:
-    """Table 1's rows per vertex group of the two view sets (``coverage.py``'s JSON), with whether
-    synthetic poses beat SfM poses within each group by the orderings' rule."""
+    """Table 1's rows per vertex group of the two view sets (``view_coverage.py``'s JSON), with
+    whether synthetic poses beat SfM poses within each group by the orderings' rule."""
     if not path.exists():
         return []
     c = json.loads(path.read_text())
-    names = {row.key: row.name for row in TABLES["table1"] if row.key in c["rows"]}
-    lines = ["#### Synthetic against SfM poses, by the views that saw each vertex", "",
-             f"Written by `python experiments/coverage.py`: the {c['scenes']} test rooms' vertices grouped by which view "
-             "set saw them (the SfM views: the scan's trajectory; the synthetic: the greedy placement); mIoU over "
-             "the classes each group holds, mean (min–max) of the seeds. A vertex no view saw has no image feature.",
-             "", "| vertices seen by | share | views / vertex (SfM, syn) | "
-             + " | ".join(names.values()) + " | syn beats SfM |", "|" + " --- |" * (len(names) + 4)]  # fmt: skip
-    for group, g in c["groups"].items():
-        per = {key: c["rows"][key][group] for key in names}
-        sfm, syn = ([v for v in per[k] if v is not None] for k in ("ours-sfm", "ours-syn"))
-        beats = compare((min(sfm), max(sfm)), (min(syn), max(syn))) if sfm and syn else "not run"
-        views = g["views_per_vertex"]
-        lines.append(f"| {group} | {_pct(g['share'])} % | {views['sfm']:.1f}, {views['synthetic']:.1f} | "
-                     + " | ".join(_spread(per[k]) for k in names) + f" | {beats} |")  # fmt: skip
-    return lines + [""]
+
+    def judge(per: dict) -> str:
+        sfm, syn = per["ours-sfm"], per["ours-syn"]
+        return compare((min(sfm), max(sfm)), (min(syn), max(syn))) if sfm and syn else "not run"
+
+    views = [
+        f"{g['views_per_vertex']['sfm']:.1f}, {g['views_per_vertex']['synthetic']:.1f}"
+        for g in c["groups"].values()
+    ]
+    return ["#### Synthetic against SfM poses, by the views that saw each vertex", "",
+            f"Written by `python experiments/view_coverage.py`: the {c['scenes']} test rooms' vertices grouped by which "
+            "view set saw them (the SfM views: the scan's trajectory; the synthetic: the greedy placement); mIoU over "
+            "the classes each group holds, mean (min–max) of the seeds. A vertex no view saw has no image feature.",
+            "", *_group_table(c, "table1", "vertices seen by", ["views / vertex (SfM, syn)", *views],
+                              "syn beats SfM", judge)]  # fmt: skip
+
+
+def borders_md(path: Path) -> list[str]:
+    """Table 4's rows per distance to the nearest core border of the non-overlapping windows
+    (``borders.py``'s JSON), with each seed's gain of the 0.45 m stride over 1.5 m."""
+    if not path.exists():
+        return []
+    c = json.loads(path.read_text())
+
+    def judge(per: dict) -> str:
+        wide, narrow = per.get("stride-1.5", []), per.get("stride-0.45", [])
+        return ", ".join(f"{100 * (b - a):+.1f}" for a, b in zip(wide, narrow, strict=False)) or "–"
+
+    return ["#### Where overlap pays: by the distance to the nearest window border", "",
+            f"Written by `python experiments/borders.py`: the {c['scenes']} test rooms' vertices grouped by their "
+            f"distance (x–y) to the nearest border of the {c['window']} m window cores that tile the room without "
+            "overlap (the 1.5 m stride); mIoU over the classes each group holds, mean (min–max) of the seeds.",
+            "", *_group_table(c, "table4", "distance to a border", [], "0.45 m − 1.5 m, per seed", judge)]  # fmt: skip
 
 
 def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
@@ -255,8 +286,11 @@ def write(results_root: Path, out: Path) -> None:
         lines += orderings_md(results)
         for table in TABLES:
             lines += table_md(table, results)
-            if table == "table1":
-                lines += coverage_md(results_root / budget / "investigations" / "coverage.json")
+            found = results_root / budget / "investigations"
+            lines += {
+                "table1": coverage_md(found / "coverage.json"),
+                "table4": borders_md(found / "borders.json"),
+            }.get(table, [])
     out.write_text("\n".join(lines))
 
 

@@ -131,6 +131,7 @@ ORDERINGS = (
     Ordering("table3", "xyz+n+d", "xyz+n+d+gc", "the scene encoder helps with image features"),
     *(Ordering("table4", f"stride-{a}", f"stride-{b}", f"stride {b} m beats {a} m")
       for a, b in ((1.5, 1.05), (1.05, 0.75), (0.75, 0.45))),
+    Ordering("table4", "stride-1.5", "stride-0.45", "overlapping windows (0.45 m) beat none (1.5 m)"),
     *(Ordering("table5", f"{kind}-{a}", f"{kind}-{b}", f"{label}: {b} % of the views beat {a} %")
       for kind, label in (("deeplab", "DeepLab"), ("joint", "joint")) for a, b in ((10, 30), (30, 50), (50, 100))),
     *(Ordering("table5", f"deeplab-{a}", f"joint-{a}", f"joint beats DeepLab at {a} % of the views")

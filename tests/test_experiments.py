@@ -98,6 +98,8 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     cmd = [sys.executable, str(REPO / "experiments" / "paper.py"), "table4", "--budget", "cpu", "--dry-run",
            "--rows", "stride-1.5", "--work", str(tmp_path)]  # fmt: skip
     env_path = {"PYTHONPATH": str(REPO)}
+    committed = REPO / "experiments" / "results" / "cpu" / "table4" / "stride-1.5.json"
+    before = committed.read_bytes() if committed.exists() else None
     first = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
     assert first.returncode == 0, first.stdout + first.stderr
     result = json.loads((tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").read_text())
@@ -113,7 +115,9 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
         assert result["classes"][cls.name] == (cls.iou if cls.tp + cls.fp + cls.fn else None), cls.name
     assert any(c["command"].startswith("jpseg predict") and "--stride 1.5" in c["command"]
                for c in result["commands"])  # fmt: skip
-    assert not (REPO / "experiments" / "results" / "cpu" / "table4" / "stride-1.5.json").exists()
+    assert (
+        committed.read_bytes() if committed.exists() else None
+    ) == before  # a dry run writes under --work only
     assert "| 1.5 m | 59.5 |" in (tmp_path / "RESULTS.md").read_text()
     second = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
     assert second.returncode == 0 and "skipped" in second.stdout, second.stdout + second.stderr
@@ -222,7 +226,7 @@ def test_row_json_keeps_each_list_of_numbers_on_one_line():
 def test_coverage_scores_each_group_of_vertices(tmp_path):
     """Six vertices: SfM views see 0, 2, 4; synthetic views 0, 1, 4, 5; every row is right
     everywhere but vertex 5 (a chair called wall), which only the synthetic views saw."""
-    import coverage
+    import view_coverage
     from paper import scores_folder, view_set
 
     from jpseg.io.benchmark import write_labels
@@ -244,7 +248,8 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
         folder = scores_folder(tmp_path, row) / "seed0" / "predictions"
         folder.mkdir(parents=True)
         write_labels(folder / f"{scene}.txt", [1, 1, 2, 2, 5, 1])
-    got = coverage.measure(tmp_path, {row.key: [0] for row in tables.TABLE1}, 7)
+    folders = {row.key: [scores_folder(tmp_path, row) / "seed0" / "predictions"] for row in tables.TABLE1}
+    got = view_coverage.measure(tmp_path, folders, 7)
     assert {g: v["vertices"] for g, v in got["groups"].items()} == {
         "both": 2, "synthetic only": 2, "SfM only": 1, "neither": 1}  # fmt: skip
     assert got["groups"]["both"]["views_per_vertex"] == {"sfm": 1.0, "synthetic": 2.0}
@@ -295,3 +300,15 @@ def test_training_seconds_reads_the_log(tmp_path):
     (tmp_path / "log.csv").write_text("step,loss,val_miou,elapsed_s\n10,2.0,,12.5\n20,1.5,0.3,30.25\n")
     assert paper.training_seconds(tmp_path) == 30.25
     assert paper.training_seconds(tmp_path / "missing") is None
+
+
+def test_border_distance_to_the_non_overlapping_window_cores():
+    """Cores start 0.5 m (padding) below the room's minimum and are 1.5 m wide: borders at x, y =
+    -0.5, 1.0, 2.5 ... for a room from 0."""
+    import borders
+
+    from jpseg.points.settings import WindowSettings
+
+    xyz = np.array([[0.0, 0.0, 0.0], [1.0, 0.25, 1.0], [0.9, 1.6, 2.0], [1.75, 1.75, 0.0], [3.0, 3.0, 0.5]])
+    got = borders.border_distance(xyz, WindowSettings())
+    np.testing.assert_allclose(got, [0.5, 0.0, 0.1, 0.75, 0.5], atol=1e-12)

@@ -1,0 +1,71 @@
+"""Scores of rows on groups of the test vertices (the investigations' shared loop): per row and
+seed, the mean IoU over the classes each group holds."""
+
+from __future__ import annotations
+
+import json
+import statistics
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from jpseg.evaluate import class_scores, confusion_matrix, read_prediction
+from jpseg.io.scannet import SceneRef, find_scene
+
+
+def held_miou(confusion: np.ndarray) -> float | None:
+    """Mean IoU over the classes the counted vertices hold (None when they hold none)."""
+    ious = [s.iou for s in class_scores(confusion) if s.tp + s.fn > 0]
+    return statistics.mean(ious) if ious else None
+
+
+def score_groups(
+    data: Path, folders: dict[str, list[Path]], groups: Callable[[SceneRef], dict[str, np.ndarray]]
+) -> tuple[dict[str, int], dict[str, dict[str, list[float | None]]]]:
+    """Over the test split under ``data``: each group's vertex count, and per row (``folders``: its
+    seeds' prediction folders) each group's mIoU per seed. ``groups`` gives a scene's vertex masks
+    by group name (confusions are summed over the scenes, then scored)."""
+    scenes = (data / "scannetv2_test.txt").read_text().split()
+    sizes: dict[str, int] = {}
+    confusion: dict[tuple[str, int, str], np.ndarray] = {}
+    for scene in scenes:
+        ref = find_scene(data, scene)
+        truth, masks = ref.ground_truth(), groups(ref)
+        for g, mask in masks.items():
+            sizes[g] = sizes.get(g, 0) + int(mask.sum())
+        for key, seeds in folders.items():
+            for s, folder in enumerate(seeds):
+                pred = read_prediction(folder / f"{scene}.txt", len(truth))
+                for g, mask in masks.items():
+                    c = confusion_matrix(truth[mask], pred[mask]).astype(np.int64)
+                    confusion[(key, s, g)] = confusion.get((key, s, g), 0) + c
+    rows = {key: {g: [held_miou(confusion[(key, s, g)]) for s in range(len(seeds))] for g in sizes}
+            for key, seeds in folders.items()}  # fmt: skip
+    return sizes, rows
+
+
+def prediction_folders(work: Path, results: Path, rows: tuple) -> dict[str, list[Path]]:
+    """Each row's seeds' prediction folders under ``work``, for the seeds its result under
+    ``results`` (``results/<budget>``) lists."""
+    from paper import scores_folder
+
+    seeds = {
+        row.key: json.loads((results / row.table / f"{row.key}.json").read_text())["seeds"] for row in rows
+    }
+    return {
+        row.key: [scores_folder(work, row) / f"seed{s}" / "predictions" for s in seeds[row.key]]
+        for row in rows
+    }
+
+
+def write_investigation(results: Path, name: str, result: dict) -> Path:
+    """``results/investigations/<name>.json`` (atomically), which report.py shows."""
+    from paper import dumps
+
+    path = results / "investigations" / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(dumps(result))
+    tmp.replace(path)
+    return path
