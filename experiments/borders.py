@@ -13,7 +13,6 @@ Reads the test split's ground truth and meshes and Table 4's predictions under `
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -23,7 +22,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from groups import prediction_folders, score_groups, write_investigation  # noqa: E402
+from groups import investigation_args, prediction_folders, score_groups, write_investigation  # noqa: E402
 from tables import TABLE4  # noqa: E402
 
 from jpseg.io.scannet import SceneRef  # noqa: E402
@@ -59,12 +58,8 @@ def measure(work: Path, folders: dict[str, list[Path]]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--work", type=Path, required=True, help="paper.py's --work folder")
-    parser.add_argument("--budget", default="cpu")
-    args = parser.parse_args(argv)
-    results = HERE / "results" / args.budget
-    result = measure(args.work, prediction_folders(args.work, results, TABLE4))
+    work, results = investigation_args(__doc__, argv)
+    result = measure(work, prediction_folders(work, results, TABLE4))
     write_investigation(results, "borders", result)
     print(json.dumps(result, indent=1))
     return 0

@@ -3,6 +3,7 @@ seed, the mean IoU over the classes each group holds."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import statistics
 from collections.abc import Callable
@@ -69,3 +70,13 @@ def write_investigation(results: Path, name: str, result: dict) -> Path:
     tmp.write_text(dumps(result))
     tmp.replace(path)
     return path
+
+
+def investigation_args(doc: str, argv: list[str] | None) -> tuple[Path, Path]:
+    """An investigation's command line (``--work`` and ``--budget``): paper.py's work folder and
+    ``experiments/results/<budget>``."""
+    parser = argparse.ArgumentParser(description=doc.split("\n")[0])
+    parser.add_argument("--work", type=Path, required=True, help="paper.py's --work folder")
+    parser.add_argument("--budget", default="cpu")
+    args = parser.parse_args(argv)
+    return args.work, Path(__file__).resolve().parent / "results" / args.budget

@@ -14,7 +14,6 @@ under Table 1.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -24,7 +23,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from groups import prediction_folders, score_groups, write_investigation  # noqa: E402
+from groups import investigation_args, prediction_folders, score_groups, write_investigation  # noqa: E402
 from paper import view_set  # noqa: E402
 from tables import TABLE1  # noqa: E402
 
@@ -65,13 +64,9 @@ def measure(work: Path, folders: dict[str, list[Path]], synthetic_views: int | N
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--work", type=Path, required=True, help="paper.py's --work folder")
-    parser.add_argument("--budget", default="cpu")
-    args = parser.parse_args(argv)
-    results = HERE / "results" / args.budget
+    work, results = investigation_args(__doc__, argv)
     synthetic = json.loads((results / "table1" / "ours-syn.json").read_text())["settings"]["max_views"]
-    result = measure(args.work, prediction_folders(args.work, results, TABLE1), synthetic)
+    result = measure(work, prediction_folders(work, results, TABLE1), synthetic)
     write_investigation(results, "coverage", result)
     print(json.dumps(result, indent=1))
     return 0
