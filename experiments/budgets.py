@@ -16,6 +16,10 @@ and seed (less at larger strides).
   table5: 3 more view sets, 3 more point models x 2 seeds: ~3.5-4 h. All four: ~12-13 h.
   Measured (2026-12-16, beside other work): corpus 93 s; the synthetic view set 2.5 min to render
   and 3.3 min to back-project (80 rooms); the image network 45 min; an xyz model ~0.7 s a step.
+cpu-image60: ``cpu`` with the image network trained 60 epochs instead of 20 (~2.3 h more), in a
+work folder of its own: whether the 2D network (val mIoU 18.7 % after 20 epochs, still rising when
+the LR reached 0) is what limits the rows that use image features. Run the rows it bears on, e.g.
+``paper.py table1 --budget cpu-image60 --rows deeplab ours-sfm``.
 full: 400 rooms (240 / 80 / 80), the paper's 640x480 views and every greedy pick, the large image
 encoder at 640x480, the ``paper`` joint network for the default 501 epochs, 2 seeds (a GPU).
 """
@@ -50,19 +54,26 @@ class Budget:
                        view_size="64x48", max_views=4, image_args=image, points_args=points, seeds=1)  # fmt: skip
 
 
+_CPU = Budget(
+    "cpu",
+    scenes=80,
+    val=0.25,
+    test=0.25,
+    view_size="160x120",
+    max_views=40,
+    encoder="small",
+    image_args=("--image-size", "160x120", "--epochs", "20", "--val-stride", "3"),
+    preset="lite",
+    points_args=("--steps", "2000", "--val-every", "500"),
+)
+
 BUDGETS = {
-    "cpu": Budget(
-        "cpu",
-        scenes=80,
-        val=0.25,
-        test=0.25,
-        view_size="160x120",
-        max_views=40,
-        encoder="small",
-        image_args=("--image-size", "160x120", "--epochs", "20", "--val-stride", "3"),
-        preset="lite",
-        points_args=("--steps", "2000", "--val-every", "500"),
-    ),  # fmt: skip
+    "cpu": _CPU,
+    "cpu-image60": replace(
+        _CPU,
+        name="cpu-image60",
+        image_args=("--image-size", "160x120", "--epochs", "60", "--val-stride", "3"),
+    ),
     "full": Budget(
         "full",
         scenes=400,
