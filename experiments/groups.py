@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from paper import dumps, scores_folder
 
 from jpseg.evaluate import class_scores, confusion_matrix, read_prediction
 from jpseg.io.scannet import SceneRef, find_scene
@@ -49,8 +50,6 @@ def score_groups(
 def prediction_folders(work: Path, results: Path, rows: tuple) -> dict[str, list[Path]]:
     """Each row's seeds' prediction folders under ``work``, for the seeds its result under
     ``results`` (``results/<budget>``) lists."""
-    from paper import scores_folder
-
     seeds = {
         row.key: json.loads((results / row.table / f"{row.key}.json").read_text())["seeds"] for row in rows
     }
@@ -62,8 +61,6 @@ def prediction_folders(work: Path, results: Path, rows: tuple) -> dict[str, list
 
 def write_investigation(results: Path, name: str, result: dict) -> Path:
     """``results/investigations/<name>.json`` (atomically), which report.py shows."""
-    from paper import dumps
-
     path = results / "investigations" / f"{name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")

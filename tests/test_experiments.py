@@ -80,16 +80,22 @@ def test_report_shows_rows_not_run(tmp_path):
     assert text.count("not run") >= 2 * 22 and "xyz + n + d + gc" in text
 
 
+def _report_with(tmp_path: Path, name: str, content: dict) -> str:
+    """RESULTS.md as report.py writes it from one JSON at ``results/cpu/<name>``."""
+    path = tmp_path / "results" / "cpu" / name
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(content))
+    report.write(tmp_path / "results", tmp_path / "RESULTS.md")
+    return (tmp_path / "RESULTS.md").read_text()
+
+
 def test_report_lists_the_largest_confusions(tmp_path):
     confusion = np.zeros((41, 41), int)
     confusion[5, 5], confusion[5, 6], confusion[11, 1] = 30, 10, 4  # chair 10 as sofa; picture 4 as wall
     row = {"commit": "0" * 40, "generator_version": 5, "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
            "absent_from_test": [], "seeds": [0], "miou": 0.5, "miou_min": 0.5, "miou_max": 0.5,
            "classes": {}, "confusion": confusion.tolist()}  # fmt: skip
-    (tmp_path / "results" / "cpu" / "table1").mkdir(parents=True)
-    (tmp_path / "results" / "cpu" / "table1" / "deeplab.json").write_text(json.dumps(row))
-    report.write(tmp_path / "results", tmp_path / "RESULTS.md")
-    text = (tmp_path / "RESULTS.md").read_text()
+    text = _report_with(tmp_path, "table1/deeplab.json", row)
     assert "| DeepLab | picture → wall 100.0 % | chair → sofa 25.0 % |  |  |  |" in text
 
 
@@ -257,10 +263,7 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
     # synthetic only: wall 1 of 2 (1 right, 1 chair called wall), chair 0 → (0.5 + 0) / 2
     expected = {"both": [1.0], "synthetic only": [0.25], "SfM only": [1.0], "neither": [1.0]}
     assert got["rows"] == {row.key: expected for row in tables.TABLE1}
-    (tmp_path / "results" / "cpu" / "investigations").mkdir(parents=True)
-    (tmp_path / "results" / "cpu" / "investigations" / "coverage.json").write_text(json.dumps(got))
-    report.write(tmp_path / "results", tmp_path / "RESULTS.md")
-    text = (tmp_path / "RESULTS.md").read_text()
+    text = _report_with(tmp_path, "investigations/coverage.json", got)
     assert "| synthetic only | 33.3 % | 0.0, 1.0 | 25.0 | 25.0 | 25.0 | 25.0 | within the spread |" in text
 
 
