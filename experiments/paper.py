@@ -319,6 +319,18 @@ def claim_work(work: Path, budget: Budget) -> str | None:
     return f"{path}: made with other budget settings ({changed}); use a fresh --work" if changed else None
 
 
+def rerun_reason(made: dict, budget: Budget, seeds: int) -> str | None:
+    """Why a recorded row cannot stand for one asked of ``budget`` with ``seeds`` seeds (None: it can;
+    a seed it already holds keeps its scores under the work folder and is not run again)."""
+    if made["generator_version"] != GENERATOR_VERSION:
+        return f"was made with generator v{made['generator_version']}"
+    if made.get("budget_settings") != budget_settings(budget):
+        return "was made with other budget settings"
+    if not set(range(seeds)) <= set(made["seeds"]):
+        return f"holds seeds {made['seeds']}, {seeds} asked"
+    return None
+
+
 def _mean(values: list) -> float | None:
     values = [v for v in values if v is not None]
     return statistics.mean(values) if values else None
@@ -363,12 +375,12 @@ def main(argv: list[str] | None = None) -> int:
     for row in rows:
         path = results / row.table / f"{row.key}.json"
         made = json.loads(path.read_text()) if path.exists() else None
-        same = made and made["generator_version"] == GENERATOR_VERSION
-        if same and made.get("budget_settings") == budget_settings(budget):
+        stale = rerun_reason(made, budget, runner.seeds if row.trained else 1) if made else None
+        if made and not stale:
             print(f"{row.table} {row.key}: done ({path}), skipped")
             continue
-        if made:
-            print(f"{row.table} {row.key}: {path} was made with another generator version or budget, rerun")
+        if stale:
+            print(f"{row.table} {row.key}: {path} {stale}, rerun")
         print(f"{row.table} {row.key}: started", flush=True)
         try:
             result = runner.row(row)

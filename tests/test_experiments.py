@@ -127,6 +127,18 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     assert "| 1.5 m | 59.5 |" in (tmp_path / "RESULTS.md").read_text()
     second = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
     assert second.returncode == 0 and "skipped" in second.stdout, second.stdout + second.stderr
+    third = subprocess.run(
+        [*cmd, "--seeds", "2"], capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path}
+    )
+    assert third.returncode == 0 and "holds seeds [0], 2 asked, rerun" in third.stdout, (
+        third.stdout + third.stderr
+    )
+    again = json.loads((tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").read_text())
+    assert again["seeds"] == [0, 1] and again["per_seed"][0] == result["per_seed"][0]  # seed 0 reused
+    assert (
+        sum(c["command"].startswith("jpseg train points") and not c.get("reused") for c in again["commands"])
+        == 1
+    )
 
 
 def _env() -> dict[str, str]:
