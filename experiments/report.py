@@ -103,6 +103,28 @@ def borders_md(path: Path) -> list[str]:
             "", *_group_table(c, "table4", "distance to a border", [], "0.45 m − 1.5 m, per seed", judge)]  # fmt: skip
 
 
+def shares_md(path: Path) -> list[str]:
+    """Table 5's rows per vertex group of the nested view sets (``view_shares.py``'s JSON), with
+    whether the joint network on every view beats it on the first 10 % within each group."""
+    if not path.exists():
+        return []
+    c = json.loads(path.read_text())
+
+    def judge(per: dict) -> str:
+        few, every = per.get("joint-10"), per.get("joint-100")
+        return compare((min(few), max(few)), (min(every), max(every))) if few and every else "not run"
+
+    views = [" / ".join(f"{v:.1f}" for v in g["views_per_vertex"].values()) for g in c["groups"].values()]
+    shares = ", ".join(f"{label}: {n}" for label, n in c["view_counts"].items())
+    return ["#### Where more views pay: by the smallest view set that saw each vertex", "",
+            f"Written by `python experiments/view_shares.py`: the {c['scenes']} test rooms' vertices grouped by the "
+            f"smallest share of the greedy view order that saw them (views per room: {shares}); mIoU over the "
+            "classes each group holds, mean (min–max) of the seeds. A vertex no view of a set saw has no image "
+            "feature in that set.",
+            "", *_group_table(c, "table5", "vertices", [f"views / vertex ({' / '.join(c['view_counts'])})", *views],
+                              "Ours 100 % beats 10 %", judge)]  # fmt: skip
+
+
 def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
     extra = table == "table5"
     head = "| row | paper mIoU | mIoU (mean of seeds) | min–max | seeds | benchmark rule |" + (
@@ -290,6 +312,7 @@ def write(results_root: Path, out: Path) -> None:
             lines += {
                 "table1": coverage_md(found / "coverage.json"),
                 "table4": borders_md(found / "borders.json"),
+                "table5": shares_md(found / "shares.json"),
             }.get(table, [])
     out.write_text("\n".join(lines))
 

@@ -241,32 +241,44 @@ def test_row_json_keeps_each_list_of_numbers_on_one_line():
     assert "  [1, 0],\n  [2, 3]\n" in text and '"seeds": [0, 1]' in text and text.endswith("}\n")
 
 
-def test_coverage_scores_each_group_of_vertices(tmp_path):
-    """Six vertices: SfM views see 0, 2, 4; synthetic views 0, 1, 4, 5; every row is right
-    everywhere but vertex 5 (a chair called wall), which only the synthetic views saw."""
-    import view_coverage
+def _six_vertex_test_room(tmp_path: Path, view_sets: tuple, predictions: list) -> dict[str, list[Path]]:
+    """A one-room test split under ``tmp_path/data`` (six vertices: wall, wall, floor, floor, chair,
+    chair), each view set's ``counts.npy`` (``(source, max views, counts)``) and each row's seed-0
+    predictions (``(row, labels)``) as paper.py leaves them; returns the rows' prediction folders."""
     from paper import scores_folder, view_set
 
     from jpseg.io.benchmark import write_labels
     from jpseg.io.layout import features_dir
     from jpseg.io.mesh import write_labelled_ply
 
-    scene, truth = "scene0000_00", np.array([1, 1, 2, 2, 5, 5])  # wall, wall, floor, floor, chair, chair
-    data = tmp_path / "data"
+    scene, data = "scene0000_00", tmp_path / "data"
     (data / "scans" / scene).mkdir(parents=True)
     (data / "scannetv2_test.txt").write_text(scene + "\n")
     vertices, faces = np.eye(6, 3, dtype=np.float32) + np.arange(6)[:, None], np.array([[0, 1, 2], [3, 4, 5]])
     for suffix in ("_vh_clean_2.ply", "_vh_clean_2.labels.ply"):
-        write_labelled_ply(data / "scans" / scene / f"{scene}{suffix}", vertices, faces, truth)
-    for source, count, seen in (("sfm", None, [1, 0, 3, 0, 1, 0]), ("synthetic", 7, [2, 1, 0, 0, 2, 1])):
+        write_labelled_ply(
+            data / "scans" / scene / f"{scene}{suffix}", vertices, faces, np.array([1, 1, 2, 2, 5, 5])
+        )
+    for source, count, seen in view_sets:
         folder = features_dir(tmp_path / "out" / view_set(source, count), scene, source)
         folder.mkdir(parents=True)
         np.save(folder / "counts.npy", np.array(seen, np.int32))
-    for row in tables.TABLE1:
+    folders = {}
+    for row, labels in predictions:
         folder = scores_folder(tmp_path, row) / "seed0" / "predictions"
-        folder.mkdir(parents=True)
-        write_labels(folder / f"{scene}.txt", [1, 1, 2, 2, 5, 1])
-    folders = {row.key: [scores_folder(tmp_path, row) / "seed0" / "predictions"] for row in tables.TABLE1}
+        folder.mkdir(parents=True, exist_ok=True)
+        write_labels(folder / f"{scene}.txt", labels)
+        folders[row.key] = [folder]
+    return folders
+
+
+def test_coverage_scores_each_group_of_vertices(tmp_path):
+    """Six vertices: SfM views see 0, 2, 4; synthetic views 0, 1, 4, 5; every row is right
+    everywhere but vertex 5 (a chair called wall), which only the synthetic views saw."""
+    import view_coverage
+
+    sets = (("sfm", None, [1, 0, 3, 0, 1, 0]), ("synthetic", 7, [2, 1, 0, 0, 2, 1]))
+    folders = _six_vertex_test_room(tmp_path, sets, [(row, [1, 1, 2, 2, 5, 1]) for row in tables.TABLE1])
     got = view_coverage.measure(tmp_path, folders, 7)
     assert {g: v["vertices"] for g, v in got["groups"].items()} == {
         "both": 2, "synthetic only": 2, "SfM only": 1, "neither": 1}  # fmt: skip
@@ -277,6 +289,34 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
     assert got["rows"] == {row.key: expected for row in tables.TABLE1}
     text = _report_with(tmp_path, "investigations/coverage.json", got)
     assert "| synthetic only | 33.3 % | 0.0, 1.0 | 25.0 | 25.0 | 25.0 | 25.0 | within the spread |" in text
+
+
+def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
+    """Four nested view sets (1, 2, 3, 5 views) see vertex 0 first at 10 %, 1 at 30 %, 2 and 3 at
+    50 %, 4 at 100 %, and 5 never; Ours 10 % calls floor vertex 2 wall, every other row is right."""
+    import view_shares
+
+    counts = {1: [1, 0, 0, 0, 0, 0], 2: [2, 1, 0, 0, 0, 0], 3: [2, 1, 1, 1, 0, 0], 5: [3, 1, 2, 1, 1, 0]}
+    right = [1, 1, 2, 2, 5, 5]
+    labels = [(row, [1, 1, 1, 2, 5, 5] if row.key == "joint-10" else right) for row in tables.TABLE5]
+    folders = _six_vertex_test_room(tmp_path, tuple(("synthetic", n, c) for n, c in counts.items()), labels)
+    shares = dict(zip(["10 %", "30 %", "50 %", "100 %"], counts, strict=True))
+    got = view_shares.measure(tmp_path, folders, shares)
+    assert {g: v["vertices"] for g, v in got["groups"].items()} == {
+        "first seen at 10 %": 1, "first seen at 30 %": 1, "first seen at 50 %": 2, "first seen at 100 %": 1,
+        "seen by none": 1}  # fmt: skip
+    assert got["groups"]["first seen at 50 %"]["views_per_vertex"] == {
+        "10 %": 0,
+        "30 %": 0,
+        "50 %": 1,
+        "100 %": 1.5,
+    }
+    # floor vertices 2, 3: one right, one called wall (a class the group does not hold) → IoU 1 / 2
+    assert got["rows"]["joint-10"]["first seen at 50 %"] == [0.5]
+    assert got["rows"]["joint-100"] == {g: [1.0] for g in got["groups"]}
+    text = _report_with(tmp_path, "investigations/shares.json", got)
+    assert "| first seen at 50 % | 33.3 % | 0.0 / 0.0 / 1.0 / 1.5 | 100.0 | 50.0 |" in text
+    assert text.count("| holds |") == 1 and "10 %: 1, 30 %: 2, 50 %: 3, 100 %: 5" in text
 
 
 def test_a_work_folder_refuses_another_budget(tmp_path):

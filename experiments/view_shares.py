@@ -1,0 +1,81 @@
+"""Table 5's view question, looked into: the rows' IoU on the test vertices grouped by the smallest
+share of the greedy view order that saw them. A vertex the first views missed has no image feature
+in the smaller view sets, and the vertices they did see get fewer views to average. If more views
+help through coverage, the gain should sit on the vertices only the larger sets saw; if through the
+averaging, on the vertices every set saw.
+
+    python experiments/view_shares.py --work WORK [--budget cpu]
+
+Reads the test split's ground truth, each view set's per-vertex view counts (``backproject``'s
+``counts.npy``) and Table 5's predictions under ``WORK`` (as ``paper.py`` left them, the seeds each
+row lists); writes ``results/<budget>/investigations/shares.json``, which ``report.py`` shows under
+Table 5.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from groups import investigation_args, prediction_folders, score_groups, write_investigation  # noqa: E402
+from paper import view_set  # noqa: E402
+from tables import TABLE5  # noqa: E402
+
+from jpseg.io.layout import features_dir  # noqa: E402
+from jpseg.io.scannet import SceneRef  # noqa: E402
+
+
+def measure(work: Path, folders: dict[str, list[Path]], view_counts: dict[str, int | None]) -> dict:
+    """Table 5's rows' mIoU per vertex group and seed (``folders``: each row's seeds' predictions),
+    and each group's size and mean views per vertex in every view set (``view_counts``: each share's
+    label, e.g. "10 %", and its ``--max-views``, smallest share first)."""
+    names = [f"first seen at {label}" for label in view_counts] + ["seen by none"]
+    views = {(g, label): 0 for g in names for label in view_counts}
+
+    def groups(ref: SceneRef) -> dict[str, np.ndarray]:
+        counts = {label: np.load(features_dir(work / "out" / view_set("synthetic", n), ref.id, "synthetic") / "counts.npy")
+                  for label, n in view_counts.items()}  # fmt: skip
+        left = np.ones(len(next(iter(counts.values()))), bool)  # not yet seen by a smaller share
+        masks = {}
+        for label in view_counts:
+            masks[f"first seen at {label}"], left = left & (counts[label] > 0), left & (counts[label] == 0)
+        masks["seen by none"] = left
+        for g, mask in masks.items():
+            for label in view_counts:
+                views[(g, label)] += int(counts[label][mask].sum())
+        return masks
+
+    sizes, rows = score_groups(work / "data", folders, groups)
+    total = sum(sizes.values())
+    return {
+        "scenes": len((work / "data" / "scannetv2_test.txt").read_text().split()),
+        "view_counts": view_counts,
+        "groups": {g: {"vertices": sizes[g], "share": sizes[g] / total,
+                       "views_per_vertex": {label: views[(g, label)] / max(sizes[g], 1) for label in view_counts}}
+                   for g in names},
+        "rows": rows,
+    }  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    work, results = investigation_args(__doc__, argv)
+    made = {row.key: json.loads((results / "table5" / f"{row.key}.json").read_text()) for row in TABLE5}
+    view_counts = {
+        f"{round(100 * row.views)} %": made[row.key]["settings"]["max_views"]
+        for row in TABLE5
+        if row.key.startswith("joint")
+    }
+    result = measure(work, prediction_folders(work, results, TABLE5), view_counts)
+    write_investigation(results, "shares", result)
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
