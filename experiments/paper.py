@@ -309,8 +309,9 @@ def budget_settings(budget: Budget) -> dict:
 
 
 def claim_work(work: Path, budget: Budget) -> str | None:
-    """Record the budget a work folder is made with, or say how it differs from the one it was."""
-    path, settings = work / "budget.json", budget_settings(budget)
+    """Record the budget and generator version a work folder is made with, or say how they differ
+    from the ones it was (its trainings and scores are reused by name, so they must match)."""
+    path, settings = work / "budget.json", {**budget_settings(budget), "generator_version": GENERATOR_VERSION}
     if not path.exists():
         path.write_text(json.dumps(settings, indent=1) + "\n")
         return None

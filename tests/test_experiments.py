@@ -319,7 +319,7 @@ def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
     assert text.count("| holds |") == 1 and "10 %: 1, 30 %: 2, 50 %: 3, 100 %: 5" in text
 
 
-def test_a_work_folder_refuses_another_budget(tmp_path):
+def test_a_work_folder_refuses_another_budget(tmp_path, monkeypatch):
     from dataclasses import replace
 
     import budgets
@@ -330,6 +330,9 @@ def test_a_work_folder_refuses_another_budget(tmp_path):
     assert paper.claim_work(tmp_path, cpu) is None  # the same settings, read back from the file
     problem = paper.claim_work(tmp_path, replace(cpu, seeds=3, points_args=("--steps", "10")))
     assert "seeds 2 → 3" in problem and "'--steps', '2000'" in problem and "fresh --work" in problem
+    version = paper.GENERATOR_VERSION
+    monkeypatch.setattr(paper, "GENERATOR_VERSION", version + 1)  # a new corpus: the old models are stale
+    assert f"generator_version {version} → {version + 1}" in paper.claim_work(tmp_path, cpu)
 
 
 def test_table_time_counts_each_command_once():
