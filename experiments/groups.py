@@ -10,7 +10,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from paper import dumps, scores_folder
+from budgets import BUDGETS
+from paper import claim_work, dumps, scores_folder
 
 from jpseg.evaluate import class_scores, confusion_matrix, read_prediction
 from jpseg.io.scannet import SceneRef, find_scene
@@ -50,6 +51,13 @@ def score_groups(
 def prediction_folders(work: Path, results: Path, rows: tuple) -> dict[str, list[Path]]:
     """Each row's seeds' prediction folders under ``work``, for the seeds its result under
     ``results`` (``results/<budget>``) lists."""
+    missing = [
+        f"{row.table}/{row.key}" for row in rows if not (results / row.table / f"{row.key}.json").exists()
+    ]
+    if missing:
+        raise SystemExit(
+            f"{results}: no result yet for {', '.join(missing)} (run experiments/paper.py first)"
+        )
     seeds = {
         row.key: json.loads((results / row.table / f"{row.key}.json").read_text())["seeds"] for row in rows
     }
@@ -74,6 +82,11 @@ def investigation_args(doc: str, argv: list[str] | None) -> tuple[Path, Path]:
     ``experiments/results/<budget>``."""
     parser = argparse.ArgumentParser(description=doc.split("\n")[0])
     parser.add_argument("--work", type=Path, required=True, help="paper.py's --work folder")
-    parser.add_argument("--budget", default="cpu")
+    parser.add_argument("--budget", default="cpu", choices=list(BUDGETS))
     args = parser.parse_args(argv)
+    if not (args.work / "budget.json").is_file():
+        parser.error(f"{args.work}: not a paper.py work folder (no budget.json)")
+    problem = claim_work(args.work, BUDGETS[args.budget])  # (it exists: only compared)
+    if problem:
+        parser.error(problem)
     return args.work, Path(__file__).resolve().parent / "results" / args.budget

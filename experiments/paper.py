@@ -4,8 +4,12 @@
     python experiments/paper.py all --budget full --dry-run       # every row, a few steps, exits 0
     python experiments/paper.py table1 --rows deeplab --seeds 3 --commit
 
-Steps, each skipped when done (a marker under ``WORK/steps/``; trainings resume from ``resume.pt``
-and are skipped once ``summary.json`` exists): ``jpseg synth`` (fixed seed and generator version,
+Steps, each skipped when done from the same inputs (a marker under ``WORK/steps/`` per command line,
+stage format version and image weights' hash; a training is resumed from ``resume.pt`` or skipped
+once ``summary.json`` exists only when its ``inputs.json``, the command line and a digest of the
+stage stamps of the rooms it reads, still match, else it is moved to ``WORK/runs/stale/`` and redone;
+a seed's test scores only when the point and image weights' hashes, the test rooms' stamps and the
+stride match): ``jpseg synth`` (fixed seed and generator version,
 train/val/test split), ``render`` of every split per view set, ``train image`` (shared by every
 row), ``backproject`` (``--labels`` on test: the DeepLab baseline), ``train points`` per model and
 seed (val picks ``best.safetensors``), ``predict`` on test, ``eval --json``. Every number is on the
@@ -13,8 +17,9 @@ test split; rows compare by the mean IoU over the classes the test rooms hold (`
 the same classes for every row), beside the benchmark's rule (``miou``). A row writes ``results/<budget>/<table>/<row>.json`` and is skipped when that exists;
 RESULTS.md is regenerated after every row (``report.py``). A result made with another generator version is
 rerun, in a work folder of its own (``experiments/work/<budget>-g<version>``); one made with other budget
-settings is rerun too. A work folder keeps the budget it was made with (``WORK/budget.json``) and refuses
-another (its steps would not match): use a fresh ``--work``. Sizes and CPU times: ``budgets.py``;
+or row settings, or with fewer seeds than asked, is rerun too (the seeds it holds keep their scores). A work
+folder keeps the budget and generator version it was made with (``WORK/budget.json``) and refuses others
+(its steps would not match): use a fresh ``--work``. Sizes and CPU times: ``budgets.py``;
 the rows and the paper's numbers: ``tables.py``.
 
 ``--dry-run`` runs every asked row on 4 tiny rooms with 2 training steps under ``--work`` (default:
@@ -47,9 +52,14 @@ sys.path[:0] = [str(HERE), str(REPO)]
 from budgets import BUDGETS, Budget  # noqa: E402
 from tables import TABLES, Row  # noqa: E402
 
+from jpseg.io.stamp import sha256  # noqa: E402
+from jpseg.render.views import FORMAT_VERSION as RENDER_VERSION  # noqa: E402
+from jpseg.stages.backproject import FORMAT_VERSION as BACKPROJECT_VERSION  # noqa: E402
 from jpseg.synth.dataset import GENERATOR_VERSION  # noqa: E402
 
 SPLITS = ("train", "val", "test")
+#: beside a training's run folder and a seed's scores: what they were made from
+INPUTS_JSON = "inputs.json"
 
 
 def jpseg_cmd(*args: str) -> list[str]:
@@ -65,12 +75,15 @@ class Runner:
         self.commands: list[dict] = []  # of the row being run
 
     # -- running commands ------------------------------------------------------------------
-    def run(self, args: list[str], marker: str | None = None, capture: bool = False) -> str:
-        """Run a jpseg command (skipped when an earlier success of the same command line wrote
-        ``marker``; a changed setting reruns it, and the stage's own stamps decide what is redone)."""
+    def run(
+        self, args: list[str], marker: str | None = None, capture: bool = False, made_of: str = ""
+    ) -> str:
+        """Run a jpseg command (skipped when an earlier success of the same command line and
+        ``made_of`` wrote ``marker``: ``made_of`` names what the stage's stamp holds beyond the
+        command line, its format version and the weights' hash; a change reruns it, and the stage's
+        own stamps decide what is redone)."""
         line = " ".join(map(str, args[3:]))
-        digest = hashlib.sha1(line.encode()).hexdigest()[:10]
-        done = self.work / "steps" / f"{marker}-{digest}.json" if marker else None
+        done = step_marker(self.work, marker, line, made_of) if marker else None
         if done is not None and done.exists():
             self.commands.append({**json.loads(done.read_text()), "reused": True})
             return ""
@@ -121,30 +134,59 @@ class Runner:
             args = ["render", "--data-root", self.data, "--split", split, "--out", out, "--source", source,
                     "--view-size", self.budget.view_size]  # fmt: skip
             args += ["--max-views", count] if count else []
-            self.run(jpseg_cmd(*args, "--quiet"), marker=f"render-{out.name}-{split}")
+            self.run(
+                jpseg_cmd(*args, "--quiet"), marker=f"render-{out.name}-{split}", made_of=f"v{RENDER_VERSION}"
+            )
         return out
 
     def image_weights(self) -> Path:
         out, run = self.views("synthetic", 1.0), self.work / "runs" / "image"
         self.train(["train", "image", "--data-root", self.data, "--split", "train", "--val-split", "val",
-                    "--out", out, "--run", run, "--encoder", self.budget.encoder, *self.budget.image_args], run)  # fmt: skip
+                    "--out", out, "--run", run, "--encoder", self.budget.encoder, *self.budget.image_args],
+                   run, self.stamps(out, ("train", "val")))  # fmt: skip
         return run / "best.safetensors"
 
     def features(self, source: str, share: float) -> Path:
         weights, out = self.image_weights(), self.views(source, share)
+        made_of = f"v{BACKPROJECT_VERSION} {sha256(weights)}"
         for split in SPLITS:
             args = ["backproject", "--data-root", self.data, "--split", split, "--out", out, "--source", source,
                     "--weights", weights] + (["--labels"] if split == "test" else [])  # fmt: skip
-            self.run(jpseg_cmd(*args, "--quiet"), marker=f"backproject-{out.name}-{split}")
+            self.run(jpseg_cmd(*args, "--quiet"), marker=f"backproject-{out.name}-{split}", made_of=made_of)
         return out
 
-    def train(self, args: list[str], run: Path) -> None:
-        """A training: skipped once it finished, resumed when interrupted; its time is its log's
-        (every resumed part summed)."""
+    def stamps(self, out: Path, splits: tuple[str, ...]) -> str:
+        """One digest of the rooms of ``splits`` (the split lists) and of every stage stamp under
+        ``out`` for them (views, features): what a training or a score is made from; a stage that
+        redoes a room changes it."""
+        digest = hashlib.sha256()
+        for split in splits:
+            for scene in self.split(split):
+                digest.update(f"{split} {scene}\n".encode())
+                for path in sorted((out / scene).glob("*/*/stamp.json")):
+                    digest.update(str(path.relative_to(out)).encode() + path.read_bytes())
+        return digest.hexdigest()
+
+    def train(self, args: list[str], run: Path, inputs: str) -> None:
+        """A training: skipped once it finished, resumed when interrupted, both only from the same
+        command line and ``inputs`` (:meth:`stamps` of the rooms it reads; ``WORK/runs/<run>/inputs.json``);
+        one made from others is moved to ``WORK/runs/stale/`` and trained again. Its time is its
+        log's (every resumed part summed)."""
+        line = "jpseg " + " ".join(map(str, args))
+        key, made = {"command": line, "inputs": inputs}, run / INPUTS_JSON
+        if run.exists() and (not made.exists() or json.loads(made.read_text()) != key):
+            stale = self.work / "runs" / "stale" / f"{run.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+            why = "its command or inputs differ" if made.exists() else f"it has no {INPUTS_JSON}"
+            print(
+                f"  {run.name}: made from other inputs ({why}), moved to {stale}; training again", flush=True
+            )
+            stale.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(run, stale)
         if (run / "summary.json").exists():
-            self.commands.append({"command": "jpseg " + " ".join(map(str, args)), "reused": True,
-                                  "seconds": training_seconds(run)})  # fmt: skip
+            self.commands.append({"command": line, "reused": True, "seconds": training_seconds(run)})
             return
+        run.mkdir(parents=True, exist_ok=True)
+        made.write_text(json.dumps(key, indent=1) + "\n")
         resume = ["--resume"] if (run / "resume.pt").exists() else []
         self.run(jpseg_cmd(*args, *resume, "--quiet"))
         self.commands[-1]["seconds"] = training_seconds(run)
@@ -159,7 +201,8 @@ class Runner:
         run = self.work / "runs" / f"points-{row.ablation}-{out.name}-s{seed}"
         self.train(["train", "points", "--data-root", self.data, "--split", "train", "--val-split", "val",
                     "--out", out, "--run", run, "--preset", self.budget.preset, "--ablation", row.ablation,
-                    "--source", row.source, "--seed", seed, *self.budget.points_args], run)  # fmt: skip
+                    "--source", row.source, "--seed", seed, *self.budget.points_args],
+                   run, self.stamps(out, ("train", "val")))  # fmt: skip
         return run / "best.safetensors", out
 
     # -- one row -------------------------------------------------------------------------------
@@ -170,18 +213,47 @@ class Runner:
         folder = scores_folder(self.work, row)
         per_seed = []
         for seed in range(1 if not row.trained else self.seeds):
-            done, log = folder / f"seed{seed}" / "eval.json", folder / f"seed{seed}" / "commands.json"
-            if done.exists():
+            done, log, made = (
+                folder / f"seed{seed}" / name for name in ("eval.json", "commands.json", INPUTS_JSON)
+            )
+            first = len(self.commands)
+            key = self.score_inputs(row, seed)
+            then = json.loads(made.read_text()) if made.exists() else None
+            if done.exists() and then is not None and {**then, "commit": None} == {**key, "commit": None}:
                 self.commands += [{**c, "reused": True} for c in json.loads(log.read_text())]
+                key = then
             else:
-                first = len(self.commands)
+                if done.exists():
+                    print(
+                        f"  {folder.name} seed {seed}: scored from other inputs or code, scored again",
+                        flush=True,
+                    )
+                    done.unlink()
                 preds = self.predict(row, seed, folder / f"seed{seed}")
                 text = self.run(jpseg_cmd("eval", preds, "--split", "test", "--data-root", self.data, "--json",
                                           "--quiet"), capture=True)  # fmt: skip
+                key = self.score_inputs(row, seed)  # (as predict left the test rooms' stamps)
                 log.write_text(json.dumps(self.commands[first:], indent=1))
+                made.write_text(json.dumps(key, indent=1) + "\n")
                 done.write_text(text)
-            per_seed.append(seed_scores(seed, json.loads(done.read_text())))
+            per_seed.append({**seed_scores(seed, json.loads(done.read_text())), "commit": key["commit"]})
         return self.record(row, per_seed, time.monotonic() - start)
+
+    def score_inputs(self, row: Row, seed: int) -> dict:
+        """What one seed's test scores are made from (its steps run or are skipped here first): the
+        point weights' and image weights' hashes, the test rooms' stamps, the stride and the commit
+        (recorded, not compared: a commit that changes no input keeps the scores)."""
+        from jpseg.points.config import ABLATIONS  # light: no torch
+
+        if row.trained:
+            weights, out = self.point_weights(row, seed)
+            images = ABLATIONS[row.ablation]["use_image_features"]
+        else:
+            weights, out, images = None, self.features(row.source, row.views), True
+        return {"weights": sha256(weights) if weights else None,
+                "image_weights": sha256(self.image_weights()) if images else None,
+                "test": self.stamps(out, ("test",)), "stride": row.stride if row.trained else None,
+                "commit": _git("rev-parse", "HEAD")}  # fmt: skip
 
     def predict(self, row: Row, seed: int, folder: Path) -> Path:
         """Predict the test split; returns the folder of the row's ``<scene>.txt`` files."""
@@ -212,10 +284,11 @@ class Runner:
         result = {
             "table": row.table, "row": row.key, "name": row.name, "budget": self.budget.name,
             "paper": {"miou": row.paper, "classes": row.paper_classes, **row.paper_extra},
-            "settings": {"ablation": row.ablation, "source": row.source, "views": row.views,
-                         "max_views": self.view_count(row.views) if _row_views(row) == "synthetic" else None,
-                         "stride": row.stride, "preset": self.budget.preset if row.trained else None},
-            "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--", "jpseg")),
+            "settings": {**row_settings(row, self.budget),
+                         "max_views": self.view_count(row.views) if _row_views(row) == "synthetic" else None},
+            "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--", "jpseg", "experiments", ":!experiments/results",
+                                ":!experiments/RESULTS.md")),
+            "seed_commits": sorted({s["commit"] for s in per_seed}),
             "generator_version": GENERATOR_VERSION, "budget_settings": budget_settings(self.budget),
             "corpus": {"scenes": self.budget.scenes, "seed": self.budget.seed,
                        **{split: len(self.split(split)) for split in SPLITS}},
@@ -242,6 +315,11 @@ class Runner:
         metas = [json.loads(p.read_text()) for p in self.view_files(out, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def step_marker(work: Path, marker: str, line: str, made_of: str = "") -> Path:
+    """The file that says a command (``line``: its arguments after ``jpseg``) succeeded, made of ``made_of``."""
+    return work / "steps" / f"{marker}-{hashlib.sha1((line + made_of).encode()).hexdigest()[:10]}.json"
 
 
 def training_seconds(run: Path) -> float | None:
@@ -320,13 +398,23 @@ def claim_work(work: Path, budget: Budget) -> str | None:
     return f"{path}: made with other budget settings ({changed}); use a fresh --work" if changed else None
 
 
-def rerun_reason(made: dict, budget: Budget, seeds: int) -> str | None:
-    """Why a recorded row cannot stand for one asked of ``budget`` with ``seeds`` seeds (None: it can;
-    a seed it already holds keeps its scores under the work folder and is not run again)."""
+def row_settings(row: Row, budget: Budget) -> dict:
+    """What a row's result records of the row itself (``record`` adds the view count it used)."""
+    return {"ablation": row.ablation, "source": row.source, "views": row.views, "stride": row.stride,
+            "preset": budget.preset if row.trained else None}  # fmt: skip
+
+
+def rerun_reason(made: dict, row: Row, budget: Budget, seeds: int) -> str | None:
+    """Why a recorded row cannot stand for ``row`` asked of ``budget`` with ``seeds`` seeds (None: it
+    can; a seed it already holds keeps its scores under the work folder and is not run again)."""
     if made["generator_version"] != GENERATOR_VERSION:
         return f"was made with generator v{made['generator_version']}"
     if made.get("budget_settings") != budget_settings(budget):
         return "was made with other budget settings"
+    now, then = row_settings(row, budget), made["settings"]
+    changed = [f"{k} {then.get(k)!r} → {v!r}" for k, v in now.items() if then.get(k) != v]
+    if changed:
+        return f"was made with other row settings ({'; '.join(changed)})"
     if not set(range(seeds)) <= set(made["seeds"]):
         return f"holds seeds {made['seeds']}, {seeds} asked"
     return None
@@ -376,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
     for row in rows:
         path = results / row.table / f"{row.key}.json"
         made = json.loads(path.read_text()) if path.exists() else None
-        stale = rerun_reason(made, budget, runner.seeds if row.trained else 1) if made else None
+        stale = rerun_reason(made, row, budget, runner.seeds if row.trained else 1) if made else None
         if made and not stale:
             print(f"{row.table} {row.key}: done ({path}), skipped")
             continue

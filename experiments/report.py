@@ -204,7 +204,8 @@ def verdict(lower: dict | None, higher: dict | None) -> str:
     """Whether the measured rows keep the paper's order: their seed ranges (min–max) apart."""
     if lower is None or higher is None:
         return "not run"
-    return compare(*((score(r, "_min"), score(r, "_max")) for r in (lower, higher)))
+    got = compare(*((score(r, "_min"), score(r, "_max")) for r in (lower, higher)))
+    return f"{got} (one run each: no spread)" if len(lower["seeds"]) == len(higher["seeds"]) == 1 else got
 
 
 def paired(lower: Row, higher: Row, got: list[dict | None]) -> str:
@@ -290,7 +291,7 @@ def write(results_root: Path, out: Path) -> None:
         results = load(results_root / budget)
         lines += [f"## Budget `{budget}`", ""]
         if results:
-            commits = sorted({r["commit"][:10] for r in results.values()})
+            commits = sorted({c[:10] for r in results.values() for c in r.get("seed_commits", [r["commit"]])})
             gens = sorted({str(r["generator_version"]) for r in results.values()})
             corpus = next(iter(results.values()))["corpus"]
             absent = sorted({c for r in results.values() for c in r.get("absent_from_test", [])})

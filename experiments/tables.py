@@ -4,8 +4,8 @@ A row names its point-network inputs (``ablation``: a key of ``jpseg.points.conf
 None for the 2D network alone through ``jpseg backproject --labels``), its pose source, the share
 of the greedy synthetic view order it uses (``views``) and predict's window stride. Rows that ask
 for the same ablation, source and views share one trained model per seed (Table 1's PointNet++ is
-Table 3's xyz model; Table 1's joint row with synthetic poses, Table 3's full row and Table 5's
-100 % row are one model), so Table 4 only runs inference.
+Table 3's xyz model, Table 1's joint row with SfM poses is Table 3's full row, and Table 1's with
+synthetic poses is Table 5's 100 % row), so Table 4 only runs inference.
 
 Table 1's DeepLab row labels the scan's own (SfM) views: the paper predicts "one frame sampled from
 every 20 frames" of the trajectory, and 55.5 matches none of the authors' logged synthetic-view runs
@@ -17,11 +17,15 @@ Table 4 runs on the ``global`` model ($xyz$ + n + gc): the paper's 0.45 m number
 of Table 3, not the full model's 68.2, so that is the model its strides were measured on.
 
 Table 5 takes the first 10/30/50/100 % of the greedy view order as ``--max-views``: the paper varies
-the number of images (6144 ... 61447, about 4 ... 41 a scene) and reports the vertex coverage that
-results, so the count is the knob and ``--coverage`` (which fixes the outcome) is not. The image
-network is the one trained on the full view set; the joint rows retrain the point network on the
-features of each view set (as the paper's numbers come from networks trained on them), the
-DeepLab-only rows only back-project.
+the number of images (6144 ... 61447 over the 312 val scenes, about 20 ... 197 a scene) and reports
+the vertex coverage that results, so the count is the knob and ``--coverage`` (which fixes the
+outcome) is not. The image network is the one trained on the full view set; the joint rows retrain
+the point network on the features of each view set (as the paper's numbers come from networks
+trained on them), the DeepLab-only rows only back-project. Two departures, both from the budget:
+the ``cpu`` budget caps the greedy order at 40 views a room (every room reaches the cap), so its
+100 % is 40 views and its shares 4/12/20/40, a sparser regime than the paper's (its coverage column
+does not compare with 95.2 ... 98.8 %); and one count serves every room (a share of the mean count
+when uncapped, as in ``full``), where the authors took the share of each scene's own order.
 """
 
 from __future__ import annotations

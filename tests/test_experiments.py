@@ -3,7 +3,6 @@ tiny corpus (second run skips it)."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import subprocess
 import sys
@@ -139,6 +138,17 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
         sum(c["command"].startswith("jpseg train points") and not c.get("reused") for c in again["commands"])
         == 1
     )
+    # a seed's scores made from other weights are scored again, not reused
+    seed0 = next((tmp_path / "scores").glob("*-1.5")) / "seed0"
+    inputs = json.loads((seed0 / "inputs.json").read_text())
+    assert inputs["weights"] and inputs["stride"] == 1.5 and len(inputs["test"]) == 64
+    (seed0 / "inputs.json").write_text(json.dumps({**inputs, "weights": "0" * 64}))
+    (tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").unlink()
+    fourth = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
+    assert (
+        fourth.returncode == 0 and "seed 0: scored from other inputs or code, scored again" in fourth.stdout
+    )
+    assert json.loads((seed0 / "inputs.json").read_text()) == inputs
 
 
 def _env() -> dict[str, str]:
@@ -158,10 +168,10 @@ def test_table5_takes_shares_of_the_greedy_views(tmp_path):
         (data / f"scannetv2_{split}.txt").write_text("\n".join(scenes))
         (tmp_path / "steps").mkdir(exist_ok=True)
         line = f"render --data-root {data} --split {split} --out {tmp_path / 'out' / 'synthetic-all'} --source synthetic --view-size 640x480 --quiet"
-        digest = hashlib.sha1(line.encode()).hexdigest()[:10]
-        (tmp_path / "steps" / f"render-synthetic-all-{split}-{digest}.json").write_text(
-            '{"command": "jpseg render"}'
+        marker = paper.step_marker(
+            tmp_path, f"render-synthetic-all-{split}", line, f"v{paper.RENDER_VERSION}"
         )
+        marker.write_text('{"command": "jpseg render"}')
     for scene, picked in zip("abcd", (30, 50, 40, 40), strict=True):
         meta = tmp_path / "out" / "synthetic-all" / scene / "views" / "synthetic" / "views.json"
         meta.parent.mkdir(parents=True)
@@ -196,15 +206,19 @@ def test_orderings_name_rows_the_paper_puts_in_that_order():
 
 
 def test_verdict_compares_the_seed_ranges():
-    def row(low, high):
+    def row(low, high, seeds=(0, 1)):
         return {"miou_test_classes": (low + high) / 2, "miou_test_classes_min": low, "miou_test_classes_max": high,
-                "miou": 0.0, "miou_min": 0.0, "miou_max": 0.0}  # fmt: skip
+                "miou": 0.0, "miou_min": 0.0, "miou_max": 0.0, "seeds": list(seeds)}  # fmt: skip
 
     assert report.verdict(row(0.20, 0.26), row(0.27, 0.30)) == "holds"
+    assert report.verdict(row(0.2, 0.2, [0]), row(0.3, 0.3, [0])) == "holds (one run each: no spread)"
+    assert (
+        report.verdict(row(0.2, 0.2, [0]), row(0.25, 0.3)) == "holds"
+    )  # the other row's seeds give a spread
     assert report.verdict(row(0.20, 0.26), row(0.25, 0.40)) == "within the spread"  # ranges overlap
     assert report.verdict(row(0.20, 0.26), row(0.18, 0.19)) == "reversed"
     assert report.verdict(row(0.2, 0.2), None) == "not run"
-    lines = report.orderings_md({("table1", "deeplab"): row(0.18, 0.18), ("table1", "ours-sfm"): row(0.3, 0.32)},
+    lines = report.orderings_md({("table1", "deeplab"): row(0.18, 0.18, [0]), ("table1", "ours-sfm"): row(0.3, 0.32)},
                                 tables.ORDERINGS[1:2])  # fmt: skip
     assert lines[-2] == (
         "| 1 | joint (SfM poses) beats the 2D network alone | 55.5 < 68.2 | 18.0 (18.0–18.0) vs 31.0 (30.0–32.0) | holds | – |"
@@ -319,6 +333,23 @@ def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
     assert text.count("| holds |") == 1 and "10 %: 1, 30 %: 2, 50 %: 3, 100 %: 5" in text
 
 
+def test_an_investigation_refuses_a_foreign_work_folder_and_missing_rows(tmp_path, capsys):
+    import budgets
+    import groups
+    import paper
+
+    with pytest.raises(SystemExit):
+        groups.investigation_args("doc", ["--work", str(tmp_path)])
+    assert "not a paper.py work folder" in capsys.readouterr().err
+    paper.claim_work(tmp_path, budgets.BUDGETS["full"])
+    with pytest.raises(SystemExit):
+        groups.investigation_args("doc", ["--work", str(tmp_path), "--budget", "cpu"])
+    assert "made with other budget settings" in capsys.readouterr().err
+    assert groups.investigation_args("doc", ["--work", str(tmp_path), "--budget", "full"])[0] == tmp_path
+    with pytest.raises(SystemExit, match="no result yet for table5/deeplab-10, table5/joint-10"):
+        groups.prediction_folders(tmp_path, tmp_path / "results", tables.TABLE5[:2])
+
+
 def test_a_work_folder_refuses_another_budget(tmp_path, monkeypatch):
     from dataclasses import replace
 
@@ -333,6 +364,38 @@ def test_a_work_folder_refuses_another_budget(tmp_path, monkeypatch):
     version = paper.GENERATOR_VERSION
     monkeypatch.setattr(paper, "GENERATOR_VERSION", version + 1)  # a new corpus: the old models are stale
     assert f"generator_version {version} → {version + 1}" in paper.claim_work(tmp_path, cpu)
+
+
+def test_a_training_made_from_other_inputs_is_moved_aside_and_redone(tmp_path, monkeypatch):
+    """Runner.train reuses a finished run only for the same command line and inputs digest."""
+    import budgets
+    import paper
+
+    runner = paper.Runner(budgets.BUDGETS["cpu"], tmp_path, tmp_path / "results", 1)
+    ran = []
+
+    def fake_run(args, marker=None, capture=False, made_of=""):  # a training that finishes
+        ran.append(args)
+        (run / "summary.json").write_text("{}")
+        (run / "log.csv").write_text("step,elapsed_s\n10,12.5\n")
+        runner.commands.append({"command": "jpseg " + " ".join(map(str, args[3:]))})
+        return ""
+
+    monkeypatch.setattr(runner, "run", fake_run)
+    run, args = tmp_path / "runs" / "points-x-s0", ["train", "points", "--steps", "10"]
+    runner.train(args, run, "features-A")
+    assert len(ran) == 1 and json.loads((run / "inputs.json").read_text())["inputs"] == "features-A"
+    runner.train(args, run, "features-A")  # the same: reused
+    assert len(ran) == 1 and runner.commands[-1] == {"command": "jpseg train points --steps 10", "reused": True,
+                                                     "seconds": 12.5}  # fmt: skip
+    runner.train(args, run, "features-B")  # other features: the old run moved aside, trained again
+    assert len(ran) == 2 and json.loads((run / "inputs.json").read_text())["inputs"] == "features-B"
+    (stale,) = (tmp_path / "runs" / "stale").iterdir()
+    assert (
+        stale.name.startswith("points-x-s0-")
+        and json.loads((stale / "inputs.json").read_text())["inputs"] == "features-A"
+    )
+    assert (stale / "summary.json").exists()
 
 
 def test_table_time_counts_each_command_once():
