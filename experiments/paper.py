@@ -143,7 +143,7 @@ class Runner:
         out, run = self.views("synthetic", 1.0), self.work / "runs" / "image"
         self.train(["train", "image", "--data-root", self.data, "--split", "train", "--val-split", "val",
                     "--out", out, "--run", run, "--encoder", self.budget.encoder, *self.budget.image_args],
-                   run, self.stamps(out, ("train", "val")))  # fmt: skip
+                   run, self.stamps(out, ("train", "val"), ("views",)))  # fmt: skip
         return run / "best.safetensors"
 
     def features(self, source: str, share: float) -> Path:
@@ -155,16 +155,18 @@ class Runner:
             self.run(jpseg_cmd(*args, "--quiet"), marker=f"backproject-{out.name}-{split}", made_of=made_of)
         return out
 
-    def stamps(self, out: Path, splits: tuple[str, ...]) -> str:
-        """One digest of the rooms of ``splits`` (the split lists) and of every stage stamp under
-        ``out`` for them (views, features): what a training or a score is made from; a stage that
-        redoes a room changes it."""
+    def stamps(
+        self, out: Path, splits: tuple[str, ...], stages: tuple[str, ...] = ("views", "features")
+    ) -> str:
+        """One digest of the rooms of ``splits`` (the split lists) and of their ``stages``' stamps
+        under ``out``: what a training or a score is made from; a stage that redoes a room changes it."""
         digest = hashlib.sha256()
         for split in splits:
             for scene in self.split(split):
                 digest.update(f"{split} {scene}\n".encode())
-                for path in sorted((out / scene).glob("*/*/stamp.json")):
-                    digest.update(str(path.relative_to(out)).encode() + path.read_bytes())
+                for stage in stages:
+                    for path in sorted((out / scene / stage).glob("*/stamp.json")):
+                        digest.update(str(path.relative_to(out)).encode() + path.read_bytes())
         return digest.hexdigest()
 
     def train(self, args: list[str], run: Path, inputs: str) -> None:
