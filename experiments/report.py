@@ -16,7 +16,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from tables import ORDERINGS, PAPER_CLASSES, TABLES, TITLES, Ordering, Row  # noqa: E402
+from tables import NOTES, ORDERINGS, PAPER_CLASSES, TABLES, TITLES, Ordering, Row  # noqa: E402
 
 from jpseg.evaluate import confusion_pairs  # noqa: E402
 
@@ -133,6 +133,7 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
     lines = [
         f"### {TITLES[table]}",
         "",
+        *([NOTES[table], ""] if table in NOTES else []),
         *([time, ""] if time else []),
         head,
         "|" + " --- |" * (head.count("|") - 1),

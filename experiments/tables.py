@@ -142,6 +142,14 @@ ORDERINGS = (
       for a in (10, 30, 50, 100)),
 )  # fmt: skip
 
+#: shown under a table's title in RESULTS.md
+NOTES = {
+    "table5": "100 % is the budget's whole greedy order, capped at its `max_views` (`cpu`: 40 views a room, which "
+    "every room reaches, so the shares are 4/12/20/40 views); the paper's 100 % is about 197 views a val scene "
+    "(20/59/98/197), so its coverage column is a denser regime than a capped budget's. One view count serves "
+    "every room; the authors took the share of each scene's own order.",
+}
+
 TITLES = {
     "table1": "Table 1: joint network against PointNet++ and the 2D network",
     "table3": "Table 3: the joint network's inputs",
