@@ -14,6 +14,7 @@ from budgets import BUDGETS
 from paper import claim_work, dumps, scores_folder
 
 from jpseg.evaluate import class_scores, confusion_matrix, read_prediction
+from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef, find_scene
 
 
@@ -46,6 +47,39 @@ def score_groups(
     rows = {key: {g: [held_miou(confusion[(key, s, g)]) for s in range(len(seeds))] for g in sizes}
             for key, seeds in folders.items()}  # fmt: skip
     return sizes, rows
+
+
+def by_view_sets(
+    work: Path,
+    folders: dict[str, list[Path]],
+    sets: dict[str, tuple[str, str]],
+    split: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]],
+) -> dict:
+    """The rows' scores (``folders``: each row's seeds' predictions) on groups of the test vertices
+    drawn from the views that saw them: ``sets`` names each view set's output root under
+    ``WORK/out`` and its pose source, ``split`` turns the sets' per-vertex view counts
+    (``backproject``'s ``counts.npy``) into the groups' masks. Gives each group's size, share and
+    mean views per vertex in every set."""
+    views: dict[tuple[str, str], int] = {}
+
+    def groups(ref: SceneRef) -> dict[str, np.ndarray]:
+        counts = {name: np.load(features_dir(work / "out" / root, ref.id, source) / "counts.npy")
+                  for name, (root, source) in sets.items()}  # fmt: skip
+        masks = split(counts)
+        for g, mask in masks.items():
+            for name in sets:
+                views[(g, name)] = views.get((g, name), 0) + int(counts[name][mask].sum())
+        return masks
+
+    sizes, rows = score_groups(work / "data", folders, groups)
+    total = sum(sizes.values())
+    return {
+        "scenes": len((work / "data" / "scannetv2_test.txt").read_text().split()),
+        "groups": {g: {"vertices": n, "share": n / total,
+                       "views_per_vertex": {name: views[(g, name)] / max(n, 1) for name in sets}}
+                   for g, n in sizes.items()},
+        "rows": rows,
+    }  # fmt: skip
 
 
 def prediction_folders(work: Path, results: Path, rows: tuple) -> dict[str, list[Path]]:

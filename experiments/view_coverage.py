@@ -23,12 +23,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from groups import investigation_args, prediction_folders, score_groups, write_investigation  # noqa: E402
+from groups import by_view_sets, investigation_args, prediction_folders, write_investigation  # noqa: E402
 from paper import view_set  # noqa: E402
 from tables import TABLE1  # noqa: E402
-
-from jpseg.io.layout import features_dir  # noqa: E402
-from jpseg.io.scannet import SceneRef  # noqa: E402
 
 #: the vertex groups: (name, seen by the SfM views, seen by the synthetic views)
 GROUPS = (("both", True, True), ("synthetic only", False, True), ("SfM only", True, False),
@@ -39,28 +36,16 @@ def measure(work: Path, folders: dict[str, list[Path]], synthetic_views: int | N
     """Table 1's rows' mIoU per vertex group and seed (``folders``: each row's seeds' predictions),
     and each group's size and mean views per vertex in both view sets (``synthetic_views``: the
     synthetic set's cap, as the synthetic row ran)."""
-    roots = {"sfm": view_set("sfm", None), "synthetic": view_set("synthetic", synthetic_views)}
-    views = {(name, g[0]): 0 for name in roots for g in GROUPS}
+    sets = {
+        "sfm": (view_set("sfm", None), "sfm"),
+        "synthetic": (view_set("synthetic", synthetic_views), "synthetic"),
+    }
 
-    def groups(ref: SceneRef) -> dict[str, np.ndarray]:
-        counts = {name: np.load(features_dir(work / "out" / root, ref.id, name) / "counts.npy")
-                  for name, root in roots.items()}  # fmt: skip
-        masks = {g: ((counts["sfm"] > 0) == by_sfm) & ((counts["synthetic"] > 0) == by_syn)
-                 for g, by_sfm, by_syn in GROUPS}  # fmt: skip
-        for g, mask in masks.items():
-            for name in roots:
-                views[(name, g)] += int(counts[name][mask].sum())
-        return masks
+    def split(counts: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {g: ((counts["sfm"] > 0) == by_sfm) & ((counts["synthetic"] > 0) == by_syn)
+                for g, by_sfm, by_syn in GROUPS}  # fmt: skip
 
-    sizes, rows = score_groups(work / "data", folders, groups)
-    total = sum(sizes.values())
-    return {
-        "scenes": len((work / "data" / "scannetv2_test.txt").read_text().split()),
-        "groups": {g: {"vertices": n, "share": n / total,
-                       "views_per_vertex": {name: views[(name, g)] / max(n, 1) for name in roots}}
-                   for g, n in sizes.items()},
-        "rows": rows,
-    }  # fmt: skip
+    return by_view_sets(work, folders, sets, split)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,44 +23,25 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from groups import investigation_args, prediction_folders, score_groups, write_investigation  # noqa: E402
+from groups import by_view_sets, investigation_args, prediction_folders, write_investigation  # noqa: E402
 from paper import view_set  # noqa: E402
 from tables import TABLE5  # noqa: E402
-
-from jpseg.io.layout import features_dir  # noqa: E402
-from jpseg.io.scannet import SceneRef  # noqa: E402
 
 
 def measure(work: Path, folders: dict[str, list[Path]], view_counts: dict[str, int | None]) -> dict:
     """Table 5's rows' mIoU per vertex group and seed (``folders``: each row's seeds' predictions),
     and each group's size and mean views per vertex in every view set (``view_counts``: each share's
     label, e.g. "10 %", and its ``--max-views``, smallest share first)."""
-    names = [f"first seen at {label}" for label in view_counts] + ["seen by none"]
-    views = {(g, label): 0 for g in names for label in view_counts}
+    sets = {label: (view_set("synthetic", n), "synthetic") for label, n in view_counts.items()}
 
-    def groups(ref: SceneRef) -> dict[str, np.ndarray]:
-        counts = {label: np.load(features_dir(work / "out" / view_set("synthetic", n), ref.id, "synthetic") / "counts.npy")
-                  for label, n in view_counts.items()}  # fmt: skip
+    def split(counts: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         left = np.ones(len(next(iter(counts.values()))), bool)  # not yet seen by a smaller share
         masks = {}
         for label in view_counts:
             masks[f"first seen at {label}"], left = left & (counts[label] > 0), left & (counts[label] == 0)
-        masks["seen by none"] = left
-        for g, mask in masks.items():
-            for label in view_counts:
-                views[(g, label)] += int(counts[label][mask].sum())
-        return masks
+        return {**masks, "seen by none": left}
 
-    sizes, rows = score_groups(work / "data", folders, groups)
-    total = sum(sizes.values())
-    return {
-        "scenes": len((work / "data" / "scannetv2_test.txt").read_text().split()),
-        "view_counts": view_counts,
-        "groups": {g: {"vertices": sizes[g], "share": sizes[g] / total,
-                       "views_per_vertex": {label: views[(g, label)] / max(sizes[g], 1) for label in view_counts}}
-                   for g in names},
-        "rows": rows,
-    }  # fmt: skip
+    return {**by_view_sets(work, folders, sets, split), "view_counts": view_counts}
 
 
 def main(argv: list[str] | None = None) -> int:
