@@ -60,6 +60,8 @@ from jpseg.synth.dataset import GENERATOR_VERSION  # noqa: E402
 SPLITS = ("train", "val", "test")
 #: beside a training's run folder and a seed's scores: what they were made from
 INPUTS_JSON = "inputs.json"
+#: the code a row's numbers come from (``dirty``: uncommitted changes there)
+CODE = ("jpseg", "experiments", ":!experiments/results", ":!experiments/RESULTS.md")
 
 
 def jpseg_cmd(*args: str) -> list[str]:
@@ -288,8 +290,7 @@ class Runner:
             "paper": {"miou": row.paper, "classes": row.paper_classes, **row.paper_extra},
             "settings": {**row_settings(row, self.budget),
                          "max_views": self.view_count(row.views) if _row_views(row) == "synthetic" else None},
-            "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--", "jpseg", "experiments", ":!experiments/results",
-                                ":!experiments/RESULTS.md")),
+            "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--", *CODE)),
             "seed_commits": sorted({s["commit"] for s in per_seed}),
             "generator_version": GENERATOR_VERSION, "budget_settings": budget_settings(self.budget),
             "corpus": {"scenes": self.budget.scenes, "seed": self.budget.seed,
