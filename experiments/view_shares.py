@@ -46,13 +46,14 @@ def measure(work: Path, folders: dict[str, list[Path]], view_counts: dict[str, i
 
 def main(argv: list[str] | None = None) -> int:
     work, results = investigation_args(__doc__, argv)
+    folders = prediction_folders(work, results, TABLE5)  # (first: it names any row not run yet)
     made = {row.key: json.loads((results / "table5" / f"{row.key}.json").read_text()) for row in TABLE5}
     view_counts = {
         f"{round(100 * row.views)} %": made[row.key]["settings"]["max_views"]
         for row in TABLE5
         if row.key.startswith("joint")
     }
-    result = measure(work, prediction_folders(work, results, TABLE5), view_counts)
+    result = measure(work, folders, view_counts)
     write_investigation(results, "shares", result)
     print(json.dumps(result, indent=1))
     return 0
