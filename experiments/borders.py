@@ -13,7 +13,6 @@ Reads the test split's ground truth and meshes and Table 4's predictions under `
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -22,7 +21,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from groups import investigation_args, prediction_folders, score_groups, write_investigation  # noqa: E402
+from groups import investigate, score_groups  # noqa: E402
 from tables import TABLE4  # noqa: E402
 
 from jpseg.io.scannet import SceneRef  # noqa: E402
@@ -58,11 +57,8 @@ def measure(work: Path, folders: dict[str, list[Path]]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    work, results = investigation_args(__doc__, argv)
-    result = measure(work, prediction_folders(work, results, TABLE4))
-    write_investigation(results, "borders", result)
-    print(json.dumps(result, indent=1))
-    return 0
+    """``borders.py --work WORK [--budget B]``: see the module's docstring."""
+    return investigate(__doc__, argv, "borders", TABLE4, lambda work, folders, made: measure(work, folders))
 
 
 if __name__ == "__main__":

@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 from budgets import BUDGETS
 from paper import claim_work, dumps, scores_folder
+from tables import Row
 
 from jpseg.evaluate import class_scores, confusion_matrix, read_prediction
+from jpseg.io.atomic import write_text
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef, find_scene
 
@@ -82,9 +84,12 @@ def by_view_sets(
     }  # fmt: skip
 
 
-def prediction_folders(work: Path, results: Path, rows: tuple) -> dict[str, list[Path]]:
-    """Each row's seeds' prediction folders under ``work``, for the seeds its result under
-    ``results`` (``results/<budget>``) lists."""
+def recorded_rows(
+    work: Path, results: Path, rows: tuple[Row, ...]
+) -> tuple[dict[str, dict], dict[str, list[Path]]]:
+    """Each row's result under ``results`` (``results/<budget>``) and its seeds' prediction folders
+    under ``work`` (the seeds the result lists); a row not run, or a folder missing, ends the
+    investigation with one line."""
     missing = [
         f"{row.table}/{row.key}" for row in rows if not (results / row.table / f"{row.key}.json").exists()
     ]
@@ -92,22 +97,19 @@ def prediction_folders(work: Path, results: Path, rows: tuple) -> dict[str, list
         raise SystemExit(
             f"{results}: no result yet for {', '.join(missing)} (run experiments/paper.py first)"
         )
-    seeds = {
-        row.key: json.loads((results / row.table / f"{row.key}.json").read_text())["seeds"] for row in rows
-    }
-    return {
-        row.key: [scores_folder(work, row) / f"seed{s}" / "predictions" for s in seeds[row.key]]
-        for row in rows
-    }
+    made = {row.key: json.loads((results / row.table / f"{row.key}.json").read_text()) for row in rows}
+    folders = {row.key: [scores_folder(work, row) / f"seed{s}" / "predictions" for s in made[row.key]["seeds"]]
+               for row in rows}  # fmt: skip
+    gone = next((f for seeds in folders.values() for f in seeds if not f.is_dir()), None)
+    if gone is not None:
+        raise SystemExit(f"{gone}: no predictions there (run experiments/paper.py with this --work)")
+    return made, folders
 
 
 def write_investigation(results: Path, name: str, result: dict) -> Path:
     """``results/investigations/<name>.json`` (atomically), which report.py shows."""
     path = results / "investigations" / f"{name}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(dumps(result))
-    tmp.replace(path)
+    write_text(path, dumps(result))
     return path
 
 
@@ -124,3 +126,24 @@ def investigation_args(doc: str, argv: list[str] | None) -> tuple[Path, Path]:
     if problem:
         parser.error(problem)
     return args.work, Path(__file__).resolve().parent / "results" / args.budget
+
+
+def investigate(
+    doc: str,
+    argv: list[str] | None,
+    name: str,
+    rows: tuple[Row, ...],
+    measure: Callable[[Path, dict[str, list[Path]], dict[str, dict]], dict],
+) -> int:
+    """An investigation's ``main``: its command line, ``measure(work, folders, made)`` (``folders``:
+    each row's seeds' predictions; ``made``: each row's result) written as ``<name>.json``, where
+    report.py shows it, and printed. A file that is missing or does not read ends it with one line."""
+    work, results = investigation_args(doc, argv)
+    made, folders = recorded_rows(work, results, rows)
+    try:
+        result = measure(work, folders, made)
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"{name}: {exc}") from None
+    write_investigation(results, name, result)
+    print(json.dumps(result, indent=1))
+    return 0

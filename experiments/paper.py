@@ -14,8 +14,10 @@ train/val/test split), ``render`` of every split per view set, ``train image`` (
 row), ``backproject`` (``--labels`` on test: the DeepLab baseline), ``train points`` per model and
 seed (val picks ``best.safetensors``), ``predict`` on test, ``eval --json``. Every number is on the
 test split; rows compare by the mean IoU over the classes the test rooms hold (``miou_test_classes``:
-the same classes for every row), beside the benchmark's rule (``miou``). A row writes ``results/<budget>/<table>/<row>.json`` and is skipped when that exists;
-RESULTS.md is regenerated after every row (``report.py``). A result made with another generator version is
+the same classes for every row), beside the benchmark's rule (``miou``). A row writes
+``results/<budget>/<table>/<row>.json``; once that exists the row's steps are only checked (each
+skipped when done from the same inputs) and it is skipped when every seed's scores are reused, else
+recorded again. RESULTS.md is regenerated after every row recorded (``report.py``). A result made with another generator version is
 rerun, in a work folder of its own (``experiments/work/<budget>-g<version>``); one made with other budget
 or row settings, or with fewer seeds than asked, is rerun too (the seeds it holds keep their scores). A work
 folder keeps the budget and generator version it was made with (``WORK/budget.json``) and refuses others
@@ -52,6 +54,7 @@ sys.path[:0] = [str(HERE), str(REPO)]
 from budgets import BUDGETS, Budget  # noqa: E402
 from tables import TABLES, Row  # noqa: E402
 
+from jpseg.io.atomic import write_text  # noqa: E402
 from jpseg.io.stamp import sha256  # noqa: E402
 from jpseg.render.views import FORMAT_VERSION as RENDER_VERSION  # noqa: E402
 from jpseg.stages.backproject import FORMAT_VERSION as BACKPROJECT_VERSION  # noqa: E402
@@ -100,8 +103,7 @@ class Runner:
         record = {"command": "jpseg " + line, "seconds": round(time.monotonic() - start, 1)}
         self.commands.append(record)
         if done is not None:
-            done.parent.mkdir(parents=True, exist_ok=True)
-            done.write_text(json.dumps(record))
+            write_text(done, json.dumps(record))
         return proc.stdout or ""
 
     # -- shared steps ------------------------------------------------------------------------
@@ -190,7 +192,7 @@ class Runner:
             self.commands.append({"command": line, "reused": True, "seconds": training_seconds(run)})
             return
         run.mkdir(parents=True, exist_ok=True)
-        made.write_text(json.dumps(key, indent=1) + "\n")
+        write_text(made, json.dumps(key, indent=1) + "\n")
         resume = ["--resume"] if (run / "resume.pt").exists() else []
         self.run(jpseg_cmd(*args, *resume, "--quiet"))
         self.commands[-1]["seconds"] = training_seconds(run)
@@ -210,13 +212,16 @@ class Runner:
         return run / "best.safetensors", out
 
     # -- one row -------------------------------------------------------------------------------
-    def row(self, row: Row) -> dict:
+    def row(self, row: Row, seeds: list[int], held: dict | None = None) -> dict | None:
+        """Walk a row's steps for ``seeds`` (each skipped when done from the same inputs) and score
+        them; records the result, or gives None when the recorded one (``held``) still stands: every
+        seed's scores were reused."""
         self.commands = []
         start = time.monotonic()
         self.corpus()
         folder = scores_folder(self.work, row)
         per_seed = []
-        for seed in range(1 if not row.trained else self.seeds):
+        for seed in seeds:
             done, log, made = (
                 folder / f"seed{seed}" / name for name in ("eval.json", "commands.json", INPUTS_JSON)
             )
@@ -237,10 +242,14 @@ class Runner:
                 text = self.run(jpseg_cmd("eval", preds, "--split", "test", "--data-root", self.data, "--json",
                                           "--quiet"), capture=True)  # fmt: skip
                 key = self.score_inputs(row, seed)  # (as predict left the test rooms' stamps)
-                log.write_text(json.dumps(self.commands[first:], indent=1))
-                made.write_text(json.dumps(key, indent=1) + "\n")
-                done.write_text(text)
+                write_text(log, json.dumps(self.commands[first:], indent=1))
+                write_text(made, json.dumps(key, indent=1) + "\n")
+                write_text(done, text)
             per_seed.append({**seed_scores(seed, json.loads(done.read_text())), "commit": key["commit"]})
+        # the seeds as a recorded result holds them (the confusions are summed there)
+        shown = [{k: v for k, v in s.items() if k != "confusion"} for s in per_seed]
+        if held is not None and shown == held.get("per_seed"):
+            return None
         return self.record(row, per_seed, time.monotonic() - start)
 
     def score_inputs(self, row: Row, seed: int) -> dict:
@@ -297,7 +306,6 @@ class Runner:
                        **{split: len(self.split(split)) for split in SPLITS}},
             "seeds": [s["seed"] for s in per_seed], "per_seed": per_seed,
             "miou": _mean(mious), "miou_min": min(mious), "miou_max": max(mious),
-            "miou_std": statistics.stdev(mious) if len(mious) > 1 else 0.0,
             "miou_test_classes": _mean(held), "miou_test_classes_min": min(held), "miou_test_classes_max": max(held),
             "absent_from_test": per_seed[0]["absent_from_test"],
             "classes": classes, "confusion": confusion, "views": self.view_stats(row),
@@ -305,8 +313,7 @@ class Runner:
             "seconds": round(seconds, 1),
         }  # fmt: skip
         path = self.results / row.table / f"{row.key}.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(dumps(result))
+        write_text(path, dumps(result))
         return result
 
     def view_stats(self, row: Row) -> dict | None:
@@ -394,7 +401,7 @@ def claim_work(work: Path, budget: Budget) -> str | None:
     from the ones it was (its trainings and scores are reused by name, so they must match)."""
     path, settings = work / "budget.json", {**budget_settings(budget), "generator_version": GENERATOR_VERSION}
     if not path.exists():
-        path.write_text(json.dumps(settings, indent=1) + "\n")
+        write_text(path, json.dumps(settings, indent=1) + "\n")
         return None
     made = json.loads(path.read_text())
     changed = "; ".join(f"{k} {made.get(k)!r} → {v!r}" for k, v in settings.items() if made.get(k) != v)
@@ -407,25 +414,53 @@ def row_settings(row: Row, budget: Budget) -> dict:
             "preset": budget.preset if row.trained else None}  # fmt: skip
 
 
-def rerun_reason(made: dict, row: Row, budget: Budget, seeds: int) -> str | None:
-    """Why a recorded row cannot stand for ``row`` asked of ``budget`` with ``seeds`` seeds (None: it
-    can; a seed it already holds keeps its scores under the work folder and is not run again)."""
-    if made["generator_version"] != GENERATOR_VERSION:
-        return f"was made with generator v{made['generator_version']}"
+def rerun_reason(made: dict, row: Row, budget: Budget) -> str | None:
+    """Why a recorded row cannot stand for ``row`` asked of ``budget`` (None: it can, if its seeds'
+    steps and scores still match the work folder's, which :meth:`Runner.row` checks)."""
+    if made.get("generator_version") != GENERATOR_VERSION:
+        return f"was made with generator v{made.get('generator_version')}"
     if made.get("budget_settings") != budget_settings(budget):
         return "was made with other budget settings"
-    now, then = row_settings(row, budget), made["settings"]
+    now, then = row_settings(row, budget), made.get("settings", {})
     changed = [f"{k} {then.get(k)!r} → {v!r}" for k, v in now.items() if then.get(k) != v]
     if changed:
         return f"was made with other row settings ({'; '.join(changed)})"
-    if not set(range(seeds)) <= set(made["seeds"]):
-        return f"holds seeds {made['seeds']}, {seeds} asked"
     return None
+
+
+def recorded(path: Path) -> dict | None:
+    """A row's recorded result (None when there is none); one that does not read raises ValueError."""
+    if not path.exists():
+        return None
+    try:
+        made = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: does not read as a row result ({exc})") from exc
+    if not isinstance(made, dict) or not isinstance(made.get("seeds"), list):
+        raise ValueError(f"{path}: does not read as a row result (no list of seeds)")
+    return made
 
 
 def _mean(values: list) -> float | None:
     values = [v for v in values if v is not None]
     return statistics.mean(values) if values else None
+
+
+def _commit(files: list[Path], message: str) -> None:
+    """Commit ``files`` alone, when they changed; a failure is said in one line and the run goes on."""
+    names = [str(f) for f in files]
+    if (
+        subprocess.run(["git", "add", "--", *names], cwd=REPO).returncode == 0
+        and not subprocess.run(["git", "diff", "--cached", "--quiet", "--", *names], cwd=REPO).returncode
+    ):
+        return
+    proc = subprocess.run(
+        ["git", "commit", "-q", "-m", message, "--", *names], cwd=REPO, capture_output=True, text=True
+    )
+    if proc.returncode:
+        print(
+            f"paper.py: git commit of {message!r} failed: {(proc.stderr or proc.stdout).strip()}", flush=True
+        )
 
 
 def _git(*args: str) -> str:
@@ -466,19 +501,27 @@ def main(argv: list[str] | None = None) -> int:
     failed, start = [], time.monotonic()
     for row in rows:
         path = results / row.table / f"{row.key}.json"
-        made = json.loads(path.read_text()) if path.exists() else None
-        stale = rerun_reason(made, row, budget, runner.seeds if row.trained else 1) if made else None
-        if made and not stale:
-            print(f"{row.table} {row.key}: done ({path}), skipped")
-            continue
+        asked = list(range(runner.seeds if row.trained else 1))
+        try:
+            made = recorded(path)
+        except ValueError as exc:
+            print(f"{row.table} {row.key}: {exc}, rerun")
+            made = None
+        stale = rerun_reason(made, row, budget) if made else None
+        held = [] if made is None or stale else made["seeds"]
         if stale:
             print(f"{row.table} {row.key}: {path} {stale}, rerun")
-        print(f"{row.table} {row.key}: started", flush=True)
+        elif made and not set(asked) <= set(held):
+            print(f"{row.table} {row.key}: {path} holds seeds {held}, {len(asked)} asked, rerun")
+        print(f"{row.table} {row.key}: {'checked' if made and not stale else 'started'}", flush=True)
         try:
-            result = runner.row(row)
+            result = runner.row(row, sorted({*asked, *held}), None if stale else made)
         except (RuntimeError, OSError, KeyError, ValueError) as exc:
             print(f"{row.table} {row.key}: FAILED: {exc}", flush=True)
             failed.append(row.key)
+            continue
+        if result is None:
+            print(f"{row.table} {row.key}: done ({path}), its steps and scores match, skipped", flush=True)
             continue
         print(f"{row.table} {row.key}: mIoU {100 * (result['miou'] or 0):.1f} (paper {row.paper}), "
               f"{result['seconds']:.0f} s", flush=True)  # fmt: skip
@@ -486,10 +529,10 @@ def main(argv: list[str] | None = None) -> int:
 
         report.write(results.parent, work / "RESULTS.md" if args.dry_run else HERE / "RESULTS.md")
         if args.commit and not args.dry_run:
-            subprocess.run(["git", "add", str(path), str(HERE / "RESULTS.md"), *map(str, results.glob("*.png"))],
-                           cwd=REPO, check=True)  # fmt: skip
-            subprocess.run(["git", "commit", "-q", "-m", f"experiments: {args.budget} {row.table} {row.key}"],
-                           cwd=REPO, check=True)  # fmt: skip
+            _commit(
+                [path, HERE / "RESULTS.md", *results.glob("*.png")],
+                f"experiments: {args.budget} {row.table} {row.key}",
+            )
     print(f"{len(rows) - len(failed)} of {len(rows)} rows ok in {time.monotonic() - start:.0f} s"
           + (f"; failed: {', '.join(failed)}" if failed else ""))  # fmt: skip
     return 1 if failed else 0

@@ -19,6 +19,7 @@ sys.path.insert(0, str(HERE))
 from tables import NOTES, ORDERINGS, PAPER_CLASSES, TABLES, TITLES, Ordering, Row  # noqa: E402
 
 from jpseg.evaluate import confusion_pairs  # noqa: E402
+from jpseg.io.atomic import atomic_path, write_text  # noqa: E402
 
 SHORT = ("floor", "wall", "chair", "sofa", "table", "door", "cab", "bed", "desk", "toil", "sink", "wind",
          "pic", "bkshf", "curt", "show", "cntr", "fridg", "bath", "other")  # fmt: skip
@@ -37,8 +38,14 @@ def score(r: dict, key: str = "") -> float | None:
 
 def load(budget_dir: Path) -> dict[tuple[str, str], dict]:
     """The rows measured under one budget, by (table, row key)."""
-    return {(p.parent.name, p.stem): json.loads(p.read_text())
-            for p in sorted(budget_dir.glob("*/*.json")) if p.parent.name in TABLES}  # fmt: skip
+    rows = {}
+    for p in sorted(budget_dir.glob("*/*.json")):
+        if p.parent.name in TABLES:
+            try:
+                rows[(p.parent.name, p.stem)] = json.loads(p.read_text())
+            except ValueError as exc:
+                print(f"report.py: {p}: does not read as JSON ({exc}); shown as not run", file=sys.stderr)
+    return rows
 
 
 def _spread(values: list[float | None]) -> str:
@@ -51,14 +58,14 @@ def _spread(values: list[float | None]) -> str:
 
 def _group_table(c: dict, table: str, head: str, extra: list[str], last: str, judge) -> list[str]:
     """An investigation's table: per vertex group its share, ``extra`` cells, every row's mIoU
-    (mean and seed range) and ``judge``'s verdict (``judge(per-seed scores by row key)``)."""
+    (mean and seed range) and ``judge``'s verdict (``judge(per-seed scores by row key, group)``)."""
     names = {row.key: row.name for row in TABLES[table] if row.key in c["rows"]}
     lines = [f"| {head} | share | " + " | ".join([*extra[:1], *names.values()]) + f" | {last} |",
              "|" + " --- |" * (len(names) + 3 + bool(extra))]  # fmt: skip
     for i, (group, g) in enumerate(c["groups"].items()):
         per = {key: [v for v in c["rows"][key][group] if v is not None] for key in names}
         cells = [*extra[1 + i : 2 + i], *(_spread(per[k]) for k in names)]
-        lines.append(f"| {group} | {_pct(g['share'])} % | " + " | ".join(cells) + f" | {judge(per)} |")
+        lines.append(f"| {group} | {_pct(g['share'])} % | " + " | ".join(cells) + f" | {judge(per, group)} |")
     return lines + [""]
 
 
@@ -69,7 +76,7 @@ def coverage_md(path: Path) -> list[str]:
         return []
     c = json.loads(path.read_text())
 
-    def judge(per: dict) -> str:
+    def judge(per: dict, group: str) -> str:
         sfm, syn = per["ours-sfm"], per["ours-syn"]
         return compare((min(sfm), max(sfm)), (min(syn), max(syn))) if sfm and syn else "not run"
 
@@ -92,9 +99,10 @@ def borders_md(path: Path) -> list[str]:
         return []
     c = json.loads(path.read_text())
 
-    def judge(per: dict) -> str:
-        wide, narrow = per.get("stride-1.5", []), per.get("stride-0.45", [])
-        return ", ".join(f"{100 * (b - a):+.1f}" for a, b in zip(wide, narrow, strict=False)) or "–"
+    def judge(per: dict, group: str) -> str:  # (the rows run the same models: seed i against seed i)
+        wide, narrow = (c["rows"].get(key, {}).get(group, []) for key in ("stride-1.5", "stride-0.45"))
+        pairs = [(a, b) for a, b in zip(wide, narrow, strict=False) if a is not None and b is not None]
+        return ", ".join(f"{100 * (b - a):+.1f}" for a, b in pairs) or "–"
 
     return ["#### Where overlap pays: by the distance to the nearest window border", "",
             f"Written by `python experiments/borders.py`: the {c['scenes']} test rooms' vertices grouped by their "
@@ -110,7 +118,7 @@ def shares_md(path: Path) -> list[str]:
         return []
     c = json.loads(path.read_text())
 
-    def judge(per: dict) -> str:
+    def judge(per: dict, group: str) -> str:
         few, every = per.get("joint-10"), per.get("joint-100")
         return compare((min(few), max(few)), (min(every), max(every))) if few and every else "not run"
 
@@ -267,8 +275,8 @@ def plot(results: dict[tuple[str, str], dict], path: Path) -> bool:
     axes[0].set_ylabel("mIoU (%)")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return True
 
@@ -316,7 +324,7 @@ def write(results_root: Path, out: Path) -> None:
                 "table4": borders_md(found / "borders.json"),
                 "table5": shares_md(found / "shares.json"),
             }.get(table, [])
-    out.write_text("\n".join(lines))
+    write_text(out, "\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ under Table 1.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from groups import by_view_sets, investigation_args, prediction_folders, write_investigation  # noqa: E402
+from groups import by_view_sets, investigate  # noqa: E402
 from paper import view_set  # noqa: E402
 from tables import TABLE1  # noqa: E402
 
@@ -49,12 +48,11 @@ def measure(work: Path, folders: dict[str, list[Path]], synthetic_views: int | N
 
 
 def main(argv: list[str] | None = None) -> int:
-    work, results = investigation_args(__doc__, argv)
-    synthetic = json.loads((results / "table1" / "ours-syn.json").read_text())["settings"]["max_views"]
-    result = measure(work, prediction_folders(work, results, TABLE1), synthetic)
-    write_investigation(results, "coverage", result)
-    print(json.dumps(result, indent=1))
-    return 0
+    """``view_coverage.py --work WORK [--budget B]``: see the module's docstring."""
+    return investigate(
+        __doc__, argv, "coverage", TABLE1,
+        lambda work, folders, made: measure(work, folders, made["ours-syn"]["settings"]["max_views"]),
+    )  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ Table 5.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from groups import by_view_sets, investigation_args, prediction_folders, write_investigation  # noqa: E402
+from groups import by_view_sets, investigate  # noqa: E402
 from paper import view_set  # noqa: E402
 from tables import TABLE5  # noqa: E402
 
@@ -45,18 +44,14 @@ def measure(work: Path, folders: dict[str, list[Path]], view_counts: dict[str, i
 
 
 def main(argv: list[str] | None = None) -> int:
-    work, results = investigation_args(__doc__, argv)
-    folders = prediction_folders(work, results, TABLE5)  # (first: it names any row not run yet)
-    made = {row.key: json.loads((results / "table5" / f"{row.key}.json").read_text()) for row in TABLE5}
-    view_counts = {
-        f"{round(100 * row.views)} %": made[row.key]["settings"]["max_views"]
-        for row in TABLE5
-        if row.key.startswith("joint")
-    }
-    result = measure(work, folders, view_counts)
-    write_investigation(results, "shares", result)
-    print(json.dumps(result, indent=1))
-    return 0
+    """``view_shares.py --work WORK [--budget B]``: see the module's docstring."""
+
+    def shares(work: Path, folders: dict[str, list[Path]], made: dict[str, dict]) -> dict:
+        joint = [row for row in TABLE5 if row.key.startswith("joint")]
+        counts = {f"{round(100 * row.views)} %": made[row.key]["settings"]["max_views"] for row in joint}
+        return measure(work, folders, counts)
+
+    return investigate(__doc__, argv, "shares", TABLE5, shares)
 
 
 if __name__ == "__main__":

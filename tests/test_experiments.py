@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from jpseg.evaluate import class_scores
+from jpseg.io.stamp import sha256
 from jpseg.points.config import ABLATIONS, preset
 from jpseg.points.network import JointNet
 
@@ -76,7 +77,9 @@ def test_report_shows_rows_not_run(tmp_path):
     out = tmp_path / "RESULTS.md"
     report.write(tmp_path / "results", out)
     text = out.read_text()
-    assert text.count("not run") >= 2 * 22 and "xyz + n + d + gc" in text
+    rows = sum(len(rows) for rows in tables.TABLES.values())
+    # every ordering, every row of the tables and every row's per-class line
+    assert text.count("| not run |") == len(tables.ORDERINGS) + 2 * rows and "xyz + n + d + gc" in text
 
 
 def _report_with(tmp_path: Path, name: str, content: dict) -> str:
@@ -141,14 +144,22 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     # a seed's scores made from other weights are scored again, not reused
     seed0 = next((tmp_path / "scores").glob("*-1.5")) / "seed0"
     inputs = json.loads((seed0 / "inputs.json").read_text())
-    assert inputs["weights"] and inputs["stride"] == 1.5 and len(inputs["test"]) == 64
+    run0 = tmp_path / "runs" / "points-global-geometry-s0"
+    assert inputs["weights"] == sha256(run0 / "best.safetensors") and inputs["stride"] == 1.5
     (seed0 / "inputs.json").write_text(json.dumps({**inputs, "weights": "0" * 64}))
-    (tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").unlink()
+    row_json = tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json"
     fourth = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
     assert (
         fourth.returncode == 0 and "seed 0: scored from other inputs or code, scored again" in fourth.stdout
-    )
+    ), fourth.stdout + fourth.stderr
     assert json.loads((seed0 / "inputs.json").read_text()) == inputs
+    # a recorded row that does not read is run again (its seeds' scores, still matching, reused)
+    row_json.write_text('{"seeds": [0, 1], "per_seed"')
+    fifth = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
+    assert fifth.returncode == 0 and "does not read as a row result" in fifth.stdout, (
+        fifth.stdout + fifth.stderr
+    )
+    assert json.loads(row_json.read_text())["per_seed"] == [again["per_seed"][0]]
 
 
 def _env() -> dict[str, str]:
@@ -292,17 +303,22 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
     import view_coverage
 
     sets = (("sfm", None, [1, 0, 3, 0, 1, 0]), ("synthetic", 7, [2, 1, 0, 0, 2, 1]))
-    folders = _six_vertex_test_room(tmp_path, sets, [(row, [1, 1, 2, 2, 5, 1]) for row in tables.TABLE1])
+    rows = [
+        (row, [1, 1, 2, 2, 5, 5] if row.key == "ours-syn" else [1, 1, 2, 2, 5, 1]) for row in tables.TABLE1
+    ]
+    folders = _six_vertex_test_room(tmp_path, sets, rows)
     got = view_coverage.measure(tmp_path, folders, 7)
     assert {g: v["vertices"] for g, v in got["groups"].items()} == {
         "both": 2, "synthetic only": 2, "SfM only": 1, "neither": 1}  # fmt: skip
     assert got["groups"]["both"]["views_per_vertex"] == {"sfm": 1.0, "synthetic": 2.0}
     assert got["groups"]["SfM only"]["views_per_vertex"] == {"sfm": 3.0, "synthetic": 0.0}
     # synthetic only: wall 1 of 2 (1 right, 1 chair called wall), chair 0 → (0.5 + 0) / 2
-    expected = {"both": [1.0], "synthetic only": [0.25], "SfM only": [1.0], "neither": [1.0]}
-    assert got["rows"] == {row.key: expected for row in tables.TABLE1}
+    wrong = {"both": [1.0], "synthetic only": [0.25], "SfM only": [1.0], "neither": [1.0]}
+    right = {g: [1.0] for g in wrong}
+    assert got["rows"] == {row.key: right if row.key == "ours-syn" else wrong for row in tables.TABLE1}
     text = _report_with(tmp_path, "investigations/coverage.json", got)
-    assert "| synthetic only | 33.3 % | 0.0, 1.0 | 25.0 | 25.0 | 25.0 | 25.0 | within the spread |" in text
+    assert "| synthetic only | 33.3 % | 0.0, 1.0 | 25.0 | 25.0 | 25.0 | 100.0 | holds |" in text
+    assert "| both | 33.3 % | 1.0, 2.0 | 100.0 | 100.0 | 100.0 | 100.0 | within the spread |" in text
 
 
 def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
@@ -347,7 +363,12 @@ def test_an_investigation_refuses_a_foreign_work_folder_and_missing_rows(tmp_pat
     assert "made with other budget settings" in capsys.readouterr().err
     assert groups.investigation_args("doc", ["--work", str(tmp_path), "--budget", "full"])[0] == tmp_path
     with pytest.raises(SystemExit, match="no result yet for table5/deeplab-10, table5/joint-10"):
-        groups.prediction_folders(tmp_path, tmp_path / "results", tables.TABLE5[:2])
+        groups.recorded_rows(tmp_path, tmp_path / "results", tables.TABLE5[:2])
+    for row in tables.TABLE5[:2]:  # recorded, but their predictions are not in this work folder
+        (tmp_path / "results" / "table5").mkdir(parents=True, exist_ok=True)
+        (tmp_path / "results" / "table5" / f"{row.key}.json").write_text(json.dumps({"seeds": [0]}))
+    with pytest.raises(SystemExit, match=r"scores/2d-synthetic-0.1-0.45/seed0/predictions: no predictions there"):
+        groups.recorded_rows(tmp_path, tmp_path / "results", tables.TABLE5[:2])
 
 
 def test_a_work_folder_refuses_another_budget(tmp_path, monkeypatch):
