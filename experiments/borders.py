@@ -24,7 +24,7 @@ sys.path.insert(0, str(HERE))
 from groups import investigate, score_groups  # noqa: E402
 from tables import TABLE4  # noqa: E402
 
-from jpseg.io.scannet import SceneRef  # noqa: E402
+from jpseg.io.scannet import SceneRef, read_split  # noqa: E402
 from jpseg.points.settings import WindowSettings  # noqa: E402
 
 #: the vertex groups: (name, lower, upper) bounds of the distance to the nearest core border (m)
@@ -50,7 +50,7 @@ def measure(work: Path, folders: dict[str, list[Path]]) -> dict:
     sizes, rows = score_groups(work / "data", folders, groups)
     total = sum(sizes.values())
     return {
-        "scenes": len((work / "data" / "scannetv2_test.txt").read_text().split()), "window": settings.window,
+        "scenes": len(read_split("test", work / "data")), "window": settings.window,
         "groups": {g: {"vertices": n, "share": n / total} for g, n in sizes.items()},
         "rows": rows,
     }  # fmt: skip

@@ -31,6 +31,8 @@ from dataclasses import dataclass, replace
 
 @dataclass(frozen=True)
 class Budget:
+    """How big a run of the tables is: the corpus, the views, the two trainings and the seeds."""
+
     name: str
     scenes: int
     val: float  # share of the scenes in val

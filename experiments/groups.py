@@ -12,12 +12,13 @@ from pathlib import Path
 import numpy as np
 from budgets import BUDGETS
 from paper import claim_work, dumps, scores_folder
+from report import measured_runs
 from tables import Row
 
 from jpseg.evaluate import class_scores, confusion_matrix, read_prediction
 from jpseg.io.atomic import write_text
 from jpseg.io.layout import features_dir
-from jpseg.io.scannet import SceneRef, find_scene
+from jpseg.io.scannet import SceneRef, find_scene, read_split
 
 
 def held_miou(confusion: np.ndarray) -> float | None:
@@ -32,7 +33,7 @@ def score_groups(
     """Over the test split under ``data``: each group's vertex count, and per row (``folders``: its
     seeds' prediction folders) each group's mIoU per seed. ``groups`` gives a scene's vertex masks
     by group name (confusions are summed over the scenes, then scored)."""
-    scenes = (data / "scannetv2_test.txt").read_text().split()
+    scenes = read_split("test", data)
     sizes: dict[str, int] = {}
     confusion: dict[tuple[str, int, str], np.ndarray] = {}
     for scene in scenes:
@@ -76,7 +77,7 @@ def by_view_sets(
     sizes, rows = score_groups(work / "data", folders, groups)
     total = sum(sizes.values())
     return {
-        "scenes": len((work / "data" / "scannetv2_test.txt").read_text().split()),
+        "scenes": len(read_split("test", work / "data")),
         "groups": {g: {"vertices": n, "share": n / total,
                        "views_per_vertex": {name: views[(g, name)] / max(n, 1) for name in sets}}
                    for g, n in sizes.items()},
@@ -141,7 +142,7 @@ def investigate(
     work, results = investigation_args(doc, argv)
     made, folders = recorded_rows(work, results, rows)
     try:
-        result = measure(work, folders, made)
+        result = {**measure(work, folders, made), "measured_from": measured_runs(made)}
     except (OSError, ValueError) as exc:
         raise SystemExit(f"{name}: {exc}") from None
     write_investigation(results, name, result)

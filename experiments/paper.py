@@ -55,6 +55,8 @@ from budgets import BUDGETS, Budget  # noqa: E402
 from tables import TABLES, Row  # noqa: E402
 
 from jpseg.io.atomic import write_text  # noqa: E402
+from jpseg.io.layout import predictions_2d_dir, predictions_dir, views_dir  # noqa: E402
+from jpseg.io.scannet import read_split  # noqa: E402
 from jpseg.io.stamp import sha256  # noqa: E402
 from jpseg.render.views import FORMAT_VERSION as RENDER_VERSION  # noqa: E402
 from jpseg.stages.backproject import FORMAT_VERSION as BACKPROJECT_VERSION  # noqa: E402
@@ -67,7 +69,8 @@ INPUTS_JSON = "inputs.json"
 CODE = ("jpseg", "experiments", ":!experiments/results", ":!experiments/RESULTS.md")
 
 
-def jpseg_cmd(*args: str) -> list[str]:
+def jpseg_cmd(*args: object) -> list[str]:
+    """The command line that runs ``jpseg <args>`` with this interpreter."""
     return [sys.executable, "-m", "jpseg", *map(str, args)]
 
 
@@ -108,6 +111,7 @@ class Runner:
 
     # -- shared steps ------------------------------------------------------------------------
     def corpus(self) -> None:
+        """Generate the budget's rooms and train/val/test split lists (``jpseg synth``)."""
         b = self.budget
         args = ["synth", self.data, "--scenes", b.scenes, "--seed", b.seed, "--val", b.val, "--test", b.test]
         args += ["--spacing", b.spacing] if b.spacing else []
@@ -123,12 +127,14 @@ class Runner:
         )
         return max(1, math.ceil(share * full))
 
-    def view_files(self, out: Path, splits=SPLITS) -> list[Path]:
+    def view_files(self, out: Path, splits: tuple[str, ...] = SPLITS) -> list[Path]:
+        """The ``views.json`` of every room of ``splits`` in the view set at ``out``."""
         source = "sfm" if out.name == "sfm" else "synthetic"
-        return [out / s / "views" / source / "views.json" for split in splits for s in self.split(split)]
+        return [views_dir(out, s, source) / "views.json" for split in splits for s in self.split(split)]
 
     def split(self, name: str) -> list[str]:
-        return (self.data / f"scannetv2_{name}.txt").read_text().split()
+        """The corpus's scene ids of split ``name``."""
+        return read_split(name, self.data)
 
     def views(self, source: str, share: float) -> Path:
         """Render every split into this view set's output root (``WORK/out/<set>``)."""
@@ -144,6 +150,7 @@ class Runner:
         return out
 
     def image_weights(self) -> Path:
+        """The 2D network, trained once on every synthetic view of the train rooms (val picks the best)."""
         out, run = self.views("synthetic", 1.0), self.work / "runs" / "image"
         self.train(["train", "image", "--data-root", self.data, "--split", "train", "--val-split", "val",
                     "--out", out, "--run", run, "--encoder", self.budget.encoder, *self.budget.image_args],
@@ -151,6 +158,8 @@ class Runner:
         return run / "best.safetensors"
 
     def features(self, source: str, share: float) -> Path:
+        """Back-project the 2D network's features of a view set onto every room (and, on test, its
+        labels: the DeepLab row); returns the set's output root."""
         weights, out = self.image_weights(), self.views(source, share)
         made_of = f"v{BACKPROJECT_VERSION} {sha256(weights)}"
         for split in SPLITS:
@@ -275,7 +284,7 @@ class Runner:
         folder.mkdir(parents=True, exist_ok=True)
         if not row.trained:  # the 2D network alone: backproject --labels wrote predictions-2d
             out = self.features(row.source, row.views)
-            shutil.copytree(out / "predictions-2d", target)
+            shutil.copytree(predictions_2d_dir(out), target)
             return target
         weights, out = self.point_weights(row, seed)
         args = ["predict", "--data-root", self.data, "--split", "test", "--out", out, "--weights", weights,
@@ -284,12 +293,13 @@ class Runner:
 
         if ABLATIONS[row.ablation]["use_image_features"]:
             args += ["--image-weights", self.image_weights()]
-        shutil.rmtree(out / "predictions", ignore_errors=True)
+        shutil.rmtree(predictions_dir(out), ignore_errors=True)
         self.run(jpseg_cmd(*args))
-        shutil.move(out / "predictions", target)
+        shutil.move(predictions_dir(out), target)
         return target
 
     def record(self, row: Row, per_seed: list[dict], seconds: float) -> dict:
+        """Write the row's result JSON (its seeds' scores, their summed confusion, settings, commands)."""
         confusion = np.sum([s.pop("confusion") for s in per_seed], axis=0).tolist()  # over the seeds
         mious = [s["miou"] for s in per_seed]
         held = [s["miou_test_classes"] for s in per_seed]
@@ -469,6 +479,7 @@ def _git(*args: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``paper.py TABLE --budget B [--dry-run] ...``: see the module's docstring. Exit 1 if a row failed."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("table", choices=[*TABLES, "all"])
     parser.add_argument("--budget", choices=list(BUDGETS), default="cpu")

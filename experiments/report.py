@@ -56,12 +56,24 @@ def _spread(values: list[float | None]) -> str:
     return _pct(mean) if len(got) == 1 else f"{_pct(mean)} ({_pct(min(got))}–{_pct(max(got))})"
 
 
-def _group_table(c: dict, table: str, head: str, extra: list[str], last: str, judge) -> list[str]:
+def measured_runs(made: dict[str, dict]) -> dict[str, list]:
+    """What an investigation was measured from: each row's seeds and their mIoUs (by row key)."""
+    return {key: [[s["seed"], s["miou"]] for s in r["per_seed"]] for key, r in sorted(made.items())}
+
+
+def _group_table(
+    c: dict, table: str, head: str, extra: list[str], last: str, judge, results: dict[tuple[str, str], dict]
+) -> list[str]:
     """An investigation's table: per vertex group its share, ``extra`` cells, every row's mIoU
-    (mean and seed range) and ``judge``'s verdict (``judge(per-seed scores by row key, group)``)."""
+    (mean and seed range) and ``judge``'s verdict (``judge(per-seed scores by row key, group)``);
+    said to be out of date when the rows in ``results`` are not the runs it was measured from."""
     names = {row.key: row.name for row in TABLES[table] if row.key in c["rows"]}
-    lines = [f"| {head} | share | " + " | ".join([*extra[:1], *names.values()]) + f" | {last} |",
-             "|" + " --- |" * (len(names) + 3 + bool(extra))]  # fmt: skip
+    now = measured_runs({key: results[(table, key)] for key in names if (table, key) in results})
+    lines = [] if c.get("measured_from") == now else [
+        "**Out of date**: measured from other runs of these rows than the table above holds; run the "
+        "script again for numbers that match.", ""]  # fmt: skip
+    lines += [f"| {head} | share | " + " | ".join([*extra[:1], *names.values()]) + f" | {last} |",
+              "|" + " --- |" * (len(names) + 3 + bool(extra))]  # fmt: skip
     for i, (group, g) in enumerate(c["groups"].items()):
         per = {key: [v for v in c["rows"][key][group] if v is not None] for key in names}
         cells = [*extra[1 + i : 2 + i], *(_spread(per[k]) for k in names)]
@@ -69,7 +81,7 @@ def _group_table(c: dict, table: str, head: str, extra: list[str], last: str, ju
     return lines + [""]
 
 
-def coverage_md(path: Path) -> list[str]:
+def coverage_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
     """Table 1's rows per vertex group of the two view sets (``view_coverage.py``'s JSON), with
     whether synthetic poses beat SfM poses within each group by the orderings' rule."""
     if not path.exists():
@@ -77,7 +89,7 @@ def coverage_md(path: Path) -> list[str]:
     c = json.loads(path.read_text())
 
     def judge(per: dict, group: str) -> str:
-        sfm, syn = per["ours-sfm"], per["ours-syn"]
+        sfm, syn = per.get("ours-sfm"), per.get("ours-syn")
         return compare((min(sfm), max(sfm)), (min(syn), max(syn))) if sfm and syn else "not run"
 
     views = [
@@ -89,10 +101,10 @@ def coverage_md(path: Path) -> list[str]:
             "view set saw them (the SfM views: the scan's trajectory; the synthetic: the greedy placement); mIoU over "
             "the classes each group holds, mean (min–max) of the seeds. A vertex no view saw has no image feature.",
             "", *_group_table(c, "table1", "vertices seen by", ["views / vertex (SfM, syn)", *views],
-                              "syn beats SfM", judge)]  # fmt: skip
+                              "syn beats SfM", judge, results)]  # fmt: skip
 
 
-def borders_md(path: Path) -> list[str]:
+def borders_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
     """Table 4's rows per distance to the nearest core border of the non-overlapping windows
     (``borders.py``'s JSON), with each seed's gain of the 0.45 m stride over 1.5 m."""
     if not path.exists():
@@ -108,10 +120,10 @@ def borders_md(path: Path) -> list[str]:
             f"Written by `python experiments/borders.py`: the {c['scenes']} test rooms' vertices grouped by their "
             f"distance (x–y) to the nearest border of the {c['window']} m window cores that tile the room without "
             "overlap (the 1.5 m stride); mIoU over the classes each group holds, mean (min–max) of the seeds.",
-            "", *_group_table(c, "table4", "distance to a border", [], "0.45 m − 1.5 m, per seed", judge)]  # fmt: skip
+            "", *_group_table(c, "table4", "distance to a border", [], "0.45 m − 1.5 m, per seed", judge, results)]  # fmt: skip
 
 
-def shares_md(path: Path) -> list[str]:
+def shares_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
     """Table 5's rows per vertex group of the nested view sets (``view_shares.py``'s JSON), with
     whether the joint network on every view beats it on the first 10 % within each group."""
     if not path.exists():
@@ -130,10 +142,11 @@ def shares_md(path: Path) -> list[str]:
             "classes each group holds, mean (min–max) of the seeds. A vertex no view of a set saw has no image "
             "feature in that set.",
             "", *_group_table(c, "table5", "vertices", [f"views / vertex ({' / '.join(c['view_counts'])})", *views],
-                              "Ours 100 % beats 10 %", judge)]  # fmt: skip
+                              "Ours 100 % beats 10 %", judge, results)]  # fmt: skip
 
 
 def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
+    """One table's section: its rows beside the paper's, the per-class IoUs and the largest confusions."""
     extra = table == "table5"
     head = "| row | paper mIoU | mIoU (mean of seeds) | min–max | seeds | benchmark rule |" + (
         " views / scene | vertex coverage | paper coverage |" if extra else "")  # fmt: skip
@@ -320,9 +333,9 @@ def write(results_root: Path, out: Path) -> None:
             lines += table_md(table, results)
             found = results_root / budget / "investigations"
             lines += {
-                "table1": coverage_md(found / "coverage.json"),
-                "table4": borders_md(found / "borders.json"),
-                "table5": shares_md(found / "shares.json"),
+                "table1": coverage_md(found / "coverage.json", results),
+                "table4": borders_md(found / "borders.json", results),
+                "table5": shares_md(found / "shares.json", results),
             }.get(table, [])
     write_text(out, "\n".join(lines))
 

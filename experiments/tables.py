@@ -40,6 +40,8 @@ PAPER_CLASSES = ("floor", "wall", "chair", "sofa", "table", "door", "cabinet", "
 
 @dataclass(frozen=True)
 class Row:
+    """One row of a paper table: what it runs and the paper's numbers for it."""
+
     table: str
     key: str  # file name of the row's result
     name: str  # as the paper names it
@@ -53,6 +55,7 @@ class Row:
 
     @property
     def trained(self) -> bool:
+        """Whether the row trains a point network (else the 2D network's labels alone)."""
         return self.ablation is not None
 
     @property

@@ -319,6 +319,28 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
     text = _report_with(tmp_path, "investigations/coverage.json", got)
     assert "| synthetic only | 33.3 % | 0.0, 1.0 | 25.0 | 25.0 | 25.0 | 100.0 | holds |" in text
     assert "| both | 33.3 % | 1.0, 2.0 | 100.0 | 100.0 | 100.0 | 100.0 | within the spread |" in text
+    assert "**Out of date**" in text  # (measured from none of the rows' recorded runs)
+
+
+def test_an_investigation_is_out_of_date_once_its_rows_are_run_again(tmp_path):
+    cpu = tmp_path / "results" / "cpu"
+    (cpu / "table1").mkdir(parents=True)
+    row = {"commit": "0" * 40, "generator_version": 5, "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
+           "absent_from_test": [], "seeds": [0, 1], "miou": 0.55, "miou_min": 0.5, "miou_max": 0.6,
+           "classes": {}, "confusion": np.zeros((41, 41), int).tolist(),
+           "per_seed": [{"seed": 0, "miou": 0.5}, {"seed": 1, "miou": 0.6}]}  # fmt: skip
+    found = {"scenes": 1, "groups": {"both": {"share": 1.0, "views_per_vertex": {"sfm": 1, "synthetic": 1}}},
+             "rows": {"ours-syn": {"both": [0.5, 0.6]}}, "measured_from": report.measured_runs({"ours-syn": row})}  # fmt: skip
+    (cpu / "investigations").mkdir()
+    (cpu / "investigations" / "coverage.json").write_text(json.dumps(found))
+    texts = []
+    for miou in (0.6, 0.7):  # the row as measured, then its seed 1 scored again
+        row["per_seed"][1]["miou"] = miou
+        (cpu / "table1" / "ours-syn.json").write_text(json.dumps(row))
+        report.write(tmp_path / "results", tmp_path / "RESULTS.md")
+        texts.append((tmp_path / "RESULTS.md").read_text())
+    assert "| both | 100.0 % | 1.0, 1.0 | 55.0 (50.0–60.0) | not run |" in texts[0]
+    assert "**Out of date**" not in texts[0] and "**Out of date**" in texts[1]
 
 
 def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
@@ -367,7 +389,9 @@ def test_an_investigation_refuses_a_foreign_work_folder_and_missing_rows(tmp_pat
     for row in tables.TABLE5[:2]:  # recorded, but their predictions are not in this work folder
         (tmp_path / "results" / "table5").mkdir(parents=True, exist_ok=True)
         (tmp_path / "results" / "table5" / f"{row.key}.json").write_text(json.dumps({"seeds": [0]}))
-    with pytest.raises(SystemExit, match=r"scores/2d-synthetic-0.1-0.45/seed0/predictions: no predictions there"):
+    with pytest.raises(
+        SystemExit, match=r"scores/2d-synthetic-0.1-0.45/seed0/predictions: no predictions there"
+    ):
         groups.recorded_rows(tmp_path, tmp_path / "results", tables.TABLE5[:2])
 
 
