@@ -174,7 +174,7 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
                     f"{row.paper_extra['coverage']}",
                 ]
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "Per class (IoU %, test split; paper: ScanNet val):", ""]
+    lines += ["", "Per class (IoU %, test split; paper: ScanNet val; – : a class the test rooms lack):", ""]
     lines += ["| row | | " + " | ".join(SHORT) + " |", "|" + " --- |" * (len(SHORT) + 2)]
     for row in TABLES[table]:
         if row.paper_classes:
@@ -182,7 +182,12 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
                 f"| {row.name} | paper | " + " | ".join(f"{v:.1f}" for v in row.paper_classes) + " |"
             )
         r = results.get((table, row.key))
-        measured = [_pct(r["classes"].get(c)) for c in PAPER_CLASSES] if r else ["not run"] + [""] * 19
+        absent = set(r.get("absent_from_test", [])) if r else set()
+        measured = (
+            [_pct(None if c in absent else r["classes"].get(c)) for c in PAPER_CLASSES]
+            if r
+            else ["not run"] + [""] * 19
+        )
         lines.append(f"| {row.name} | measured | " + " | ".join(measured) + " |")
     confused = [(row, results[(table, row.key)]) for row in TABLES[table]
                 if "confusion" in results.get((table, row.key), {})]  # fmt: skip

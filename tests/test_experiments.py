@@ -95,10 +95,12 @@ def test_report_lists_the_largest_confusions(tmp_path):
     confusion = np.zeros((41, 41), int)
     confusion[5, 5], confusion[5, 6], confusion[11, 1] = 30, 10, 4  # chair 10 as sofa; picture 4 as wall
     row = {"commit": "0" * 40, "generator_version": 5, "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
-           "absent_from_test": [], "seeds": [0], "miou": 0.5, "miou_min": 0.5, "miou_max": 0.5,
-           "classes": {}, "confusion": confusion.tolist()}  # fmt: skip
+           "absent_from_test": ["bed"], "seeds": [0], "miou": 0.5, "miou_min": 0.5, "miou_max": 0.5,
+           "classes": {"chair": 0.75, "bed": 0.0}, "confusion": confusion.tolist()}  # fmt: skip
     text = _report_with(tmp_path, "table1/deeplab.json", row)
     assert "| DeepLab | picture → wall 100.0 % | chair → sofa 25.0 % |  |  |  |" in text
+    # bed, predicted but absent from the test rooms, is no score of the row
+    assert "| DeepLab | measured | – | – | 75.0 | " + " | ".join(["–"] * 17) + " |" in text
 
 
 def test_one_row_end_to_end_then_skipped(tmp_path):
