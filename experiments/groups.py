@@ -142,7 +142,10 @@ def investigate(
     work, results = investigation_args(doc, argv)
     made, folders = recorded_rows(work, results, rows)
     try:
-        result = {**measure(work, folders, made), "measured_from": measured_runs(made)}
+        result = {
+            **measure(work, folders, made),
+            "measured_from": measured_runs({f"{row.table}/{row.key}": made[row.key] for row in rows}),
+        }
     except (OSError, ValueError) as exc:
         raise SystemExit(f"{name}: {exc}") from None
     write_investigation(results, name, result)

@@ -57,7 +57,7 @@ def _spread(values: list[float | None]) -> str:
 
 
 def measured_runs(made: dict[str, dict]) -> dict[str, list]:
-    """What an investigation was measured from: each row's seeds and their mIoUs (by row key)."""
+    """What an investigation was measured from: each row's seeds and their mIoUs (by ``table/row``)."""
     return {key: [[s["seed"], s["miou"]] for s in r["per_seed"]] for key, r in sorted(made.items())}
 
 
@@ -68,8 +68,9 @@ def _group_table(
     (mean and seed range) and ``judge``'s verdict (``judge(per-seed scores by row key, group)``);
     said to be out of date when the rows in ``results`` are not the runs it was measured from."""
     names = {row.key: row.name for row in TABLES[table] if row.key in c["rows"]}
-    now = measured_runs({key: results[(table, key)] for key in names if (table, key) in results})
-    lines = [] if c.get("measured_from") == now else [
+    then = c.get("measured_from", {})
+    now = measured_runs({k: results[tuple(k.split("/"))] for k in then if tuple(k.split("/")) in results})
+    lines = [] if then and then == now else [
         "**Out of date**: measured from other runs of these rows than the table above holds; run the "
         "script again for numbers that match.", ""]  # fmt: skip
     lines += [f"| {head} | share | " + " | ".join([*extra[:1], *names.values()]) + f" | {last} |",
@@ -102,6 +103,28 @@ def coverage_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
             "the classes each group holds, mean (min–max) of the seeds. A vertex no view saw has no image feature.",
             "", *_group_table(c, "table1", "vertices seen by", ["views / vertex (SfM, syn)", *views],
                               "syn beats SfM", judge, results)]  # fmt: skip
+
+
+def image_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
+    """Table 3's rows with normals per vertex group of the 2D network's verdict (``image_help.py``'s
+    JSON), with whether image features beat geometry alone (both with the scene encoder) in each."""
+    if not path.exists():
+        return []
+    c = json.loads(path.read_text())
+
+    def judge(per: dict, group: str) -> str:
+        geometry, joint = per.get("xyz+n+gc"), per.get("xyz+n+d+gc")
+        return (
+            compare((min(geometry), max(geometry)), (min(joint), max(joint)))
+            if geometry and joint
+            else "not run"
+        )
+
+    return ["#### Where image features pay: by what the 2D network alone said of each vertex", "",
+            f"Written by `python experiments/image_help.py`: the {c['scenes']} test rooms' vertices grouped by whether "
+            "the 2D network alone (Table 1's DeepLab row, the same SfM views and 2D network) labels them right or "
+            "wrong, or no view saw them; mIoU over the classes each group holds, mean (min–max) of the seeds.",
+            "", *_group_table(c, "table3", "vertices", [], "xyz + n + d + gc beats xyz + n + gc", judge, results)]  # fmt: skip
 
 
 def borders_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
@@ -339,6 +362,7 @@ def write(results_root: Path, out: Path) -> None:
             found = results_root / budget / "investigations"
             lines += {
                 "table1": coverage_md(found / "coverage.json", results),
+                "table3": image_md(found / "image.json", results),
                 "table4": borders_md(found / "borders.json", results),
                 "table5": shares_md(found / "shares.json", results),
             }.get(table, [])

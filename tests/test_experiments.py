@@ -332,7 +332,7 @@ def test_an_investigation_is_out_of_date_once_its_rows_are_run_again(tmp_path):
            "classes": {}, "confusion": np.zeros((41, 41), int).tolist(),
            "per_seed": [{"seed": 0, "miou": 0.5}, {"seed": 1, "miou": 0.6}]}  # fmt: skip
     found = {"scenes": 1, "groups": {"both": {"share": 1.0, "views_per_vertex": {"sfm": 1, "synthetic": 1}}},
-             "rows": {"ours-syn": {"both": [0.5, 0.6]}}, "measured_from": report.measured_runs({"ours-syn": row})}  # fmt: skip
+             "rows": {"ours-syn": {"both": [0.5, 0.6]}}, "measured_from": report.measured_runs({"table1/ours-syn": row})}  # fmt: skip
     (cpu / "investigations").mkdir()
     (cpu / "investigations" / "coverage.json").write_text(json.dumps(found))
     texts = []
@@ -343,6 +343,38 @@ def test_an_investigation_is_out_of_date_once_its_rows_are_run_again(tmp_path):
         texts.append((tmp_path / "RESULTS.md").read_text())
     assert "| both | 100.0 % | 1.0, 1.0 | 55.0 (50.0–60.0) | not run |" in texts[0]
     assert "**Out of date**" not in texts[0] and "**Out of date**" in texts[1]
+
+
+def test_image_help_groups_vertices_by_the_2d_networks_verdict(tmp_path):
+    """Wall, wall, floor, floor, chair, chair; the SfM views miss vertex 5; the 2D network calls
+    vertex 1 floor. Geometry alone calls both chairs wall; the image rows follow the 2D network
+    where it saw and call vertex 5 wall too."""
+    import image_help
+
+    deeplab, geometry, joint = [1, 2, 2, 2, 5, 5], [1, 1, 2, 2, 1, 1], [1, 2, 2, 2, 5, 1]
+    rows = [
+        (image_help.DEEPLAB, deeplab),
+        *((row, joint if "+d" in row.key else geometry) for row in image_help.ROWS),
+    ]
+    folders = _six_vertex_test_room(tmp_path, (("sfm", None, [1, 1, 1, 1, 1, 0]),), rows)
+    (labels_2d,) = folders.pop("deeplab")
+    got = image_help.measure(tmp_path, folders, labels_2d)
+    assert {g: v["vertices"] for g, v in got["groups"].items()} == {
+        "the 2D network right": 4, "the 2D network wrong": 1, "no view": 1}  # fmt: skip
+    # right (vertices 0, 2, 3, 4): geometry has wall 1/2, floor 2/2, chair 0/1 → (0.5 + 1 + 0) / 3
+    assert got["rows"]["xyz+n+gc"] == {
+        "the 2D network right": [0.5],
+        "the 2D network wrong": [1.0],
+        "no view": [0.0],
+    }
+    assert got["rows"]["xyz+n+d+gc"] == {
+        "the 2D network right": [1.0],
+        "the 2D network wrong": [0.0],
+        "no view": [0.0],
+    }
+    text = _report_with(tmp_path, "investigations/image.json", got)
+    assert "| the 2D network right | 66.7 % | 50.0 | 50.0 | 100.0 | 100.0 | holds |" in text
+    assert "| the 2D network wrong | 16.7 % | 100.0 | 100.0 | 0.0 | 0.0 | reversed |" in text
 
 
 def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
