@@ -255,9 +255,7 @@ class Runner:
                 write_text(made, json.dumps(key, indent=1) + "\n")
                 write_text(done, text)
             per_seed.append({**seed_scores(seed, json.loads(done.read_text())), "commit": key["commit"]})
-        # the seeds as a recorded result holds them (the confusions are summed there)
-        shown = [{k: v for k, v in s.items() if k != "confusion"} for s in per_seed]
-        if held is not None and shown == held.get("per_seed"):
+        if held is not None and same_seeds(held.get("per_seed", []), per_seed):
             return None
         return self.record(row, per_seed, time.monotonic() - start)
 
@@ -335,6 +333,14 @@ class Runner:
         metas = [json.loads(p.read_text()) for p in self.view_files(out, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def same_seeds(held: list[dict], now: list[dict]) -> bool:
+    """Whether a recorded result's seeds (``held``) are the ones just scored (``now``): each entry
+    compares on the fields it holds (one recorded before a field existed lacks it)."""
+    return len(held) == len(now) and all(
+        {k: n.get(k) for k in h} == h for h, n in zip(held, now, strict=True)
+    )
 
 
 def step_marker(work: Path, marker: str, line: str, made_of: str = "") -> Path:

@@ -195,6 +195,23 @@ def test_table5_takes_shares_of_the_greedy_views(tmp_path):
     assert [cpu.view_count(s) for s in (0.1, 0.3, 0.5, 1.0)] == [4, 12, 20, 40]
 
 
+def test_a_recorded_row_stands_only_for_the_seeds_just_scored():
+    import paper
+
+    now = [
+        {"seed": 0, "miou": 0.5, "commit": "a", "confusion": [[1]]},
+        {"seed": 1, "miou": 0.6, "commit": "a"},
+    ]
+    recorded = [{"seed": 0, "miou": 0.5, "commit": "a"}, {"seed": 1, "miou": 0.6, "commit": "a"}]
+    assert paper.same_seeds(recorded, now)
+    assert paper.same_seeds(
+        [{"seed": 0, "miou": 0.5}, {"seed": 1, "miou": 0.6}], now
+    )  # before per-seed commits
+    assert not paper.same_seeds([recorded[0], {**recorded[1], "miou": 0.7}], now)  # seed 1 scored again
+    assert not paper.same_seeds([recorded[0], {**recorded[1], "commit": "b"}], now)
+    assert not paper.same_seeds(recorded[:1], now) and not paper.same_seeds(recorded, now[:1])
+
+
 def test_rows_compare_over_the_classes_the_test_rooms_hold():
     import paper
 
