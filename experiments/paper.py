@@ -17,9 +17,10 @@ test split; rows compare by the mean IoU over the classes the test rooms hold (`
 the same classes for every row), beside the benchmark's rule (``miou``). A row writes
 ``results/<budget>/<table>/<row>.json``; once that exists the row's steps are only checked (each
 skipped when done from the same inputs) and it is skipped when every seed's scores are reused, else
-recorded again. RESULTS.md is regenerated after every row recorded (``report.py``). A result made with another generator version is
-rerun, in a work folder of its own (``experiments/work/<budget>-g<version>``); one made with other budget
-or row settings, or with fewer seeds than asked, is rerun too (the seeds it holds keep their scores). A work
+recorded again. RESULTS.md is regenerated after every row recorded (``report.py``). A result made
+with another generator version is rerun, in a work folder of its own
+(``experiments/work/<budget>-g<version>``); one made with other budget or row settings, or with
+fewer seeds than asked, is rerun too (the seeds it holds keep their scores). A work
 folder keeps the budget and generator version it was made with (``WORK/budget.json``) and refuses others
 (its steps would not match): use a fresh ``--work``. Sizes and CPU times: ``budgets.py``;
 the rows and the paper's numbers: ``tables.py``.
