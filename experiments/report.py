@@ -56,6 +56,11 @@ def _spread(values: list[float | None]) -> str:
     return _pct(mean) if len(got) == 1 else f"{_pct(mean)} ({_pct(min(got))}–{_pct(max(got))})"
 
 
+def _apart(lower: list[float] | None, higher: list[float] | None) -> str:
+    """:func:`compare` of two rows' seed scores in one vertex group ("not run" when one has none)."""
+    return compare((min(lower), max(lower)), (min(higher), max(higher))) if lower and higher else "not run"
+
+
 def measured_runs(made: dict[str, dict]) -> dict[str, list]:
     """What an investigation was measured from: each row's seeds and their mIoUs (by ``table/row``)."""
     return {key: [[s["seed"], s["miou"]] for s in r["per_seed"]] for key, r in sorted(made.items())}
@@ -90,8 +95,7 @@ def coverage_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
     c = json.loads(path.read_text())
 
     def judge(per: dict, group: str) -> str:
-        sfm, syn = per.get("ours-sfm"), per.get("ours-syn")
-        return compare((min(sfm), max(sfm)), (min(syn), max(syn))) if sfm and syn else "not run"
+        return _apart(per.get("ours-sfm"), per.get("ours-syn"))
 
     views = [
         f"{g['views_per_vertex']['sfm']:.1f}, {g['views_per_vertex']['synthetic']:.1f}"
@@ -113,12 +117,7 @@ def image_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
     c = json.loads(path.read_text())
 
     def judge(per: dict, group: str) -> str:
-        geometry, joint = per.get("xyz+n+gc"), per.get("xyz+n+d+gc")
-        return (
-            compare((min(geometry), max(geometry)), (min(joint), max(joint)))
-            if geometry and joint
-            else "not run"
-        )
+        return _apart(per.get("xyz+n+gc"), per.get("xyz+n+d+gc"))
 
     return ["#### Where image features pay: by what the 2D network alone said of each vertex", "",
             f"Written by `python experiments/image_help.py`: the {c['scenes']} test rooms' vertices grouped by whether "
@@ -148,14 +147,14 @@ def borders_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
 
 def shares_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
     """Table 5's rows per vertex group of the nested view sets (``view_shares.py``'s JSON), with
-    whether the joint network on every view beats it on the first 10 % within each group."""
+    whether the joint network on every view beats it on the first 10 % and 50 % within each group."""
     if not path.exists():
         return []
     c = json.loads(path.read_text())
 
     def judge(per: dict, group: str) -> str:
-        few, every = per.get("joint-10"), per.get("joint-100")
-        return compare((min(few), max(few)), (min(every), max(every))) if few and every else "not run"
+        every = per.get("joint-100")
+        return "; ".join(f"{share} %: {_apart(per.get(f'joint-{share}'), every)}" for share in (10, 50))
 
     views = [" / ".join(f"{v:.1f}" for v in g["views_per_vertex"].values()) for g in c["groups"].values()]
     shares = ", ".join(f"{label}: {n}" for label, n in c["view_counts"].items())
@@ -165,7 +164,7 @@ def shares_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
             "classes each group holds, mean (min–max) of the seeds. A vertex no view of a set saw has no image "
             "feature in that set.",
             "", *_group_table(c, "table5", "vertices", [f"views / vertex ({' / '.join(c['view_counts'])})", *views],
-                              "Ours 100 % beats 10 %", judge, results)]  # fmt: skip
+                              "Ours 100 % beats Ours 10 % / 50 %", judge, results)]  # fmt: skip
 
 
 def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:

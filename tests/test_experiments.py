@@ -419,7 +419,12 @@ def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
     assert got["rows"]["joint-100"] == {g: [1.0] for g in got["groups"]}
     text = _report_with(tmp_path, "investigations/shares.json", got)
     assert "| first seen at 50 % | 33.3 % | 0.0 / 0.0 / 1.0 / 1.5 | 100.0 | 50.0 |" in text
-    assert text.count("| holds |") == 1 and "10 %: 1, 30 %: 2, 50 %: 3, 100 %: 5" in text
+    assert (
+        "| 100.0 | 50.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 10 %: holds; 50 %: within the spread |"
+        in text
+    )
+    assert text.count("10 %: within the spread; 50 %: within the spread |") == 4
+    assert "10 %: 1, 30 %: 2, 50 %: 3, 100 %: 5" in text
 
 
 def test_an_investigation_refuses_a_foreign_work_folder_and_missing_rows(tmp_path, capsys):
