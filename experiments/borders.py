@@ -24,7 +24,7 @@ sys.path.insert(0, str(HERE))
 from groups import investigate, score_groups  # noqa: E402
 from tables import TABLE4  # noqa: E402
 
-from jpseg.io.scannet import SceneRef, read_split  # noqa: E402
+from jpseg.io.scannet import SceneRef  # noqa: E402
 from jpseg.points.settings import WindowSettings  # noqa: E402
 
 #: the vertex groups: (name, lower, upper) bounds of the distance to the nearest core border (m)
@@ -43,17 +43,12 @@ def measure(work: Path, folders: dict[str, list[Path]]) -> dict:
     and each group's size."""
     settings = WindowSettings()
 
-    def groups(ref: SceneRef) -> dict[str, np.ndarray]:
+    def groups(ref: SceneRef, truth: np.ndarray) -> dict[str, np.ndarray]:
         distance = border_distance(ref.read_mesh().vertices, settings)
         return {g: (distance >= lo) & (distance < hi) for g, lo, hi in GROUPS}
 
-    sizes, rows = score_groups(work / "data", folders, groups)
-    total = sum(sizes.values())
-    return {
-        "scenes": len(read_split("test", work / "data")), "window": settings.window,
-        "groups": {g: {"vertices": n, "share": n / total} for g, n in sizes.items()},
-        "rows": rows,
-    }  # fmt: skip
+    result = score_groups(work / "data", folders, groups)
+    return {"scenes": result.pop("scenes"), "window": settings.window, **result}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,17 +28,21 @@ def held_miou(confusion: np.ndarray) -> float | None:
 
 
 def score_groups(
-    data: Path, folders: dict[str, list[Path]], groups: Callable[[SceneRef], dict[str, np.ndarray]]
-) -> tuple[dict[str, int], dict[str, dict[str, list[float | None]]]]:
-    """Over the test split under ``data``: each group's vertex count, and per row (``folders``: its
-    seeds' prediction folders) each group's mIoU per seed. ``groups`` gives a scene's vertex masks
-    by group name (confusions are summed over the scenes, then scored)."""
+    data: Path,
+    folders: dict[str, list[Path]],
+    groups: Callable[[SceneRef, np.ndarray], dict[str, np.ndarray]],
+) -> dict:
+    """Over the test split under ``data``: the scene count, each group's vertex count and share, and
+    per row (``folders``: its seeds' prediction folders) each group's mIoU per seed. ``groups`` gives
+    a scene's vertex masks by group name from the scene and its ground truth (confusions are summed
+    over the scenes, then scored)."""
     scenes = read_split("test", data)
     sizes: dict[str, int] = {}
     confusion: dict[tuple[str, int, str], np.ndarray] = {}
     for scene in scenes:
         ref = find_scene(data, scene)
-        truth, masks = ref.ground_truth(), groups(ref)
+        truth = ref.ground_truth()
+        masks = groups(ref, truth)
         for g, mask in masks.items():
             sizes[g] = sizes.get(g, 0) + int(mask.sum())
         for key, seeds in folders.items():
@@ -47,9 +51,13 @@ def score_groups(
                 for g, mask in masks.items():
                     c = confusion_matrix(truth[mask], pred[mask]).astype(np.int64)
                     confusion[(key, s, g)] = confusion.get((key, s, g), 0) + c
-    rows = {key: {g: [held_miou(confusion[(key, s, g)]) for s in range(len(seeds))] for g in sizes}
-            for key, seeds in folders.items()}  # fmt: skip
-    return sizes, rows
+    total = sum(sizes.values())
+    return {
+        "scenes": len(scenes),
+        "groups": {g: {"vertices": n, "share": n / total} for g, n in sizes.items()},
+        "rows": {key: {g: [held_miou(confusion[(key, s, g)]) for s in range(len(seeds))] for g in sizes}
+                 for key, seeds in folders.items()},
+    }  # fmt: skip
 
 
 def by_view_sets(
@@ -65,7 +73,7 @@ def by_view_sets(
     mean views per vertex in every set."""
     views: dict[tuple[str, str], int] = {}
 
-    def groups(ref: SceneRef) -> dict[str, np.ndarray]:
+    def groups(ref: SceneRef, truth: np.ndarray) -> dict[str, np.ndarray]:
         counts = {name: np.load(features_dir(work / "out" / root, ref.id, source) / "counts.npy")
                   for name, (root, source) in sets.items()}  # fmt: skip
         masks = split(counts)
@@ -74,15 +82,10 @@ def by_view_sets(
                 views[(g, name)] = views.get((g, name), 0) + int(counts[name][mask].sum())
         return masks
 
-    sizes, rows = score_groups(work / "data", folders, groups)
-    total = sum(sizes.values())
-    return {
-        "scenes": len(read_split("test", work / "data")),
-        "groups": {g: {"vertices": n, "share": n / total,
-                       "views_per_vertex": {name: views[(g, name)] / max(n, 1) for name in sets}}
-                   for g, n in sizes.items()},
-        "rows": rows,
-    }  # fmt: skip
+    result = score_groups(work / "data", folders, groups)
+    for g, group in result["groups"].items():
+        group["views_per_vertex"] = {name: views[(g, name)] / max(group["vertices"], 1) for name in sets}
+    return result
 
 
 def recorded_rows(

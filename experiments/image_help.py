@@ -28,7 +28,7 @@ from tables import TABLE1, TABLE3  # noqa: E402
 
 from jpseg.evaluate import read_prediction  # noqa: E402
 from jpseg.io.layout import features_dir  # noqa: E402
-from jpseg.io.scannet import SceneRef, read_split  # noqa: E402
+from jpseg.io.scannet import SceneRef  # noqa: E402
 
 #: the rows scored: Table 3's rows with normals, without and with image features
 ROWS = tuple(row for row in TABLE3 if row.key.startswith("xyz+n"))
@@ -40,19 +40,12 @@ def measure(work: Path, folders: dict[str, list[Path]], labels_2d: Path) -> dict
     vertices the 2D network labels right, labels wrong (``labels_2d``: its prediction folder), and
     no SfM view saw (it gave them a seen neighbour's label), with each group's size."""
 
-    def groups(ref: SceneRef) -> dict[str, np.ndarray]:
-        truth = ref.ground_truth()
+    def groups(ref: SceneRef, truth: np.ndarray) -> dict[str, np.ndarray]:
         seen = np.load(features_dir(work / "out" / view_set("sfm", None), ref.id, "sfm") / "counts.npy") > 0
         right = read_prediction(labels_2d / f"{ref.id}.txt", len(truth)) == truth
         return {"the 2D network right": seen & right, "the 2D network wrong": seen & ~right, "no view": ~seen}
 
-    sizes, rows = score_groups(work / "data", folders, groups)
-    total = sum(sizes.values())
-    return {
-        "scenes": len(read_split("test", work / "data")),
-        "groups": {g: {"vertices": n, "share": n / total} for g, n in sizes.items()},
-        "rows": rows,
-    }
+    return score_groups(work / "data", folders, groups)
 
 
 def main(argv: list[str] | None = None) -> int:
