@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from budgets import BUDGETS
-from paper import claim_work, dumps, scores_folder
+from paper import claim_work, dumps, recorded, result_path, scores_folder
 from report import measured_runs
 from tables import Row
 
@@ -94,14 +94,15 @@ def recorded_rows(
     """Each row's result under ``results`` (``results/<budget>``) and its seeds' prediction folders
     under ``work`` (the seeds the result lists); a row not run, or a folder missing, ends the
     investigation with one line."""
-    missing = [
-        f"{row.table}/{row.key}" for row in rows if not (results / row.table / f"{row.key}.json").exists()
-    ]
+    missing = [f"{row.table}/{row.key}" for row in rows if not result_path(results, row).exists()]
     if missing:
         raise SystemExit(
             f"{results}: no result yet for {', '.join(missing)} (run experiments/paper.py first)"
         )
-    made = {row.key: json.loads((results / row.table / f"{row.key}.json").read_text()) for row in rows}
+    try:
+        made = {row.key: recorded(result_path(results, row)) for row in rows}
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
     folders = {row.key: [scores_folder(work, row) / f"seed{s}" / "predictions" for s in made[row.key]["seeds"]]
                for row in rows}  # fmt: skip
     gone = next((f for seeds in folders.values() for f in seeds if not f.is_dir()), None)

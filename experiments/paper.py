@@ -222,9 +222,9 @@ class Runner:
         return run / "best.safetensors", out
 
     # -- one row -------------------------------------------------------------------------------
-    def row(self, row: Row, seeds: list[int], held: dict | None = None) -> dict | None:
+    def row(self, row: Row, seeds: list[int], before: dict | None = None) -> dict | None:
         """Walk a row's steps for ``seeds`` (each skipped when done from the same inputs) and score
-        them; records the result, or gives None when the recorded one (``held``) still stands: every
+        them; records the result, or gives None when the recorded one (``before``) still stands: every
         seed's scores were reused."""
         self.commands = []
         start = time.monotonic()
@@ -256,7 +256,7 @@ class Runner:
                 write_text(made, json.dumps(key, indent=1) + "\n")
                 write_text(done, text)
             per_seed.append({**seed_scores(seed, json.loads(done.read_text())), "commit": key["commit"]})
-        if held is not None and same_seeds(held.get("per_seed", []), per_seed):
+        if before is not None and same_seeds(before.get("per_seed", []), per_seed):
             return None
         return self.record(row, per_seed, time.monotonic() - start)
 
@@ -321,8 +321,7 @@ class Runner:
             "commands": _first_of_each(self.commands),
             "seconds": round(seconds, 1),
         }  # fmt: skip
-        path = self.results / row.table / f"{row.key}.json"
-        write_text(path, dumps(result))
+        write_text(result_path(self.results, row), dumps(result))
         return result
 
     def view_stats(self, row: Row) -> dict | None:
@@ -334,6 +333,11 @@ class Runner:
         metas = [json.loads(p.read_text()) for p in self.view_files(out, ("test",))]
         return {"views_per_scene": _mean([m["selected"] for m in metas]),
                 "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+
+
+def result_path(results: Path, row: Row) -> Path:
+    """Where a row's result lies under ``results`` (``results/<budget>``)."""
+    return results / row.table / f"{row.key}.json"
 
 
 def same_seeds(held: list[dict], now: list[dict]) -> bool:
@@ -518,7 +522,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(rows)} rows, budget {args.budget}{' (dry run)' if args.dry_run else ''}, work {work}")
     failed, start = [], time.monotonic()
     for row in rows:
-        path = results / row.table / f"{row.key}.json"
+        path = result_path(results, row)
         asked = list(range(runner.seeds if row.trained else 1))
         try:
             made = recorded(path)
