@@ -3,6 +3,8 @@ concatenate-then-MLP reference, gradients, presets and parameter counts."""
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 import torch
 from test_points_ops import surface_cloud
@@ -73,6 +75,41 @@ def test_set_abstraction_equals_concatenate_then_mlp():
     g_ref = torch.autograd.grad((h * cot).sum(), [feats, sa.first_xyz.weight, sa.first_xyz.bias])
     for a, b in zip(g_out, g_ref, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize(("mlp", "momentum"), [((12, 10), 0.3), ((12,), None)])
+def test_set_abstraction_in_training_equals_the_plain_layers_in_float64(mlp, momentum):
+    """The fused last BN → ReLU → max (training mode) against nn.BatchNorm1d, relu and max with
+    indices: the same outputs, running statistics and batch count, and gradients to float64
+    rounding. Ball queries pad short groups with repeats, so the groups hold tied maxima."""
+    torch.manual_seed(0)
+    sa = SetAbstraction(64, 0.4, 16, 7, mlp).double().train()
+    _randomise_bn(sa)
+    for m in sa.modules():
+        if isinstance(m, nn.BatchNorm1d):
+            m.momentum = momentum
+    ref_sa = copy.deepcopy(sa)
+    xyz = surface_cloud(400, 2).double()
+    feats = torch.randn(2, 400, 7, dtype=torch.float64, requires_grad=True)
+    index = sa.index(xyz)
+    assert (index[1][..., 1:] == index[1][..., :1]).any()  # repeats: ties in the max
+    out = sa(xyz, feats, index)[1]
+    x = torch.cat([ops.gather(xyz, index[1]) - index[0].unsqueeze(2), ops.gather(feats, index[1])], dim=-1)
+    w0 = torch.cat([ref_sa.first_xyz.weight, ref_sa.first_feat.weight], dim=1)
+    h = torch.nn.functional.linear(x, w0, ref_sa.first_xyz.bias)
+    for lin, bn in zip([None, *ref_sa.mlp.linears], [ref_sa.first_norm, *ref_sa.mlp.norms], strict=True):
+        h = h if lin is None else lin(h)
+        h = torch.relu(bn(h.reshape(-1, h.shape[-1]))).view(*h.shape)
+    ref = h.max(dim=2).values
+    torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)  # (the folded first layer rounds apart)
+    for a, b in zip(sa.buffers(), ref_sa.buffers(), strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+    assert int(sa.mlp.norms[-1].num_batches_tracked if sa.mlp.norms else sa.first_norm.num_batches_tracked) == 1
+    cot = torch.randn_like(out)
+    g_out = torch.autograd.grad((out * cot).sum(), [feats, *sa.parameters()])
+    g_ref = torch.autograd.grad((ref * cot).sum(), [feats, *ref_sa.parameters()])
+    for a, b in zip(g_out, g_ref, strict=True):  # (the first layer's bias: zero up to rounding)
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=max(1e-9 * float(b.abs().max()), 1e-12))
 
 
 @pytest.mark.parametrize("bf16", [False, True])

@@ -10,8 +10,12 @@ the parameters are the original's (one weight matrix and one bias per layer, the
 of a first layer are accumulated in place into one buffer (in a set abstraction by a custom
 autograd function, so training keeps that one buffer too: no copy of the M×K×C groups for the
 in-place step, and a backward pass of one row scatter and one small matmul). The max over each
-group takes its gradient through the winners' indices. For inference, ``fold_norms`` folds each
-eval-mode BN into the linear layer before it (``JointNet.folded``).
+group takes its gradient through the winners' indices. In training, a set abstraction's last
+BN → ReLU → max runs as one function (:class:`_NormReluMax`): the normalised groups are only read
+for their maxima, and its backward is the BN gradient in closed form (one affine pass over the
+groups, plus the winners' share), so neither the ReLU output nor a dense gradient of the max is
+ever made. For inference, ``fold_norms`` folds each eval-mode BN into the linear layer before it
+(``JointNet.folded``).
 
 The index work of a set abstraction (FPS, ball query) depends on coordinates only:
 :meth:`SetAbstraction.index` computes it apart, so training can prepare it ahead in a data
@@ -20,9 +24,11 @@ worker and pass it in (``forward(..., index=...)``); the result is the same.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
+from jpseg.compiled import kernel
 from jpseg.points import ops
 
 #: Batch-norm epsilon of the original (tf.contrib batch_norm, 1e-3).
@@ -86,6 +92,73 @@ def _group_max(h: torch.Tensor) -> torch.Tensor:
     backward scatters into the winners (ties, which only identical rows or ReLU zeros produce, go
     to the first; the parameter gradients are the same as ``amax``'s, which splits them)."""
     return h.max(dim=2).values if h.requires_grad else h.amax(dim=2)
+
+
+@kernel()
+def _max_index(z: np.ndarray, val: np.ndarray, idx: np.ndarray) -> None:
+    """``val, idx = z.max(axis=1)`` of (G, K, C), the first index among ties (as ``torch.max``)."""
+    groups, k_size, channels = z.shape
+    for g in range(groups):
+        for c in range(channels):
+            val[g, c] = z[g, 0, c]
+            idx[g, c] = 0
+        for k in range(1, k_size):
+            for c in range(channels):
+                v = z[g, k, c]
+                if v > val[g, c]:
+                    val[g, c] = v
+                    idx[g, c] = k
+
+
+class _NormReluMax(torch.autograd.Function):
+    """``relu(batch_norm(h)).max(dim=2)`` of (B, M, K, C) in training mode, = ``relu`` of the max
+    of the normalised groups (ReLU is monotonic; the winners are the same, first among ties). The
+    backward's input gradient is BN's, ``γ·σ⁻¹·(g_z − mean(g_z) − x̂·mean(g_z·x̂))``, where ``g_z``
+    is zero but at the winners: an affine map of ``h`` plus the winners' term scattered in."""
+
+    @staticmethod
+    def forward(ctx, h, weight, bias, running_mean, running_var, momentum: float, eps: float):
+        b, m, k, c = h.shape
+        z, mean, invstd = torch.ops.aten.native_batch_norm(
+            h.reshape(-1, c), weight, bias, running_mean, running_var, True, momentum, eps
+        )  # (updates the running statistics in place, as nn.BatchNorm1d does)
+        val = z.new_empty(b * m, c)
+        idx = torch.empty(b * m, c, dtype=torch.int64)
+        _max_index(z.view(b * m, k, c).numpy(), val.numpy(), idx.numpy())
+        out = val.view(b, m, c).relu_()
+        idx = idx.view(b, m, 1, c)
+        ctx.save_for_backward(h, weight, mean, invstd, idx, out)
+        return out
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        h, weight, mean, invstd, idx, out = ctx.saved_tensors
+        n = h.numel() // h.shape[-1]
+        g_z = grad * (out > 0)  # BN's output gradient at the winners (zero everywhere else)
+        x_hat = (h.gather(2, idx).squeeze(2) - mean) * invstd
+        g_bias = g_z.sum((0, 1))
+        g_weight = (g_z * x_hat).sum((0, 1))
+        scale = weight * invstd
+        a = scale * invstd * g_weight / -n
+        g_h = torch.addcmul(scale * g_bias / -n - a * mean, h, a)
+        g_h.scatter_add_(2, idx, (scale * g_z).unsqueeze(2))
+        return g_h, g_weight, g_bias, None, None, None, None
+
+
+def _norm_relu_max(norm: nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """A set abstraction's last step: ``norm`` → ReLU → max over the groups of (B, M, K, C), by
+    :class:`_NormReluMax` where it applies (a training-mode BN, a float CPU input with gradient)."""
+    fused = (
+        isinstance(norm, nn.BatchNorm1d) and norm.training and norm.track_running_stats
+        and h.requires_grad and h.device.type == "cpu" and h.dtype in (torch.float32, torch.float64)
+    )  # fmt: skip
+    if not fused:
+        return _group_max(_normed_relu(norm, h))
+    norm.num_batches_tracked.add_(1)  # (nn.BatchNorm1d's own bookkeeping)
+    momentum = 1.0 / float(norm.num_batches_tracked) if norm.momentum is None else norm.momentum
+    return _NormReluMax.apply(
+        h.contiguous(), norm.weight, norm.bias, norm.running_mean, norm.running_var, momentum, norm.eps
+    )
 
 
 class SharedMLP(nn.Module):
@@ -163,8 +236,18 @@ class SetAbstraction(nn.Module):
             # (in place, so autocast does not cast for it: match the table's dtype by hand)
             w = self.first_xyz.weight.t().to(table.dtype)
             h = _GroupedFirstLayer.apply(table, rows, offsets.to(table.dtype), w)
-        h = self.mlp(_normed_relu(self.first_norm, h))
-        return centres, _group_max(h)
+        return centres, self._mlp_max(h)
+
+    def _mlp_max(self, h: torch.Tensor) -> torch.Tensor:
+        """BN, ReLU and the shared MLP on the first layer's (B, M, K, C) output, then the max over
+        each group (the last BN, ReLU and the max in one step)."""
+        linears = self.mlp.linears
+        if not linears:
+            return _norm_relu_max(self.first_norm, h)
+        h = _normed_relu(self.first_norm, h)
+        for linear, norm in zip(linears[:-1], self.mlp.norms[:-1], strict=True):
+            h = _normed_relu(norm, linear(h))
+        return _norm_relu_max(self.mlp.norms[-1], linears[-1](h))
 
 
 class FeaturePropagation(nn.Module):
