@@ -104,7 +104,7 @@ def test_set_abstraction_in_training_equals_the_plain_layers_in_float64(mlp, mom
     torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)  # (the folded first layer rounds apart)
     for a, b in zip(sa.buffers(), ref_sa.buffers(), strict=True):
         torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
-    assert int(sa.mlp.norms[-1].num_batches_tracked if sa.mlp.norms else sa.first_norm.num_batches_tracked) == 1
+    assert all(int(m.num_batches_tracked) == 1 for m in sa.modules() if isinstance(m, nn.BatchNorm1d))
     cot = torch.randn_like(out)
     g_out = torch.autograd.grad((out * cot).sum(), [feats, *sa.parameters()])
     g_ref = torch.autograd.grad((ref * cot).sum(), [feats, *ref_sa.parameters()])
