@@ -215,3 +215,21 @@ def test_flop_count_by_hand():
                  decoder_mlp=(6,), head_channels=5, num_classes=3)  # fmt: skip
     # SA: 10·4 rows × 3 → 8; FP: 10 sources × 8 → 6 (no skip: no input features); head 100 × (6·5 + 5·3)
     assert flop_count(cfg) == 2 * (10 * 4 * 3 * 8 + 10 * 8 * 6 + 100 * (6 * 5 + 5 * 3))
+
+
+def test_dropout_keeps_a_share_one_minus_p_scaled_and_passes_its_gradient_there():
+    from jpseg.points.layers import Dropout
+
+    torch.manual_seed(0)
+    x = torch.randn(4, 3000, 16, requires_grad=True)
+    layer = Dropout(0.3).train()
+    torch.manual_seed(1)
+    y = layer(x)
+    kept = y != 0
+    assert abs(kept.float().mean().item() - 0.7) < 0.005  # 192k draws: ~0.001 standard deviation
+    torch.testing.assert_close(y[kept], x[kept] / 0.7)
+    y.backward(torch.ones_like(y))
+    assert torch.equal(x.grad, kept.float() / 0.7)
+    torch.manual_seed(1)
+    assert torch.equal(layer(x), y)  # the torch generator's draws: seeds reproduce the mask
+    assert layer.eval()(x) is x

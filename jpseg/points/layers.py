@@ -161,6 +161,19 @@ def _norm_relu_max(norm: nn.Module, h: torch.Tensor) -> torch.Tensor:
     )
 
 
+class Dropout(nn.Dropout):
+    """``nn.Dropout`` with the mask drawn as ``uniform >= p`` from the same generator (the same
+    distribution; torch's ``bernoulli_`` is ~3× slower than ``rand`` on the CPU)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0:
+            return x
+        if self.p == 1:
+            return x * 0
+        mask = (torch.rand_like(x) >= self.p).to(x.dtype).mul_(1 / (1 - self.p))
+        return x * mask
+
+
 class SharedMLP(nn.Module):
     """Per-point Linear → BN → ReLU layers on channels-last input (the first layer is separate)."""
 

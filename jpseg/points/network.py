@@ -37,7 +37,7 @@ from jpseg.points.config import (  # noqa: F401 (re-exported)
     LevelConfig,
     preset,
 )
-from jpseg.points.layers import FeaturePropagation, SetAbstraction, SharedMLP
+from jpseg.points.layers import Dropout, FeaturePropagation, SetAbstraction, SharedMLP
 
 
 @dataclass
@@ -129,7 +129,7 @@ class JointNet(nn.Module):
             self.decoder.append(FeaturePropagation(tuple(parts), config.decoder_mlp))
             prev = config.decoder_mlp[-1]
         self.head = SharedMLP(prev, (config.head_channels,))
-        self.dropout = nn.Dropout(config.dropout)
+        self.dropout = Dropout(config.dropout)
         self.classifier = nn.Linear(config.head_channels, config.num_classes)
         self.reset_parameters()
 
