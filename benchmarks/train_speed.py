@@ -17,7 +17,9 @@ alternate, round after round, and the table gives the median of the rounds. Rows
     python benchmarks/train_speed.py [--base b785ceb] [--rounds 2] [--steps 4] [--paper-steps 2]
                                      [--threads 2] [--only points,image] [--curve 0]
 
-``--curve N`` also trains ``lite`` N steps in float32 and in bf16 (new tree) and prints both loss
+Last, each preset trains 3 steps in both trees with dropout off and the float32 losses are compared
+(the new tree draws dropout masks as ``uniform >= p``, the base by ``bernoulli_``: with dropout on,
+the runs drop other points). ``--curve N`` also trains ``lite`` N steps in float32 and in bf16 (new tree) and prints both loss
 curves' difference. The base worktree is made in a temporary folder when ``--base-tree`` is not given.
 """
 
@@ -81,7 +83,7 @@ def child_points(args) -> dict:
 
     torch.set_num_threads(args.threads)
     refs, out_root = _scenes(Path(args.data))
-    net = preset(args.preset, "full")
+    net = preset(args.preset, "full", **({} if args.dropout is None else {"dropout": args.dropout}))
     cfg = tp.PointsTrainConfig(network=net, batch_size=6, steps=args.steps, val_every=10**9,
                                checkpoint_every=10**9, log_every=10**9, seed=0, bf16=args.bf16)  # fmt: skip
     clock = _clock()
@@ -196,6 +198,7 @@ def main() -> None:
     ap.add_argument("--bf16", action="store_true")
     ap.add_argument("--device", default="cpu", help="child: the training device (points)")
     ap.add_argument("--no-parts", action="store_true", help="child: the loop's steps/s only")
+    ap.add_argument("--dropout", type=float, help="child: the network's dropout (default: the preset's)")
     args = ap.parse_args()
     if args.child:
         out = child_points(args) if args.child == "points" else child_image(args)
@@ -250,6 +253,8 @@ def _compare(args, tmp: Path, base: Path) -> None:
             results.setdefault((label, which), []).append(out)
             print(f"  round {r + 1}: {label:18s} {which:4s} {out['step_s']:.3f} s/step", flush=True)
     _report(results)
+    if "points" in args.only:
+        _same_losses(args, common, base)
     if args.curve:
         _curve(args, common)
 
@@ -274,14 +279,18 @@ def _report(results: dict) -> None:
         if "parts" in rows[-1]:
             parts = ", ".join(f"{k} {v:.3f}" for k, v in rows[-1]["parts"].items())
             print(f"  {label} {which}: {parts}")
-    for label in {k[0] for k in results if k[0].startswith("points") and "bf16" not in k[0]}:
-        a, b = results.get((label, "base")), results.get((label, "new"))
-        if a and b:
-            la, lb = a[0]["losses"], b[0]["losses"]
-            diff = max(abs(x - y) / max(abs(x), 1e-9) for x, y in zip(la, lb, strict=True))
-            print(
-                f"  {label}: loss per step, base vs new (float32, same seed): max relative difference {diff:.2e}"
-            )
+
+
+def _same_losses(args, common: list[str], base: Path) -> None:
+    """The float32 loss of each step, base against new, for the same seed. Dropout is off here:
+    the new tree draws its masks another way (uniform >= p), so with dropout on the two runs drop
+    other points and their losses differ by more than rounding."""
+    for name in ("lite", "paper"):
+        extra = [*common, "--preset", name, "--steps", "3", "--dropout", "0", "--no-parts"]
+        la, lb = (run_child(tree, "points", extra, timeout=1800)["losses"] for tree in (base, ROOT))
+        diff = max(abs(x - y) / max(abs(x), 1e-9) for x, y in zip(la, lb, strict=True))
+        print(f"  points {name}: loss per step, base vs new (float32, same seed, no dropout, 3 steps): "
+              f"max relative difference {diff:.2e}")  # fmt: skip
 
 
 def _curve(args, common: list[str]) -> None:
