@@ -78,7 +78,7 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     jpseg train image --data-root synth --resume            # continue after an interruption
 
     Each epoch ends with the 2D val mIoU; the run keeps best.safetensors and last.safetensors.
-    On a 2-core CPU (small encoder, batch 8) a step takes about 0.22 s at 160x120 and 0.67 s at
+    On a 2-core CPU (small encoder, batch 8) a step takes about 0.19 s at 160x120 and 0.61 s at
     320x240; --bf16 does not pay there.
     """
     cfg = ImageTrainConfig(
