@@ -77,25 +77,31 @@ def test_set_abstraction_equals_concatenate_then_mlp():
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.parametrize(("mlp", "momentum"), [((12, 10), 0.3), ((12,), None)])
-def test_set_abstraction_in_training_equals_the_plain_layers_in_float64(mlp, momentum):
-    """The fused last BN → ReLU → max (training mode) against nn.BatchNorm1d, relu and max with
-    indices: the same outputs, running statistics and batch count, and gradients to float64
-    rounding. Ball queries pad short groups with repeats, so the groups hold tied maxima."""
+@pytest.mark.parametrize(
+    ("mlp", "momentum", "channels"), [((12, 10), 0.3, 7), ((12,), None, 7), ((12, 10), 0.1, 0)]
+)
+def test_set_abstraction_in_training_equals_the_plain_layers_in_float64(mlp, momentum, channels):
+    """The fused training steps (the first layer with its BN and ReLU, the last BN → ReLU → max)
+    against plain layers (concatenate, linear, nn.BatchNorm1d, relu, max with indices): the same
+    outputs, running statistics and batch counts, and gradients to float64 rounding. Ball queries
+    pad short groups with repeats, so the groups hold tied maxima and table rows read many times."""
     torch.manual_seed(0)
-    sa = SetAbstraction(64, 0.4, 16, 7, mlp).double().train()
+    sa = SetAbstraction(64, 0.4, 16, channels, mlp).double().train()
     _randomise_bn(sa)
     for m in sa.modules():
         if isinstance(m, nn.BatchNorm1d):
             m.momentum = momentum
     ref_sa = copy.deepcopy(sa)
     xyz = surface_cloud(400, 2).double()
-    feats = torch.randn(2, 400, 7, dtype=torch.float64, requires_grad=True)
+    feats = torch.randn(2, 400, channels, dtype=torch.float64, requires_grad=True)
     index = sa.index(xyz)
     assert (index[1][..., 1:] == index[1][..., :1]).any()  # repeats: ties in the max
-    out = sa(xyz, feats, index)[1]
-    x = torch.cat([ops.gather(xyz, index[1]) - index[0].unsqueeze(2), ops.gather(feats, index[1])], dim=-1)
-    w0 = torch.cat([ref_sa.first_xyz.weight, ref_sa.first_feat.weight], dim=1)
+    out = sa(xyz, feats if channels else None, index)[1]
+    x = ops.gather(xyz, index[1]) - index[0].unsqueeze(2)
+    w0 = ref_sa.first_xyz.weight
+    if channels:
+        x = torch.cat([x, ops.gather(feats, index[1])], dim=-1)
+        w0 = torch.cat([w0, ref_sa.first_feat.weight], dim=1)
     h = torch.nn.functional.linear(x, w0, ref_sa.first_xyz.bias)
     for lin, bn in zip([None, *ref_sa.mlp.linears], [ref_sa.first_norm, *ref_sa.mlp.norms], strict=True):
         h = h if lin is None else lin(h)
@@ -106,8 +112,9 @@ def test_set_abstraction_in_training_equals_the_plain_layers_in_float64(mlp, mom
         torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
     assert all(int(m.num_batches_tracked) == 1 for m in sa.modules() if isinstance(m, nn.BatchNorm1d))
     cot = torch.randn_like(out)
-    g_out = torch.autograd.grad((out * cot).sum(), [feats, *sa.parameters()])
-    g_ref = torch.autograd.grad((ref * cot).sum(), [feats, *ref_sa.parameters()])
+    inputs = [feats] if channels else []
+    g_out = torch.autograd.grad((out * cot).sum(), [*inputs, *sa.parameters()])
+    g_ref = torch.autograd.grad((ref * cot).sum(), [*inputs, *ref_sa.parameters()])
     for a, b in zip(g_out, g_ref, strict=True):  # (the first layer's bias: zero up to rounding)
         torch.testing.assert_close(a, b, rtol=1e-9, atol=max(1e-9 * float(b.abs().max()), 1e-12))
 

@@ -10,11 +10,13 @@ the parameters are the original's (one weight matrix and one bias per layer, the
 of a first layer are accumulated in place into one buffer (in a set abstraction by a custom
 autograd function, so training keeps that one buffer too: no copy of the M×K×C groups for the
 in-place step, and a backward pass of one row scatter and one small matmul). The max over each
-group takes its gradient through the winners' indices. In training, a set abstraction's last
-BN → ReLU → max runs as one function (:class:`_NormReluMax`): the normalised groups are only read
-for their maxima, and its backward is the BN gradient in closed form (one affine pass over the
-groups, plus the winners' share), so neither the ReLU output nor a dense gradient of the max is
-ever made. For inference, ``fold_norms`` folds each eval-mode BN into the linear layer before it
+group takes its gradient through the winners' indices. In training (float32/64 on the CPU), two
+steps of a set abstraction run as single functions with BN's gradient in closed form: the first
+layer with its BN and ReLU (:class:`_GroupedNormRelu`: the BN input gradient is only ever summed
+per table row and against the offsets, in closed form on the small side), and the last BN → ReLU →
+max (:class:`_NormReluMax`: the normalised groups are only read for their maxima; the backward is
+one affine pass over the groups plus the winners' share, with no ReLU output and no dense max
+gradient). For inference, ``fold_norms`` folds each eval-mode BN into the linear layer before it
 (``JointNet.folded``).
 
 The index work of a set abstraction (FPS, ball query) depends on coordinates only:
@@ -61,30 +63,92 @@ def _fold(norm: nn.Module, linears: list[nn.Linear], biased: nn.Linear) -> nn.Mo
     return nn.Identity()
 
 
+def _grouped(table: torch.Tensor, rows: torch.Tensor, offsets: torch.Tensor, weight_t: torch.Tensor):
+    """``table[rows] + offsets @ weight_t`` in one buffer (the offsets' part accumulated in place)."""
+    h = nn.functional.embedding(rows, table)
+    h.view(-1, h.shape[-1]).addmm_(offsets.reshape(-1, 3), weight_t)
+    return h
+
+
+def _row_sums(grad: torch.Tensor, rows: torch.Tensor, num_rows: int) -> torch.Tensor:
+    """The gather's backward: ``grad`` (…, C) summed into the ``num_rows`` table rows it read
+    (index_add_ is several times faster than embedding's backward here)."""
+    flat = grad.reshape(-1, grad.shape[-1])
+    return flat.new_zeros(num_rows, flat.shape[1]).index_add_(0, rows.reshape(-1), flat)
+
+
 class _GroupedFirstLayer(torch.autograd.Function):
-    """``table[rows] + offsets @ weight_t`` in one buffer: ``table`` (R, C) rows gathered at ``rows``
-    (B, M, K), plus the (B, M, K, 3) offsets' part accumulated in place. The offsets carry no
-    gradient; backward is the gather's row scatter-add and ``offsetsᵀ @ grad``."""
+    """:func:`_grouped`: ``table`` (R, C) rows gathered at ``rows`` (B, M, K), plus the (B, M, K, 3)
+    offsets' part. The offsets carry no gradient; backward is the gather's row scatter-add and
+    ``offsetsᵀ @ grad``."""
 
     @staticmethod
     def forward(ctx, table: torch.Tensor, rows: torch.Tensor, offsets: torch.Tensor, weight_t: torch.Tensor):
-        h = nn.functional.embedding(rows, table)
-        h.view(-1, h.shape[-1]).addmm_(offsets.reshape(-1, 3), weight_t)
         ctx.save_for_backward(rows, offsets)
         ctx.num_rows = table.shape[0]
-        return h
+        return _grouped(table, rows, offsets, weight_t)
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor):
         rows, offsets = ctx.saved_tensors
         grad = grad.contiguous()
-        g_table = g_weight = None
-        if ctx.needs_input_grad[0]:  # (index_add_ is several times faster than embedding's backward here)
-            flat = grad.view(-1, grad.shape[-1])
-            g_table = flat.new_zeros(ctx.num_rows, flat.shape[1]).index_add_(0, rows.reshape(-1), flat)
-        if ctx.needs_input_grad[3]:
-            g_weight = offsets.reshape(-1, 3).t() @ grad.view(-1, grad.shape[-1])
+        g_table = _row_sums(grad, rows, ctx.num_rows) if ctx.needs_input_grad[0] else None
+        g_weight = (
+            offsets.reshape(-1, 3).t() @ grad.view(-1, grad.shape[-1]) if ctx.needs_input_grad[3] else None
+        )
         return g_table, None, None, g_weight
+
+
+@kernel()
+def _row_moments(rows: np.ndarray, offsets: np.ndarray, count: np.ndarray, row_off: np.ndarray) -> None:
+    """How many entries read each table row (``count`` (R, 1)) and the sum of their offsets
+    (``row_off`` (R, 3)), for ``rows`` (S,) and ``offsets`` (S, 3); both start at zero."""
+    for s in range(len(rows)):
+        r = rows[s]
+        count[r, 0] += 1
+        for a in range(3):
+            row_off[r, a] += offsets[s, a]
+
+
+class _GroupedNormRelu(torch.autograd.Function):
+    """``relu(batch_norm(table[rows] + offsets @ weight_t))`` in training mode (the first layer of a
+    set abstraction, its BN and ReLU). Forward as the three apart (:func:`_grouped`, native BN,
+    ReLU in place), but the first layer's output is not kept. The backward never forms BN's input
+    gradient ``scale·g_z + a·(h − μ) + b`` on the (B, M, K, C) groups: the first layer's backward
+    only sums it over each table row and against the offsets, and those sums of ``h − μ`` come in
+    closed form from the table (centred), each row's count and offset sum, and the offsets' 3×3
+    moments. What is left on the groups is ReLU's mask, the row scatter and ``offsetsᵀ @ g_z``."""
+
+    @staticmethod
+    def forward(ctx, table, rows, offsets, weight_t, gamma, beta, running_mean, running_var, momentum, eps):
+        h = _grouped(table, rows, offsets, weight_t)
+        y, mean, invstd = torch.ops.aten.native_batch_norm(
+            h.view(-1, h.shape[-1]), gamma, beta, running_mean, running_var, True, momentum, eps
+        )  # (updates the running statistics in place, as nn.BatchNorm1d does)
+        y = y.view(h.shape).relu_()
+        ctx.save_for_backward(table, rows, offsets, weight_t, gamma, mean, invstd, y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        table, rows, offsets, weight_t, gamma, mean, invstd, y = ctx.saved_tensors
+        flat_rows, flat_off = rows.reshape(-1), offsets.reshape(-1, 3)
+        n = flat_rows.numel()
+        g_z = torch.ops.aten.threshold_backward(grad, y, 0).view(n, -1)  # at BN's output
+        g_rows = _row_sums(g_z, flat_rows, table.shape[0])
+        g_off = flat_off.t() @ g_z  # (3, C)
+        centred = table - mean  # h − μ = (table row − μ) + offsets @ weight_t
+        g_beta = g_rows.sum(0)
+        g_gamma = invstd * ((centred * g_rows).sum(0) + (weight_t * g_off).sum(0))  # Σ g_z·x̂
+        scale = gamma * invstd
+        a, shift = scale * invstd * g_gamma / -n, scale * g_beta / -n  # BN's input gradient:
+        # scale·g_z + a·(h − μ) + shift, summed over each table row and against the offsets
+        count, row_off = table.new_zeros(table.shape[0], 1), table.new_zeros(table.shape[0], 3)
+        _row_moments(flat_rows.numpy(), flat_off.numpy(), count.numpy(), row_off.numpy())
+        g_table = scale * g_rows + a * (count * centred + row_off @ weight_t) + count * shift
+        g_weight = (scale * g_off + a * (row_off.t() @ centred + (flat_off.t() @ flat_off) @ weight_t)
+                    + flat_off.sum(0)[:, None] * shift)  # fmt: skip
+        return g_table, None, None, g_weight, g_gamma, g_beta, None, None, None, None
 
 
 def _group_max(h: torch.Tensor) -> torch.Tensor:
@@ -145,20 +209,30 @@ class _NormReluMax(torch.autograd.Function):
         return g_h, g_weight, g_bias, None, None, None, None
 
 
+def _fusable(norm: nn.Module, t: torch.Tensor) -> bool:
+    """Whether a training step may run ``norm`` inside a fused function: a training-mode BN and a
+    float32/64 CPU input with gradient (autocast's bfloat16 takes the plain layers)."""
+    return (
+        isinstance(norm, nn.BatchNorm1d) and norm.training and norm.track_running_stats
+        and torch.is_grad_enabled() and t.requires_grad and t.device.type == "cpu"
+        and t.dtype in (torch.float32, torch.float64) and not torch.is_autocast_enabled("cpu")
+    )  # fmt: skip
+
+
+def _norm_args(norm: nn.BatchNorm1d) -> tuple:
+    """A training batch's BN arguments (weight, bias, running mean and variance, momentum, eps),
+    with nn.BatchNorm1d's bookkeeping (the batch counted)."""
+    norm.num_batches_tracked.add_(1)
+    momentum = 1.0 / float(norm.num_batches_tracked) if norm.momentum is None else norm.momentum
+    return norm.weight, norm.bias, norm.running_mean, norm.running_var, momentum, norm.eps
+
+
 def _norm_relu_max(norm: nn.Module, h: torch.Tensor) -> torch.Tensor:
     """A set abstraction's last step: ``norm`` → ReLU → max over the groups of (B, M, K, C), by
-    :class:`_NormReluMax` where it applies (a training-mode BN, a float CPU input with gradient)."""
-    fused = (
-        isinstance(norm, nn.BatchNorm1d) and norm.training and norm.track_running_stats
-        and h.requires_grad and h.device.type == "cpu" and h.dtype in (torch.float32, torch.float64)
-    )  # fmt: skip
-    if not fused:
+    :class:`_NormReluMax` where it applies (:func:`_fusable`)."""
+    if not _fusable(norm, h):
         return _group_max(_normed_relu(norm, h))
-    norm.num_batches_tracked.add_(1)  # (nn.BatchNorm1d's own bookkeeping)
-    momentum = 1.0 / float(norm.num_batches_tracked) if norm.momentum is None else norm.momentum
-    return _NormReluMax.apply(
-        h.contiguous(), norm.weight, norm.bias, norm.running_mean, norm.running_var, momentum, norm.eps
-    )
+    return _NormReluMax.apply(h.contiguous(), *_norm_args(norm))
 
 
 class Dropout(nn.Dropout):
@@ -236,7 +310,7 @@ class SetAbstraction(nn.Module):
         centres, group = self.index(xyz) if index is None else index
         offsets = ops.gather(xyz, group) - centres.unsqueeze(2)
         if self.first_feat is None:
-            h = self.first_xyz(offsets)
+            table, rows = self.first_xyz.bias[None], torch.zeros_like(group)
         else:
             if feats is None or feats.shape[-1] != self.in_channels:
                 raise ValueError(f"set abstraction expects {self.in_channels} input feature channels")
@@ -246,21 +320,19 @@ class SetAbstraction(nn.Module):
             table = nn.functional.linear(feats, self.first_feat.weight, self.first_xyz.bias)
             rows = ops.flat_index(table, group)
             table = table.reshape(-1, table.shape[-1])
-            # (in place, so autocast does not cast for it: match the table's dtype by hand)
-            w = self.first_xyz.weight.t().to(table.dtype)
-            h = _GroupedFirstLayer.apply(table, rows, offsets.to(table.dtype), w)
-        return centres, self._mlp_max(h)
-
-    def _mlp_max(self, h: torch.Tensor) -> torch.Tensor:
-        """BN, ReLU and the shared MLP on the first layer's (B, M, K, C) output, then the max over
-        each group (the last BN, ReLU and the max in one step)."""
-        linears = self.mlp.linears
-        if not linears:
-            return _norm_relu_max(self.first_norm, h)
-        h = _normed_relu(self.first_norm, h)
-        for linear, norm in zip(linears[:-1], self.mlp.norms[:-1], strict=True):
+        # (in place, so autocast does not cast for it: match the table's dtype by hand)
+        offsets, weight_t = offsets.to(table.dtype), self.first_xyz.weight.t().to(table.dtype)
+        linears, norms = self.mlp.linears, self.mlp.norms
+        if linears and _fusable(self.first_norm, table):  # (a first norm that is the last: see below)
+            h = _GroupedNormRelu.apply(table, rows, offsets, weight_t, *_norm_args(self.first_norm))
+        else:
+            h = _GroupedFirstLayer.apply(table, rows, offsets, weight_t)
+            if not linears:
+                return centres, _norm_relu_max(self.first_norm, h)
+            h = _normed_relu(self.first_norm, h)
+        for linear, norm in zip(linears[:-1], norms[:-1], strict=True):
             h = _normed_relu(norm, linear(h))
-        return _norm_relu_max(self.mlp.norms[-1], linears[-1](h))
+        return centres, _norm_relu_max(norms[-1], linears[-1](h))
 
 
 class FeaturePropagation(nn.Module):
