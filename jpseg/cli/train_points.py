@@ -70,8 +70,8 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     torchrun --nproc-per-node 4 -m jpseg train points --split train --val-split val   # DDP
 
     Image features (--ablation full) come from `jpseg backproject` under --out.
-    On a 2-core CPU (batch 6, 2 threads) a step takes about 0.65 s with --preset lite (0.6 s
-    with --bf16) and 5 s with paper (4 s with --bf16).
+    On a 2-core CPU (batch 6, 2 threads) a step takes about 0.6 s with --preset lite (0.55 s
+    with --bf16) and 5.3 s with paper (3.5 s with --bf16: it pays for paper).
     """
     if summary:
         _print_summary(ablation, as_json)
