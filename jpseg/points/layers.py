@@ -144,7 +144,7 @@ class _GroupedNormRelu(torch.autograd.Function):
         a, shift = scale * invstd * g_gamma / -n, scale * g_beta / -n  # BN's input gradient:
         # scale·g_z + a·(h − μ) + shift, summed over each table row and against the offsets
         count, row_off = table.new_zeros(table.shape[0], 1), table.new_zeros(table.shape[0], 3)
-        _row_moments(flat_rows.numpy(), flat_off.numpy(), count.numpy(), row_off.numpy())
+        _row_moments(flat_rows.numpy(), flat_off.detach().numpy(), count.numpy(), row_off.numpy())
         g_table = scale * g_rows + a * (count * centred + row_off @ weight_t) + count * shift
         g_weight = (scale * g_off + a * (row_off.t() @ centred + (flat_off.t() @ flat_off) @ weight_t)
                     + flat_off.sum(0)[:, None] * shift)  # fmt: skip
