@@ -174,3 +174,30 @@ def test_gather_is_differentiable():
     assert torch.equal(out[1, 1, 0], vals[1, 2])
     out.sum().backward()
     assert vals.grad[0, 0].tolist() == [2.0, 2.0, 2.0] and vals.grad[1, 2].tolist() == [3.0, 3.0, 3.0]
+
+
+@pytest.mark.parametrize("shape", ["surface", "flat", "repeats", "outside", "few"])
+def test_native_knn_is_the_float32_brute_force_with_lower_indices_first_among_ties(shape):
+    """The grid search against every distance by the shared float32 formula, sorted by (distance,
+    index): clouds with exact ties (repeated points), flat clouds (one cell thick), queries far
+    outside the cloud, and clouds of fewer points than the grid has cells."""
+    g = torch.Generator().manual_seed(3)
+    src = surface_cloud(400, seed=11)
+    tgt = surface_cloud(300, seed=12)
+    if shape == "flat":
+        src[..., 2] = 0.5
+    elif shape == "repeats":
+        src = torch.cat([src[:, :150], src[:, :150], src[:, 150:250]], dim=1)[:, torch.randperm(400, generator=g)]
+    elif shape == "outside":
+        tgt = tgt * 4 + 3
+    elif shape == "few":
+        src = src[:, :4]
+    d2 = ops._sq_dist(tgt[:, :, None, :], src[:, None, :, :]).numpy()
+    for b in range(2):
+        idx, dist = ops.knn(src[b : b + 1], tgt[b : b + 1], 3, backend="native")
+        for m in range(0, 300, 7):
+            order = np.lexsort((np.arange(src.shape[1]), d2[b, m]))[:3]  # by distance, then index
+            assert idx[0, m].tolist() == order.tolist(), (b, m)
+            assert dist[0, m].tolist() == d2[b, m, order].tolist()
+    shared, _ = ops.knn(src[:1], tgt, 3, backend="native")  # one cloud for both query clouds
+    assert torch.equal(shared[1], ops.knn(src[:1], tgt[1:], 3, backend="native")[0][0])

@@ -28,8 +28,6 @@ from jpseg.compiled import kernel
 FPS_TREE_HEIGHT = 5
 #: Squared distances at or below this count as an exact hit in interpolation.
 EXACT_HIT_D2 = 1e-10
-#: Queries from which a native k-NN search uses torch's thread count.
-_THREADED_QUERIES = 16384
 #: Rows of centres per chunk on the dense torch path (bounds its memory to about 64 M floats).
 _CHUNK_ELEMS = 64 * 1024 * 1024
 
@@ -198,11 +196,58 @@ def _ball_query_native(xyz: torch.Tensor, centres: torch.Tensor, radius: float, 
 
 
 @kernel()
+def _bucket(p, reach):
+    """Points (n ≥ 1, 3) bucketed into a grid of cells at least ``reach`` wide and not many more
+    than there are points (counting sort: ascending indices within a cell): ``(lo, size, dims,
+    start, order)``, cell ``(x, y, z)`` = ``(x * dims[1] + y) * dims[2] + z`` holding the points
+    ``order[start[cell]:start[cell + 1]]``."""
+    n = p.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a], hi[a] = p[:, a].min(), p[:, a].max()
+    volume = max((hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]), 1e-30)
+    size = max(reach, (volume / max(n, 1)) ** (1.0 / 3.0))
+    dims = np.empty(3, np.int64)
+    for a in range(3):
+        dims[a] = min(int((hi[a] - lo[a]) / size) + 1, 1 << 20)
+    while dims[0] * dims[1] * dims[2] > 8 * n + 64:  # flat clouds: coarser cells
+        size *= 2.0
+        for a in range(3):
+            dims[a] = min(int((hi[a] - lo[a]) / size) + 1, 1 << 20)
+    cell = np.empty(n, np.int64)
+    for j in range(n):
+        cx = max(min(int((p[j, 0] - lo[0]) / size), dims[0] - 1), 0)
+        cy = max(min(int((p[j, 1] - lo[1]) / size), dims[1] - 1), 0)
+        cz = max(min(int((p[j, 2] - lo[2]) / size), dims[2] - 1), 0)
+        cell[j] = (cx * dims[1] + cy) * dims[2] + cz
+    start = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
+    for j in range(n):
+        start[cell[j] + 1] += 1
+    for c in range(1, len(start)):
+        start[c] += start[c - 1]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for j in range(n):
+        order[fill[cell[j]]] = j
+        fill[cell[j]] += 1
+    return lo, size, dims, start, order
+
+
+@kernel()
+def _cell_of(q, lo, size, dims):
+    """The grid cell of a point, each coordinate clamped into the grid (a far point converts too)."""
+    g = np.empty(3, np.int64)
+    for a in range(3):
+        g[a] = int(min(max(np.floor((q[a] - lo[a]) / size), 0.0), dims[a] - 1.0))
+    return g
+
+
+@kernel()
 def _ball_grid(pts, ctr, r2, reach, out) -> None:
-    """Ball query of every cloud: points bucketed into a grid of cells at least ``reach`` wide
-    (counting sort: ascending indices within a cell), candidates from the 3×3×3 cells around each
-    centre, kept when ``dx*dx + dy*dy + dz*dz < r2`` in float32, the lowest ``nsample`` in
-    ascending order padded by the first (0 when none)."""
+    """Ball query of every cloud (:func:`_bucket`'s grid, cells at least ``reach`` wide):
+    candidates from the 3×3×3 cells around each centre, kept when ``dx*dx + dy*dy + dz*dz < r2``
+    in float32, the lowest ``nsample`` in ascending order padded by the first (0 when none)."""
     b, n = pts.shape[0], pts.shape[1]
     m, nsample = ctr.shape[1], out.shape[2]
     found = np.empty(n, np.int64)
@@ -211,36 +256,7 @@ def _ball_grid(pts, ctr, r2, reach, out) -> None:
         return
     for i in range(b):
         p = pts[i]
-        lo = np.empty(3)
-        hi = np.empty(3)
-        for a in range(3):
-            lo[a], hi[a] = p[:, a].min(), p[:, a].max()
-        # cells at least ``reach`` wide, and not many more than there are points
-        volume = max((hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]), 1e-30)
-        size = max(reach, (volume / max(n, 1)) ** (1.0 / 3.0))
-        dims = np.empty(3, np.int64)
-        for a in range(3):
-            dims[a] = min(int((hi[a] - lo[a]) / size) + 1, 1 << 20)
-        while dims[0] * dims[1] * dims[2] > 8 * n + 64:  # flat clouds: coarser cells
-            size *= 2.0
-            for a in range(3):
-                dims[a] = int((hi[a] - lo[a]) / size) + 1
-        cell = np.empty(n, np.int64)
-        for j in range(n):
-            cx = max(min(int((p[j, 0] - lo[0]) / size), dims[0] - 1), 0)
-            cy = max(min(int((p[j, 1] - lo[1]) / size), dims[1] - 1), 0)
-            cz = max(min(int((p[j, 2] - lo[2]) / size), dims[2] - 1), 0)
-            cell[j] = (cx * dims[1] + cy) * dims[2] + cz
-        start = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
-        for j in range(n):
-            start[cell[j] + 1] += 1
-        for c in range(1, len(start)):
-            start[c] += start[c - 1]
-        fill = start[:-1].copy()
-        order = np.empty(n, np.int64)
-        for j in range(n):
-            order[fill[cell[j]]] = j
-            fill[cell[j]] += 1
+        lo, size, dims, start, order = _bucket(p, reach)
         for c in range(m):
             q0, q1, q2 = ctr[i, c, 0], ctr[i, c, 1], ctr[i, c, 2]
             k = 0
@@ -306,26 +322,61 @@ def _knn_torch(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch.
 
 
 def _knn_native(xyz: torch.Tensor, queries: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    from scipy.spatial import cKDTree
-
-    b, m = queries.shape[:2]
+    """:func:`_knn_grid` (compiled): one grid per point cloud (one for all when it is shared)."""
     pts, qry = _np32(xyz), _np32(queries)
-    if len(pts) == 1:  # one shared cloud: one tree, every query cloud at once
-        qry = qry.reshape(1, b * m, 3)
-    idx = np.empty((len(qry), qry.shape[1], k), np.int64)
+    if not (np.isfinite(pts).all() and np.isfinite(qry).all()):
+        raise ValueError("k nearest neighbours of non-finite coordinates")
+    idx = np.empty((*qry.shape[:2], k), np.int64)
     d2 = np.empty(idx.shape, np.float32)
-    for i in range(len(qry)):
-        # threads pay off only for large queries (scipy starts them on every call)
-        workers = torch.get_num_threads() if len(qry[i]) >= _THREADED_QUERIES else 1
-        _, j = cKDTree(pts[i]).query(qry[i], k=k, workers=workers)
-        j = np.asarray(j, np.int64).reshape(-1, k)
-        d = _sq_dist_np(qry[i][:, None, :], pts[i][j])
-        # re-sort by the shared float32 distance (stable, so equal distances keep the tree's order)
-        order = np.argsort(d, axis=1, kind="stable")
-        idx[i] = np.take_along_axis(j, order, 1)
-        d2[i] = np.take_along_axis(d, order, 1)
+    _knn_grid(pts, qry, idx, d2)
     dev = xyz.device
-    return (torch.from_numpy(idx.reshape(b, m, k)).to(dev), torch.from_numpy(d2.reshape(b, m, k)).to(dev))
+    return torch.from_numpy(idx).to(dev), torch.from_numpy(d2).to(dev)
+
+
+@kernel()
+def _knn_grid(pts, qry, out_idx, out_d2) -> None:
+    """The k nearest points of every query by the shared float32 squared distance (ties: the
+    lower index first), nearest first: cells of :func:`_bucket`'s grid visited ring by ring
+    (Chebyshev distance r from the query's clamped cell) until the k-th best is nearer than
+    anything a further ring can hold (a point r + 1 rings out is at least r cells away)."""
+    k = out_idx.shape[2]
+    best_d = np.empty(k, np.float32)
+    best_i = np.empty(k, np.int64)
+    lo, size, dims, start, order = _bucket(pts[0], 0.0)
+    for i in range(qry.shape[0]):
+        p = pts[0] if pts.shape[0] == 1 else pts[i]
+        if i > 0 and pts.shape[0] > 1:
+            lo, size, dims, start, order = _bucket(p, 0.0)
+        last_ring = max(dims[0], max(dims[1], dims[2]))
+        for c in range(qry.shape[1]):
+            q = qry[i, c]
+            g = _cell_of(q, lo, size, dims)
+            best_d[:] = np.inf
+            best_i[:] = -1
+            found = 0
+            for r in range(last_ring + 1):
+                for x in range(max(g[0] - r, 0), min(g[0] + r, dims[0] - 1) + 1):
+                    for y in range(max(g[1] - r, 0), min(g[1] + r, dims[1] - 1) + 1):
+                        for z in range(max(g[2] - r, 0), min(g[2] + r, dims[2] - 1) + 1):
+                            if max(abs(x - g[0]), max(abs(y - g[1]), abs(z - g[2]))) != r:
+                                continue  # (an inner ring: visited already)
+                            cid = (x * dims[1] + y) * dims[2] + z
+                            for t in range(start[cid], start[cid + 1]):
+                                j = order[t]
+                                dx, dy, dz = q[0] - p[j, 0], q[1] - p[j, 1], q[2] - p[j, 2]
+                                d = dx * dx + dy * dy + dz * dz
+                                if d < best_d[k - 1] or (d == best_d[k - 1] and j < best_i[k - 1]):
+                                    u = k - 1
+                                    while u > 0 and (d < best_d[u - 1] or (d == best_d[u - 1] and j < best_i[u - 1])):
+                                        best_d[u], best_i[u] = best_d[u - 1], best_i[u - 1]
+                                        u -= 1
+                                    best_d[u], best_i[u] = d, j
+                                    found += 1
+                reach = r * size  # (float32 rounding of a squared distance: well inside 1e-5)
+                if found >= k and best_d[k - 1] < reach * reach * (1.0 - 1e-5):
+                    break
+            out_idx[i, c] = best_i
+            out_d2[i, c] = best_d
 
 
 # --------------------------------------------------------------------------- gather and interpolate
