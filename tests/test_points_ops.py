@@ -187,7 +187,9 @@ def test_native_knn_is_the_float32_brute_force_with_lower_indices_first_among_ti
     if shape == "flat":
         src[..., 2] = 0.5
     elif shape == "repeats":
-        src = torch.cat([src[:, :150], src[:, :150], src[:, 150:250]], dim=1)[:, torch.randperm(400, generator=g)]
+        src = torch.cat([src[:, :150], src[:, :150], src[:, 150:250]], dim=1)[
+            :, torch.randperm(400, generator=g)
+        ]
     elif shape == "outside":
         tgt = tgt * 4 + 3
     elif shape == "few":

@@ -108,11 +108,12 @@ def test_training_equals_the_plain_autograd_reference(room, tmp_path, monkeypatc
     for k, v in ref.items():
         if _before_batch_norm(k):
             continue
-        # Adam turns a gradient that is zero up to rounding into a full step of ±lr, so allow a few
-        # elements one or two steps apart; everything else agrees to float rounding
+        # Adam turns a gradient that is zero up to rounding (a dead channel's BN shift: ~1e-8 with
+        # either sign, in both runs) into a full step of ±lr, so allow a few elements apart by up to
+        # one step per step; everything else agrees to float rounding
         close = torch.isclose(trained[k], v, rtol=1e-4, atol=1e-5)
         assert close.float().mean() >= 0.8, k
-        assert (trained[k] - v).abs().max() <= 2 * cfg.lr, k
+        assert (trained[k] - v).abs().max() <= cfg.steps * cfg.lr, k
     # the reference differs from an untrained network (the comparison has something to compare)
     assert not torch.allclose(
         ref["classifier.weight"], JointNet(cfg.network).state_dict()["classifier.weight"]

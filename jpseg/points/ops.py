@@ -6,7 +6,7 @@ gather and interpolation also take a source of batch 1 shared by every target cl
 paths with the same results:
 
 - ``native`` (CPU tensors): compiled code that does not bind to a torch version: ``fpsample``
-  (bucket / KD-line FPS), scipy's ``cKDTree`` (k-NN) and a grid ball query compiled by numba;
+  (bucket / KD-line FPS), and a grid ball query and a grid k-NN search compiled by numba;
 - ``torch`` (any device, used on CUDA): dense distance computations in plain torch, chunked to
   bound memory.
 
@@ -367,7 +367,9 @@ def _knn_grid(pts, qry, out_idx, out_d2) -> None:
                                 d = dx * dx + dy * dy + dz * dz
                                 if d < best_d[k - 1] or (d == best_d[k - 1] and j < best_i[k - 1]):
                                     u = k - 1
-                                    while u > 0 and (d < best_d[u - 1] or (d == best_d[u - 1] and j < best_i[u - 1])):
+                                    while u > 0 and (
+                                        d < best_d[u - 1] or (d == best_d[u - 1] and j < best_i[u - 1])
+                                    ):
                                         best_d[u], best_i[u] = best_d[u - 1], best_i[u - 1]
                                         u -= 1
                                     best_d[u], best_i[u] = d, j
