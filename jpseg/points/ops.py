@@ -357,9 +357,11 @@ def _knn_grid(pts, qry, out_idx, out_d2) -> None:
             for r in range(last_ring + 1):
                 for x in range(max(g[0] - r, 0), min(g[0] + r, dims[0] - 1) + 1):
                     for y in range(max(g[1] - r, 0), min(g[1] + r, dims[1] - 1) + 1):
-                        for z in range(max(g[2] - r, 0), min(g[2] + r, dims[2] - 1) + 1):
-                            if max(abs(x - g[0]), max(abs(y - g[1]), abs(z - g[2]))) != r:
-                                continue  # (an inner ring: visited already)
+                        # inside the ring's x-y square only its two z faces are new
+                        step = 1 if max(abs(x - g[0]), abs(y - g[1])) == r else max(2 * r, 1)
+                        for z in range(g[2] - r, g[2] + r + 1, step):
+                            if z < 0 or z >= dims[2]:
+                                continue
                             cid = (x * dims[1] + y) * dims[2] + z
                             for t in range(start[cid], start[cid + 1]):
                                 j = order[t]
