@@ -19,8 +19,8 @@ alternate, round after round, and the table gives the median of the rounds. Rows
 
 Last, each preset trains 3 steps in both trees with dropout off and the float32 losses are compared
 (the new tree draws dropout masks as ``uniform >= p``, the base by ``bernoulli_``: with dropout on,
-the runs drop other points). ``--curve N`` also trains ``lite`` N steps in float32 and in bf16 (new tree) and prints both loss
-curves' difference. The base worktree is made in a temporary folder when ``--base-tree`` is not given.
+the runs drop other points). ``--curve N`` also trains ``lite`` N steps in float32 and in bf16 (new
+tree) and prints both loss curves' difference. The base worktree is made in a temporary folder when ``--base-tree`` is not given.
 """
 
 from __future__ import annotations
@@ -254,7 +254,7 @@ def _compare(args, tmp: Path, base: Path) -> None:
             print(f"  round {r + 1}: {label:18s} {which:4s} {out['step_s']:.3f} s/step", flush=True)
     _report(results)
     if "points" in args.only:
-        _same_losses(args, common, base)
+        _same_losses(common, base)
     if args.curve:
         _curve(args, common)
 
@@ -281,7 +281,7 @@ def _report(results: dict) -> None:
             print(f"  {label} {which}: {parts}")
 
 
-def _same_losses(args, common: list[str], base: Path) -> None:
+def _same_losses(common: list[str], base: Path) -> None:
     """The float32 loss of each step, base against new, for the same seed. Dropout is off here:
     the new tree draws its masks another way (uniform >= p), so with dropout on the two runs drop
     other points and their losses differ by more than rounding."""

@@ -52,14 +52,6 @@ def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return dx * dx + dy * dy + dz * dz
 
 
-def _sq_dist_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The same formula as :func:`_sq_dist` in numpy (same float32 operations, same order)."""
-    dx = a[..., 0] - b[..., 0]
-    dy = a[..., 1] - b[..., 1]
-    dz = a[..., 2] - b[..., 2]
-    return dx * dx + dy * dy + dz * dz
-
-
 # --------------------------------------------------------------------------- farthest point sampling
 
 
@@ -342,10 +334,9 @@ def _knn_grid(pts, qry, out_idx, out_d2) -> None:
     k = out_idx.shape[2]
     best_d = np.empty(k, np.float32)
     best_i = np.empty(k, np.int64)
-    lo, size, dims, start, order = _bucket(pts[0], 0.0)
     for i in range(qry.shape[0]):
         p = pts[0] if pts.shape[0] == 1 else pts[i]
-        if i > 0 and pts.shape[0] > 1:
+        if i == 0 or pts.shape[0] > 1:  # (a shared cloud: one grid for every query cloud)
             lo, size, dims, start, order = _bucket(p, 0.0)
         last_ring = max(dims[0], max(dims[1], dims[2]))
         for c in range(qry.shape[1]):
