@@ -24,6 +24,7 @@ def test_round_trip(tmp_path):
         (b"5", [5]),
         (b"-2\n\t6\n", [-2, 6]),
         (b"1\r2", [1, 2]),
+        (b"9223372036854775807\n-09223372036854775808\n", [2**63 - 1, -(2**63)]),  # int64's ends
     ],
 )
 def test_python_int_rules(data, expected):
@@ -33,7 +34,9 @@ def test_python_int_rules(data, expected):
 @pytest.mark.parametrize(
     "data, message",
     [(b"1\n\n2\n", "line 2 is empty"), (b"1\n5.0\n", "line 2 is not an integer"), (b"1e3\n", "line 1 is not"),
-     (b"\n", "empty"), (b"", "empty"), (b"1 2\n", "cannot parse"), (b"1-2\n", "cannot parse"), (b"x\n", "line 1")],
+     (b"\n", "empty"), (b"", "empty"), (b"1 2\n", "line 1 is not"), (b"7\n1-2\n", "line 2 is not"), (b"x\n", "line 1"),
+     (b"3\n+\n", "line 2 is not"), (b"- 5\n", "line 1 is not"), (b"4\n+ 2", "line 2 is not"), (b"-\n", "line 1 is not"),
+     (b"1\n99999999999999999999\n", "line 2 does not fit"), (b"-9223372036854775809", "line 1 does not fit")],
 )  # fmt: skip
 def test_rejects_what_the_evaluator_rejects(data, message):
     with pytest.raises(InputError, match=message):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -15,6 +16,9 @@ from jpseg.io.mesh import write_labelled_ply
 _ALLOWED = np.zeros(256, dtype=bool)
 _ALLOWED[list(b"0123456789+- \t\n")] = True
 _ALLOWED_BYTES = bytes(np.flatnonzero(_ALLOWED).tolist())
+_LINE = rb"[ \t]*[+-]?[0-9]+[ \t]*"  # what Python's int takes, of the allowed bytes
+_LINES = re.compile(_LINE + rb"(?:\n" + _LINE + rb")*")
+_INT64_DIGITS = 18  # a run of more digits may overflow int64: checked by Python's int
 
 
 def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
@@ -23,8 +27,8 @@ def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
     other text are errors. Vectorised; returns int64.
 
     The usual file (lines of one or two digits) is parsed by numpy byte arithmetic; other files are
-    checked by C-speed byte scans (``translate``, ``in``, ``count``) and parsed in one call; only an
-    error's line number is searched for."""
+    checked by C-speed scans (``translate``, ``in``, one regular expression over the whole file) and
+    parsed in one call; only an error's line number is searched for."""
     if b"\r" in data:
         data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     if data.endswith(b"\n"):
@@ -41,16 +45,24 @@ def parse_labels(data: bytes, path: str | Path = "<bytes>") -> np.ndarray:
     if data.startswith(b"\n") or b"\n\n" in data:
         blank = 0 if data.startswith(b"\n") else data.find(b"\n\n") + 1
         raise InputError(f"line {_line_of(data, blank)} is empty", path)
-    lines = data.count(b"\n") + 1
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            values = np.fromstring(data, dtype=np.int64, sep="\n")
-    except ValueError:
-        values = None
-    if values is None or values.size != lines:
-        raise InputError(f"cannot parse {lines} lines as one integer each", path)
-    return values
+    if _LINES.fullmatch(data) is None:  # a sign alone, a sign apart from its digits, two numbers
+        line = next(i for i, text in enumerate(data.split(b"\n"), 1) if re.fullmatch(_LINE, text) is None)
+        raise InputError(f"line {line} is not an integer", path)
+    if re.search(rb"[0-9]{%d}" % (_INT64_DIGITS + 1), data):
+        return _parse_long_lines(data, path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return np.fromstring(data, dtype=np.int64, sep="\n")
+
+
+def _parse_long_lines(data: bytes, path: str | Path) -> np.ndarray:
+    """Lines that :data:`_LINES` took, some too long for numpy's unchecked parse: by Python's
+    ``int``, refusing what int64 cannot hold as the evaluator's ``np.array(..., dtype=np.int64)`` does."""
+    values = [int(text) for text in data.split(b"\n")]
+    for line, value in enumerate(values, 1):
+        if not -(2**63) <= value < 2**63:
+            raise InputError(f"line {line} does not fit a 64-bit integer", path)
+    return np.array(values, dtype=np.int64)
 
 
 def _parse_short_lines(data: bytes) -> np.ndarray | None:
