@@ -25,6 +25,7 @@ from jpseg.render.options import RenderOptions
 from jpseg.render.preview import preview_camera, render_preview
 from jpseg.render.raycast import RayCaster, pinhole_rays
 from jpseg.render.views import read_view_set
+from jpseg.stages.render import render_stamp
 from jpseg.stages.render import run as render_scene
 
 ALIGN = np.array([[0.0, -1.0, 0.0, 4.0], [1.0, 0.0, 0.0, -1.0], [0.0, 0.0, 1.0, 0.2], [0.0, 0.0, 0.0, 1.0]])
@@ -147,6 +148,32 @@ def test_scan_camera_from_exported_files_and_defaults(tmp_path):
     (folder / "scene1001_00.txt").write_text("colorWidth = 1280\ncolorHeight = 960\n")
     camera = scan_camera(scene_from_path(folder), "color", 640, 480)
     np.testing.assert_allclose(camera.intrinsic, [[500.0, 0, 319.5], [0, 500.0, 239.5], [0, 0, 1]])
+
+
+def test_scan_camera_from_the_authors_export_at_the_scene_root(tmp_path):
+    """The authors' exporter writes intrinsic_depth.txt and extrinsic_depth.txt beside pose/ (no
+    intrinsic/ folder): read, its extrinsic right-multiplied into the SfM poses, both stamped."""
+    folder = _pose_folder(tmp_path, [0], invalid=set())
+    k = np.diag([580.0, 580.0, 1.0, 1.0])
+    k[0, 2], k[1, 2] = 320.0, 240.0
+    (folder / "intrinsic_depth.txt").write_text(format_matrix(k))
+    ext = np.eye(4)
+    ext[:3, 3] = [0.05, 0.0, 0.0]
+    (folder / "extrinsic_depth.txt").write_text(format_matrix(ext))
+    scene = scene_from_path(folder)
+    camera = scan_camera(scene)
+    assert camera.source == str(folder / "intrinsic_depth.txt")
+    np.testing.assert_allclose(camera.intrinsic, [[580.0, 0, 320.0], [0, 580.0, 240.0], [0, 0, 1]])
+    pose = format_matrix(look_at(np.array([0.0, 0, 1.0]), np.array([1.0, 5, 1])))
+    expected = np.array([[float(x) for x in line.split()] for line in pose.splitlines()]) @ ext
+    np.testing.assert_allclose(sfm_poses(scene, camera=camera).poses[0], expected, atol=1e-6)
+    stamp = render_stamp(scene, read_mesh(scene.mesh_path), RenderOptions(poses="sfm"))
+    assert {"intrinsic", "extrinsic", "pose"} <= set(stamp.inputs)
+    (folder / "intrinsic").mkdir()  # ScanNet's reader's folder wins over the root
+    (folder / "intrinsic" / "intrinsic_depth.txt").write_text(
+        format_matrix(np.diag([500.0, 500.0, 1.0, 1.0]))
+    )
+    assert scan_camera(scene).source == str(folder / "intrinsic" / "intrinsic_depth.txt")
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -492,10 +519,6 @@ def test_preview_looks_into_the_room_through_its_near_walls(tmp_path):
 
 def test_rerun_through_another_spelling_of_the_path_is_skipped(tmp_path):
     from conftest import write_scannet_scene
-
-    from jpseg.io.scannet import scene_from_path
-    from jpseg.render.options import RenderOptions
-    from jpseg.stages.render import run as render_scene
 
     labels = np.array([1] * 40 + [2] * 41)
     write_scannet_scene(tmp_path / "data", "scene0000_00", labels)

@@ -40,7 +40,8 @@ R = RenderOptions
 )
 @field_option(R, "frame_skip", "--frame-skip", type=int, help="SfM: use every N-th frame.")
 @field_option(R, "intrinsics", "--intrinsics", type=click.Choice(["depth", "color"]),
-              help="Which scan camera's intrinsics to use (rescaled to the image size).")  # fmt: skip
+              help="Which scan camera's intrinsics to use (rescaled to the image size): from the .sens, else "
+                   "intrinsic/intrinsic_<camera>.txt or the scene folder's intrinsic_<camera>.txt, else <scene>.txt.")  # fmt: skip
 @field_option(R, "shading", "--shading", type=click.Choice(SHADINGS),
               help="smooth: barycentric vertex colours; flat: mean face colour (the reference renderer).")  # fmt: skip
 @field_option(R, "max_views", "--max-views", type=int, help="Synthetic: keep at most N views (greedy order).")

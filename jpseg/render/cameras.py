@@ -73,11 +73,23 @@ def _meta_intrinsic(meta: dict[str, str], kind: str) -> np.ndarray | None:
     return np.array([[fx, 0.0, mx], [0.0, fy, my], [0.0, 0.0, 1.0]])
 
 
+def exported_intrinsics(scene: SceneRef, use: str) -> tuple[Path, Path] | None:
+    """The exported ``intrinsic_<use>.txt`` and the path of its ``extrinsic_<use>.txt`` (which may be
+    missing): under ``intrinsic/`` as ScanNet's reader exports them, else in the scene folder itself
+    as the authors' exporter writes them; None when neither holds one."""
+    if scene.folder is None:
+        return None
+    for folder in (scene.folder / "intrinsic", scene.folder):
+        if (folder / f"intrinsic_{use}.txt").is_file():
+            return folder / f"intrinsic_{use}.txt", folder / f"extrinsic_{use}.txt"
+    return None
+
+
 def scan_camera(scene: SceneRef, use: str = "depth", width: int = WIDTH, height: int = HEIGHT) -> Camera:
     """The scan's depth (or colour) camera rescaled to ``width x height``.
 
-    Looks in the ``.sens`` header, then ``intrinsic/intrinsic_<use>.txt`` (+ ``extrinsic_<use>.txt``),
-    then the ``fx_<use>`` ... keys of ``<id>.txt``; a scene with none of them gets
+    Looks in the ``.sens`` header, then the exported ``intrinsic_<use>.txt`` (+ ``extrinsic_<use>.txt``;
+    :func:`exported_intrinsics`), then the ``fx_<use>`` ... keys of ``<id>.txt``; a scene with none of them gets
     :data:`DEFAULT_INTRINSIC`.
     """
     if use not in ("depth", "color"):
@@ -91,13 +103,12 @@ def scan_camera(scene: SceneRef, use: str = "depth", width: int = WIDTH, height:
         size = (getattr(header, f"{use}_width"), getattr(header, f"{use}_height"))
         extrinsic = np.asarray(getattr(header, f"extrinsic_{use}"), dtype=np.float64)
         source = str(sens_path)
-    elif scene.folder is not None and (scene.folder / "intrinsic" / f"intrinsic_{use}.txt").is_file():
-        folder = scene.folder / "intrinsic"
-        k = read_matrix(folder / f"intrinsic_{use}.txt")
+    elif (exported := exported_intrinsics(scene, use)) is not None:
+        k_path, ext_path = exported
+        k = read_matrix(k_path)
         size = _meta_size(meta, use, default_size)
-        ext_path = folder / f"extrinsic_{use}.txt"
         extrinsic = read_matrix(ext_path) if ext_path.is_file() else None
-        source = str(folder / f"intrinsic_{use}.txt")
+        source = str(k_path)
     elif _meta_intrinsic(meta, use) is not None:
         k, size, extrinsic = _meta_intrinsic(meta, use), _meta_size(meta, use, default_size), None
         source = str(scene.file(".txt"))

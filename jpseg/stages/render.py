@@ -24,7 +24,14 @@ from jpseg.io.mesh import Mesh
 from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, SEGS_SUFFIX, SceneRef, format_matrix
 from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, read_stamp
 from jpseg.progress import NULL, Reporter
-from jpseg.render.cameras import Camera, scan_camera, sfm_poses, stored_pose, synthetic_poses
+from jpseg.render.cameras import (
+    Camera,
+    exported_intrinsics,
+    scan_camera,
+    sfm_poses,
+    stored_pose,
+    synthetic_poses,
+)
 from jpseg.render.coverage import VertexMarker, greedy_coverage, score_candidates
 from jpseg.render.images import Shader
 from jpseg.render.options import RenderOptions
@@ -41,10 +48,11 @@ def render_stamp(scene: SceneRef, mesh: Mesh, options: RenderOptions) -> Stamp:
             path = scene.folder / f"{scene.id}{suffix}"
             if path.is_file():
                 inputs[suffix.lstrip(".")] = file_record(path)
-        for k in ("intrinsic", "extrinsic"):
-            path = scene.folder / "intrinsic" / f"{k}_{options.intrinsics}.txt"
-            if path.is_file():
-                inputs[k] = file_record(path)
+        exported = exported_intrinsics(scene, options.intrinsics)
+        if exported is not None:
+            inputs["intrinsic"] = file_record(exported[0])
+            if exported[1].is_file():
+                inputs["extrinsic"] = file_record(exported[1])
         if options.poses == "sfm" and (scene.folder / "pose").is_dir():
             inputs["pose"] = file_record(scene.folder / "pose")
     return Stamp("render", FORMAT_VERSION, inputs, mesh_counts(mesh), options.stamp_settings())
