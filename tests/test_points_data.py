@@ -15,6 +15,7 @@ from jpseg.geometry import vertex_normals
 from jpseg.io.layout import features_dir
 from jpseg.io.mesh import write_labelled_ply, write_ply
 from jpseg.io.scannet import MESH_SUFFIX, scene_from_path
+from jpseg.io.stamp import Stamp, file_record, mesh_counts
 from jpseg.points import data
 from jpseg.points.network import preset
 
@@ -199,6 +200,10 @@ def test_image_features_are_read_and_checked(tmp_path):
         data.load_scene(ref, net, tmp_path / "out")
     feats = np.random.default_rng(0).random((n, 8)).astype(np.float16)
     np.save(fdir / "features.npy", feats)
+    with pytest.raises(InputError, match="no back-projection stamp"):
+        data.load_scene(ref, net, tmp_path / "out")
+    mesh = ref.read_mesh()
+    Stamp("backproject", 3, inputs={"mesh": file_record(ref.mesh_path)}, mesh=mesh_counts(mesh)).write(fdir)
     scene = data.load_scene(ref, net, tmp_path / "out")
     pf = scene.point_features(np.array([0, 5]), net)
     assert pf.shape == (2, 11)

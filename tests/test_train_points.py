@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -16,8 +17,9 @@ from test_points_network import tiny
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
 from jpseg.io.layout import features_dir
+from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import scene_from_path
-from jpseg.io.stamp import Stamp, weights_record
+from jpseg.io.stamp import Stamp, file_record, mesh_counts, weights_record
 from jpseg.points.data import load_scene
 from jpseg.points.network import JointNet, JointNetConfig, preset
 from jpseg.render.options import RenderOptions
@@ -213,11 +215,12 @@ def _backprojected(out, ref, views=VIEWS, image=IMAGE):
     writes next to it."""
     folder = features_dir(out, ref.id, "synthetic")
     folder.mkdir(parents=True, exist_ok=True)
-    n = ref.read_mesh().num_vertices
-    np.save(folder / "features.npy", np.random.default_rng(0).random((n, 5)).astype(np.float16))
-    Stamp("backproject", 3, settings={"source": "synthetic", "views": views}, weights={"image": image}).write(
-        folder
+    mesh = ref.read_mesh()
+    np.save(
+        folder / "features.npy", np.random.default_rng(0).random((mesh.num_vertices, 5)).astype(np.float16)
     )
+    Stamp("backproject", 3, inputs={"mesh": file_record(ref.mesh_path)}, mesh=mesh_counts(mesh),
+          settings={"source": "synthetic", "views": views}, weights={"image": image}).write(folder)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -279,6 +282,34 @@ def test_scenes_whose_features_differ_or_lack_a_stamp_are_refused(rooms, tmp_pat
     ).unlink()  # features by hand or an older jpseg
     with pytest.raises(InputError, match="scene1002_00.*no back-projection stamp.*`jpseg backproject` again"):
         tp.train_points(cfg, rooms, [], tmp_path / "c", out)
+
+
+def test_features_of_another_mesh_are_refused(rooms, tmp_path):
+    """Features back-projected from a scene's mesh stand for no other mesh: not the same file
+    rewritten, not another folder's scene of the same id."""
+    cfg = replace(_cfg(), network=tiny("full"), steps=1)
+    out = tmp_path / "out"
+    for ref in rooms:
+        _backprojected(out, ref)
+    tp.train_points(cfg, rooms, [], tmp_path / "a", out)  # features as made: accepted
+    other = scene_from_path(write_room(tmp_path / "elsewhere", rooms[1].id, step=0.2, seed=1))
+    assert other.read_mesh().num_vertices == rooms[1].read_mesh().num_vertices  # the shape check passes
+    with pytest.raises(InputError, match="scene1002_00/features/synthetic: the synthetic features were not made "
+                                         f"from {other.mesh_path.resolve()} as it is now"):  # fmt: skip
+        tp.train_points(cfg, [rooms[0], other], [], tmp_path / "b", out)
+    copy = tmp_path / "copy" / rooms[0].id  # the same file rewritten (one vertex moved): refused too
+    shutil.copytree(rooms[0].folder, copy)
+    ref = scene_from_path(copy)
+    _backprojected(out, ref)
+    mesh = ref.read_mesh()
+    write_ply(ref.mesh_path, {"x": mesh.vertices[:, 0] + np.eye(len(mesh.vertices))[0], "y": mesh.vertices[:, 1],
+                              "z": mesh.vertices[:, 2]}, mesh.faces)  # fmt: skip
+    with pytest.raises(InputError, match="features were not made from"):
+        tp.train_points(cfg, [ref], [], tmp_path / "c", out)
+    assert (
+        not (tmp_path / "b" / "last.safetensors").exists()
+        and not (tmp_path / "c" / "last.safetensors").exists()
+    )
 
 
 def test_log_clock_continues_over_a_resume(tmp_path, monkeypatch) -> None:

@@ -66,6 +66,12 @@ def mesh_counts(mesh: Any) -> dict[str, int]:
     return {"vertices": int(mesh.num_vertices), "faces": int(len(mesh.faces))}
 
 
+def made_from_mesh(stamp: Stamp, mesh_path: str | Path, mesh: Any) -> bool:
+    """Whether ``stamp``'s output was made from the mesh file at ``mesh_path`` as it is now (its
+    record and its vertex and face counts)."""
+    return stamp.inputs.get("mesh") == file_record(mesh_path) and stamp.mesh == mesh_counts(mesh)
+
+
 def weights_record(path: str | Path) -> dict[str, Any]:
     """How a stamp records a weights file: its name and content hash (the same bytes elsewhere are
     the same weights)."""

@@ -25,6 +25,7 @@ from jpseg.errors import InputError
 from jpseg.geometry import vertex_normals
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef
+from jpseg.io.stamp import Stamp, made_from_mesh, read_stamp
 from jpseg.points.config import JointNetConfig, SampleConfig  # noqa: F401 (SampleConfig re-exported)
 
 FEATURES_FILE = "features.npy"
@@ -102,11 +103,22 @@ def load_scene(
         if out_root is None:
             raise InputError("this network uses image features: an output root with backproject results "
                              "is needed", ref.mesh_path)  # fmt: skip
-        features = read_features(
-            features_dir(out_root, ref.id, source) / FEATURES_FILE, n, config.image_feature_dim
-        )
+        folder = features_dir(out_root, ref.id, source)
+        features = read_features(folder / FEATURES_FILE, n, config.image_feature_dim)
+        if not made_from_mesh(backprojection_stamp(folder), ref.mesh_path, mesh):
+            raise InputError(f"the {source} features were not made from {ref.mesh_path.resolve()} as it is "
+                             "now: run `jpseg backproject` again", folder)  # fmt: skip
     return SceneArrays(ref.id, mesh.vertices.astype(np.float32), vertex_normals(mesh.vertices, mesh.faces),
                        labels, features)  # fmt: skip
+
+
+def backprojection_stamp(folder: Path) -> Stamp:
+    """The stamp the backproject stage wrote beside a scene's features, or an InputError."""
+    stamp = read_stamp(folder)
+    if stamp is None or stamp.stage != "backproject":
+        raise InputError("features have no back-projection stamp (made by an older jpseg?): run "
+                         "`jpseg backproject` again", folder)  # fmt: skip
+    return stamp
 
 
 def read_features(path: Path, num_vertices: int, dim: int) -> np.ndarray:

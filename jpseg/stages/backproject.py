@@ -31,7 +31,15 @@ from jpseg.io.layout import (
 )
 from jpseg.io.mesh import Mesh
 from jpseg.io.scannet import SceneRef
-from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, read_stamp, weights_record
+from jpseg.io.stamp import (
+    STAMP_FILE,
+    Stamp,
+    file_record,
+    made_from_mesh,
+    mesh_counts,
+    read_stamp,
+    weights_record,
+)
 from jpseg.progress import NULL, Reporter
 from jpseg.render.raycast import RayCaster
 from jpseg.render.views import ViewSet, read_view_set
@@ -81,10 +89,9 @@ def run(scene: SceneRef, root: Path, options: BackprojectOptions = BackprojectOp
     mesh = scene.read_mesh()
     if mesh.is_point_cloud:
         raise InputError("has no faces: back-projection needs a triangle mesh", scene.mesh_path)
-    mesh_now = file_record(scene.mesh_path)
-    if views_stamp.inputs.get("mesh") != mesh_now or views_stamp.mesh != mesh_counts(mesh):
+    if not made_from_mesh(views_stamp, scene.mesh_path, mesh):
         raise InputError(f"the {options.source} views were made from another mesh than "
-                         f"{mesh_now['path']} as it is now: run `jpseg render` again", views.dir)  # fmt: skip
+                         f"{scene.mesh_path.resolve()} as it is now: run `jpseg render` again", views.dir)  # fmt: skip
     stamp = backproject_stamp(scene, mesh, views, views_stamp, weights)
     complete = all((out / f).is_file() for f in (*FEATURE_FILES, FEATURES_JSON))
     reuse, redone = reusable(stamp, read_stamp(out), force, f"{scene.id}: {options.source} features",

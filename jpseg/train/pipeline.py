@@ -12,7 +12,8 @@ from typing import Any
 from jpseg.errors import InputError
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef
-from jpseg.io.stamp import Stamp, feature_pipeline, read_stamp
+from jpseg.io.stamp import Stamp, feature_pipeline
+from jpseg.points.data import backprojection_stamp
 from jpseg.synth.dataset import MANIFEST, read_manifest
 
 
@@ -20,11 +21,7 @@ def features_pipeline(out_root: Path, scene_id: str, source: str) -> dict[str, A
     """What made a scene's image features, from the stamp of its back-projection:
     :func:`jpseg.io.stamp.feature_pipeline` (pose source, views, image network) plus ``features``
     (the stage's format version and its other settings)."""
-    folder = features_dir(out_root, scene_id, source)
-    stamp = read_stamp(folder)
-    if stamp is None or stamp.stage != "backproject":
-        raise InputError("features have no back-projection stamp (made by an older jpseg?): run "
-                         "`jpseg backproject` again", folder)  # fmt: skip
+    stamp = backprojection_stamp(features_dir(out_root, scene_id, source))
     rest = {k: v for k, v in stamp.settings.items() if k not in ("source", "views")}
     return {**feature_pipeline(stamp), "features": {"version": stamp.version, **rest}}
 
