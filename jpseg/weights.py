@@ -94,8 +94,12 @@ def load_weights(
     meta = read_metadata(path)
     if meta.get("kind") != kind:
         raise InputError(f"these are {meta.get('kind')!r} weights; {kind!r} weights are needed here", path)
-    try:
-        state = load_file(str(path), device=str(device))
+    device = torch.device(device)
+    try:  # safetensors names the CPU "cpu" only, never "cpu:0"
+        state = load_file(str(path), device="cpu" if device.type == "cpu" else str(device))
     except Exception as exc:
         raise InputError(f"tensor data is corrupt ({exc})".replace("\n", " "), path) from None
+    for name, tensor in state.items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise InputError(f"tensor {name!r} holds NaN or infinite values (a diverged training?)", path)
     return state, meta

@@ -272,7 +272,12 @@ def test_corrupt_and_wrong_kind_weights_give_one_line_errors(tmp_path) -> None:
     corrupt.write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00{not json at all")
     points = tmp_path / "points.safetensors"
     save_weights(points, {"w": torch.zeros(2)}, "points", {})
-    for path, message in [(corrupt, "safetensors"), (points, "'points' weights")]:
+    diverged = tmp_path / "diverged.safetensors"  # a training gone to NaN: refused, not run
+    save_weights(
+        diverged, {"w": torch.tensor([0.5, float("nan")]), "n": torch.zeros(2, dtype=torch.long)}, "image", {}
+    )
+    for path, message in [(corrupt, "safetensors"), (points, "'points' weights"),
+                          (diverged, "tensor 'w' holds NaN or infinite values")]:  # fmt: skip
         result = CliRunner().invoke(cli, ["backproject", str(scene.folder), "--weights", str(path),
                                           "--out", str(root)])  # fmt: skip
         assert result.exit_code == 1, result.output
