@@ -186,6 +186,27 @@ def test_cli_trains_lite(room, tmp_path):
     assert (tmp_path / "run" / "last.safetensors").is_file() and (tmp_path / "run" / "resume.pt").is_file()
 
 
+def test_a_diverged_training_stops_and_keeps_its_checkpoint(room, tmp_path, monkeypatch):
+    """A loss gone to NaN stops the run with one error at that step; the checkpoint saved before
+    stays, and no weights of the diverged network are written."""
+    cfg = replace(_cfg(), steps=4, checkpoint_every=2, val_every=100)
+    plain, factors = tp.weighted_loss, iter([1.0, 1.0])  # the third step's loss is NaN
+    monkeypatch.setattr(tp, "weighted_loss", lambda *a: plain(*a) * next(factors, float("nan")))
+    with pytest.raises(InputError, match="run: the training diverged: loss nan at step 3"):
+        tp.train_points(cfg, [room], [], tmp_path / "run")
+    assert torch.load(tmp_path / "run" / "resume.pt", weights_only=True)["state"]["step"] == 2
+    assert not (tmp_path / "run" / "last.safetensors").exists()
+    for option, value in [("--lr", "nan"), ("--lr", "inf"), ("--seed", "-1")]:  # refused before any work
+        res = CliRunner().invoke(
+            cli, ["train", "points", str(room.folder), option, value, "--run", str(tmp_path / "r")]
+        )
+        assert (
+            res.exit_code == 2
+            and f"Invalid value for '{option}'" in res.output
+            and not (tmp_path / "r").exists()
+        )
+
+
 def test_bf16_autocast_training_step(room, tmp_path):
     res = tp.train_points(replace(_cfg(), steps=2, bf16=True), [room], [], tmp_path / "bf16")
     assert len(res["losses_this_session"]) == 2 and all(np.isfinite(res["losses_this_session"]))

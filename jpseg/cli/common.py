@@ -141,6 +141,20 @@ def size_option(_ctx: click.Context, _param: click.Parameter, value: str) -> lis
     return [w, h]
 
 
+class Finite(click.FloatRange):
+    """A ``click.FloatRange`` that also refuses NaN and infinities (which its bounds let through)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float:
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
+
+
+#: A seed: numpy and torch take non-negative integers below 2**63.
+SEED = click.IntRange(0, 2**63 - 1)
+
+
 def print_json(obj: Any) -> None:
     """Machine-readable output on stdout (NaN and infinities become null, so that it is valid JSON)."""
     sys.stdout.write(json.dumps(_finite(obj), indent=2) + "\n")

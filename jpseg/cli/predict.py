@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from jpseg.cli.common import (
+    SEED,
     common_options,
     console,
     data_root_option,
@@ -55,7 +56,7 @@ FROM_WEIGHTS = "[default: what the point weights record]"
               help="interpolate: one network input per window, the other core vertices by 3-NN; "
               "chunks: every vertex through the network.")  # fmt: skip
 @field_option(W, "batch_size", "--batch-size", type=int, help="Network inputs per batch.")
-@field_option(W, "seed", "--seed", type=int)
+@field_option(W, "seed", "--seed", type=SEED)
 @click.option("--bf16", is_flag=True, help="bfloat16 point network (faster for wide networks on AMX CPUs "
               "and GPUs; labels agree with float32 on ~99.5 % of vertices).")  # fmt: skip
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:N or auto.")

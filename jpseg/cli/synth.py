@@ -6,11 +6,11 @@ from pathlib import Path
 
 import click
 
-from jpseg.cli.common import common_options, console, print_json, reporter
+from jpseg.cli.common import SEED, Finite, common_options, console, print_json, reporter
 
 
 def _fraction(split: str, default: float | None, note: str = ""):
-    return click.option(f"--{split}", f"{split}_f", type=click.FloatRange(0, 1), default=default,
+    return click.option(f"--{split}", f"{split}_f", type=Finite(0, 1), default=default,
                         show_default=default is not None, help=f"Fraction of the scenes in the {split} split{note}.")  # fmt: skip
 
 
@@ -21,7 +21,7 @@ def _fraction(split: str, default: float | None, note: str = ""):
 )
 @click.option(
     "--seed",
-    type=click.IntRange(min=0),
+    type=SEED,
     default=0,
     show_default=True,
     help="Random seed; the same seed gives the same bytes.",
@@ -36,7 +36,7 @@ def _fraction(split: str, default: float | None, note: str = ""):
 )
 @click.option(
     "--spacing",
-    type=click.FloatRange(0.01, 0.5),
+    type=Finite(0.01, 0.5),
     help="Mesh grid spacing in metres (default: 2-2.8 cm, as vh_clean_2).",
 )
 @click.option(

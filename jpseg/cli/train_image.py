@@ -8,6 +8,8 @@ from pathlib import Path
 import click
 
 from jpseg.cli.common import (
+    SEED,
+    Finite,
     common_options,
     console,
     field_default,
@@ -40,22 +42,22 @@ C = ImageTrainConfig
 @field_option(C, "batch_size", "--batch-size", type=int)
 @field_option(C, "epochs", "--epochs", type=int)
 @field_option(C, "optimizer", "--optimizer", type=click.Choice(OPTIMIZERS))
-@click.option("--lr", type=click.FloatRange(min=0, min_open=True),
+@click.option("--lr", type=Finite(min=0, min_open=True),
               help="Base learning rate [" + ", ".join(f"{k} {v:g}" for k, v in DEFAULT_LR.items()) + "].")  # fmt: skip
-@field_option(C, "weight_decay", "--weight-decay", type=click.FloatRange(min=0))
+@field_option(C, "weight_decay", "--weight-decay", type=Finite(min=0))
 @click.option("--class-weighted", is_flag=True, help="Weight the loss by 1/ln(1.2 + class pixel share).")
 @field_option(C, "scale", "--scale", nargs=2, type=float,
               help="Random scale range of the augmentation (1 1: none).")  # fmt: skip
 @click.option("--no-flip", is_flag=True, help="No random horizontal flips.")
-@field_option(C, "jitter", "--jitter", type=click.FloatRange(0, 1),
+@field_option(C, "jitter", "--jitter", type=Finite(0, 1),
               help="Colour jitter amount (brightness, contrast, saturation).")  # fmt: skip
-@field_option(C, "photometric", "--photometric", type=click.FloatRange(0, 2),
+@field_option(C, "photometric", "--photometric", type=Finite(0, 2),
               help="Strength of the camera-like augmentation: exposure, white balance, saturation, blur, "
                    "sensor noise and JPEG re-encoding (0: off).")  # fmt: skip
 @field_option(C, "val_stride", "--val-stride", type=int,
               help="Validate on every N-th view of each val scene.")  # fmt: skip
 @click.option("--init", type=click.Path(path_type=Path), help="Start from these image weights.")
-@field_option(C, "seed", "--seed", type=int)
+@field_option(C, "seed", "--seed", type=SEED)
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
 @click.option("--bf16", is_flag=True, help="bfloat16 autocast (fast on AMX CPUs and recent GPUs).")
 @click.option("--threads", type=click.IntRange(0), default=0, show_default=True,

@@ -8,6 +8,8 @@ import click
 from rich.table import Table
 
 from jpseg.cli.common import (
+    SEED,
+    Finite,
     common_options,
     console,
     field_default,
@@ -37,13 +39,13 @@ C = PointsTrainConfig
 @field_option(C, "source", "--source", type=click.Choice(POSE_SOURCES),
               help="Which view set's back-projected features to read.")  # fmt: skip
 @field_option(C, "batch_size", "--batch-size", type=click.IntRange(1), help="Samples per step (per process).")
-@field_option(C, "lr", "--lr", type=click.FloatRange(min=0, min_open=True))
+@field_option(C, "lr", "--lr", type=Finite(min=0, min_open=True))
 @field_option(C, "lr_schedule", "--lr-schedule", type=click.Choice(["step", "poly"]),
               help="step: x0.9 every 2000 steps (paper); poly: (1-t/T)^0.9 (authors' code).")  # fmt: skip
 @click.option("--steps", type=click.IntRange(1), help="Training steps.")
 @click.option("--epochs", type=click.IntRange(1),
               help=f"Epochs (one sample per training scene each) [{field_default(C, 'epochs')}].")  # fmt: skip
-@field_option(C, "seed", "--seed", type=int)
+@field_option(C, "seed", "--seed", type=SEED)
 @field_option(C, "val_every", "--val-every", type=click.IntRange(1), help="Steps between validations.")
 @field_option(C, "log_every", "--log-every", type=click.IntRange(1))
 @field_option(C, "checkpoint_every", "--checkpoint-every", type=click.IntRange(1))

@@ -171,6 +171,12 @@ class RunDir:
     def resume_path(self) -> Path:
         return self.path / RESUME_FILE
 
+    def check_loss(self, loss: float, step: int) -> None:
+        """Stop a training whose loss is no longer finite, with one line; what it saved stays."""
+        if not math.isfinite(loss):
+            raise InputError(f"the training diverged: loss {loss} at step {step} (try a lower --lr); "
+                             "its checkpoints and weights saved before stay as they were", self.path)  # fmt: skip
+
     def log(self, fields: list[str], resume_step: int | None) -> CsvLog:
         """The run's ``log.csv`` (rows after ``resume_step`` dropped when resuming)."""
         return CsvLog(self.path / LOG_FILE, fields, resume_step)

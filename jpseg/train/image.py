@@ -211,6 +211,7 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
             scheduler.step()
             state.step += 1
             losses.append(float(loss.detach()))
+            run.check_loss(losses[-1], state.step)
             n_mark += len(colors)
             speed = n_mark / max(time.perf_counter() - t_mark, 1e-9)
             advance(1, epoch=epoch, loss=float(np.mean(losses[-20:])), img_s=speed)

@@ -220,6 +220,7 @@ def train_points(
             state.step += 1
             state.epoch = state.step * cfg.batch_size * world // len(train)
             loss_value = mean_over_ranks(loss.detach())
+            run.check_loss(loss_value, state.step)
             losses.append(loss_value)
             advance(loss=loss_value)
             row: dict[str, Any] = {}
