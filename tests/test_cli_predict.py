@@ -164,6 +164,22 @@ def test_bad_weights_and_inputs_are_one_line_errors(tmp_path, weights):
         assert res.exit_code == 1 and message in res.stderr and res.stderr.strip().count("\n") == 0
 
 
+def test_an_id_that_is_no_plain_folder_name_is_a_one_line_usage_error(tmp_path, weights):
+    """--id names a folder of the output root: nothing outside it, nothing of jpseg's own."""
+    mesh = tmp_path / "m.ply"
+    room_mesh(mesh)
+    out = tmp_path / "out"
+    for scene_id, message in [("../escape", "is not a plain folder name"), ("", "is not a plain folder name"),
+                              (".", "is not a plain folder name"), ("a/b", "is not a plain folder name"),
+                              ("predictions", "is the name of jpseg's own predictions/ folder")]:  # fmt: skip
+        res = run(mesh, "--weights", weights, "--out", out, "--id", scene_id)
+        assert res.exit_code == 2 and res.stderr.count("\n") == 1, res.stderr  # one line (click's own: three)
+        assert res.stderr.startswith(
+            f"Error: Invalid value for '--id': scene id {scene_id!r} {message} (see "
+        )
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["m.ply"]
+
+
 @pytest.mark.parametrize("source", ["synthetic", "sfm"])
 def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weights, source):
     from pathlib import Path

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
 from conftest import write_scannet_scene
 
 from jpseg.errors import InputError, OptionError
+from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import (
     ground_truth_from_aggregation,
     label_map,
@@ -79,6 +81,29 @@ def test_splits_and_data_roots(tmp_path, scene_labels):
     (tmp_path / "scannetv2_val.txt").write_text("scene1000_00\nscene1001_00\n")
     with pytest.raises(InputError, match="scene1001_00 not found"):
         split_scenes("val", tmp_path)
+
+
+def test_split_files_name_only_plain_scene_ids(tmp_path, scene_labels):
+    """A split file's lines name folders under the data root: a path out of it, an empty file or
+    bytes that are not text are refused, naming the file."""
+    write_scannet_scene(tmp_path / "scans", "scene1000_00", scene_labels)
+    split = tmp_path / "scannetv2_train.txt"
+    for data, message in [(b"scene1000_00\n../../elsewhere/scene1001_00\n", "scene 2: scene id '../../elsewhere"),
+                          (b"\n \n", "the split file lists no scenes"), (b"scene1000_00\n\xff\n", "byte 13 is not UTF-8"),
+                          (b"predictions\n", "the name of jpseg's own predictions/ folder")]:  # fmt: skip
+        split.write_bytes(data)
+        with pytest.raises(InputError, match=f"^{split}: .*{re.escape(message)}"):
+            split_scenes("train", tmp_path)
+    for name, hint in [("predictions.ply", "name it with --id NAME"), ("reports", "rename the folder")]:
+        path = tmp_path / name
+        write_ply(path, {"x": np.zeros(3, np.float32), "y": np.ones(3, np.float32), "z": np.arange(3, dtype=np.float32)},
+                  np.array([[0, 1, 2]]))  # fmt: skip
+        if name == "reports":  # a scene folder of that name
+            path.rename(tmp_path / "m.ply")
+            path.mkdir()
+            (tmp_path / "m.ply").rename(path / "reports_vh_clean_2.ply")
+        with pytest.raises(InputError, match=f"own {path.stem}/ folder: {hint}"):
+            scene_from_path(path)
 
 
 def test_resolve_scenes_globs_and_duplicates(tmp_path, scene_labels):

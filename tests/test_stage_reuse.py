@@ -14,12 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import write_scannet_scene
 from test_cli_predict import room_mesh
 
 from jpseg import api
 from jpseg.cli.main import cli
+from jpseg.errors import InputError
 from jpseg.io.benchmark import read_labels
 from jpseg.io.mesh import read_mesh, write_ply
+from jpseg.io.scannet import scene_from_path
+from jpseg.stages.common import claim_scene
 from jpseg.weights import load_weights, save_weights
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "scene1000_00"
@@ -91,6 +95,15 @@ def test_two_meshes_of_one_name_never_share_outputs(tmp_path, image_args):
     assert predict(tmp_path / "d" / "mesh.ply", "--out", tmp_path / "clean", *image_args)[0] == 0
     np.testing.assert_array_equal(labels(out, "mesh_d"), labels(tmp_path / "clean", "mesh"))
     assert (out / "predictions" / "mesh.txt").read_bytes() == before["mesh.txt"]
+
+
+def test_a_scene_folder_whose_id_is_taken_is_not_told_to_use_id(tmp_path, scene_labels):
+    """--id renames only bare meshes: the advice for two folders of one id is another --out."""
+    a, b = (scene_from_path(write_scannet_scene(tmp_path / p, "scene0000_00", scene_labels)) for p in "ab")
+    claim_scene(tmp_path / "out", a)
+    with pytest.raises(InputError, match="belongs to .*: use another --out, or pass --force") as err:
+        claim_scene(tmp_path / "out", b)
+    assert "--id" not in str(err.value)
 
 
 def test_view_settings_that_differ_from_the_weights_are_refused_or_rendered_again(tmp_path, image_args):

@@ -24,6 +24,7 @@ from rich.progress import (
 )
 
 from jpseg.errors import InputError
+from jpseg.io.layout import scene_id_problem
 from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.progress import NULL, Reporter
 
@@ -219,6 +220,8 @@ def select_scenes(paths: tuple[str, ...], data_root: Path | None, split: str | N
     if scene_id is not None:
         if scenes[0].folder is not None:
             raise click.UsageError("--id names a bare mesh; a scene folder's id is its folder name")
+        if problem := scene_id_problem(scene_id):
+            raise click.BadParameter(problem, param_hint="'--id'")
         scenes = [replace(scenes[0], id=scene_id)]
     return scenes[shard[0] :: shard[1]] if shard else scenes
 

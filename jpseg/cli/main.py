@@ -52,6 +52,12 @@ class JpsegGroup(click.Group):
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
+        except click.UsageError as exc:  # one line, as an OptionError's (click's own takes three)
+            hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+            console.print(
+                f"Error: {exc.format_message()}{hint}", soft_wrap=True, markup=False, highlight=False
+            )
+            ctx.exit(exc.exit_code)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
         except KeyboardInterrupt:

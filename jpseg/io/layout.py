@@ -25,6 +25,20 @@ FEATURES_JSON = "features.json"
 EVAL_REPORT = "semantic_label_evaluation.txt"
 
 
+#: Folders of an output root that are not scenes' (and ``runs/``, training's default): no scene id.
+ROOT_FOLDERS = ("predictions", "predictions-2d", "reports", "runs")
+
+
+def scene_id_problem(scene_id: str) -> str | None:
+    """Why ``scene_id`` cannot name a folder of an output root (None when it can): it must be one
+    plain folder name that none of jpseg's own folders has."""
+    if scene_id in ("", ".", "..") or any(c in scene_id for c in "/\\\0"):
+        return f"scene id {scene_id!r} is not a plain folder name"
+    if scene_id in ROOT_FOLDERS:
+        return f"scene id {scene_id!r} is the name of jpseg's own {scene_id}/ folder"
+    return None
+
+
 def output_root(option: str | Path | None = None) -> Path:
     """The output root: the option, else ``$JPSEG_OUT``, else ``./jpseg-out``."""
     return Path(option or os.environ.get("JPSEG_OUT") or "jpseg-out")

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from jpseg.errors import InputError, OptionError
+from jpseg.io.layout import scene_id_problem
 from jpseg.io.mesh import MESH_SUFFIXES, Mesh, read_mesh
 
 SPLITS = ("train", "val", "test")
@@ -203,8 +204,17 @@ class SceneRef:
 
 
 def scene_from_path(path: str | Path) -> SceneRef:
-    """A scene from a ScanNet-style folder or a bare mesh file."""
-    path = Path(path)
+    """A scene from a ScanNet-style folder or a bare mesh file; its id is the folder's or the file's
+    name, which must be able to name an output folder (:func:`jpseg.io.layout.scene_id_problem`)."""
+    scene = _scene_from_path(Path(path))
+    problem = scene_id_problem(scene.id)
+    if problem:
+        hint = "rename the folder" if scene.folder is not None else "name it with --id NAME"
+        raise InputError(f"{problem}: {hint}", path)
+    return scene
+
+
+def _scene_from_path(path: Path) -> SceneRef:
     if path.is_dir():
         sid = path.resolve().name
         mesh = path / f"{sid}{MESH_SUFFIX}"
@@ -245,10 +255,21 @@ def read_split(split: str, data_root: Path | None = None) -> list[str]:
     official list shipped with jpseg."""
     check_split(split)
     own = data_root / f"scannetv2_{split}.txt" if data_root else None
-    if own is not None and own.is_file():
-        text = own.read_text()
-    else:
-        text = resources.files("jpseg.data").joinpath(f"scannetv2_{split}.txt").read_text()
+    if own is None or not own.is_file():
+        return _split_ids(resources.files("jpseg.data").joinpath(f"scannetv2_{split}.txt").read_text())
+    try:
+        ids = _split_ids(own.read_text("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not a text file of scene ids (byte {exc.start} is not UTF-8)", own) from None
+    if not ids:
+        raise InputError("the split file lists no scenes", own)
+    for line, sid in enumerate(ids, 1):
+        if problem := scene_id_problem(sid):
+            raise InputError(f"scene {line}: {problem}", own)
+    return ids
+
+
+def _split_ids(text: str) -> list[str]:
     return [line.strip() for line in text.splitlines() if line.strip()]
 
 
@@ -294,8 +315,8 @@ def resolve_scenes(paths: tuple[str, ...] | list[str], data_root: Path | None = 
     unique = []
     for s in scenes:
         if s.id in seen:
-            raise InputError(f"scene id {s.id} given twice ({s.mesh_path}): run them one at a time, naming "
-                             "each with --id NAME")  # fmt: skip
+            how = "naming each with --id NAME" if s.folder is None else "with another --out each"
+            raise InputError(f"scene id {s.id} given twice ({s.mesh_path}): run them one at a time, {how}")
         seen.add(s.id)
         unique.append(s)
     return unique

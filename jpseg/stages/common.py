@@ -73,9 +73,12 @@ def claim_scene(root: Path, scene: SceneRef, force: bool = False, reporter: Repo
     if owner == source:
         return
     if owner is not None and not force:
+        rename = (
+            "name this scene with --id NAME, " if scene.folder is None else ""
+        )  # a folder's id is its name
         raise InputError(
-            f"scene id {scene.id!r} under {root} belongs to {owner}: name this scene with --id NAME, "
-            "use another --out, or pass --force to replace that scene's outputs",
+            f"scene id {scene.id!r} under {root} belongs to {owner}: {rename}use another --out, or pass "
+            "--force to replace that scene's outputs",
             scene.folder or scene.mesh_path,
         )
     if owner is not None:
