@@ -77,9 +77,10 @@ def test_synthetic_poses_follow_the_paper():
 def _pose_folder(tmp: Path, frames: list[int], invalid: set[int]) -> Path:
     folder = tmp / "scene1001_00"
     (folder / "pose").mkdir(parents=True)
-    for f in frames:
+    broken = [np.full((4, 4), -np.inf), np.zeros((4, 4)), np.diag([2.0, 2, 2, 1]), np.diag([1.0, 1, -1, 1])]
+    for f in frames:  # invalid: lost tracking (-inf), all zeros, a scaling, a reflection, in turn
         pose = (
-            np.full((4, 4), -np.inf)
+            broken[sorted(invalid).index(f) % len(broken)]
             if f in invalid
             else look_at(np.array([f * 0.01, 0, 1.0]), np.array([1.0, 5, 1]))
         )
@@ -90,7 +91,10 @@ def _pose_folder(tmp: Path, frames: list[int], invalid: set[int]) -> Path:
 
 
 def test_sfm_poses_every_nth_frame_skipping_invalid(tmp_path):
-    folder = _pose_folder(tmp_path, list(range(100)), invalid={40, 41, 77})
+    folder = _pose_folder(tmp_path, list(range(100)), invalid={20, 40, 60, 80})
+    sfm = sfm_poses(scene_from_path(folder), frame_skip=20)
+    assert sfm.frames == [0] and sfm.scheduled == 5 and sfm.invalid == 4  # none of the four kinds passes
+    folder = _pose_folder(tmp_path / "b", list(range(100)), invalid={40, 41, 77})
     sfm = sfm_poses(scene_from_path(folder), frame_skip=20)
     assert sfm.frames == [0, 20, 60, 80] and sfm.scheduled == 5 and sfm.invalid == 1
     assert sfm.total_frames == 100 and sfm.poses.shape == (4, 4, 4)

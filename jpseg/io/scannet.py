@@ -107,8 +107,15 @@ def read_exported_poses(pose_dir: str | Path) -> list[tuple[int, np.ndarray]]:
 
 
 def pose_is_valid(pose: np.ndarray) -> bool:
-    """A camera-to-world pose is usable when every entry is finite (ScanNet marks lost tracking -inf)."""
-    return bool(np.isfinite(pose).all())
+    """A camera-to-world pose is usable when every entry is finite (ScanNet marks lost tracking -inf)
+    and it is a rigid motion: last row (0, 0, 0, 1), a rotation (orthonormal, determinant +1), to
+    1e-3 (exported poses print 6 decimals); an all-zero or scaled matrix is not one."""
+    pose = np.asarray(pose, dtype=np.float64)
+    if pose.shape != (4, 4) or not np.isfinite(pose).all():
+        return False
+    rot = pose[:3, :3]
+    rigid = np.allclose(pose[3], [0, 0, 0, 1], atol=1e-3) and np.allclose(rot.T @ rot, np.eye(3), atol=1e-3)
+    return bool(rigid and np.linalg.det(rot) > 0)
 
 
 # ---------------------------------------------------------------------------------- ground truth
