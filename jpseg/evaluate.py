@@ -142,6 +142,8 @@ class Evaluation:
     scenes: list[str] = field(default_factory=list)
     #: prediction files holding ids outside nyu40's 0..40: (file, how many, of how many, one of them)
     foreign_ids: list[tuple[Path, int, int, int]] = field(default_factory=list)
+    #: the same for ground truth (its vertices are not counted, as any outside the 20 classes)
+    foreign_gt_ids: list[tuple[Path, int, int, int]] = field(default_factory=list)
 
     @property
     def scores(self) -> list[ClassScore]:
@@ -175,10 +177,8 @@ class Evaluation:
                 for s in self.scores
             ],  # fmt: skip
             "absent_classes": self.absent_classes,
-            "foreign_ids": [
-                {"file": str(path), "count": count, "of": total, "example": example}
-                for path, count, total, example in self.foreign_ids
-            ],  # fmt: skip
+            "foreign_ids": _foreign_json(self.foreign_ids),
+            "foreign_gt_ids": _foreign_json(self.foreign_gt_ids),
             "confusion_matrix": {
                 "ids": list(range(SIZE)),
                 "rows_gt_cols_pred": self.confusion.astype(np.int64).tolist(),
@@ -189,6 +189,11 @@ class Evaluation:
 
 def _nan_to_none(v: float) -> float | None:
     return None if math.isnan(v) else v
+
+
+def _foreign_json(found: list[tuple[Path, int, int, int]]) -> list[dict[str, Any]]:
+    return [{"file": str(path), "count": count, "of": total, "example": example}
+            for path, count, total, example in found]  # fmt: skip
 
 
 def official_report(evaluation: Evaluation) -> str:
@@ -209,23 +214,49 @@ def official_report(evaluation: Evaluation) -> str:
 # ------------------------------------------------------------------------------ files and folders
 
 
-def read_prediction(path: Path, num_vertices: int | None = None) -> np.ndarray:
-    """Predicted nyu40 ids from a benchmark ``.txt`` or a labelled PLY."""
+def read_prediction(
+    path: Path, num_vertices: int | None = None, truth: str = "the ground truth"
+) -> np.ndarray:
+    """Predicted nyu40 ids from a benchmark ``.txt`` or a labelled PLY; with ``num_vertices``, their
+    count must match it (``truth`` names what holds that many, for the error)."""
     if path.suffix == ".txt":
-        return read_labels(path, num_vertices)
-    mesh = read_mesh(path)
-    if mesh.labels is None:
-        raise InputError("PLY has no 'label' vertex property", path)
-    if num_vertices is not None and mesh.num_vertices != num_vertices:
-        raise InputError(
-            f"{mesh.num_vertices} labelled vertices but the ground truth has {num_vertices}", path
-        )
-    return mesh.labels.astype(np.int64)
+        labels, what = read_labels(path), "labels"
+    else:
+        mesh = read_mesh(path)
+        if mesh.labels is None:
+            raise InputError("PLY has no 'label' vertex property", path)
+        labels, what = mesh.labels.astype(np.int64), "labelled vertices"
+    if num_vertices is not None and labels.size != num_vertices:
+        raise InputError(f"{labels.size} {what} but {truth} has {num_vertices}", path)
+    return labels
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """A scene's ground-truth loader that knows its file (named in errors and warnings): by default
+    a benchmark ``.txt``; ``load`` reads it otherwise (a scene folder's segs + aggregation)."""
+
+    path: Path
+    load: Callable[[], np.ndarray] | None = None
+
+    def __call__(self) -> np.ndarray:
+        return read_labels(self.path) if self.load is None else self.load()
+
+
+def _foreign(path: Path | str, ids: np.ndarray) -> tuple[Path | str, int, int, int] | None:
+    """(file, how many, of how many, the first) of the ids outside nyu40's 0..40, None if none."""
+    outside = np.asarray(ids, np.int64).view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round)
+    if not outside.any():
+        return None
+    return path, int(np.count_nonzero(outside)), int(ids.size), int(ids[outside.argmax()])
 
 
 def prediction_files(pred_dir: Path) -> dict[str, Path]:
     """scene id -> prediction file in a folder: ``<id>.txt`` (preferred), else ``<id>_labels.ply``."""
     if not pred_dir.is_dir():
+        if pred_dir.exists():
+            raise InputError("is a file, not a folder (PRED is a folder of <scene>.txt or <scene>_labels.ply)",
+                             pred_dir)  # fmt: skip
         raise InputError("prediction folder does not exist", pred_dir)
     found: dict[str, Path] = {}
     for p in sorted(pred_dir.glob("*_labels.ply")):
@@ -241,35 +272,39 @@ def evaluate(
     reporter: Reporter = NULL,
     total: int | None = None,
 ) -> Evaluation:
-    """Score (scene id, prediction file, ground-truth loader) triples; the counts are exact integers."""
+    """Score (scene id, prediction file, ground-truth loader) triples; the counts are exact integers.
+    A loader with a ``path`` (:class:`GroundTruth`) has it named in errors and warnings."""
     confusion = np.zeros((SIZE, SIZE), np.uint64)
     pairs = list(pairs)
     scenes = [scene_id for scene_id, _, _ in pairs]
 
     foreign: list[tuple[Path, int, int, int]] = []
+    foreign_gt: list[tuple[Path, int, int, int]] = []
 
-    def count(pair: tuple[str, Path, Callable[[], np.ndarray]]) -> tuple[np.ndarray, tuple | None]:
-        _, pred_path, load_gt = pair
+    def count(
+        pair: tuple[str, Path, Callable[[], np.ndarray]],
+    ) -> tuple[np.ndarray, tuple | None, tuple | None]:
+        scene_id, pred_path, load_gt = pair
+        gt_path = getattr(load_gt, "path", None)
         gt = load_gt()
-        pred = read_prediction(pred_path, gt.size)
-        outside = np.asarray(pred, np.int64).view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round)
-        odd = None
-        if outside.any():
-            odd = (pred_path, int(np.count_nonzero(outside)), pred.size, int(pred[outside.argmax()]))
-        return confusion_matrix(gt, pred), odd
+        truth = f"the ground truth {gt_path}" if gt_path is not None else f"the ground truth of {scene_id}"
+        pred = read_prediction(pred_path, gt.size, truth)
+        return confusion_matrix(gt, pred), _foreign(pred_path, pred), _foreign(gt_path or scene_id, gt)
 
     # scenes in parallel (reading, parsing and counting release the GIL), summed in order; the
     # first bad file in order raises, and the scenes not yet started are dropped
     pool = ThreadPoolExecutor(min(4, os.cpu_count() or 1))
     try:
         with reporter.task("evaluating", total) as advance:
-            for matrix, odd in pool.map(count, pairs):
+            for matrix, odd, odd_gt in pool.map(count, pairs):
                 confusion += matrix
                 if odd is not None:
                     foreign.append(odd)
+                if odd_gt is not None:
+                    foreign_gt.append(odd_gt)
                 advance()
     finally:
         pool.shutdown(cancel_futures=True)
     if not scenes:
         raise InputError("no scenes to evaluate")
-    return Evaluation(confusion, scenes, foreign)
+    return Evaluation(confusion, scenes, foreign, foreign_gt)

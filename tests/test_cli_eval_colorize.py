@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -102,7 +103,7 @@ def test_eval_bare_split_uses_environment(tmp_path, scene_labels):
     "setup, message",
     [
         ("missing_gt", "has no ground-truth file"),
-        ("count", "31 labels but the mesh has 30"),
+        ("count", "scene0000_00.txt: 31 labels but the ground truth"),
         ("nonint", "line 3 is not an integer"),
         ("nopred", "prediction folder does not exist"),
     ],
@@ -231,3 +232,227 @@ def test_output_is_not_wrapped_or_cut_when_it_is_not_a_terminal(gt_pred):
     assert len(str(report)) > 100 and f"wrote {report} and predictions.json" in res.stderr.splitlines()
     rows = [line for line in res.stderr.splitlines() if line.startswith("│") and "shower curtain" in line]
     assert len(rows) == 1 and " 28 " in rows[0]
+
+
+# ------------------------------------------------------------------ outputs never replace inputs
+
+
+def _snapshot(*folders):
+    return {p: p.read_bytes() for folder in folders for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    "target, problem",
+    [
+        ("pred/scene0000_00.txt", "is inside the predictions folder"),  # would replace a prediction
+        ("pred/report.txt", "is inside the predictions folder"),  # the next eval would read it
+        ("pred", "is inside the predictions folder"),
+        ("gt/scene0001_00.txt", "would replace the input file"),
+        ("gt_link.txt", "would replace the input file"),  # a hard link to a ground-truth file
+    ],
+)
+def test_eval_refuses_an_output_file_in_pred_or_over_an_input(gt_pred, tmp_path, target, problem):
+    gt, pred = gt_pred
+    os.link(gt / "scene0000_00.txt", tmp_path / "gt_link.txt")
+    before = _snapshot(gt, pred)
+    res = run("eval", pred, "--gt", gt, "--output-file", tmp_path / target)
+    assert res.exit_code == 2, res.output
+    assert res.stderr.startswith("Error: Invalid value for '--output-file': ") and problem in res.stderr
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+    assert _snapshot(gt, pred) == before and not (tmp_path / "reports").exists()
+    assert run("eval", pred, "--gt", gt, "--quiet").exit_code == 0  # and the next eval still works
+
+
+def test_eval_refuses_an_output_file_whose_json_twin_replaces_a_scene_file(tmp_path, scene_labels):
+    root, pred = tmp_path / "data", tmp_path / "pred"
+    folder = write_scannet_scene(root, "scene1000_00", scene_labels)
+    (root / "scannetv2_val.txt").write_text("scene1000_00\n")
+    write_labels(pred / "scene1000_00.txt", scene_labels)
+    before = _snapshot(root)
+    res = run("eval", pred, "--split", "val", "--data-root", root,
+              "--output-file", folder / "scene1000_00.aggregation.txt")  # fmt: skip
+    assert res.exit_code == 2, res.output
+    assert "'--output-file'" in res.stderr and res.stderr.count("\n") == 1
+    assert f"would replace the input file {folder / 'scene1000_00.aggregation.json'}" in res.stderr
+    assert _snapshot(root) == before
+    mesh = folder / "scene1000_00_vh_clean_2.ply"
+    res = run("eval", pred, "--split", "val", "--data-root", root, "--output-file", mesh)
+    assert res.exit_code == 2 and f"{mesh} would replace the input file" in res.stderr
+    assert _snapshot(root) == before
+
+
+# ------------------------------------------------------------- which side of a mismatch is wrong
+
+
+def test_eval_count_mismatch_names_the_prediction_and_the_ground_truth(gt_pred, scene_labels):
+    gt, pred = gt_pred
+    write_labels(gt / "scene0001_00.txt", scene_labels[:5])  # the ground truth is the short one
+    res = run("eval", pred, "--gt", gt)
+    assert res.exit_code == 1
+    assert res.stderr == (
+        f"error: {pred / 'scene0001_00.txt'}: 30 labels but the ground truth {gt / 'scene0001_00.txt'} has 5\n"
+    )
+    (pred / "scene0001_00.txt").unlink()
+    write_labelled_ply(pred / "scene0001_00_labels.ply", np.zeros((30, 3), np.float32), None, scene_labels)
+    res = run("eval", pred, "--gt", gt)
+    assert res.exit_code == 1 and res.stderr == (
+        f"error: {pred / 'scene0001_00_labels.ply'}: 30 labelled vertices but the ground truth "
+        f"{gt / 'scene0001_00.txt'} has 5\n"
+    )
+
+
+@pytest.fixture
+def split_scene(tmp_path):
+    """A val scene whose last 10 vertices are unlabelled (so segs.json can be cut short) and its
+    prediction."""
+    labels = np.array([1] * 10 + [2] * 10 + [0] * 10)
+    root, pred = tmp_path / "data", tmp_path / "pred"
+    folder = write_scannet_scene(root, "scene1000_00", labels)
+    (root / "scannetv2_val.txt").write_text("scene1000_00\n")
+    write_labels(pred / "scene1000_00.txt", labels)
+    return root, folder, pred
+
+
+def test_eval_names_a_scene_ground_truth_that_disagrees_with_its_mesh(split_scene):
+    root, folder, pred = split_scene
+    mesh = folder / "scene1000_00_vh_clean_2.ply"
+    segs = folder / "scene1000_00_vh_clean_2.0.010000.segs.json"
+    data = json.loads(segs.read_text())
+    data["segIndices"] = data["segIndices"][:20]
+    segs.write_text(json.dumps(data))
+    res = run("eval", pred, "--split", "val", "--data-root", root)
+    assert res.exit_code == 1
+    assert res.stderr == f"error: {segs}: 20 segment indices but the mesh {mesh} has 30 vertices\n"
+    segs.unlink()  # now the ground truth comes from labels.ply
+    labelled = folder / "scene1000_00_vh_clean_2.labels.ply"
+    write_labelled_ply(labelled, np.zeros((12, 3), np.float32), None, np.ones(12, np.int64))
+    res = run("eval", pred, "--split", "val", "--data-root", root)
+    assert res.exit_code == 1
+    assert res.stderr == f"error: {labelled}: 12 labelled vertices but the mesh {mesh} has 30 vertices\n"
+
+
+def test_eval_names_a_short_prediction_against_a_scene(split_scene):
+    root, folder, pred = split_scene
+    write_labels(pred / "scene1000_00.txt", np.ones(7, np.int64))
+    res = run("eval", pred, "--split", "val", "--data-root", root)
+    segs = folder / "scene1000_00_vh_clean_2.0.010000.segs.json"
+    assert res.exit_code == 1
+    assert res.stderr == f"error: {pred / 'scene1000_00.txt'}: 7 labels but the ground truth {segs} has 30\n"
+
+
+@pytest.mark.parametrize(
+    "setup, culprit, message",
+    [
+        ("gt_is_a_file", "gt", "is a file, not a folder (--gt takes a folder of <scene>.txt files)"),
+        ("pred_is_a_file", "pred", "is a file, not a folder (PRED is a folder of <scene>.txt or <scene>_labels.ply)"),
+        ("no_gt", "gt", "ground-truth folder does not exist"),
+    ],
+)  # fmt: skip
+def test_eval_says_what_is_wrong_with_the_pred_and_gt_paths(gt_pred, setup, culprit, message):
+    gt, pred = gt_pred
+    paths = {"gt": gt, "pred": pred}
+    if setup == "gt_is_a_file":
+        paths["gt"] = gt / "scene0000_00.txt"
+    elif setup == "pred_is_a_file":
+        paths["pred"] = pred / "scene0000_00.txt"
+    else:
+        paths["gt"] = gt.parent / "nonexist"
+    res = run("eval", paths["pred"], "--gt", paths["gt"])
+    assert res.exit_code == 1
+    assert res.stderr == f"error: {paths[culprit]}: {message}\n"
+
+
+def test_eval_warns_of_ground_truth_ids_outside_nyu40_and_scores_as_before(gt_pred, scene_labels):
+    gt, pred = gt_pred
+    ignored = scene_labels.copy()
+    ignored[[0, 16]] = 0  # a wall and a cabinet vertex without a class: not counted
+    write_labels(gt / "scene0000_00.txt", ignored)
+    res_ignored = run("eval", pred, "--gt", gt, "--json", "--quiet")
+    odd = scene_labels.copy()
+    odd[[0, 16]] = [41, -3]  # the same vertices with ids that are not nyu40 ids: not counted either
+    write_labels(gt / "scene0000_00.txt", odd)
+    res = run("eval", pred, "--gt", gt, "--json", "--quiet")
+    assert res.exit_code == 0 and res_ignored.exit_code == 0, res.output
+    warning = [line for line in res.stderr.splitlines() if "not nyu40 ids" in line]
+    assert warning == [f"warning: {gt / 'scene0000_00.txt'}: 2 of 30 ground-truth labels are not nyu40 ids (0-40), "
+                       "e.g. 41; their vertices are not counted, as in the official script"]  # fmt: skip
+    assert "not nyu40 ids" not in res_ignored.stderr
+    data, reference = json.loads(res.stdout), json.loads(res_ignored.stdout)
+    assert data["foreign_gt_ids"] == [
+        {"file": str(gt / "scene0000_00.txt"), "count": 2, "of": 30, "example": 41}
+    ]
+    assert data["foreign_ids"] == [] and reference["foreign_gt_ids"] == []
+    assert data["classes"] == reference["classes"] and data["mean_iou"] == reference["mean_iou"]
+    wall = {c["name"]: c for c in data["classes"]}["wall"]
+    assert (wall["tp"], wall["fn"]) == (7 + 4, 4)  # 7 of 8 counted here, 4 of 8 right in the other scene
+
+
+# ------------------------------------------------------------------------------------- colorize
+
+
+@pytest.fixture
+def mesh_and_labels(tmp_path, scene_labels):
+    folder = write_scannet_scene(tmp_path, "scene0000_00", scene_labels)
+    mesh = folder / "scene0000_00_vh_clean_2.ply"
+    write_labels(folder / "l.txt", scene_labels)
+    return folder, mesh, folder / "l.txt"
+
+
+@pytest.mark.parametrize(
+    "args, option, problem",
+    [
+        (["-o", "l.txt"], "--output", "l.txt is the --labels file"),
+        (["--preview", "scene0000_00_vh_clean_2.ply"], "--preview", "is the input mesh"),
+        (["-o", "scene0000_00_vh_clean_2.ply"], "--output", "is the input mesh"),
+        (["-o", "./sub/../l.txt"], "--output", "is the --labels file"),  # the same file once resolved
+        (["-o", "hard.txt"], "--output", "hard.txt is the --labels file"),  # a hard link
+        (["-o", "c.ply", "--preview", "c.ply"], "--preview", "c.ply is also the --output file"),
+    ],
+)
+def test_colorize_refuses_an_output_that_is_an_input(mesh_and_labels, args, option, problem):
+    folder, mesh, labels = mesh_and_labels
+    (folder / "sub").mkdir()
+    os.link(labels, folder / "hard.txt")
+    before = _snapshot(folder)
+    args = [folder / a if i % 2 else a for i, a in enumerate(args)]
+    res = run("colorize", mesh, "--labels", labels, *args)
+    assert res.exit_code == 2, res.output
+    assert res.stderr.startswith(f"Error: Invalid value for '{option}': ") and problem in res.stderr
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+    assert _snapshot(folder) == before and not (folder / "c.ply").exists()
+
+
+@pytest.mark.parametrize("bad", [41, -1, 1000])
+def test_colorize_refuses_labels_that_are_not_nyu40_ids(mesh_and_labels, scene_labels, bad):
+    folder, mesh, _ = mesh_and_labels
+    odd = scene_labels.copy()
+    odd[[6, 9]] = [bad, 77]
+    write_labels(folder / "odd.txt", odd)
+    res = run("colorize", mesh, "--labels", folder / "odd.txt", "-o", folder / "c.ply")
+    assert res.exit_code == 1
+    assert res.stderr == f"error: {folder / 'odd.txt'}: line 7 holds {bad}, not a nyu40 id (0-40)\n"
+    assert not (folder / "c.ply").exists()
+
+
+def test_colorize_refuses_a_labelled_ply_with_labels_that_are_not_nyu40_ids(tmp_path, scene_labels):
+    odd = scene_labels.copy()
+    odd[4] = 41
+    write_labelled_ply(tmp_path / "odd_labels.ply", np.zeros((30, 3), np.float32), None, odd)
+    res = run("colorize", tmp_path / "odd_labels.ply", "-o", tmp_path / "c.ply")
+    assert res.exit_code == 1
+    assert (
+        res.stderr == f"error: {tmp_path / 'odd_labels.ply'}: vertex 4 has label 41, not a nyu40 id (0-40)\n"
+    )
+    assert not (tmp_path / "c.ply").exists()
+
+
+def test_colorize_legend_with_a_mesh_but_no_output_says_what_is_missing(mesh_and_labels):
+    folder, mesh, labels = mesh_and_labels
+    res = run("colorize", mesh, "--legend")
+    assert res.exit_code == 2 and res.stdout == ""  # no table printed before the error
+    assert "Error: --legend prints the palette on its own (jpseg colorize --legend); with a MESH also give " \
+           "-o/--output OUT.ply and/or --preview OUT.png" in res.stderr  # fmt: skip
+    res = run("colorize", "--legend", "-o", folder / "c.ply")
+    assert res.exit_code == 2 and res.stdout == "" and "need a MESH" in res.stderr
+    res = run("colorize", mesh, "--labels", labels, "--legend", "-o", folder / "c.ply")
+    assert res.exit_code == 0 and "shower curtain" in res.stdout and (folder / "c.ply").is_file()

@@ -8,7 +8,7 @@ import click
 from rich.table import Table
 
 from jpseg.cli.common import common_options, console, stdout_console
-from jpseg.colorize import colorize, display_colors, legend, load_labelled
+from jpseg.colorize import check_outputs, colorize, display_colors, legend, load_labelled
 from jpseg.errors import InputError
 
 
@@ -45,6 +45,21 @@ def command(mesh: Path | None, output: Path | None, labels_path: Path | None, pr
     jpseg colorize scene_labels.ply --preview unsure.png --confidence   # dark = low confidence
     jpseg colorize --legend
     """
+    if mesh is None:
+        if not show_legend:
+            raise click.UsageError("give a MESH (or --legend)")
+        if output is not None or preview is not None or labels_path is not None:
+            raise click.UsageError("-o/--output, --preview and --labels need a MESH")
+    elif output is None and preview is None:
+        raise click.UsageError(
+            "--legend prints the palette on its own (jpseg colorize --legend); with a MESH also give "
+            "-o/--output OUT.ply and/or --preview OUT.png"
+            if show_legend
+            else "give -o/--output OUT.ply and/or --preview OUT.png"
+        )
+    check_outputs(
+        {"input mesh": mesh, "--labels file": labels_path}, {"--output": output, "--preview": preview}
+    )
     if show_legend:
         table = Table(title="NYU40 palette")
         for col in ("id", "class", "rgb", ""):
@@ -53,11 +68,7 @@ def command(mesh: Path | None, output: Path | None, labels_path: Path | None, pr
             table.add_row(str(i), name, f"{r:3d} {g:3d} {b:3d}", f"[on rgb({r},{g},{b})]      [/]")
         stdout_console.print(table)
     if mesh is None:
-        if not show_legend:
-            raise click.UsageError("give a MESH (or --legend)")
         return
-    if output is None and preview is None:
-        raise click.UsageError("give -o/--output OUT.ply and/or --preview OUT.png")
     labelled = load_labelled(mesh, labels_path, required=output is not None)
     if output is not None:
         colorize(labelled, output)

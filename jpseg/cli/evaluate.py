@@ -43,8 +43,10 @@ def command(pred: Path | None, gt_dir: Path | None, split: str | None, data_root
 
     Counts exactly as ScanNet's evaluate_semantic_label.py; a class with no ground truth and no
     prediction gets IoU NaN and is left out of the mean (the official script stops there); a
-    prediction that is not a nyu40 id (0-40) counts as wrong, as there, with a warning. The
-    report goes beside PRED (reports/), never into it: PRED stays what the benchmark takes.
+    prediction that is not a nyu40 id (0-40) counts as wrong, as there, with a warning (ground
+    truth that is not one is ignored, as there, with a warning). The report goes beside PRED
+    (reports/), never into it: PRED stays what the benchmark takes; an --output-file inside PRED
+    or over a file being read is refused.
     """
     options = EvaluateOptions(pred=pred, gt=gt_dir, split=split, data_root=data_root, out=out_root,
                               output_file=output_file, partial=partial)  # fmt: skip

@@ -115,6 +115,18 @@ def _parse_header(head: bytes, path: Path) -> tuple[str, list[tuple[str, int, li
     return fmt, elements, nl + 1
 
 
+def vertex_count(path: str | Path) -> int:
+    """A mesh file's vertex count: from the header alone for a PLY, else by reading it."""
+    path = Path(path)
+    if path.suffix.lower() == ".ply":
+        with open(path, "rb") as fh:
+            _, elements, _ = _parse_header(fh.read(1 << 16), path)
+        counts = [count for name, count, _ in elements if name == "vertex"]
+        if counts:
+            return counts[0]
+    return read_mesh(path).num_vertices
+
+
 def _read_ply(path: Path) -> Mesh:
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)

@@ -193,18 +193,23 @@ class SceneRef:
         return axis_alignment(read_meta(p), p) if p else None
 
     def has_ground_truth(self) -> bool:
-        return bool((self.file(SEGS_SUFFIX) and self.file(AGGREGATION_SUFFIX)) or self.file(LABELS_SUFFIX))
+        return self.ground_truth_file() is not None
+
+    def ground_truth_file(self) -> Path | None:
+        """The file :meth:`ground_truth` reads: the segs of segs + aggregation (the benchmark's
+        path), else labels.ply; None when the scene has neither."""
+        segs = self.file(SEGS_SUFFIX)
+        return segs if segs and self.file(AGGREGATION_SUFFIX) else self.file(LABELS_SUFFIX)
 
     def ground_truth(self) -> np.ndarray:
         """Per-vertex nyu40 ids: aggregation + segs (the benchmark's path), else labels.ply."""
-        segs, agg = self.file(SEGS_SUFFIX), self.file(AGGREGATION_SUFFIX)
-        if segs and agg:
-            return ground_truth_from_aggregation(segs, agg)
-        labelled = self.file(LABELS_SUFFIX)
-        if labelled:
-            mesh = read_mesh(labelled)
+        source = self.ground_truth_file()
+        if source is not None and source.name.endswith(SEGS_SUFFIX):
+            return ground_truth_from_aggregation(source, self.file(AGGREGATION_SUFFIX))
+        if source is not None:
+            mesh = read_mesh(source)
             if mesh.labels is None:
-                raise InputError("labels.ply has no 'label' vertex property", labelled)
+                raise InputError("labels.ply has no 'label' vertex property", source)
             return mesh.labels
         raise InputError(f"scene {self.id} has no ground truth (no segs/aggregation, no labels.ply)",
                          self.folder or self.mesh_path)  # fmt: skip

@@ -62,7 +62,7 @@ def _labels(scene: SceneRef, mesh: Mesh) -> tuple[np.ndarray | None, str | None]
     """Per-vertex nyu40 ground truth and where it came from, or (None, None)."""
     if scene.has_ground_truth():
         labels = scene.ground_truth()
-        source = "aggregation" if scene.file(SEGS_SUFFIX) and scene.file(AGGREGATION_SUFFIX) else "labels.ply"
+        source = "aggregation" if scene.ground_truth_file().name.endswith(SEGS_SUFFIX) else "labels.ply"
     elif mesh.labels is not None:
         labels, source = mesh.labels, "mesh"
     else:
