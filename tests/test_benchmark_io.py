@@ -61,6 +61,19 @@ def test_outputs_get_the_usual_permissions(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]  # no temporary file left
 
 
+def test_an_output_path_that_cannot_be_a_file_is_named_not_its_temporary(tmp_path):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("kept")
+    for target, message in [(tmp_path / "adir", "is a folder, not a file"),
+                            (tmp_path / "afile" / "x.txt", "cannot make its folder: a file is in the way")]:  # fmt: skip
+        with pytest.raises(InputError, match=f"^{target}: {message}"):
+            write_labels(target, np.arange(3))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "afile"] and not any(
+        (tmp_path / "adir").iterdir()
+    )
+    assert (tmp_path / "afile").read_text() == "kept"
+
+
 def test_error_lines_are_found_by_the_byte_scans():
     for data, message in [(b"1\n2\n\n3\n", "line 3 is empty"), (b"\n1\n", "line 1 is empty"),
                           (b"1\r\n2\r\nx\r\n", "line 3 is not an integer"),

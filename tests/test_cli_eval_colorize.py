@@ -456,3 +456,17 @@ def test_colorize_legend_with_a_mesh_but_no_output_says_what_is_missing(mesh_and
     assert res.exit_code == 2 and res.stdout == "" and "need a MESH" in res.stderr
     res = run("colorize", mesh, "--labels", labels, "--legend", "-o", folder / "c.ply")
     assert res.exit_code == 0 and "shower curtain" in res.stdout and (folder / "c.ply").is_file()
+
+
+def test_running_out_of_memory_is_one_line_and_exit_1(tmp_path, monkeypatch):
+    import jpseg.cli.colorize as colorize_cli
+
+    def exhausted(*_args, **_kw):
+        raise MemoryError("Unable to allocate 224. GiB for an array with shape (16, 25000, 25000, 6)")
+
+    monkeypatch.setattr(colorize_cli, "load_labelled", exhausted)
+    res = run("colorize", tmp_path / "m.ply", "-o", tmp_path / "o.ply")
+    assert res.exit_code == 1 and res.stderr.count("\n") == 1
+    assert (
+        res.stderr.startswith("error: out of memory (Unable to allocate 224. GiB") and "smaller" in res.stderr
+    )

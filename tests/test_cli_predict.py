@@ -180,6 +180,16 @@ def test_an_id_that_is_no_plain_folder_name_is_a_one_line_usage_error(tmp_path, 
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["m.ply"]
 
 
+def test_up_and_scale_on_a_scene_folder_name_the_option_given(tmp_path, weights, scene_labels):
+    folder = write_scannet_scene(tmp_path, "scene0000_00", scene_labels)
+    for option, value in [("--scale", "0.5"), ("--up", "y")]:
+        res = run(folder, "--weights", weights, "--out", tmp_path / "out", option, value)
+        assert res.exit_code == 2 and res.stderr.count("\n") == 1
+        assert res.stderr.startswith(
+            f"Error: Invalid value for '{option}': --up and --scale convert bare meshes"
+        )
+
+
 @pytest.mark.parametrize("source", ["synthetic", "sfm"])
 def test_image_branch_renders_backprojects_and_reuses_views(tmp_path, full_weights, source):
     from pathlib import Path

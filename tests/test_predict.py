@@ -8,7 +8,14 @@ import torch
 
 from jpseg.points.data import box_points
 from jpseg.points.network import JointNet, preset
-from jpseg.points.window import WindowSettings, plan_chunks, sliding_window, window_corners, window_points
+from jpseg.points.window import (
+    WindowSettings,
+    plan_chunks,
+    sliding_window,
+    window_corners,
+    window_count,
+    window_points,
+)
 
 
 def test_window_corners_cover_the_padded_extent():
@@ -21,6 +28,9 @@ def test_window_corners_cover_the_padded_extent():
     assert np.allclose(ys, -0.5 + 0.45 * np.arange(3))
     tiny = window_corners(np.array([0.0, 0.0]), np.array([0.1, 0.1]), WindowSettings(padding=0.0))
     assert tiny.tolist() == [[0.0, 0.0]]
+    assert window_count(np.array([[0, 0, 0], [3, 1, 0]], np.float32), s) == 7 * 3  # counted as listed
+    # an absurd extent (a wrong --scale) is counted, not wrapped round to a small int64
+    assert window_count(np.array([[0, 0, 0], [4.5e30, 4.5e30, 0]], np.float32), s) > 10**60
 
 
 def test_window_points_equal_box_points_over_the_whole_scene():

@@ -384,7 +384,12 @@ def test_cli(tmp_path: Path) -> None:
     assert "other settings" in bad.output and "--force" in bad.output
     assert runner.invoke(cli, [*other, "--force", "-q"]).exit_code == 0
     bad = runner.invoke(cli, ["synth", str(tmp_path / "x"), "--train", "0.9", "--val", "0.3"])
-    assert bad.exit_code == 1 and "sum to 1" in bad.output and len(bad.output.strip().splitlines()) == 1
+    assert (
+        bad.exit_code == 2
+        and "Invalid value for '--train/--val/--test'" in bad.output
+        and "sum to 1" in bad.output
+    )
+    assert len(bad.output.strip().splitlines()) == 1
     (tmp_path / "file").write_text("x")
     bad = runner.invoke(cli, ["synth", str(tmp_path / "file"), "--scenes", "1"])
     assert bad.exit_code == 1 and "not a folder" in bad.output

@@ -196,7 +196,13 @@ def test_a_diverged_training_stops_and_keeps_its_checkpoint(room, tmp_path, monk
         tp.train_points(cfg, [room], [], tmp_path / "run")
     assert torch.load(tmp_path / "run" / "resume.pt", weights_only=True)["state"]["step"] == 2
     assert not (tmp_path / "run" / "last.safetensors").exists()
-    for option, value in [("--lr", "nan"), ("--lr", "inf"), ("--seed", "-1")]:  # refused before any work
+    for option, value in [
+        ("--lr", "nan"),
+        ("--lr", "inf"),
+        ("--seed", "-1"),
+        ("--device", "bogus"),
+        ("--val-split", "nonsense"),
+    ]:  # refused before any work: usage errors naming the option
         res = CliRunner().invoke(
             cli, ["train", "points", str(room.folder), option, value, "--run", str(tmp_path / "r")]
         )
@@ -205,6 +211,13 @@ def test_a_diverged_training_stops_and_keeps_its_checkpoint(room, tmp_path, monk
             and f"Invalid value for '{option}'" in res.output
             and not (tmp_path / "r").exists()
         )
+
+
+def test_the_default_train_split_without_a_data_root_names_the_data_root(tmp_path, monkeypatch):
+    monkeypatch.delenv("JPSEG_DATA_ROOT", raising=False)
+    res = CliRunner().invoke(cli, ["train", "points", "--run", str(tmp_path / "r")])
+    assert res.exit_code == 2 and res.stderr.count("\n") == 1
+    assert "Invalid value for '--data-root': the train split needs a data root" in res.stderr
 
 
 def test_bf16_autocast_training_step(room, tmp_path):

@@ -137,9 +137,12 @@ def size_option(_ctx: click.Context, _param: click.Parameter, value: str) -> lis
         w, h = (int(v) for v in value.lower().split("x"))
     except ValueError:
         raise click.BadParameter(f"{value!r} is not WIDTHxHEIGHT (e.g. 160x120)") from None
-    if w < 1 or h < 1:
-        raise click.BadParameter(f"{value!r}: width and height must be positive")
+    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
+        raise click.BadParameter(f"{value!r}: width and height must be 1 to {MAX_IMAGE_SIDE}")
     return [w, h]
+
+
+MAX_IMAGE_SIDE = 4096  # pixels; ScanNet's colour frames are 1296 x 968
 
 
 class Finite(click.FloatRange):

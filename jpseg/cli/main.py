@@ -75,6 +75,14 @@ class JpsegGroup(click.Group):
                 raise
             console.print(f"[red]error:[/red] {exc}", markup=True, highlight=False, soft_wrap=True)
             ctx.exit(EXIT_USER_ERROR)
+        except MemoryError as exc:  # a setting too large for this machine (a view size, a batch)
+            if (ctx.obj or {}).get("debug"):
+                raise
+            detail = f" ({exc})".replace("\n", " ") if str(exc) else ""
+            console.print(
+                f"[red]error:[/red] out of memory{detail}: try smaller sizes or batches", soft_wrap=True
+            )
+            ctx.exit(EXIT_USER_ERROR)
         except OSError as exc:  # permissions, full disk, a folder where a file was expected, ...
             if (ctx.obj or {}).get("debug"):
                 raise

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from jpseg.errors import InputError
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
@@ -21,8 +23,17 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     The temporary name keeps the target's suffix so that writers that pick a format by suffix work.
     """
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent)
+    if target.is_dir():
+        raise InputError("is a folder, not a file: cannot write a file there", target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
+        )
+    except (FileExistsError, NotADirectoryError):
+        raise InputError("cannot make its folder: a file is in the way", target) from None
+    except OSError as exc:  # the temporary file's name would say nothing to the user
+        raise InputError(f"cannot write there ({exc.strerror or exc})", target) from None
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual permissions

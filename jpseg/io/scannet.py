@@ -256,10 +256,10 @@ def data_root_from(option: str | Path | None) -> Path | None:
     return Path(value) if value else None
 
 
-def check_split(split: str) -> None:
-    """OptionError unless ``split`` is one of ScanNet's splits."""
+def check_split(split: str, option: str = "--split") -> None:
+    """OptionError (naming ``option``) unless ``split`` is one of ScanNet's splits."""
     if split not in SPLITS:
-        raise OptionError("--split", f"unknown split {split!r} (choose from {', '.join(SPLITS)})")
+        raise OptionError(option, f"unknown split {split!r} (choose from {', '.join(SPLITS)})")
 
 
 def read_split(split: str, data_root: Path | None = None) -> list[str]:
@@ -298,7 +298,8 @@ def split_scenes(split: str, data_root: Path | None, missing: list[str] | None =
     """All scenes of a split under a data root. With a ``missing`` list, scenes the data root lacks
     are appended to it instead of raising InputError."""
     if data_root is None:
-        raise InputError("--split needs a data root: pass --data-root or set JPSEG_DATA_ROOT")
+        raise OptionError("--data-root", f"the {split} split needs a data root: pass --data-root or set "
+                          "JPSEG_DATA_ROOT (or give scenes)")  # fmt: skip
     if not data_root.is_dir():
         raise InputError("data root is not a folder", data_root)
     scenes = []

@@ -87,15 +87,21 @@ def window_points(xyz: np.ndarray, s: WindowSettings) -> Iterator[tuple[int, np.
 
 def _grid(xy_min: np.ndarray, xy_max: np.ndarray, s: WindowSettings) -> tuple[np.ndarray, np.ndarray]:
     """The grid's lower-left corner and its window count along x and y."""
+    lo, counts = _grid_counts(xy_min, xy_max, s)
+    return lo, counts.astype(np.int64)
+
+
+def _grid_counts(xy_min: np.ndarray, xy_max: np.ndarray, s: WindowSettings) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_grid` with the counts as float64 (a huge extent's count does not wrap round)."""
     lo = np.asarray(xy_min, np.float64) - s.padding
     span = np.asarray(xy_max, np.float64) + s.padding - lo
-    return lo, np.maximum(1, np.ceil(np.maximum(span - s.window, 0.0) / s.stride - 1e-9).astype(np.int64) + 1)
+    return lo, np.maximum(1.0, np.ceil(np.maximum(span - s.window, 0.0) / s.stride - 1e-9) + 1)
 
 
 def window_count(xyz: np.ndarray, s: WindowSettings) -> int:
     """How many windows the grid over this scene's extent has (empty ones included), without
     building the grid."""
-    _, counts = _grid(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
+    _, counts = _grid_counts(xyz[:, :2].min(0), xyz[:, :2].max(0), s)
     return int(counts[0]) * int(counts[1])
 
 

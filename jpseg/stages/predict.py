@@ -214,9 +214,8 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
         if done is not None:
             reporter.info(f"{scene.id}: the finished prediction was {stamp.mismatch(done)}: predicting again")
     if scene.folder is not None and (options.up != "z" or options.scale != 1.0):
-        raise OptionError(
-            "--up", "--up and --scale convert bare meshes; a ScanNet scene folder is in metres, z up"
-        )
+        raise OptionError("--up" if options.up != "z" else "--scale",
+                          "--up and --scale convert bare meshes; a ScanNet scene folder is in metres, z up")  # fmt: skip
     if scene.folder is None and options.up == "z" and options.scale == 1.0:
         for w in orientation_warnings(mesh):
             reporter.warn(f"{scene.mesh_path}: {w}")
@@ -285,6 +284,7 @@ def _check_window_count(mesh: Mesh, options: PredictOptions, scene: SceneRef) ->
     count = window_count(mesh.vertices, options.windows)
     if count > options.max_windows:
         extent = mesh.vertices.max(0) - mesh.vertices.min(0)
-        raise InputError(f"the mesh is {extent[0]:.4g} x {extent[1]:.4g} units across and would need {count} "
+        shown = count if count < 10**9 else f"{float(count):.3g}"
+        raise InputError(f"the mesh is {extent[0]:.4g} x {extent[1]:.4g} units across and would need {shown} "
                          f"windows (more than --max-windows {options.max_windows}): if it is in millimetres or "
                          "centimetres, pass --scale 0.001 or --scale 0.01", scene.mesh_path)  # fmt: skip

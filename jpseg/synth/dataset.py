@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jpseg.errors import InputError
+from jpseg.errors import InputError, OptionError
 from jpseg.io.atomic import write_json, write_text
 from jpseg.progress import NULL, Reporter
 from jpseg.synth.rooms import ROOM_KINDS
@@ -58,8 +58,9 @@ def room_kind(seed: int, index: int) -> str:
 def split_assignment(n: int, seed: int, fractions: tuple[float, float, float]) -> dict[str, list[str]]:
     """Scene ids per split (train, val, test), sizes rounded from the fractions, sorted by id."""
     if any(f < 0 for f in fractions) or abs(sum(fractions) - 1.0) > 1e-6:
-        raise InputError(
-            f"split fractions must be non-negative and sum to 1, got {', '.join(map(str, fractions))}"
+        raise OptionError(
+            "--train/--val/--test",
+            f"the split fractions must be non-negative and sum to 1, got {', '.join(map(str, fractions))}",
         )
     n_val = int(round(fractions[1] * n))
     n_test = min(n - n_val, int(round(fractions[2] * n)))

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from jpseg.errors import InputError
+from jpseg.errors import InputError, OptionError
 from jpseg.io.atomic import atomic_path, write_json, write_text
 from jpseg.weights import save_weights
 
@@ -40,14 +40,14 @@ def choose_device(option: str | None = None) -> torch.device:
     try:
         device = torch.device(option)
     except RuntimeError:
-        raise InputError(f"--device {option!r}: use cpu, cuda, cuda:N or auto") from None
+        raise OptionError("--device", f"{option!r}: use cpu, cuda, cuda:N or auto") from None
     if device.type == "cuda":
         if not torch.cuda.is_available():
             raise InputError(f"--device {option}: no CUDA device is available")
         if device.index is not None and device.index >= torch.cuda.device_count():
             raise InputError(f"--device {option}: this machine has {torch.cuda.device_count()} CUDA devices")
     elif device.type != "cpu":
-        raise InputError(f"--device {option!r}: use cpu, cuda, cuda:N or auto")
+        raise OptionError("--device", f"{option!r}: use cpu, cuda, cuda:N or auto")
     return device
 
 
