@@ -470,3 +470,45 @@ def test_running_out_of_memory_is_one_line_and_exit_1(tmp_path, monkeypatch):
     assert (
         res.stderr.startswith("error: out of memory (Unable to allocate 224. GiB") and "smaller" in res.stderr
     )
+
+
+def test_sigterm_unwinds_like_ctrl_c_leaving_no_temporary_file(tmp_path, monkeypatch):
+    """A SIGTERM (main() installs the handler) mid-write exits 143 with one line, and the atomic
+    write's temporary file goes with it, as on Ctrl-C."""
+    import os
+    import signal
+
+    import jpseg.cli.colorize as colorize_cli
+    from jpseg.cli import main as main_module
+    from jpseg.io.atomic import atomic_path
+
+    def killed_mid_write(_mesh, out):
+        with atomic_path(out) as tmp:
+            tmp.write_bytes(b"half a file")
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    mesh = tmp_path / "in" / "m.ply"
+    write_labelled_ply(mesh, np.zeros((3, 3), np.float32), np.array([[0, 1, 2]]), np.array([1, 2, 3]))
+    monkeypatch.setattr(colorize_cli, "colorize", killed_mid_write)
+    previous = signal.signal(signal.SIGTERM, main_module._terminate)
+    try:
+        res = run("colorize", mesh, "-o", tmp_path / "out" / "o.ply")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert res.exit_code == 143 and res.stderr == "terminated; finished outputs are kept, rerun to resume\n"
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+def test_ctrl_c_that_a_library_turned_into_another_error_is_still_an_interrupt(tmp_path, monkeypatch):
+    """open3d's import, hit by Ctrl-C, raises ImportError from the KeyboardInterrupt: exit 130."""
+    import jpseg.cli.colorize as colorize_cli
+
+    def interrupted_import(*_args, **_kw):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise ImportError("initialization failed") from None
+
+    monkeypatch.setattr(colorize_cli, "load_labelled", interrupted_import)
+    res = run("colorize", tmp_path / "m.ply", "-o", tmp_path / "o.ply")
+    assert res.exit_code == 130 and res.stderr == "interrupted; finished outputs are kept, rerun to resume\n"

@@ -1,12 +1,14 @@
 """The ``jpseg`` click group and its error handling.
 
 Exit codes: 0 success; 1 user error (bad input, missing file, failed check); 2 usage error;
-3 internal error (a bug: please report it with ``--debug`` output); 130 interrupted.
+3 internal error (a bug: please report it with ``--debug`` output); 130 interrupted (Ctrl-C);
+143 terminated (SIGTERM). Both stops remove the unfinished output and keep the finished ones.
 """
 
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 
 import click
@@ -18,6 +20,15 @@ from jpseg.errors import JpsegError, OptionError
 EXIT_USER_ERROR = 1
 EXIT_INTERNAL_ERROR = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a job scheduler's stop, ``kill``), unwound as an interrupt is: temporary files go."""
+
+
+def _terminate(_signum: int, _frame: object) -> None:
+    raise Terminated
 
 
 #: Subcommand -> (module of jpseg.cli defining ``command``, one-line help). Modules are imported on
@@ -60,9 +71,8 @@ class JpsegGroup(click.Group):
             ctx.exit(exc.exit_code)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
-        except KeyboardInterrupt:
-            console.print("interrupted; finished outputs are kept, rerun to resume")
-            ctx.exit(EXIT_INTERRUPTED)
+        except KeyboardInterrupt as exc:
+            _stopped(ctx, exc)
         except OptionError as exc:  # a setting that cannot work: a usage error, naming the option
             if (ctx.obj or {}).get("debug"):
                 raise
@@ -90,6 +100,8 @@ class JpsegGroup(click.Group):
             console.print(f"[red]error:[/red] {where}{exc.strerror or exc}", soft_wrap=True)
             ctx.exit(EXIT_USER_ERROR)
         except Exception as exc:
+            if isinstance(exc.__context__, KeyboardInterrupt):  # e.g. Ctrl-C inside an import: ImportError
+                _stopped(ctx, exc.__context__)
             if (ctx.obj or {}).get("debug"):
                 raise
             msg = f"{type(exc).__name__}: {exc}".replace("\n", " ")
@@ -97,6 +109,12 @@ class JpsegGroup(click.Group):
                 f"[red]internal error:[/red] {msg} (rerun with --debug for the traceback)", soft_wrap=True
             )
             ctx.exit(EXIT_INTERNAL_ERROR)
+
+
+def _stopped(ctx: click.Context, exc: KeyboardInterrupt) -> None:
+    what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+    console.print(f"{what}; finished outputs are kept, rerun to resume")
+    ctx.exit(EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED)
 
 
 @click.group(
@@ -108,7 +126,8 @@ def cli(ctx: click.Context) -> None:
     """Semantic labelling of indoor 3D meshes (ScanNet's 20 classes).
 
     \b
-    Exit codes: 0 ok, 1 bad input or failed check, 2 usage error, 3 internal error, 130 interrupted.
+    Exit codes: 0 ok, 1 bad input or failed check, 2 usage error, 3 internal error, 130 interrupted,
+    143 terminated.
     Outputs go under --out, else $JPSEG_OUT, else ./jpseg-out; --split scenes come from
     --data-root, else $JPSEG_DATA_ROOT.
     """
@@ -117,4 +136,5 @@ def cli(ctx: click.Context) -> None:
 
 def main() -> None:
     """Console-script entry point."""
+    signal.signal(signal.SIGTERM, _terminate)
     sys.exit(cli.main(prog_name="jpseg", standalone_mode=True))
