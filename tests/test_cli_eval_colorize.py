@@ -488,7 +488,7 @@ def test_sigterm_unwinds_like_ctrl_c_leaving_no_temporary_file(tmp_path, monkeyp
             os.kill(os.getpid(), signal.SIGTERM)
 
     mesh = tmp_path / "in" / "m.ply"
-    write_labelled_ply(mesh, np.zeros((3, 3), np.float32), np.array([[0, 1, 2]]), np.array([1, 2, 3]))
+    write_labelled_ply(mesh, np.eye(3, dtype=np.float32), np.array([[0, 1, 2]]), np.array([1, 2, 3]))
     monkeypatch.setattr(colorize_cli, "colorize", killed_mid_write)
     previous = signal.signal(signal.SIGTERM, main_module._terminate)
     try:

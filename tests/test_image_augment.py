@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from jpseg.cli.main import cli
-from jpseg.image.data import Augment, ImageSet, photometric
+from jpseg.errors import InputError
+from jpseg.image.data import Augment, ImageSet, photometric, read_color
 from jpseg.train.image import ImageTrainConfig
 
 
@@ -55,3 +57,15 @@ def test_train_image_documents_the_option() -> None:
     assert result.exit_code == 0 and "--photometric" in result.output and "JPEG" in result.output
     bad = CliRunner().invoke(cli, ["train", "image", "--photometric", "-1"])
     assert bad.exit_code == 2 and "--photometric" in bad.output
+
+
+def test_a_jpeg_cut_short_is_refused_before_libjpeg_prints_anything(tmp_path, capfd):
+    rgb = np.random.default_rng(0).integers(0, 255, (24, 32, 3), dtype=np.uint8)
+    _, data = cv2.imencode(".jpg", rgb[..., ::-1])
+    whole, cut = tmp_path / "whole.jpg", tmp_path / "cut.jpg"
+    whole.write_bytes(data.tobytes())
+    cut.write_bytes(data.tobytes()[: len(data) // 2])
+    np.testing.assert_array_equal(read_color(whole), cv2.cvtColor(cv2.imread(str(whole)), cv2.COLOR_BGR2RGB))
+    with pytest.raises(InputError, match=f"^{cut}: truncated JPEG"):
+        read_color(cut)
+    assert capfd.readouterr().err == ""  # libjpeg's 'Premature end of JPEG file' never ran

@@ -111,10 +111,13 @@ def bad_inputs(tmp_path):
     bad_f[0, 0] = 99
     write_with_plyfile(tmp_path / "range.ply", v, bad_f, c, text=False)
     (tmp_path / "garbage.ply").write_bytes(b"not a ply at all\n")
+    write_with_plyfile(
+        tmp_path / "point.ply", np.full_like(v, 0.5), f, c, text=False
+    )  # every vertex at one spot
     return {
         "empty.ply": "empty", "truncated.ply": "truncated", "novertex.ply": "no vertex element",
         "zero.ply": "no vertices", "nan.ply": "1 of 16 vertices have NaN", "range.ply": "out of range", "garbage.ply": "not a PLY",
-        "missing.ply": "no such file",
+        "missing.ply": "no such file", "point.ply": "all 16 vertices are at one point",
     }  # fmt: skip
 
 

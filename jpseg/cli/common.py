@@ -253,4 +253,6 @@ def for_each_scene(scenes: list, work: Callable[[Any], dict[str, Any]], rep: Rep
 
 def raise_failed(failed: list[str], total: int) -> None:
     if failed:
-        raise InputError(f"{len(failed)} of {total} scenes failed: {', '.join(failed)}")
+        raise InputError(
+            f"{len(failed)} of {total} scenes failed ({', '.join(failed)}): their warnings above say why"
+        )

@@ -25,8 +25,15 @@ from jpseg.progress import NULL, Reporter
 
 
 def read_color(path: Path) -> np.ndarray:
-    """An RGB uint8 image (H, W, 3); InputError if it cannot be decoded."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    """An RGB uint8 image (H, W, 3); InputError if it cannot be decoded or is a JPEG cut short
+    (found before decoding: libjpeg would print its own warning and return a partly grey image)."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read colour image ({exc.strerror})", path) from None
+    if data[:2] == b"\xff\xd8" and not data.rstrip(b"\x00").endswith(b"\xff\xd9"):
+        raise InputError("truncated JPEG (no end-of-image marker)", path)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise InputError("cannot read colour image", path)
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)

@@ -81,6 +81,8 @@ def _validate(mesh: Mesh, path: Path) -> None:
         lo, hi = int(mesh.faces.min()), int(mesh.faces.max())
         if lo < 0 or hi >= n:
             raise InputError(f"face vertex index {hi if hi >= n else lo} out of range for {n} vertices", path)
+        if (mesh.vertices.min(0) == mesh.vertices.max(0)).all():
+            raise InputError(f"all {n} vertices are at one point: a mesh without extent", path)
 
 
 # ---------------------------------------------------------------------------------------------- PLY
