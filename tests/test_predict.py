@@ -93,6 +93,32 @@ def test_sliding_window_covers_every_vertex_with_the_lite_network():
     assert np.allclose(again.scores, result.scores, atol=1e-5)  # same seed, any batch size
 
 
+def test_every_window_draws_its_scene_sample_from_a_pool_as_in_training(monkeypatch):
+    """Training gives each window a scene sample of its own; inference encodes SCENE_POOL samples
+    once and hands each window one of them (not one sample shared by every window)."""
+    from jpseg.points import window
+
+    cfg = preset("lite", ablation="global", num_points=128, scene_points=256)
+    net = JointNet(cfg)
+    xyz = np.random.default_rng(0).uniform([0, 0, 0], [3.0, 3.0, 2.0], (2000, 3)).astype(np.float32)
+    folded = net.folded()
+    monkeypatch.setattr(JointNet, "folded", lambda self: folded)
+    encoded, used = [], []
+    encode, forward = folded.encode_scene, folded.forward_window
+    monkeypatch.setattr(folded, "encode_scene", lambda x, f: encoded.append(len(x)) or encode(x, f))
+    monkeypatch.setattr(
+        folded, "forward_window", lambda x, f, scene: used.append(scene.levels[0][0]) or forward(x, f, scene)
+    )
+    result = sliding_window(
+        net, xyz, np.zeros((2000, 3), np.float32), WindowSettings(stride=0.75, batch_size=4)
+    )
+    assert sum(encoded) == window.SCENE_POOL and max(encoded) <= 4  # the pool, a batch at a time
+    samples = torch.cat(used)  # level-0 scene xyz of every window
+    assert len(samples) == result.stats["network_inputs"] == 25  # a 5 x 5 grid of windows
+    distinct = {tuple(s.flatten()[:6].tolist()) for s in samples}
+    assert len(distinct) > len(samples) // 2  # windows see many samples, not one
+
+
 def test_bf16_windows_are_close_to_float32():
     torch.manual_seed(0)
     cfg = preset("lite", num_points=512, scene_points=1024, image_feature_dim=4)

@@ -53,6 +53,16 @@ class SceneEncoding:
         if b not in (1, batch):
             raise ValueError(f"scene encoding of batch {b} for {batch} windows")
 
+    def take(self, index: torch.Tensor) -> SceneEncoding:
+        """The encodings of scene samples ``index`` (one per window of a batch)."""
+        return SceneEncoding([(xyz[index], feats[index]) for xyz, feats in self.levels])
+
+    @staticmethod
+    def cat(parts: list[SceneEncoding]) -> SceneEncoding:
+        """Encodings of several batches of scene samples as one."""
+        return SceneEncoding([(torch.cat([p.levels[i][0] for p in parts]), torch.cat([p.levels[i][1] for p in parts]))
+                              for i in range(len(parts[0].levels))])  # fmt: skip
+
 
 Index = tuple[torch.Tensor, torch.Tensor]
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -41,7 +41,7 @@ from jpseg.classes import NUM_CLASSES
 from jpseg.geometry import fill_uncovered
 from jpseg.points import ops
 from jpseg.points.data import box_points
-from jpseg.points.network import JointNet
+from jpseg.points.network import JointNet, SceneEncoding
 from jpseg.points.settings import COVER_MODES, WindowSettings
 from jpseg.progress import NULL, Reporter
 
@@ -154,6 +154,24 @@ class WindowScores:
         return fill_uncovered(xyz, best.astype(np.float32), self.votes > 0)
 
 
+#: Scene samples encoded per pass; each window draws one of them. Training gives every window a
+#: sample of its own; one sample shared by all windows made every vote of a vertex carry the same
+#: sampling noise, while a pool this size costs about one encoding per eight windows.
+SCENE_POOL = 32
+
+
+def _scene_pool(net: JointNet, xyz: torch.Tensor, feats: torch.Tensor, rng: np.random.Generator, batch: int,
+                device: torch.device | str, autocast: Callable) -> SceneEncoding:  # fmt: skip
+    """:data:`SCENE_POOL` scene samples of ``net.config.scene_points`` points, encoded ``batch`` at a time."""
+    parts = []
+    for start in range(0, SCENE_POOL, batch):
+        size = (min(batch, SCENE_POOL - start), net.config.scene_points)
+        pick = torch.from_numpy(rng.integers(len(xyz), size=size))
+        with autocast():
+            parts.append(net.encode_scene(xyz[pick].to(device), feats[pick].to(device)))
+    return SceneEncoding.cat(parts)
+
+
 @torch.inference_mode()
 def sliding_window(
     net: JointNet, xyz: np.ndarray, features: np.ndarray, settings: WindowSettings = WindowSettings(),
@@ -178,15 +196,20 @@ def sliding_window(
     with reporter.task("point network", total=len(chunks) * samples) as advance:
         for _ in range(samples):
             t = time.perf_counter()
-            scene = None
-            if cfg.use_scene:
-                pick = torch.from_numpy(rng.integers(n, size=cfg.scene_points))
-                with autocast():
-                    scene = net.encode_scene(xyz_t[pick][None].to(device), feat_t[pick][None].to(device))
+            pool = (
+                _scene_pool(net, xyz_t, feat_t, rng, settings.batch_size, device, autocast)
+                if cfg.use_scene
+                else None
+            )
             scene_s += time.perf_counter() - t
             for b in range(0, len(chunks), settings.batch_size):
                 batch = chunks[b : b + settings.batch_size]
                 idx = torch.from_numpy(np.stack([c.points for c in batch]))
+                scene = (
+                    None
+                    if pool is None
+                    else pool.take(torch.from_numpy(rng.integers(SCENE_POOL, size=len(batch))))
+                )
                 with autocast():
                     logits = net.forward_window(xyz_t[idx].to(device), feat_t[idx].to(device), scene)
                 probs = torch.softmax(logits.float(), dim=-1).cpu()

@@ -40,7 +40,7 @@ from jpseg.stages.common import StageResult, claim_scene
 from jpseg.stages.options import PredictOptions
 from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights
 
-FORMAT_VERSION = 2  # 2: the prediction JSON holds its stamp; labelled PLY in the input's frame
+FORMAT_VERSION = 3  # 2: the prediction JSON holds its stamp; labelled PLY in the input's frame; 3: a scene sample per window
 #: A vertex whose winning class has less than this mean probability counts as low-confidence.
 LOW_CONFIDENCE = 0.5
 #: Views predict renders for point weights that record no pipeline (the bundled weights' setting).
