@@ -180,6 +180,12 @@ def test_an_id_that_is_no_plain_folder_name_is_a_one_line_usage_error(tmp_path, 
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["m.ply"]
 
 
+def test_a_split_with_no_scenes_is_an_error_for_a_command_that_was_asked_for_it(tmp_path, weights):
+    (tmp_path / "scannetv2_val.txt").write_text("")  # jpseg synth writes such a file for a small set
+    res = run("--data-root", tmp_path, "--split", "val", "--weights", weights, "--out", tmp_path / "out")
+    assert res.exit_code == 1 and res.stderr == f"error: {tmp_path}: the val split lists no scenes\n"
+
+
 def test_up_and_scale_on_a_scene_folder_name_the_option_given(tmp_path, weights, scene_labels):
     folder = write_scannet_scene(tmp_path, "scene0000_00", scene_labels)
     for option, value in [("--scale", "0.5"), ("--up", "y")]:

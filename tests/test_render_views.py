@@ -97,6 +97,10 @@ def test_sfm_poses_every_nth_frame_skipping_invalid(tmp_path):
     folder = _pose_folder(tmp_path / "b", list(range(100)), invalid={40, 41, 77})
     sfm = sfm_poses(scene_from_path(folder), frame_skip=20)
     assert sfm.frames == [0, 20, 60, 80] and sfm.scheduled == 5 and sfm.invalid == 1
+    for pose in (folder / "pose").iterdir():  # poses printed with 3 decimals stay valid
+        matrix = np.array([[float(x) for x in line.split()] for line in pose.read_text().splitlines()])
+        pose.write_text("\n".join(" ".join(f"{x:.3f}" for x in row) for row in matrix))
+    assert sfm_poses(scene_from_path(folder), frame_skip=20).frames == [0, 20, 60, 80]
     assert sfm.total_frames == 100 and sfm.poses.shape == (4, 4, 4)
     np.testing.assert_allclose(sfm.poses[1][:3, 3], [0.2, 0, 1.0], atol=1e-6)
 

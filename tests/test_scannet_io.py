@@ -84,16 +84,18 @@ def test_splits_and_data_roots(tmp_path, scene_labels):
 
 
 def test_split_files_name_only_plain_scene_ids(tmp_path, scene_labels):
-    """A split file's lines name folders under the data root: a path out of it, an empty file or
-    bytes that are not text are refused, naming the file."""
+    """A split file's lines name folders under the data root: a path out of it or bytes that are
+    not text are refused, naming the file."""
     write_scannet_scene(tmp_path / "scans", "scene1000_00", scene_labels)
     split = tmp_path / "scannetv2_train.txt"
     for data, message in [(b"scene1000_00\n../../elsewhere/scene1001_00\n", "scene 2: scene id '../../elsewhere"),
-                          (b"\n \n", "the split file lists no scenes"), (b"scene1000_00\n\xff\n", "byte 13 is not UTF-8"),
+                          (b"scene1000_00\n\xff\n", "byte 13 is not UTF-8"),
                           (b"predictions\n", "the name of jpseg's own predictions/ folder")]:  # fmt: skip
         split.write_bytes(data)
         with pytest.raises(InputError, match=f"^{split}: .*{re.escape(message)}"):
             split_scenes("train", tmp_path)
+    split.write_bytes(b"\n \n")  # what jpseg synth writes for a split that gets no scene: no scenes, no error
+    assert split_scenes("train", tmp_path) == []
     for name, hint in [("predictions.ply", "name it with --id NAME"), ("reports", "rename the folder")]:
         path = tmp_path / name
         write_ply(path, {"x": np.zeros(3, np.float32), "y": np.ones(3, np.float32), "z": np.arange(3, dtype=np.float32)},

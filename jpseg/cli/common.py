@@ -137,8 +137,10 @@ def size_option(_ctx: click.Context, _param: click.Parameter, value: str) -> lis
         w, h = (int(v) for v in value.lower().split("x"))
     except ValueError:
         raise click.BadParameter(f"{value!r} is not WIDTHxHEIGHT (e.g. 160x120)") from None
-    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
-        raise click.BadParameter(f"{value!r}: width and height must be 1 to {MAX_IMAGE_SIDE}")
+    if w < 1 or h < 1:
+        raise click.BadParameter(f"{value!r}: width and height must be positive")
+    if max(w, h) > MAX_IMAGE_SIDE:
+        raise click.BadParameter(f"{value!r}: width and height must be at most {MAX_IMAGE_SIDE}")
     return [w, h]
 
 
@@ -220,6 +222,8 @@ def select_scenes(paths: tuple[str, ...], data_root: Path | None, split: str | N
     if scene_id is not None and (len(paths) != 1 or split is not None):
         raise click.UsageError("--id names one scene: give exactly one PATH and no --split")
     scenes = resolve_scenes(paths, data_root_from(data_root), split)
+    if not scenes:  # (an empty split file: jpseg synth writes them for small sets)
+        raise InputError(f"the {split} split lists no scenes", data_root_from(data_root))
     if scene_id is not None:
         if scenes[0].folder is not None:
             raise click.UsageError("--id names a bare mesh; a scene folder's id is its folder name")

@@ -8,6 +8,7 @@ Exit codes: 0 success; 1 user error (bad input, missing file, failed check); 2 u
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 
@@ -137,4 +138,11 @@ def cli(ctx: click.Context) -> None:
 def main() -> None:
     """Console-script entry point."""
     signal.signal(signal.SIGTERM, _terminate)
-    sys.exit(cli.main(prog_name="jpseg", standalone_mode=True))
+    try:
+        cli.main(prog_name="jpseg", standalone_mode=True)
+    except SystemExit as stop:
+        if stop.code in (EXIT_INTERRUPTED, EXIT_TERMINATED):  # a library stopped half-way through its
+            sys.stdout.flush()  # import (open3d) can replace the code with its own at exit: skip that
+            sys.stderr.flush()
+            os._exit(stop.code)
+        raise

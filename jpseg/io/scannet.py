@@ -109,12 +109,12 @@ def read_exported_poses(pose_dir: str | Path) -> list[tuple[int, np.ndarray]]:
 def pose_is_valid(pose: np.ndarray) -> bool:
     """A camera-to-world pose is usable when every entry is finite (ScanNet marks lost tracking -inf)
     and it is a rigid motion: last row (0, 0, 0, 1), a rotation (orthonormal, determinant +1), to
-    1e-3 (exported poses print 6 decimals); an all-zero or scaled matrix is not one."""
+    1e-2 (exported poses print 6 decimals, some tools 3); an all-zero or scaled matrix is not one."""
     pose = np.asarray(pose, dtype=np.float64)
     if pose.shape != (4, 4) or not np.isfinite(pose).all():
         return False
     rot = pose[:3, :3]
-    rigid = np.allclose(pose[3], [0, 0, 0, 1], atol=1e-3) and np.allclose(rot.T @ rot, np.eye(3), atol=1e-3)
+    rigid = np.allclose(pose[3], [0, 0, 0, 1], atol=1e-2) and np.allclose(rot.T @ rot, np.eye(3), atol=1e-2)
     return bool(rigid and np.linalg.det(rot) > 0)
 
 
@@ -273,8 +273,6 @@ def read_split(split: str, data_root: Path | None = None) -> list[str]:
         ids = _split_ids(own.read_text("utf-8"))
     except UnicodeDecodeError as exc:
         raise InputError(f"not a text file of scene ids (byte {exc.start} is not UTF-8)", own) from None
-    if not ids:
-        raise InputError("the split file lists no scenes", own)
     for line, sid in enumerate(ids, 1):
         if problem := scene_id_problem(sid):
             raise InputError(f"scene {line}: {problem}", own)
