@@ -114,10 +114,14 @@ def bad_inputs(tmp_path):
     write_with_plyfile(
         tmp_path / "point.ply", np.full_like(v, 0.5), f, c, text=False
     )  # every vertex at one spot
+    (tmp_path / "relative.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n"
+    )  # trimesh misreads these
     return {
         "empty.ply": "empty", "truncated.ply": "truncated", "novertex.ply": "no vertex element",
         "zero.ply": "no vertices", "nan.ply": "1 of 16 vertices have NaN", "range.ply": "out of range", "garbage.ply": "not a PLY",
         "missing.ply": "no such file", "point.ply": "all 16 vertices are at one point",
+        "relative.obj": "faces use relative",
     }  # fmt: skip
 
 

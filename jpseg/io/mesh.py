@@ -6,6 +6,7 @@ plyfile for everything else (ASCII, big-endian, polygons); OBJ/OFF/STL/GLB go th
 
 from __future__ import annotations
 
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -236,9 +237,16 @@ def _mesh_from_vertex_records(vertex: np.ndarray, faces: np.ndarray | None, path
 # ------------------------------------------------------------------------------------------ trimesh
 
 
+#: An OBJ face line with a relative (negative) vertex index, which trimesh's reader misreads.
+_OBJ_RELATIVE_FACE = re.compile(rb"(?m)^f[ \t][^\n]*?(?:^|[ \t])-[0-9]")
+
+
 def _read_trimesh(path: Path) -> Mesh:
     import trimesh
 
+    if path.suffix.lower() == ".obj" and _OBJ_RELATIVE_FACE.search(path.read_bytes()):
+        raise InputError("faces use relative (negative) vertex indices, which jpseg's OBJ reader does not "
+                         "take: convert the mesh to PLY (e.g. in MeshLab) first", path)  # fmt: skip
     try:
         geom = trimesh.load(str(path), process=False, force="mesh")
     except Exception as exc:
