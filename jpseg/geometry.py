@@ -45,13 +45,28 @@ def orientation_warnings(mesh: Mesh) -> list[str]:
 def _floor_area(mesh: Mesh, axis: int, band: float = 0.1) -> float:
     """Area of faces lying within ``band`` of the mesh's minimum along ``axis`` with normals along it:
     the floor, when ``axis`` points up."""
-    v = mesh.vertices.astype(np.float64)
-    tri = v[mesh.faces]
+    return float(np.abs(_floor_normals(mesh.vertices, mesh.faces, axis, band)).sum() / 2)
+
+
+def _floor_normals(vertices: np.ndarray, faces: np.ndarray, axis: int, band: float) -> np.ndarray:
+    """The ``axis`` component of the cross products (twice the area, signed by the winding) of the
+    faces lying within ``band`` of the minimum along ``axis`` with normals along it."""
+    v = np.asarray(vertices, np.float64)
+    tri = v[faces]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = np.linalg.norm(cross, axis=1)
-    along = np.abs(cross[:, axis]) > 0.9 * np.maximum(area, 1e-20)
+    along = np.abs(cross[:, axis]) > 0.9 * np.maximum(np.linalg.norm(cross, axis=1), 1e-20)
     low = tri[:, :, axis].max(axis=1) < v[:, axis].min() + band
-    return float(area[along & low].sum() / 2)
+    return cross[along & low, axis]
+
+
+def floor_faces_down(vertices: np.ndarray, faces: np.ndarray, band: float = 0.1) -> bool:
+    """Whether a room mesh (metres, z up) is wound inside out: most of its floor's area faces down.
+    ScanNet's meshes face into the room; the renderer culls back faces and the normals follow the
+    winding, so such a mesh would be seen by no view and have its normals reversed."""
+    if not len(faces):
+        return False
+    z = _floor_normals(vertices, faces, 2, band)
+    return bool(-z[z < 0].sum() > 2 * z[z > 0].sum())
 
 
 def fill_uncovered(xyz: np.ndarray, labels: np.ndarray, covered: np.ndarray) -> np.ndarray:

@@ -100,6 +100,35 @@ def test_y_up_mesh_warns_and_converts(tmp_path, weights):
     )
 
 
+def test_a_mesh_wound_inside_out_is_flipped_and_labelled_as_the_right_one(tmp_path, weights):
+    """Normals follow the winding and the renderer culls back faces: a bare mesh whose floor faces
+    down is flipped (with a warning) and gets the labels of the same mesh wound into the room."""
+    right, wrong = tmp_path / "right" / "m.ply", tmp_path / "wrong" / "m.ply"
+    right.parent.mkdir()
+    wrong.parent.mkdir()
+    room_mesh(right)
+    mesh = read_mesh(right)
+    write_ply(wrong, {"x": mesh.vertices[:, 0], "y": mesh.vertices[:, 1], "z": mesh.vertices[:, 2]},
+              mesh.faces[:, ::-1].copy())  # fmt: skip
+    res = run(right, "--out", tmp_path / "a", "--weights", weights)
+    assert (
+        res.exit_code == 0
+        and "flipped" not in res.stderr
+        and not (tmp_path / "a" / "m" / "m_upz_scale1_flipped.ply").exists()
+    )
+    res = run(wrong, "--out", tmp_path / "b", "--weights", weights)
+    assert (
+        res.exit_code == 0
+        and f"{wrong}: its floor faces down (faces wound inside out): flipped" in res.stderr
+    )
+    flipped = read_mesh(tmp_path / "b" / "m" / "m_upz_scale1_flipped.ply")
+    np.testing.assert_array_equal(flipped.faces, mesh.faces)
+    labels = [read_labels(tmp_path / out / "predictions" / "m.txt", mesh.num_vertices) for out in "ab"]
+    np.testing.assert_array_equal(labels[0], labels[1])
+    written = read_mesh(tmp_path / "b" / "predictions" / "m_labels.ply")
+    np.testing.assert_array_equal(written.faces, mesh.faces[:, ::-1])  # the output keeps the input's faces
+
+
 def test_interrupted_run_resumes_with_continue(tmp_path, weights, scene_labels, monkeypatch):
     root = tmp_path / "data"
     for i in range(3):

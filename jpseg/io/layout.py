@@ -54,8 +54,8 @@ def scene_claim_file(root: Path, scene_id: str) -> Path:
     return scene_dir(root, scene_id) / "scene.json"
 
 
-def converted_mesh(root: Path, scene_id: str, up: str, scale: float) -> Path:
-    return scene_dir(root, scene_id) / f"{scene_id}_up{up}_scale{scale:g}.ply"
+def converted_mesh(root: Path, scene_id: str, up: str, scale: float, flipped: bool = False) -> Path:
+    return scene_dir(root, scene_id) / f"{scene_id}_up{up}_scale{scale:g}{'_flipped' if flipped else ''}.ply"
 
 
 def views_dir(root: Path, scene_id: str, source: str) -> Path:

@@ -23,7 +23,7 @@ import torch
 
 from jpseg.classes import index_to_nyu40
 from jpseg.errors import InputError, OptionError
-from jpseg.geometry import orientation_warnings, to_metres_z_up, vertex_normals
+from jpseg.geometry import floor_faces_down, orientation_warnings, to_metres_z_up, vertex_normals
 from jpseg.io.atomic import write_npy
 from jpseg.io.benchmark import write_prediction
 from jpseg.io.layout import PredictionFiles, converted_mesh, features_dir, predictions_dir
@@ -143,22 +143,33 @@ def _image_weights(
     return path
 
 
-def _converted(scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path) -> SceneRef:
-    """The scene with its mesh brought to metres, z up, under the scene's output folder (vertex
-    order unchanged). Its header names the source's content hash, up axis and scale, so it is
-    rewritten only when one of them changes (the later stages' stamps name this file)."""
-    if options.up == "z" and options.scale == 1.0:
+def _converted(
+    scene: SceneRef, mesh: Mesh, options: PredictOptions, root: Path, reporter: Reporter
+) -> SceneRef:
+    """The scene with its mesh brought to metres, z up, and wound to face into the room
+    (:func:`floor_faces_down`), under the scene's output folder (vertex order unchanged). Its
+    header names the source's content hash, up axis, scale and flip, so it is rewritten only when
+    one of them changes (the later stages' stamps name this file)."""
+    if scene.folder is not None:  # a ScanNet scene: metres, z up, wound as the renderer expects
         return scene
-    path = converted_mesh(root, scene.id, options.up, options.scale)
+    v = to_metres_z_up(mesh.vertices, options.up, options.scale)
+    flip = floor_faces_down(v, mesh.faces)
+    if flip:
+        reporter.warn(f"{scene.mesh_path}: its floor faces down (faces wound inside out): flipped for "
+                      "rendering and normals")  # fmt: skip
+    if options.up == "z" and options.scale == 1.0 and not flip:
+        return scene
+    path = converted_mesh(root, scene.id, options.up, options.scale, flip)
     comment = (
         f"converted by jpseg from sha256 {sha256(scene.mesh_path)}: up {options.up}, scale {options.scale!r}"
+        + (", faces flipped" if flip else "")
     )
     if not (path.is_file() and f"comment {comment}\n".encode() in _ply_header(path)):
-        v = to_metres_z_up(mesh.vertices, options.up, options.scale).astype(np.float32)
+        v = v.astype(np.float32)
         fields_ = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
         if mesh.colors is not None:
             fields_.update(red=mesh.colors[:, 0], green=mesh.colors[:, 1], blue=mesh.colors[:, 2])
-        write_ply(path, fields_, mesh.faces, comments=(comment,))
+        write_ply(path, fields_, mesh.faces[:, ::-1].copy() if flip else mesh.faces, comments=(comment,))
     return SceneRef(scene.id, path, None)
 
 
@@ -219,7 +230,7 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
     if scene.folder is None and options.up == "z" and options.scale == 1.0:
         for w in orientation_warnings(mesh):
             reporter.warn(f"{scene.mesh_path}: {w}")
-    work = _converted(scene, mesh, options, root)
+    work = _converted(scene, mesh, options, root, reporter)
     work_mesh = mesh if work is scene else work.read_mesh()
     _check_window_count(work_mesh, options, scene)
     cfg = net.config
