@@ -51,7 +51,8 @@ FROM_WEIGHTS = "[default: what the point weights record]"
 @field_option(W, "stride", "--stride", type=float, help="Window stride in x and y (m).")
 @field_option(W, "padding", "--padding", type=float,
               help="Padding of the scene extent (m; the paper's, the authors' code used 0.75).")  # fmt: skip
-@field_option(W, "scene_samples", "--scene-samples", type=int, help="Scene samples, each voting.")
+@field_option(W, "scene_samples", "--scene-samples", type=int,
+              help="Passes over every window, each voting, each window with a fresh scene sample.")  # fmt: skip
 @field_option(W, "cover", "--cover", type=click.Choice(COVER_MODES),
               help="interpolate: one network input per window, the other core vertices by 3-NN; "
               "chunks: every vertex through the network.")  # fmt: skip
