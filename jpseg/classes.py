@@ -24,6 +24,7 @@ IGNORE_INDEX = 255
 #: The evaluator's bucket for predictions outside the 20 ids.
 UNKNOWN_ID = 40
 
+
 #: NYU40 class names by id (index 0 = unannotated).
 NYU40_NAMES: tuple[str, ...] = (
     "unannotated", "wall", "floor", "cabinet", "bed", "chair", "sofa", "table", "door", "window",
@@ -77,6 +78,11 @@ def index_to_nyu40(indices: np.ndarray) -> np.ndarray:
 def is_valid_id(ids: np.ndarray) -> np.ndarray:
     """Boolean mask: which nyu40 ids are one of the 20 benchmark classes."""
     return nyu40_to_index(ids) != IGNORE_INDEX
+
+
+def not_nyu40(ids: np.ndarray) -> np.ndarray:
+    """Which of integer ``ids`` are no nyu40 id (outside 0..40), as a bool mask."""
+    return np.asarray(ids, np.int64).view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round)
 
 
 def palette_colors(ids: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jpseg.classes import NYU40_NAMES, PALETTE, UNKNOWN_ID, VALID_CLASS_IDS, palette_colors
+from jpseg.classes import NYU40_NAMES, PALETTE, VALID_CLASS_IDS, not_nyu40, palette_colors
 from jpseg.errors import InputError, OptionError
 from jpseg.io.atomic import same_file
 from jpseg.io.benchmark import read_labels
@@ -38,7 +38,7 @@ def load_labelled(
 
 def _first_foreign(labels: np.ndarray) -> int | None:
     """The index of the first label outside nyu40's 0..40, None if none."""
-    outside = (labels < 0) | (labels > UNKNOWN_ID)
+    outside = not_nyu40(labels)
     return int(outside.argmax()) if outside.any() else None
 
 

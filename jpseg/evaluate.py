@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from jpseg.classes import CLASS_NAMES, UNKNOWN_ID, VALID_CLASS_IDS, is_valid_id
+from jpseg.classes import CLASS_NAMES, UNKNOWN_ID, VALID_CLASS_IDS, is_valid_id, not_nyu40
 from jpseg.errors import InputError
 from jpseg.io.benchmark import read_labels
 from jpseg.io.mesh import read_mesh
@@ -245,7 +245,7 @@ class GroundTruth:
 
 def _foreign(path: Path | str, ids: np.ndarray) -> tuple[Path | str, int, int, int] | None:
     """(file, how many, of how many, the first) of the ids outside nyu40's 0..40, None if none."""
-    outside = np.asarray(ids, np.int64).view(np.uint64) > UNKNOWN_ID  # (negative ids wrap round)
+    outside = not_nyu40(ids)
     if not outside.any():
         return None
     return path, int(np.count_nonzero(outside)), int(ids.size), int(ids[outside.argmax()])
