@@ -25,7 +25,7 @@ from rich.progress import (
 
 from jpseg.errors import InputError
 from jpseg.io.layout import scene_id_problem
-from jpseg.io.scannet import data_root_from, resolve_scenes
+from jpseg.io.scannet import check_split, data_root_from, resolve_scenes
 from jpseg.progress import NULL, Reporter
 
 
@@ -111,6 +111,12 @@ data_root_option = click.option(
 )
 
 
+def _val_split(_ctx: click.Context, _param: click.Parameter, value: str | None) -> str | None:
+    if value is not None:
+        check_split(value, "--val-split")
+    return value
+
+
 def training_scenes(val_split_help: str) -> Callable[[Callable], Callable]:
     """SCENES, ``--split``, ``--val``, ``--val-split`` and ``--data-root`` of the training commands."""
     options = [
@@ -119,7 +125,7 @@ def training_scenes(val_split_help: str) -> Callable[[Callable], Callable]:
         click.option(
             "--val", "val_paths", multiple=True, help="A validation scene (folder or mesh); repeatable."
         ),
-        click.option("--val-split", help=val_split_help),
+        click.option("--val-split", help=val_split_help, callback=_val_split),
         data_root_option,
     ]
 

@@ -21,7 +21,7 @@ from jpseg.cli.common import (
 )
 from jpseg.image.config import ENCODERS, NetworkConfig
 from jpseg.io.layout import POSE_SOURCES, output_root
-from jpseg.io.scannet import check_split, data_root_from, resolve_scenes
+from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.train.config import DEFAULT_LR, OPTIMIZERS, ImageTrainConfig
 
 C = ImageTrainConfig
@@ -98,8 +98,6 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
 
     if threads:
         torch.set_num_threads(threads)
-    if val_split is not None:
-        check_split(val_split, "--val-split")
     root = data_root_from(data_root)
     train_refs = resolve_scenes(scenes, root, split or (None if scenes else "train"))
     val_refs = resolve_scenes(val_paths, root, val_split or (None if val_paths or scenes else "val"))

@@ -19,7 +19,7 @@ from jpseg.cli.common import (
     training_scenes,
 )
 from jpseg.io.layout import POSE_SOURCES, output_root
-from jpseg.io.scannet import check_split, data_root_from, resolve_scenes
+from jpseg.io.scannet import data_root_from, resolve_scenes
 from jpseg.points.config import ABLATIONS, PRESETS, preset
 from jpseg.train.config import PointsTrainConfig
 
@@ -83,8 +83,6 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
 
     if steps is not None and epochs is not None:
         raise click.UsageError("give --steps or --epochs, not both")
-    if val_split is not None:
-        check_split(val_split, "--val-split")
     root = data_root_from(data_root)
     train_refs = resolve_scenes(scenes, root, split or (None if scenes else "train"))
     val_refs = resolve_scenes(val_paths, root, val_split) if (val_paths or val_split) else []

@@ -192,9 +192,6 @@ class SceneRef:
         p = self.file(".txt")
         return axis_alignment(read_meta(p), p) if p else None
 
-    def has_ground_truth(self) -> bool:
-        return self.ground_truth_file() is not None
-
     def ground_truth_file(self) -> Path | None:
         """The file :meth:`ground_truth` reads: the segs of segs + aggregation (the benchmark's
         path), else labels.ply; None when the scene has neither."""

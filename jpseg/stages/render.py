@@ -60,9 +60,9 @@ def render_stamp(scene: SceneRef, mesh: Mesh, options: RenderOptions) -> Stamp:
 
 def _labels(scene: SceneRef, mesh: Mesh) -> tuple[np.ndarray | None, str | None]:
     """Per-vertex nyu40 ground truth and where it came from, or (None, None)."""
-    if scene.has_ground_truth():
+    if (gt_file := scene.ground_truth_file()) is not None:
         labels = scene.ground_truth()
-        source = "aggregation" if scene.ground_truth_file().name.endswith(SEGS_SUFFIX) else "labels.ply"
+        source = "aggregation" if gt_file.name.endswith(SEGS_SUFFIX) else "labels.ply"
     elif mesh.labels is not None:
         labels, source = mesh.labels, "mesh"
     else:
