@@ -133,9 +133,10 @@ def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) ->
             if raw == "shower floor":  # a shower tray (top and sides 0-5 cm up), annotated as floor
                 assert np.abs(aligned[idx, 2] - 0.025).max() < 0.05
                 floor[idx] = False
-        assert np.abs(aligned[floor, 2]).max() < 0.025, "floor at z = 0"
-        assert 0.001 < aligned[floor, 2].std() < 0.012, "millimetres of noise, a centimetre of warp"
-        assert np.abs(stored[floor, 2] - stored[floor, 2].mean()).max() < 0.04, "rotation is about z only"
+        # warp (at most 1.5 cm), ripples (1.8 + 0.2 cm), jitter (3 sigma 0.45 cm): a few cm at most
+        assert np.abs(aligned[floor, 2]).max() < 0.045, "floor at z = 0"
+        assert 0.002 < aligned[floor, 2].std() < 0.015, "millimetres of noise, a centimetre of warp"
+        assert np.abs(stored[floor, 2] - stored[floor, 2].mean()).max() < 0.06, "rotation is about z only"
         for raw, idx in _instances(scene):
             if raw != "wall":
                 continue
@@ -207,7 +208,8 @@ def test_context_rules_over_many_tiny_scenes(tmp_path: Path) -> None:
                 continue
             pts = aligned[np.isin(segs, seg_ids)]
             dist = min(np.abs(pts[:, axis] - v).max() for axis, v in planes)
-            assert dist < 0.03, f"picture {dist:.3f} m from the nearest wall"
+            # the wall and its picture waver together by up to 3 cm about the wall's plane
+            assert dist < 0.06, f"picture {dist:.3f} m from the nearest wall"
             pictures += 1
     assert pictures >= 10
     assert set(VALID_CLASS_IDS) <= seen, sorted(set(VALID_CLASS_IDS) - seen)

@@ -20,7 +20,7 @@ from jpseg.cli.common import (
 )
 from jpseg.io.layout import POSE_SOURCES, output_root
 from jpseg.io.scannet import data_root_from, resolve_scenes
-from jpseg.points.config import ABLATIONS, PRESETS, preset
+from jpseg.points.config import ABLATIONS, PRESETS, SampleConfig, preset
 from jpseg.train.config import PointsTrainConfig
 
 C = PointsTrainConfig
@@ -42,6 +42,9 @@ C = PointsTrainConfig
 @field_option(C, "lr", "--lr", type=Finite(min=0, min_open=True))
 @field_option(C, "lr_schedule", "--lr-schedule", type=click.Choice(["step", "poly"]),
               help="step: x0.9 every 2000 steps (paper); poly: (1-t/T)^0.9 (authors' code).")  # fmt: skip
+@click.option("--feature-dropout", type=Finite(0, 1), default=0.0, show_default=True,
+              help="Share of training samples whose image features are zeroed, so that the network also "
+              "learns to label from geometry alone.")  # fmt: skip
 @click.option("--steps", type=click.IntRange(1), help="Training steps.")
 @click.option("--epochs", type=click.IntRange(1),
               help=f"Epochs (one sample per training scene each) [{field_default(C, 'epochs')}].")  # fmt: skip
@@ -60,7 +63,8 @@ C = PointsTrainConfig
 @common_options
 def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ...], val_split: str | None,
             data_root: Path | None, out_root: Path | None, run_dir: Path | None, preset_name: str,
-            ablation: str, source: str, batch_size: int, lr: float, lr_schedule: str, steps: int | None,
+            ablation: str, source: str, batch_size: int, lr: float, lr_schedule: str, feature_dropout: float,
+            steps: int | None,
             epochs: int | None, seed: int, val_every: int, log_every: int, checkpoint_every: int,
             device: str, bf16: bool, resume: bool, force: bool, summary: bool, as_json: bool,
             quiet: bool) -> None:  # fmt: skip
@@ -88,7 +92,8 @@ def command(scenes: tuple[str, ...], split: str | None, val_paths: tuple[str, ..
     val_refs = resolve_scenes(val_paths, root, val_split) if (val_paths or val_split) else []
     out = output_root(out_root)
     cfg = PointsTrainConfig(
-        network=preset(preset_name, ablation), batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
+        network=preset(preset_name, ablation), sample=SampleConfig(feature_dropout=feature_dropout),
+        batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
         steps=steps, epochs=epochs or field_default(C, "epochs"), seed=seed,
         source=source, val_every=val_every, log_every=log_every, checkpoint_every=checkpoint_every, bf16=bf16,
     )  # fmt: skip

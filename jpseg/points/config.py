@@ -149,4 +149,7 @@ class SampleConfig:
     min_annotated: float = 0.7  # required share of annotated core points among the box's points
     tries: int = 10
     max_dropout: float = 0.875  # input dropout ratio ~ U[0, max_dropout); 0 disables
+    #: share of samples whose image features are all zero (window and scene sample), as if no view
+    #: had seen them: the network learns to label from geometry where the 2D network is no help
+    feature_dropout: float = 0.0
     rotate: bool = True  # random rotation of the whole scene about z

@@ -7,7 +7,9 @@ is the core, widened by a 0.2 m context margin whose points carry zero loss weig
 centres are tried until at least 70 % of the points in the widened box are annotated core points
 (else the last try is used); 8192 points are drawn from the widened box with replacement and
 16384 from the whole scene. Input dropout as the original: a ratio r ~ U[0, 0.875), each window
-point with u ≤ r is replaced by the first drawn point and gets weight 0.
+point with u ≤ r is replaced by the first drawn point and gets weight 0. With
+``feature_dropout`` p, a share p of the samples have their image features zeroed (what an unseen
+vertex has), window and scene sample alike.
 """
 
 from __future__ import annotations
@@ -286,7 +288,11 @@ def make_sample(
         s_xyz, s_feats = xyz[spts], scene.point_features(spts, net, rot)
     else:
         s_xyz, s_feats = np.zeros((0, 3), np.float32), np.zeros((0, net.in_channels), np.float32)
-    return Sample(xyz[pts], scene.point_features(pts, net, rot), labels, w.astype(np.float32), s_xyz, s_feats)
+    feats = scene.point_features(pts, net, rot)
+    if net.use_image_features and cfg.feature_dropout > 0 and rng.random() < cfg.feature_dropout:
+        feats[:, 3 * net.use_normals :] = 0.0
+        s_feats[:, 3 * net.use_normals :] = 0.0
+    return Sample(xyz[pts], feats, labels, w.astype(np.float32), s_xyz, s_feats)
 
 
 def collate(samples: list[Sample], device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:

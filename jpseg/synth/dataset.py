@@ -24,7 +24,7 @@ from jpseg.synth.scene import generate_scene
 from jpseg.synth.writer import scene_files, write_scene
 
 #: Bump when the generator's output changes, so old data sets are regenerated rather than mixed.
-GENERATOR_VERSION = 5
+GENERATOR_VERSION = 6
 FIRST_SCENE = 1000
 MANIFEST = "synth.json"
 SCANS = "scans"

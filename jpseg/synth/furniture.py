@@ -17,12 +17,16 @@ import numpy as np
 from jpseg.synth.appearance import Material, jitter_color
 from jpseg.synth.parts import Box, Cylinder, Group, Item, Sheet, compose, shift_item, shifted
 
-#: Low-saturation palettes, as fused scans show them: oak, beech, walnut, birch, dark stain.
-WOODS = ((0.52, 0.4, 0.29), (0.66, 0.54, 0.4), (0.4, 0.3, 0.22), (0.76, 0.67, 0.54), (0.3, 0.23, 0.18))
-FABRICS = ((0.42, 0.43, 0.46), (0.5, 0.37, 0.34), (0.38, 0.42, 0.37), (0.62, 0.58, 0.52), (0.26, 0.26, 0.28),
-           (0.43, 0.46, 0.53), (0.6, 0.56, 0.45), (0.74, 0.72, 0.68), (0.55, 0.5, 0.47))  # fmt: skip
-LAMINATES = ((0.88, 0.88, 0.86), (0.72, 0.72, 0.71), (0.32, 0.32, 0.33), (0.8, 0.76, 0.68))
-METALS = ((0.7, 0.72, 0.75), (0.25, 0.25, 0.27), (0.85, 0.86, 0.88))
+#: Palettes of real materials as fused scans show them (``real_scan_appearance.md``: real scans are
+#: more saturated than washed-out renders, S median 0.26; doors and cabinets of wood reach S 0.5):
+#: oak, beech, walnut, birch, dark stain, cherry, pine.
+WOODS = ((0.6, 0.41, 0.24), (0.72, 0.53, 0.34), (0.42, 0.28, 0.17), (0.8, 0.67, 0.47), (0.28, 0.19, 0.13),
+         (0.56, 0.3, 0.17), (0.78, 0.58, 0.32))  # fmt: skip
+FABRICS = ((0.4, 0.42, 0.47), (0.55, 0.34, 0.3), (0.36, 0.43, 0.35), (0.64, 0.58, 0.5), (0.12, 0.12, 0.13),
+           (0.38, 0.44, 0.56), (0.62, 0.55, 0.4), (0.76, 0.73, 0.68), (0.56, 0.49, 0.45), (0.16, 0.2, 0.34),
+           (0.52, 0.16, 0.14), (0.2, 0.34, 0.26), (0.68, 0.52, 0.22), (0.07, 0.07, 0.08))  # fmt: skip
+LAMINATES = ((0.88, 0.88, 0.86), (0.72, 0.72, 0.71), (0.32, 0.32, 0.33), (0.82, 0.76, 0.64))
+METALS = ((0.7, 0.72, 0.75), (0.25, 0.25, 0.27), (0.85, 0.86, 0.88), (0.1, 0.1, 0.11))
 CERAMIC = (0.93, 0.93, 0.92)
 
 

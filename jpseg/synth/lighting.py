@@ -3,16 +3,17 @@
 A real scan's vertex colours are the average of many auto-exposed, auto-white-balanced video frames:
 corners and the floor under furniture are dark (ambient occlusion), surfaces near windows and lamps
 are bright with soft falloff and soft shadows, every stretch of wall was fused from frames of a
-different exposure, the whole scan has a colour cast, colours are washed out, and fusion blurs them
-over a few centimetres and leaves noise.
+different exposure, the whole scan has a colour cast (warm, on average), fusion blurs colours over a
+few centimetres and leaves noise with a heavy tail.
 
 The generator bakes that per vertex: an occupancy grid of the mesh gives ambient occlusion (rays
 over the normal's hemisphere) and shadows (rays to each light, several points of the light for soft
 edges); lights are the windows (area lights facing into the room), ceiling lamps and the scene's
 lamps; a smooth random exposure field (and a fainter one per colour channel: the white balance of
-the frames drifted too), a per-object exposure offset, a white balance, a global
-exposure and a soft shoulder follow; then colours are desaturated, blurred over mesh neighbours and
-noised.
+the frames drifted too), blotches of 10-30 cm, a per-object exposure offset, a white balance (warm
+on average, as real scans: ``real_scan_appearance.md``), an auto exposure and a soft shoulder that
+leave few highlights clipped follow; then the saturation varies a little, colours are blurred over
+mesh neighbours and noised, a few vertices far off their neighbours.
 """
 
 from __future__ import annotations
@@ -171,20 +172,29 @@ def bake(points: np.ndarray, normals: np.ndarray, faces: np.ndarray, albedo: np.
         light += direct(occ, p, n, source, rng)[:, None] * source.power[None, :]
     ambient = rng.uniform(0.25, 0.4)
     # fusion averages auto-exposed frames: the exposure drifts over the room and differs per object
-    drift = np.exp(0.12 * smooth_field(rng, p, rng.uniform(1.5, 4.0)))[:, None]
+    drift = np.exp(0.3 * smooth_field(rng, p, rng.uniform(1.5, 4.0)))[:, None]
     drift = drift * np.exp(
-        0.035 * np.stack([smooth_field(rng, p, rng.uniform(0.8, 2.0)) for _ in range(3)], 1)
+        0.05 * np.stack([smooth_field(rng, p, rng.uniform(0.8, 2.0)) for _ in range(3)], 1)
     )
     light = ((light + ambient * (0.25 + 0.75 * ao)[:, None]) * drift)[inverse]
-    exposure = np.exp(rng.normal(0, 0.07, int(instance.max()) + 1))[instance]
-    white = np.exp(rng.normal(0, 1) * np.array([0.05, 0.0, -0.06]) + rng.normal(0, 0.02, 3))
-    rgb = albedo * light * (exposure * rng.uniform(0.9, 1.25))[:, None] * white[None, :]
-    rgb = 1.0 - np.exp(-1.6 * rgb)  # soft shoulder, as auto exposure keeps highlights from clipping
-    rgb /= 1.0 - np.exp(-1.6)
+    # blotches: neighbouring stretches fused from frames of different exposure (10-30 cm)
+    blotch = np.exp(rng.uniform(0.06, 0.14) * smooth_field(rng, points, rng.uniform(0.1, 0.3), terms=8))
+    exposure = np.exp(rng.normal(0, 0.1, int(instance.max()) + 1))[instance] * blotch
+    # scans are warm on average (real: mean R/G 1.12, B/G 0.85), some neutral or cool
+    white = np.exp(rng.normal(0.55, 0.6) * np.array([0.1, 0.0, -0.13]) + rng.normal(0, 0.025, 3))
+    rgb = albedo * light * exposure[:, None] * white[None, :]
+    # auto exposure and a soft shoulder (1 - exp(-2x)): the brightest 2 % reach 0.92-0.99, so
+    # bright walls rarely clip (real scans: 0.5 % of the vertices hold a channel at 255)
+    top = max(float(np.percentile(rgb.max(axis=1), 98)), 1e-6)
+    rgb *= -np.log(1.0 - rng.uniform(0.92, 0.99) * (1.0 - np.exp(-2.0))) / (2.0 * top)
+    rgb = (1.0 - np.exp(-2.0 * rgb)) / (1.0 - np.exp(-2.0))
     luma = rgb @ np.array([0.299, 0.587, 0.114])
-    rgb = luma[:, None] + rng.uniform(0.6, 0.85) * (rgb - luma[:, None])
+    rgb = luma[:, None] + rng.uniform(0.7, 1.0) * (rgb - luma[:, None])
     rgb = blur(rgb, faces, 1)
-    rgb += rng.normal(0, rng.uniform(0.008, 0.02), rgb.shape)
+    # sensor noise, and a heavy tail of outliers (misregistered frames, specular flecks)
+    rgb += rng.normal(0, rng.uniform(0.01, 0.025), rgb.shape)
+    odd = rng.random(len(rgb)) < rng.uniform(0.04, 0.12)
+    rgb[odd] += rng.normal(0, 0.04, (int(odd.sum()), 3)) + rng.normal(0, 0.16, (int(odd.sum()), 1))
     return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
 
 

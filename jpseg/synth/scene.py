@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from jpseg.io.scannet import label_map
@@ -35,6 +36,9 @@ SPACING = (0.0185, 0.025)
 #: ``vh_clean_2`` is decimated: large flat walls and floors keep fewer vertices per m^2 than objects.
 SHELL_COARSER = 1.25
 MAX_VERTICES = 400_000
+#: Wall paints: white, off-white, cream, beige, sage, light blue, greige, pale yellow, terracotta.
+WALL_PAINTS = ((0.93, 0.92, 0.88), (0.88, 0.88, 0.9), (0.9, 0.84, 0.72), (0.84, 0.76, 0.62), (0.76, 0.82, 0.72),
+               (0.72, 0.8, 0.88), (0.78, 0.75, 0.7), (0.92, 0.86, 0.6), (0.8, 0.6, 0.48))  # fmt: skip
 
 
 @dataclass
@@ -79,9 +83,10 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
         part += len(item.parts)
     poses = scan_trajectory(room, room.footprints, rng, frames)
     mesh = _fragments(cull_unseen(weld(chunks), room, poses, rng), rng, instances)
-    points = _scan_noise(mesh.vertices, mesh.normals, rng)
+    points = _scan_noise(mesh.vertices, mesh.normals, spacing, rng)
     lights = scene_lights(rng, room.size, room.height, _windows(room), _lamps(placements))
-    colors = bake(points, mesh.normals, mesh.faces, mesh.albedo, mesh.instance, lights, rng)
+    albedo = _recolour(mesh.albedo, mesh.instance, instances, rng)
+    colors = bake(points, mesh.normals, mesh.faces, albedo, mesh.instance, lights, rng)
     segments = _segments(mesh.patch)
     labels, groups = _annotate(instances, mesh.instance, segments, rng)
     centre = np.array([room.width / 2, room.depth / 2, 0.0])
@@ -227,9 +232,7 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
         plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), us, vs, floor_keep),
         floor_m,
     )
-    wall_colour = mat(
-        rng, ((0.93, 0.92, 0.88), (0.88, 0.88, 0.9), (0.9, 0.86, 0.78), (0.8, 0.85, 0.8), (0.75, 0.8, 0.88))
-    )
+    wall_colour = mat(rng, WALL_PAINTS)
     bath_tiles = room.kind == "bathroom" and rng.random() < 0.6
     for wi, wall in enumerate(room.walls):
         length = wall.length
@@ -243,7 +246,7 @@ def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator
             rects.append((stretch[0], stretch[1], -1.0, h + 1.0))
         # the top of a wall is often left unscanned: an uneven upper edge
         top = (
-            rng.uniform(1.5, h - 0.1),
+            rng.uniform(1.2, h - 0.1),
             rng.uniform(0.05, 0.3),
             rng.uniform(1, 4),
             rng.uniform(0, 2 * np.pi),
@@ -304,15 +307,44 @@ def _add(chunks: list[Chunk], instances: list[str | None], raw: str, surface, ma
 # ------------------------------------------------------------------------------ scan imperfections
 
 
-def _scan_noise(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Surfaces not planar, as fusion leaves them: a warp of 0.5-1.5 cm over metres, a ripple of a few
-    mm over decimetres, and per-vertex jitter."""
-    k = rng.normal(0, 1, (4, 3)) * 2 * np.pi / np.array([[2.0], [2.0], [0.3], [0.3]])
-    ph = rng.uniform(0, 2 * np.pi, 4)
-    warp = rng.uniform(0.005, 0.015) * np.sin(points @ k[0] + ph[0]) * np.cos(points @ k[1] + ph[1])
-    ripple = rng.uniform(0.001, 0.003) * np.sin(points @ k[2] + ph[2]) * np.cos(points @ k[3] + ph[3])
-    along = warp + ripple + rng.normal(0, 0.0006, len(points))
-    return points + along[:, None] * normals + rng.normal(0, 0.0003, points.shape)
+def _scan_noise(
+    points: np.ndarray, normals: np.ndarray, spacing: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Surfaces not planar, as fusion leaves them (real walls: 2.5 mm RMS off a plane over 20
+    neighbours, 9 mm over 25 cm): a warp of 0.5-1.5 cm over metres, ripples of a few mm over
+    decimetres, per-vertex jitter along the normal, and vertices shifted along the surface by a
+    quarter of the grid spacing, so edges are as uneven as a decimated reconstruction's."""
+    k = rng.normal(0, 1, (6, 3)) * 2 * np.pi / np.array([[2.0], [2.0], [0.6], [0.6], [0.15], [0.15]])
+    ph = rng.uniform(0, 2 * np.pi, 6)
+    wave = lambda i: np.sin(points @ k[i] + ph[i]) * np.cos(points @ k[i + 1] + ph[i + 1])  # noqa: E731
+    upright = 1.0 + 0.6 * (np.abs(normals[:, 2]) < 0.5)  # walls, scanned at grazing angles, waver more
+    along = (rng.uniform(0.005, 0.015) * wave(0) + rng.uniform(0.008, 0.018) * upright * wave(2)
+             + rng.uniform(0.0005, 0.002) * wave(4) + rng.normal(0, rng.uniform(0.0007, 0.0015), len(points)))  # fmt: skip
+    shift = rng.normal(0, 0.25 * spacing, points.shape)
+    shift -= (shift * normals).sum(axis=1, keepdims=True) * normals
+    return points + along[:, None] * normals + shift
+
+
+def _recolour(albedo: np.ndarray, instance: np.ndarray, instances: list[str | None],
+              rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+    """A fifth of the objects (a tenth of walls, floors and ceilings, in muted colours) in a colour
+    of any hue, saturation and value, their texture kept: real rooms hold objects of every colour (black
+    office chairs, red sofas, green walls), so the 2D network learns shapes, not palettes."""
+    out = albedo.copy()
+    luma = albedo @ np.array([0.299, 0.587, 0.114])
+    order = np.argsort(instance, kind="stable")
+    bounds = np.searchsorted(instance[order], np.arange(len(instances) + 1))
+    for inst, raw in enumerate(instances):
+        shell = raw in ("wall", "floor", "ceiling")
+        members = order[bounds[inst] : bounds[inst + 1]]
+        if not len(members) or rng.random() >= (0.1 if shell else 0.2):
+            continue
+        saturation = rng.uniform(0.05, 0.35 if shell else 0.75)  # paint and flooring stay muted
+        hsv = np.array([[[rng.uniform(0, 180), saturation * 255, rng.uniform(0.06, 0.9) * 255]]])
+        base = cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2RGB)[0, 0] / 255.0
+        pattern = luma[members] / max(float(luma[members].mean()), 1e-6)
+        out[members] = np.clip(base[None, :] * pattern[:, None], 0.0, 1.0)
+    return out
 
 
 def _fragments(mesh: WeldedMesh, rng: np.random.Generator, instances: list[str | None]) -> WeldedMesh:
