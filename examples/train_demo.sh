@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
-# The recipe of jpseg's bundled demo weights (jpseg/data/weights/), from generated v5 rooms, on a CPU.
+# The recipe of jpseg's bundled demo weights (jpseg/data/weights/), from generated v6 rooms, on a CPU.
 #
-#   bash examples/train_demo.sh [WORK_DIR]        # default: ./demo-train; then copy the two files
+#   bash examples/train_demo.sh [WORK_DIR [REAL_DATA]]   # default: ./demo-train; then copy WORK_DIR/ship/*
 #
+# REAL_DATA (optional): a folder of real ScanNet scenes with ground truth; the real-scan report
+# (experiments/real_scans.py) then scores the new weights on them too (WORK_DIR/real/report).
 # Every step is seeded and skips finished work, so an interrupted run continues where it stopped
 # (a training resumes from its resume.pt). Each step's wall time goes to WORK_DIR/times.tsv.
 # The same jpseg version gives the same rooms and views; the weights match to the last bits only
 # on the same machine and thread count (torch's CPU kernels differ elsewhere).
 set -euo pipefail
 WORK=${1:-demo-train}
+REAL=${2:-}
 mkdir -p "$WORK"
 HERE=$(cd "$(dirname "$0")" && pwd)
 
@@ -51,9 +54,12 @@ done
 step image-train train "$IMG/run" image --data-root "$IMG/data" --out "$IMG/out" --image-size 160x120 \
   --batch-size 8 --epochs 12 --class-weighted --val-stride 3 --seed 0
 
-# 2. The joint point network on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30
-#    test rooms that nothing looks at before step 3. 40 views a room at 320x240 (what predict
-#    renders for these weights), the lite preset with all inputs, 3000 steps, poly learning rate.
+# 2. The point networks on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30 test
+#    rooms that nothing looks at before step 3. 40 views a room at 320x240 (what predict renders
+#    for these weights). The joint network: the lite preset with all inputs, 3000 steps, poly
+#    learning rate, the image features of half the samples zeroed (--feature-dropout 0.5) so that it
+#    labels from geometry where the 2D network is wrong. The geometry-only network (xyz, normals,
+#    scene encoder; no image features: what labels point clouds, and the report's geometry row).
 PTS=$WORK/points
 step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --quiet
 for split in train val test; do
@@ -63,17 +69,21 @@ for split in train val test; do
     --out "$PTS/out" --weights "$IMG/run/best.safetensors" --labels --quiet
 done
 step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
-  --ablation full --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
-# the PointNet++ baseline (xyz only) on the same rooms and steps, for the report
-step points-train-xyz train "$PTS/run-xyz" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
-  --ablation xyz --steps 2000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
+  --ablation full --feature-dropout 0.5 --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
+step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
+  --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
 # 3. The held-out test rooms, once: the joint network, the 2D network alone (from step 2's
-#    backproject --labels) and the xyz-only network; the report and the curves.
+#    backproject --labels) and the geometry-only network; the report and the curves; with
+#    REAL_DATA, the real-scan report of the shipped files.
 step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
   --weights "$PTS/run/best.safetensors" --image-weights "$IMG/run/best.safetensors" --quiet
-step test-predict-xyz jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-xyz" \
-  --weights "$PTS/run-xyz/best.safetensors" --quiet
+step test-predict-geometry jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-geometry" \
+  --weights "$PTS/run-geometry/best.safetensors" --quiet
 step test-eval python "$HERE/demo_report.py" "$WORK"
-echo "weights: $IMG/run/best.safetensors -> jpseg/data/weights/image_demo.safetensors,"
-echo "         $PTS/run/best.safetensors -> jpseg/data/weights/points_demo.safetensors"
+if [ -n "$REAL" ]; then
+  step real-report python "$HERE/../experiments/real_scans.py" "$REAL" --work "$WORK/real" \
+    --weights "$WORK/ship/points_demo.safetensors" --image-weights "$WORK/ship/image_demo.safetensors" \
+    --geometry-weights "$WORK/ship/points_geometry.safetensors"
+fi
+echo "weights to bundle: $WORK/ship/{image_demo,points_demo,points_geometry}.safetensors -> jpseg/data/weights/"

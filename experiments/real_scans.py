@@ -21,7 +21,7 @@ then scores the three folders with ``jpseg eval``'s counting (pooled over the sc
 scene) and writes into DIR (default ``WORK/report``): ``report.md`` (mIoU, vertex accuracy and
 per-class IoU of the three rows), ``report.json`` (every number, the costliest confusions) and one
 ``<scene>.png`` per scene: its colours, its ground truth and the three predictions, rendered from
-the same viewpoint, with a legend of the classes shown and their share of the scene's vertices.
+the same viewpoint, with a legend of the classes shown and their share of the ground truth.
 Every step reuses finished work whose stamps match (``--continue``), so a rerun only scores.
 """
 
@@ -40,7 +40,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from jpseg.classes import NYU40_NAMES, VALID_CLASS_IDS, palette_colors  # noqa: E402
+from jpseg.classes import NYU40_NAMES, palette_colors  # noqa: E402
 from jpseg.evaluate import GroundTruth, confusion_matrix, confusion_pairs, evaluate, summarize  # noqa: E402
 from jpseg.io.benchmark import read_labels, write_labels  # noqa: E402
 from jpseg.io.scannet import SceneRef, scene_from_path  # noqa: E402
@@ -128,18 +128,15 @@ def panel(image: np.ndarray, title: str) -> np.ndarray:
     return out
 
 
-def legend(ids: np.ndarray, width: int) -> np.ndarray:
-    """Swatches of the nyu40 ids present, with their share of ``ids`` (the ground truth), in rows."""
-    present, counts = np.unique(ids, return_counts=True)
-    entries = [
-        (int(i), f"{NYU40_NAMES[i]} {100 * c / len(ids):.1f}%") for i, c in zip(present, counts, strict=True)
-    ]
+def legend(shown: np.ndarray, truth: np.ndarray, width: int) -> np.ndarray:
+    """Swatches of the nyu40 ids in ``shown`` (any panel), each with its share of the ground truth."""
+    entries = [(int(i), f"{NYU40_NAMES[i]} {100 * np.mean(truth == i):.1f}%") for i in np.unique(shown)]
     per_row, cell = 5, width // 5
     rows = (len(entries) + per_row - 1) // per_row
     out = np.full((max(rows, 1) * 34 + 8, width, 3), 255, np.uint8)
     for k, (nyu, text) in enumerate(entries):
         x, y = (k % per_row) * cell + 12, (k // per_row) * 34 + 8
-        colour = tuple(int(c) for c in palette_colors(np.array([nyu]))[0])
+        colour = tuple(int(c) for c in palette_colors(np.array([nyu]))[0][::-1])  # BGR, as cv2 draws
         cv2.rectangle(out, (x, y), (x + 24, y + 24), colour, -1)
         cv2.rectangle(out, (x, y), (x + 24, y + 24), (0, 0, 0), 1)
         cv2.putText(out, text, (x + 32, y + 19), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
@@ -159,8 +156,7 @@ def figure(scene: SceneRef, gt: Path, work: Path, into: Path) -> Path:
     images = [panel(render_preview(mesh.vertices, mesh.faces, c, 960, 720)[..., ::-1], t) for t, c in shown]
     images.append(np.full_like(images[0], 255))
     grid = np.concatenate([np.concatenate(images[:3], 1), np.concatenate(images[3:], 1)], 0)
-    everything = np.concatenate(labels)
-    key = legend(everything[np.isin(everything, VALID_CLASS_IDS) | (everything == 0)], grid.shape[1])
+    key = legend(np.concatenate(labels), truth, grid.shape[1])
     path = into / f"{scene.id}.png"
     cv2.imwrite(str(path), np.concatenate([grid, key], 0))
     return path

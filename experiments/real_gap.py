@@ -1,0 +1,261 @@
+"""Where the joint network loses real scans: the views as the 2D network sees them, the 2D network's
+per-class pixel accuracy on them, and the joint network fed with the scenes' own image features
+against zero features (what an unseen vertex has), on real scans beside generated rooms.
+
+    python experiments/real_gap.py --real-work WORK/joint --real DATA \\
+        --generated-work OUT --generated DATA_ROOT [--split test] [--rooms 10] \\
+        [--weights P] [--image-weights I] [--adapt-bn] [--into DIR]
+
+``--real-work`` is the output root where ``experiments/real_scans.py`` ran the joint network
+(``WORK/joint``: its views and features), ``--generated-work`` the output root of the generated
+rooms' views and features (the recipe's ``points/out``). ``--adapt-bn`` adds a row: the 2D network
+with its BatchNorm statistics re-estimated on each scene's own views (test-time adaptation), its
+pixel accuracy and the joint network fed with the features it gives. Writes ``gap.json`` and
+``gap.md`` into DIR (default ``experiments/results/real``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from jpseg.classes import CLASS_NAMES, IGNORE_INDEX, NUM_CLASSES, index_to_nyu40, nyu40_to_index  # noqa: E402
+from jpseg.evaluate import confusion_matrix, summarize  # noqa: E402
+from jpseg.geometry import vertex_normals  # noqa: E402
+from jpseg.image.accumulate import VertexAccumulator  # noqa: E402
+from jpseg.image.data import read_color, read_label, resize_color  # noqa: E402
+from jpseg.image.network import DeepLab, network_from_weights  # noqa: E402
+from jpseg.io.layout import features_dir, views_dir  # noqa: E402
+from jpseg.io.scannet import SceneRef, find_scene, read_split  # noqa: E402
+from jpseg.points.data import SceneArrays, read_features  # noqa: E402
+from jpseg.points.window import sliding_window  # noqa: E402
+from jpseg.render.raycast import RayCaster  # noqa: E402
+from jpseg.render.views import ViewSet, read_view_set  # noqa: E402
+from jpseg.stages.predict import load_point_network  # noqa: E402
+from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
+
+SOURCE = "synthetic"
+
+
+def views_of(root: Path, scene: SceneRef) -> ViewSet:
+    return read_view_set(views_dir(root, scene.id, SOURCE))
+
+
+def images(views: ViewSet, size: tuple[int, int]) -> list[np.ndarray]:
+    return [resize_color(read_color(views.color_path(n)), size) for n in views.names]
+
+
+def view_statistics(views: ViewSet, size: tuple[int, int]) -> dict[str, float]:
+    """Colour statistics of the pixels that hit the mesh, at the network's input size, and the share
+    of pixels that hit nothing (holes, unscanned wall tops)."""
+    s, v, clipped, holes = [], [], [], []
+    for name, img in zip(views.names, images(views, size), strict=True):
+        depth = cv2.resize(cv2.imread(str(views.depth_path(name)), cv2.IMREAD_UNCHANGED), size,
+                           interpolation=cv2.INTER_NEAREST)  # fmt: skip
+        hit = depth > 0
+        hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
+        s.append(hsv[..., 1][hit] / 255.0)
+        v.append(hsv[..., 2][hit] / 255.0)
+        clipped.append((img[hit].max(axis=1) == 255).mean() if hit.any() else 0.0)
+        holes.append(1.0 - hit.mean())
+    s_all, v_all = np.concatenate(s), np.concatenate(v)
+    return {"S mean": float(s_all.mean()), "near-grey share": float((s_all < 0.1).mean()),
+            "V mean": float(v_all.mean()), "V p10": float(np.percentile(v_all, 10)),
+            "V p90": float(np.percentile(v_all, 90)), "clipped share": float(np.mean(clipped)),
+            "hole share": float(np.mean(holes))}  # fmt: skip
+
+
+def adapt_bn(model: DeepLab, batches: list[np.ndarray]) -> DeepLab:
+    """The network with every BatchNorm's statistics re-estimated on ``batches`` (the scene's views)."""
+    for m in model.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.reset_running_stats()
+            m.momentum = None  # a cumulative average over the scene's views
+    model.train()
+    with torch.no_grad():
+        for b in range(0, len(batches), 8):
+            model(torch.from_numpy(np.stack(batches[b : b + 8])).permute(0, 3, 1, 2).contiguous())
+    return model.eval()
+
+
+def pixel_confusion(model: DeepLab, views: ViewSet, size: tuple[int, int]) -> np.ndarray:
+    """(20, 20) pixel counts [truth][prediction] of the network on the views' label images."""
+    conf = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
+    with torch.inference_mode():
+        for name, img in zip(views.names, images(views, size), strict=True):
+            label = cv2.resize(read_label(views.label_path(name)), size, interpolation=cv2.INTER_NEAREST)
+            truth = nyu40_to_index(label)
+            _, logits = model(torch.from_numpy(img).permute(2, 0, 1)[None].contiguous())
+            logits = torch.nn.functional.interpolate(logits, size=(size[1], size[0]), mode="bilinear")
+            pred = logits.argmax(1)[0].numpy()
+            keep = truth != IGNORE_INDEX
+            conf += np.bincount(truth[keep] * NUM_CLASSES + pred[keep], minlength=NUM_CLASSES**2).reshape(
+                NUM_CLASSES, NUM_CLASSES
+            )
+    return conf
+
+
+def pixel_scores(conf: np.ndarray) -> dict:
+    truth = conf.sum(axis=1)
+    out = {"pixel accuracy": float(np.trace(conf) / max(truth.sum(), 1)), "classes": {}}
+    for c in np.flatnonzero(truth):
+        row = conf[c].copy()
+        hit = int(row[c])
+        row[c] = -1
+        out["classes"][CLASS_NAMES[c]] = {"pixels": int(truth[c]), "accuracy": hit / int(truth[c]),
+                                          "most often taken for": CLASS_NAMES[int(row.argmax())]}  # fmt: skip
+    return out
+
+
+def backproject(model: DeepLab, scene: SceneRef, views: ViewSet, size: tuple[int, int]) -> np.ndarray:
+    """Per-vertex features of ``model`` on the views (as ``jpseg backproject`` computes them)."""
+    mesh = scene.read_mesh()
+    acc = VertexAccumulator(
+        mesh.num_vertices, mesh.faces, model.config.feature_channels, model.config.num_classes
+    )
+    caster = RayCaster(mesh.vertices, mesh.faces)
+    with torch.inference_mode():
+        for name, img in zip(views.names, images(views, size), strict=True):
+            feats, logits = model(torch.from_numpy(img).permute(2, 0, 1)[None].contiguous())
+            hits = caster.cast(views.intrinsic, views.pose(name), views.width, views.height)
+            acc.add(hits.triangle, hits.bary, feats[0].float(), logits.float().softmax(1)[0])
+    return acc.result()[0]
+
+
+def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt: bool) -> dict:
+    """Every statistic over a set of scenes (views and features under ``root``): pooled pixel scores,
+    the mean of the view statistics, and the joint network's confusion with the scenes' own,
+    zero and (``adapt``) BN-adapted features, pooled."""
+    model, meta = network_from_weights(image_weights)
+    size = tuple(meta["config"]["image_size"])
+    stats, pixels, pixels_adapted = (
+        [],
+        np.zeros((NUM_CLASSES,) * 2, np.int64),
+        np.zeros((NUM_CLASSES,) * 2, np.int64),
+    )
+    rows = {"own features": np.zeros((41, 41), np.uint64), "zero features": np.zeros((41, 41), np.uint64)}
+    if adapt:
+        rows["BN-adapted features"] = np.zeros((41, 41), np.uint64)
+    for scene in scenes:
+        views = views_of(root, scene)
+        mesh = scene.read_mesh()
+        gt = scene.ground_truth()
+        stats.append(view_statistics(views, size))
+        pixels += pixel_confusion(model, views, size)
+        own = read_features(features_dir(root, scene.id, SOURCE) / "features.npy", mesh.num_vertices,
+                            net.config.image_feature_dim)  # fmt: skip
+        xyz = mesh.vertices
+        normals = vertex_normals(xyz, mesh.faces)
+        variants = {"own features": own, "zero features": np.zeros_like(own)}
+        if adapt:
+            adapted, _ = network_from_weights(image_weights)
+            adapted = adapt_bn(adapted, images(views, size))
+            pixels_adapted += pixel_confusion(adapted, views, size)
+            variants["BN-adapted features"] = backproject(adapted, scene, views, size)
+        for name, features in variants.items():
+            arrays = SceneArrays(scene.id, xyz, normals, np.zeros(0, np.uint8), features)
+            result = sliding_window(net, xyz, arrays.point_features(np.arange(len(xyz)), net.config))
+            rows[name] += confusion_matrix(gt, index_to_nyu40(result.labels(xyz)))
+        print(f"  {scene.id}: done", flush=True)
+    out = {
+        "scenes": [s.id for s in scenes],
+        "views": {k: float(np.mean([s[k] for s in stats])) for k in stats[0]},
+        "2D pixels": pixel_scores(pixels),
+        "joint": {},
+    }
+    if adapt:
+        out["2D pixels, BN adapted"] = pixel_scores(pixels_adapted)
+    for name, conf in rows.items():
+        got = summarize(conf)
+        out["joint"][name] = {"miou": got["miou"], "accuracy": got["accuracy"],
+                              "class_iou": {k: v for k, v in got["class_iou"].items() if v is not None}}  # fmt: skip
+    return out
+
+
+def markdown(result: dict) -> str:
+    kinds = list(result)
+    rooms = ", ".join(f"{k} ({len(result[k]['scenes'])} scenes)" for k in kinds)
+    lines = [f"# The real-scan gap: {rooms}", ""]
+    lines += ["## Views as the 2D network sees them", "", "| statistic | " + " | ".join(kinds) + " |",
+              "|---|" + "---:|" * len(kinds)]  # fmt: skip
+    for key in result[kinds[0]]["views"]:
+        lines.append(f"| {key} | " + " | ".join(f"{result[k]['views'][key]:.3f}" for k in kinds) + " |")
+    for title in ("2D pixels", "2D pixels, BN adapted"):
+        if title not in result[kinds[0]]:
+            continue
+        lines += ["", f"## {title}: accuracy per class (most often taken for)", "",
+                  "| class | " + " | ".join(kinds) + " |", "|---|" + "---:|" * len(kinds)]  # fmt: skip
+        names = sorted({c for k in kinds for c in result[k][title]["classes"]}, key=CLASS_NAMES.index)
+        for c in names:
+            cells = []
+            for k in kinds:
+                got = result[k][title]["classes"].get(c)
+                cells.append(
+                    "–" if got is None else f"{100 * got['accuracy']:.1f} ({got['most often taken for']})"
+                )
+            lines.append(f"| {c} | " + " | ".join(cells) + " |")
+        lines.append("| **pixel accuracy** | " + " | ".join(f"**{100 * result[k][title]['pixel accuracy']:.1f}**"
+                                                         for k in kinds) + " |")  # fmt: skip
+    lines += ["", "## The joint network fed with", "", "| features | " + " | ".join(f"{k} mIoU / acc." for k in kinds) + " |",
+              "|---|" + "---:|" * len(kinds)]  # fmt: skip
+    for name in result[kinds[0]]["joint"]:
+        cells = [f"{100 * result[k]['joint'][name]['miou']:.1f} / {100 * result[k]['joint'][name]['accuracy']:.1f}"
+                 for k in kinds]  # fmt: skip
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser.add_argument(
+        "--real-work", type=Path, required=True, help="output root of the real scenes' joint run"
+    )
+    parser.add_argument("--real", type=Path, required=True, help="folder of real ScanNet scene folders")
+    parser.add_argument(
+        "--generated-work", type=Path, required=True, help="output root of the generated rooms"
+    )
+    parser.add_argument("--generated", type=Path, required=True, help="data root of the generated rooms")
+    parser.add_argument("--split", default="test")
+    parser.add_argument(
+        "--rooms", type=int, default=10, help="generated rooms to measure (the first of the split)"
+    )
+    parser.add_argument("--weights", type=Path, default=None, help="joint point weights [bundled]")
+    parser.add_argument("--image-weights", type=Path, default=None, help="image weights [the joint run's]")
+    parser.add_argument("--adapt-bn", action="store_true", help="also the 2D network adapted to each scene")
+    parser.add_argument("--into", type=Path, default=REPO / "experiments" / "results" / "real")
+    args = parser.parse_args(argv)
+    from real_scans import scenes_of  # the report's scene discovery
+
+    real = scenes_of(args.real)
+    generated = [
+        find_scene(args.generated, sid) for sid in read_split(args.split, args.generated)[: args.rooms]
+    ]
+    weights = args.weights or bundled_weights(BUNDLED_POINTS)
+    net, _ = load_point_network(weights)
+    image = args.image_weights
+    if image is None:
+        image = Path(
+            json.loads((args.real_work / "predictions" / f"{real[0].id}.json").read_text())["image_weights"]
+        )
+    result = {"real": measure(real, args.real_work, net, image, args.adapt_bn),
+              "generated": measure(generated, args.generated_work, net, image, args.adapt_bn)}  # fmt: skip
+    result["weights"] = {"points": str(weights), "image": str(image)}
+    args.into.mkdir(parents=True, exist_ok=True)
+    (args.into / "gap.json").write_text(json.dumps(result, indent=1) + "\n")
+    (args.into / "gap.md").write_text(markdown({k: v for k, v in result.items() if k != "weights"}))
+    print((args.into / "gap.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
