@@ -94,8 +94,10 @@ def main() -> None:
     caster = RayCaster(vertices, faces)
     model = build_network(NetworkConfig.preset("small")).eval().to(memory_format=torch.channels_last)
     flops = count_flops(model, h, w)
-    print(f"mesh: {len(vertices)} vertices, {len(faces)} faces; view {w}x{h}; small network "
-          f"{flops / 1e9:.2f} GFLOPs per view; torch threads {torch.get_num_threads()}")  # fmt: skip
+    print(
+        f"mesh: {len(vertices)} vertices, {len(faces)} faces; view {w}x{h}; small network "
+        f"{flops / 1e9:.2f} GFLOPs per view; torch threads {torch.get_num_threads()}"
+    )
     image = torch.randint(0, 256, (1, 3, h, w), dtype=torch.uint8).contiguous(
         memory_format=torch.channels_last
     )
@@ -128,22 +130,29 @@ def main() -> None:
 
     errors = float(np.abs(unit(acc.features) - unit(dense_sum)).max())
     wall, st = time.time() - steal0[0], steal() - steal0[1]
-    med = {k: float(np.median(v)) * 1000 for k, v in
-           {"cast": t_cast, "net": t_net, "acc": t_acc, "dense": t_dense}.items()}  # fmt: skip
+    med = {
+        k: float(np.median(v)) * 1000
+        for k, v in {"cast": t_cast, "net": t_net, "acc": t_acc, "dense": t_dense}.items()
+    }
     print(
         f"per view (median of {args.views}, ms): ray cast {med['cast']:.1f}, network forward "
         f"{med['net']:.1f}, accumulation {med['acc']:.1f}, dense reference {med['dense']:.1f}"
     )
     print(
-        f"seen vertices: {int((counts > 0).sum())}; max |accumulated - dense| after normalisation: {errors:.2e} "
-        f"(float16 outputs differ by {np.abs(acc_f.astype(np.float32) - dense_f.astype(np.float32)).max():.1e})"
+        f"seen vertices: {int((counts > 0).sum())}; max |accumulated - dense| after normalisation: "
+        f"{errors:.2e} "
+        "(float16 outputs differ by "
+        f"{np.abs(acc_f.astype(np.float32) - dense_f.astype(np.float32)).max():.1e})"
     )
     bandwidth = copy_bandwidth()
     seen_per_view = float(np.median(seen))
     low = (feats.shape[2], feats.shape[3])
     floor_ms = floor_bytes(h, w, low, int(seen_per_view)) / bandwidth * 1000
-    print(f"memory-bound floor: {floor_bytes(h, w, low, int(seen_per_view)) / 1e6:.1f} MB per view "
-          f"({seen_per_view:.0f} vertices seen) at {bandwidth / 1e9:.1f} GB/s copy bandwidth = {floor_ms:.1f} ms")  # fmt: skip
+    print(
+        f"memory-bound floor: {floor_bytes(h, w, low, int(seen_per_view)) / 1e6:.1f} MB per view "
+        f"({seen_per_view:.0f} vertices seen) at {bandwidth / 1e9:.1f} GB/s copy bandwidth = {floor_ms:.1f} "
+        "ms"
+    )
     print(f"ratio accumulation / floor: {med['acc'] / floor_ms:.2f} (target <= 2)")
     print(f"ratio accumulation / network forward: {med['acc'] / med['net']:.3f} (target <= 0.25)")
     print(f"ratio dense / accumulation: {med['dense'] / med['acc']:.1f}x (target >= 10x)")

@@ -3,9 +3,9 @@
     python benchmarks/eval_speed.py [--scenes 312] [--vertices 150000] [--loop-scenes 4] [--cli-runs 3]
 
 Writes random ground truth / predictions (benchmark .txt files) to a temporary folder, times
-``jpseg eval PRED --gt GT`` (the real command, in a subprocess; median of ``--cli-runs``) on all scenes, times the library
-and the Python loop on the first ``--loop-scenes`` scenes, checks that both give identical counts,
-and prints the per-vertex speed ratio.
+``jpseg eval PRED --gt GT`` (the real command, in a subprocess; median of ``--cli-runs``) on all
+scenes, times the library and the Python loop on the first ``--loop-scenes`` scenes, checks that
+both give identical counts, and prints the per-vertex speed ratio.
 """
 
 from __future__ import annotations
@@ -65,12 +65,16 @@ def main() -> None:
         runs = []
         for _ in range(args.cli_runs):
             t = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "jpseg", "eval", str(pred_dir), "--gt", str(gt_dir), "--quiet"],
-                           check=True)  # fmt: skip
+            subprocess.run(
+                [sys.executable, "-m", "jpseg", "eval", str(pred_dir), "--gt", str(gt_dir), "--quiet"],
+                check=True,
+            )
             runs.append(time.perf_counter() - t)
         cli_s = float(np.median(runs))
-        print(f"jpseg eval (CLI, all scenes; median of {', '.join(f'{r:.2f}' for r in runs)} s): {cli_s:.2f} s "
-              f"= {total / cli_s / 1e6:.1f} M vertices/s")  # fmt: skip
+        print(
+            f"jpseg eval (CLI, all scenes; median of {', '.join(f'{r:.2f}' for r in runs)} s): {cli_s:.2f} s "
+            f"= {total / cli_s / 1e6:.1f} M vertices/s"
+        )
 
         names = sorted(p.name for p in pred_dir.glob("*.txt") if p.name.startswith("scene"))[
             : args.loop_scenes
@@ -87,14 +91,18 @@ def main() -> None:
             f"same {len(names)} scenes ({sub:,} vertices): library {lib_s:.3f} s, Python loop {loop_s:.2f} s"
         )
         print(
-            f"identical confusion matrices: {same}; mIoU {np.mean([s.iou for s in class_scores(result.confusion)]):.4f}"
+            f"identical confusion matrices: {same}; mIoU "
+            f"{np.mean([s.iou for s in class_scores(result.confusion)]):.4f}"
         )
         print(f"ratio (loop time / jpseg time, per vertex): {loop_s / lib_s:.0f}x")
         loop_rate = sub / loop_s
-        print(f"official-style loop {loop_rate / 1e3:.0f} k vertices/s; jpseg eval CLI over it: "
-              f"{total / cli_s / loop_rate:.0f}x (target >= 150x, and >= 20 M vertices/s)")  # fmt: skip
         print(
-            f"projected loop time for all scenes: {loop_s * total / sub / 60:.1f} min vs jpseg CLI {cli_s:.1f} s"
+            f"official-style loop {loop_rate / 1e3:.0f} k vertices/s; jpseg eval CLI over it: "
+            f"{total / cli_s / loop_rate:.0f}x (target >= 150x, and >= 20 M vertices/s)"
+        )
+        print(
+            f"projected loop time for all scenes: {loop_s * total / sub / 60:.1f} min vs jpseg CLI "
+            f"{cli_s:.1f} s"
         )
 
 

@@ -75,8 +75,12 @@ def inputs(cfg: network.JointNetConfig, batch: int = 1):
     g = torch.Generator().manual_seed(0)
     xyz = torch.cat([room_points(cfg.num_points, (1.9, 1.9, 3.0), s) for s in range(batch)])
     sxyz = torch.cat([room_points(cfg.scene_points, (6.0, 5.0, 3.0), 10 + s) for s in range(batch)])
-    return (xyz, torch.randn(batch, cfg.num_points, cfg.in_channels, generator=g), sxyz,
-            torch.randn(batch, cfg.scene_points, cfg.in_channels, generator=g))  # fmt: skip
+    return (
+        xyz,
+        torch.randn(batch, cfg.num_points, cfg.in_channels, generator=g),
+        sxyz,
+        torch.randn(batch, cfg.scene_points, cfg.in_channels, generator=g),
+    )
 
 
 def main() -> None:
@@ -88,12 +92,16 @@ def main() -> None:
     mm32 = matmul_gflops(torch.float32)
     mm16 = matmul_gflops(torch.bfloat16)
     layer = matmul_gflops(torch.float32, n=256, rows=65536)  # the shape of a typical shared-MLP layer
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; matmul 2048³: float32 {mm32:.0f} "
-          f"GFLOP/s, bfloat16 {mm16:.0f} GFLOP/s; float32 65536×256 @ 256×256 (a layer): {layer:.0f} GFLOP/s")  # fmt: skip
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads; matmul 2048³: float32 {mm32:.0f} "
+        f"GFLOP/s, bfloat16 {mm16:.0f} GFLOP/s; float32 65536×256 @ 256×256 (a layer): {layer:.0f} GFLOP/s"
+    )
     print("forward: the BatchNorm-folded inference copy, as jpseg predict runs it; step: training")
-    print(f"{'preset':9s} {'params':>9s} {'GFLOP':>7s} {'fwd ms':>8s} {'ops %':>6s} {'GFLOP/s':>8s} "
-          f"{'MLP GFLOP/s':>11s} {'/2048³':>6s} {'/layer':>6s} {'step ms':>8s} {'bf16 fwd ms':>11s} "
-          f"{'bf16 agree':>10s}")  # fmt: skip
+    print(
+        f"{'preset':9s} {'params':>9s} {'GFLOP':>7s} {'fwd ms':>8s} {'ops %':>6s} {'GFLOP/s':>8s} "
+        f"{'MLP GFLOP/s':>11s} {'/2048³':>6s} {'/layer':>6s} {'step ms':>8s} {'bf16 fwd ms':>11s} "
+        f"{'bf16 agree':>10s}"
+    )
     for name in args.presets.split(","):
         cfg = network.preset(name)
         torch.manual_seed(0)
@@ -132,12 +140,15 @@ def main() -> None:
             opt.step()
             steps.append(time.perf_counter() - t)
         mlp_rate = flops / max(t_fwd - t_ops, 1e-9) / 1e9
-        print(f"{name:9s} {params:9,d} {flops / 1e9:7.2f} {t_fwd * 1e3:8.0f} {100 * t_ops / t_fwd:6.1f} "
-              f"{flops / t_fwd / 1e9:8.1f} {mlp_rate:11.1f} {mlp_rate / mm32:6.2f} {mlp_rate / layer:6.2f} "
-              f"{statistics.median(steps) * 1e3:8.0f} {t_bf * 1e3:11.0f} {agree:10.4f}")  # fmt: skip
+        print(
+            f"{name:9s} {params:9,d} {flops / 1e9:7.2f} {t_fwd * 1e3:8.0f} {100 * t_ops / t_fwd:6.1f} "
+            f"{flops / t_fwd / 1e9:8.1f} {mlp_rate:11.1f} {mlp_rate / mm32:6.2f} {mlp_rate / layer:6.2f} "
+            f"{statistics.median(steps) * 1e3:8.0f} {t_bf * 1e3:11.0f} {agree:10.4f}"
+        )
     s1 = steal()
     print(
-        f"BN eps {layers.BN_EPS}; CPU steal during the run {100 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1]):.1f} %"
+        f"BN eps {layers.BN_EPS}; CPU steal during the run "
+        f"{100 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1]):.1f} %"
     )
 
 

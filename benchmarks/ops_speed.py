@@ -84,8 +84,10 @@ def main() -> None:
         t_tor, i_tor = timed(lambda c=cloud, m=m: ops.farthest_point_sample(c, m, backend="torch"), 1)
         t_ref, i_ref = timed(lambda c=cloud, m=m, s=start: naive_fps(c, m, s), 1)
         rows.append((name, t_nat, t_tor, t_ref, torch.equal(i_nat, i_ref) and torch.equal(i_tor, i_ref)))
-    for name, cloud, m, r in (("ball query 1024 c / 8192 p, r 0.1, k 32", window, 1024, 0.1),
-                              ("ball query 4096 c / 16384 p, r 0.4, k 32", scene, 4096, 0.4)):  # fmt: skip
+    for name, cloud, m, r in (
+        ("ball query 1024 c / 8192 p, r 0.1, k 32", window, 1024, 0.1),
+        ("ball query 4096 c / 16384 p, r 0.4, k 32", scene, 4096, 0.4),
+    ):
         centres = ops.gather(cloud, ops.farthest_point_sample(cloud, m))
         t_nat, b_nat = timed(lambda c=cloud, x=centres, r=r: ops.ball_query(c, x, r, 32), args.reps)
         t_tor, b_tor = timed(lambda c=cloud, x=centres, r=r: ops.ball_query(c, x, r, 32, backend="torch"), 1)
@@ -93,8 +95,10 @@ def main() -> None:
         same = torch.equal(b_nat, b_tor)
         ref_rows = (b_nat == b_ref).all(-1).float().mean().item()
         rows.append((name + f" (naive rows equal: {ref_rows:.4f})", t_nat, t_tor, t_ref, same))
-    for name, cloud, m in (("3-NN interp 8192 ← 1024, C 128", window, 1024),
-                           ("3-NN interp 16384 ← 4096, C 128", scene, 4096)):  # fmt: skip
+    for name, cloud, m in (
+        ("3-NN interp 8192 ← 1024, C 128", window, 1024),
+        ("3-NN interp 16384 ← 4096, C 128", scene, 4096),
+    ):
         source = ops.gather(cloud, ops.farthest_point_sample(cloud, m))
         feats = torch.randn(1, m, 128)
 
@@ -109,8 +113,10 @@ def main() -> None:
         same = torch.equal(i_nat, i_tor) and torch.equal(f_nat, f_tor) and torch.equal(i_nat, i_ref)
         rows.append((name + f" (max |Δ| vs naive {diff:.1e})", t_nat, t_tor, t_ref, same))
     s1 = steal()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; "
-          f"CPU steal during the run {100 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1]):.1f} %")  # fmt: skip
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads; "
+        f"CPU steal during the run {100 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1]):.1f} %"
+    )
     print(f"{'op':62s} {'native ms':>10s} {'torch ms':>10s} {'naive ms':>10s} {'naive/native':>12s}  equal")
     for name, a, b, c, eq in rows:
         print(f"{name:62s} {a * 1e3:10.1f} {b * 1e3:10.1f} {c * 1e3:10.1f} {c / a:12.1f}  {eq}")

@@ -38,8 +38,21 @@ from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
 
 def generated_scene(tmp: Path) -> Path:
     """The generated scene (of 6, seed 0) whose vertex count is closest to 150k."""
-    subprocess.run([sys.executable, "-m", "jpseg", "synth", str(tmp / "data"), "--scenes", "6", "--seed", "0",
-                    "--quiet"], check=True)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jpseg",
+            "synth",
+            str(tmp / "data"),
+            "--scenes",
+            "6",
+            "--seed",
+            "0",
+            "--quiet",
+        ],
+        check=True,
+    )
     folders = sorted(p for p in (tmp / "data" / "scans").iterdir() if p.is_dir())
     return min(folders, key=lambda f: abs(scene_from_path(f).read_mesh().num_vertices - 150_000))
 
@@ -74,8 +87,10 @@ def main() -> None:
         tmp = Path(tmpdir)
         ref = scene_from_path(args.scene or generated_scene(tmp))
         mesh = ref.read_mesh()
-        print(f"scene {ref.id}: {mesh.num_vertices:,} vertices, {len(mesh.faces):,} faces; "
-              f"torch threads {torch.get_num_threads()}")  # fmt: skip
+        print(
+            f"scene {ref.id}: {mesh.num_vertices:,} vertices, {len(mesh.faces):,} faces; "
+            f"torch threads {torch.get_num_threads()}"
+        )
         normals = vertex_normals(mesh.vertices, mesh.faces)
         rng = np.random.default_rng(0)
         image = rng.normal(size=(mesh.num_vertices, 256)).astype(np.float32)
@@ -83,8 +98,10 @@ def main() -> None:
         feats = np.concatenate([normals, image], axis=1)
         mm = matmul_gflops(torch.float32)
         print(f"plain float32 matmul: {mm:.0f} GFLOP/s")
-        print(f"{'preset':8} {'windows':>7} {'inputs':>6} {'once/scene s':>12} {'win/s':>6} {'GFLOP/s':>7} "
-              f"{'once/window s':>13} {'ratio':>6}")  # fmt: skip
+        print(
+            f"{'preset':8} {'windows':>7} {'inputs':>6} {'once/scene s':>12} {'win/s':>6} {'GFLOP/s':>7} "
+            f"{'once/window s':>13} {'ratio':>6}"
+        )
         for name in args.presets.split(","):
             net = JointNet(preset(name)).eval()
             result = sliding_window(net, mesh.vertices, feats, WindowSettings())
@@ -93,15 +110,20 @@ def main() -> None:
             total_flops = st["network_inputs"] * (flop_count(net.config) - scene_flops) + scene_flops
             per_win = per_window_seconds(net, mesh.vertices, feats, args.sample_windows)
             original = per_win * st["network_inputs"]
-            print(f"{name:8} {st['windows']:7d} {st['network_inputs']:6d} {st['seconds']:12.1f} "
-                  f"{st['windows_per_second']:6.2f} {total_flops / st['seconds'] / 1e9:7.1f} {original:13.1f} "
-                  f"{original / st['seconds']:5.1f}x")  # fmt: skip
+            print(
+                f"{name:8} {st['windows']:7d} {st['network_inputs']:6d} {st['seconds']:12.1f} "
+                f"{st['windows_per_second']:6.2f} {total_flops / st['seconds'] / 1e9:7.1f} {original:13.1f} "
+                f"{original / st['seconds']:5.1f}x"
+            )
             if args.bf16:
                 fast = sliding_window(net, mesh.vertices, feats, WindowSettings(bf16=True))
                 agree = (fast.scores.argmax(1) == result.scores.argmax(1)).mean()
                 sec = fast.stats["seconds"]
-                print(f"{name + ' bf16':16} {st['network_inputs']:6d} {sec:12.1f} {fast.stats['windows_per_second']:6.2f} "
-                      f"{total_flops / sec / 1e9:7.1f}  (labels agree with float32 on {100 * agree:.2f} %)")  # fmt: skip
+                print(
+                    f"{name + ' bf16':16} {st['network_inputs']:6d} {sec:12.1f} "
+                    f"{fast.stats['windows_per_second']:6.2f} "
+                    f"{total_flops / sec / 1e9:7.1f}  (labels agree with float32 on {100 * agree:.2f} %)"
+                )
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
         print(f"peak memory of this process: {peak:.2f} GB; uncovered vertices: {st['uncovered_vertices']}")
         try:
@@ -112,11 +134,15 @@ def main() -> None:
             bare = tmp / f"{ref.id}.ply"
             shutil.copy(ref.mesh_path, bare)
             t = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "jpseg", "predict", str(bare), "--out", str(tmp / "out"), "--quiet"],
-                           check=True)  # fmt: skip
+            subprocess.run(
+                [sys.executable, "-m", "jpseg", "predict", str(bare), "--out", str(tmp / "out"), "--quiet"],
+                check=True,
+            )
             child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024**2
-            print(f"whole bare-mesh pipeline with the bundled weights: {time.perf_counter() - t:.1f} s, "
-                  f"peak memory {child:.2f} GB")  # fmt: skip
+            print(
+                f"whole bare-mesh pipeline with the bundled weights: {time.perf_counter() - t:.1f} s, "
+                f"peak memory {child:.2f} GB"
+            )
     s1 = steal()
     print(f"CPU steal during the run: {100 * (s1[0] - s0[0]) / max(s1[1] - s0[1], 1):.1f} %")
 

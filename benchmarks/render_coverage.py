@@ -51,10 +51,25 @@ def main() -> None:
         sfm = render_scene(scene, out, RenderOptions(poses="sfm"))
         meta = read_view_set(syn.dir).meta
         prefixes = [prefix_coverage(meta["views"], f) for f in FRACTIONS]
-        rows.append([meta["num_vertices"], sfm.stats["views"], sfm.stats["coverage"], meta["valid"],
-                     syn.stats["seconds"]] + [c for _, c in prefixes] + [n for n, _ in prefixes])  # fmt: skip
-        cells = [scene.id, str(meta["num_vertices"]), str(sfm.stats["views"]),
-                 f"{100 * sfm.stats['coverage']:.1f} %", str(meta["valid"]), f"{syn.stats['seconds']:.0f}"]  # fmt: skip
+        rows.append(
+            [
+                meta["num_vertices"],
+                sfm.stats["views"],
+                sfm.stats["coverage"],
+                meta["valid"],
+                syn.stats["seconds"],
+            ]
+            + [c for _, c in prefixes]
+            + [n for n, _ in prefixes]
+        )
+        cells = [
+            scene.id,
+            str(meta["num_vertices"]),
+            str(sfm.stats["views"]),
+            f"{100 * sfm.stats['coverage']:.1f} %",
+            str(meta["valid"]),
+            f"{syn.stats['seconds']:.0f}",
+        ]
         cells += [f"{n} / {100 * c:.1f} %" for n, c in prefixes]
         print(" | ".join(cells), flush=True)
     if rows:

@@ -65,8 +65,10 @@ def main() -> None:
         scene, tmp = pick_scene()
     mesh = scene.read_mesh()
     labels = scene.ground_truth() if scene.has_ground_truth() else None
-    print(f"scene {scene.id}: {mesh.num_vertices} vertices, {len(mesh.faces)} faces; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")  # fmt: skip
+    print(
+        f"scene {scene.id}: {mesh.num_vertices} vertices, {len(mesh.faces)} faces; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
     caster = RayCaster(mesh.vertices, mesh.faces)
     camera = scan_camera(scene)
     k, w, h = camera.intrinsic, camera.width, camera.height
@@ -99,9 +101,13 @@ def main() -> None:
     print(f"\n1. one {w}x{h} view, median of {len(bare)}:")
     print(f"   bare cast_rays                      {median_ms(bare):7.1f} ms")
     print(
-        f"   rays + cast + colour/label/depth    {median_ms(full):7.1f} ms   ratio {np.median(full) / np.median(bare):.2f}"
+        f"   rays + cast + colour/label/depth    {median_ms(full):7.1f} ms   ratio "
+        f"{np.median(full) / np.median(bare):.2f}"
     )
-    print(f"   ... + encode and write 4 files      {median_ms(written):7.1f} ms   ratio {np.median(written) / np.median(bare):.2f}")  # fmt: skip
+    print(
+        f"   ... + encode and write 4 files      {median_ms(written):7.1f} ms   ratio "
+        f"{np.median(written) / np.median(bare):.2f}"
+    )
 
     # 2. the synthetic stage vs the simple per-view version
     t0 = time.perf_counter()
@@ -125,7 +131,10 @@ def main() -> None:
         f"coverage {100 * result.stats['coverage']:.1f} %):"
     )
     print(f"   jpseg render (1/4-size scoring)     {ours:7.1f} s")
-    print(f"   simple: every candidate full size   {simple:7.1f} s   (scaled from {len(subset)})   ratio {simple / ours:.1f}x")  # fmt: skip
+    print(
+        f"   simple: every candidate full size   {simple:7.1f} s   (scaled from {len(subset)})   ratio "
+        f"{simple / ours:.1f}x"
+    )
 
     # 3. selection quality on the subset
     coarse = score_candidates(caster, k, candidates[subset], w, h, scale=4)

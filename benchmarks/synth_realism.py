@@ -31,26 +31,56 @@ from jpseg.io.mesh import read_mesh
 
 REFERENCE = Path("/work/shared/reference/scannet_val_statistics.md")
 #: ScanNet v2 val (312 scenes): nyu40 id -> (share of all vertices %, scenes that hold it).
-REAL_CLASSES = {1: (22.08, 305), 2: (18.13, 312), 3: (2.83, 139), 4: (1.85, 61), 5: (6.41, 220), 6: (1.59, 69),
-                7: (2.99, 178), 8: (3.23, 219), 9: (2.80, 166), 10: (2.27, 46), 11: (0.42, 90), 12: (0.45, 47),
-                14: (1.32, 84), 16: (1.33, 48), 24: (0.45, 46), 28: (0.32, 27), 33: (0.23, 51), 34: (0.21, 80),
-                36: (0.19, 31), 39: (3.30, 240)}  # fmt: skip
+REAL_CLASSES = {
+    1: (22.08, 305),
+    2: (18.13, 312),
+    3: (2.83, 139),
+    4: (1.85, 61),
+    5: (6.41, 220),
+    6: (1.59, 69),
+    7: (2.99, 178),
+    8: (3.23, 219),
+    9: (2.80, 166),
+    10: (2.27, 46),
+    11: (0.42, 90),
+    12: (0.45, 47),
+    14: (1.32, 84),
+    16: (1.33, 48),
+    24: (0.45, 46),
+    28: (0.32, 27),
+    33: (0.23, 51),
+    34: (0.21, 80),
+    36: (0.19, 31),
+    39: (3.30, 240),
+}
 REAL_SCENES = 312
-REAL_OUTSIDE = {"outside the 20 classes": 27.6, "  unannotated (0)": 12.1, "  otherprop (40)": 3.8,
-                "  other nyu40 classes": 11.7}  # fmt: skip
+REAL_OUTSIDE = {
+    "outside the 20 classes": 27.6,
+    "  unannotated (0)": 12.1,
+    "  otherprop (40)": 3.8,
+    "  other nyu40 classes": 11.7,
+}
 REAL_VERTICES = {"median": 145_841, "p10": 60_533, "p90": 269_503}
 
 
 def parse_reference(text: str) -> tuple[dict, dict, dict, int]:
     """Class shares, outside shares and vertex percentiles from the reference markdown."""
-    classes = {int(m[1]): (float(m[2]), int(m[3]))
-               for m in re.finditer(r"^\| [\w -]+ \| (\d+) \| ([\d.]+) % \| (\d+) \|$", text, re.M)}  # fmt: skip
+    classes = {
+        int(m[1]): (float(m[2]), int(m[3]))
+        for m in re.finditer(r"^\| [\w -]+ \| (\d+) \| ([\d.]+) % \| (\d+) \|$", text, re.M)
+    }
     num = lambda pattern: float(re.search(pattern, text)[1].replace(",", ""))  # noqa: E731
-    outside = {"outside the 20 classes": num(r"outside the 20 benchmark classes: ([\d.]+) %"),
-               "  unannotated (0)": num(r"id 0: ([\d.]+) %"), "  otherprop (40)": num(r"id 40: ([\d.]+) %"),
-               "  other nyu40 classes": num(r"bag: ([\d.]+) %")}  # fmt: skip
-    vertices = {"median": num(r"median ([\d,]+)"), "p10": num(r"10th percentile ([\d,]+)"),
-                "p90": num(r"90th ([\d,]+)")}  # fmt: skip
+    outside = {
+        "outside the 20 classes": num(r"outside the 20 benchmark classes: ([\d.]+) %"),
+        "  unannotated (0)": num(r"id 0: ([\d.]+) %"),
+        "  otherprop (40)": num(r"id 40: ([\d.]+) %"),
+        "  other nyu40 classes": num(r"bag: ([\d.]+) %"),
+    }
+    vertices = {
+        "median": num(r"median ([\d,]+)"),
+        "p10": num(r"10th percentile ([\d,]+)"),
+        "p90": num(r"90th ([\d,]+)"),
+    }
     scenes = int(num(r"all (\d+) validation scenes"))
     if len(classes) != len(VALID_CLASS_IDS):
         raise ValueError("reference table: expected 20 class rows")
@@ -58,8 +88,10 @@ def parse_reference(text: str) -> tuple[dict, dict, dict, int]:
 
 
 def scene_folders(root: Path) -> list[Path]:
-    return sorted({p.parent for p in root.glob("*/*_vh_clean_2.labels.ply")}
-                  | {p.parent for p in root.glob("scans/*/*_vh_clean_2.labels.ply")})  # fmt: skip
+    return sorted(
+        {p.parent for p in root.glob("*/*_vh_clean_2.labels.ply")}
+        | {p.parent for p in root.glob("scans/*/*_vh_clean_2.labels.ply")}
+    )
 
 
 def measure(folders: list[Path]) -> dict:
@@ -79,19 +111,29 @@ def report(stats: dict, classes: dict, outside: dict, real_vertices: dict, real_
     total = counts.sum()
     share = 100.0 * counts.sum(axis=0) / total
     held = 100.0 * (counts > 0).mean(axis=0)
-    rows = [f"{len(counts)} generated rooms, {total:,} vertices", "",
-            f"{'':28} {'real %':>8} {'synth %':>8} {'gap':>6}   {'real rooms %':>12} {'synth rooms %':>13} {'gap':>6}"]  # fmt: skip
+    rows = [
+        f"{len(counts)} generated rooms, {total:,} vertices",
+        "",
+        f"{'':28} {'real %':>8} {'synth %':>8} {'gap':>6}   {'real rooms %':>12} {'synth rooms %':>13} "
+        f"{'gap':>6}",
+    ]
     for cid, name in zip(VALID_CLASS_IDS, CLASS_NAMES, strict=True):
         r_share, r_scenes = classes[cid]
         r_held = 100.0 * r_scenes / real_scenes
-        rows.append(f"{name:28} {r_share:8.2f} {share[cid]:8.2f} {abs(share[cid] - r_share):6.2f}   "
-                    f"{r_held:12.1f} {held[cid]:13.1f} {abs(held[cid] - r_held):6.1f}")  # fmt: skip
+        rows.append(
+            f"{name:28} {r_share:8.2f} {share[cid]:8.2f} {abs(share[cid] - r_share):6.2f}   "
+            f"{r_held:12.1f} {held[cid]:13.1f} {abs(held[cid] - r_held):6.1f}"
+        )
     benchmark = np.zeros(41, bool)
     benchmark[list(VALID_CLASS_IDS)] = True
     other = ~benchmark
     other[[0, 40]] = False
-    synth_outside = {"outside the 20 classes": share[~benchmark].sum(), "  unannotated (0)": share[0],
-                     "  otherprop (40)": share[40], "  other nyu40 classes": share[other].sum()}  # fmt: skip
+    synth_outside = {
+        "outside the 20 classes": share[~benchmark].sum(),
+        "  unannotated (0)": share[0],
+        "  otherprop (40)": share[40],
+        "  other nyu40 classes": share[other].sum(),
+    }
     rows.append("")
     for key, real in outside.items():
         rows.append(f"{key:28} {real:8.2f} {synth_outside[key]:8.2f} {abs(synth_outside[key] - real):6.2f}")
@@ -104,8 +146,10 @@ def report(stats: dict, classes: dict, outside: dict, real_vertices: dict, real_
             f"  {key:26} {real_vertices[key]:8.0f} {s:8.0f} {100 * abs(s / real_vertices[key] - 1):6.1f}"
         )
     o = stats["objects"]
-    rows.append(f"{'objects per room':28} median {np.median(o):.0f}, p10 {np.percentile(o, 10):.0f}, "
-                f"p90 {np.percentile(o, 90):.0f} (real: not in the reference file)")  # fmt: skip
+    rows.append(
+        f"{'objects per room':28} median {np.median(o):.0f}, p10 {np.percentile(o, 10):.0f}, "
+        f"p90 {np.percentile(o, 90):.0f} (real: not in the reference file)"
+    )
     return "\n".join(rows)
 
 
@@ -127,8 +171,18 @@ def main() -> None:
         stats = measure(scene_folders(args.data))
     else:
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "jpseg", "synth", tmp, "--scenes", str(args.scenes), "--seed",
-                   str(args.seed), "-q"] + ([] if args.spacing is None else ["--spacing", str(args.spacing)])  # fmt: skip
+            cmd = [
+                sys.executable,
+                "-m",
+                "jpseg",
+                "synth",
+                tmp,
+                "--scenes",
+                str(args.scenes),
+                "--seed",
+                str(args.seed),
+                "-q",
+            ] + ([] if args.spacing is None else ["--spacing", str(args.spacing)])
             subprocess.run(cmd, check=True)
             stats = measure(scene_folders(Path(tmp)))
     if not len(stats["vertices"]):

@@ -56,12 +56,27 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "data"
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "jpseg", "synth", str(out), "--scenes", str(args.scenes),
-                        "--seed", str(args.seed), "-q"], check=True)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "jpseg",
+                "synth",
+                str(out),
+                "--scenes",
+                str(args.scenes),
+                "--seed",
+                str(args.seed),
+                "-q",
+            ],
+            check=True,
+        )
         total = time.perf_counter() - t0
         per = total / args.scenes
-        print(f"jpseg synth --scenes {args.scenes}: {total:.1f} s, {per:.2f} s per scene "
-              f"= {per / BUDGET_PER_SCENE:.2f} x the budget of {BUDGET_PER_SCENE:.1f} s per scene")  # fmt: skip
+        print(
+            f"jpseg synth --scenes {args.scenes}: {total:.1f} s, {per:.2f} s per scene "
+            f"= {per / BUDGET_PER_SCENE:.2f} x the budget of {BUDGET_PER_SCENE:.1f} s per scene"
+        )
 
         layout = mesh = write = 0.0
         vertices = 0
@@ -77,8 +92,10 @@ def main() -> None:
             t3 = time.perf_counter()
             layout, mesh, write = layout + t1 - t0, mesh + (t2 - t1) - (t1 - t0), write + t3 - t2
             vertices += len(scene.vertices)
-        print(f"per scene ({n} scenes, {vertices / n / 1e3:.0f}k vertices): layout {layout / n:.3f} s, "
-              f"meshing + annotation {mesh / n:.3f} s, writing {write / n:.3f} s")  # fmt: skip
+        print(
+            f"per scene ({n} scenes, {vertices / n / 1e3:.0f}k vertices): layout {layout / n:.3f} s, "
+            f"meshing + annotation {mesh / n:.3f} s, writing {write / n:.3f} s"
+        )
 
     origin, eu, ev = np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
     us, vs = breakpoints(6.0, 0.025), breakpoints(2.7, 0.025)
@@ -89,8 +106,11 @@ def main() -> None:
     points, faces = loop_plane(origin, eu, ev, us, vs)
     t_loop = time.perf_counter() - t0
     assert np.allclose(points, fast.points) and (np.sort(faces, 1) == np.sort(fast.faces, 1)).all()
-    print(f"one {len(points)}-vertex wall grid: vectorised {t_fast * 1e3:.1f} ms, Python loop {t_loop * 1e3:.1f} ms, "
-          f"ratio {t_loop / t_fast:.0f}x")  # fmt: skip
+    print(
+        f"one {len(points)}-vertex wall grid: vectorised {t_fast * 1e3:.1f} ms, Python loop "
+        f"{t_loop * 1e3:.1f} ms, "
+        f"ratio {t_loop / t_fast:.0f}x"
+    )
 
 
 if __name__ == "__main__":

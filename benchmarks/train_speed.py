@@ -6,11 +6,12 @@ pointing at this tree (``new``) or at a git worktree of the base commit (``base`
 alternate, round after round, and the table gives the median of the rounds. Rows:
 
 - ``points``: the real training loop (``train_points`` on 3 generated rooms with the bundled 2D
-  network's features from 10 views at 160×120, full ablation, batch 6, no validation), steps/s over the steps after the first, with
-  windows/s (= 6 × steps/s), GFLOP/s (3 × the forward FLOPs per step / step time) and the
-  process's peak memory; then one manual step split into parts: sampling and data (cut + collate),
-  point ops (FPS, ball query, 3-NN; new: the plan that the data thread prepares), forward (less
-  point ops), backward, optimiser, and one windowed validation of a scene.
+  network's features from 10 views at 160×120, full ablation, batch 6, no validation), steps/s
+  over the steps after the first, with windows/s (= 6 × steps/s), GFLOP/s (3 × the forward FLOPs
+  per step / step time) and the process's peak memory; then one manual step split into parts:
+  sampling and data (cut + collate), point ops (FPS, ball query, 3-NN; new: the plan that the data
+  thread prepares), forward (less point ops), backward, optimiser, and one windowed validation of a
+  scene.
 - ``image``: ``train_image``'s step (small encoder, batch 8) at 160×120 and 320×240 on random views,
   images/s.
 
@@ -20,7 +21,8 @@ alternate, round after round, and the table gives the median of the rounds. Rows
 Last, each preset trains 3 steps in both trees with dropout off and the float32 losses are compared
 (the new tree draws dropout masks as ``uniform >= p``, the base by ``bernoulli_``: with dropout on,
 the runs drop other points). ``--curve N`` also trains ``lite`` N steps in float32 and in bf16 (new
-tree) and prints both loss curves' difference. The base worktree is made in a temporary folder when ``--base-tree`` is not given.
+tree) and prints both loss curves' difference. The base worktree is made in a temporary folder
+when ``--base-tree`` is not given.
 """
 
 from __future__ import annotations
@@ -84,15 +86,26 @@ def child_points(args) -> dict:
     torch.set_num_threads(args.threads)
     refs, out_root = _scenes(Path(args.data))
     net = preset(args.preset, "full", **({} if args.dropout is None else {"dropout": args.dropout}))
-    cfg = tp.PointsTrainConfig(network=net, batch_size=6, steps=args.steps, val_every=10**9,
-                               checkpoint_every=10**9, log_every=10**9, seed=0, bf16=args.bf16)  # fmt: skip
+    cfg = tp.PointsTrainConfig(
+        network=net,
+        batch_size=6,
+        steps=args.steps,
+        val_every=10**9,
+        checkpoint_every=10**9,
+        log_every=10**9,
+        seed=0,
+        bf16=args.bf16,
+    )
     clock = _clock()
     with tempfile.TemporaryDirectory() as run:
         res = tp.train_points(cfg, refs, [], Path(run) / "run", out_root, device=args.device, reporter=clock)
     dt = np.diff(clock.times)  # step k's time = between the ends of steps k-1 and k (first dropped)
     step_s = float(np.median(dt)) if len(dt) else float("nan")
-    out = {"step_s": step_s, "losses": res["losses_this_session"],
-           "gflops": 3 * 6 * flop_count(net) / step_s / 1e9}  # fmt: skip
+    out = {
+        "step_s": step_s,
+        "losses": res["losses_this_session"],
+        "gflops": 3 * 6 * flop_count(net) / step_s / 1e9,
+    }
     if args.device != "cpu" or args.no_parts:
         return out
     # one manual step in parts (the loop's own functions; the base has no plan: its point ops are
@@ -210,8 +223,11 @@ def main() -> None:
         base = args.base_tree
         if base is None:
             base = tmp / "base"
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.base],
-                           check=True, capture_output=True)  # fmt: skip
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.base],
+                check=True,
+                capture_output=True,
+            )
         try:
             _compare(args, tmp, base)
         finally:
@@ -224,27 +240,48 @@ def main() -> None:
 def _compare(args, tmp: Path, base: Path) -> None:
     import torch
 
-    print(f"torch {torch.__version__}, {args.threads} threads, {os.cpu_count()} cores; base {args.base}; "
-          f"median of {args.rounds} rounds, new and base alternating")  # fmt: skip
+    print(
+        f"torch {torch.__version__}, {args.threads} threads, {os.cpu_count()} cores; base {args.base}; "
+        f"median of {args.rounds} rounds, new and base alternating"
+    )
     data = tmp / "data"
     env, out = {**os.environ, "PYTHONPATH": str(ROOT)}, str(tmp / "out")
-    for cmd in (["synth", data, "--scenes", ROOMS, "--seed", 0, "--val", 0, "--test", 0],
-                ["render", "--data-root", data, "--split", "train", "--out", out, "--view-size", "160x120",
-                 "--max-views", 10],
-                ["backproject", "--data-root", data, "--split", "train", "--out", out]):  # bundled 2D weights  # fmt: skip
+    for cmd in (
+        ["synth", data, "--scenes", ROOMS, "--seed", 0, "--val", 0, "--test", 0],
+        [
+            "render",
+            "--data-root",
+            data,
+            "--split",
+            "train",
+            "--out",
+            out,
+            "--view-size",
+            "160x120",
+            "--max-views",
+            10,
+        ],
+        ["backproject", "--data-root", data, "--split", "train", "--out", out],
+    ):  # bundled 2D weights
         subprocess.run([sys.executable, "-m", "jpseg", *map(str, cmd), "--quiet"], check=True, env=env)
     common = ["--threads", str(args.threads), "--data", str(data)]
     jobs = []  # (label, tree, mode, extra)
     if "points" in args.only:
         for name, steps in (("lite", args.steps), ("paper", args.paper_steps)):
             extra = [*common, "--preset", name, "--steps", str(steps)]
-            jobs += [(f"points {name}", "base", "points", extra), (f"points {name}", "new", "points", extra),
-                     (f"points {name} bf16", "new", "points", [*extra, "--bf16"])]  # fmt: skip
+            jobs += [
+                (f"points {name}", "base", "points", extra),
+                (f"points {name}", "new", "points", extra),
+                (f"points {name} bf16", "new", "points", [*extra, "--bf16"]),
+            ]
     if "image" in args.only:
         for w, h in ((160, 120), (320, 240)):
             extra = [*common, "--size", str(w), str(h), "--steps", str(args.image_steps)]
-            jobs += [(f"image {w}x{h}", "base", "image", extra), (f"image {w}x{h}", "new", "image", extra),
-                     (f"image {w}x{h} bf16", "new", "image", [*extra, "--bf16"])]  # fmt: skip
+            jobs += [
+                (f"image {w}x{h}", "base", "image", extra),
+                (f"image {w}x{h}", "new", "image", extra),
+                (f"image {w}x{h} bf16", "new", "image", [*extra, "--bf16"]),
+            ]
     results: dict[tuple[str, str], list[dict]] = {}
     for r in range(args.rounds):
         for label, which, mode, extra in jobs:
@@ -272,8 +309,10 @@ def _report(results: dict) -> None:
         ratio = f"{_med(base_rows, 'step_s') / step:.2f}x" if base_rows else "-"
         per = 8 / step if label.startswith("image") else 6 / step
         gf = f"{_med(rows, 'gflops'):.1f}" if "gflops" in rows[0] else "-"
-        print(f"| {label} | {which} | {step:.3f} | {1 / step:.2f} | {per:.1f} | {gf} | "
-              f"{_med(rows, 'peak_mb'):.0f} | {ratio} |")  # fmt: skip
+        print(
+            f"| {label} | {which} | {step:.3f} | {1 / step:.2f} | {per:.1f} | {gf} | "
+            f"{_med(rows, 'peak_mb'):.0f} | {ratio} |"
+        )
     print("\nparts of one step (s; last round):")
     for (label, which), rows in results.items():
         if "parts" in rows[-1]:
@@ -289,8 +328,10 @@ def _same_losses(common: list[str], base: Path) -> None:
         extra = [*common, "--preset", name, "--steps", "3", "--dropout", "0", "--no-parts"]
         la, lb = (run_child(tree, "points", extra, timeout=1800)["losses"] for tree in (base, ROOT))
         diff = max(abs(x - y) / max(abs(x), 1e-9) for x, y in zip(la, lb, strict=True))
-        print(f"  points {name}: loss per step, base vs new (float32, same seed, no dropout, 3 steps): "
-              f"max relative difference {diff:.2e}")  # fmt: skip
+        print(
+            f"  points {name}: loss per step, base vs new (float32, same seed, no dropout, 3 steps): "
+            f"max relative difference {diff:.2e}"
+        )
 
 
 def _curve(args, common: list[str]) -> None:
@@ -305,7 +346,8 @@ def _curve(args, common: list[str]) -> None:
     print(f"\nlite loss curve over {len(f32)} steps, mean of each tenth (float32 / bf16):")
     for s in range(0, len(f32), k):
         print(
-            f"  steps {s + 1:4d}-{min(s + k, len(f32)):4d}: {f32[s : s + k].mean():.4f} / {bf[s : s + k].mean():.4f}"
+            f"  steps {s + 1:4d}-{min(s + k, len(f32)):4d}: {f32[s : s + k].mean():.4f} / "
+            f"{bf[s : s + k].mean():.4f}"
         )
     print(f"  last tenth: float32 {f32[-k:].mean():.4f}, bf16 {bf[-k:].mean():.4f}")
 

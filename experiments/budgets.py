@@ -52,8 +52,19 @@ class Budget:
         """The same budget (image encoder, point preset) on 4 coarse rooms, tiny views, 2 steps."""
         image = ("--image-size", "64x48", "--epochs", "1", "--batch-size", "2")
         points = ("--steps", "2", "--val-every", "2", "--checkpoint-every", "1", "--batch-size", "2")
-        return replace(self, scenes=4, val=0.25, test=0.25, spacing=0.15, frames=40,
-                       view_size="64x48", max_views=4, image_args=image, points_args=points, seeds=1)  # fmt: skip
+        return replace(
+            self,
+            scenes=4,
+            val=0.25,
+            test=0.25,
+            spacing=0.15,
+            frames=40,
+            view_size="64x48",
+            max_views=4,
+            image_args=image,
+            points_args=points,
+            seeds=1,
+        )
 
 
 _CPU = Budget(
@@ -84,5 +95,5 @@ BUDGETS = {
         image_args=("--image-size", "640x480", "--epochs", "20"),
         preset="paper",
         points_args=("--val-every", "2000"),
-    ),  # fmt: skip
+    ),
 }

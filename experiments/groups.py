@@ -55,9 +55,11 @@ def score_groups(
     return {
         "scenes": len(scenes),
         "groups": {g: {"vertices": n, "share": n / total} for g, n in sizes.items()},
-        "rows": {key: {g: [held_miou(confusion[(key, s, g)]) for s in range(len(seeds))] for g in sizes}
-                 for key, seeds in folders.items()},
-    }  # fmt: skip
+        "rows": {
+            key: {g: [held_miou(confusion[(key, s, g)]) for s in range(len(seeds))] for g in sizes}
+            for key, seeds in folders.items()
+        },
+    }
 
 
 def by_view_sets(
@@ -74,8 +76,10 @@ def by_view_sets(
     views: dict[tuple[str, str], int] = {}
 
     def groups(ref: SceneRef, truth: np.ndarray) -> dict[str, np.ndarray]:
-        counts = {name: np.load(features_dir(work / "out" / root, ref.id, source) / "counts.npy")
-                  for name, (root, source) in sets.items()}  # fmt: skip
+        counts = {
+            name: np.load(features_dir(work / "out" / root, ref.id, source) / "counts.npy")
+            for name, (root, source) in sets.items()
+        }
         masks = split(counts)
         for g, mask in masks.items():
             for name in sets:
@@ -103,8 +107,10 @@ def recorded_rows(
         made = {row.key: recorded(result_path(results, row)) for row in rows}
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
-    folders = {row.key: [scores_folder(work, row) / f"seed{s}" / "predictions" for s in made[row.key]["seeds"]]
-               for row in rows}  # fmt: skip
+    folders = {
+        row.key: [scores_folder(work, row) / f"seed{s}" / "predictions" for s in made[row.key]["seeds"]]
+        for row in rows
+    }
     gone = next((f for seeds in folders.values() for f in seeds if not f.is_dir()), None)
     if gone is not None:
         raise SystemExit(f"{gone}: no predictions there (run experiments/paper.py with this --work)")

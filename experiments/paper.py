@@ -142,8 +142,19 @@ class Runner:
         count = None if source == "sfm" else self.view_count(share)
         out = self.work / "out" / view_set(source, count)
         for split in SPLITS:
-            args = ["render", "--data-root", self.data, "--split", split, "--out", out, "--source", source,
-                    "--view-size", self.budget.view_size]  # fmt: skip
+            args = [
+                "render",
+                "--data-root",
+                self.data,
+                "--split",
+                split,
+                "--out",
+                out,
+                "--source",
+                source,
+                "--view-size",
+                self.budget.view_size,
+            ]
             args += ["--max-views", count] if count else []
             self.run(
                 jpseg_cmd(*args, "--quiet"), marker=f"render-{out.name}-{split}", made_of=f"v{RENDER_VERSION}"
@@ -153,9 +164,27 @@ class Runner:
     def image_weights(self) -> Path:
         """The 2D network, trained once on every synthetic view of the train rooms (val picks the best)."""
         out, run = self.views("synthetic", 1.0), self.work / "runs" / "image"
-        self.train(["train", "image", "--data-root", self.data, "--split", "train", "--val-split", "val",
-                    "--out", out, "--run", run, "--encoder", self.budget.encoder, *self.budget.image_args],
-                   run, self.stamps(out, ("train", "val"), ("views",)))  # fmt: skip
+        self.train(
+            [
+                "train",
+                "image",
+                "--data-root",
+                self.data,
+                "--split",
+                "train",
+                "--val-split",
+                "val",
+                "--out",
+                out,
+                "--run",
+                run,
+                "--encoder",
+                self.budget.encoder,
+                *self.budget.image_args,
+            ],
+            run,
+            self.stamps(out, ("train", "val"), ("views",)),
+        )
         return run / "best.safetensors"
 
     def features(self, source: str, share: float) -> Path:
@@ -164,8 +193,19 @@ class Runner:
         weights, out = self.image_weights(), self.views(source, share)
         made_of = f"v{BACKPROJECT_VERSION} {sha256(weights)}"
         for split in SPLITS:
-            args = ["backproject", "--data-root", self.data, "--split", split, "--out", out, "--source", source,
-                    "--weights", weights] + (["--labels"] if split == "test" else [])  # fmt: skip
+            args = [
+                "backproject",
+                "--data-root",
+                self.data,
+                "--split",
+                split,
+                "--out",
+                out,
+                "--source",
+                source,
+                "--weights",
+                weights,
+            ] + (["--labels"] if split == "test" else [])
             self.run(jpseg_cmd(*args, "--quiet"), marker=f"backproject-{out.name}-{split}", made_of=made_of)
         return out
 
@@ -215,10 +255,33 @@ class Runner:
         uses_images = ABLATIONS[row.ablation]["use_image_features"]
         out = self.features(row.source, row.views) if uses_images else self.work / "out" / "geometry"
         run = self.work / "runs" / f"points-{row.ablation}-{out.name}-s{seed}"
-        self.train(["train", "points", "--data-root", self.data, "--split", "train", "--val-split", "val",
-                    "--out", out, "--run", run, "--preset", self.budget.preset, "--ablation", row.ablation,
-                    "--source", row.source, "--seed", seed, *self.budget.points_args],
-                   run, self.stamps(out, ("train", "val")))  # fmt: skip
+        self.train(
+            [
+                "train",
+                "points",
+                "--data-root",
+                self.data,
+                "--split",
+                "train",
+                "--val-split",
+                "val",
+                "--out",
+                out,
+                "--run",
+                run,
+                "--preset",
+                self.budget.preset,
+                "--ablation",
+                row.ablation,
+                "--source",
+                row.source,
+                "--seed",
+                seed,
+                *self.budget.points_args,
+            ],
+            run,
+            self.stamps(out, ("train", "val")),
+        )
         return run / "best.safetensors", out
 
     # -- one row -------------------------------------------------------------------------------
@@ -249,8 +312,12 @@ class Runner:
                     )
                     done.unlink()
                 preds = self.predict(row, seed, folder / f"seed{seed}")
-                text = self.run(jpseg_cmd("eval", preds, "--split", "test", "--data-root", self.data, "--json",
-                                          "--quiet"), capture=True)  # fmt: skip
+                text = self.run(
+                    jpseg_cmd(
+                        "eval", preds, "--split", "test", "--data-root", self.data, "--json", "--quiet"
+                    ),
+                    capture=True,
+                )
                 key = self.score_inputs(row, seed)  # (as predict left the test rooms' stamps)
                 write_text(log, json.dumps(self.commands[first:], indent=1))
                 write_text(made, json.dumps(key, indent=1) + "\n")
@@ -271,10 +338,13 @@ class Runner:
             images = ABLATIONS[row.ablation]["use_image_features"]
         else:
             weights, out, images = None, self.features(row.source, row.views), True
-        return {"weights": sha256(weights) if weights else None,
-                "image_weights": sha256(self.image_weights()) if images else None,
-                "test": self.stamps(out, ("test",)), "stride": row.stride if row.trained else None,
-                "commit": _git("rev-parse", "HEAD")}  # fmt: skip
+        return {
+            "weights": sha256(weights) if weights else None,
+            "image_weights": sha256(self.image_weights()) if images else None,
+            "test": self.stamps(out, ("test",)),
+            "stride": row.stride if row.trained else None,
+            "commit": _git("rev-parse", "HEAD"),
+        }
 
     def predict(self, row: Row, seed: int, folder: Path) -> Path:
         """Predict the test split; returns the folder of the row's ``<scene>.txt`` files."""
@@ -286,8 +356,20 @@ class Runner:
             shutil.copytree(predictions_2d_dir(out), target)
             return target
         weights, out = self.point_weights(row, seed)
-        args = ["predict", "--data-root", self.data, "--split", "test", "--out", out, "--weights", weights,
-                "--stride", row.stride, "--quiet"]  # fmt: skip
+        args = [
+            "predict",
+            "--data-root",
+            self.data,
+            "--split",
+            "test",
+            "--out",
+            out,
+            "--weights",
+            weights,
+            "--stride",
+            row.stride,
+            "--quiet",
+        ]
         from jpseg.points.config import ABLATIONS
 
         if ABLATIONS[row.ablation]["use_image_features"]:
@@ -304,23 +386,40 @@ class Runner:
         held = [s["miou_test_classes"] for s in per_seed]
         classes = {name: _mean([s["classes"][name] for s in per_seed]) for name in per_seed[0]["classes"]}
         result = {
-            "table": row.table, "row": row.key, "name": row.name, "budget": self.budget.name,
+            "table": row.table,
+            "row": row.key,
+            "name": row.name,
+            "budget": self.budget.name,
             "paper": {"miou": row.paper, "classes": row.paper_classes, **row.paper_extra},
-            "settings": {**row_settings(row, self.budget),
-                         "max_views": self.view_count(row.views) if _row_views(row) == "synthetic" else None},
-            "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--", *CODE)),
+            "settings": {
+                **row_settings(row, self.budget),
+                "max_views": self.view_count(row.views) if _row_views(row) == "synthetic" else None,
+            },
+            "commit": _git("rev-parse", "HEAD"),
+            "dirty": bool(_git("status", "--porcelain", "--", *CODE)),
             "seed_commits": sorted({s["commit"] for s in per_seed}),
-            "generator_version": GENERATOR_VERSION, "budget_settings": budget_settings(self.budget),
-            "corpus": {"scenes": self.budget.scenes, "seed": self.budget.seed,
-                       **{split: len(self.split(split)) for split in SPLITS}},
-            "seeds": [s["seed"] for s in per_seed], "per_seed": per_seed,
-            "miou": _mean(mious), "miou_min": min(mious), "miou_max": max(mious),
-            "miou_test_classes": _mean(held), "miou_test_classes_min": min(held), "miou_test_classes_max": max(held),
+            "generator_version": GENERATOR_VERSION,
+            "budget_settings": budget_settings(self.budget),
+            "corpus": {
+                "scenes": self.budget.scenes,
+                "seed": self.budget.seed,
+                **{split: len(self.split(split)) for split in SPLITS},
+            },
+            "seeds": [s["seed"] for s in per_seed],
+            "per_seed": per_seed,
+            "miou": _mean(mious),
+            "miou_min": min(mious),
+            "miou_max": max(mious),
+            "miou_test_classes": _mean(held),
+            "miou_test_classes_min": min(held),
+            "miou_test_classes_max": max(held),
             "absent_from_test": per_seed[0]["absent_from_test"],
-            "classes": classes, "confusion": confusion, "views": self.view_stats(row),
+            "classes": classes,
+            "confusion": confusion,
+            "views": self.view_stats(row),
             "commands": _first_of_each(self.commands),
             "seconds": round(seconds, 1),
-        }  # fmt: skip
+        }
         write_text(result_path(self.results, row), dumps(result))
         return result
 
@@ -331,8 +430,10 @@ class Runner:
             return None
         out = self.work / "out" / view_set(source, None if source == "sfm" else self.view_count(row.views))
         metas = [json.loads(p.read_text()) for p in self.view_files(out, ("test",))]
-        return {"views_per_scene": _mean([m["selected"] for m in metas]),
-                "coverage": _mean([m["coverage"] for m in metas])}  # fmt: skip
+        return {
+            "views_per_scene": _mean([m["selected"] for m in metas]),
+            "coverage": _mean([m["coverage"] for m in metas]),
+        }
 
 
 def result_path(results: Path, row: Row) -> Path:
@@ -388,11 +489,14 @@ def seed_scores(seed: int, scores: dict) -> dict:
     (the same classes for every row, so rows compare), per-class IoU, the classes absent and the
     41 × 41 confusion matrix (nyu40 ids, [ground truth][predicted])."""
     held = [c for c in scores["classes"] if c["tp"] + c["fn"] > 0]
-    return {"seed": seed, "miou": scores["mean_iou"],
-            "miou_test_classes": statistics.mean(c["iou"] for c in held) if held else None,
-            "absent_from_test": [c["name"] for c in scores["classes"] if c["tp"] + c["fn"] == 0],
-            "classes": {c["name"]: c["iou"] for c in scores["classes"]},
-            "confusion": scores["confusion_matrix"]["rows_gt_cols_pred"]}  # fmt: skip
+    return {
+        "seed": seed,
+        "miou": scores["mean_iou"],
+        "miou_test_classes": statistics.mean(c["iou"] for c in held) if held else None,
+        "absent_from_test": [c["name"] for c in scores["classes"] if c["tp"] + c["fn"] == 0],
+        "classes": {c["name"]: c["iou"] for c in scores["classes"]},
+        "confusion": scores["confusion_matrix"]["rows_gt_cols_pred"],
+    }
 
 
 def _first_of_each(commands: list[dict]) -> list[dict]:
@@ -431,8 +535,13 @@ def claim_work(work: Path, budget: Budget) -> str | None:
 
 def row_settings(row: Row, budget: Budget) -> dict:
     """What a row's result records of the row itself (``record`` adds the view count it used)."""
-    return {"ablation": row.ablation, "source": row.source, "views": row.views, "stride": row.stride,
-            "preset": budget.preset if row.trained else None}  # fmt: skip
+    return {
+        "ablation": row.ablation,
+        "source": row.source,
+        "views": row.views,
+        "stride": row.stride,
+        "preset": budget.preset if row.trained else None,
+    }
 
 
 def rerun_reason(made: dict, row: Row, budget: Budget) -> str | None:
@@ -545,8 +654,11 @@ def main(argv: list[str] | None = None) -> int:
         if result is None:
             print(f"{row.table} {row.key}: done ({path}), its steps and scores match, skipped", flush=True)
             continue
-        print(f"{row.table} {row.key}: mIoU {100 * (result['miou'] or 0):.1f} (paper {row.paper}), "
-              f"{result['seconds']:.0f} s", flush=True)  # fmt: skip
+        print(
+            f"{row.table} {row.key}: mIoU {100 * (result['miou'] or 0):.1f} (paper {row.paper}), "
+            f"{result['seconds']:.0f} s",
+            flush=True,
+        )
         import report
 
         report.write(results.parent, work / "RESULTS.md" if args.dry_run else HERE / "RESULTS.md")
@@ -555,8 +667,10 @@ def main(argv: list[str] | None = None) -> int:
                 [path, HERE / "RESULTS.md", *results.glob("*.png")],
                 f"experiments: {args.budget} {row.table} {row.key}",
             )
-    print(f"{len(rows) - len(failed)} of {len(rows)} rows ok in {time.monotonic() - start:.0f} s"
-          + (f"; failed: {', '.join(failed)}" if failed else ""))  # fmt: skip
+    print(
+        f"{len(rows) - len(failed)} of {len(rows)} rows ok in {time.monotonic() - start:.0f} s"
+        + (f"; failed: {', '.join(failed)}" if failed else "")
+    )
     return 1 if failed else 0
 
 

@@ -21,8 +21,10 @@ from tables import NOTES, ORDERINGS, PAPER_CLASSES, TABLES, TITLES, Ordering, Ro
 from jpseg.evaluate import confusion_pairs  # noqa: E402
 from jpseg.io.atomic import atomic_path, write_text  # noqa: E402
 
-SHORT = ("floor", "wall", "chair", "sofa", "table", "door", "cab", "bed", "desk", "toil", "sink", "wind",
-         "pic", "bkshf", "curt", "show", "cntr", "fridg", "bath", "other")  # fmt: skip
+SHORT = tuple(
+    "floor wall chair sofa table door cab bed desk toil sink wind pic bkshf curt show cntr fridg bath "
+    "other".split()
+)
 PAIRS = 5  # confusion pairs shown per row
 
 
@@ -75,11 +77,19 @@ def _group_table(
     names = {row.key: row.name for row in TABLES[table] if row.key in c["rows"]}
     then = c.get("measured_from", {})
     now = measured_runs({k: results[tuple(k.split("/"))] for k in then if tuple(k.split("/")) in results})
-    lines = [] if then and then == now else [
-        "**Out of date**: measured from other runs of these rows than the table above holds; run the "
-        "script again for numbers that match.", ""]  # fmt: skip
-    lines += [f"| {head} | share | " + " | ".join([*extra[:1], *names.values()]) + f" | {last} |",
-              "|" + " --- |" * (len(names) + 3 + bool(extra))]  # fmt: skip
+    lines = (
+        []
+        if then and then == now
+        else [
+            "**Out of date**: measured from other runs of these rows than the table above holds; run the "
+            "script again for numbers that match.",
+            "",
+        ]
+    )
+    lines += [
+        f"| {head} | share | " + " | ".join([*extra[:1], *names.values()]) + f" | {last} |",
+        "|" + " --- |" * (len(names) + 3 + bool(extra)),
+    ]
     for i, (group, g) in enumerate(c["groups"].items()):
         per = {key: [v for v in c["rows"][key][group] if v is not None] for key in names}
         cells = [*extra[1 + i : 2 + i], *(_spread(per[k]) for k in names)]
@@ -101,12 +111,26 @@ def coverage_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
         f"{g['views_per_vertex']['sfm']:.1f}, {g['views_per_vertex']['synthetic']:.1f}"
         for g in c["groups"].values()
     ]
-    return ["#### Synthetic against SfM poses, by the views that saw each vertex", "",
-            f"Written by `python experiments/view_coverage.py`: the {c['scenes']} test rooms' vertices grouped by which "
-            "view set saw them (the SfM views: the scan's trajectory; the synthetic: the greedy placement); mIoU over "
-            "the classes each group holds, mean (min–max) of the seeds. A vertex no view saw has no image feature.",
-            "", *_group_table(c, "table1", "vertices seen by", ["views / vertex (SfM, syn)", *views],
-                              "syn beats SfM", judge, results)]  # fmt: skip
+    return [
+        "#### Synthetic against SfM poses, by the views that saw each vertex",
+        "",
+        f"Written by `python experiments/view_coverage.py`: the {c['scenes']} test rooms' vertices grouped "
+        "by which "
+        "view set saw them (the SfM views: the scan's trajectory; the synthetic: the greedy placement); "
+        "mIoU over "
+        "the classes each group holds, mean (min–max) of the seeds. A vertex no view saw has no image "
+        "feature.",
+        "",
+        *_group_table(
+            c,
+            "table1",
+            "vertices seen by",
+            ["views / vertex (SfM, syn)", *views],
+            "syn beats SfM",
+            judge,
+            results,
+        ),
+    ]
 
 
 def image_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
@@ -119,11 +143,17 @@ def image_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
     def judge(per: dict, group: str) -> str:
         return _apart(per.get("xyz+n+gc"), per.get("xyz+n+d+gc"))
 
-    return ["#### Where image features pay: by what the 2D network alone said of each vertex", "",
-            f"Written by `python experiments/image_help.py`: the {c['scenes']} test rooms' vertices grouped by whether "
-            "the 2D network alone (Table 1's DeepLab row, the same SfM views and 2D network) labels them right or "
-            "wrong, or no view saw them; mIoU over the classes each group holds, mean (min–max) of the seeds.",
-            "", *_group_table(c, "table3", "vertices", [], "xyz + n + d + gc beats xyz + n + gc", judge, results)]  # fmt: skip
+    return [
+        "#### Where image features pay: by what the 2D network alone said of each vertex",
+        "",
+        f"Written by `python experiments/image_help.py`: the {c['scenes']} test rooms' vertices grouped by "
+        "whether "
+        "the 2D network alone (Table 1's DeepLab row, the same SfM views and 2D network) labels them right "
+        "or "
+        "wrong, or no view saw them; mIoU over the classes each group holds, mean (min–max) of the seeds.",
+        "",
+        *_group_table(c, "table3", "vertices", [], "xyz + n + d + gc beats xyz + n + gc", judge, results),
+    ]
 
 
 def borders_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
@@ -138,11 +168,17 @@ def borders_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
         pairs = [(a, b) for a, b in zip(wide, narrow, strict=False) if a is not None and b is not None]
         return ", ".join(f"{100 * (b - a):+.1f}" for a, b in pairs) or "–"
 
-    return ["#### Where overlap pays: by the distance to the nearest window border", "",
-            f"Written by `python experiments/borders.py`: the {c['scenes']} test rooms' vertices grouped by their "
-            f"distance (x–y) to the nearest border of the {c['window']} m window cores that tile the room without "
-            "overlap (the 1.5 m stride); mIoU over the classes each group holds, mean (min–max) of the seeds.",
-            "", *_group_table(c, "table4", "distance to a border", [], "0.45 m − 1.5 m, per seed", judge, results)]  # fmt: skip
+    return [
+        "#### Where overlap pays: by the distance to the nearest window border",
+        "",
+        f"Written by `python experiments/borders.py`: the {c['scenes']} test rooms' vertices grouped by "
+        "their "
+        f"distance (x–y) to the nearest border of the {c['window']} m window cores that tile the room "
+        "without "
+        "overlap (the 1.5 m stride); mIoU over the classes each group holds, mean (min–max) of the seeds.",
+        "",
+        *_group_table(c, "table4", "distance to a border", [], "0.45 m − 1.5 m, per seed", judge, results),
+    ]
 
 
 def shares_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
@@ -158,20 +194,33 @@ def shares_md(path: Path, results: dict[tuple[str, str], dict]) -> list[str]:
 
     views = [" / ".join(f"{v:.1f}" for v in g["views_per_vertex"].values()) for g in c["groups"].values()]
     shares = ", ".join(f"{label}: {n}" for label, n in c["view_counts"].items())
-    return ["#### Where more views pay: by the smallest view set that saw each vertex", "",
-            f"Written by `python experiments/view_shares.py`: the {c['scenes']} test rooms' vertices grouped by the "
-            f"smallest share of the greedy view order that saw them (views per room: {shares}); mIoU over the "
-            "classes each group holds, mean (min–max) of the seeds. A vertex no view of a set saw has no image "
-            "feature in that set.",
-            "", *_group_table(c, "table5", "vertices", [f"views / vertex ({' / '.join(c['view_counts'])})", *views],
-                              "Ours 100 % beats Ours 10 % / 50 %", judge, results)]  # fmt: skip
+    return [
+        "#### Where more views pay: by the smallest view set that saw each vertex",
+        "",
+        f"Written by `python experiments/view_shares.py`: the {c['scenes']} test rooms' vertices grouped by "
+        "the "
+        f"smallest share of the greedy view order that saw them (views per room: {shares}); mIoU over the "
+        "classes each group holds, mean (min–max) of the seeds. A vertex no view of a set saw has no image "
+        "feature in that set.",
+        "",
+        *_group_table(
+            c,
+            "table5",
+            "vertices",
+            [f"views / vertex ({' / '.join(c['view_counts'])})", *views],
+            "Ours 100 % beats Ours 10 % / 50 %",
+            judge,
+            results,
+        ),
+    ]
 
 
 def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
     """One table's section: its rows beside the paper's, the per-class IoUs and the largest confusions."""
     extra = table == "table5"
     head = "| row | paper mIoU | mIoU (mean of seeds) | min–max | seeds | benchmark rule |" + (
-        " views / scene | vertex coverage | paper coverage |" if extra else "")  # fmt: skip
+        " views / scene | vertex coverage | paper coverage |" if extra else ""
+    )
     time = table_time(table, results)
     lines = [
         f"### {TITLES[table]}",
@@ -184,10 +233,18 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
     for row in TABLES[table]:
         r = results.get((table, row.key))
         if r is None:
-            cells = [row.name, f"{row.paper:.1f}", "not run", "", "", ""] + (["", "", f"{row.paper_extra['coverage']}"] if extra else [])  # fmt: skip
+            cells = [row.name, f"{row.paper:.1f}", "not run", "", "", ""] + (
+                ["", "", f"{row.paper_extra['coverage']}"] if extra else []
+            )
         else:
-            cells = [row.name, f"{row.paper:.1f}", _pct(score(r)), f"{_pct(score(r, '_min'))}–{_pct(score(r, '_max'))}",
-                     str(len(r["seeds"])), _pct(r["miou"])]  # fmt: skip
+            cells = [
+                row.name,
+                f"{row.paper:.1f}",
+                _pct(score(r)),
+                f"{_pct(score(r, '_min'))}–{_pct(score(r, '_max'))}",
+                str(len(r["seeds"])),
+                _pct(r["miou"]),
+            ]
             if extra:
                 v = r.get("views") or {}
                 cells += [
@@ -211,14 +268,25 @@ def table_md(table: str, results: dict[tuple[str, str], dict]) -> list[str]:
             else ["not run"] + [""] * 19
         )
         lines.append(f"| {row.name} | measured | " + " | ".join(measured) + " |")
-    confused = [(row, results[(table, row.key)]) for row in TABLES[table]
-                if "confusion" in results.get((table, row.key), {})]  # fmt: skip
+    confused = [
+        (row, results[(table, row.key)])
+        for row in TABLES[table]
+        if "confusion" in results.get((table, row.key), {})
+    ]
     if confused:
-        lines += ["", "Largest confusions (ground truth → predicted: the share of the class's test vertices, all seeds):",
-                  "", "| row | " + " | ".join(f"{k + 1}." for k in range(PAIRS)) + " |", "|" + " --- |" * (PAIRS + 1)]  # fmt: skip
+        lines += [
+            "",
+            "Largest confusions (ground truth → predicted: the share of the class's test vertices, all "
+            "seeds):",
+            "",
+            "| row | " + " | ".join(f"{k + 1}." for k in range(PAIRS)) + " |",
+            "|" + " --- |" * (PAIRS + 1),
+        ]
     for row, r in confused:
-        pairs = [f"{p['truth']} → {p['predicted']} {_pct(p['share_of_truth'])} %"
-                 for p in confusion_pairs(np.array(r["confusion"]), PAIRS, by_share=True)]  # fmt: skip
+        pairs = [
+            f"{p['truth']} → {p['predicted']} {_pct(p['share_of_truth'])} %"
+            for p in confusion_pairs(np.array(r["confusion"]), PAIRS, by_share=True)
+        ]
         lines.append(f"| {row.name} | " + " | ".join(pairs + [""] * (PAIRS - len(pairs))) + " |")
     return lines + [""]
 
@@ -235,8 +303,11 @@ def table_time(table: str, results: dict[tuple[str, str], dict]) -> str:
         return ""
     missing = sum(v is None for v in seconds.values())
     total = sum(v for v in seconds.values() if v is not None) / 3600
-    return (f"Time of the rows measured: {total:.1f} h of wall time over {len(seconds)} distinct commands, the shared "
-            "ones included" + (f" ({missing} without a recorded time)" if missing else "") + ".")  # fmt: skip
+    return (
+        f"Time of the rows measured: {total:.1f} h of wall time over {len(seconds)} distinct commands, the "
+        "shared "
+        "ones included" + (f" ({missing} without a recorded time)" if missing else "") + "."
+    )
 
 
 def compare(lower: tuple[float, float], higher: tuple[float, float]) -> str:
@@ -276,19 +347,26 @@ def orderings_md(
 ) -> list[str]:
     """The paper's orderings, each with both rows' numbers and whether it holds."""
     rows = {(r.table, r.key): r for table in TABLES.values() for r in table}
-    lines = ["### Orderings", "", "An ordering holds when the higher row's worst seed beats the lower row's best; "
-             "reversed when the opposite holds; otherwise the seeds' ranges overlap. Rows that run the same "
-             "models (Table 4) also compare seed by seed: each seed's difference, higher − lower.", "",
-             "| table | claim | paper | measured (lower vs higher) | verdict | per seed, same models |",
-             "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines = [
+        "### Orderings",
+        "",
+        "An ordering holds when the higher row's worst seed beats the lower row's best; "
+        "reversed when the opposite holds; otherwise the seeds' ranges overlap. Rows that run the same "
+        "models (Table 4) also compare seed by seed: each seed's difference, higher − lower.",
+        "",
+        "| table | claim | paper | measured (lower vs higher) | verdict | per seed, same models |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for o in orderings:
         lo, hi = rows[(o.table, o.lower)], rows[(o.table, o.higher)]
         got = [results.get((o.table, o.lower)), results.get((o.table, o.higher))]
         measured = " vs ".join(
             f"{_pct(score(r))} ({_pct(score(r, '_min'))}–{_pct(score(r, '_max'))})" if r else "–" for r in got
         )
-        lines.append(f"| {o.table[-1]} | {o.claim} | {lo.paper:.1f} < {hi.paper:.1f} | {measured} | {verdict(*got)} "
-                     f"| {paired(lo, hi, got)} |")  # fmt: skip
+        lines.append(
+            f"| {o.table[-1]} | {o.claim} | {lo.paper:.1f} < {hi.paper:.1f} | {measured} | {verdict(*got)} "
+            f"| {paired(lo, hi, got)} |"
+        )
     return lines + [""]
 
 
@@ -328,14 +406,20 @@ def write(results_root: Path, out: Path) -> None:
         if results_root.exists()
         else ["cpu"]
     )
-    lines = ["# The paper's tables on generated rooms", "",
-             "Regenerated by `python experiments/report.py` from `experiments/results/<budget>/<table>/<row>.json`",
-             "(written by `python experiments/paper.py`). Measured numbers: mean over seeds on the held-out test",
-             "split of generated rooms; the paper's: ScanNet val. mIoU is the mean IoU over the classes the test",
-             "rooms hold (the same classes for every row); \"benchmark rule\" is `jpseg eval`'s mIoU, where a class",
-             "the test rooms lack counts 0 for a row that predicts it. An ordering counts as reproduced when the",
-             "difference exceeds the seed spread (min–max). DeepLab-only rows give a vertex no view saw the label",
-             "of the nearest seen vertex (`jpseg backproject --labels`); the authors' code counted it wrong.", ""]  # fmt: skip
+    lines = [
+        "# The paper's tables on generated rooms",
+        "",
+        "Regenerated by `python experiments/report.py` from "
+        "`experiments/results/<budget>/<table>/<row>.json`",
+        "(written by `python experiments/paper.py`). Measured numbers: mean over seeds on the held-out test",
+        "split of generated rooms; the paper's: ScanNet val. mIoU is the mean IoU over the classes the test",
+        'rooms hold (the same classes for every row); "benchmark rule" is `jpseg eval`\'s mIoU, '
+        "where a class",
+        "the test rooms lack counts 0 for a row that predicts it. An ordering counts as reproduced when the",
+        "difference exceeds the seed spread (min–max). DeepLab-only rows give a vertex no view saw the label",
+        "of the nearest seen vertex (`jpseg backproject --labels`); the authors' code counted it wrong.",
+        "",
+    ]
     for budget in budgets:
         results = load(results_root / budget)
         lines += [f"## Budget `{budget}`", ""]
@@ -344,13 +428,17 @@ def write(results_root: Path, out: Path) -> None:
             gens = sorted({str(r["generator_version"]) for r in results.values()})
             corpus = next(iter(results.values()))["corpus"]
             absent = sorted({c for r in results.values() for c in r.get("absent_from_test", [])})
-            lines += [f"Generator version {', '.join(gens)}; commit {', '.join(commits)}; corpus "
-                      f"{corpus['train']}/{corpus['val']}/{corpus['test']} rooms (train/val/test, seed {corpus['seed']})"
-                      + (f"; the test rooms hold no {', '.join(absent)}." if absent else "."), ""]  # fmt: skip
+            lines += [
+                f"Generator version {', '.join(gens)}; commit {', '.join(commits)}; corpus "
+                f"{corpus['train']}/{corpus['val']}/{corpus['test']} rooms (train/val/test, seed "
+                f"{corpus['seed']})" + (f"; the test rooms hold no {', '.join(absent)}." if absent else "."),
+                "",
+            ]
             png = results_root / budget / "miou.png"
             if plot(results, png):
                 lines += [
-                    f"![mIoU per row]({png.relative_to(out.parent) if png.is_relative_to(out.parent) else png})",
+                    "![mIoU per "
+                    f"row]({png.relative_to(out.parent) if png.is_relative_to(out.parent) else png})",
                     "",
                 ]
         else:

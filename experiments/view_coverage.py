@@ -27,8 +27,12 @@ from paper import view_set  # noqa: E402
 from tables import TABLE1  # noqa: E402
 
 #: the vertex groups: (name, seen by the SfM views, seen by the synthetic views)
-GROUPS = (("both", True, True), ("synthetic only", False, True), ("SfM only", True, False),
-          ("neither", False, False))  # fmt: skip
+GROUPS = (
+    ("both", True, True),
+    ("synthetic only", False, True),
+    ("SfM only", True, False),
+    ("neither", False, False),
+)
 
 
 def measure(work: Path, folders: dict[str, list[Path]], synthetic_views: int | None) -> dict:
@@ -41,8 +45,10 @@ def measure(work: Path, folders: dict[str, list[Path]], synthetic_views: int | N
     }
 
     def split(counts: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {g: ((counts["sfm"] > 0) == by_sfm) & ((counts["synthetic"] > 0) == by_syn)
-                for g, by_sfm, by_syn in GROUPS}  # fmt: skip
+        return {
+            g: ((counts["sfm"] > 0) == by_sfm) & ((counts["synthetic"] > 0) == by_syn)
+            for g, by_sfm, by_syn in GROUPS
+        }
 
     return by_view_sets(work, folders, sets, split)
 
@@ -50,9 +56,12 @@ def measure(work: Path, folders: dict[str, list[Path]], synthetic_views: int | N
 def main(argv: list[str] | None = None) -> int:
     """``view_coverage.py --work WORK [--budget B]``: see the module's docstring."""
     return investigate(
-        __doc__, argv, "coverage", TABLE1,
+        __doc__,
+        argv,
+        "coverage",
+        TABLE1,
         lambda work, folders, made: measure(work, folders, made["ours-syn"]["settings"]["max_views"]),
-    )  # fmt: skip
+    )
 
 
 if __name__ == "__main__":

@@ -36,24 +36,42 @@ def _scene(scene: str | Path | SceneRef, scene_id: str | None) -> SceneRef:
     return replace(ref, id=scene_id) if scene_id else ref
 
 
-def render(scene: str | Path | SceneRef, out: str | Path | None = None, force: bool = False,
-           reporter: Reporter = NULL, scene_id: str | None = None, **options: Any) -> dict[str, Any]:  # fmt: skip
+def render(
+    scene: str | Path | SceneRef,
+    out: str | Path | None = None,
+    force: bool = False,
+    reporter: Reporter = NULL,
+    scene_id: str | None = None,
+    **options: Any,
+) -> dict[str, Any]:
     """``jpseg render``: the scene's view set; ``options`` are :class:`RenderOptions` fields."""
     ref, root = _scene(scene, scene_id), output_root(out)
     claim_scene(root, ref, force, reporter)
     return _render.run(ref, root, RenderOptions(**options), force, reporter).summary()
 
 
-def backproject(scene: str | Path | SceneRef, out: str | Path | None = None, force: bool = False,
-                reporter: Reporter = NULL, scene_id: str | None = None, **options: Any) -> dict[str, Any]:  # fmt: skip
+def backproject(
+    scene: str | Path | SceneRef,
+    out: str | Path | None = None,
+    force: bool = False,
+    reporter: Reporter = NULL,
+    scene_id: str | None = None,
+    **options: Any,
+) -> dict[str, Any]:
     """``jpseg backproject``: per-vertex image features; ``options`` are :class:`BackprojectOptions` fields."""
     ref, root = _scene(scene, scene_id), output_root(out)
     claim_scene(root, ref, force, reporter)
     return _backproject.run(ref, root, BackprojectOptions(**options), force, reporter).summary()
 
 
-def predict(scene: str | Path | SceneRef, out: str | Path | None = None, force: bool = False,
-            reporter: Reporter = NULL, scene_id: str | None = None, **options: Any) -> dict[str, Any]:  # fmt: skip
+def predict(
+    scene: str | Path | SceneRef,
+    out: str | Path | None = None,
+    force: bool = False,
+    reporter: Reporter = NULL,
+    scene_id: str | None = None,
+    **options: Any,
+) -> dict[str, Any]:
     """``jpseg predict``: label every vertex; returns the summary written to ``<out>/predictions/<id>.json``.
     ``options`` are :class:`PredictOptions` fields."""
     return _predict.run(

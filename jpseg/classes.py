@@ -13,11 +13,10 @@ import numpy as np
 VALID_CLASS_IDS: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39)
 
 #: Class names as ScanNet's evaluator spells them (it writes "refrigerator").
-CLASS_NAMES: tuple[str, ...] = (
-    "wall", "floor", "cabinet", "bed", "chair", "sofa", "table", "door", "window", "bookshelf",
-    "picture", "counter", "desk", "curtain", "refrigerator", "shower curtain", "toilet", "sink",
-    "bathtub", "otherfurniture",
-)  # fmt: skip
+CLASS_NAMES: tuple[str, ...] = tuple(
+    "wall, floor, cabinet, bed, chair, sofa, table, door, window, bookshelf, picture, counter, desk, "
+    "curtain, refrigerator, shower curtain, toilet, sink, bathtub, otherfurniture".split(", ")
+)
 
 NUM_CLASSES = len(VALID_CLASS_IDS)
 IGNORE_INDEX = 255
@@ -26,13 +25,12 @@ UNKNOWN_ID = 40
 
 
 #: NYU40 class names by id (index 0 = unannotated).
-NYU40_NAMES: tuple[str, ...] = (
-    "unannotated", "wall", "floor", "cabinet", "bed", "chair", "sofa", "table", "door", "window",
-    "bookshelf", "picture", "counter", "blinds", "desk", "shelves", "curtain", "dresser", "pillow",
-    "mirror", "floor mat", "clothes", "ceiling", "books", "refrigerator", "television", "paper",
-    "towel", "shower curtain", "box", "whiteboard", "person", "night stand", "toilet", "sink", "lamp",
-    "bathtub", "bag", "otherstructure", "otherfurniture", "otherprop",
-)  # fmt: skip
+NYU40_NAMES: tuple[str, ...] = tuple(
+    "unannotated, wall, floor, cabinet, bed, chair, sofa, table, door, window, bookshelf, picture, "
+    "counter, blinds, desk, shelves, curtain, dresser, pillow, mirror, floor mat, clothes, ceiling, "
+    "books, refrigerator, television, paper, towel, shower curtain, box, whiteboard, person, "
+    "night stand, toilet, sink, lamp, bathtub, bag, otherstructure, otherfurniture, otherprop".split(", ")
+)
 
 #: ScanNet's ``create_color_palette``: one RGB triple per nyu40 id 0..40.
 PALETTE = np.array(
@@ -47,7 +45,7 @@ PALETTE = np.array(
         (213, 92, 176), (94, 106, 211), (82, 84, 163), (100, 85, 144),
     ],
     dtype=np.uint8,
-)  # fmt: skip
+)  # fmt: skip  # ScanNet's palette as its create_color_palette lists it
 PALETTE.setflags(write=False)
 
 #: nyu40 id (0..40) -> train index; IGNORE_INDEX where the id is not a benchmark class.

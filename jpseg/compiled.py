@@ -1,4 +1,5 @@
-"""jpseg's compiled kernels: numba's ``njit`` (no GIL held), cached on disk where a cache folder is writable."""
+"""jpseg's compiled kernels: numba's ``njit`` (no GIL held), cached on disk where a cache folder is
+writable."""
 
 from __future__ import annotations
 

@@ -100,8 +100,14 @@ def confusion_pairs(confusion: np.ndarray, top: int = 8, by_share: bool = False)
         i, j = np.unravel_index(flat, sub.shape)
         if sub[i, j] == 0:
             break
-        pairs.append({"truth": CLASS_NAMES[i], "predicted": CLASS_NAMES[j], "vertices": int(sub[i, j]),
-                      "share_of_truth": float(sub[i, j] / truth[i])})  # fmt: skip
+        pairs.append(
+            {
+                "truth": CLASS_NAMES[i],
+                "predicted": CLASS_NAMES[j],
+                "vertices": int(sub[i, j]),
+                "share_of_truth": float(sub[i, j] / truth[i]),
+            }
+        )
     return pairs
 
 
@@ -175,7 +181,7 @@ class Evaluation:
                     "accuracy": summary["class_accuracy"][s.name],
                 }
                 for s in self.scores
-            ],  # fmt: skip
+            ],
             "absent_classes": self.absent_classes,
             "foreign_ids": _foreign_json(self.foreign_ids),
             "foreign_gt_ids": _foreign_json(self.foreign_gt_ids),
@@ -192,8 +198,10 @@ def _nan_to_none(v: float) -> float | None:
 
 
 def _foreign_json(found: list[tuple[Path, int, int, int]]) -> list[dict[str, Any]]:
-    return [{"file": str(path), "count": count, "of": total, "example": example}
-            for path, count, total, example in found]  # fmt: skip
+    return [
+        {"file": str(path), "count": count, "of": total, "example": example}
+        for path, count, total, example in found
+    ]
 
 
 def official_report(evaluation: Evaluation) -> str:
@@ -255,8 +263,9 @@ def prediction_files(pred_dir: Path) -> dict[str, Path]:
     """scene id -> prediction file in a folder: ``<id>.txt`` (preferred), else ``<id>_labels.ply``."""
     if not pred_dir.is_dir():
         if pred_dir.exists():
-            raise InputError("is a file, not a folder (PRED is a folder of <scene>.txt or <scene>_labels.ply)",
-                             pred_dir)  # fmt: skip
+            raise InputError(
+                "is a file, not a folder (PRED is a folder of <scene>.txt or <scene>_labels.ply)", pred_dir
+            )
         raise InputError("prediction folder does not exist", pred_dir)
     found: dict[str, Path] = {}
     for p in sorted(pred_dir.glob("*_labels.ply")):

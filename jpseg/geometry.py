@@ -33,8 +33,10 @@ def orientation_warnings(mesh: Mesh) -> list[str]:
     out = []
     extent = mesh.vertices.max(0) - mesh.vertices.min(0)
     if extent.max() > 100:
-        out.append(f"the mesh is {extent.max():.0f} units across: if it is in millimetres or centimetres, "
-                   "pass --scale 0.001 or --scale 0.01")  # fmt: skip
+        out.append(
+            f"the mesh is {extent.max():.0f} units across: if it is in millimetres or centimetres, "
+            "pass --scale 0.001 or --scale 0.01"
+        )
     if len(mesh.faces) and _floor_area(mesh, 1) > _floor_area(mesh, 2):
         out.append(
             "the largest flat surface at the bottom faces along y, not z: if the mesh is y-up, pass --up y"

@@ -35,9 +35,12 @@ def bundled_weights(name: str) -> Path:
 
 
 def save_weights(
-    path: str | Path, state: dict[str, torch.Tensor], kind: str, config: dict[str, Any],
+    path: str | Path,
+    state: dict[str, torch.Tensor],
+    kind: str,
+    config: dict[str, Any],
     training: dict[str, Any] | None = None,
-) -> None:  # fmt: skip
+) -> None:
     """Write ``state`` (a model's state_dict) with its config and training summary, atomically."""
     from safetensors.torch import save_file
 
@@ -78,8 +81,11 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     if meta.get("format") != FORMAT:
         raise InputError(f"metadata format is {meta.get('format')!r}, expected {FORMAT!r}", path)
     if int(meta.get("format_version", 0)) > FORMAT_VERSION:
-        raise InputError(f"weights format version {meta['format_version']} is newer than this jpseg "
-                         f"reads ({FORMAT_VERSION}); upgrade jpseg", path)  # fmt: skip
+        raise InputError(
+            f"weights format version {meta['format_version']} is newer than this jpseg "
+            f"reads ({FORMAT_VERSION}); upgrade jpseg",
+            path,
+        )
     if meta.get("classes", {}).get("nyu40_ids") != list(VALID_CLASS_IDS):
         raise InputError("weights were trained for another class table than the 20 ScanNet classes", path)
     return meta

@@ -37,8 +37,15 @@ def write_scannet_scene(root: Path, scene_id: str, labels: np.ndarray, seed: int
     faces = faces[(faces < n).all(axis=1)]
     folder = root / scene_id
     folder.mkdir(parents=True)
-    fields = {"x": vertices[:, 0], "y": vertices[:, 1], "z": vertices[:, 2], "red": colors[:, 0],
-              "green": colors[:, 1], "blue": colors[:, 2], "alpha": np.full(n, 255, np.uint8)}  # fmt: skip
+    fields = {
+        "x": vertices[:, 0],
+        "y": vertices[:, 1],
+        "z": vertices[:, 2],
+        "red": colors[:, 0],
+        "green": colors[:, 1],
+        "blue": colors[:, 2],
+        "alpha": np.full(n, 255, np.uint8),
+    }
     write_ply(folder / f"{scene_id}_vh_clean_2.ply", fields, faces)
     write_ply(
         folder / f"{scene_id}_vh_clean_2.labels.ply", {**fields, "label": labels.astype(np.uint16)}, faces
@@ -59,7 +66,7 @@ def write_scannet_scene(root: Path, scene_id: str, labels: np.ndarray, seed: int
                 "segGroups": groups,
                 "segmentsFile": f"{scene_id}_vh_clean_2.0.010000.segs.json",
             }
-        )  # fmt: skip
+        )
     )
     (folder / f"{scene_id}.txt").write_text(
         "axisAlignment = 0 -1 0 1 1 0 0 2 0 0 1 0 0 0 0 1\nsceneType = Bedroom / Hotel\n"
@@ -102,10 +109,18 @@ def full_weights(tmp_path_factory):
         folder / "image.safetensors", build_network(icfg.network).state_dict(), "image", icfg.to_dict()
     )
     cfg = PointsTrainConfig(network=preset("lite", ablation="full", num_points=256, scene_points=512))
-    pipeline = {"source": "synthetic", "views": RenderOptions(width=64, height=48, max_views=3).stamp_settings(),
-                "image_weights": {"name": "image.safetensors", "sha256": sha256(folder / "image.safetensors")}}  # fmt: skip
-    save_weights(folder / "points.safetensors", JointNet(cfg.network).state_dict(), "points", cfg.to_dict(),
-                 {"pipeline": pipeline})  # fmt: skip
+    pipeline = {
+        "source": "synthetic",
+        "views": RenderOptions(width=64, height=48, max_views=3).stamp_settings(),
+        "image_weights": {"name": "image.safetensors", "sha256": sha256(folder / "image.safetensors")},
+    }
+    save_weights(
+        folder / "points.safetensors",
+        JointNet(cfg.network).state_dict(),
+        "points",
+        cfg.to_dict(),
+        {"pipeline": pipeline},
+    )
     return folder / "points.safetensors", folder / "image.safetensors"
 
 

@@ -47,12 +47,18 @@ def main(out: Path, train: list[str], val: list[str]) -> None:
         return result
 
     tp.JointNet, tp.validate = Recorded, recording
-    cfg = tp.PointsTrainConfig(network=tiny("global"), batch_size=1, steps=2, val_every=1, checkpoint_every=2,
-                               log_every=1, seed=3)  # fmt: skip
-    summary = tp.train_points(cfg, [scene_from_path(p) for p in train], [scene_from_path(p) for p in val],
-                              out / "run")  # fmt: skip
-    record = {"rank": summary["rank"], "steps": summary["steps"], "state": state_digest(models[0].state_dict()),
-              "validations": calls}  # fmt: skip
+    cfg = tp.PointsTrainConfig(
+        network=tiny("global"), batch_size=1, steps=2, val_every=1, checkpoint_every=2, log_every=1, seed=3
+    )
+    summary = tp.train_points(
+        cfg, [scene_from_path(p) for p in train], [scene_from_path(p) for p in val], out / "run"
+    )
+    record = {
+        "rank": summary["rank"],
+        "steps": summary["steps"],
+        "state": state_digest(models[0].state_dict()),
+        "validations": calls,
+    }
     (out / f"rank{summary['rank']}.json").write_text(json.dumps(record))
 
 

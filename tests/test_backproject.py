@@ -58,12 +58,14 @@ def bilinear_at(features: np.ndarray, i: int, j: int, out_h: int, out_w: int) ->
 
     y0, y1, ly = axis(i, h, out_h)
     x0, x1, lx = axis(j, w, out_w)
-    return ((1 - ly) * ((1 - lx) * features[:, y0, x0] + lx * features[:, y0, x1])
-            + ly * ((1 - lx) * features[:, y1, x0] + lx * features[:, y1, x1]))  # fmt: skip
+    return (1 - ly) * ((1 - lx) * features[:, y0, x0] + lx * features[:, y0, x1]) + ly * (
+        (1 - lx) * features[:, y1, x0] + lx * features[:, y1, x1]
+    )
 
 
-def brute_force(triangle: np.ndarray, bary: np.ndarray, faces: np.ndarray, features: np.ndarray,
-                num_vertices: int) -> np.ndarray:  # fmt: skip
+def brute_force(
+    triangle: np.ndarray, bary: np.ndarray, faces: np.ndarray, features: np.ndarray, num_vertices: int
+) -> np.ndarray:
     """Per-pixel loop: upsample, L2-normalise, add bary·feature to the three vertices."""
     out = np.zeros((num_vertices, features.shape[0]))
     for i in range(triangle.shape[0]):
@@ -198,8 +200,18 @@ def make_scene(tmp_path, views: bool = True):
     mesh = folder / "scene1000_00_vh_clean_2.ply"
     v = QUAD_VERTICES
     colors = np.full((len(v), 3), 128, np.uint8)
-    write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": colors[:, 0], "green": colors[:, 1],
-                     "blue": colors[:, 2]}, faces=QUAD_FACES)  # fmt: skip
+    write_ply(
+        mesh,
+        {
+            "x": v[:, 0],
+            "y": v[:, 1],
+            "z": v[:, 2],
+            "red": colors[:, 0],
+            "green": colors[:, 1],
+            "blue": colors[:, 2],
+        },
+        faces=QUAD_FACES,
+    )
     scene = scene_from_path(folder)
     root = tmp_path / "out"
     if views:
@@ -211,8 +223,17 @@ def make_scene(tmp_path, views: bool = True):
                 rng.integers(0, 255, (H, W, 3), dtype=np.uint8), np.zeros((H, W), np.uint16), None
             )
             write_view(out, n, np.eye(4), image)
-        meta = {"format": FORMAT_VERSION, "scene_id": scene.id, "source": "synthetic", "num_vertices": len(v), "width": W,
-                "height": H, "intrinsic": K.tolist(), "label_images": False, "views": [{"name": n} for n in names]}  # fmt: skip
+        meta = {
+            "format": FORMAT_VERSION,
+            "scene_id": scene.id,
+            "source": "synthetic",
+            "num_vertices": len(v),
+            "width": W,
+            "height": H,
+            "intrinsic": K.tolist(),
+            "label_images": False,
+            "views": [{"name": n} for n in names],
+        }
         (out / VIEWS_JSON).write_text(json.dumps(meta))
         render_stamp(scene, read_mesh(mesh), RenderOptions(width=W, height=H)).write(out)
     return scene, root
@@ -260,8 +281,9 @@ def test_scene_without_views_says_render_first(tmp_path) -> None:
     make_weights(weights)
     with pytest.raises(InputError, match="jpseg render"):
         run(scene, root, BackprojectOptions(weights=weights))
-    result = CliRunner().invoke(cli, ["backproject", str(scene.folder), "--weights", str(weights),
-                                      "--out", str(root)])  # fmt: skip
+    result = CliRunner().invoke(
+        cli, ["backproject", str(scene.folder), "--weights", str(weights), "--out", str(root)]
+    )
     assert result.exit_code == 1
     assert "jpseg render" in result.output and "Traceback" not in result.output
 
@@ -276,10 +298,14 @@ def test_corrupt_and_wrong_kind_weights_give_one_line_errors(tmp_path) -> None:
     save_weights(
         diverged, {"w": torch.tensor([0.5, float("nan")]), "n": torch.zeros(2, dtype=torch.long)}, "image", {}
     )
-    for path, message in [(corrupt, "safetensors"), (points, "'points' weights"),
-                          (diverged, "tensor 'w' holds NaN or infinite values")]:  # fmt: skip
-        result = CliRunner().invoke(cli, ["backproject", str(scene.folder), "--weights", str(path),
-                                          "--out", str(root)])  # fmt: skip
+    for path, message in [
+        (corrupt, "safetensors"),
+        (points, "'points' weights"),
+        (diverged, "tensor 'w' holds NaN or infinite values"),
+    ]:
+        result = CliRunner().invoke(
+            cli, ["backproject", str(scene.folder), "--weights", str(path), "--out", str(root)]
+        )
         assert result.exit_code == 1, result.output
         lines = [line for line in result.output.splitlines() if line.strip()]
         assert len(lines) == 1 and message in lines[0] and str(path) in lines[0]

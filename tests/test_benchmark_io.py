@@ -33,11 +33,23 @@ def test_python_int_rules(data, expected):
 
 @pytest.mark.parametrize(
     "data, message",
-    [(b"1\n\n2\n", "line 2 is empty"), (b"1\n5.0\n", "line 2 is not an integer"), (b"1e3\n", "line 1 is not"),
-     (b"\n", "empty"), (b"", "empty"), (b"1 2\n", "line 1 is not"), (b"7\n1-2\n", "line 2 is not"), (b"x\n", "line 1"),
-     (b"3\n+\n", "line 2 is not"), (b"- 5\n", "line 1 is not"), (b"4\n+ 2", "line 2 is not"), (b"-\n", "line 1 is not"),
-     (b"1\n99999999999999999999\n", "line 2 does not fit"), (b"-9223372036854775809", "line 1 does not fit")],
-)  # fmt: skip
+    [
+        (b"1\n\n2\n", "line 2 is empty"),
+        (b"1\n5.0\n", "line 2 is not an integer"),
+        (b"1e3\n", "line 1 is not"),
+        (b"\n", "empty"),
+        (b"", "empty"),
+        (b"1 2\n", "line 1 is not"),
+        (b"7\n1-2\n", "line 2 is not"),
+        (b"x\n", "line 1"),
+        (b"3\n+\n", "line 2 is not"),
+        (b"- 5\n", "line 1 is not"),
+        (b"4\n+ 2", "line 2 is not"),
+        (b"-\n", "line 1 is not"),
+        (b"1\n99999999999999999999\n", "line 2 does not fit"),
+        (b"-9223372036854775809", "line 1 does not fit"),
+    ],
+)
 def test_rejects_what_the_evaluator_rejects(data, message):
     with pytest.raises(InputError, match=message):
         parse_labels(data, "f.txt")
@@ -64,8 +76,10 @@ def test_outputs_get_the_usual_permissions(tmp_path):
 def test_an_output_path_that_cannot_be_a_file_is_named_not_its_temporary(tmp_path):
     (tmp_path / "adir").mkdir()
     (tmp_path / "afile").write_text("kept")
-    for target, message in [(tmp_path / "adir", "is a folder, not a file"),
-                            (tmp_path / "afile" / "x.txt", "cannot make its folder: a file is in the way")]:  # fmt: skip
+    for target, message in [
+        (tmp_path / "adir", "is a folder, not a file"),
+        (tmp_path / "afile" / "x.txt", "cannot make its folder: a file is in the way"),
+    ]:
         with pytest.raises(InputError, match=f"^{target}: {message}"):
             write_labels(target, np.arange(3))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "afile"] and not any(
@@ -75,9 +89,12 @@ def test_an_output_path_that_cannot_be_a_file_is_named_not_its_temporary(tmp_pat
 
 
 def test_error_lines_are_found_by_the_byte_scans():
-    for data, message in [(b"1\n2\n\n3\n", "line 3 is empty"), (b"\n1\n", "line 1 is empty"),
-                          (b"1\r\n2\r\nx\r\n", "line 3 is not an integer"),
-                          (b"1\n2.5\n", "line 2 is not an integer")]:  # fmt: skip
+    for data, message in [
+        (b"1\n2\n\n3\n", "line 3 is empty"),
+        (b"\n1\n", "line 1 is empty"),
+        (b"1\r\n2\r\nx\r\n", "line 3 is not an integer"),
+        (b"1\n2.5\n", "line 2 is not an integer"),
+    ]:
         with pytest.raises(InputError, match=message):
             parse_labels(data)
     assert parse_labels(b" 7\r\n+3\n010").tolist() == [7, 3, 10]

@@ -59,8 +59,10 @@ def test_eval_warns_of_ids_outside_nyu40_and_scores_them_as_wrong(gt_pred, scene
     res = run("eval", pred, "--gt", gt, "--json", "--quiet")
     assert res.exit_code == 0, res.output
     warning = [line for line in res.stderr.splitlines() if "not nyu40 ids" in line]
-    assert warning == [f"warning: {pred / 'scene0000_00.txt'}: 3 of 30 predictions are not nyu40 ids (0-40), "
-                       "e.g. 77; they count as wrong for their vertices' classes, as in the official script"]  # fmt: skip
+    assert warning == [
+        f"warning: {pred / 'scene0000_00.txt'}: 3 of 30 predictions are not nyu40 ids (0-40), "
+        "e.g. 77; they count as wrong for their vertices' classes, as in the official script"
+    ]
     data = json.loads(res.stdout)
     assert data["foreign_ids"] == [
         {"file": str(pred / "scene0000_00.txt"), "count": 3, "of": 30, "example": 77}
@@ -269,8 +271,16 @@ def test_eval_refuses_an_output_file_whose_json_twin_replaces_a_scene_file(tmp_p
     (root / "scannetv2_val.txt").write_text("scene1000_00\n")
     write_labels(pred / "scene1000_00.txt", scene_labels)
     before = _snapshot(root)
-    res = run("eval", pred, "--split", "val", "--data-root", root,
-              "--output-file", folder / "scene1000_00.aggregation.txt")  # fmt: skip
+    res = run(
+        "eval",
+        pred,
+        "--split",
+        "val",
+        "--data-root",
+        root,
+        "--output-file",
+        folder / "scene1000_00.aggregation.txt",
+    )
     assert res.exit_code == 2, res.output
     assert "'--output-file'" in res.stderr and res.stderr.count("\n") == 1
     assert f"would replace the input file {folder / 'scene1000_00.aggregation.json'}" in res.stderr
@@ -290,7 +300,8 @@ def test_eval_count_mismatch_names_the_prediction_and_the_ground_truth(gt_pred, 
     res = run("eval", pred, "--gt", gt)
     assert res.exit_code == 1
     assert res.stderr == (
-        f"error: {pred / 'scene0001_00.txt'}: 30 labels but the ground truth {gt / 'scene0001_00.txt'} has 5\n"
+        f"error: {pred / 'scene0001_00.txt'}: 30 labels but the ground truth {gt / 'scene0001_00.txt'} has "
+        "5\n"
     )
     (pred / "scene0001_00.txt").unlink()
     write_labelled_ply(pred / "scene0001_00_labels.ply", np.zeros((30, 3), np.float32), None, scene_labels)
@@ -344,10 +355,14 @@ def test_eval_names_a_short_prediction_against_a_scene(split_scene):
     "setup, culprit, message",
     [
         ("gt_is_a_file", "gt", "is a file, not a folder (--gt takes a folder of <scene>.txt files)"),
-        ("pred_is_a_file", "pred", "is a file, not a folder (PRED is a folder of <scene>.txt or <scene>_labels.ply)"),
+        (
+            "pred_is_a_file",
+            "pred",
+            "is a file, not a folder (PRED is a folder of <scene>.txt or <scene>_labels.ply)",
+        ),
         ("no_gt", "gt", "ground-truth folder does not exist"),
     ],
-)  # fmt: skip
+)
 def test_eval_says_what_is_wrong_with_the_pred_and_gt_paths(gt_pred, setup, culprit, message):
     gt, pred = gt_pred
     paths = {"gt": gt, "pred": pred}
@@ -374,8 +389,10 @@ def test_eval_warns_of_ground_truth_ids_outside_nyu40_and_scores_as_before(gt_pr
     res = run("eval", pred, "--gt", gt, "--json", "--quiet")
     assert res.exit_code == 0 and res_ignored.exit_code == 0, res.output
     warning = [line for line in res.stderr.splitlines() if "not nyu40 ids" in line]
-    assert warning == [f"warning: {gt / 'scene0000_00.txt'}: 2 of 30 ground-truth labels are not nyu40 ids (0-40), "
-                       "e.g. 41; their vertices are not counted, as in the official script"]  # fmt: skip
+    assert warning == [
+        f"warning: {gt / 'scene0000_00.txt'}: 2 of 30 ground-truth labels are not nyu40 ids (0-40), "
+        "e.g. 41; their vertices are not counted, as in the official script"
+    ]
     assert "not nyu40 ids" not in res_ignored.stderr
     data, reference = json.loads(res.stdout), json.loads(res_ignored.stdout)
     assert data["foreign_gt_ids"] == [
@@ -450,8 +467,10 @@ def test_colorize_legend_with_a_mesh_but_no_output_says_what_is_missing(mesh_and
     folder, mesh, labels = mesh_and_labels
     res = run("colorize", mesh, "--legend")
     assert res.exit_code == 2 and res.stdout == ""  # no table printed before the error
-    assert "Error: --legend prints the palette on its own (jpseg colorize --legend); with a MESH also give " \
-           "-o/--output OUT.ply and/or --preview OUT.png" in res.stderr  # fmt: skip
+    assert (
+        "Error: --legend prints the palette on its own (jpseg colorize --legend); with a MESH also give "
+        "-o/--output OUT.ply and/or --preview OUT.png" in res.stderr
+    )
     res = run("colorize", "--legend", "-o", folder / "c.ply")
     assert res.exit_code == 2 and res.stdout == "" and "need a MESH" in res.stderr
     res = run("colorize", mesh, "--labels", labels, "--legend", "-o", folder / "c.ply")

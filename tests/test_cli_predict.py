@@ -108,8 +108,11 @@ def test_a_mesh_wound_inside_out_is_flipped_and_labelled_as_the_right_one(tmp_pa
     wrong.parent.mkdir()
     room_mesh(right)
     mesh = read_mesh(right)
-    write_ply(wrong, {"x": mesh.vertices[:, 0], "y": mesh.vertices[:, 1], "z": mesh.vertices[:, 2]},
-              mesh.faces[:, ::-1].copy())  # fmt: skip
+    write_ply(
+        wrong,
+        {"x": mesh.vertices[:, 0], "y": mesh.vertices[:, 1], "z": mesh.vertices[:, 2]},
+        mesh.faces[:, ::-1].copy(),
+    )
     res = run(right, "--out", tmp_path / "a", "--weights", weights)
     assert (
         res.exit_code == 0
@@ -198,9 +201,13 @@ def test_an_id_that_is_no_plain_folder_name_is_a_one_line_usage_error(tmp_path, 
     mesh = tmp_path / "m.ply"
     room_mesh(mesh)
     out = tmp_path / "out"
-    for scene_id, message in [("../escape", "is not a plain folder name"), ("", "is not a plain folder name"),
-                              (".", "is not a plain folder name"), ("a/b", "is not a plain folder name"),
-                              ("predictions", "is the name of jpseg's own predictions/ folder")]:  # fmt: skip
+    for scene_id, message in [
+        ("../escape", "is not a plain folder name"),
+        ("", "is not a plain folder name"),
+        (".", "is not a plain folder name"),
+        ("a/b", "is not a plain folder name"),
+        ("predictions", "is the name of jpseg's own predictions/ folder"),
+    ]:
         res = run(mesh, "--weights", weights, "--out", out, "--id", scene_id)
         assert res.exit_code == 2 and res.stderr.count("\n") == 1, res.stderr  # one line (click's own: three)
         assert res.stderr.startswith(
@@ -267,8 +274,20 @@ def test_colourless_mesh_through_the_image_branch_sees_grey_shading(tmp_path, fu
     points, image = full_weights
     mesh = tmp_path / "grey.ply"
     n = room_mesh(mesh, colors=False)
-    res = run(mesh, "--out", tmp_path / "out", "--weights", points, "--image-weights", image,
-              "--view-size", "64x48", "--max-views", "3", "--json")  # fmt: skip
+    res = run(
+        mesh,
+        "--out",
+        tmp_path / "out",
+        "--weights",
+        points,
+        "--image-weights",
+        image,
+        "--view-size",
+        "64x48",
+        "--max-views",
+        "3",
+        "--json",
+    )
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)["scenes"][0]
     assert summary["uncovered_vertices"] == 0 and summary["inputs"]["image_features"]

@@ -27,11 +27,23 @@ def test_two_processes_end_with_identical_weights_and_both_validate(tmp_path):
         write_room(data, "scene1002_00", step=0.25, seed=2),
         write_room(data, "scene1003_00", step=0.2, seed=3),
     ]
-    env = {**os.environ, "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}  # fmt: skip
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
-           str(ROOT / "tests" / "ddp_worker.py"), str(tmp_path), ",".join(map(str, train)),
-           ",".join(map(str, val))]  # fmt: skip
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p),
+    }
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc-per-node",
+        "2",
+        str(ROOT / "tests" / "ddp_worker.py"),
+        str(tmp_path),
+        ",".join(map(str, train)),
+        ",".join(map(str, val)),
+    ]
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     (tmp_path / "log.txt").write_text(res.stdout + res.stderr)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]

@@ -122,11 +122,17 @@ def test_confusion_pairs_by_hand():
     confusion[7, 7], confusion[7, 14], confusion[7, 6] = 1, 3, 3  # table: 3 as desk, 3 as sofa (a tie)
     pairs = confusion_pairs(confusion, top=4)
     assert [(p["truth"], p["predicted"], p["vertices"]) for p in pairs] == [
-        ("chair", "sofa", 10), ("wall", "floor", 5), ("table", "sofa", 3), ("table", "desk", 3)
-    ]  # fmt: skip
+        ("chair", "sofa", 10),
+        ("wall", "floor", 5),
+        ("table", "sofa", 3),
+        ("table", "desk", 3),
+    ]
     assert [p["share_of_truth"] for p in pairs] == [10 / 40, 5 / 55, 3 / 7, 3 / 7]
     assert len(confusion_pairs(confusion, top=10)) == 4  # no empty pairs
     by_share = confusion_pairs(confusion, top=4, by_share=True)  # table 3/7 each, chair 10/40, wall 5/55
     assert [(p["truth"], p["predicted"]) for p in by_share] == [
-        ("table", "sofa"), ("table", "desk"), ("chair", "sofa"), ("wall", "floor")
-    ]  # fmt: skip
+        ("table", "sofa"),
+        ("table", "desk"),
+        ("chair", "sofa"),
+        ("wall", "floor"),
+    ]

@@ -65,8 +65,14 @@ def test_tables_name_every_row_and_use_known_ablations():
             assert r.ablation is None or r.ablation in ABLATIONS
             assert r.paper_classes is None or len(r.paper_classes) == 20
     t3 = {r.name: r.paper for r in tables.TABLE3}
-    assert t3 == {"xyz": 53.5, "xyz + gc": 57.1, "xyz + n": 60.0, "xyz + n + gc": 62.2, "xyz + n + d": 66.3,
-                  "xyz + n + d + gc": 68.2}  # fmt: skip
+    assert t3 == {
+        "xyz": 53.5,
+        "xyz + gc": 57.1,
+        "xyz + n": 60.0,
+        "xyz + n + gc": 62.2,
+        "xyz + n + d": 66.3,
+        "xyz + n + d + gc": 68.2,
+    }
     for r in (*tables.TABLE1, *tables.TABLE3):  # the per-class rows average to the paper's mIoU ...
         mean = sum(r.paper_classes) / 20
         # ... but the full SfM row's, printed twice, averages 68.7 against the 68.2 the paper states
@@ -94,9 +100,18 @@ def _report_with(tmp_path: Path, name: str, content: dict) -> str:
 def test_report_lists_the_largest_confusions(tmp_path):
     confusion = np.zeros((41, 41), int)
     confusion[5, 5], confusion[5, 6], confusion[11, 1] = 30, 10, 4  # chair 10 as sofa; picture 4 as wall
-    row = {"commit": "0" * 40, "generator_version": 5, "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
-           "absent_from_test": ["bed"], "seeds": [0], "miou": 0.5, "miou_min": 0.5, "miou_max": 0.5,
-           "classes": {"chair": 0.75, "bed": 0.0}, "confusion": confusion.tolist()}  # fmt: skip
+    row = {
+        "commit": "0" * 40,
+        "generator_version": 5,
+        "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
+        "absent_from_test": ["bed"],
+        "seeds": [0],
+        "miou": 0.5,
+        "miou_min": 0.5,
+        "miou_max": 0.5,
+        "classes": {"chair": 0.75, "bed": 0.0},
+        "confusion": confusion.tolist(),
+    }
     text = _report_with(tmp_path, "table1/deeplab.json", row)
     assert "| DeepLab | picture → wall 100.0 % | chair → sofa 25.0 % |  |  |  |" in text
     # bed, predicted but absent from the test rooms, is no score of the row
@@ -105,16 +120,41 @@ def test_report_lists_the_largest_confusions(tmp_path):
 
 def test_one_row_end_to_end_then_skipped(tmp_path):
     """Table 4's 1.5 m row on 4 coarse rooms: synth, train points (2 steps), predict, eval."""
-    cmd = [sys.executable, str(REPO / "experiments" / "paper.py"), "table4", "--budget", "cpu", "--dry-run",
-           "--rows", "stride-1.5", "--work", str(tmp_path)]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(REPO / "experiments" / "paper.py"),
+        "table4",
+        "--budget",
+        "cpu",
+        "--dry-run",
+        "--rows",
+        "stride-1.5",
+        "--work",
+        str(tmp_path),
+    ]
     env_path = {"PYTHONPATH": str(REPO)}
     committed = REPO / "experiments" / "results" / "cpu" / "table4" / "stride-1.5.json"
     before = committed.read_bytes() if committed.exists() else None
     first = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
     assert first.returncode == 0, first.stdout + first.stderr
     result = json.loads((tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").read_text())
-    for key in ("commands", "commit", "generator_version", "seeds", "per_seed", "miou", "miou_min", "miou_max",
-                "miou_test_classes", "absent_from_test", "classes", "seconds", "corpus", "paper", "settings"):  # fmt: skip
+    for key in (
+        "commands",
+        "commit",
+        "generator_version",
+        "seeds",
+        "per_seed",
+        "miou",
+        "miou_min",
+        "miou_max",
+        "miou_test_classes",
+        "absent_from_test",
+        "classes",
+        "seconds",
+        "corpus",
+        "paper",
+        "settings",
+    ):
         assert key in result, key
     assert result["settings"]["stride"] == 1.5 and result["settings"]["ablation"] == "global"
     assert result["corpus"]["test"] == 1 and result["seeds"] == [0]
@@ -123,8 +163,10 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     assert confusion.shape == (41, 41) and "confusion" not in result["per_seed"][0]
     for cls in class_scores(confusion):
         assert result["classes"][cls.name] == (cls.iou if cls.tp + cls.fp + cls.fn else None), cls.name
-    assert any(c["command"].startswith("jpseg predict") and "--stride 1.5" in c["command"]
-               for c in result["commands"])  # fmt: skip
+    assert any(
+        c["command"].startswith("jpseg predict") and "--stride 1.5" in c["command"]
+        for c in result["commands"]
+    )
     assert (
         committed.read_bytes() if committed.exists() else None
     ) == before  # a dry run writes under --work only
@@ -237,8 +279,15 @@ def test_orderings_name_rows_the_paper_puts_in_that_order():
 
 def test_verdict_compares_the_seed_ranges():
     def row(low, high, seeds=(0, 1)):
-        return {"miou_test_classes": (low + high) / 2, "miou_test_classes_min": low, "miou_test_classes_max": high,
-                "miou": 0.0, "miou_min": 0.0, "miou_max": 0.0, "seeds": list(seeds)}  # fmt: skip
+        return {
+            "miou_test_classes": (low + high) / 2,
+            "miou_test_classes_min": low,
+            "miou_test_classes_max": high,
+            "miou": 0.0,
+            "miou_min": 0.0,
+            "miou_max": 0.0,
+            "seeds": list(seeds),
+        }
 
     assert report.verdict(row(0.20, 0.26), row(0.27, 0.30)) == "holds"
     assert report.verdict(row(0.2, 0.2, [0]), row(0.3, 0.3, [0])) == "holds (one run each: no spread)"
@@ -248,10 +297,13 @@ def test_verdict_compares_the_seed_ranges():
     assert report.verdict(row(0.20, 0.26), row(0.25, 0.40)) == "within the spread"  # ranges overlap
     assert report.verdict(row(0.20, 0.26), row(0.18, 0.19)) == "reversed"
     assert report.verdict(row(0.2, 0.2), None) == "not run"
-    lines = report.orderings_md({("table1", "deeplab"): row(0.18, 0.18, [0]), ("table1", "ours-sfm"): row(0.3, 0.32)},
-                                tables.ORDERINGS[1:2])  # fmt: skip
+    lines = report.orderings_md(
+        {("table1", "deeplab"): row(0.18, 0.18, [0]), ("table1", "ours-sfm"): row(0.3, 0.32)},
+        tables.ORDERINGS[1:2],
+    )
     assert lines[-2] == (
-        "| 1 | joint (SfM poses) beats the 2D network alone | 55.5 < 68.2 | 18.0 (18.0–18.0) vs 31.0 (30.0–32.0) | holds | – |"
+        "| 1 | joint (SfM poses) beats the 2D network alone | 55.5 < 68.2 | 18.0 (18.0–18.0) vs 31.0 "
+        "(30.0–32.0) | holds | – |"
     )
 
 
@@ -328,7 +380,11 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
     folders = _six_vertex_test_room(tmp_path, sets, rows)
     got = view_coverage.measure(tmp_path, folders, 7)
     assert {g: v["vertices"] for g, v in got["groups"].items()} == {
-        "both": 2, "synthetic only": 2, "SfM only": 1, "neither": 1}  # fmt: skip
+        "both": 2,
+        "synthetic only": 2,
+        "SfM only": 1,
+        "neither": 1,
+    }
     assert got["groups"]["both"]["views_per_vertex"] == {"sfm": 1.0, "synthetic": 2.0}
     assert got["groups"]["SfM only"]["views_per_vertex"] == {"sfm": 3.0, "synthetic": 0.0}
     # synthetic only: wall 1 of 2 (1 right, 1 chair called wall), chair 0 → (0.5 + 0) / 2
@@ -344,12 +400,25 @@ def test_coverage_scores_each_group_of_vertices(tmp_path):
 def test_an_investigation_is_out_of_date_once_its_rows_are_run_again(tmp_path):
     cpu = tmp_path / "results" / "cpu"
     (cpu / "table1").mkdir(parents=True)
-    row = {"commit": "0" * 40, "generator_version": 5, "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
-           "absent_from_test": [], "seeds": [0, 1], "miou": 0.55, "miou_min": 0.5, "miou_max": 0.6,
-           "classes": {}, "confusion": np.zeros((41, 41), int).tolist(),
-           "per_seed": [{"seed": 0, "miou": 0.5}, {"seed": 1, "miou": 0.6}]}  # fmt: skip
-    found = {"scenes": 1, "groups": {"both": {"share": 1.0, "views_per_vertex": {"sfm": 1, "synthetic": 1}}},
-             "rows": {"ours-syn": {"both": [0.5, 0.6]}}, "measured_from": report.measured_runs({"table1/ours-syn": row})}  # fmt: skip
+    row = {
+        "commit": "0" * 40,
+        "generator_version": 5,
+        "corpus": {"train": 1, "val": 1, "test": 1, "seed": 0},
+        "absent_from_test": [],
+        "seeds": [0, 1],
+        "miou": 0.55,
+        "miou_min": 0.5,
+        "miou_max": 0.6,
+        "classes": {},
+        "confusion": np.zeros((41, 41), int).tolist(),
+        "per_seed": [{"seed": 0, "miou": 0.5}, {"seed": 1, "miou": 0.6}],
+    }
+    found = {
+        "scenes": 1,
+        "groups": {"both": {"share": 1.0, "views_per_vertex": {"sfm": 1, "synthetic": 1}}},
+        "rows": {"ours-syn": {"both": [0.5, 0.6]}},
+        "measured_from": report.measured_runs({"table1/ours-syn": row}),
+    }
     (cpu / "investigations").mkdir()
     (cpu / "investigations" / "coverage.json").write_text(json.dumps(found))
     texts = []
@@ -377,7 +446,10 @@ def test_image_help_groups_vertices_by_the_2d_networks_verdict(tmp_path):
     (labels_2d,) = folders.pop("deeplab")
     got = image_help.measure(tmp_path, folders, labels_2d)
     assert {g: v["vertices"] for g, v in got["groups"].items()} == {
-        "the 2D network right": 4, "the 2D network wrong": 1, "no view": 1}  # fmt: skip
+        "the 2D network right": 4,
+        "the 2D network wrong": 1,
+        "no view": 1,
+    }
     # right (vertices 0, 2, 3, 4): geometry has wall 1/2, floor 2/2, chair 0/1 → (0.5 + 1 + 0) / 3
     assert got["rows"]["xyz+n+gc"] == {
         "the 2D network right": [0.5],
@@ -406,8 +478,12 @@ def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
     shares = dict(zip(["10 %", "30 %", "50 %", "100 %"], counts, strict=True))
     got = view_shares.measure(tmp_path, folders, shares)
     assert {g: v["vertices"] for g, v in got["groups"].items()} == {
-        "first seen at 10 %": 1, "first seen at 30 %": 1, "first seen at 50 %": 2, "first seen at 100 %": 1,
-        "seen by none": 1}  # fmt: skip
+        "first seen at 10 %": 1,
+        "first seen at 30 %": 1,
+        "first seen at 50 %": 2,
+        "first seen at 100 %": 1,
+        "seen by none": 1,
+    }
     assert got["groups"]["first seen at 50 %"]["views_per_vertex"] == {
         "10 %": 0,
         "30 %": 0,
@@ -420,8 +496,8 @@ def test_view_shares_group_vertices_by_the_smallest_set_that_saw_them(tmp_path):
     text = _report_with(tmp_path, "investigations/shares.json", got)
     assert "| first seen at 50 % | 33.3 % | 0.0 / 0.0 / 1.0 / 1.5 | 100.0 | 50.0 |" in text
     assert (
-        "| 100.0 | 50.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 10 %: holds; 50 %: within the spread |"
-        in text
+        "| 100.0 | 50.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 10 %: holds; 50 %: within the "
+        "spread |" in text
     )
     assert text.count("10 %: within the spread; 50 %: within the spread |") == 4
     assert "10 %: 1, 30 %: 2, 50 %: 3, 100 %: 5" in text
@@ -487,8 +563,11 @@ def test_a_training_made_from_other_inputs_is_moved_aside_and_redone(tmp_path, m
     runner.train(args, run, "features-A")
     assert len(ran) == 1 and json.loads((run / "inputs.json").read_text())["inputs"] == "features-A"
     runner.train(args, run, "features-A")  # the same: reused
-    assert len(ran) == 1 and runner.commands[-1] == {"command": "jpseg train points --steps 10", "reused": True,
-                                                     "seconds": 12.5}  # fmt: skip
+    assert len(ran) == 1 and runner.commands[-1] == {
+        "command": "jpseg train points --steps 10",
+        "reused": True,
+        "seconds": 12.5,
+    }
     runner.train(args, run, "features-B")  # other features: the old run moved aside, trained again
     assert len(ran) == 2 and json.loads((run / "inputs.json").read_text())["inputs"] == "features-B"
     (stale,) = (tmp_path / "runs" / "stale").iterdir()
@@ -507,9 +586,13 @@ def test_table_time_counts_each_command_once():
             {"command": "jpseg train points --run r --resume --quiet", "seconds": 1740.0},
         ]
     }
-    b = {"commands": [{"command": "jpseg synth data --quiet", "seconds": 60.0, "reused": True},
-                      {"command": "jpseg train points --run r", "seconds": 1740.0, "reused": True},
-                      {"command": "jpseg eval p --json --quiet"}]}  # fmt: skip
+    b = {
+        "commands": [
+            {"command": "jpseg synth data --quiet", "seconds": 60.0, "reused": True},
+            {"command": "jpseg train points --run r", "seconds": 1740.0, "reused": True},
+            {"command": "jpseg eval p --json --quiet"},
+        ]
+    }
     text = report.table_time("table1", {("table1", "deeplab"): a, ("table1", "ours-sfm"): b})
     assert text.startswith("Time of the rows measured: 0.5 h of wall time over 3 distinct commands")
     assert "(1 without a recorded time)" in text

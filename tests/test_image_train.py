@@ -42,16 +42,31 @@ def write_views(root: Path, scene_id: str, seed: int, count: int = 4) -> SceneRe
         color[label == 2] = (90, 60, 30)
         color[label == 5] = (30, 90, 200)
         write_view(out, n, np.eye(4), ViewImages(color, np.zeros((H, W), np.uint16), label))
-    meta = {"format": FORMAT_VERSION, "scene_id": scene_id, "source": "synthetic", "width": W, "height": H,
-            "intrinsic": np.eye(3).tolist(), "label_images": True, "views": [{"name": n} for n in names]}  # fmt: skip
+    meta = {
+        "format": FORMAT_VERSION,
+        "scene_id": scene_id,
+        "source": "synthetic",
+        "width": W,
+        "height": H,
+        "intrinsic": np.eye(3).tolist(),
+        "label_images": True,
+        "views": [{"name": n} for n in names],
+    }
     (out / VIEWS_JSON).write_text(json.dumps(meta))
     return SceneRef(scene_id, root / scene_id / "mesh.ply", None)
 
 
 def tiny_config(**changes) -> ImageTrainConfig:
     net = NetworkConfig(aspp_channels=16, decoder_channels=16, low_level_channels=8, dropout=0.1)
-    base = dict(network=net.to_dict(), image_size=[W, H], batch_size=2, epochs=2, lr=1e-2,
-                checkpoint_every=1, log_every=1)  # fmt: skip
+    base = dict(
+        network=net.to_dict(),
+        image_size=[W, H],
+        batch_size=2,
+        epochs=2,
+        lr=1e-2,
+        checkpoint_every=1,
+        log_every=1,
+    )
     base.update(changes)
     return ImageTrainConfig(**base)
 
@@ -154,8 +169,12 @@ def test_upsample_equals_bilinear_interpolation(shape, size):
     got = upsample(x, size)
     torch.testing.assert_close(got, ref, rtol=1e-5, atol=1e-6)
     cot = torch.randn_like(ref)  # and its gradient
-    torch.testing.assert_close(torch.autograd.grad((got * cot).sum(), x)[0], torch.autograd.grad((ref * cot).sum(), x)[0],
-                               rtol=1e-5, atol=1e-5)  # fmt: skip
+    torch.testing.assert_close(
+        torch.autograd.grad((got * cot).sum(), x)[0],
+        torch.autograd.grad((ref * cot).sum(), x)[0],
+        rtol=1e-5,
+        atol=1e-5,
+    )
 
 
 def test_upsample_first_used_in_inference_mode_still_trains():

@@ -27,8 +27,10 @@ def ply_records(vertices, colors, labels=None):
 def write_with_plyfile(path, vertices, faces, colors, text):
     face = np.empty(len(faces), dtype=[("vertex_indices", "i4", (3,))])
     face["vertex_indices"] = faces
-    PlyData([PlyElement.describe(ply_records(vertices, colors), "vertex"), PlyElement.describe(face, "face")],
-            text=text).write(str(path))  # fmt: skip
+    PlyData(
+        [PlyElement.describe(ply_records(vertices, colors), "vertex"), PlyElement.describe(face, "face")],
+        text=text,
+    ).write(str(path))
 
 
 def test_labelled_ply_round_trip_through_plyfile_trimesh_open3d(tmp_path):
@@ -102,7 +104,8 @@ def bad_inputs(tmp_path):
         b"ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n"
     )
     (tmp_path / "zero.ply").write_bytes(
-        b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+        b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+        b"end_header\n"
     )
     nan_v = v.copy()
     nan_v[2, 1] = np.nan
@@ -118,11 +121,17 @@ def bad_inputs(tmp_path):
         "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n"
     )  # trimesh misreads these
     return {
-        "empty.ply": "empty", "truncated.ply": "truncated", "novertex.ply": "no vertex element",
-        "zero.ply": "no vertices", "nan.ply": "1 of 16 vertices have NaN", "range.ply": "out of range", "garbage.ply": "not a PLY",
-        "missing.ply": "no such file", "point.ply": "all 16 vertices are at one point",
+        "empty.ply": "empty",
+        "truncated.ply": "truncated",
+        "novertex.ply": "no vertex element",
+        "zero.ply": "no vertices",
+        "nan.ply": "1 of 16 vertices have NaN",
+        "range.ply": "out of range",
+        "garbage.ply": "not a PLY",
+        "missing.ply": "no such file",
+        "point.ply": "all 16 vertices are at one point",
         "relative.obj": "faces use relative",
-    }  # fmt: skip
+    }
 
 
 def test_bad_inputs_raise_one_line_errors_naming_the_file(tmp_path):

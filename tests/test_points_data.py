@@ -39,8 +39,13 @@ def _box(x0, y0, z0, sx, sy, sz, step):
     """The five visible faces of an axis-aligned box (no bottom)."""
     o = np.array([x0, y0, z0])
     X, Y, Z = np.array([sx, 0, 0]), np.array([0, sy, 0]), np.array([0, 0, sz])
-    return [_grid(o + Z, X, Y, step), _grid(o, X, Z, step), _grid(o + Y, Z, X, step),
-            _grid(o, Z, Y, step), _grid(o + X, Y, Z, step)]  # fmt: skip
+    return [
+        _grid(o + Z, X, Y, step),
+        _grid(o, X, Z, step),
+        _grid(o + Y, Z, X, step),
+        _grid(o, Z, Y, step),
+        _grid(o + X, Y, Z, step),
+    ]
 
 
 def room_mesh(step: float = 0.1, unlabelled_half: bool = False, seed: int = 0):
@@ -78,8 +83,11 @@ def write_room(root: Path, scene_id: str = "scene1000_00", **kw) -> Path:
     folder = root / scene_id
     folder.mkdir(parents=True, exist_ok=True)
     grey = np.full(len(v), 128, np.uint8)
-    write_ply(folder / f"{scene_id}{MESH_SUFFIX}",
-              {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": grey, "green": grey, "blue": grey}, f)  # fmt: skip
+    write_ply(
+        folder / f"{scene_id}{MESH_SUFFIX}",
+        {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": grey, "green": grey, "blue": grey},
+        f,
+    )
     write_labelled_ply(folder / f"{scene_id}_vh_clean_2.labels.ply", v, f, lab)
     return folder
 

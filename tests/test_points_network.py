@@ -27,16 +27,30 @@ TINY_SCENE = (LevelConfig(256, 0.5, 8, (16, 16)), LevelConfig(64, 1.0, 8, (16, 2
 
 
 def tiny(ablation: str = "full", **kw) -> JointNetConfig:
-    return preset("lite", ablation, num_points=512, scene_points=1024, local_levels=TINY_LOCAL,
-                  scene_levels=TINY_SCENE, decoder_mlp=(16, 16), head_channels=16, image_feature_dim=5, **kw)  # fmt: skip
+    return preset(
+        "lite",
+        ablation,
+        num_points=512,
+        scene_points=1024,
+        local_levels=TINY_LOCAL,
+        scene_levels=TINY_SCENE,
+        decoder_mlp=(16, 16),
+        head_channels=16,
+        image_feature_dim=5,
+        **kw,
+    )
 
 
 def _inputs(cfg: JointNetConfig, batch: int = 2, seed: int = 0):
     g = torch.Generator().manual_seed(seed)
     xyz = surface_cloud(cfg.num_points, seed, batch)
     sxyz = surface_cloud(cfg.scene_points, seed + 1, batch) * 1.5
-    return (xyz, torch.randn(batch, cfg.num_points, cfg.in_channels, generator=g), sxyz,
-            torch.randn(batch, cfg.scene_points, cfg.in_channels, generator=g))  # fmt: skip
+    return (
+        xyz,
+        torch.randn(batch, cfg.num_points, cfg.in_channels, generator=g),
+        sxyz,
+        torch.randn(batch, cfg.scene_points, cfg.in_channels, generator=g),
+    )
 
 
 def _randomise_bn(module: nn.Module) -> None:
@@ -125,8 +139,11 @@ def test_feature_propagation_equals_interpolate_then_concatenate(bf16):
     fp = FeaturePropagation((6, 4, 3), (8, 5)).eval()
     _randomise_bn(fp)
     tgt, src1, src2 = surface_cloud(300, 3), surface_cloud(50, 4), surface_cloud(80, 5, batch=1)
-    f1, f2, skip = (torch.randn(2, 50, 6, requires_grad=True), torch.randn(1, 80, 4, requires_grad=True),
-                    torch.randn(2, 300, 3, requires_grad=True))  # fmt: skip
+    f1, f2, skip = (
+        torch.randn(2, 50, 6, requires_grad=True),
+        torch.randn(1, 80, 4, requires_grad=True),
+        torch.randn(2, 300, 3, requires_grad=True),
+    )
     w1, w2 = ops.three_nn_weights(tgt, src1), ops.three_nn_weights(tgt, src2)  # src2: shared, batch 1
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         out = fp([(f1, w1), (f2, w2), (skip, None)])
@@ -139,8 +156,13 @@ def test_feature_propagation_equals_interpolate_then_concatenate(bf16):
     # the in-place accumulation keeps the reference's gradients (bfloat16: up to its rounding)
     cot = torch.randn_like(h)
     params = [f1, f2, skip, *(lin.weight for lin in fp.first), fp.first[0].bias]
-    pairs = [(out.float(), h)] + list(zip(torch.autograd.grad((out.float() * cot).sum(), params),
-                                          torch.autograd.grad((h * cot).sum(), params), strict=True))  # fmt: skip
+    pairs = [(out.float(), h)] + list(
+        zip(
+            torch.autograd.grad((out.float() * cot).sum(), params),
+            torch.autograd.grad((h * cot).sum(), params),
+            strict=True,
+        )
+    )
     for a, b in pairs:
         if bf16:
             assert torch.nn.functional.cosine_similarity(a.float().ravel(), b.ravel(), dim=0) > 0.995
@@ -218,8 +240,15 @@ def test_presets_parameter_counts_and_config_round_trip():
 
 
 def test_flop_count_by_hand():
-    cfg = preset("lite", "xyz", num_points=100, local_levels=(LevelConfig(10, 0.5, 4, (8,)),),
-                 decoder_mlp=(6,), head_channels=5, num_classes=3)  # fmt: skip
+    cfg = preset(
+        "lite",
+        "xyz",
+        num_points=100,
+        local_levels=(LevelConfig(10, 0.5, 4, (8,)),),
+        decoder_mlp=(6,),
+        head_channels=5,
+        num_classes=3,
+    )
     # SA: 10·4 rows × 3 → 8; FP: 10 sources × 8 → 6 (no skip: no input features); head 100 × (6·5 + 5·3)
     assert flop_count(cfg) == 2 * (10 * 4 * 3 * 8 + 10 * 8 * 6 + 100 * (6 * 5 + 5 * 3))
 

@@ -150,8 +150,10 @@ def test_bad_meshes_are_input_errors(vertices, faces):
 def test_pinhole_rays_for_a_batch_of_poses_equal_single_ones():
     rng = np.random.default_rng(3)
     poses = np.tile(np.eye(4), (2, 3, 1, 1))
-    poses[..., :3, :3] = [[trimesh.transformations.euler_matrix(*rng.uniform(-3, 3, 3))[:3, :3] for _ in range(3)]
-                          for _ in range(2)]  # fmt: skip
+    poses[..., :3, :3] = [
+        [trimesh.transformations.euler_matrix(*rng.uniform(-3, 3, 3))[:3, :3] for _ in range(3)]
+        for _ in range(2)
+    ]
     poses[..., :3, 3] = rng.normal(size=(2, 3, 3))
     batch = pinhole_rays(K, poses, W, H)
     assert batch.shape == (2, 3, H, W, 6)

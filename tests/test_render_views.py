@@ -124,8 +124,9 @@ def test_sfm_poses_and_camera_from_a_sens_file(tmp_path):
     k_color[0, 2], k_color[1, 2] = 647.5, 483.5
     k_depth = np.eye(4)
     k_depth[:3, :3] = K640
-    header = SensHeader("test", k_color, np.eye(4), k_depth, np.eye(4), "jpeg", "zlib_ushort", 1296, 968,
-                        640, 480, 1000.0, 45)  # fmt: skip
+    header = SensHeader(
+        "test", k_color, np.eye(4), k_depth, np.eye(4), "jpeg", "zlib_ushort", 1296, 968, 640, 480, 1000.0, 45
+    )
     blank_color, blank_depth = encode_color(np.zeros((4, 4, 3), np.uint8)), encode_depth(np.zeros((4, 4)))
     frames = []
     for i in range(45):
@@ -285,8 +286,10 @@ def write_room(root: Path, scene_id: str = "scene1002_00", labels: bool = True, 
     room.apply_translation((2, 1.5, 1.3))
     room.invert()
     parts.append((room.subdivide_to_size(0.15), 1, (190, 190, 180)))
-    for centre, extents, label, color in (((1, 1, 0.4), (1.0, 0.8, 0.8), 3, (120, 80, 40)),
-                                          ((3, 2, 0.3), (1.2, 1.4, 0.6), 4, (30, 60, 200))):  # fmt: skip
+    for centre, extents, label, color in (
+        ((1, 1, 0.4), (1.0, 0.8, 0.8), 3, (120, 80, 40)),
+        ((3, 2, 0.3), (1.2, 1.4, 0.6), 4, (30, 60, 200)),
+    ):
         box = trimesh.creation.box(extents=extents)
         box.apply_translation(centre)
         parts.append((box.subdivide_to_size(0.15), label, color))
@@ -304,8 +307,14 @@ def write_room(root: Path, scene_id: str = "scene1002_00", labels: bool = True, 
     colors = np.concatenate(cs)
     folder = root / scene_id
     folder.mkdir(parents=True)
-    fields = {"x": stored[:, 0], "y": stored[:, 1], "z": stored[:, 2], "red": colors[:, 0],
-              "green": colors[:, 1], "blue": colors[:, 2]}  # fmt: skip
+    fields = {
+        "x": stored[:, 0],
+        "y": stored[:, 1],
+        "z": stored[:, 2],
+        "red": colors[:, 0],
+        "green": colors[:, 1],
+        "blue": colors[:, 2],
+    }
     write_ply(folder / f"{scene_id}_vh_clean_2.ply", fields, faces)
     if labels:
         label_fields = {**fields, "label": np.concatenate(ls).astype(np.uint16)}
@@ -455,8 +464,11 @@ def test_interrupted_render_resumes(tmp_path, monkeypatch):
 
 def test_bare_mesh_gets_no_label_images(tmp_path):
     folder = write_room(tmp_path / "data", labels=False, poses=False)
-    result = render_scene(scene_from_path(folder / "scene1002_00_vh_clean_2.ply"), tmp_path / "out",
-                          RenderOptions(max_views=2, **SMALL))  # fmt: skip
+    result = render_scene(
+        scene_from_path(folder / "scene1002_00_vh_clean_2.ply"),
+        tmp_path / "out",
+        RenderOptions(max_views=2, **SMALL),
+    )
     vs = read_view_set(result.dir)
     assert not vs.has_labels and vs.meta["labels"].startswith("none")
     assert not (result.dir / "label").exists()
@@ -481,8 +493,17 @@ def test_point_cloud_and_bad_view_sets_are_input_errors(tmp_path):
 def test_cli_render_and_errors(tmp_path):
     folder = write_room(tmp_path / "data", poses=False)
     runner = CliRunner()
-    args = ["render", str(folder), "--out", str(tmp_path / "out"), "--view-size", "160x120",
-            "--max-views", "2", "--json"]  # fmt: skip
+    args = [
+        "render",
+        str(folder),
+        "--out",
+        str(tmp_path / "out"),
+        "--view-size",
+        "160x120",
+        "--max-views",
+        "2",
+        "--json",
+    ]
     result = runner.invoke(cli, args)
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
@@ -519,8 +540,15 @@ def test_preview_looks_into_the_room_through_its_near_walls(tmp_path):
     closed = RayCaster(mesh.vertices, mesh.faces).cast(k, pose, 320, 240)
     inside = np.isin(closed.triangle, np.flatnonzero(labels[mesh.faces].min(axis=1) == 4))
     assert inside.sum() == 0
-    result = CliRunner().invoke(cli, ["colorize", str(folder / "scene1002_00_vh_clean_2.labels.ply"),
-                                      "--preview", str(tmp_path / "p.png")])  # fmt: skip
+    result = CliRunner().invoke(
+        cli,
+        [
+            "colorize",
+            str(folder / "scene1002_00_vh_clean_2.labels.ply"),
+            "--preview",
+            str(tmp_path / "p.png"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert cv2.imread(str(tmp_path / "p.png")).shape == (960, 1280, 3)
 

@@ -20,7 +20,7 @@ from jpseg.io.scannet import (
     resolve_scenes,
     scene_from_path,
     split_scenes,
-)  # fmt: skip
+)
 
 
 def test_label_map_is_the_pinned_15_column_tsv():
@@ -40,8 +40,13 @@ def test_ground_truth_follows_first_appearance_order(tmp_path):
     # "chair" appears first (group 0) and again later (group 2, segment 20 shared with "table").
     # ScanNet's exporter (Python 3) writes all chair segments, then all table ones: 20 -> table (7).
     segs = {"segIndices": [10, 10, 20, 30, 30, 40]}
-    agg = {"segGroups": [{"label": "chair", "segments": [10]}, {"label": "table", "segments": [20, 30]},
-                         {"label": "chair", "segments": [20]}]}  # fmt: skip
+    agg = {
+        "segGroups": [
+            {"label": "chair", "segments": [10]},
+            {"label": "table", "segments": [20, 30]},
+            {"label": "chair", "segments": [20]},
+        ]
+    }
     (tmp_path / "s.json").write_text(json.dumps(segs))
     (tmp_path / "a.json").write_text(json.dumps(agg))
     assert ground_truth_from_aggregation(tmp_path / "s.json", tmp_path / "a.json").tolist() == [
@@ -88,9 +93,11 @@ def test_split_files_name_only_plain_scene_ids(tmp_path, scene_labels):
     not text are refused, naming the file."""
     write_scannet_scene(tmp_path / "scans", "scene1000_00", scene_labels)
     split = tmp_path / "scannetv2_train.txt"
-    for data, message in [(b"scene1000_00\n../../elsewhere/scene1001_00\n", "scene 2: scene id '../../elsewhere"),
-                          (b"scene1000_00\n\xff\n", "byte 13 is not UTF-8"),
-                          (b"predictions\n", "the name of jpseg's own predictions/ folder")]:  # fmt: skip
+    for data, message in [
+        (b"scene1000_00\n../../elsewhere/scene1001_00\n", "scene 2: scene id '../../elsewhere"),
+        (b"scene1000_00\n\xff\n", "byte 13 is not UTF-8"),
+        (b"predictions\n", "the name of jpseg's own predictions/ folder"),
+    ]:
         split.write_bytes(data)
         with pytest.raises(InputError, match=f"^{split}: .*{re.escape(message)}"):
             split_scenes("train", tmp_path)
@@ -98,8 +105,11 @@ def test_split_files_name_only_plain_scene_ids(tmp_path, scene_labels):
     assert split_scenes("train", tmp_path) == []
     for name, hint in [("predictions.ply", "name it with --id NAME"), ("reports", "rename the folder")]:
         path = tmp_path / name
-        write_ply(path, {"x": np.zeros(3, np.float32), "y": np.ones(3, np.float32), "z": np.arange(3, dtype=np.float32)},
-                  np.array([[0, 1, 2]]))  # fmt: skip
+        write_ply(
+            path,
+            {"x": np.zeros(3, np.float32), "y": np.ones(3, np.float32), "z": np.arange(3, dtype=np.float32)},
+            np.array([[0, 1, 2]]),
+        )
         if name == "reports":  # a scene folder of that name
             path.rename(tmp_path / "m.ply")
             path.mkdir()

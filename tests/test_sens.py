@@ -17,8 +17,21 @@ def make_file(path, frames=3):
         [[1170.19, 0, 647.75, 0], [0, 1170.19, 483.75, 0], [0, 0, 1, 0], [0, 0, 0, 1]], np.float32
     )
     k_depth = np.array([[577.87, 0, 319.5, 0], [0, 577.87, 239.5, 0], [0, 0, 1, 0], [0, 0, 0, 1]], np.float32)
-    header = SensHeader("StructureSensor", k_color, np.eye(4, dtype=np.float32), k_depth, np.eye(4, dtype=np.float32),
-                        "jpeg", "zlib_ushort", 32, 24, 16, 12, 1000.0, frames)  # fmt: skip
+    header = SensHeader(
+        "StructureSensor",
+        k_color,
+        np.eye(4, dtype=np.float32),
+        k_depth,
+        np.eye(4, dtype=np.float32),
+        "jpeg",
+        "zlib_ushort",
+        32,
+        24,
+        16,
+        12,
+        1000.0,
+        frames,
+    )
     out = []
     for i in range(frames):
         pose = np.eye(4, dtype=np.float32)

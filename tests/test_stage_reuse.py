@@ -58,8 +58,9 @@ def test_y_up_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args):
     code, _, _ = predict(mesh, "--out", tmp_path / "clean", "--up", "y", *image_args)
     np.testing.assert_array_equal(labels(tmp_path / "x", "room"), labels(tmp_path / "clean", "room"))
     # the labelled PLY is in the input's own (y-up) frame
-    np.testing.assert_array_equal(read_mesh(tmp_path / "x" / "predictions" / "room_labels.ply").vertices,
-                                  read_mesh(mesh).vertices)  # fmt: skip
+    np.testing.assert_array_equal(
+        read_mesh(tmp_path / "x" / "predictions" / "room_labels.ply").vertices, read_mesh(mesh).vertices
+    )
 
 
 def test_scale_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args):
@@ -111,8 +112,9 @@ def test_view_settings_that_differ_from_the_weights_are_refused_or_rendered_agai
     assert predict(EXAMPLE, "--out", out, *image_args)[0] == 0
     code, err, _ = predict(EXAMPLE, "--out", out, "--max-views", "2", "--view-size", "48x36", *image_args)
     assert code == 1 and "--max-views 2" in err and "--allow-mismatch" in err
-    code, err, s = predict(EXAMPLE, "--out", out, "--max-views", "2", "--view-size", "48x36", "--allow-mismatch",
-                           *image_args)  # fmt: skip
+    code, err, s = predict(
+        EXAMPLE, "--out", out, "--max-views", "2", "--view-size", "48x36", "--allow-mismatch", *image_args
+    )
     assert (
         code == 0
         and s["stages"]["render"]["views"] == 2
@@ -135,8 +137,20 @@ def test_continue_redoes_a_scene_whose_mesh_changed(tmp_path):
     assert predict(data / "scene0000_00", "--out", out, "--weights", xyz, "--continue")[2]["skipped"]
     shutil.rmtree(data / "scene0000_00")
     write_scannet_scene(data, "scene0000_00", np.ones(40, np.int64), seed=3)  # regenerated: 40 vertices
-    res = CliRunner().invoke(cli, ["predict", str(data / "scene0000_00"), "--out", str(out), "--weights", str(xyz),
-                                   "--continue", "--stride", "1.0"])  # fmt: skip
+    res = CliRunner().invoke(
+        cli,
+        [
+            "predict",
+            str(data / "scene0000_00"),
+            "--out",
+            str(out),
+            "--weights",
+            str(xyz),
+            "--continue",
+            "--stride",
+            "1.0",
+        ],
+    )
     assert (
         res.exit_code == 0
         and "finished prediction was made from" in res.stderr
@@ -165,8 +179,12 @@ def test_other_image_weights_than_recorded_are_refused_and_old_outputs_stay_whol
     points, image = full_weights
     other = tmp_path / "other.safetensors"
     state, meta = load_weights(image, "image")
-    save_weights(other, {k: v + 0.01 if v.is_floating_point() else v for k, v in state.items()}, "image",
-                 meta["config"])  # fmt: skip
+    save_weights(
+        other,
+        {k: v + 0.01 if v.is_floating_point() else v for k, v in state.items()},
+        "image",
+        meta["config"],
+    )
     scene, out = tmp_path / "scene1000_00", tmp_path / "out"
     shutil.copytree(EXAMPLE, scene)
     assert predict(scene, "--out", out, "--weights", points, "--image-weights", image)[0] == 0
@@ -193,8 +211,9 @@ def test_api_predict_gives_the_cli_labels(tmp_path, image_args):
     from jpseg.points.settings import WindowSettings
 
     assert predict(EXAMPLE, "--out", tmp_path / "cli", *image_args)[0] == 0
-    summary = api.predict(EXAMPLE, out=tmp_path / "api", weights=points, image_weights=image,
-                          windows=WindowSettings(stride=1.0))  # fmt: skip
+    summary = api.predict(
+        EXAMPLE, out=tmp_path / "api", weights=points, image_weights=image, windows=WindowSettings(stride=1.0)
+    )
     assert summary["num_vertices"] == len(labels(tmp_path / "cli", "scene1000_00"))
     np.testing.assert_array_equal(
         labels(tmp_path / "cli", "scene1000_00"), labels(tmp_path / "api", "scene1000_00")
@@ -218,9 +237,11 @@ def test_a_millimetre_mesh_is_refused_at_once_with_the_scale_hint(tmp_path):
     ["predict", "render", "backproject", "eval", "train points", "train image", "synth", "colorize", "train"],
 )
 def test_help_loads_neither_torch_nor_open3d(command):
-    code = ("import sys; from click.testing import CliRunner; from jpseg.cli.main import cli; "
-            f"r = CliRunner().invoke(cli, {command.split()!r} + ['--help']); assert r.exit_code == 0, r.output; "
-            "print(sorted(m for m in ('torch', 'open3d') if m in sys.modules))")  # fmt: skip
+    code = (
+        "import sys; from click.testing import CliRunner; from jpseg.cli.main import cli; "
+        f"r = CliRunner().invoke(cli, {command.split()!r} + ['--help']); assert r.exit_code == 0, r.output; "
+        "print(sorted(m for m in ('torch', 'open3d') if m in sys.modules))"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]"
 
@@ -235,8 +256,16 @@ def test_continue_with_save_scores_writes_the_scores_and_id_renames_only_bare_me
     assert code == 0 and not s.get("skipped") and (out / "predictions" / "scene0000_00_scores.npy").is_file()
     confidence = read_mesh(out / "predictions" / "scene0000_00_labels.ply").confidence
     assert s["low_confidence_share"] == pytest.approx(float((confidence < 0.5).mean()), abs=1e-4)
-    res = CliRunner().invoke(cli, ["colorize", str(out / "predictions" / "scene0000_00_labels.ply"), "--preview",
-                                   str(tmp_path / "c.png"), "--confidence"])  # fmt: skip
+    res = CliRunner().invoke(
+        cli,
+        [
+            "colorize",
+            str(out / "predictions" / "scene0000_00_labels.ply"),
+            "--preview",
+            str(tmp_path / "c.png"),
+            "--confidence",
+        ],
+    )
     assert res.exit_code == 0 and (tmp_path / "c.png").is_file()
     res = CliRunner().invoke(cli, ["predict", str(folder), "--id", "other", "--weights", str(xyz)])
     assert res.exit_code == 2 and "--id names a bare mesh" in res.stderr

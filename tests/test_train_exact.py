@@ -96,8 +96,9 @@ def room(tmp_path_factory):
 
 @pytest.mark.parametrize("ablation", ["global", "normal"])
 def test_training_equals_the_plain_autograd_reference(room, tmp_path, monkeypatch, ablation):
-    cfg = tp.PointsTrainConfig(network=tiny(ablation), batch_size=2, steps=4, seed=3, val_every=100,
-                               checkpoint_every=100)  # fmt: skip
+    cfg = tp.PointsTrainConfig(
+        network=tiny(ablation), batch_size=2, steps=4, seed=3, val_every=100, checkpoint_every=100
+    )
     fast = tp.train_points(cfg, [room], [], tmp_path / "run")
     trained, _ = load_weights(tmp_path / "run" / "last.safetensors", "points")
     monkeypatch.setattr(SetAbstraction, "forward", reference_sa)

@@ -64,8 +64,16 @@ def room(tmp_path_factory):
 
 
 def _cfg(**kw) -> tp.PointsTrainConfig:
-    return tp.PointsTrainConfig(network=tiny("global"), batch_size=2, steps=4, checkpoint_every=2, val_every=2,
-                                log_every=1, seed=7, **kw)  # fmt: skip
+    return tp.PointsTrainConfig(
+        network=tiny("global"),
+        batch_size=2,
+        steps=4,
+        checkpoint_every=2,
+        val_every=2,
+        log_every=1,
+        seed=7,
+        **kw,
+    )
 
 
 def test_schedules():
@@ -148,12 +156,23 @@ def test_validation_scores_what_predict_and_eval_report(room, tmp_path):
     cfg = replace(_cfg(), steps=8, lr=1e-2, val_every=8, checkpoint_every=8)
     summary = tp.train_points(cfg, [room], [room], tmp_path / "run")
     runner, out = CliRunner(), tmp_path / "out"
-    res = runner.invoke(cli, ["predict", str(room.folder), "--weights", str(tmp_path / "run" / "last.safetensors"),
-                              "--out", str(out), "-q"])  # fmt: skip
+    res = runner.invoke(
+        cli,
+        [
+            "predict",
+            str(room.folder),
+            "--weights",
+            str(tmp_path / "run" / "last.safetensors"),
+            "--out",
+            str(out),
+            "-q",
+        ],
+    )
     assert res.exit_code == 0, res.output
     (room.folder.parent / "scannetv2_val.txt").write_text(f"{room.id}\n")
-    res = runner.invoke(cli, ["eval", "--split", "val", "--data-root", str(room.folder.parent), "--out", str(out),
-                              "--json"])  # fmt: skip
+    res = runner.invoke(
+        cli, ["eval", "--split", "val", "--data-root", str(room.folder.parent), "--out", str(out), "--json"]
+    )
     assert res.exit_code == 0, res.output
     report = json.loads(res.stdout)
     val = summary["last_val"]
@@ -177,9 +196,26 @@ def test_cli_summary_and_errors(room, tmp_path):
 
 
 def test_cli_trains_lite(room, tmp_path):
-    res = CliRunner().invoke(cli, ["train", "points", str(room.folder), "--preset", "lite", "--ablation", "global",
-                                   "--steps", "1", "--batch-size", "1", "--run", str(tmp_path / "run"), "--json",
-                                   "-q"])  # fmt: skip
+    res = CliRunner().invoke(
+        cli,
+        [
+            "train",
+            "points",
+            str(room.folder),
+            "--preset",
+            "lite",
+            "--ablation",
+            "global",
+            "--steps",
+            "1",
+            "--batch-size",
+            "1",
+            "--run",
+            str(tmp_path / "run"),
+            "--json",
+            "-q",
+        ],
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["steps"] == 1 and np.isfinite(out["last_loss"]) and out["best_val_miou"] is None
@@ -234,8 +270,13 @@ def test_lite_overfits_one_generated_scene(room, tmp_path):
     one scene (measured as validation measures it: predict's sliding window over that scene, every
     vertex scored). About 1.5 s per step on a quiet
     2-core host (4 min); 10-17 s per step when the host is shared."""
-    cfg = tp.PointsTrainConfig(network=preset("lite", "global"), batch_size=6, steps=OVERFIT_STEPS,
-                               val_every=OVERFIT_STEPS, checkpoint_every=OVERFIT_STEPS)  # fmt: skip
+    cfg = tp.PointsTrainConfig(
+        network=preset("lite", "global"),
+        batch_size=6,
+        steps=OVERFIT_STEPS,
+        val_every=OVERFIT_STEPS,
+        checkpoint_every=OVERFIT_STEPS,
+    )
     res = tp.train_points(cfg, [room], [room], tmp_path / "overfit")
     assert res["last_val"]["miou"] >= 0.9, res["last_val"]
 
@@ -253,8 +294,14 @@ def _backprojected(out, ref, views=VIEWS, image=IMAGE):
     np.save(
         folder / "features.npy", np.random.default_rng(0).random((mesh.num_vertices, 5)).astype(np.float16)
     )
-    Stamp("backproject", 3, inputs={"mesh": file_record(ref.mesh_path)}, mesh=mesh_counts(mesh),
-          settings={"source": "synthetic", "views": views}, weights={"image": image}).write(folder)  # fmt: skip
+    Stamp(
+        "backproject",
+        3,
+        inputs={"mesh": file_record(ref.mesh_path)},
+        mesh=mesh_counts(mesh),
+        settings={"source": "synthetic", "views": views},
+        weights={"image": image},
+    ).write(folder)
 
 
 @pytest.fixture(scope="module")
@@ -294,8 +341,15 @@ def test_weights_record_the_pipeline_of_their_features(rooms, tmp_path):
     cfg = replace(_cfg(), steps=1)
     tp.train_points(cfg, [room_ref := scene_from_path(write_room(tmp_path / "real"))], [], tmp_path / "g")
     _, meta = load_weights(tmp_path / "g" / "last.safetensors", "points")
-    assert meta["training"]["pipeline"] == {"source": None, "views": None, "image_weights": None, "features": None,
-                                            "generator_version": None, "train_scenes": [room_ref.id], "val_scenes": []}  # fmt: skip
+    assert meta["training"]["pipeline"] == {
+        "source": None,
+        "views": None,
+        "image_weights": None,
+        "features": None,
+        "generator_version": None,
+        "train_scenes": [room_ref.id],
+        "val_scenes": [],
+    }
 
 
 def test_scenes_whose_features_differ_or_lack_a_stamp_are_refused(rooms, tmp_path):
@@ -328,16 +382,26 @@ def test_features_of_another_mesh_are_refused(rooms, tmp_path):
     tp.train_points(cfg, rooms, [], tmp_path / "a", out)  # features as made: accepted
     other = scene_from_path(write_room(tmp_path / "elsewhere", rooms[1].id, step=0.2, seed=1))
     assert other.read_mesh().num_vertices == rooms[1].read_mesh().num_vertices  # the shape check passes
-    with pytest.raises(InputError, match="scene1002_00/features/synthetic: the synthetic features were not made "
-                                         f"from {other.mesh_path.resolve()} as it is now"):  # fmt: skip
+    with pytest.raises(
+        InputError,
+        match="scene1002_00/features/synthetic: the synthetic features were not made "
+        f"from {other.mesh_path.resolve()} as it is now",
+    ):
         tp.train_points(cfg, [rooms[0], other], [], tmp_path / "b", out)
     copy = tmp_path / "copy" / rooms[0].id  # the same file rewritten (one vertex moved): refused too
     shutil.copytree(rooms[0].folder, copy)
     ref = scene_from_path(copy)
     _backprojected(out, ref)
     mesh = ref.read_mesh()
-    write_ply(ref.mesh_path, {"x": mesh.vertices[:, 0] + np.eye(len(mesh.vertices))[0], "y": mesh.vertices[:, 1],
-                              "z": mesh.vertices[:, 2]}, mesh.faces)  # fmt: skip
+    write_ply(
+        ref.mesh_path,
+        {
+            "x": mesh.vertices[:, 0] + np.eye(len(mesh.vertices))[0],
+            "y": mesh.vertices[:, 1],
+            "z": mesh.vertices[:, 2],
+        },
+        mesh.faces,
+    )
     with pytest.raises(InputError, match="features were not made from"):
         tp.train_points(cfg, [ref], [], tmp_path / "c", out)
     assert (

@@ -38,10 +38,17 @@ B = BackprojectOptions
 @click.option("--split", help="Back-project every scene of this split of --data-root.")
 @data_root_option
 @scene_id_option
-@click.option("--out", "out_root", type=click.Path(path_type=Path),
-              help="Output root holding the views; features go beside them [$JPSEG_OUT].")  # fmt: skip
-@click.option("--labels", is_flag=True,
-              help="Also write the 2D-only prediction (the paper's DeepLab baseline) to OUT/predictions-2d/.")  # fmt: skip
+@click.option(
+    "--out",
+    "out_root",
+    type=click.Path(path_type=Path),
+    help="Output root holding the views; features go beside them [$JPSEG_OUT].",
+)
+@click.option(
+    "--labels",
+    is_flag=True,
+    help="Also write the 2D-only prediction (the paper's DeepLab baseline) to OUT/predictions-2d/.",
+)
 @field_option(B, "batch_size", "--batch-size", type=int, help="Views per network batch.")
 @field_option(B, "threads", "--threads", type=int, help="Ray-casting threads (0 = all).")
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
@@ -49,9 +56,23 @@ B = BackprojectOptions
 @click.option("--force", is_flag=True, help="Redo scenes whose features are up to date.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @common_options
-def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: str | None, data_root: Path | None,
-            scene_id: str | None, out_root: Path | None, labels: bool, batch_size: int, threads: int, device: str,
-            shard: tuple[int, int] | None, force: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
+def command(
+    scenes: tuple[str, ...],
+    weights: Path | None,
+    source: str,
+    split: str | None,
+    data_root: Path | None,
+    scene_id: str | None,
+    out_root: Path | None,
+    labels: bool,
+    batch_size: int,
+    threads: int,
+    device: str,
+    shard: tuple[int, int] | None,
+    force: bool,
+    as_json: bool,
+    quiet: bool,
+) -> None:
     """Back-project the 2D network's 256-d features (and class probabilities) of every rendered view
     of SCENE... onto its vertices.
 
@@ -87,7 +108,13 @@ def command(scenes: tuple[str, ...], weights: Path | None, source: str, split: s
         for col in ("scene", "views", "vertices", "coverage", "seconds", "status"):
             table.add_column(col, justify="left" if col in ("scene", "status") else "right")
         for r in results:
-            table.add_row(r["scene_id"], str(r["views"]), f"{r['num_vertices']:,}", f"{r['coverage']:.1%}",
-                          f"{r['seconds']:.1f}", "up to date" if r["skipped"] else "done")  # fmt: skip
+            table.add_row(
+                r["scene_id"],
+                str(r["views"]),
+                f"{r['num_vertices']:,}",
+                f"{r['coverage']:.1%}",
+                f"{r['seconds']:.1f}",
+                "up to date" if r["skipped"] else "done",
+            )
         console.print(table)
     raise_failed(failed, len(refs))

@@ -26,16 +26,28 @@ from jpseg.errors import InputError
     type=click.Path(path_type=Path),
     help="Also write a PNG: an oblique bird's-eye view with the ceiling cut away (labels, else mesh colours).",
 )
-@click.option("--confidence", "by_confidence", is_flag=True,
-              help="With --preview: darken each vertex by how unsure the prediction is (jpseg predict's "
-              "'confidence' property): where to look first when fixing labels.")  # fmt: skip
+@click.option(
+    "--confidence",
+    "by_confidence",
+    is_flag=True,
+    help="With --preview: darken each vertex by how unsure the prediction is (jpseg predict's "
+    "'confidence' property): where to look first when fixing labels.",
+)
 @click.option("--legend", "show_legend", is_flag=True, help="Print the colour table.")
 @click.option(
     "--all-classes", is_flag=True, help="With --legend: all 41 nyu40 ids, not only the 20 benchmark classes."
 )
 @common_options
-def command(mesh: Path | None, output: Path | None, labels_path: Path | None, preview: Path | None,
-            by_confidence: bool, show_legend: bool, all_classes: bool, quiet: bool) -> None:  # fmt: skip
+def command(
+    mesh: Path | None,
+    output: Path | None,
+    labels_path: Path | None,
+    preview: Path | None,
+    by_confidence: bool,
+    show_legend: bool,
+    all_classes: bool,
+    quiet: bool,
+) -> None:
     """Colour MESH (a labelled PLY, or any mesh with --labels) with ScanNet's NYU40 palette.
 
     \b

@@ -51,10 +51,16 @@ class RichReporter:
     @contextlib.contextmanager
     def task(self, description: str, total: int | None = None) -> Iterator[Callable[..., None]]:
         progress = Progress(
-            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-            TimeRemainingColumn(), TextColumn("{task.fields[status]}"), console=console, transient=True,
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            TextColumn("{task.fields[status]}"),
+            console=console,
+            transient=True,
             disable=not console.is_terminal,
-        )  # fmt: skip
+        )
         with progress:
             tid = progress.add_task(description, total=total, status="")
 
@@ -204,8 +210,11 @@ def scene_id_option(func: Callable) -> Callable:
 
 
 def shard_option(func: Callable) -> Callable:
-    return click.option("--shard", callback=_shard,
-                        help="Take scenes I, I+N, I+2N, ... (I/N, 0-based) to spread a split over jobs.")(func)  # fmt: skip
+    return click.option(
+        "--shard",
+        callback=_shard,
+        help="Take scenes I, I+N, I+2N, ... (I/N, 0-based) to spread a split over jobs.",
+    )(func)
 
 
 def _shard(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[int, int] | None:
@@ -220,8 +229,13 @@ def _shard(_ctx: click.Context, _param: click.Parameter, value: str | None) -> t
     return i, n
 
 
-def select_scenes(paths: tuple[str, ...], data_root: Path | None, split: str | None, scene_id: str | None = None,
-                  shard: tuple[int, int] | None = None) -> list:  # fmt: skip
+def select_scenes(
+    paths: tuple[str, ...],
+    data_root: Path | None,
+    split: str | None,
+    scene_id: str | None = None,
+    shard: tuple[int, int] | None = None,
+) -> list:
     """The scenes a command runs on: PATHS and/or a split, ``--id`` renaming the one PATH, a shard."""
     if not paths and split is None:
         raise click.UsageError("give scenes (PATHS) or --split")
@@ -239,8 +253,12 @@ def select_scenes(paths: tuple[str, ...], data_root: Path | None, split: str | N
     return scenes[shard[0] :: shard[1]] if shard else scenes
 
 
-def for_each_scene(scenes: list, work: Callable[[Any], dict[str, Any]], rep: Reporter,
-                   describe: Callable[[dict[str, Any]], str] | None = None) -> tuple[list[dict[str, Any]], list[str]]:  # fmt: skip
+def for_each_scene(
+    scenes: list,
+    work: Callable[[Any], dict[str, Any]],
+    rep: Reporter,
+    describe: Callable[[dict[str, Any]], str] | None = None,
+) -> tuple[list[dict[str, Any]], list[str]]:
     """Run ``work`` on every scene under one progress bar: (summaries, failed scene ids). With
     several scenes a scene's input error is a warning and the loop goes on; with one it is raised."""
     summaries, failed = [], []

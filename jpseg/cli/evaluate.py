@@ -27,14 +27,29 @@ from jpseg.stages.options import EvaluateOptions
     type=click.Path(path_type=Path),
     help="Output root whose predictions/ is PRED's default [$JPSEG_OUT].",
 )
-@click.option("--output-file", type=click.Path(path_type=Path),
-              help="Where to write the report [reports/<PRED name>.txt beside PRED, plus .json].")  # fmt: skip
-@click.option("--partial", is_flag=True,
-              help="With --split: score the scenes that have predictions (and are in the data root), skip the rest.")  # fmt: skip
+@click.option(
+    "--output-file",
+    type=click.Path(path_type=Path),
+    help="Where to write the report [reports/<PRED name>.txt beside PRED, plus .json].",
+)
+@click.option(
+    "--partial",
+    is_flag=True,
+    help="With --split: score the scenes that have predictions (and are in the data root), skip the rest.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON on stdout.")
 @common_options
-def command(pred: Path | None, gt_dir: Path | None, split: str | None, data_root: Path | None, out_root: Path | None,
-            output_file: Path | None, partial: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
+def command(
+    pred: Path | None,
+    gt_dir: Path | None,
+    split: str | None,
+    data_root: Path | None,
+    out_root: Path | None,
+    output_file: Path | None,
+    partial: bool,
+    as_json: bool,
+    quiet: bool,
+) -> None:
     """Score predictions (PRED: a folder of <scene>.txt or <scene>_labels.ply) against ground truth.
 
     \b
@@ -48,8 +63,15 @@ def command(pred: Path | None, gt_dir: Path | None, split: str | None, data_root
     (reports/), never into it: PRED stays what the benchmark takes; an --output-file inside PRED
     or over a file being read is refused.
     """
-    options = EvaluateOptions(pred=pred, gt=gt_dir, split=split, data_root=data_root, out=out_root,
-                              output_file=output_file, partial=partial)  # fmt: skip
+    options = EvaluateOptions(
+        pred=pred,
+        gt=gt_dir,
+        split=split,
+        data_root=data_root,
+        out=out_root,
+        output_file=output_file,
+        partial=partial,
+    )
     result = run(options, reporter(quiet or as_json))
     if as_json:
         print_json(result.evaluation.to_json())

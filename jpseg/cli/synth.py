@@ -10,8 +10,14 @@ from jpseg.cli.common import SEED, Finite, common_options, console, print_json, 
 
 
 def _fraction(split: str, default: float | None, note: str = ""):
-    return click.option(f"--{split}", f"{split}_f", type=Finite(0, 1), default=default,
-                        show_default=default is not None, help=f"Fraction of the scenes in the {split} split{note}.")  # fmt: skip
+    return click.option(
+        f"--{split}",
+        f"{split}_f",
+        type=Finite(0, 1),
+        default=default,
+        show_default=default is not None,
+        help=f"Fraction of the scenes in the {split} split{note}.",
+    )
 
 
 @click.command("synth")
@@ -51,8 +57,20 @@ def _fraction(split: str, default: float | None, note: str = ""):
 )
 @click.option("--json", "as_json", is_flag=True, help="Print a summary of every scene as JSON on stdout.")
 @common_options
-def command(out_dir: Path, scenes: int, seed: int, train_f: float | None, val_f: float, test_f: float, sens: bool,
-            spacing: float | None, frames: int | None, force: bool, as_json: bool, quiet: bool) -> None:  # fmt: skip
+def command(
+    out_dir: Path,
+    scenes: int,
+    seed: int,
+    train_f: float | None,
+    val_f: float,
+    test_f: float,
+    sens: bool,
+    spacing: float | None,
+    frames: int | None,
+    force: bool,
+    as_json: bool,
+    quiet: bool,
+) -> None:
     """Generate SCENES ScanNet-like rooms under OUT_DIR/scans/ and the split lists scannetv2_{train,val,test}.txt in OUT_DIR.
 
     \b
@@ -73,7 +91,8 @@ def command(out_dir: Path, scenes: int, seed: int, train_f: float | None, val_f:
     elif not quiet:
         counts = [s["vertices"] for s in summary["scenes"].values()]
         console.print(
-            f"{len(counts)} scenes in {out_dir} ({summary['generated']} generated, {summary['skipped']} already there); "
+            f"{len(counts)} scenes in {out_dir} ({summary['generated']} generated, {summary['skipped']} "
+            "already there); "
             f"vertices min {min(counts)}, median {int(sorted(counts)[len(counts) // 2])}, max {max(counts)}; "
             + ", ".join(f"{k} {v}" for k, v in summary["splits"].items())
         )

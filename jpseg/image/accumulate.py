@@ -105,8 +105,28 @@ def _add_rows(out, rows, buffer) -> None:
 
 
 @kernel()
-def _sum_cells(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_frac, rows_from, rows_to,
-               mark, slot, vertices, feat_rows, prob_rows, cell_of, entry, counter, view) -> int:  # fmt: skip
+def _sum_cells(
+    triangle,
+    bary,
+    faces,
+    feats,
+    probs,
+    y_start,
+    y_frac,
+    x_start,
+    x_frac,
+    rows_from,
+    rows_to,
+    mark,
+    slot,
+    vertices,
+    feat_rows,
+    prob_rows,
+    cell_of,
+    entry,
+    counter,
+    view,
+) -> int:
     """Sum the cells of rows ``rows_from:rows_to`` of one view: weighted features (per-pixel
     normalised) and probabilities (not normalised) into ``feat_rows`` / ``prob_rows``, one row per
     vertex in the order the cells meet them (so the rows a cell updates sit together).
@@ -139,8 +159,21 @@ def _sum_cells(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_
                         gram = True
                     lx = x_frac[j]
                     w0, w1, w2, w3 = (1 - ly) * (1 - lx), (1 - ly) * lx, ly * (1 - lx), ly * lx
-                    sq = (w0 * w0 * g0 + w1 * w1 * g1 + w2 * w2 * g2 + w3 * w3 * g3
-                          + 2 * (w0 * w1 * g4 + w2 * w3 * g5 + w0 * w2 * g6 + w1 * w3 * g7 + w0 * w3 * g8 + w1 * w2 * g9))  # fmt: skip
+                    sq = (
+                        w0 * w0 * g0
+                        + w1 * w1 * g1
+                        + w2 * w2 * g2
+                        + w3 * w3 * g3
+                        + 2
+                        * (
+                            w0 * w1 * g4
+                            + w2 * w3 * g5
+                            + w0 * w2 * g6
+                            + w1 * w3 * g7
+                            + w0 * w3 * g8
+                            + w1 * w2 * g9
+                        )
+                    )
                     inv = 1.0 / max(np.sqrt(max(sq, 0.0)), NORM_EPS)
                     if t != last:  # a new triangle in this cell: find (or add) its vertices' entries
                         last = t
@@ -170,12 +203,29 @@ def _sum_cells(triangle, bary, faces, feats, probs, y_start, y_frac, x_start, x_
                         weights[q + 7] += b * w3
             for q in range(n):
                 r, o = local[q], 8 * q
-                _combine(feat_rows[r], np.float32(weights[o]), np.float32(weights[o + 1]),
-                         np.float32(weights[o + 2]), np.float32(weights[o + 3]), f00, f01, f10, f11)  # fmt: skip
+                _combine(
+                    feat_rows[r],
+                    np.float32(weights[o]),
+                    np.float32(weights[o + 1]),
+                    np.float32(weights[o + 2]),
+                    np.float32(weights[o + 3]),
+                    f00,
+                    f01,
+                    f10,
+                    f11,
+                )
                 if classes:
-                    _combine(prob_rows[r], np.float32(weights[o + 4]), np.float32(weights[o + 5]),
-                             np.float32(weights[o + 6]), np.float32(weights[o + 7]),
-                             probs[cy, cx], probs[cy, cx1], probs[cy1, cx], probs[cy1, cx1])  # fmt: skip
+                    _combine(
+                        prob_rows[r],
+                        np.float32(weights[o + 4]),
+                        np.float32(weights[o + 5]),
+                        np.float32(weights[o + 6]),
+                        np.float32(weights[o + 7]),
+                        probs[cy, cx],
+                        probs[cy, cx1],
+                        probs[cy1, cx],
+                        probs[cy1, cx1],
+                    )
     return seen
 
 
@@ -215,31 +265,57 @@ class VertexAccumulator:
         # view uses are ever touched)
         n = self.num_vertices
         self._halves = tuple(
-            (np.full(n, -1, np.int64), np.empty(n, np.int64), np.empty(n, np.int64),
-             np.empty((n, feature_channels), np.float32), np.empty((n, num_classes), np.float32),
-             np.full(n, -1, np.int64), np.empty(n, np.int64), np.zeros(1, np.int64))
+            (
+                np.full(n, -1, np.int64),
+                np.empty(n, np.int64),
+                np.empty(n, np.int64),
+                np.empty((n, feature_channels), np.float32),
+                np.empty((n, num_classes), np.float32),
+                np.full(n, -1, np.int64),
+                np.empty(n, np.int64),
+                np.zeros(1, np.int64),
+            )
             for _ in range(2)
-        )  # fmt: skip
+        )
         self.views = 0
 
-    def add(self, triangle: np.ndarray, bary: np.ndarray, features: torch.Tensor,
-            probs: torch.Tensor | None = None) -> int:  # fmt: skip
+    def add(
+        self,
+        triangle: np.ndarray,
+        bary: np.ndarray,
+        features: torch.Tensor,
+        probs: torch.Tensor | None = None,
+    ) -> int:
         """Add one view: hits (H, W) and (H, W, 3), features (C, h, w), probabilities (K, h, w).
         Returns the number of vertices the view saw."""
         height, width = triangle.shape
         low_h, low_w = features.shape[1:]
         feats = _channels_last(features)
         prob = _channels_last(probs) if probs is not None else np.zeros((low_h, low_w, 0), np.float32)
-        args = (triangle, np.ascontiguousarray(bary, dtype=np.float32), self.faces, feats, prob,
-                cell_ranges(height, low_h), axis_taps(height, low_h).frac,
-                cell_ranges(width, low_w), axis_taps(width, low_w).frac)  # fmt: skip
+        args = (
+            triangle,
+            np.ascontiguousarray(bary, dtype=np.float32),
+            self.faces,
+            feats,
+            prob,
+            cell_ranges(height, low_h),
+            axis_taps(height, low_h).frac,
+            cell_ranges(width, low_w),
+            axis_taps(width, low_w).frac,
+        )
         # the two halves of the cell rows in two threads (always two halves: the same sums on
         # any machine), then merged in order
         mid = low_h // 2
         second = _pool().submit(_sum_cells, *args, mid, low_h, *self._halves[1], self.views)
         first_seen = _sum_cells(*args, 0, mid, *self._halves[0], self.views)
-        seen = _merge(self.features, self.probs, self.counts, tuple(h[:5] for h in self._halves),
-                      np.array([first_seen, second.result()]), self.views)  # fmt: skip
+        seen = _merge(
+            self.features,
+            self.probs,
+            self.counts,
+            tuple(h[:5] for h in self._halves),
+            np.array([first_seen, second.result()]),
+            self.views,
+        )
         self.views += 1
         return int(seen)
 
@@ -258,8 +334,9 @@ def finish(features: np.ndarray, probs: np.ndarray, counts: np.ndarray) -> tuple
     return feats.astype(np.float16), prob.astype(np.float16), counts.copy()
 
 
-def dense_view_sums(triangle: np.ndarray, bary: np.ndarray, faces: np.ndarray, features: torch.Tensor,
-                    num_vertices: int) -> np.ndarray:  # fmt: skip
+def dense_view_sums(
+    triangle: np.ndarray, bary: np.ndarray, faces: np.ndarray, features: torch.Tensor, num_vertices: int
+) -> np.ndarray:
     """The direct reference for one view: upsample to full resolution, L2-normalise every pixel,
     scatter-add ``bary · feature`` into the three vertices. (N, C) float64 sums.
 

@@ -66,8 +66,13 @@ class ImageSet:
         return len(self.colors)
 
     @classmethod
-    def load(cls, pairs: list[tuple[Path, Path]], size: tuple[int, int], reporter: Reporter = NULL,
-             description: str = "loading views") -> ImageSet:  # fmt: skip
+    def load(
+        cls,
+        pairs: list[tuple[Path, Path]],
+        size: tuple[int, int],
+        reporter: Reporter = NULL,
+        description: str = "loading views",
+    ) -> ImageSet:
         """Decode (colour, label) image pairs and resize them to ``size`` = (width, height)."""
         w, h = size
         colors = np.empty((len(pairs), h, w, 3), dtype=np.uint8)
@@ -104,8 +109,9 @@ class ImageSet:
             color = photometric(color, augment.photometric, rng)
         return np.ascontiguousarray(color), np.ascontiguousarray(label)
 
-    def batch(self, indices: np.ndarray, augment: Augment,
-              rngs: list[np.random.Generator] | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    def batch(
+        self, indices: np.ndarray, augment: Augment, rngs: list[np.random.Generator] | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """(images (B, 3, H, W) uint8, labels (B, H, W) int64) of the given views, sample ``b``
         augmented with ``rngs[b]`` (no augmentation randomness needed when ``rngs`` is None)."""
         if rngs is None:
@@ -115,8 +121,9 @@ class ImageSet:
         return colors.contiguous(), torch.from_numpy(np.stack([p[1] for p in pairs])).long()
 
 
-def _crop_or_pad(color: np.ndarray, label: np.ndarray, w: int, h: int,
-                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def _crop_or_pad(
+    color: np.ndarray, label: np.ndarray, w: int, h: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """Back to (h, w): a random crop where larger, padding (colour 0, label ignored) where smaller."""
     sh, sw = label.shape
     out_c = np.zeros((h, w, 3), dtype=np.uint8)

@@ -33,8 +33,15 @@ from jpseg.image.config import ENCODERS, FEATURE_CHANNELS, NetworkConfig  # noqa
 from jpseg.weights import load_weights
 
 
-def _conv_bn(cin: int, cout: int, kernel: int = 3, stride: int = 1, dilation: int = 1, groups: int = 1,
-             relu: bool = True) -> nn.Sequential:  # fmt: skip
+def _conv_bn(
+    cin: int,
+    cout: int,
+    kernel: int = 3,
+    stride: int = 1,
+    dilation: int = 1,
+    groups: int = 1,
+    relu: bool = True,
+) -> nn.Sequential:
     pad = dilation * (kernel // 2)
     layers: list[nn.Module] = [
         nn.Conv2d(cin, cout, kernel, stride, pad, dilation=dilation, groups=groups, bias=False),

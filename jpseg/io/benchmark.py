@@ -111,8 +111,14 @@ def write_labels(path: str | Path, labels: np.ndarray) -> None:
     write_text(path, "\n".join(map(str, labels.tolist())) + "\n" if labels.size else "")
 
 
-def write_prediction(files: PredictionFiles, vertices: np.ndarray, faces: np.ndarray | None, labels: np.ndarray,
-                     summary: dict | None = None, confidence: np.ndarray | None = None) -> None:  # fmt: skip
+def write_prediction(
+    files: PredictionFiles,
+    vertices: np.ndarray,
+    faces: np.ndarray | None,
+    labels: np.ndarray,
+    summary: dict | None = None,
+    confidence: np.ndarray | None = None,
+) -> None:
     """Write one scene's labels as the benchmark ``.txt`` and a labelled PLY, then ``summary`` as
     the JSON that marks the prediction complete. The old JSON goes first, so a run stopped in the
     middle never leaves a complete-looking mix of old and new files."""

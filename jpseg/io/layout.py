@@ -92,8 +92,12 @@ class PredictionFiles:
 
     @classmethod
     def of(cls, folder: Path, scene_id: str) -> PredictionFiles:
-        return cls(folder / f"{scene_id}.txt", folder / f"{scene_id}_labels.ply", folder / f"{scene_id}.json",
-                   folder / f"{scene_id}_scores.npy")  # fmt: skip
+        return cls(
+            folder / f"{scene_id}.txt",
+            folder / f"{scene_id}_labels.ply",
+            folder / f"{scene_id}.json",
+            folder / f"{scene_id}_scores.npy",
+        )
 
     def complete(self) -> bool:
         return self.json.is_file() and self.txt.is_file() and self.ply.is_file()

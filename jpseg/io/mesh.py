@@ -18,12 +18,33 @@ from jpseg.errors import InputError
 from jpseg.io.atomic import atomic_path
 
 _PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-}  # fmt: skip
-_NUMPY_TO_PLY = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int", "u4": "uint",
-                 "f4": "float", "f8": "double"}  # fmt: skip
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
+_NUMPY_TO_PLY = {
+    "i1": "char",
+    "u1": "uchar",
+    "i2": "short",
+    "u2": "ushort",
+    "i4": "int",
+    "u4": "uint",
+    "f4": "float",
+    "f8": "double",
+}
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf")
 
 
@@ -245,8 +266,11 @@ def _read_trimesh(path: Path) -> Mesh:
     import trimesh
 
     if path.suffix.lower() == ".obj" and _OBJ_RELATIVE_FACE.search(path.read_bytes()):
-        raise InputError("faces use relative (negative) vertex indices, which jpseg's OBJ reader does not "
-                         "take: convert the mesh to PLY (e.g. in MeshLab) first", path)  # fmt: skip
+        raise InputError(
+            "faces use relative (negative) vertex indices, which jpseg's OBJ reader does not "
+            "take: convert the mesh to PLY (e.g. in MeshLab) first",
+            path,
+        )
     try:
         geom = trimesh.load(str(path), process=False, force="mesh")
     except Exception as exc:
@@ -313,9 +337,12 @@ def write_ply(
 
 
 def write_labelled_ply(
-    path: str | Path, vertices: np.ndarray, faces: np.ndarray | None, labels: np.ndarray,
+    path: str | Path,
+    vertices: np.ndarray,
+    faces: np.ndarray | None,
+    labels: np.ndarray,
     confidence: np.ndarray | None = None,
-) -> None:  # fmt: skip
+) -> None:
     """Write a mesh with palette colours and an ``int label`` (nyu40 id) per vertex, and a
     ``float confidence`` in [0, 1] when given.
 

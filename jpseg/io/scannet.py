@@ -147,8 +147,9 @@ def ground_truth_from_aggregation(
         pos = np.searchsorted(uniq, segments)
         unknown = (pos >= uniq.size) | (uniq[np.minimum(pos, uniq.size - 1)] != segments)
         if unknown.any():
-            raise InputError(f"segment {int(segments[unknown][0])} of {name!r} is not in {segs_path}",
-                             aggregation_path)  # fmt: skip
+            raise InputError(
+                f"segment {int(segments[unknown][0])} of {name!r} is not in {segs_path}", aggregation_path
+            )
         seg_label[pos] = labels[name]
     return seg_label[inverse]
 
@@ -208,8 +209,10 @@ class SceneRef:
             if mesh.labels is None:
                 raise InputError("labels.ply has no 'label' vertex property", source)
             return mesh.labels
-        raise InputError(f"scene {self.id} has no ground truth (no segs/aggregation, no labels.ply)",
-                         self.folder or self.mesh_path)  # fmt: skip
+        raise InputError(
+            f"scene {self.id} has no ground truth (no segs/aggregation, no labels.ply)",
+            self.folder or self.mesh_path,
+        )
 
 
 def scene_from_path(path: str | Path) -> SceneRef:
@@ -229,9 +232,10 @@ def _scene_from_path(path: Path) -> SceneRef:
         mesh = path / f"{sid}{MESH_SUFFIX}"
         if not mesh.is_file():
             candidates = sorted(
-                p for p in path.iterdir()
+                p
+                for p in path.iterdir()
                 if p.suffix.lower() in MESH_SUFFIXES and not p.name.endswith(LABELS_SUFFIX)
-            )  # fmt: skip
+            )
             if len(candidates) != 1:
                 raise InputError(
                     f"no {sid}{MESH_SUFFIX} in the folder"
@@ -293,8 +297,10 @@ def split_scenes(split: str, data_root: Path | None, missing: list[str] | None =
     """All scenes of a split under a data root. With a ``missing`` list, scenes the data root lacks
     are appended to it instead of raising InputError."""
     if data_root is None:
-        raise OptionError("--data-root", f"the {split} split needs a data root: pass --data-root or set "
-                          "JPSEG_DATA_ROOT (or give scenes)")  # fmt: skip
+        raise OptionError(
+            "--data-root",
+            f"the {split} split needs a data root: pass --data-root or set JPSEG_DATA_ROOT (or give scenes)",
+        )
     if not data_root.is_dir():
         raise InputError("data root is not a folder", data_root)
     scenes = []
@@ -308,8 +314,9 @@ def split_scenes(split: str, data_root: Path | None, missing: list[str] | None =
     return scenes
 
 
-def resolve_scenes(paths: tuple[str, ...] | list[str], data_root: Path | None = None,
-                   split: str | None = None) -> list[SceneRef]:  # fmt: skip
+def resolve_scenes(
+    paths: tuple[str, ...] | list[str], data_root: Path | None = None, split: str | None = None
+) -> list[SceneRef]:
     """Scenes named on a command line: folders, mesh files or glob patterns, and/or a split."""
     scenes: list[SceneRef] = []
     for p in paths:

@@ -95,8 +95,18 @@ class SensFile:
         cw, ch, dw, dh = take("<4I")
         (shift,) = take("<f")
         (frames,) = take("<Q")
-        return SensHeader(name, *mats, COLOR_COMPRESSION.get(c_comp, "unknown"),
-                          DEPTH_COMPRESSION.get(d_comp, "unknown"), cw, ch, dw, dh, shift, frames)  # fmt: skip
+        return SensHeader(
+            name,
+            *mats,
+            COLOR_COMPRESSION.get(c_comp, "unknown"),
+            DEPTH_COMPRESSION.get(d_comp, "unknown"),
+            cw,
+            ch,
+            dw,
+            dh,
+            shift,
+            frames,
+        )
 
     def __len__(self) -> int:
         return self.header.num_frames
@@ -168,8 +178,19 @@ def write_sens(path: str | Path, header: SensHeader, frames: list[SensFrame] | t
             header.extrinsic_depth,
         ):
             fh.write(np.asarray(m, "<f4").reshape(16).tobytes())
-        fh.write(struct.pack("<ii4IfQ", c_code, d_code, header.color_width, header.color_height,
-                             header.depth_width, header.depth_height, header.depth_shift, len(frames)))  # fmt: skip
+        fh.write(
+            struct.pack(
+                "<ii4IfQ",
+                c_code,
+                d_code,
+                header.color_width,
+                header.color_height,
+                header.depth_width,
+                header.depth_height,
+                header.depth_shift,
+                len(frames),
+            )
+        )
         for f in frames:
             fh.write(np.asarray(f.camera_to_world, "<f4").reshape(16).tobytes())
             fh.write(

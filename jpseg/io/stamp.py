@@ -43,8 +43,8 @@ def sha256(path: str | Path) -> str:
 
 def file_record(path: str | Path) -> dict[str, Any]:
     """How a stamp records one input: ``{"path", "size", "sha256"}`` for a file (``mtime_ns``
-    instead of the hash past :data:`HASH_LIMIT`), ``{"path", "files", "digest"}`` for a folder (its files' names, sizes and mtimes),
-    ``{"path", "missing": True}`` for a path that does not exist."""
+    instead of the hash past :data:`HASH_LIMIT`), ``{"path", "files", "digest"}`` for a folder (its
+    files' names, sizes and mtimes), ``{"path", "missing": True}`` for a path that does not exist."""
     path = Path(path)
     resolved = str(path.resolve())
     if path.is_dir():  # every file's name, size and mtime: a file rewritten in place changes the digest

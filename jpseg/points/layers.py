@@ -146,8 +146,11 @@ class _GroupedNormRelu(torch.autograd.Function):
         count, row_off = table.new_zeros(table.shape[0], 1), table.new_zeros(table.shape[0], 3)
         _row_moments(flat_rows.numpy(), flat_off.detach().numpy(), count.numpy(), row_off.numpy())
         g_table = scale * g_rows + a * (count * centred + row_off @ weight_t) + count * shift
-        g_weight = (scale * g_off + a * (row_off.t() @ centred + (flat_off.t() @ flat_off) @ weight_t)
-                    + flat_off.sum(0)[:, None] * shift)  # fmt: skip
+        g_weight = (
+            scale * g_off
+            + a * (row_off.t() @ centred + (flat_off.t() @ flat_off) @ weight_t)
+            + flat_off.sum(0)[:, None] * shift
+        )
         return g_table, None, None, g_weight, g_gamma, g_beta, None, None, None, None
 
 
@@ -213,10 +216,15 @@ def _fusable(norm: nn.Module, t: torch.Tensor) -> bool:
     """Whether a training step may run ``norm`` inside a fused function: a training-mode BN and a
     float32/64 CPU input with gradient (autocast's bfloat16 takes the plain layers)."""
     return (
-        isinstance(norm, nn.BatchNorm1d) and norm.training and norm.track_running_stats
-        and torch.is_grad_enabled() and t.requires_grad and t.device.type == "cpu"
-        and t.dtype in (torch.float32, torch.float64) and not torch.is_autocast_enabled("cpu")
-    )  # fmt: skip
+        isinstance(norm, nn.BatchNorm1d)
+        and norm.training
+        and norm.track_running_stats
+        and torch.is_grad_enabled()
+        and t.requires_grad
+        and t.device.type == "cpu"
+        and t.dtype in (torch.float32, torch.float64)
+        and not torch.is_autocast_enabled("cpu")
+    )
 
 
 def _norm_args(norm: nn.BatchNorm1d) -> tuple:
@@ -303,9 +311,11 @@ class SetAbstraction(nn.Module):
         return centres, ops.ball_query(xyz, centres, self.radius, self.nsample)
 
     def forward(
-        self, xyz: torch.Tensor, feats: torch.Tensor | None,
+        self,
+        xyz: torch.Tensor,
+        feats: torch.Tensor | None,
         index: tuple[torch.Tensor, torch.Tensor] | None = None,
-    ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """``index``: this layer's :meth:`index` of ``xyz`` when computed ahead."""
         centres, group = self.index(xyz) if index is None else index
         offsets = ops.gather(xyz, group) - centres.unsqueeze(2)

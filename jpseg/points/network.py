@@ -60,8 +60,12 @@ class SceneEncoding:
     @staticmethod
     def cat(parts: list[SceneEncoding]) -> SceneEncoding:
         """Encodings of several batches of scene samples as one."""
-        return SceneEncoding([(torch.cat([p.levels[i][0] for p in parts]), torch.cat([p.levels[i][1] for p in parts]))
-                              for i in range(len(parts[0].levels))])  # fmt: skip
+        return SceneEncoding(
+            [
+                (torch.cat([p.levels[i][0] for p in parts]), torch.cat([p.levels[i][1] for p in parts]))
+                for i in range(len(parts[0].levels))
+            ]
+        )
 
 
 Index = tuple[torch.Tensor, torch.Tensor]
@@ -199,9 +203,12 @@ class JointNet(nn.Module):
         return SceneEncoding(self.scene_encoder(scene_xyz, feats, None if plan is None else plan.scene))
 
     def forward_window(
-        self, xyz: torch.Tensor, feats: torch.Tensor | None, scene: SceneEncoding | None,
+        self,
+        xyz: torch.Tensor,
+        feats: torch.Tensor | None,
+        scene: SceneEncoding | None,
         plan: Plan | None = None,
-    ) -> torch.Tensor:  # fmt: skip
+    ) -> torch.Tensor:
         """Per-point class logits (B, N, num_classes) of windows (B, N, 3) with features (B, N, C)."""
         self._check(xyz, feats, "window")
         if self.config.in_channels == 0:
@@ -228,10 +235,13 @@ class JointNet(nn.Module):
         return self.classifier(self.dropout(self.head(h)))
 
     def forward(
-        self, xyz: torch.Tensor, feats: torch.Tensor | None,
-        scene_xyz: torch.Tensor | None = None, scene_feats: torch.Tensor | None = None,
+        self,
+        xyz: torch.Tensor,
+        feats: torch.Tensor | None,
+        scene_xyz: torch.Tensor | None = None,
+        scene_feats: torch.Tensor | None = None,
         plan: Plan | None = None,
-    ) -> torch.Tensor:  # fmt: skip
+    ) -> torch.Tensor:
         """Training form: encode the scene samples and label the windows in one call (``plan``:
         :meth:`plan` of the same coordinates, computed ahead)."""
         scene = self.encode_scene(scene_xyz, scene_feats, plan) if self.config.use_scene else None

@@ -426,7 +426,9 @@ def interpolate(features: torch.Tensor, idx: torch.Tensor, weight: torch.Tensor)
     c = features.shape[-1]
     # one fused gather-and-weight pass (several times faster than gather + bmm on the CPU)
     out = torch.nn.functional.embedding_bag(
-        flat_index(features, idx).reshape(b * nt, k), features.reshape(-1, c),
-        per_sample_weights=weight.to(features.dtype).reshape(b * nt, k), mode="sum",
-    )  # fmt: skip
+        flat_index(features, idx).reshape(b * nt, k),
+        features.reshape(-1, c),
+        per_sample_weights=weight.to(features.dtype).reshape(b * nt, k),
+        mode="sum",
+    )
     return out.view(b, nt, c)

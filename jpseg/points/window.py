@@ -160,8 +160,15 @@ class WindowScores:
 SCENE_POOL = 32
 
 
-def _scene_pool(net: JointNet, xyz: torch.Tensor, feats: torch.Tensor, rng: np.random.Generator, batch: int,
-                device: torch.device | str, autocast: Callable) -> SceneEncoding:  # fmt: skip
+def _scene_pool(
+    net: JointNet,
+    xyz: torch.Tensor,
+    feats: torch.Tensor,
+    rng: np.random.Generator,
+    batch: int,
+    device: torch.device | str,
+    autocast: Callable,
+) -> SceneEncoding:
     """:data:`SCENE_POOL` scene samples of ``net.config.scene_points`` points, encoded ``batch`` at a time."""
     parts = []
     for start in range(0, SCENE_POOL, batch):
@@ -174,9 +181,13 @@ def _scene_pool(net: JointNet, xyz: torch.Tensor, feats: torch.Tensor, rng: np.r
 
 @torch.inference_mode()
 def sliding_window(
-    net: JointNet, xyz: np.ndarray, features: np.ndarray, settings: WindowSettings = WindowSettings(),
-    device: torch.device | str = "cpu", reporter: Reporter = NULL,
-) -> WindowScores:  # fmt: skip
+    net: JointNet,
+    xyz: np.ndarray,
+    features: np.ndarray,
+    settings: WindowSettings = WindowSettings(),
+    device: torch.device | str = "cpu",
+    reporter: Reporter = NULL,
+) -> WindowScores:
     """Score every vertex of a scene. ``xyz`` (N, 3) and ``features`` (N, C) are the network's
     inputs for every vertex (C = ``net.config.in_channels``), in one frame. ``net`` itself is not
     changed: the windows run through its BatchNorm-folded copy."""

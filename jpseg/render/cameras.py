@@ -88,9 +88,9 @@ def exported_intrinsics(scene: SceneRef, use: str) -> tuple[Path, Path] | None:
 def scan_camera(scene: SceneRef, use: str = "depth", width: int = WIDTH, height: int = HEIGHT) -> Camera:
     """The scan's depth (or colour) camera rescaled to ``width x height``.
 
-    Looks in the ``.sens`` header, then the exported ``intrinsic_<use>.txt`` (+ ``extrinsic_<use>.txt``;
-    :func:`exported_intrinsics`), then the ``fx_<use>`` ... keys of ``<id>.txt``; a scene with none of them gets
-    :data:`DEFAULT_INTRINSIC`.
+    Looks in the ``.sens`` header, then the exported ``intrinsic_<use>.txt`` (+
+    ``extrinsic_<use>.txt``; :func:`exported_intrinsics`), then the ``fx_<use>`` ... keys of
+    ``<id>.txt``; a scene with none of them gets :data:`DEFAULT_INTRINSIC`.
     """
     if use not in ("depth", "color"):
         raise ValueError(f"use must be 'depth' or 'color', got {use!r}")

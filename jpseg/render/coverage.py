@@ -61,9 +61,16 @@ class CandidateScores:
         return int(((self.depth_fraction > MIN_HIT_FRACTION) & ~self.valid).sum())
 
 
-def score_candidates(caster: RayCaster, intrinsic: np.ndarray, poses: np.ndarray, width: int, height: int,
-                     scale: int = 4, batch: int = 16,
-                     advance: Callable[..., None] = lambda n=1, **f: None) -> CandidateScores:  # fmt: skip
+def score_candidates(
+    caster: RayCaster,
+    intrinsic: np.ndarray,
+    poses: np.ndarray,
+    width: int,
+    height: int,
+    scale: int = 4,
+    batch: int = 16,
+    advance: Callable[..., None] = lambda n=1, **f: None,
+) -> CandidateScores:
     """Cast every candidate at ``1/scale`` of the image size (width, height) and score it."""
     w, h = max(1, width // scale), max(1, height // scale)
     k = scale_intrinsic(intrinsic, (width, height), (w, h))
@@ -91,9 +98,13 @@ def score_candidates(caster: RayCaster, intrinsic: np.ndarray, poses: np.ndarray
     return CandidateScores(depth_fraction, back_fraction, valid, seen)
 
 
-def greedy_coverage(seen: list[np.ndarray], num_vertices: int, max_views: int | None = None,
-                    coverage: float | None = None,
-                    reveal: Callable[[int, int], np.ndarray] | None = None) -> tuple[list[int], list[int]]:  # fmt: skip
+def greedy_coverage(
+    seen: list[np.ndarray],
+    num_vertices: int,
+    max_views: int | None = None,
+    coverage: float | None = None,
+    reveal: Callable[[int, int], np.ndarray] | None = None,
+) -> tuple[list[int], list[int]]:
     """Greedy set cover: first the view seeing the most vertices, then repeatedly the one adding the
     most unseen vertices, until none adds any, ``max_views`` are chosen, or the vertices covered
     reach a ``coverage`` fraction of all. Returns (chosen indices in pick order, gain of each).

@@ -36,8 +36,13 @@ class Shader:
     gathers).
     """
 
-    def __init__(self, faces: np.ndarray, colors: np.ndarray | None, labels: np.ndarray | None = None,
-                 shading: str = "smooth"):  # fmt: skip
+    def __init__(
+        self,
+        faces: np.ndarray,
+        colors: np.ndarray | None,
+        labels: np.ndarray | None = None,
+        shading: str = "smooth",
+    ):
         if shading not in SHADINGS:
             raise ValueError(f"shading must be one of {SHADINGS}, got {shading!r}")
         faces = np.asarray(faces, dtype=np.int64)
@@ -81,10 +86,18 @@ class Shader:
         labelled = self.face_labels is not None
         label = np.empty(n, np.uint8)
         smooth = self.colors is not None
-        _shade_pixels(tri, np.ascontiguousarray(hits.bary.reshape(-1, 3), np.float32), self.faces,
-                      smooth, self.colors if smooth else _NO_COLORS, labelled,
-                      self.face_labels if labelled else _NO_LABELS, self.corner_labels if labelled else _NO_LABELS,
-                      color, label)  # fmt: skip
+        _shade_pixels(
+            tri,
+            np.ascontiguousarray(hits.bary.reshape(-1, 3), np.float32),
+            self.faces,
+            smooth,
+            self.colors if smooth else _NO_COLORS,
+            labelled,
+            self.face_labels if labelled else _NO_LABELS,
+            self.corner_labels if labelled else _NO_LABELS,
+            color,
+            label,
+        )
         return ViewImages(
             color.reshape(*shape, 3), depth_mm(hits.depth), label.reshape(shape) if labelled else None
         )

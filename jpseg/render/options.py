@@ -42,8 +42,11 @@ class RenderOptions:
             raise OptionError("--shading", f"must be one of {', '.join(SHADINGS)}, not {self.shading!r}")
         if self.width < 8 or self.height < 8:
             raise OptionError("--view-size", f"{self.width}x{self.height} is too small (at least 8x8)")
-        for option, value in (("--frame-skip", self.frame_skip), ("--score-scale", self.score_scale),
-                              ("--max-views", self.max_views)):  # fmt: skip
+        for option, value in (
+            ("--frame-skip", self.frame_skip),
+            ("--score-scale", self.score_scale),
+            ("--max-views", self.max_views),
+        ):
             if value is not None and value < 1:
                 raise OptionError(option, f"must be at least 1, not {value}")
         if self.coverage is not None and not 0 < self.coverage <= 1:

@@ -40,13 +40,20 @@ def preview_camera(vertices: np.ndarray, width: int, height: int) -> tuple[np.nd
     span = np.maximum(xy.max(axis=0) - xy.min(axis=0), 1e-9)
     f = 0.96 * min(width / span[0], height / span[1])
     mid = (xy.max(axis=0) + xy.min(axis=0)) / 2
-    intrinsic = np.array([[f, 0.0, (width - 1) / 2 - f * mid[0]], [0.0, f, (height - 1) / 2 - f * mid[1]],
-                          [0.0, 0.0, 1.0]])  # fmt: skip
+    intrinsic = np.array(
+        [[f, 0.0, (width - 1) / 2 - f * mid[0]], [0.0, f, (height - 1) / 2 - f * mid[1]], [0.0, 0.0, 1.0]]
+    )
     return intrinsic, pose
 
 
-def render_preview(vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray | None,
-                   width: int = 1280, height: int = 960, nthreads: int = 0) -> np.ndarray:  # fmt: skip
+def render_preview(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    colors: np.ndarray | None,
+    width: int = 1280,
+    height: int = 960,
+    nthreads: int = 0,
+) -> np.ndarray:
     """RGB (H, W, 3) uint8 preview of a mesh coloured by ``colors`` (N, 3) (grey if None), lit by a
     light at the camera, on a white background."""
     vertices = np.asarray(vertices, dtype=np.float32)

@@ -54,8 +54,11 @@ def open_view_set(scene: SceneRef, root: Path, source: str) -> tuple[ViewSet, St
     folder = views_dir(root, scene.id, source)
     stamp = read_stamp(folder)
     if stamp is None or not (folder / VIEWS_JSON).is_file():
-        raise InputError(f"scene {scene.id} has no finished {source} view set: run `jpseg render "
-                         f"{scene.folder or scene.mesh_path} --source {source}` first", folder)  # fmt: skip
+        raise InputError(
+            f"scene {scene.id} has no finished {source} view set: run `jpseg render "
+            f"{scene.folder or scene.mesh_path} --source {source}` first",
+            folder,
+        )
     return read_view_set(folder), stamp
 
 
@@ -70,15 +73,22 @@ def backproject_stamp(
 ) -> Stamp:
     """What the features of ``scene`` from ``views`` and the image network ``weights`` are made from."""
     return Stamp(
-        "backproject", FORMAT_VERSION,
+        "backproject",
+        FORMAT_VERSION,
         inputs={"mesh": file_record(scene.mesh_path), "views": file_record(views.dir / STAMP_FILE)},
-        mesh=mesh_counts(mesh), settings={"source": views.source, "views": views_stamp.settings},
+        mesh=mesh_counts(mesh),
+        settings={"source": views.source, "views": views_stamp.settings},
         weights={"image": weights_record(weights)},
-    )  # fmt: skip
+    )
 
 
-def run(scene: SceneRef, root: Path, options: BackprojectOptions = BackprojectOptions(), force: bool = False,
-        reporter: Reporter = NULL) -> StageResult:  # fmt: skip
+def run(
+    scene: SceneRef,
+    root: Path,
+    options: BackprojectOptions = BackprojectOptions(),
+    force: bool = False,
+    reporter: Reporter = NULL,
+) -> StageResult:
     """Back-project the image network's features of every view of the scene's view set onto its
     vertices. Reuses finished features only when their stamp matches (unless ``force``); with
     ``options.labels`` the 2D-only prediction is (re)written from ``probs.npy``."""
@@ -90,17 +100,31 @@ def run(scene: SceneRef, root: Path, options: BackprojectOptions = BackprojectOp
     if mesh.is_point_cloud:
         raise InputError("has no faces: back-projection needs a triangle mesh", scene.mesh_path)
     if not made_from_mesh(views_stamp, scene.mesh_path, mesh):
-        raise InputError(f"the {options.source} views were made from another mesh than "
-                         f"{scene.mesh_path.resolve()} as it is now: run `jpseg render` again", views.dir)  # fmt: skip
+        raise InputError(
+            f"the {options.source} views were made from another mesh than "
+            f"{scene.mesh_path.resolve()} as it is now: run `jpseg render` again",
+            views.dir,
+        )
     stamp = backproject_stamp(scene, mesh, views, views_stamp, weights)
     complete = all((out / f).is_file() for f in (*FEATURE_FILES, FEATURES_JSON))
-    reuse, redone = reusable(stamp, read_stamp(out), force, f"{scene.id}: {options.source} features",
-                             "back-projecting again", reporter, complete)  # fmt: skip
+    reuse, redone = reusable(
+        stamp,
+        read_stamp(out),
+        force,
+        f"{scene.id}: {options.source} features",
+        "back-projecting again",
+        reporter,
+        complete,
+    )
     if reuse:
         stats = json.loads((out / FEATURES_JSON).read_text("utf-8"))["stats"]
         if options.labels:
-            stats = {**stats, **_write_prediction(scene, root, mesh, np.load(out / "probs.npy"),
-                                                  np.load(out / "counts.npy"))}  # fmt: skip
+            stats = {
+                **stats,
+                **_write_prediction(
+                    scene, root, mesh, np.load(out / "probs.npy"), np.load(out / "counts.npy")
+                ),
+            }
         return StageResult(scene.id, out, True, stats)
     (out / STAMP_FILE).unlink(missing_ok=True)
     device = options.device
@@ -124,8 +148,11 @@ def run(scene: SceneRef, root: Path, options: BackprojectOptions = BackprojectOp
 
     seen_per_view = []
     # the next batch's rays are cast (open3d releases the GIL) while the network runs on this one
-    with ThreadPoolExecutor(max_workers=1) as pool, torch.inference_mode(), \
-            reporter.task(f"back-projecting {scene.id}", total=len(names)) as advance:  # fmt: skip
+    with (
+        ThreadPoolExecutor(max_workers=1) as pool,
+        torch.inference_mode(),
+        reporter.task(f"back-projecting {scene.id}", total=len(names)) as advance,
+    ):
         pending: Future | None = pool.submit(prepare, batches[0]) if batches else None
         for i in range(len(batches)):
             images, hits, t_prep = pending.result()
@@ -147,14 +174,22 @@ def run(scene: SceneRef, root: Path, options: BackprojectOptions = BackprojectOp
     write_npy(out / "counts.npy", counts)
     seen = int((counts > 0).sum())
     stats = {
-        "views": len(names), "num_vertices": mesh.num_vertices, "seen_vertices": seen,
-        "coverage": seen / max(mesh.num_vertices, 1), "network_size": list(size),
-        "view_size": [views.width, views.height], "feature_channels": int(features.shape[1]),
+        "views": len(names),
+        "num_vertices": mesh.num_vertices,
+        "seen_vertices": seen,
+        "coverage": seen / max(mesh.num_vertices, 1),
+        "network_size": list(size),
+        "view_size": [views.width, views.height],
+        "feature_channels": int(features.shape[1]),
         "mean_vertices_per_view": float(np.mean(seen_per_view)) if seen_per_view else 0.0,
-        "seconds": time.perf_counter() - start, "seconds_by_part": timing, "device": str(device),
-    }  # fmt: skip
-    write_json(out / FEATURES_JSON, {"scene_id": scene.id, "source": options.source, "mesh": str(scene.mesh_path),
-                                     "stats": stats})  # fmt: skip
+        "seconds": time.perf_counter() - start,
+        "seconds_by_part": timing,
+        "device": str(device),
+    }
+    write_json(
+        out / FEATURES_JSON,
+        {"scene_id": scene.id, "source": options.source, "mesh": str(scene.mesh_path), "stats": stats},
+    )
     stamp.write(out)
     if options.labels:
         stats.update(_write_prediction(scene, root, mesh, probs_v, counts))
@@ -171,8 +206,9 @@ def labels_from_probs(vertices: np.ndarray, probs: np.ndarray, counts: np.ndarra
     return index_to_nyu40(index).astype(np.int32)
 
 
-def _write_prediction(scene: SceneRef, root: Path, mesh: Mesh, probs: np.ndarray,
-                      counts: np.ndarray) -> dict[str, Any]:  # fmt: skip
+def _write_prediction(
+    scene: SceneRef, root: Path, mesh: Mesh, probs: np.ndarray, counts: np.ndarray
+) -> dict[str, Any]:
     files = PredictionFiles.of(predictions_2d_dir(root), scene.id)
     write_prediction(files, mesh.vertices, mesh.faces, labels_from_probs(mesh.vertices, probs, counts))
     return {"prediction": str(files.txt)}

@@ -37,8 +37,15 @@ class StageResult:
         return out
 
 
-def reusable(stamp: Stamp, done: Stamp | None, force: bool, what: str, action: str, reporter: Reporter,
-             complete: bool = True) -> tuple[bool, str | None]:  # fmt: skip
+def reusable(
+    stamp: Stamp,
+    done: Stamp | None,
+    force: bool,
+    what: str,
+    action: str,
+    reporter: Reporter,
+    complete: bool = True,
+) -> tuple[bool, str | None]:
     """Whether an output stamped ``done`` can stand for one that would be stamped ``stamp`` now.
 
     When it cannot but an output was there, one line says why (``what`` names the output, e.g.

@@ -44,14 +44,21 @@ def run(options: EvaluateOptions, reporter: Reporter = NULL) -> EvaluateResult:
     if options.gt is not None:
         gt_dir = Path(options.gt)
         if not gt_dir.is_dir():
-            raise InputError("is a file, not a folder (--gt takes a folder of <scene>.txt files)" if gt_dir.exists()
-                             else "ground-truth folder does not exist", gt_dir)  # fmt: skip
+            raise InputError(
+                "is a file, not a folder (--gt takes a folder of <scene>.txt files)"
+                if gt_dir.exists()
+                else "ground-truth folder does not exist",
+                gt_dir,
+            )
         if not preds:
             raise InputError("no prediction files (<scene>.txt or <scene>_labels.ply)", pred_dir)
         missing = [sid for sid in preds if not (gt_dir / f"{sid}.txt").is_file()]
         if missing:
-            raise InputError(f"prediction for {missing[0]} has no ground-truth file"
-                             + (f" ({len(missing)} scenes in all)" if len(missing) > 1 else ""), gt_dir / f"{missing[0]}.txt")  # fmt: skip
+            raise InputError(
+                f"prediction for {missing[0]} has no ground-truth file"
+                + (f" ({len(missing)} scenes in all)" if len(missing) > 1 else ""),
+                gt_dir / f"{missing[0]}.txt",
+            )
         pairs = [(sid, p, GroundTruth(gt_dir / f"{sid}.txt")) for sid, p in preds.items()]
         inputs = [gt.path for _, _, gt in pairs]
     else:
@@ -60,12 +67,16 @@ def run(options: EvaluateOptions, reporter: Reporter = NULL) -> EvaluateResult:
         scenes = split_scenes(options.split, data_root, absent)
         unpredicted = [s.id for s in scenes if s.id not in preds]
         if unpredicted and not options.partial:
-            raise InputError(f"no prediction for {len(unpredicted)} of {len(scenes)} {options.split} scenes (first: "
-                             f"{unpredicted[0]}); use --partial to score the others", pred_dir)  # fmt: skip
+            raise InputError(
+                f"no prediction for {len(unpredicted)} of {len(scenes)} {options.split} scenes (first: "
+                f"{unpredicted[0]}); use --partial to score the others",
+                pred_dir,
+            )
         skipped = (absent or []) + unpredicted
         if absent:
             reporter.warn(
-                f"skipping {len(absent)} {options.split} scenes missing from the data root (first: {absent[0]})"
+                f"skipping {len(absent)} {options.split} scenes missing from the data root (first: "
+                f"{absent[0]})"
             )
         if unpredicted:
             reporter.warn(f"skipping {len(unpredicted)} {options.split} scenes without predictions")
@@ -73,21 +84,34 @@ def run(options: EvaluateOptions, reporter: Reporter = NULL) -> EvaluateResult:
         if not pairs:
             raise InputError(f"no {options.split} scene has a prediction", pred_dir)
         inputs = [data_root / f"scannetv2_{options.split}.txt"] + [
-            f for s in scenes if s.id in preds
-            for f in (s.mesh_path, s.file(SEGS_SUFFIX), s.file(AGGREGATION_SUFFIX), s.file(LABELS_SUFFIX)) if f
-        ]  # fmt: skip
+            f
+            for s in scenes
+            if s.id in preds
+            for f in (s.mesh_path, s.file(SEGS_SUFFIX), s.file(AGGREGATION_SUFFIX), s.file(LABELS_SUFFIX))
+            if f
+        ]
     report, json_path = options.report_paths()
     _check_report_paths(report, json_path, pred_dir, [p for _, p, _ in pairs] + inputs, options.output_file)
     result = evaluate(pairs, reporter, total=len(pairs))
     write_text(report, official_report(result))
     write_json(json_path, result.to_json())
-    _warn_foreign(reporter, result.foreign_ids, "predictions",
-                  "they count as wrong for their vertices' classes, as in the official script")  # fmt: skip
-    _warn_foreign(reporter, result.foreign_gt_ids, "ground-truth labels",
-                  "their vertices are not counted, as in the official script")  # fmt: skip
+    _warn_foreign(
+        reporter,
+        result.foreign_ids,
+        "predictions",
+        "they count as wrong for their vertices' classes, as in the official script",
+    )
+    _warn_foreign(
+        reporter,
+        result.foreign_gt_ids,
+        "ground-truth labels",
+        "their vertices are not counted, as in the official script",
+    )
     if result.absent_classes:
-        reporter.warn(f"no ground truth and no prediction for: {', '.join(result.absent_classes)}; "
-                      "IoU NaN, left out of the mean")  # fmt: skip
+        reporter.warn(
+            f"no ground truth and no prediction for: {', '.join(result.absent_classes)}; "
+            "IoU NaN, left out of the mean"
+        )
     return EvaluateResult(result, report, json_path, skipped)
 
 
@@ -104,13 +128,17 @@ def _warn_foreign(
     )
 
 
-def _check_report_paths(report: Path, json_path: Path, pred_dir: Path, inputs: list[Path],
-                        output_file: Path | None) -> None:  # fmt: skip
+def _check_report_paths(
+    report: Path, json_path: Path, pred_dir: Path, inputs: list[Path], output_file: Path | None
+) -> None:
     """Refuse a report (or its JSON) inside the predictions folder or replacing a file being read:
     a usage error naming --output-file when it was given."""
     for path in (report, json_path):
         if path.resolve().is_relative_to(pred_dir.resolve()):
-            problem = f"{path} is inside the predictions folder {pred_dir} (the report goes beside it, never into it)"
+            problem = (
+                f"{path} is inside the predictions folder {pred_dir} "
+                "(the report goes beside it, never into it)"
+            )
         else:
             hit = next((p for p in inputs if same_file(path, p)), None) if path.exists() else None
             if hit is None:

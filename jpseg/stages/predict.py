@@ -79,8 +79,9 @@ def load_point_network(
 _loaded: dict[str, Any] = {}
 
 
-def resolve_pipeline(options: PredictOptions, net: JointNet, meta: dict[str, Any], weights: Path,
-                     reporter: Reporter = NULL) -> Pipeline:  # fmt: skip
+def resolve_pipeline(
+    options: PredictOptions, net: JointNet, meta: dict[str, Any], weights: Path, reporter: Reporter = NULL
+) -> Pipeline:
     """The image network, pose source and view settings for these point weights: the recorded ones
     unless the options say otherwise; a difference from the recording is an InputError unless
     ``options.allow_mismatch`` (then a warning)."""
@@ -88,8 +89,10 @@ def resolve_pipeline(options: PredictOptions, net: JointNet, meta: dict[str, Any
         return Pipeline(None, None, None)
     recorded = (meta.get("training") or {}).get("pipeline") or {}
     if not recorded:
-        reporter.warn(f"{weights}: these point weights do not record the image network and views of their "
-                      "training; using the bundled image network and 40 synthetic views at 320x240")  # fmt: skip
+        reporter.warn(
+            f"{weights}: these point weights do not record the image network and views of their "
+            "training; using the bundled image network and 40 synthetic views at 320x240"
+        )
     problems: list[str] = []
     source = options.source or recorded.get("source") or "synthetic"
     if recorded.get("source") not in (None, source):
@@ -107,8 +110,10 @@ def resolve_pipeline(options: PredictOptions, net: JointNet, meta: dict[str, Any
         )
         views = replace(views, max_views=options.max_views)
     if options.view_size is not None and tuple(options.view_size) != (views.width, views.height):
-        problems.append(f"--view-size {options.view_size[0]}x{options.view_size[1]}: they were trained on "
-                        f"{views.width}x{views.height} views")  # fmt: skip
+        problems.append(
+            f"--view-size {options.view_size[0]}x{options.view_size[1]}: they were trained on "
+            f"{views.width}x{views.height} views"
+        )
         views = replace(views, width=options.view_size[0], height=options.view_size[1])
     image = _image_weights(options, recorded.get("image_weights") or {}, weights, problems)
     if problems:
@@ -138,8 +143,11 @@ def _image_weights(
         return path
     path = bundled_weights(BUNDLED_IMAGE)
     if want is not None and sha256(path) != want:
-        raise InputError(f"these point weights were trained on features of the image network "
-                         f"{recorded.get('name')} (sha256 {want[:12]}...): pass --image-weights", weights)  # fmt: skip
+        raise InputError(
+            f"these point weights were trained on features of the image network "
+            f"{recorded.get('name')} (sha256 {want[:12]}...): pass --image-weights",
+            weights,
+        )
     return path
 
 
@@ -155,8 +163,10 @@ def _converted(
     v = to_metres_z_up(mesh.vertices, options.up, options.scale)
     flip = floor_faces_down(v, mesh.faces)
     if flip:
-        reporter.warn(f"{scene.mesh_path}: its floor faces down (faces wound inside out): flipped for "
-                      "rendering and normals")  # fmt: skip
+        reporter.warn(
+            f"{scene.mesh_path}: its floor faces down (faces wound inside out): flipped for "
+            "rendering and normals"
+        )
     if options.up == "z" and options.scale == 1.0 and not flip:
         return scene
     path = converted_mesh(root, scene.id, options.up, options.scale, flip)
@@ -179,16 +189,22 @@ def _ply_header(path: Path) -> bytes:
     return head.split(b"end_header", 1)[0]
 
 
-def predict_stamp(scene: SceneRef, mesh: Mesh, options: PredictOptions, pipeline: Pipeline, root: Path,
-                  weights: Path) -> Stamp:  # fmt: skip
+def predict_stamp(
+    scene: SceneRef, mesh: Mesh, options: PredictOptions, pipeline: Pipeline, root: Path, weights: Path
+) -> Stamp:
     """What a scene's prediction is made from (kept inside the prediction's JSON)."""
     inputs = {"mesh": file_record(scene.mesh_path)}
     weight_records = {"points": weights_record(weights)}
     if pipeline.image_weights is not None:
         inputs["features"] = file_record(features_dir(root, scene.id, pipeline.source) / STAMP_FILE)
         weight_records["image"] = weights_record(pipeline.image_weights)
-    settings = {"windows": asdict(options.windows), "up": options.up, "scale": options.scale,
-                "source": pipeline.source, "views": pipeline.views.stamp_settings() if pipeline.views else None}  # fmt: skip
+    settings = {
+        "windows": asdict(options.windows),
+        "up": options.up,
+        "scale": options.scale,
+        "source": pipeline.source,
+        "views": pipeline.views.stamp_settings() if pipeline.views else None,
+    }
     return Stamp("predict", FORMAT_VERSION, inputs, mesh_counts(mesh), settings, weight_records)
 
 
@@ -202,8 +218,13 @@ def finished_stamp(files: PredictionFiles) -> Stamp | None:
         return None
 
 
-def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(), force: bool = False,
-        reporter: Reporter = NULL) -> StageResult:  # fmt: skip
+def run(
+    scene: SceneRef,
+    root: Path,
+    options: PredictOptions = PredictOptions(),
+    force: bool = False,
+    reporter: Reporter = NULL,
+) -> StageResult:
     """Label every vertex of one scene into ``<root>/predictions/``; the result's stats are the
     JSON summary that is also written there."""
     options.check()
@@ -225,8 +246,10 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
         if done is not None:
             reporter.info(f"{scene.id}: the finished prediction was {stamp.mismatch(done)}: predicting again")
     if scene.folder is not None and (options.up != "z" or options.scale != 1.0):
-        raise OptionError("--up" if options.up != "z" else "--scale",
-                          "--up and --scale convert bare meshes; a ScanNet scene folder is in metres, z up")  # fmt: skip
+        raise OptionError(
+            "--up" if options.up != "z" else "--scale",
+            "--up and --scale convert bare meshes; a ScanNet scene folder is in metres, z up",
+        )
     if scene.folder is None and options.up == "z" and options.scale == 1.0:
         for w in orientation_warnings(mesh):
             reporter.warn(f"{scene.mesh_path}: {w}")
@@ -243,8 +266,9 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
         stages["render"] = render.run(work, root, views, force, reporter).summary()
         timings["render"] = time.perf_counter() - t
         t = time.perf_counter()
-        bp = backproject.BackprojectOptions(weights=pipeline.image_weights, source=pipeline.source,
-                                            device=options.device)  # fmt: skip
+        bp = backproject.BackprojectOptions(
+            weights=pipeline.image_weights, source=pipeline.source, device=options.device
+        )
         stages["backproject"] = backproject.run(work, root, bp, force, reporter).summary()
         folder = features_dir(root, scene.id, pipeline.source)
         image = read_features(folder / "features.npy", mesh.num_vertices, cfg.image_feature_dim)
@@ -265,7 +289,11 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
         "weights": str(weights),
         "image_weights": str(pipeline.image_weights) if pipeline.image_weights else None,
         "network": cfg.preset,
-        "inputs": {"normals": cfg.use_normals, "global_context": cfg.use_scene, "image_features": cfg.use_image_features},
+        "inputs": {
+            "normals": cfg.use_normals,
+            "global_context": cfg.use_scene,
+            "image_features": cfg.use_image_features,
+        },
         "source": pipeline.source,
         "window_settings": options.windows.to_dict(),  # (stats add "windows", their count)
         "device": str(options.device),
@@ -273,12 +301,14 @@ def run(scene: SceneRef, root: Path, options: PredictOptions = PredictOptions(),
         "scale": options.scale,
         **result.stats,
         "mean_confidence": round(float(confidence.mean()), 4) if len(confidence) else None,
-        "low_confidence_share": round(float((confidence < LOW_CONFIDENCE).mean()), 4) if len(confidence) else None,
+        "low_confidence_share": round(float((confidence < LOW_CONFIDENCE).mean()), 4)
+        if len(confidence)
+        else None,
         "stages": stages,
         "timings": {k: round(v, 3) for k, v in timings.items()},
         "outputs": {"txt": str(files.txt), "ply": str(files.ply), "json": str(files.json)},
         "stamp": stamp.to_dict(),
-    }  # fmt: skip
+    }
     if options.save_scores:
         summary["outputs"]["scores"] = str(files.scores)
         write_npy(files.scores, (result.scores / np.maximum(result.votes, 1)[:, None]).astype(np.float16))
@@ -296,6 +326,9 @@ def _check_window_count(mesh: Mesh, options: PredictOptions, scene: SceneRef) ->
     if count > options.max_windows:
         extent = mesh.vertices.max(0) - mesh.vertices.min(0)
         shown = count if count < 10**9 else f"{float(count):.3g}"
-        raise InputError(f"the mesh is {extent[0]:.4g} x {extent[1]:.4g} units across and would need {shown} "
-                         f"windows (more than --max-windows {options.max_windows}): if it is in millimetres or "
-                         "centimetres, pass --scale 0.001 or --scale 0.01", scene.mesh_path)  # fmt: skip
+        raise InputError(
+            f"the mesh is {extent[0]:.4g} x {extent[1]:.4g} units across and would need {shown} "
+            f"windows (more than --max-windows {options.max_windows}): if it is in millimetres or "
+            "centimetres, pass --scale 0.001 or --scale 0.01",
+            scene.mesh_path,
+        )

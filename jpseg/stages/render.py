@@ -77,8 +77,9 @@ class _ViewRenderer:
     """Renders views at full size one after the other: names them by rank, writes their files
     and keeps the running vertex coverage."""
 
-    def __init__(self, out: Path, caster: RayCaster, camera: Camera, shader: Shader, resume: bool,
-                 quality: int):  # fmt: skip
+    def __init__(
+        self, out: Path, caster: RayCaster, camera: Camera, shader: Shader, resume: bool, quality: int
+    ):
         self.out, self.caster, self.camera, self.shader = out, caster, camera, shader
         self.resume, self.quality = resume, quality
         self.with_labels = shader.corner_labels is not None
@@ -112,8 +113,9 @@ class _ViewRenderer:
         return view_file(self.out, "pose", name).read_text() == format_matrix(pose)
 
 
-def _render_sfm(scene: SceneRef, options: RenderOptions, camera: Camera, renderer: _ViewRenderer,
-                reporter: Reporter) -> dict[str, Any]:  # fmt: skip
+def _render_sfm(
+    scene: SceneRef, options: RenderOptions, camera: Camera, renderer: _ViewRenderer, reporter: Reporter
+) -> dict[str, Any]:
     sfm = sfm_poses(scene, options.frame_skip, camera)
     with reporter.task(
         f"{scene.id}: rendering {len(sfm.frames)} SfM views", total=len(sfm.frames)
@@ -121,18 +123,31 @@ def _render_sfm(scene: SceneRef, options: RenderOptions, camera: Camera, rendere
         for frame, pose in zip(sfm.frames, sfm.poses, strict=True):
             renderer.render(stored_pose(pose), {"frame": int(frame)})
             advance(1, coverage=renderer.coverage)
-    return {"pose_source": str(sfm.source), "frames": sfm.total_frames, "candidates": sfm.scheduled,
-            "valid": len(sfm.frames), "invalid": {"pose": sfm.invalid}}  # fmt: skip
+    return {
+        "pose_source": str(sfm.source),
+        "frames": sfm.total_frames,
+        "candidates": sfm.scheduled,
+        "valid": len(sfm.frames),
+        "invalid": {"pose": sfm.invalid},
+    }
 
 
-def _render_synthetic(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Camera, options: RenderOptions,
-                      renderer: _ViewRenderer, reporter: Reporter) -> dict[str, Any]:  # fmt: skip
+def _render_synthetic(
+    scene: SceneRef,
+    mesh: Mesh,
+    caster: RayCaster,
+    camera: Camera,
+    options: RenderOptions,
+    renderer: _ViewRenderer,
+    reporter: Reporter,
+) -> dict[str, Any]:
     alignment = scene.axis_alignment()
     candidates = synthetic_poses(mesh.vertices, alignment)
     poses = np.array([stored_pose(p) for p in candidates.poses])
     with reporter.task(f"{scene.id}: scoring {len(poses)} candidate views", total=len(poses)) as advance:
-        scores = score_candidates(caster, camera.intrinsic, poses, camera.width, camera.height,
-                                  options.score_scale, advance=advance)  # fmt: skip
+        scores = score_candidates(
+            caster, camera.intrinsic, poses, camera.width, camera.height, options.score_scale, advance=advance
+        )
     num_valid = int(scores.valid.sum())
     if num_valid == 0:
         reporter.warn(f"{scene.id}: no synthetic candidate view is valid; the view set is empty")
@@ -145,8 +160,14 @@ def _render_synthetic(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Ca
 
         def reveal(i: int, gain: int) -> np.ndarray:
             h, ix, iy, att, az = candidates.params[i]
-            record = {"candidate": i, "height": h, "cell": [int(ix), int(iy)], "attitude": att, "azimuth": az,
-                      "scored_new_vertices": gain}  # fmt: skip
+            record = {
+                "candidate": i,
+                "height": h,
+                "cell": [int(ix), int(iy)],
+                "attitude": att,
+                "azimuth": az,
+                "scored_new_vertices": gain,
+            }
             seen = renderer.render(poses[i], record)
             advance(1, coverage=renderer.coverage)
             return seen
@@ -164,8 +185,13 @@ def _render_synthetic(scene: SceneRef, mesh: Mesh, caster: RayCaster, camera: Ca
     }
 
 
-def run(scene: SceneRef, root: Path, options: RenderOptions = RenderOptions(), force: bool = False,
-        reporter: Reporter = NULL) -> StageResult:  # fmt: skip
+def run(
+    scene: SceneRef,
+    root: Path,
+    options: RenderOptions = RenderOptions(),
+    force: bool = False,
+    reporter: Reporter = NULL,
+) -> StageResult:
     """Render one scene's view set into ``views_dir(root, scene.id, options.poses)``; reuse a
     finished one only when its stamp matches."""
     options.check()
@@ -180,8 +206,9 @@ def run(scene: SceneRef, root: Path, options: RenderOptions = RenderOptions(), f
     complete = meta is not None and all(
         view_complete(out, v["name"], meta["label_images"]) for v in meta["views"]
     )
-    reuse, redone = reusable(stamp, done, force, f"{scene.id}: {options.poses} views", "rendering again",
-                             reporter, complete)  # fmt: skip
+    reuse, redone = reusable(
+        stamp, done, force, f"{scene.id}: {options.poses} views", "rendering again", reporter, complete
+    )
     if reuse:
         return StageResult(scene.id, out, True, _stats(meta, time.perf_counter() - start))
 
@@ -234,6 +261,12 @@ def _read_meta(out: Path) -> dict[str, Any] | None:
 
 
 def _stats(meta: dict[str, Any], seconds: float) -> dict[str, Any]:
-    return {"source": meta["source"], "candidates": meta["candidates"], "valid": meta["valid"],
-            "views": meta["selected"], "coverage": meta["coverage"], "label_images": meta["label_images"],
-            "seconds": round(seconds, 3)}  # fmt: skip
+    return {
+        "source": meta["source"],
+        "candidates": meta["candidates"],
+        "valid": meta["valid"],
+        "views": meta["selected"],
+        "coverage": meta["coverage"],
+        "label_images": meta["label_images"],
+        "seconds": round(seconds, 3),
+    }

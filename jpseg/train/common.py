@@ -174,15 +174,24 @@ class RunDir:
     def check_loss(self, loss: float, step: int) -> None:
         """Stop a training whose loss is no longer finite, with one line; what it saved stays."""
         if not math.isfinite(loss):
-            raise InputError(f"the training diverged: loss {loss} at step {step} (try a lower --lr); "
-                             "its checkpoints and weights saved before stay as they were", self.path)  # fmt: skip
+            raise InputError(
+                f"the training diverged: loss {loss} at step {step} (try a lower --lr); "
+                "its checkpoints and weights saved before stay as they were",
+                self.path,
+            )
 
     def log(self, fields: list[str], resume_step: int | None) -> CsvLog:
         """The run's ``log.csv`` (rows after ``resume_step`` dropped when resuming)."""
         return CsvLog(self.path / LOG_FILE, fields, resume_step)
 
-    def save_resume(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer,
-                    scheduler: Any, state: ResumeState, generator: np.random.Generator) -> None:  # fmt: skip
+    def save_resume(
+        self,
+        model: torch.nn.Module,
+        optimizer: torch.optim.Optimizer,
+        scheduler: Any,
+        state: ResumeState,
+        generator: np.random.Generator,
+    ) -> None:
         """Write ``resume.pt`` atomically (torch format, loaded back with ``weights_only=True``)."""
         payload = {
             "kind": self.kind,
@@ -195,24 +204,39 @@ class RunDir:
                 "epoch": state.epoch,
                 "best_score": state.best_score,
                 "extra": json.dumps(state.extra),
-            },  # fmt: skip
+            },
             "rng": capture_rng(generator),
         }
         with atomic_path(self.resume_path) as tmp:
             torch.save(payload, tmp)
 
-    def start(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer, scheduler: Any,
-              generator: np.random.Generator, resume: bool, force: bool) -> ResumeState:  # fmt: skip
+    def start(
+        self,
+        model: torch.nn.Module,
+        optimizer: torch.optim.Optimizer,
+        scheduler: Any,
+        generator: np.random.Generator,
+        resume: bool,
+        force: bool,
+    ) -> ResumeState:
         """Begin a run: restore it with ``resume``; refuse to overwrite a run there unless ``force``."""
         if resume:
             return self.load_resume(model, optimizer, scheduler, generator)
         if self.resume_path.exists() and not force:
-            raise InputError("run folder already holds a run: pass --resume to continue it, --force to start "
-                             "over, or choose another folder", self.path)  # fmt: skip
+            raise InputError(
+                "run folder already holds a run: pass --resume to continue it, --force to start "
+                "over, or choose another folder",
+                self.path,
+            )
         return ResumeState()
 
-    def load_resume(self, model: torch.nn.Module, optimizer: torch.optim.Optimizer, scheduler: Any,
-                    generator: np.random.Generator) -> ResumeState:  # fmt: skip
+    def load_resume(
+        self,
+        model: torch.nn.Module,
+        optimizer: torch.optim.Optimizer,
+        scheduler: Any,
+        generator: np.random.Generator,
+    ) -> ResumeState:
         """Restore model, optimiser, scheduler and RNG from ``resume.pt``; return the counters."""
         if not self.resume_path.is_file():
             raise InputError("no resume.pt to resume from (start without --resume)", self.path)
@@ -225,8 +249,11 @@ class RunDir:
                 f"checkpoint is for {payload.get('kind')!r} training, not {self.kind!r}", self.resume_path
             )
         if json.loads(payload["config"]) != self.config:
-            raise InputError("checkpoint was made with other settings; resume with the same options "
-                             "or start a new run folder", self.resume_path)  # fmt: skip
+            raise InputError(
+                "checkpoint was made with other settings; resume with the same options "
+                "or start a new run folder",
+                self.resume_path,
+            )
         _unwrap(model).load_state_dict(payload["model"])
         optimizer.load_state_dict(payload["optimizer"])
         if scheduler is not None and payload["scheduler"] is not None:

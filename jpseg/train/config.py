@@ -56,8 +56,11 @@ class ImageTrainConfig:
         lo, hi = self.scale
         if not 0 < lo <= hi:
             raise OptionError("--scale", f"{lo}..{hi} is not a valid range")
-        for option, value in (("--batch-size", self.batch_size), ("--epochs", self.epochs),
-                              ("--val-stride", self.val_stride)):  # fmt: skip
+        for option, value in (
+            ("--batch-size", self.batch_size),
+            ("--epochs", self.epochs),
+            ("--val-stride", self.val_stride),
+        ):
             if value < 1:
                 raise OptionError(option, f"must be at least 1, not {value}")
 
@@ -66,8 +69,12 @@ class ImageTrainConfig:
 
     @property
     def augment(self) -> Augment:
-        return Augment(scale=(self.scale[0], self.scale[1]), flip=self.flip, jitter=self.jitter,
-                       photometric=self.photometric)  # fmt: skip
+        return Augment(
+            scale=(self.scale[0], self.scale[1]),
+            flip=self.flip,
+            jitter=self.jitter,
+            photometric=self.photometric,
+        )
 
 
 @dataclass

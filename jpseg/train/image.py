@@ -47,8 +47,9 @@ from jpseg.weights import load_weights
 LOG_FIELDS = ["epoch", "lr", "loss", "images_per_s", "val_miou", "val_accuracy"]
 
 
-def labelled_views(scenes: list[SceneRef], root: Path, sources: list[str], stride: int = 1,
-                   reporter: Reporter = NULL) -> list[tuple[Path, Path]]:  # fmt: skip
+def labelled_views(
+    scenes: list[SceneRef], root: Path, sources: list[str], stride: int = 1, reporter: Reporter = NULL
+) -> list[tuple[Path, Path]]:
     """(colour, label) paths of every ``stride``-th view of the scenes' labelled view sets.
 
     Scenes without any such view set are skipped with a warning; none at all is an error."""
@@ -68,11 +69,14 @@ def labelled_views(scenes: list[SceneRef], root: Path, sources: list[str], strid
         if not found:
             missing.append(scene.id)
     if missing and len(missing) == len(scenes):
-        raise InputError(f"no labelled {'/'.join(sources)} view sets for these scenes: run `jpseg render` "
-                         "first", root)  # fmt: skip
+        raise InputError(
+            f"no labelled {'/'.join(sources)} view sets for these scenes: run `jpseg render` first", root
+        )
     if missing:
-        reporter.warn(f"{len(missing)} scene(s) have no labelled view set and are skipped: "
-                      f"{', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}")  # fmt: skip
+        reporter.warn(
+            f"{len(missing)} scene(s) have no labelled view set and are skipped: "
+            f"{', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}"
+        )
     return pairs
 
 
@@ -81,8 +85,9 @@ def segmentation_loss(
 ) -> torch.Tensor:
     """Cross entropy of 1/4-resolution logits upsampled to the labels' size; 255 ignored; with
     class weights the sum is divided by the summed weights of the counted pixels."""
-    return F.cross_entropy(upsample(logits.float(), labels.shape[1:]), labels, weight=weights,
-                           ignore_index=IGNORE_INDEX)  # fmt: skip
+    return F.cross_entropy(
+        upsample(logits.float(), labels.shape[1:]), labels, weight=weights, ignore_index=IGNORE_INDEX
+    )
 
 
 def upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
@@ -105,8 +110,14 @@ def _bilinear_matrix(out_size: int, in_size: int, device: torch.device) -> torch
 
 
 @torch.inference_mode()
-def evaluate_2d(model: DeepLab, images: ImageSet, device: torch.device, batch_size: int = 16,
-                bf16: bool = False, reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
+def evaluate_2d(
+    model: DeepLab,
+    images: ImageSet,
+    device: torch.device,
+    batch_size: int = 16,
+    bf16: bool = False,
+    reporter: Reporter = NULL,
+) -> dict[str, Any]:
     """Pixel mIoU and accuracy of the network on a set of views (nyu40 counting as ScanNet's)."""
     was_training = model.training
     model.eval()
@@ -147,9 +158,17 @@ def _optimizer(cfg: ImageTrainConfig, model: torch.nn.Module) -> torch.optim.Opt
     return torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=0.9, weight_decay=cfg.weight_decay)
 
 
-def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: list[SceneRef], run_dir: Path,
-                views_root: Path, device: torch.device | str = "cpu", resume: bool = False,
-                force: bool = False, reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
+def train_image(
+    cfg: ImageTrainConfig,
+    train_refs: list[SceneRef],
+    val_refs: list[SceneRef],
+    run_dir: Path,
+    views_root: Path,
+    device: torch.device | str = "cpu",
+    resume: bool = False,
+    force: bool = False,
+    reporter: Reporter = NULL,
+) -> dict[str, Any]:
     """Train (or, with ``resume``, continue) a run in ``run_dir`` on the view sets under
     ``views_root``; returns the summary also written there."""
     cfg.check()
@@ -160,10 +179,22 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     keep_freed_memory()
     generator = np.random.default_rng(cfg.seed)  # checkpoints carry it; the data use per-step seeds
     size = (cfg.image_size[0], cfg.image_size[1])
-    train = ImageSet.load(labelled_views(train_refs, views_root, cfg.sources, 1, reporter), size, reporter,
-                          "loading training views")  # fmt: skip
-    val = ImageSet.load(labelled_views(val_refs, views_root, cfg.sources, cfg.val_stride, reporter), size,
-                        reporter, "loading val views") if val_refs else None  # fmt: skip
+    train = ImageSet.load(
+        labelled_views(train_refs, views_root, cfg.sources, 1, reporter),
+        size,
+        reporter,
+        "loading training views",
+    )
+    val = (
+        ImageSet.load(
+            labelled_views(val_refs, views_root, cfg.sources, cfg.val_stride, reporter),
+            size,
+            reporter,
+            "loading val views",
+        )
+        if val_refs
+        else None
+    )
     if len(train) < cfg.batch_size:
         raise InputError(f"only {len(train)} training views for batch size {cfg.batch_size}", views_root)
     counts = train.class_counts()
@@ -188,10 +219,13 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
     log = run.log(LOG_FIELDS, resume_step=state.step if resume else None)
     baseline = majority_baseline(train, val) if val is not None and len(val) else None
     info: dict[str, Any] = {
-        "train_views": len(train), "val_views": len(val) if val is not None else 0,
-        "train_scenes": [s.id for s in train_refs], "val_scenes": [s.id for s in val_refs],
-        "class_pixels": counts.tolist(), "majority_baseline": baseline,
-    }  # fmt: skip
+        "train_views": len(train),
+        "val_views": len(val) if val is not None else 0,
+        "train_scenes": [s.id for s in train_refs],
+        "val_scenes": [s.id for s in val_refs],
+        "class_pixels": counts.tolist(),
+        "majority_baseline": baseline,
+    }
     history: list[dict[str, Any]] = state.extra.get("history", [])
     model.train()
     losses: list[float] = []
@@ -221,14 +255,22 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
                 result = evaluate_2d(model, val, device, bf16=cfg.bf16)
                 row = {"val_miou": result["miou"], "val_accuracy": result["accuracy"]}
                 history.append({"epoch": epoch, "step": state.step, **result})
-                reporter.info(f"epoch {epoch}: loss {np.mean(losses[-steps_per_epoch:]):.4f}, "
-                              f"val mIoU {result['miou']:.4f}, pixel accuracy {result['accuracy']:.4f}")  # fmt: skip
+                reporter.info(
+                    f"epoch {epoch}: loss {np.mean(losses[-steps_per_epoch:]):.4f}, "
+                    f"val mIoU {result['miou']:.4f}, pixel accuracy {result['accuracy']:.4f}"
+                )
                 if result["miou"] > state.best_score:
                     state.best_score = result["miou"]
                     run.save_weights("best", model, {**_training(state, epoch, info), "val": result})
             if state.step % cfg.log_every == 0 or end_of_epoch:
-                log.log(state.step, epoch=epoch, lr=scheduler.get_last_lr()[0],
-                        loss=float(np.mean(losses[-cfg.log_every:])), images_per_s=speed, **row)  # fmt: skip
+                log.log(
+                    state.step,
+                    epoch=epoch,
+                    lr=scheduler.get_last_lr()[0],
+                    loss=float(np.mean(losses[-cfg.log_every :])),
+                    images_per_s=speed,
+                    **row,
+                )
             if end_of_epoch:
                 run.save_weights("last", model, _training(state, epoch, info))
             if end_of_epoch or state.step % cfg.checkpoint_every == 0:
@@ -237,12 +279,14 @@ def train_image(cfg: ImageTrainConfig, train_refs: list[SceneRef], val_refs: lis
             if end_of_epoch:
                 t_mark, n_mark = time.perf_counter(), 0
     summary = {
-        "run_dir": str(run.path), "steps": state.step, "epochs": cfg.epochs,
+        "run_dir": str(run.path),
+        "steps": state.step,
+        "epochs": cfg.epochs,
         "last_loss": losses[-1] if losses else None,
         "best_val_miou": state.best_score if math.isfinite(state.best_score) else None,
         "history": [{k: h[k] for k in ("epoch", "step", "miou", "accuracy")} for h in history],
         **info,
-    }  # fmt: skip
+    }
     run.write_summary(summary)
     return summary
 
@@ -257,5 +301,9 @@ def step_batch(cfg: ImageTrainConfig, train: ImageSet, step: int, steps_per_epoc
 
 
 def _training(state: ResumeState, epoch: int, info: dict[str, Any]) -> dict[str, Any]:
-    return {"steps": state.step, "epoch": epoch, "best_val_miou": state.best_score
-            if math.isfinite(state.best_score) else None, **info}  # fmt: skip
+    return {
+        "steps": state.step,
+        "epoch": epoch,
+        "best_val_miou": state.best_score if math.isfinite(state.best_score) else None,
+        **info,
+    }

@@ -37,8 +37,9 @@ def generator_version(ref: SceneRef) -> int | None:
     return None
 
 
-def training_pipeline(train: list[SceneRef], val: list[SceneRef], out_root: Path | None, source: str,
-                      image_features: bool) -> dict[str, Any]:  # fmt: skip
+def training_pipeline(
+    train: list[SceneRef], val: list[SceneRef], out_root: Path | None, source: str, image_features: bool
+) -> dict[str, Any]:
     """The ``training.pipeline`` of point weights (``weights_format.md``). With image features,
     every scene's back-projection must agree (else an InputError naming the scene and the
     difference); without them the image fields are None."""
@@ -53,8 +54,11 @@ def training_pipeline(train: list[SceneRef], val: list[SceneRef], out_root: Path
             # Stamp.mismatch words the difference ("made with other settings (views.width 320 -> 640)")
             differs = Stamp("features", 0, settings=made).mismatch(Stamp("features", 0, settings=pipeline))
             if differs:
-                raise InputError(f"image features {differs} than those of {first.id}: back-project every "
-                                 "scene with the same views and image weights", features_dir(out_root, ref.id, source))  # fmt: skip
+                raise InputError(
+                    f"image features {differs} than those of {first.id}: back-project every "
+                    "scene with the same views and image weights",
+                    features_dir(out_root, ref.id, source),
+                )
     versions = {ref.id: generator_version(ref) for ref in train}
     distinct = set(versions.values())
     return {

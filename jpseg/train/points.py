@@ -122,14 +122,19 @@ class SampleStream:
 
 def weighted_loss(logits: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """Σ w·CE / #(w > 0) over all points of the batch (labels 255 have weight 0)."""
-    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]).float(), labels.reshape(-1),
-                         ignore_index=IGNORE_INDEX, reduction="none")  # fmt: skip
+    ce = F.cross_entropy(
+        logits.reshape(-1, logits.shape[-1]).float(),
+        labels.reshape(-1),
+        ignore_index=IGNORE_INDEX,
+        reduction="none",
+    )
     w = weights.reshape(-1)
     return (ce * w).sum() / (w > 0).sum().clamp_min(1)
 
 
-def validate(model: JointNet, scenes: list[SceneArrays], device: torch.device,
-             reporter: Reporter = NULL) -> dict[str, Any]:  # fmt: skip
+def validate(
+    model: JointNet, scenes: list[SceneArrays], device: torch.device, reporter: Reporter = NULL
+) -> dict[str, Any]:
     """Label every vertex of each scene as ``jpseg predict`` does and score it as ``jpseg eval``
     does (unannotated vertices do not count): :func:`jpseg.evaluate.summarize` of the confusion
     matrix summed over all processes (each passes its share of the val scenes)."""
@@ -150,8 +155,14 @@ def _autocast(device: torch.device, bf16: bool):
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=bf16)
 
 
-def load_scenes(refs: list[SceneRef], net: JointNetConfig, out_root: Path | None, source: str,
-                reporter: Reporter, what: str) -> list[SceneArrays]:  # fmt: skip
+def load_scenes(
+    refs: list[SceneRef],
+    net: JointNetConfig,
+    out_root: Path | None,
+    source: str,
+    reporter: Reporter,
+    what: str,
+) -> list[SceneArrays]:
     out = []
     with reporter.task(f"loading {what} scenes", total=len(refs)) as advance:
         for ref in refs:
@@ -161,10 +172,16 @@ def load_scenes(refs: list[SceneRef], net: JointNetConfig, out_root: Path | None
 
 
 def train_points(
-    cfg: PointsTrainConfig, train_refs: list[SceneRef], val_refs: list[SceneRef], run_dir: Path,
-    out_root: Path | None = None, device: torch.device | str = "cpu", resume: bool = False,
-    force: bool = False, reporter: Reporter = NULL,
-) -> dict[str, Any]:  # fmt: skip
+    cfg: PointsTrainConfig,
+    train_refs: list[SceneRef],
+    val_refs: list[SceneRef],
+    run_dir: Path,
+    out_root: Path | None = None,
+    device: torch.device | str = "cpu",
+    resume: bool = False,
+    force: bool = False,
+    reporter: Reporter = NULL,
+) -> dict[str, Any]:
     """Train (or, with ``resume``, continue) a run in ``run_dir``; returns the summary that is also
     written there. A folder that already holds a run needs ``resume`` or ``force`` (start over)."""
     if not train_refs:
@@ -239,19 +256,35 @@ def train_points(
             if row or state.step % cfg.log_every == 0 or state.step == total:
                 keep = (batch["weights"] > 0) & (batch["labels"] != IGNORE_INDEX)
                 acc = (logits.argmax(-1)[keep] == batch["labels"][keep]).float().mean()
-                log.log(state.step, epoch=state.epoch, lr=scheduler.get_last_lr()[0], loss=loss_value,
-                        accuracy=float(acc), seconds=time.perf_counter() - t0, **row)  # fmt: skip
+                log.log(
+                    state.step,
+                    epoch=state.epoch,
+                    lr=scheduler.get_last_lr()[0],
+                    loss=loss_value,
+                    accuracy=float(acc),
+                    seconds=time.perf_counter() - t0,
+                    **row,
+                )
             if state.step % cfg.checkpoint_every == 0 or state.step == total:
                 state.extra = {"last_val": last_val}
                 run.save_resume(model, optimizer, scheduler, state, generator)
     broadcast_buffers(model)  # the final network is the same on every process
-    summary: dict[str, Any] = {"steps": state.step, "epochs": state.epoch, "rank": rank,
-                               "losses_this_session": losses}  # fmt: skip
+    summary: dict[str, Any] = {
+        "steps": state.step,
+        "epochs": state.epoch,
+        "rank": rank,
+        "losses_this_session": losses,
+    }
     if rank == 0:
         run.save_weights("last", model, {**training_info, "step": state.step, "val": last_val})
-        summary.update({"last_loss": losses[-1] if losses else None, "best_val_miou": state.best_score
-                        if math.isfinite(state.best_score) else None, "last_val": last_val,
-                        "run_dir": str(run.path)})  # fmt: skip
+        summary.update(
+            {
+                "last_loss": losses[-1] if losses else None,
+                "best_val_miou": state.best_score if math.isfinite(state.best_score) else None,
+                "last_val": last_val,
+                "run_dir": str(run.path),
+            }
+        )
         run.write_summary({k: v for k, v in summary.items() if k != "losses_this_session"})
     if started:
         end_distributed()
