@@ -1,84 +1,173 @@
-"""The Python entry points, one per command, with the commands' defaults (the Options dataclasses in
-:mod:`jpseg.stages.options` and :mod:`jpseg.render.options` hold them for both)::
+"""The Python entry points, one per command, taking the commands' settings by the same names and
+with the same defaults: both build their Options from the dataclasses in :data:`SETTINGS` through
+:func:`jpseg.options.from_values`, and the commands call these functions::
 
     from jpseg import api
-    summary = api.predict("scene.ply", out="jpseg-out")          # as `jpseg predict scene.ply --out jpseg-out`
+    api.predict("scene.ply", out="jpseg-out")          # as `jpseg predict scene.ply --out jpseg-out`
+    api.predict(split="val", data_root="scannet", stride=0.9, resume=True)
     api.evaluate(split="val", data_root="scannet", out="jpseg-out")
 
-A scene is a scene folder, a mesh file or a :class:`~jpseg.io.scannet.SceneRef`; options are the
-fields of the stage's Options (``windows=WindowSettings(stride=0.9)`` for predict's window).
+Scenes are scene folders, mesh files or glob patterns (one, or a list), and/or a ``split``; a
+nested Options may be given whole (``windows=WindowSettings(stride=0.9)``) or by its settings
+(``stride=0.9``). An unknown name is a TypeError. Light to import: the stages load on first call.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from jpseg.errors import OptionError
-from jpseg.evaluate import Evaluation
-from jpseg.io.layout import output_root
-from jpseg.io.scannet import SceneRef, scene_from_path
+from jpseg.options import from_values
 from jpseg.progress import NULL, Reporter
 from jpseg.render.options import RenderOptions
-from jpseg.stages import backproject as _backproject
-from jpseg.stages import evaluate as _evaluate
-from jpseg.stages import predict as _predict
-from jpseg.stages import render as _render
-from jpseg.stages.common import claim_scene
-from jpseg.stages.options import BackprojectOptions, EvaluateOptions, PredictOptions
+from jpseg.stages.options import (
+    BackprojectOptions,
+    ColorizeOptions,
+    EvaluateOptions,
+    PredictOptions,
+    Scenes,
+    SynthOptions,
+)
+from jpseg.train.config import ImageRun, ImageTrainConfig, PointsRun, PointsTrainConfig, TrainingScenes
+
+#: Each command's Options, whose fields are its settings (the CLI's options and these functions'
+#: keyword arguments).
+SETTINGS: dict[str, tuple[type, ...]] = {
+    "render": (Scenes, RenderOptions),
+    "backproject": (Scenes, BackprojectOptions),
+    "predict": (Scenes, PredictOptions),
+    "eval": (EvaluateOptions,),
+    "colorize": (ColorizeOptions,),
+    "synth": (SynthOptions,),
+    "train image": (TrainingScenes, ImageRun, ImageTrainConfig),
+    "train points": (TrainingScenes, PointsRun, PointsTrainConfig),
+}
+
+ScenePaths = str | Path | list[str | Path] | tuple[str | Path, ...]
 
 
-def _scene(scene: str | Path | SceneRef, scene_id: str | None) -> SceneRef:
-    ref = scene if isinstance(scene, SceneRef) else scene_from_path(scene)
-    if scene_id and ref.folder is not None:
-        raise OptionError("--id", "names a bare mesh; a scene folder's id is its folder name")
-    return replace(ref, id=scene_id) if scene_id else ref
+def options(command: str, settings: dict[str, Any]) -> tuple[Any, ...]:
+    """The Options of ``command`` built from ``settings`` (names as the fields'), each checked."""
+    values = dict(settings)
+    built = tuple(from_values(cls, values) for cls in SETTINGS[command])
+    if values:
+        raise TypeError(f"{command}: unknown settings {', '.join(sorted(values))}")
+    for each in built:
+        each.check()
+    return built
 
 
-def render(
-    scene: str | Path | SceneRef,
-    out: str | Path | None = None,
-    force: bool = False,
-    reporter: Reporter = NULL,
-    scene_id: str | None = None,
-    **options: Any,
+def _with_paths(scenes: ScenePaths | None, settings: dict[str, Any]) -> dict[str, Any]:
+    if scenes is None:
+        return settings
+    paths = (scenes,) if isinstance(scenes, str | Path) else tuple(scenes)
+    return {**settings, "paths": tuple(str(p) for p in paths)}
+
+
+def render(scenes: ScenePaths | None = None, reporter: Reporter = NULL, **settings: Any):
+    """``jpseg render``: each scene's view set (:class:`~jpseg.stages.common.SceneResults`)."""
+    from jpseg.stages import render as stage
+
+    selection, render_options = options("render", _with_paths(scenes, settings))
+    return stage.run_scenes(selection, render_options, reporter)
+
+
+def backproject(scenes: ScenePaths | None = None, reporter: Reporter = NULL, **settings: Any):
+    """``jpseg backproject``: per-vertex image features of each scene (SceneResults)."""
+    from jpseg.stages import backproject as stage
+
+    selection, backproject_options = options("backproject", _with_paths(scenes, settings))
+    return stage.run_scenes(selection, backproject_options, reporter)
+
+
+def predict(scenes: ScenePaths | None = None, reporter: Reporter = NULL, **settings: Any):
+    """``jpseg predict``: labels of every vertex of each scene (SceneResults; each summary is what
+    ``<out>/predictions/<id>.json`` holds)."""
+    from jpseg.stages import predict as stage
+
+    selection, predict_options = options("predict", _with_paths(scenes, settings))
+    return stage.run_scenes(selection, predict_options, reporter)
+
+
+def evaluate(reporter: Reporter = NULL, **settings: Any):
+    """``jpseg eval``: ScanNet-exact scores (:class:`~jpseg.stages.evaluate.EvaluateResult`; its
+    ``to_json()`` is what ``--json`` prints)."""
+    from jpseg.stages import evaluate as stage
+
+    (evaluate_options,) = options("eval", settings)
+    return stage.run(evaluate_options, reporter)
+
+
+def colorize(mesh: str | Path | None = None, **settings: Any):
+    """``jpseg colorize``: the coloured PLY and/or the preview of ``mesh``
+    (:class:`~jpseg.stages.colorize.ColorizeResult`)."""
+    from jpseg.stages import colorize as stage
+
+    (colorize_options,) = options("colorize", {**settings, "mesh": mesh})
+    return stage.run(colorize_options)
+
+
+def synth(out_dir: str | Path | None = None, reporter: Reporter = NULL, **settings: Any) -> dict[str, Any]:
+    """``jpseg synth``: generate (or complete) a data set under ``out_dir``; its summary."""
+    from jpseg.synth import SynthSettings, generate_dataset
+
+    (synth_options,) = options("synth", {**settings, "out_dir": out_dir})
+    o = synth_options
+    settings_ = SynthSettings(o.scenes, o.seed, o.fractions(), o.sens, o.spacing, o.frames)
+    return generate_dataset(Path(o.out_dir), settings_, o.force, reporter)
+
+
+def train_image(
+    scenes: ScenePaths | None = None, reporter: Reporter = NULL, **settings: Any
 ) -> dict[str, Any]:
-    """``jpseg render``: the scene's view set; ``options`` are :class:`RenderOptions` fields."""
-    ref, root = _scene(scene, scene_id), output_root(out)
-    claim_scene(root, ref, force, reporter)
-    return _render.run(ref, root, RenderOptions(**options), force, reporter).summary()
+    """``jpseg train image``: train (or resume) the 2D network; the run's summary."""
+    import torch
+
+    from jpseg.image.config import NetworkConfig
+    from jpseg.train.image import train_image as train
+
+    values = _with_paths(scenes, settings)
+    given_network = "network" in values
+    data, run, config = options("train image", values)
+    if not given_network:
+        config.network = NetworkConfig.preset(run.encoder).to_dict()
+    if run.threads:
+        torch.set_num_threads(run.threads)
+    return train(
+        config,
+        data.train_refs(),
+        data.val_refs("val"),
+        run.folder(data.root()),
+        data.root(),
+        run.device,
+        resume=run.resume,
+        force=run.force,
+        reporter=reporter,
+    )
 
 
-def backproject(
-    scene: str | Path | SceneRef,
-    out: str | Path | None = None,
-    force: bool = False,
-    reporter: Reporter = NULL,
-    scene_id: str | None = None,
-    **options: Any,
+def train_points(
+    scenes: ScenePaths | None = None, reporter: Reporter = NULL, **settings: Any
 ) -> dict[str, Any]:
-    """``jpseg backproject``: per-vertex image features; ``options`` are :class:`BackprojectOptions` fields."""
-    ref, root = _scene(scene, scene_id), output_root(out)
-    claim_scene(root, ref, force, reporter)
-    return _backproject.run(ref, root, BackprojectOptions(**options), force, reporter).summary()
+    """``jpseg train points``: train (or resume) the joint network; the run's summary."""
+    from dataclasses import replace
 
+    from jpseg.points.config import preset
+    from jpseg.train.points import train_points as train
 
-def predict(
-    scene: str | Path | SceneRef,
-    out: str | Path | None = None,
-    force: bool = False,
-    reporter: Reporter = NULL,
-    scene_id: str | None = None,
-    **options: Any,
-) -> dict[str, Any]:
-    """``jpseg predict``: label every vertex; returns the summary written to ``<out>/predictions/<id>.json``.
-    ``options`` are :class:`PredictOptions` fields."""
-    return _predict.run(
-        _scene(scene, scene_id), output_root(out), PredictOptions(**options), force, reporter
-    ).stats
-
-
-def evaluate(reporter: Reporter = NULL, **options: Any) -> Evaluation:
-    """``jpseg eval``: ScanNet-exact scores; ``options`` are :class:`EvaluateOptions` fields."""
-    return _evaluate.run(EvaluateOptions(**options), reporter).evaluation
+    values = _with_paths(scenes, settings)
+    given_network = "network" in values
+    data, run, config = options("train points", values)
+    if not given_network:
+        config = replace(config, network=preset(run.preset, run.ablation))
+    return train(
+        config,
+        data.train_refs(),
+        data.val_refs(),
+        run.folder(data.root()),
+        data.root(),
+        run.device,
+        resume=run.resume,
+        force=run.force,
+        reporter=reporter,
+    )

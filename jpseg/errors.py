@@ -18,10 +18,22 @@ class InputError(JpsegError):
     """An input file is missing, unreadable or inconsistent."""
 
 
-class OptionError(JpsegError):
+class UsageError(JpsegError):
+    """Settings that cannot work together (the CLI reports a usage error, exit 2)."""
+
+    def usage(self) -> str:
+        """The CLI's line for it (after ``Error: ``)."""
+        return str(self)
+
+
+class OptionError(UsageError):
     """A setting has a value that cannot work (the CLI reports it as a usage error, exit 2, naming
     the option). ``option`` is the setting's command-line spelling, e.g. ``--max-views``."""
 
     def __init__(self, option: str, message: str):
         self.option = option
+        self.message = message
         super().__init__(f"{option}: {message}")
+
+    def usage(self) -> str:
+        return f"Invalid value for '{self.option}': {self.message}"

@@ -478,12 +478,12 @@ def test_colorize_legend_with_a_mesh_but_no_output_says_what_is_missing(mesh_and
 
 
 def test_running_out_of_memory_is_one_line_and_exit_1(tmp_path, monkeypatch):
-    import jpseg.cli.colorize as colorize_cli
+    import jpseg.stages.colorize as colorize_stage
 
     def exhausted(*_args, **_kw):
         raise MemoryError("Unable to allocate 224. GiB for an array with shape (16, 25000, 25000, 6)")
 
-    monkeypatch.setattr(colorize_cli, "load_labelled", exhausted)
+    monkeypatch.setattr(colorize_stage, "load_labelled", exhausted)
     res = run("colorize", tmp_path / "m.ply", "-o", tmp_path / "o.ply")
     assert res.exit_code == 1 and res.stderr.count("\n") == 1
     assert (
@@ -497,7 +497,7 @@ def test_sigterm_unwinds_like_ctrl_c_leaving_no_temporary_file(tmp_path, monkeyp
     import os
     import signal
 
-    import jpseg.cli.colorize as colorize_cli
+    import jpseg.stages.colorize as colorize_stage
     from jpseg.cli import main as main_module
     from jpseg.io.atomic import atomic_path
 
@@ -508,7 +508,7 @@ def test_sigterm_unwinds_like_ctrl_c_leaving_no_temporary_file(tmp_path, monkeyp
 
     mesh = tmp_path / "in" / "m.ply"
     write_labelled_ply(mesh, np.eye(3, dtype=np.float32), np.array([[0, 1, 2]]), np.array([1, 2, 3]))
-    monkeypatch.setattr(colorize_cli, "colorize", killed_mid_write)
+    monkeypatch.setattr(colorize_stage, "colorize", killed_mid_write)
     previous = signal.signal(signal.SIGTERM, main_module._terminate)
     try:
         res = run("colorize", mesh, "-o", tmp_path / "out" / "o.ply")
@@ -520,7 +520,7 @@ def test_sigterm_unwinds_like_ctrl_c_leaving_no_temporary_file(tmp_path, monkeyp
 
 def test_ctrl_c_that_a_library_turned_into_another_error_is_still_an_interrupt(tmp_path, monkeypatch):
     """open3d's import, hit by Ctrl-C, raises ImportError from the KeyboardInterrupt: exit 130."""
-    import jpseg.cli.colorize as colorize_cli
+    import jpseg.stages.colorize as colorize_stage
 
     def interrupted_import(*_args, **_kw):
         try:
@@ -528,6 +528,6 @@ def test_ctrl_c_that_a_library_turned_into_another_error_is_still_an_interrupt(t
         except KeyboardInterrupt:
             raise ImportError("initialization failed") from None
 
-    monkeypatch.setattr(colorize_cli, "load_labelled", interrupted_import)
+    monkeypatch.setattr(colorize_stage, "load_labelled", interrupted_import)
     res = run("colorize", tmp_path / "m.ply", "-o", tmp_path / "o.ply")
     assert res.exit_code == 130 and res.stderr == "interrupted; finished outputs are kept, rerun to resume\n"

@@ -211,9 +211,10 @@ def test_api_predict_gives_the_cli_labels(tmp_path, image_args):
     from jpseg.points.settings import WindowSettings
 
     assert predict(EXAMPLE, "--out", tmp_path / "cli", *image_args)[0] == 0
-    summary = api.predict(
+    results = api.predict(
         EXAMPLE, out=tmp_path / "api", weights=points, image_weights=image, windows=WindowSettings(stride=1.0)
     )
+    (summary,) = results.summaries
     assert summary["num_vertices"] == len(labels(tmp_path / "cli", "scene1000_00"))
     np.testing.assert_array_equal(
         labels(tmp_path / "cli", "scene1000_00"), labels(tmp_path / "api", "scene1000_00")

@@ -21,10 +21,9 @@ from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.io.stamp import Stamp, file_record, mesh_counts, weights_record
 from jpseg.points.data import load_scene
-from jpseg.points.network import JointNet, JointNetConfig, preset
-from jpseg.render.options import RenderOptions
-from jpseg.stages.options import PredictOptions
-from jpseg.stages.predict import Pipeline, load_point_network, resolve_pipeline
+from jpseg.points.network import JointNet, JointNetConfig, load_point_network, preset
+from jpseg.provenance import Pipeline, resolve_pipeline
+from jpseg.render.options import RenderOptions, ViewSize
 from jpseg.train import points as tp
 from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights
 
@@ -333,10 +332,10 @@ def test_weights_record_the_pipeline_of_their_features(rooms, tmp_path):
     }
     # predict reads it back as its defaults, and refuses other view settings
     net, meta = load_point_network(weights)
-    pipeline = resolve_pipeline(PredictOptions(), net, meta, weights)
+    pipeline = resolve_pipeline(meta, net.config.use_image_features, weights)
     assert pipeline == Pipeline(bundled_weights(BUNDLED_IMAGE), "synthetic", RenderOptions(**VIEWS))
     with pytest.raises(InputError, match="--view-size 640x480: they were trained on 320x240 views"):
-        resolve_pipeline(PredictOptions(view_size=(640, 480)), net, meta, weights)
+        resolve_pipeline(meta, True, weights, view_size=ViewSize(640, 480))
     # without image features no stamp is needed; real scans (no synth.json) have no generator
     cfg = replace(_cfg(), steps=1)
     tp.train_points(cfg, [room_ref := scene_from_path(write_room(tmp_path / "real"))], [], tmp_path / "g")

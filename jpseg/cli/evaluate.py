@@ -3,53 +3,22 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
+from typing import Any
 
 import click
 from rich.table import Table
 
-from jpseg.cli.common import common_options, console, data_root_option, print_json, reporter
+from jpseg import api
+from jpseg.cli.options import common_options, dataclass_options, json_option
+from jpseg.cli.output import console, print_json, reporter
 from jpseg.evaluate import Evaluation
-from jpseg.stages.evaluate import run
-from jpseg.stages.options import EvaluateOptions
 
 
 @click.command("eval")
-@click.argument("pred", required=False, type=click.Path(path_type=Path))
-@click.option(
-    "--gt", "gt_dir", type=click.Path(path_type=Path), help="Folder of ground-truth <scene>.txt files."
-)
-@click.option("--split", help="Take ground truth from the scenes of this split.")
-@data_root_option
-@click.option(
-    "--out",
-    "out_root",
-    type=click.Path(path_type=Path),
-    help="Output root whose predictions/ is PRED's default [$JPSEG_OUT].",
-)
-@click.option(
-    "--output-file",
-    type=click.Path(path_type=Path),
-    help="Where to write the report [reports/<PRED name>.txt beside PRED, plus .json].",
-)
-@click.option(
-    "--partial",
-    is_flag=True,
-    help="With --split: score the scenes that have predictions (and are in the data root), skip the rest.",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print the results as JSON on stdout.")
+@dataclass_options(*api.SETTINGS["eval"])
+@json_option
 @common_options
-def command(
-    pred: Path | None,
-    gt_dir: Path | None,
-    split: str | None,
-    data_root: Path | None,
-    out_root: Path | None,
-    output_file: Path | None,
-    partial: bool,
-    as_json: bool,
-    quiet: bool,
-) -> None:
+def command(as_json: bool, quiet: bool, **settings: Any) -> None:
     """Score predictions (PRED: a folder of <scene>.txt or <scene>_labels.ply) against ground truth.
 
     \b
@@ -63,18 +32,9 @@ def command(
     (reports/), never into it: PRED stays what the benchmark takes; an --output-file inside PRED
     or over a file being read is refused.
     """
-    options = EvaluateOptions(
-        pred=pred,
-        gt=gt_dir,
-        split=split,
-        data_root=data_root,
-        out=out_root,
-        output_file=output_file,
-        partial=partial,
-    )
-    result = run(options, reporter(quiet or as_json))
+    result = api.evaluate(reporter=reporter(quiet or as_json), **settings)
     if as_json:
-        print_json(result.evaluation.to_json())
+        print_json(result.to_json())
     elif not quiet:
         _print_table(result.evaluation)
         console.print(f"wrote {result.report} and {result.json.name}")

@@ -15,8 +15,8 @@ import sys
 import click
 
 from jpseg import __version__
-from jpseg.cli.common import console
-from jpseg.errors import JpsegError, OptionError
+from jpseg.cli.output import console
+from jpseg.errors import JpsegError, UsageError
 
 EXIT_USER_ERROR = 1
 EXIT_INTERNAL_ERROR = 3
@@ -74,12 +74,12 @@ class JpsegGroup(click.Group):
             raise
         except KeyboardInterrupt as exc:
             _stopped(ctx, exc)
-        except OptionError as exc:  # a setting that cannot work: a usage error, naming the option
+        except UsageError as exc:  # settings that cannot work: a usage error, naming the option
             if (ctx.obj or {}).get("debug"):
                 raise
-            console.print(
-                f"Error: Invalid value for '{exc.option}': {str(exc).split(': ', 1)[1]}", soft_wrap=True
-            )
+            path = (ctx.obj or {}).get("command_path")
+            hint = f" (see '{path} --help')" if path else ""
+            console.print(f"Error: {exc.usage()}{hint}", soft_wrap=True, markup=False, highlight=False)
             ctx.exit(click.UsageError.exit_code)
         except JpsegError as exc:
             if (ctx.obj or {}).get("debug"):

@@ -168,15 +168,3 @@ def _show(v: Any) -> str:
     if isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) for x in v):
         return f"{v[0]}x{v[1]}"
     return "none" if v is None else str(v)
-
-
-def feature_pipeline(stamp: Stamp) -> dict[str, Any]:
-    """What made a scene's back-projected features, from the back-projection stage's stamp: the pose
-    source, the render settings of the views and the image network (name, hash). Point weights
-    record it, and predict compares it with its own pipeline."""
-    image = stamp.weights.get("image", {})
-    return {
-        "source": stamp.settings.get("source"),
-        "views": stamp.settings.get("views"),
-        "image_weights": {"name": image.get("name"), "sha256": image.get("sha256")},
-    }

@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from jpseg.classes import NUM_CLASSES
+from jpseg.options import check_settings, setting
 from jpseg.points.settings import WindowSettings
 
 
@@ -157,7 +158,15 @@ class SampleConfig:
     min_annotated: float = 0.7  # required share of annotated core points among the box's points
     tries: int = 10
     max_dropout: float = 0.875  # input dropout ratio ~ U[0, max_dropout); 0 disables
-    #: share of samples whose image features are all zero (window and scene sample), as if no view
-    #: had seen them: the network learns to label from geometry where the 2D network is no help
-    feature_dropout: float = 0.0
+    feature_dropout: float = setting(
+        0.0,
+        "Share of training samples whose image features are zeroed (window and scene sample, as if no "
+        "view had seen them), so that the network also learns to label from geometry alone.",
+        min=0,
+        max=1,
+    )
     rotate: bool = True  # random rotation of the whole scene about z
+
+    def check(self) -> None:
+        """Raise OptionError (naming the option) for settings that cannot work."""
+        check_settings(self)

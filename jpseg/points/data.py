@@ -27,8 +27,9 @@ from jpseg.errors import InputError
 from jpseg.geometry import vertex_normals
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef
-from jpseg.io.stamp import Stamp, made_from_mesh, read_stamp
+from jpseg.io.stamp import made_from_mesh
 from jpseg.points.config import JointNetConfig, SampleConfig  # noqa: F401 (SampleConfig re-exported)
+from jpseg.provenance import backprojection_stamp
 
 FEATURES_FILE = "features.npy"
 
@@ -112,15 +113,6 @@ def load_scene(
                              "now: run `jpseg backproject` again", folder)  # fmt: skip
     return SceneArrays(ref.id, mesh.vertices.astype(np.float32), vertex_normals(mesh.vertices, mesh.faces),
                        labels, features)  # fmt: skip
-
-
-def backprojection_stamp(folder: Path) -> Stamp:
-    """The stamp the backproject stage wrote beside a scene's features, or an InputError."""
-    stamp = read_stamp(folder)
-    if stamp is None or stamp.stage != "backproject":
-        raise InputError("features have no back-projection stamp (made by an older jpseg?): run "
-                         "`jpseg backproject` again", folder)  # fmt: skip
-    return stamp
 
 
 def read_features(path: Path, num_vertices: int, dim: int) -> np.ndarray:

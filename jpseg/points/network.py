@@ -25,10 +25,13 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import torch
 from torch import nn
 
+from jpseg.errors import InputError
 from jpseg.points import ops
 from jpseg.points.config import (  # noqa: F401 (re-exported)
     ABLATIONS,
@@ -38,6 +41,7 @@ from jpseg.points.config import (  # noqa: F401 (re-exported)
     preset,
 )
 from jpseg.points.layers import Dropout, FeaturePropagation, SetAbstraction, SharedMLP
+from jpseg.weights import load_weights
 
 
 @dataclass
@@ -302,3 +306,20 @@ def flop_count(config: JointNetConfig) -> int:
         2 * config.num_points * (prev_c * config.head_channels + config.head_channels * config.num_classes)
     )
     return total
+
+
+def load_point_network(
+    path: str | Path, device: torch.device | str = "cpu"
+) -> tuple[JointNet, dict[str, Any]]:
+    """An eval-mode joint network from a jpseg ``points`` weights file, on ``device``, with the file's
+    metadata (as :func:`jpseg.image.network.network_from_weights` for the image network)."""
+    state, meta = load_weights(path, "points", device)
+    config = meta.get("config", {})
+    try:
+        net = JointNet(JointNetConfig.from_dict(config.get("network", config)))
+        net.load_state_dict(state)
+    except (TypeError, ValueError, KeyError, RuntimeError) as exc:
+        raise InputError(
+            f"weights do not fit the point network they describe ({exc})".replace("\n", " "), path
+        ) from None
+    return net.to(device).eval(), meta

@@ -3,11 +3,10 @@ options from them without loading torch)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from jpseg.errors import OptionError
+from jpseg.options import SEED_RANGE, check_settings, setting
 
 COVER_MODES = ("interpolate", "chunks")
 
@@ -16,29 +15,33 @@ COVER_MODES = ("interpolate", "chunks")
 class WindowSettings:
     """Sliding-window geometry and batching; defaults are the paper's numbers."""
 
-    window: float = 1.5
-    stride: float = 0.45
-    padding: float = 0.5
-    margin: float = 0.2
-    scene_samples: int = 1
-    batch_size: int = 8
-    cover: str = "interpolate"
-    seed: int = 0
-    bf16: bool = False  # bfloat16 autocast of the network (AMX CPUs, recent GPUs); sums stay float32
+    window: float = setting(1.5, "Window core size (m).", above=0)
+    stride: float = setting(0.45, "Window stride in x and y (m).", above=0)
+    padding: float = setting(
+        0.5, "Padding of the scene extent (m; the paper's, the authors' code used 0.75).", min=0
+    )
+    margin: float = 0.2  # context around the core (m), as the training samples have
+    scene_samples: int = setting(
+        1, "Passes over every window, each voting, each window with a fresh scene sample.", min=1
+    )
+    batch_size: int = setting(8, "Network inputs per batch.", min=1)
+    cover: str = setting(
+        "interpolate",
+        "interpolate: one network input per window, the other core vertices by 3-NN; chunks: every "
+        "vertex through the network.",
+        choices=COVER_MODES,
+    )
+    seed: int = setting(0, "Seed of the window and scene samples.", **SEED_RANGE)
+    #: bfloat16 autocast of the network (AMX CPUs, recent GPUs); sums stay float32
+    bf16: bool = setting(
+        False,
+        "bfloat16 point network (faster for wide networks on AMX CPUs and GPUs; labels agree with float32 "
+        "on ~99.5 % of vertices).",
+    )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     def check(self) -> None:
         """Raise OptionError (naming the option) for settings that cannot work."""
-        for option, value in (("--window", self.window), ("--stride", self.stride)):
-            if not (math.isfinite(value) and value > 0):
-                raise OptionError(option, f"must be a positive length in metres, not {value}")
-        for option, value in (("--padding", self.padding), ("--margin", self.margin)):
-            if not (math.isfinite(value) and value >= 0):
-                raise OptionError(option, f"must be 0 or more (metres), not {value}")
-        for option, value in (("--scene-samples", self.scene_samples), ("--batch-size", self.batch_size)):
-            if value < 1:
-                raise OptionError(option, f"must be at least 1, not {value}")
-        if self.cover not in COVER_MODES:
-            raise OptionError("--cover", f"must be one of {', '.join(COVER_MODES)}, not {self.cover!r}")
+        check_settings(self)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,7 @@ import numpy as np
 import torch
 
 from jpseg.classes import index_to_nyu40
+from jpseg.device import resolve_device
 from jpseg.errors import InputError
 from jpseg.geometry import fill_uncovered
 from jpseg.image.accumulate import VertexAccumulator
@@ -43,8 +45,8 @@ from jpseg.io.stamp import (
 from jpseg.progress import NULL, Reporter
 from jpseg.render.raycast import RayCaster
 from jpseg.render.views import ViewSet, read_view_set
-from jpseg.stages.common import StageResult, reusable
-from jpseg.stages.options import BackprojectOptions
+from jpseg.stages.common import SceneResults, StageResult, for_each_scene, reusable
+from jpseg.stages.options import BackprojectOptions, Scenes
 
 FORMAT_VERSION = 2  # 2: stamp.json (inputs, views, image weights) replaces features.json's settings
 
@@ -79,6 +81,17 @@ def backproject_stamp(
         mesh=mesh_counts(mesh),
         settings={"source": views.source, "views": views_stamp.settings},
         weights={"image": weights_record(weights)},
+    )
+
+
+def run_scenes(
+    scenes: Scenes, options: BackprojectOptions = BackprojectOptions(), reporter: Reporter = NULL
+) -> SceneResults:
+    """Back-project the image network's features onto each selected scene."""
+    options.check()
+    options = replace(options, device=str(resolve_device(options.device)))  # (once, not per scene)
+    return for_each_scene(
+        scenes, lambda scene, root, force: run(scene, root, options, force, reporter), reporter
     )
 
 
@@ -127,7 +140,7 @@ def run(
             }
         return StageResult(scene.id, out, True, stats)
     (out / STAMP_FILE).unlink(missing_ok=True)
-    device = options.device
+    device = resolve_device(options.device)
     model, meta = network_from_weights(weights, device)
     model = model.to(memory_format=torch.channels_last)  # features come out (h, w, C) in memory
     start = time.perf_counter()

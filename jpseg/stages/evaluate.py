@@ -29,10 +29,16 @@ from jpseg.stages.options import EvaluateOptions
 
 @dataclass
 class EvaluateResult:
+    """The scores, where their reports went, and the split scenes left out."""
+
     evaluation: Evaluation
     report: Path
     json: Path
     skipped: list[str]  # split scenes without a prediction or missing from the data root (--partial)
+
+    def to_json(self) -> dict:
+        """The scores as ``jpseg eval --json`` prints them (and the report's JSON holds)."""
+        return self.evaluation.to_json()
 
 
 def run(options: EvaluateOptions, reporter: Reporter = NULL) -> EvaluateResult:

@@ -4,7 +4,9 @@ point network's sliding window, and writes the scene's predictions.
 
 The point weights record the pipeline that made the features they were trained on (image
 network, pose source, view settings: ``training.pipeline``, see ``weights_format.md``); predict
-takes those as its defaults and refuses another combination unless ``allow_mismatch``.
+takes those as its defaults and refuses another combination unless ``allow_mismatch``
+(:func:`jpseg.provenance.resolve_pipeline`). The network is loaded once for all the scenes of a
+run (:class:`PointModel`).
 
 A bare mesh in another frame (``up`` y, ``scale`` millimetres) is converted to metres, z up, for
 the stages; the labelled PLY is written in the input's own frame and units.
@@ -14,7 +16,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,7 @@ import numpy as np
 import torch
 
 from jpseg.classes import index_to_nyu40
+from jpseg.device import resolve_device
 from jpseg.errors import InputError, OptionError
 from jpseg.geometry import floor_faces_down, orientation_warnings, to_metres_z_up, vertex_normals
 from jpseg.io.atomic import write_npy
@@ -31,124 +34,49 @@ from jpseg.io.mesh import Mesh, write_ply
 from jpseg.io.scannet import SceneRef
 from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, sha256, weights_record
 from jpseg.points.data import SceneArrays, read_features
-from jpseg.points.network import JointNet, JointNetConfig
+from jpseg.points.network import JointNet, load_point_network
 from jpseg.points.window import sliding_window, window_count
 from jpseg.progress import NULL, Reporter
-from jpseg.render.options import RenderOptions
+from jpseg.provenance import Pipeline, resolve_pipeline
 from jpseg.stages import backproject, render
-from jpseg.stages.common import StageResult, claim_scene
-from jpseg.stages.options import PredictOptions
-from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights
+from jpseg.stages.common import SceneResults, StageResult, for_each_scene, reusable
+from jpseg.stages.options import BackprojectOptions, PredictOptions, Scenes
 
-FORMAT_VERSION = 3  # 2: the prediction JSON holds its stamp; labelled PLY in the input's frame; 3: a scene sample per window
+FORMAT_VERSION = (
+    3  # 2: the prediction JSON holds its stamp, the PLY the input's frame; 3: a scene sample a window
+)
 #: A vertex whose winning class has less than this mean probability counts as low-confidence.
 LOW_CONFIDENCE = 0.5
-#: Views predict renders for point weights that record no pipeline (the bundled weights' setting).
-DEFAULT_VIEWS = RenderOptions(width=320, height=240, max_views=40)
 
 
 @dataclass(frozen=True)
-class Pipeline:
-    """What makes a scene's point-network inputs: resolved from the options and the point weights."""
+class PointModel:
+    """The point network of a run, its weights file and the pipeline that makes its inputs."""
 
-    image_weights: Path | None
-    source: str | None
-    views: RenderOptions | None
+    net: JointNet
+    weights: Path
+    pipeline: Pipeline
+    device: torch.device
 
-
-def load_point_network(
-    path: str | Path, device: torch.device | str = "cpu"
-) -> tuple[JointNet, dict[str, Any]]:
-    """A joint network from a jpseg ``points`` weights file, in eval mode on ``device``, and the
-    file's metadata. The last file loaded is kept, so a loop over scenes reads it once."""
-    key = (str(Path(path).resolve()), sha256(path), str(device))
-    if _loaded.get("key") != key:
-        state, meta = load_weights(path, "points", device)
-        config = meta.get("config", {})
-        try:
-            net = JointNet(JointNetConfig.from_dict(config.get("network", config)))
-            net.load_state_dict(state)
-        except (TypeError, ValueError, KeyError, RuntimeError) as exc:
-            raise InputError(
-                f"weights do not fit the point network they describe ({exc})".replace("\n", " "), path
-            ) from None
-        _loaded.update(key=key, net=net.to(device).eval(), meta=meta)
-    return _loaded["net"], _loaded["meta"]
-
-
-_loaded: dict[str, Any] = {}
-
-
-def resolve_pipeline(
-    options: PredictOptions, net: JointNet, meta: dict[str, Any], weights: Path, reporter: Reporter = NULL
-) -> Pipeline:
-    """The image network, pose source and view settings for these point weights: the recorded ones
-    unless the options say otherwise; a difference from the recording is an InputError unless
-    ``options.allow_mismatch`` (then a warning)."""
-    if not net.config.use_image_features:
-        return Pipeline(None, None, None)
-    recorded = (meta.get("training") or {}).get("pipeline") or {}
-    if not recorded:
-        reporter.warn(
-            f"{weights}: these point weights do not record the image network and views of their "
-            "training; using the bundled image network and 40 synthetic views at 320x240"
-        )
-    problems: list[str] = []
-    source = options.source or recorded.get("source") or "synthetic"
-    if recorded.get("source") not in (None, source):
-        problems.append(f"--source {source}: they were trained on {recorded['source']} views")
-    base = _render_options(recorded.get("views")) if recorded.get("views") else DEFAULT_VIEWS
-    views = replace(base, poses=source)
-    if source == "sfm":
-        if options.max_views is not None:
-            raise OptionError("--max-views", "selects synthetic views; SfM views are every frame kept")
-        views = replace(views, max_views=None, coverage=None)
-    if source == "synthetic" and options.max_views is not None and options.max_views != views.max_views:
-        problems.append(
-            f"--max-views {options.max_views}: they were trained on features of "
-            + (f"{views.max_views} views" if views.max_views else "every view the greedy coverage picks")
-        )
-        views = replace(views, max_views=options.max_views)
-    if options.view_size is not None and tuple(options.view_size) != (views.width, views.height):
-        problems.append(
-            f"--view-size {options.view_size[0]}x{options.view_size[1]}: they were trained on "
-            f"{views.width}x{views.height} views"
-        )
-        views = replace(views, width=options.view_size[0], height=options.view_size[1])
-    image = _image_weights(options, recorded.get("image_weights") or {}, weights, problems)
-    if problems:
-        message = f"{weights}: these point weights do not match {'; '.join(problems)}"
-        if not options.allow_mismatch:
-            raise InputError(message + " (pass --allow-mismatch to run anyway)")
-        reporter.warn(message + " (--allow-mismatch)")
-    return Pipeline(image, source, views)
-
-
-def _render_options(settings: dict[str, Any]) -> RenderOptions:
-    known = {f.name for f in fields(RenderOptions)}
-    return RenderOptions(**{k: v for k, v in settings.items() if k in known})
-
-
-def _image_weights(
-    options: PredictOptions, recorded: dict[str, Any], weights: Path, problems: list[str]
-) -> Path:
-    """The image weights: the option, else the bundled file when it is the recorded one."""
-    want = recorded.get("sha256")
-    if options.image_weights is not None:
-        path = Path(options.image_weights)
-        if want is not None and sha256(path) != want:
-            problems.append(
-                f"--image-weights {path.name}: they were trained on features of {recorded.get('name')}"
-            )
-        return path
-    path = bundled_weights(BUNDLED_IMAGE)
-    if want is not None and sha256(path) != want:
-        raise InputError(
-            f"these point weights were trained on features of the image network "
-            f"{recorded.get('name')} (sha256 {want[:12]}...): pass --image-weights",
+    @classmethod
+    def load(cls, options: PredictOptions, reporter: Reporter = NULL) -> PointModel:
+        """Load the options' point weights on their device and resolve their pipeline."""
+        options.check()
+        device = resolve_device(options.device)
+        weights = options.weights_path()
+        net, meta = load_point_network(weights, device)
+        pipeline = resolve_pipeline(
+            meta,
+            net.config.use_image_features,
             weights,
+            image_weights=options.image_weights,
+            source=options.source,
+            max_views=options.max_views,
+            view_size=options.view_size,
+            allow_mismatch=options.allow_mismatch,
+            reporter=reporter,
         )
-    return path
+        return cls(net, weights, pipeline, device)
 
 
 def _converted(
@@ -190,11 +118,12 @@ def _ply_header(path: Path) -> bytes:
 
 
 def predict_stamp(
-    scene: SceneRef, mesh: Mesh, options: PredictOptions, pipeline: Pipeline, root: Path, weights: Path
+    scene: SceneRef, mesh: Mesh, options: PredictOptions, model: PointModel, root: Path
 ) -> Stamp:
     """What a scene's prediction is made from (kept inside the prediction's JSON)."""
+    pipeline = model.pipeline
     inputs = {"mesh": file_record(scene.mesh_path)}
-    weight_records = {"points": weights_record(weights)}
+    weight_records = {"points": weights_record(model.weights)}
     if pipeline.image_weights is not None:
         inputs["features"] = file_record(features_dir(root, scene.id, pipeline.source) / STAMP_FILE)
         weight_records["image"] = weights_record(pipeline.image_weights)
@@ -218,33 +147,59 @@ def finished_stamp(files: PredictionFiles) -> Stamp | None:
         return None
 
 
+def run_scenes(
+    scenes: Scenes, options: PredictOptions = PredictOptions(), reporter: Reporter = NULL
+) -> SceneResults:
+    """Label every vertex of each selected scene (the network loaded once)."""
+    model = PointModel.load(options, reporter)
+    return for_each_scene(
+        scenes,
+        lambda scene, root, force: run(scene, root, options, force, reporter, model),
+        reporter,
+        describe,
+    )
+
+
+def describe(summary: dict[str, Any]) -> str:
+    """One line of a scene's prediction."""
+    return (
+        f"{summary['scene_id']}: {summary['num_vertices']} vertices, {summary['windows']} windows, "
+        f"{summary['uncovered_vertices']} uncovered, {sum(summary['timings'].values()):.1f} s"
+    )
+
+
 def run(
     scene: SceneRef,
     root: Path,
     options: PredictOptions = PredictOptions(),
     force: bool = False,
     reporter: Reporter = NULL,
+    model: PointModel | None = None,
 ) -> StageResult:
     """Label every vertex of one scene into ``<root>/predictions/``; the result's stats are the
-    JSON summary that is also written there."""
-    options.check()
+    JSON summary that is also written there. ``model``: the loaded network (loaded here when None)."""
+    model = model or PointModel.load(options, reporter)
     root = Path(root)
-    weights = options.weights_path()
-    net, meta = load_point_network(weights, options.device)
-    pipeline = resolve_pipeline(options, net, meta, weights, reporter)
+    net, pipeline, device = model.net, model.pipeline, model.device
     files = PredictionFiles.of(predictions_dir(root), scene.id)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     mesh = scene.read_mesh()
-    claim_scene(root, scene, force, reporter)
-    stamp = predict_stamp(scene, mesh, options, pipeline, root, weights)
-    if options.resume and not force:
-        done = finished_stamp(files)
-        wanted = files.scores.is_file() or not options.save_scores
-        if done is not None and stamp.mismatch(done) is None and wanted:
-            return StageResult(scene.id, files.json.parent, True, {"scene_id": scene.id, "skipped": True})
-        if done is not None:
-            reporter.info(f"{scene.id}: the finished prediction was {stamp.mismatch(done)}: predicting again")
+    stamp = predict_stamp(scene, mesh, options, model, root)
+    done = finished_stamp(files) if options.resume else None
+    complete = files.scores.is_file() or not options.save_scores
+    reuse, _ = reusable(
+        stamp,
+        done,
+        force,
+        f"{scene.id}: the finished prediction",
+        "predicting again",
+        reporter,
+        complete,
+        True,
+    )
+    if reuse:
+        return StageResult(scene.id, files.json.parent, True, {"scene_id": scene.id, "skipped": True})
     if scene.folder is not None and (options.up != "z" or options.scale != 1.0):
         raise OptionError(
             "--up" if options.up != "z" else "--scale",
@@ -266,19 +221,17 @@ def run(
         stages["render"] = render.run(work, root, views, force, reporter).summary()
         timings["render"] = time.perf_counter() - t
         t = time.perf_counter()
-        bp = backproject.BackprojectOptions(
-            weights=pipeline.image_weights, source=pipeline.source, device=options.device
-        )
+        bp = BackprojectOptions(weights=pipeline.image_weights, source=pipeline.source, device=str(device))
         stages["backproject"] = backproject.run(work, root, bp, force, reporter).summary()
         folder = features_dir(root, scene.id, pipeline.source)
         image = read_features(folder / "features.npy", mesh.num_vertices, cfg.image_feature_dim)
         timings["backproject"] = time.perf_counter() - t
-        stamp = predict_stamp(scene, mesh, options, pipeline, root, weights)  # the features are known now
+        stamp = predict_stamp(scene, mesh, options, model, root)  # the features are known now
         t = time.perf_counter()
     xyz = work_mesh.vertices
     arrays = SceneArrays(scene.id, xyz, vertex_normals(xyz, work_mesh.faces), np.zeros(0, np.uint8), image)
     feats = arrays.point_features(np.arange(mesh.num_vertices), cfg)
-    result = sliding_window(net, xyz, feats, options.windows, options.device, reporter)
+    result = sliding_window(net, xyz, feats, options.windows, device, reporter)
     timings["points"] = time.perf_counter() - t
     labels = index_to_nyu40(result.labels(xyz))
     confidence = result.confidence(xyz)
@@ -286,7 +239,7 @@ def run(
         "scene_id": scene.id,
         "mesh": str(scene.mesh_path),
         "num_vertices": mesh.num_vertices,
-        "weights": str(weights),
+        "weights": str(model.weights),
         "image_weights": str(pipeline.image_weights) if pipeline.image_weights else None,
         "network": cfg.preset,
         "inputs": {
@@ -296,7 +249,7 @@ def run(
         },
         "source": pipeline.source,
         "window_settings": options.windows.to_dict(),  # (stats add "windows", their count)
-        "device": str(options.device),
+        "device": str(device),
         "up": options.up,
         "scale": options.scale,
         **result.stats,

@@ -37,7 +37,8 @@ from jpseg.render.images import Shader
 from jpseg.render.options import RenderOptions
 from jpseg.render.raycast import RayCaster, pinhole_rays
 from jpseg.render.views import FORMAT_VERSION, remove_stale, view_complete, view_file, write_view
-from jpseg.stages.common import StageResult, reusable
+from jpseg.stages.common import SceneResults, StageResult, for_each_scene, reusable
+from jpseg.stages.options import Scenes
 
 
 def render_stamp(scene: SceneRef, mesh: Mesh, options: RenderOptions) -> Stamp:
@@ -183,6 +184,16 @@ def _render_synthetic(
             max(1, camera.height // options.score_scale),
         ],
     }
+
+
+def run_scenes(
+    scenes: Scenes, options: RenderOptions = RenderOptions(), reporter: Reporter = NULL
+) -> SceneResults:
+    """Render the view set of each selected scene."""
+    options.check()
+    return for_each_scene(
+        scenes, lambda scene, root, force: run(scene, root, options, force, reporter), reporter
+    )
 
 
 def run(

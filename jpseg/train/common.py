@@ -1,5 +1,5 @@
-"""What both training loops share: devices, seeds and RNG state, resumable checkpoints, logs,
-best/last weights.
+"""What both trainings share: the loop (:class:`TrainingLoop`: step, validate, keep the best, log,
+checkpoint, resume), seeds and RNG state, resumable checkpoints, logs, best/last weights.
 
 A run folder holds ``resume.pt`` (model, optimiser, scheduler, step, epoch, RNG: everything that
 ``--resume`` needs), ``last.safetensors`` and ``best.safetensors`` (jpseg weights files),
@@ -17,6 +17,7 @@ import math
 import os
 import random
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,31 +25,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from jpseg.errors import InputError, OptionError
+from jpseg.errors import InputError
 from jpseg.io.atomic import atomic_path, write_json, write_text
+from jpseg.progress import Reporter
 from jpseg.weights import save_weights
 
 RESUME_FILE = "resume.pt"
 LOG_FILE = "log.csv"
 SUMMARY_FILE = "summary.json"
-
-
-def choose_device(option: str | None = None) -> torch.device:
-    """``cuda`` when available (or asked for), else ``cpu``; ``option`` may be cpu, cuda, cuda:N or auto."""
-    if option in (None, "auto"):
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        device = torch.device(option)
-    except RuntimeError:
-        raise OptionError("--device", f"{option!r}: use cpu, cuda, cuda:N or auto") from None
-    if device.type == "cuda":
-        if not torch.cuda.is_available():
-            raise InputError(f"--device {option}: no CUDA device is available")
-        if device.index is not None and device.index >= torch.cuda.device_count():
-            raise InputError(f"--device {option}: this machine has {torch.cuda.device_count()} CUDA devices")
-    elif device.type != "cpu":
-        raise OptionError("--device", f"{option!r}: use cpu, cuda, cuda:N or auto")
-    return device
 
 
 def distributed() -> tuple[int, int, bool]:
@@ -270,6 +254,107 @@ class RunDir:
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         write_json(self.path / SUMMARY_FILE, summary)
+
+
+class TrainingLoop(ABC):
+    """The loop both trainers run: a step, then (when due) validation, keeping the best weights,
+    a log row, the last weights and a checkpoint, in that order, until ``total`` steps; a resumed
+    run continues from ``state``. Only rank 0 writes files. A trainer subclasses it with what
+    differs: the step itself and when each of the rest is due."""
+
+    def __init__(
+        self,
+        run: RunDir,
+        model: torch.nn.Module,
+        optimizer: torch.optim.Optimizer,
+        scheduler: Any,
+        generator: np.random.Generator,
+        state: ResumeState,
+        total: int,
+        log: CsvLog | None,
+        reporter: Reporter,
+        rank: int = 0,
+    ) -> None:
+        self.run_dir, self.model, self.optimizer, self.scheduler = run, model, optimizer, scheduler
+        self.generator, self.state, self.total, self.log, self.reporter = (
+            generator,
+            state,
+            total,
+            log,
+            reporter,
+        )
+        self.rank = rank
+        self.losses: list[float] = []  # of this session's steps
+
+    # -- what a trainer says -----------------------------------------------------------------
+    @abstractmethod
+    def step(self, step: int) -> float:
+        """Optimise step ``step`` (0-based); its loss (averaged over the processes)."""
+
+    def progress(self) -> dict[str, Any]:
+        """The progress bar's fields after a step."""
+        return {"loss": self.losses[-1]}
+
+    @abstractmethod
+    def log_fields(self) -> dict[str, Any]:
+        """The log row of the step just done (called only for the steps logged)."""
+
+    def validate_at(self, step: int) -> bool:
+        """Whether to validate after step ``step`` (1-based, as counted in the log)."""
+        return False
+
+    @abstractmethod
+    def validate(self) -> dict[str, Any]:
+        """The current network's scores on the validation scenes (``miou``, ``accuracy``, ...)."""
+
+    def log_at(self, step: int) -> bool:
+        return False
+
+    def last_at(self, step: int) -> bool:
+        """Whether to write ``last.safetensors`` after step ``step``."""
+        return False
+
+    def checkpoint_at(self, step: int) -> bool:
+        return False
+
+    @abstractmethod
+    def training(self, val: dict[str, Any] | None) -> dict[str, Any]:
+        """The ``training`` record of weights written now (``val``: the scores that made them best)."""
+
+    def extra(self) -> dict[str, Any]:
+        """What ``resume.pt`` keeps beside the counters."""
+        return self.state.extra
+
+    # -- the loop ----------------------------------------------------------------------------
+    def run(self) -> None:
+        state = self.state
+        with self.reporter.task("training", total=self.total) as advance:
+            advance(state.step)
+            while state.step < self.total:
+                loss = self.step(state.step)
+                state.step += 1
+                self.run_dir.check_loss(loss, state.step)
+                self.losses.append(loss)
+                advance(1, **self.progress())
+                row: dict[str, Any] = {}
+                if self.validate_at(state.step):
+                    scores = self.validate()
+                    row = {"val_miou": scores["miou"], "val_accuracy": scores["accuracy"]}
+                    if scores["miou"] > state.best_score:
+                        state.best_score = scores["miou"]
+                        if self.rank == 0:
+                            self.run_dir.save_weights("best", self.model, self.training(scores))
+                if self.rank != 0:
+                    continue
+                if row or self.log_at(state.step):
+                    self.log.log(state.step, **self.log_fields(), **row)
+                if self.last_at(state.step):
+                    self.run_dir.save_weights("last", self.model, self.training(None))
+                if self.checkpoint_at(state.step):
+                    state.extra = self.extra()
+                    self.run_dir.save_resume(
+                        self.model, self.optimizer, self.scheduler, state, self.generator
+                    )
 
 
 def _unwrap(model: torch.nn.Module) -> torch.nn.Module:

@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from jpseg.classes import IGNORE_INDEX, index_to_nyu40
+from jpseg.device import resolve_device
 from jpseg.errors import InputError
 from jpseg.evaluate import confusion_matrix, summarize
 from jpseg.image.data import Augment, ImageSet
@@ -40,7 +41,7 @@ from jpseg.memory import keep_freed_memory
 from jpseg.points.data import class_weights
 from jpseg.progress import NULL, Reporter
 from jpseg.render.views import read_view_set
-from jpseg.train.common import ResumeState, RunDir, seed_everything
+from jpseg.train.common import RunDir, TrainingLoop, seed_everything
 from jpseg.train.config import ImageTrainConfig
 from jpseg.weights import load_weights
 
@@ -174,7 +175,7 @@ def train_image(
     cfg.check()
     if not train_refs:
         raise InputError("no training scenes", run_dir)
-    device = torch.device(device)
+    device = resolve_device(device)
     seed_everything(cfg.seed)
     keep_freed_memory()
     generator = np.random.default_rng(cfg.seed)  # checkpoints carry it; the data use per-step seeds
@@ -226,69 +227,120 @@ def train_image(
         "class_pixels": counts.tolist(),
         "majority_baseline": baseline,
     }
-    history: list[dict[str, Any]] = state.extra.get("history", [])
+    loop = ImageLoop(
+        run,
+        model,
+        optimizer,
+        scheduler,
+        generator,
+        state,
+        total,
+        log,
+        reporter,
+        cfg=cfg,
+        train=train,
+        val=val,
+        weights=weights,
+        device=device,
+        steps_per_epoch=steps_per_epoch,
+        info=info,
+    )
     model.train()
-    losses: list[float] = []
-    t_mark, n_mark = time.perf_counter(), 0
-    with reporter.task("training", total=total) as advance:
-        advance(state.step)
-        while state.step < total:
-            epoch = state.step // steps_per_epoch
-            # (inline: a data thread measured slower here, its torch copies contend with the step's)
-            colors, labels = step_batch(cfg, train, state.step, steps_per_epoch)
-            with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
-                _, logits = model(colors.to(device, memory_format=torch.channels_last))
-            loss = segmentation_loss(logits, labels.to(device), weights)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            scheduler.step()
-            state.step += 1
-            losses.append(float(loss.detach()))
-            run.check_loss(losses[-1], state.step)
-            n_mark += len(colors)
-            speed = n_mark / max(time.perf_counter() - t_mark, 1e-9)
-            advance(1, epoch=epoch, loss=float(np.mean(losses[-20:])), img_s=speed)
-            end_of_epoch = state.step % steps_per_epoch == 0
-            row: dict[str, Any] = {}
-            if end_of_epoch and val is not None and len(val):
-                result = evaluate_2d(model, val, device, bf16=cfg.bf16)
-                row = {"val_miou": result["miou"], "val_accuracy": result["accuracy"]}
-                history.append({"epoch": epoch, "step": state.step, **result})
-                reporter.info(
-                    f"epoch {epoch}: loss {np.mean(losses[-steps_per_epoch:]):.4f}, "
-                    f"val mIoU {result['miou']:.4f}, pixel accuracy {result['accuracy']:.4f}"
-                )
-                if result["miou"] > state.best_score:
-                    state.best_score = result["miou"]
-                    run.save_weights("best", model, {**_training(state, epoch, info), "val": result})
-            if state.step % cfg.log_every == 0 or end_of_epoch:
-                log.log(
-                    state.step,
-                    epoch=epoch,
-                    lr=scheduler.get_last_lr()[0],
-                    loss=float(np.mean(losses[-cfg.log_every :])),
-                    images_per_s=speed,
-                    **row,
-                )
-            if end_of_epoch:
-                run.save_weights("last", model, _training(state, epoch, info))
-            if end_of_epoch or state.step % cfg.checkpoint_every == 0:
-                state.extra["history"] = history
-                run.save_resume(model, optimizer, scheduler, state, generator)
-            if end_of_epoch:
-                t_mark, n_mark = time.perf_counter(), 0
+    loop.run()
     summary = {
         "run_dir": str(run.path),
         "steps": state.step,
         "epochs": cfg.epochs,
-        "last_loss": losses[-1] if losses else None,
+        "last_loss": loop.losses[-1] if loop.losses else None,
         "best_val_miou": state.best_score if math.isfinite(state.best_score) else None,
-        "history": [{k: h[k] for k in ("epoch", "step", "miou", "accuracy")} for h in history],
+        "history": [{k: h[k] for k in ("epoch", "step", "miou", "accuracy")} for h in loop.history],
         **info,
     }
     run.write_summary(summary)
     return summary
+
+
+class ImageLoop(TrainingLoop):
+    """The 2D network's steps: validation, the last weights and a checkpoint after every epoch."""
+
+    def __init__(
+        self,
+        *loop: Any,
+        cfg: ImageTrainConfig,
+        train: ImageSet,
+        val: ImageSet | None,
+        weights: torch.Tensor | None,
+        device: torch.device,
+        steps_per_epoch: int,
+        info: dict[str, Any],
+    ) -> None:
+        super().__init__(*loop)
+        self.cfg, self.train, self.val, self.weights, self.device = cfg, train, val, weights, device
+        self.steps_per_epoch, self.info = steps_per_epoch, info
+        self.history: list[dict[str, Any]] = self.state.extra.get("history", [])
+        self.epoch, self.speed = 0, 0.0
+        self._mark, self._images = time.perf_counter(), 0  # images/s since the epoch began
+
+    def step(self, step: int) -> float:
+        if step % self.steps_per_epoch == 0:
+            self._mark, self._images = time.perf_counter(), 0
+        self.epoch = step // self.steps_per_epoch
+        # (inline: a data thread measured slower here, its torch copies contend with the step's)
+        colors, labels = step_batch(self.cfg, self.train, step, self.steps_per_epoch)
+        with torch.autocast(device_type=self.device.type, dtype=torch.bfloat16, enabled=self.cfg.bf16):
+            _, logits = self.model(colors.to(self.device, memory_format=torch.channels_last))
+        loss = segmentation_loss(logits, labels.to(self.device), self.weights)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        self.scheduler.step()
+        self._images += len(colors)
+        self.speed = self._images / max(time.perf_counter() - self._mark, 1e-9)
+        return float(loss.detach())
+
+    def progress(self) -> dict[str, Any]:
+        return {"epoch": self.epoch, "loss": float(np.mean(self.losses[-20:])), "img_s": self.speed}
+
+    def _end_of_epoch(self, step: int) -> bool:
+        return step % self.steps_per_epoch == 0
+
+    def validate_at(self, step: int) -> bool:
+        return self._end_of_epoch(step) and self.val is not None and len(self.val) > 0
+
+    def validate(self) -> dict[str, Any]:
+        result = evaluate_2d(self.model, self.val, self.device, bf16=self.cfg.bf16)
+        self.history.append({"epoch": self.epoch, "step": self.state.step, **result})
+        self.reporter.info(
+            f"epoch {self.epoch}: loss {np.mean(self.losses[-self.steps_per_epoch :]):.4f}, "
+            f"val mIoU {result['miou']:.4f}, pixel accuracy {result['accuracy']:.4f}"
+        )
+        return result
+
+    def log_at(self, step: int) -> bool:
+        return step % self.cfg.log_every == 0 or self._end_of_epoch(step)
+
+    def log_fields(self) -> dict[str, Any]:
+        return {
+            "epoch": self.epoch,
+            "lr": self.scheduler.get_last_lr()[0],
+            "loss": float(np.mean(self.losses[-self.cfg.log_every :])),
+            "images_per_s": self.speed,
+        }
+
+    def last_at(self, step: int) -> bool:
+        return self._end_of_epoch(step)
+
+    def checkpoint_at(self, step: int) -> bool:
+        return self._end_of_epoch(step) or step % self.cfg.checkpoint_every == 0
+
+    def extra(self) -> dict[str, Any]:
+        return {**self.state.extra, "history": self.history}
+
+    def training(self, val: dict[str, Any] | None) -> dict[str, Any]:
+        state = self.state
+        best = state.best_score if math.isfinite(state.best_score) else None
+        record = {"steps": state.step, "epoch": self.epoch, "best_val_miou": best, **self.info}
+        return {**record, "val": val} if val is not None else record
 
 
 def step_batch(cfg: ImageTrainConfig, train: ImageSet, step: int, steps_per_epoch: int):
@@ -298,12 +350,3 @@ def step_batch(cfg: ImageTrainConfig, train: ImageSet, step: int, steps_per_epoc
     idx = order[within * cfg.batch_size : (within + 1) * cfg.batch_size]
     rngs = [np.random.default_rng([cfg.seed, step, b]) for b in range(len(idx))]
     return train.batch(idx, cfg.augment, rngs)
-
-
-def _training(state: ResumeState, epoch: int, info: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "steps": state.step,
-        "epoch": epoch,
-        "best_val_miou": state.best_score if math.isfinite(state.best_score) else None,
-        **info,
-    }

@@ -37,6 +37,7 @@ import torch
 import torch.nn.functional as F
 
 from jpseg.classes import IGNORE_INDEX, index_to_nyu40
+from jpseg.device import resolve_device
 from jpseg.errors import InputError
 from jpseg.evaluate import SIZE, confusion_matrix, summarize
 from jpseg.io.scannet import SceneRef
@@ -52,8 +53,10 @@ from jpseg.points.data import (
 from jpseg.points.network import JointNet, JointNetConfig
 from jpseg.points.window import WindowSettings, sliding_window
 from jpseg.progress import NULL, Reporter
+from jpseg.provenance import training_pipeline
 from jpseg.train.common import (
     RunDir,
+    TrainingLoop,
     broadcast_buffers,
     distributed,
     end_distributed,
@@ -62,7 +65,6 @@ from jpseg.train.common import (
     sum_over_ranks,
 )
 from jpseg.train.config import PointsTrainConfig
-from jpseg.train.pipeline import training_pipeline
 from jpseg.train.prefetch import Prefetcher
 
 LOG_FIELDS = ["epoch", "lr", "loss", "accuracy", "seconds", "val_miou", "val_accuracy"]
@@ -184,9 +186,10 @@ def train_points(
 ) -> dict[str, Any]:
     """Train (or, with ``resume``, continue) a run in ``run_dir``; returns the summary that is also
     written there. A folder that already holds a run needs ``resume`` or ``force`` (start over)."""
+    cfg.check()
     if not train_refs:
         raise InputError("no training scenes", run_dir)
-    device = torch.device(device)
+    device = resolve_device(device)
     rank, world, started = distributed()
     if world > 1 and device.type == "cuda":
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
@@ -212,62 +215,32 @@ def train_points(
         )
     log = run.log(LOG_FIELDS, resume_step=state.step if resume else None) if rank == 0 else None
     training_info = {"class_weights": [float(w) for w in weights], "pipeline": pipeline}
-    last_val: dict[str, float] = state.extra.get("last_val", {})
-    losses: list[float] = []
-    model.train()
     data = Prefetcher(lambda step: stream.prepared(model, step, rank, world), total)
-    with reporter.task("training", total=total) as advance, data:
-        advance(state.step)
-        while state.step < total:
-            t0 = time.perf_counter()
-            for m in model.modules():
-                if isinstance(m, torch.nn.BatchNorm1d):
-                    m.momentum = bn_momentum(state.step)
-            batch, plan = data.get(state.step)
-            batch, plan = {k: v.to(device) for k, v in batch.items()}, plan.to(device)
-            with _autocast(device, cfg.bf16):
-                logits = train_model(
-                    batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"], plan
-                )
-            loss = weighted_loss(logits, batch["labels"], batch["weights"])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            scheduler.step()
-            state.step += 1
-            state.epoch = state.step * cfg.batch_size * world // len(train)
-            loss_value = mean_over_ranks(loss.detach())
-            run.check_loss(loss_value, state.step)
-            losses.append(loss_value)
-            advance(loss=loss_value)
-            row: dict[str, Any] = {}
-            if val_refs and (state.step % cfg.val_every == 0 or state.step == total):
-                broadcast_buffers(model)  # every process validates (and rank 0 saves) rank 0's network
-                last_val = validate(model, val, device)
-                row = {"val_miou": last_val["miou"], "val_accuracy": last_val["accuracy"]}
-                if last_val["miou"] > state.best_score:
-                    state.best_score = last_val["miou"]
-                    if rank == 0:
-                        run.save_weights(
-                            "best", model, {**training_info, "step": state.step, "val": last_val}
-                        )
-            if rank != 0:
-                continue
-            if row or state.step % cfg.log_every == 0 or state.step == total:
-                keep = (batch["weights"] > 0) & (batch["labels"] != IGNORE_INDEX)
-                acc = (logits.argmax(-1)[keep] == batch["labels"][keep]).float().mean()
-                log.log(
-                    state.step,
-                    epoch=state.epoch,
-                    lr=scheduler.get_last_lr()[0],
-                    loss=loss_value,
-                    accuracy=float(acc),
-                    seconds=time.perf_counter() - t0,
-                    **row,
-                )
-            if state.step % cfg.checkpoint_every == 0 or state.step == total:
-                state.extra = {"last_val": last_val}
-                run.save_resume(model, optimizer, scheduler, state, generator)
+    loop = PointsLoop(
+        run,
+        model,
+        optimizer,
+        scheduler,
+        generator,
+        state,
+        total,
+        log,
+        reporter,
+        rank,
+        cfg=cfg,
+        train_model=train_model,
+        data=data,
+        val=val,
+        validating=bool(val_refs),
+        device=device,
+        samples_per_epoch=len(train),
+        world=world,
+        info=training_info,
+    )
+    model.train()
+    with data:
+        loop.run()
+    losses, last_val = loop.losses, loop.last_val
     broadcast_buffers(model)  # the final network is the same on every process
     summary: dict[str, Any] = {
         "steps": state.step,
@@ -276,7 +249,7 @@ def train_points(
         "losses_this_session": losses,
     }
     if rank == 0:
-        run.save_weights("last", model, {**training_info, "step": state.step, "val": last_val})
+        run.save_weights("last", model, loop.training(last_val))
         summary.update(
             {
                 "last_loss": losses[-1] if losses else None,
@@ -289,3 +262,84 @@ def train_points(
     if started:
         end_distributed()
     return summary
+
+
+class PointsLoop(TrainingLoop):
+    """The joint network's steps (each process its slice of the batch; the data thread prepares the
+    next); validation every ``val_every`` steps and at the end, on every process."""
+
+    def __init__(
+        self,
+        *loop: Any,
+        cfg: PointsTrainConfig,
+        train_model: torch.nn.Module,
+        data: Prefetcher,
+        val: list[SceneArrays],
+        validating: bool,
+        device: torch.device,
+        samples_per_epoch: int,
+        world: int,
+        info: dict[str, Any],
+    ) -> None:
+        super().__init__(*loop)
+        self.cfg, self.train_model, self.data, self.val, self.validating = (
+            cfg,
+            train_model,
+            data,
+            val,
+            validating,
+        )
+        self.device, self.samples_per_epoch, self.world, self.info = device, samples_per_epoch, world, info
+        self.last_val: dict[str, float] = self.state.extra.get("last_val", {})
+
+    def step(self, step: int) -> float:
+        self._t0 = time.perf_counter()
+        for m in self.model.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.momentum = bn_momentum(step)
+        batch, plan = self.data.get(step)
+        batch, plan = {k: v.to(self.device) for k, v in batch.items()}, plan.to(self.device)
+        with _autocast(self.device, self.cfg.bf16):
+            logits = self.train_model(
+                batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"], plan
+            )
+        loss = weighted_loss(logits, batch["labels"], batch["weights"])
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        self.scheduler.step()
+        self.state.epoch = (step + 1) * self.cfg.batch_size * self.world // self.samples_per_epoch
+        self._batch, self._logits = batch, logits
+        return mean_over_ranks(loss.detach())
+
+    def validate_at(self, step: int) -> bool:
+        return self.validating and (step % self.cfg.val_every == 0 or step == self.total)
+
+    def validate(self) -> dict[str, Any]:
+        broadcast_buffers(self.model)  # every process validates (and rank 0 saves) rank 0's network
+        self.last_val = validate(self.model, self.val, self.device)
+        return self.last_val
+
+    def log_at(self, step: int) -> bool:
+        return step % self.cfg.log_every == 0 or step == self.total
+
+    def log_fields(self) -> dict[str, Any]:
+        batch = self._batch
+        keep = (batch["weights"] > 0) & (batch["labels"] != IGNORE_INDEX)
+        accuracy = (self._logits.argmax(-1)[keep] == batch["labels"][keep]).float().mean()
+        return {
+            "epoch": self.state.epoch,
+            "lr": self.scheduler.get_last_lr()[0],
+            "loss": self.losses[-1],
+            "accuracy": float(accuracy),
+            "seconds": time.perf_counter() - self._t0,
+        }
+
+    def checkpoint_at(self, step: int) -> bool:
+        return step % self.cfg.checkpoint_every == 0 or step == self.total
+
+    def extra(self) -> dict[str, Any]:
+        return {"last_val": self.last_val}
+
+    def training(self, val: dict[str, Any] | None) -> dict[str, Any]:
+        return {**self.info, "step": self.state.step, "val": val if val is not None else self.last_val}
