@@ -4,21 +4,14 @@
 ``--dry-run`` shrinks either to a tiny corpus and a few steps (same preset, same code paths).
 
 cpu: 80 generated rooms (40 train / 20 val / 20 test), views 160x120, at most 40 greedy views a
-scene (the bundled pipeline's count), the small image encoder for 20 epochs at 160x120 (200 steps
-an epoch at 0.16 s, val on every 3rd view: ~15 min), the ``lite`` joint network for 2000 steps
-(0.7 s a step, 4 validations on 20 rooms: ~30 min a seed), 2 seeds. Estimated CPU time on the
-quiet 2-core machine (a busy one: up to twice), shared steps counted once: corpus ~5 min; a view
-set (render + back-project 80 rooms) ~10-15 min; predict + eval of 20 test rooms ~2 min a row
-and seed (less at larger strides).
-  table1: corpus, synthetic and SfM view sets, image network, 3 point models x 2 seeds: ~4 h.
-  table3: 4 more point models x 2 seeds after table1: ~4.5 h (alone: ~6.5 h).
-  table4: after table3, 3 more strides on its xyz+n+gc models x 2 seeds: ~15 min.
-  table5: 3 more view sets, 3 more point models x 2 seeds: ~3.5-4 h. All four: ~12-13 h.
-  Measured (2026-12-16, beside other work): corpus 93 s; the synthetic view set 2.5 min to render
-  and 3.3 min to back-project (80 rooms); the image network 45 min; an xyz model ~0.7 s a step.
-cpu-image60: ``cpu`` with the image network trained 60 epochs instead of 20 (~2.3 h more), in a
-work folder of its own: whether the 2D network (val mIoU 18.7 % after 20 epochs, still rising when
-the LR reached 0) is what limits the rows that use image features. Run the rows it bears on, e.g.
+scene (the bundled pipeline's count), the small image encoder for 20 epochs at 160x120 (val on
+every 3rd view), the ``lite`` joint network for 2000 steps (4 validations on 20 rooms), 2 seeds.
+Shared steps run once: Table 1 makes the corpus, the synthetic and SfM view sets, the image network
+and 3 point models a seed; Table 3 adds 4 point models, Table 4 3 more strides on Table 3's
+xyz+n+gc models, Table 5 3 more view sets and 3 more point models.
+cpu-image60: ``cpu`` with the image network trained 60 epochs instead of 20, in a work folder of its
+own: whether the 2D network (val mIoU 18.7 % after 20 epochs, still rising when the LR reached 0) is
+what limits the rows that use image features. Run the rows it bears on, e.g.
 ``paper.py table1 --budget cpu-image60 --rows deeplab ours-sfm``.
 full: 400 rooms (240 / 80 / 80), the paper's 640x480 views and every greedy pick, the large image
 encoder at 640x480, the ``paper`` joint network for the default 501 epochs, 2 seeds (a GPU).
@@ -27,6 +20,8 @@ encoder at 640x480, the ``paper`` joint network for the default 501 epochs, 2 se
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+
+from jpseg.render.options import RenderOptions, ViewSize
 
 
 @dataclass(frozen=True)
@@ -40,7 +35,7 @@ class Budget:
     seed: int = 0  # the corpus's seed
     spacing: float | None = None  # mesh grid spacing (None: the generator's default)
     frames: int | None = None  # trajectory frames a scene (None: from the path length)
-    view_size: str = "640x480"
+    view_size: ViewSize = RenderOptions().view_size  # (the render stage's default)
     max_views: int | None = None  # cap on the greedy synthetic views (None: every pick)
     encoder: str = "large"  # `jpseg train image --encoder`
     image_args: tuple[str, ...] = ()  # further `jpseg train image` options
@@ -59,7 +54,7 @@ class Budget:
             test=0.25,
             spacing=0.15,
             frames=40,
-            view_size="64x48",
+            view_size=ViewSize(64, 48),
             max_views=4,
             image_args=image,
             points_args=points,
@@ -72,7 +67,7 @@ _CPU = Budget(
     scenes=80,
     val=0.25,
     test=0.25,
-    view_size="160x120",
+    view_size=ViewSize(160, 120),
     max_views=40,
     encoder="small",
     image_args=("--image-size", "160x120", "--epochs", "20", "--val-stride", "3"),

@@ -2,28 +2,25 @@
 
     python experiments/paper.py table3 --budget cpu               # fill Table 3 (resumable)
     python experiments/paper.py all --budget full --dry-run       # every row, a few steps, exits 0
-    python experiments/paper.py table1 --rows deeplab --seeds 3 --commit
+    python experiments/paper.py table1 --rows deeplab --seeds 3
 
-Steps, each skipped when done from the same inputs (a marker under ``WORK/steps/`` per command line,
-stage format version and image weights' hash; a training is resumed from ``resume.pt`` or skipped
-once ``summary.json`` exists only when its ``inputs.json``, the command line and a digest of the
-stage stamps of the rooms it reads, still match, else it is moved to ``WORK/runs/stale/`` and redone;
-a seed's test scores only when the point and image weights' hashes, the test rooms' stamps and the
-stride match): ``jpseg synth`` (fixed seed and generator version,
-train/val/test split), ``render`` of every split per view set, ``train image`` (shared by every
-row), ``backproject`` (``--labels`` on test: the DeepLab baseline), ``train points`` per model and
-seed (val picks ``best.safetensors``), ``predict`` on test, ``eval --json``. Every number is on the
-test split; rows compare by the mean IoU over the classes the test rooms hold (``miou_test_classes``:
-the same classes for every row), beside the benchmark's rule (``miou``). A row writes
-``results/<budget>/<table>/<row>.json``; once that exists the row's steps are only checked (each
-skipped when done from the same inputs) and it is skipped when every seed's scores are reused, else
-recorded again. RESULTS.md is regenerated after every row recorded (``report.py``). A result made
-with another generator version is rerun, in a work folder of its own
-(``experiments/work/<budget>-g<version>``); one made with other budget or row settings, or with
-fewer seeds than asked, is rerun too (the seeds it holds keep their scores). A work
-folder keeps the budget and generator version it was made with (``WORK/budget.json``) and refuses others
-(its steps would not match): use a fresh ``--work``. Sizes and CPU times: ``budgets.py``;
-the rows and the paper's numbers: ``tables.py``.
+Steps: ``jpseg synth`` (fixed seed and generator version, train/val/test split), ``render`` of every
+split per view set, ``train image`` (shared by every row), ``backproject`` (``--labels`` on test: the
+DeepLab baseline), ``train points`` per model and seed (val picks ``best.safetensors``), ``predict
+--continue`` on test, ``eval --json``. Every number is on the test split; rows compare by the mean
+IoU over the classes the test rooms hold (``miou_test_classes``: the same classes for every row),
+beside the benchmark's rule (``miou``).
+
+What is done is the stages' own business: each command runs every time and keeps what its stamps
+show up to date (synth completes its data set, render and backproject skip finished scenes, predict
+``--continue`` keeps finished predictions); a training resumes its run folder (``--resume``, which
+refuses other settings) and one that finished (``summary.json``) is kept. A row writes
+``results/<budget>/<table>/<row>.json``; a row whose result was made with the same generator
+version, budget and row settings is skipped, and one that holds fewer seeds than asked keeps its
+seeds' scores and runs the others. RESULTS.md is regenerated after every row recorded
+(``report.py``). A work folder (``experiments/work/<budget>-g<version>``) keeps the budget and
+generator version it was made with (``WORK/budget.json``) and refuses others: use a fresh
+``--work``. Sizes: ``budgets.py``; the rows and the paper's numbers: ``tables.py``.
 
 ``--dry-run`` runs every asked row on 4 tiny rooms with 2 training steps under ``--work`` (default:
 a temporary folder) and writes its results there, never into ``experiments/results/``.
@@ -33,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -56,18 +52,13 @@ from budgets import BUDGETS, Budget  # noqa: E402
 from tables import TABLES, Row  # noqa: E402
 
 from jpseg.io.atomic import write_text  # noqa: E402
-from jpseg.io.layout import predictions_2d_dir, predictions_dir, views_dir  # noqa: E402
+from jpseg.io.layout import PredictionFiles, predictions_2d_dir, predictions_dir, views_dir  # noqa: E402
 from jpseg.io.scannet import read_split  # noqa: E402
-from jpseg.io.stamp import sha256  # noqa: E402
-from jpseg.render.views import FORMAT_VERSION as RENDER_VERSION  # noqa: E402
-from jpseg.stages.backproject import FORMAT_VERSION as BACKPROJECT_VERSION  # noqa: E402
+from jpseg.points.config import ABLATIONS  # noqa: E402
 from jpseg.synth.dataset import GENERATOR_VERSION  # noqa: E402
+from jpseg.train.common import SUMMARY_FILE  # noqa: E402
 
 SPLITS = ("train", "val", "test")
-#: beside a training's run folder and a seed's scores: what they were made from
-INPUTS_JSON = "inputs.json"
-#: the code a row's numbers come from (``dirty``: uncommitted changes there)
-CODE = ("jpseg", "experiments", ":!experiments/results", ":!experiments/RESULTS.md")
 
 
 def jpseg_cmd(*args: object) -> list[str]:
@@ -84,18 +75,9 @@ class Runner:
         self.commands: list[dict] = []  # of the row being run
 
     # -- running commands ------------------------------------------------------------------
-    def run(
-        self, args: list[str], marker: str | None = None, capture: bool = False, made_of: str = ""
-    ) -> str:
-        """Run a jpseg command (skipped when an earlier success of the same command line and
-        ``made_of`` wrote ``marker``: ``made_of`` names what the stage's stamp holds beyond the
-        command line, its format version and the weights' hash; a change reruns it, and the stage's
-        own stamps decide what is redone)."""
+    def run(self, args: list[str], capture: bool = False) -> str:
+        """Run a jpseg command (it keeps what its stamps show up to date)."""
         line = " ".join(map(str, args[3:]))
-        done = step_marker(self.work, marker, line, made_of) if marker else None
-        if done is not None and done.exists():
-            self.commands.append({**json.loads(done.read_text()), "reused": True})
-            return ""
         print(f"  $ jpseg {line}", flush=True)
         start = time.monotonic()
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
@@ -104,10 +86,7 @@ class Runner:
         )
         if proc.returncode != 0:
             raise RuntimeError(f"exit {proc.returncode}: jpseg {line}")
-        record = {"command": "jpseg " + line, "seconds": round(time.monotonic() - start, 1)}
-        self.commands.append(record)
-        if done is not None:
-            write_text(done, json.dumps(record))
+        self.commands.append({"command": "jpseg " + line, "seconds": round(time.monotonic() - start, 1)})
         return proc.stdout or ""
 
     # -- shared steps ------------------------------------------------------------------------
@@ -117,7 +96,7 @@ class Runner:
         args = ["synth", self.data, "--scenes", b.scenes, "--seed", b.seed, "--val", b.val, "--test", b.test]
         args += ["--spacing", b.spacing] if b.spacing else []
         args += ["--frames", b.frames] if b.frames else []
-        self.run(jpseg_cmd(*args, "--quiet"), marker=f"synth-g{GENERATOR_VERSION}")
+        self.run(jpseg_cmd(*args, "--quiet"))
 
     def view_count(self, share: float) -> int | None:
         """``--max-views`` for the first ``share`` of the greedy order (None: every pick)."""
@@ -142,48 +121,18 @@ class Runner:
         count = None if source == "sfm" else self.view_count(share)
         out = self.work / "out" / view_set(source, count)
         for split in SPLITS:
-            args = [
-                "render",
-                "--data-root",
-                self.data,
-                "--split",
-                split,
-                "--out",
-                out,
-                "--source",
-                source,
-                "--view-size",
-                self.budget.view_size,
-            ]
-            args += ["--max-views", count] if count else []
-            self.run(
-                jpseg_cmd(*args, "--quiet"), marker=f"render-{out.name}-{split}", made_of=f"v{RENDER_VERSION}"
-            )
+            args = ["render", "--data-root", self.data, "--split", split, "--out", out, "--source", source]
+            args += ["--view-size", self.budget.view_size] + (["--max-views", count] if count else [])
+            self.run(jpseg_cmd(*args, "--quiet"))
         return out
 
     def image_weights(self) -> Path:
         """The 2D network, trained once on every synthetic view of the train rooms (val picks the best)."""
         out, run = self.views("synthetic", 1.0), self.work / "runs" / "image"
+        args = ["train", "image", "--data-root", self.data, "--split", "train", "--val-split", "val"]
         self.train(
-            [
-                "train",
-                "image",
-                "--data-root",
-                self.data,
-                "--split",
-                "train",
-                "--val-split",
-                "val",
-                "--out",
-                out,
-                "--run",
-                run,
-                "--encoder",
-                self.budget.encoder,
-                *self.budget.image_args,
-            ],
+            [*args, "--out", out, "--run", run, "--encoder", self.budget.encoder, *self.budget.image_args],
             run,
-            self.stamps(out, ("train", "val"), ("views",)),
         )
         return run / "best.safetensors"
 
@@ -191,7 +140,6 @@ class Runner:
         """Back-project the 2D network's features of a view set onto every room (and, on test, its
         labels: the DeepLab row); returns the set's output root."""
         weights, out = self.image_weights(), self.views(source, share)
-        made_of = f"v{BACKPROJECT_VERSION} {sha256(weights)}"
         for split in SPLITS:
             args = [
                 "backproject",
@@ -203,46 +151,19 @@ class Runner:
                 out,
                 "--source",
                 source,
-                "--weights",
-                weights,
-            ] + (["--labels"] if split == "test" else [])
-            self.run(jpseg_cmd(*args, "--quiet"), marker=f"backproject-{out.name}-{split}", made_of=made_of)
+            ]
+            args += ["--weights", weights] + (["--labels"] if split == "test" else [])
+            self.run(jpseg_cmd(*args, "--quiet"))
         return out
 
-    def stamps(
-        self, out: Path, splits: tuple[str, ...], stages: tuple[str, ...] = ("views", "features")
-    ) -> str:
-        """One digest of the rooms of ``splits`` (the split lists) and of their ``stages``' stamps
-        under ``out``: what a training or a score is made from; a stage that redoes a room changes it."""
-        digest = hashlib.sha256()
-        for split in splits:
-            for scene in self.split(split):
-                digest.update(f"{split} {scene}\n".encode())
-                for stage in stages:
-                    for path in sorted((out / scene / stage).glob("*/stamp.json")):
-                        digest.update(str(path.relative_to(out)).encode() + path.read_bytes())
-        return digest.hexdigest()
-
-    def train(self, args: list[str], run: Path, inputs: str) -> None:
-        """A training: skipped once it finished, resumed when interrupted, both only from the same
-        command line and ``inputs`` (:meth:`stamps` of the rooms it reads; ``WORK/runs/<run>/inputs.json``);
-        one made from others is moved to ``WORK/runs/stale/`` and trained again. Its time is its
-        log's (every resumed part summed)."""
+    def train(self, args: list[str], run: Path) -> None:
+        """A training: resumed when its run folder holds a checkpoint (``--resume`` refuses other
+        settings), kept once finished (``summary.json``). Its time is its log's (every resumed
+        part summed)."""
         line = "jpseg " + " ".join(map(str, args))
-        key, made = {"command": line, "inputs": inputs}, run / INPUTS_JSON
-        if run.exists() and (not made.exists() or json.loads(made.read_text()) != key):
-            stale = self.work / "runs" / "stale" / f"{run.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-            why = "its command or inputs differ" if made.exists() else f"it has no {INPUTS_JSON}"
-            print(
-                f"  {run.name}: made from other inputs ({why}), moved to {stale}; training again", flush=True
-            )
-            stale.parent.mkdir(parents=True, exist_ok=True)
-            shutil.move(run, stale)
-        if (run / "summary.json").exists():
+        if (run / SUMMARY_FILE).exists():
             self.commands.append({"command": line, "reused": True, "seconds": training_seconds(run)})
             return
-        run.mkdir(parents=True, exist_ok=True)
-        write_text(made, json.dumps(key, indent=1) + "\n")
         resume = ["--resume"] if (run / "resume.pt").exists() else []
         self.run(jpseg_cmd(*args, *resume, "--quiet"))
         self.commands[-1]["seconds"] = training_seconds(run)
@@ -250,104 +171,35 @@ class Runner:
     def point_weights(self, row: Row, seed: int) -> tuple[Path, Path]:
         """The row's model for ``seed`` (trained once, shared by rows that ask for the same) and
         the output root predict reads its features from."""
-        from jpseg.points.config import ABLATIONS  # light: no torch
-
-        uses_images = ABLATIONS[row.ablation]["use_image_features"]
-        out = self.features(row.source, row.views) if uses_images else self.work / "out" / "geometry"
+        out = self.features(row.source, row.views) if _uses_images(row) else self.work / "out" / "geometry"
         run = self.work / "runs" / f"points-{row.ablation}-{out.name}-s{seed}"
-        self.train(
-            [
-                "train",
-                "points",
-                "--data-root",
-                self.data,
-                "--split",
-                "train",
-                "--val-split",
-                "val",
-                "--out",
-                out,
-                "--run",
-                run,
-                "--preset",
-                self.budget.preset,
-                "--ablation",
-                row.ablation,
-                "--source",
-                row.source,
-                "--seed",
-                seed,
-                *self.budget.points_args,
-            ],
-            run,
-            self.stamps(out, ("train", "val")),
-        )
+        args = ["train", "points", "--data-root", self.data, "--split", "train", "--val-split", "val"]
+        args += ["--out", out, "--run", run, "--preset", self.budget.preset, "--ablation", row.ablation]
+        self.train([*args, "--source", row.source, "--seed", seed, *self.budget.points_args], run)
         return run / "best.safetensors", out
 
     # -- one row -------------------------------------------------------------------------------
-    def row(self, row: Row, seeds: list[int], before: dict | None = None) -> dict | None:
-        """Walk a row's steps for ``seeds`` (each skipped when done from the same inputs) and score
-        them; records the result, or gives None when the recorded one (``before``) still stands: every
-        seed's scores were reused."""
-        self.commands = []
+    def row(self, row: Row, seeds: list[int], before: dict | None = None) -> dict:
+        """Score a row for ``seeds`` and record it: the seeds ``before`` (the row's standing result)
+        holds keep their scores (``WORK/scores/.../seed<N>/eval.json``), the others run their steps."""
+        self.commands = [{**c, "reused": True} for c in (before or {}).get("commands", [])]
         start = time.monotonic()
         self.corpus()
         folder = scores_folder(self.work, row)
         per_seed = []
         for seed in seeds:
-            done, log, made = (
-                folder / f"seed{seed}" / name for name in ("eval.json", "commands.json", INPUTS_JSON)
-            )
-            first = len(self.commands)
-            key = self.score_inputs(row, seed)
-            then = json.loads(made.read_text()) if made.exists() else None
-            if done.exists() and then is not None and {**then, "commit": None} == {**key, "commit": None}:
-                self.commands += [{**c, "reused": True} for c in json.loads(log.read_text())]
-                key = then
-            else:
-                if done.exists():
-                    print(
-                        f"  {folder.name} seed {seed}: scored from other inputs or code, scored again",
-                        flush=True,
-                    )
-                    done.unlink()
+            done = folder / f"seed{seed}" / "eval.json"
+            if not (before and seed in before["seeds"] and done.exists()):
                 preds = self.predict(row, seed, folder / f"seed{seed}")
-                text = self.run(
-                    jpseg_cmd(
-                        "eval", preds, "--split", "test", "--data-root", self.data, "--json", "--quiet"
-                    ),
-                    capture=True,
-                )
-                key = self.score_inputs(row, seed)  # (as predict left the test rooms' stamps)
-                write_text(log, json.dumps(self.commands[first:], indent=1))
-                write_text(made, json.dumps(key, indent=1) + "\n")
-                write_text(done, text)
-            per_seed.append({**seed_scores(seed, json.loads(done.read_text())), "commit": key["commit"]})
-        if before is not None and same_seeds(before.get("per_seed", []), per_seed):
-            return None
+                args = ["eval", preds, "--split", "test", "--data-root", self.data, "--json", "--quiet"]
+                write_text(done, self.run(jpseg_cmd(*args), capture=True))
+            per_seed.append(seed_scores(seed, json.loads(done.read_text())))
         return self.record(row, per_seed, time.monotonic() - start)
 
-    def score_inputs(self, row: Row, seed: int) -> dict:
-        """What one seed's test scores are made from (its steps run or are skipped here first): the
-        point weights' and image weights' hashes, the test rooms' stamps, the stride and the commit
-        (recorded, not compared: a commit that changes no input keeps the scores)."""
-        from jpseg.points.config import ABLATIONS  # light: no torch
-
-        if row.trained:
-            weights, out = self.point_weights(row, seed)
-            images = ABLATIONS[row.ablation]["use_image_features"]
-        else:
-            weights, out, images = None, self.features(row.source, row.views), True
-        return {
-            "weights": sha256(weights) if weights else None,
-            "image_weights": sha256(self.image_weights()) if images else None,
-            "test": self.stamps(out, ("test",)),
-            "stride": row.stride if row.trained else None,
-            "commit": _git("rev-parse", "HEAD"),
-        }
-
     def predict(self, row: Row, seed: int, folder: Path) -> Path:
-        """Predict the test split; returns the folder of the row's ``<scene>.txt`` files."""
+        """Predict the test split (``--continue``: finished predictions of the same model and
+        settings are kept) and copy its files to ``folder``; returns the folder of the row's
+        ``<scene>.txt`` files."""
         target = folder / "predictions"
         shutil.rmtree(target, ignore_errors=True)
         folder.mkdir(parents=True, exist_ok=True)
@@ -356,27 +208,16 @@ class Runner:
             shutil.copytree(predictions_2d_dir(out), target)
             return target
         weights, out = self.point_weights(row, seed)
-        args = [
-            "predict",
-            "--data-root",
-            self.data,
-            "--split",
-            "test",
-            "--out",
-            out,
-            "--weights",
-            weights,
-            "--stride",
-            row.stride,
-            "--quiet",
-        ]
-        from jpseg.points.config import ABLATIONS
-
-        if ABLATIONS[row.ablation]["use_image_features"]:
+        args = ["predict", "--data-root", self.data, "--split", "test", "--out", out, "--weights", weights]
+        args += ["--stride", row.stride, "--continue", "--quiet"]
+        if _uses_images(row):
             args += ["--image-weights", self.image_weights()]
-        shutil.rmtree(predictions_dir(out), ignore_errors=True)
         self.run(jpseg_cmd(*args))
-        shutil.move(predictions_dir(out), target)
+        target.mkdir()
+        for scene in self.split("test"):
+            files = PredictionFiles.of(predictions_dir(out), scene)
+            for path in (files.txt, files.ply, files.json):
+                shutil.copy2(path, target / path.name)
         return target
 
     def record(self, row: Row, per_seed: list[dict], seconds: float) -> dict:
@@ -385,19 +226,14 @@ class Runner:
         mious = [s["miou"] for s in per_seed]
         held = [s["miou_test_classes"] for s in per_seed]
         classes = {name: _mean([s["classes"][name] for s in per_seed]) for name in per_seed[0]["classes"]}
+        max_views = self.view_count(row.views) if _row_views(row) == "synthetic" else None
         result = {
             "table": row.table,
             "row": row.key,
             "name": row.name,
             "budget": self.budget.name,
             "paper": {"miou": row.paper, "classes": row.paper_classes, **row.paper_extra},
-            "settings": {
-                **row_settings(row, self.budget),
-                "max_views": self.view_count(row.views) if _row_views(row) == "synthetic" else None,
-            },
-            "commit": _git("rev-parse", "HEAD"),
-            "dirty": bool(_git("status", "--porcelain", "--", *CODE)),
-            "seed_commits": sorted({s["commit"] for s in per_seed}),
+            "settings": {**row_settings(row, self.budget), "max_views": max_views},
             "generator_version": GENERATOR_VERSION,
             "budget_settings": budget_settings(self.budget),
             "corpus": {
@@ -439,19 +275,6 @@ class Runner:
 def result_path(results: Path, row: Row) -> Path:
     """Where a row's result lies under ``results`` (``results/<budget>``)."""
     return results / row.table / f"{row.key}.json"
-
-
-def same_seeds(held: list[dict], now: list[dict]) -> bool:
-    """Whether a recorded result's seeds (``held``) are the ones just scored (``now``): each entry
-    compares on the fields it holds (one recorded before a field existed lacks it)."""
-    return len(held) == len(now) and all(
-        {k: n.get(k) for k in h} == h for h, n in zip(held, now, strict=True)
-    )
-
-
-def step_marker(work: Path, marker: str, line: str, made_of: str = "") -> Path:
-    """The file that says a command (``line``: its arguments after ``jpseg``) succeeded, made of ``made_of``."""
-    return work / "steps" / f"{marker}-{hashlib.sha1((line + made_of).encode()).hexdigest()[:10]}.json"
 
 
 def training_seconds(run: Path) -> float | None:
@@ -507,23 +330,25 @@ def _first_of_each(commands: list[dict]) -> list[dict]:
     return list(seen.values())
 
 
+def _uses_images(row: Row) -> bool:
+    """Whether a trained row's point network takes image features."""
+    return ABLATIONS[row.ablation]["use_image_features"]
+
+
 def _row_views(row: Row) -> str | None:
     """The view source a row's labels come from (``sfm`` / ``synthetic``), None for geometry alone."""
-    from jpseg.points.config import ABLATIONS  # light: no torch
-
-    if row.ablation is not None and not ABLATIONS[row.ablation]["use_image_features"]:
-        return None
-    return row.source
+    return None if row.trained and not _uses_images(row) else row.source
 
 
 def budget_settings(budget: Budget) -> dict:
-    """Everything a budget sets, as the work folder and each row record it."""
-    return json.loads(json.dumps(dataclasses.asdict(budget)))  # (tuples as lists, as read back)
+    """Everything a budget sets, as the work folder and each row record it (the view size as
+    ``WxH``, tuples as lists: as read back)."""
+    return json.loads(json.dumps({**dataclasses.asdict(budget), "view_size": str(budget.view_size)}))
 
 
 def claim_work(work: Path, budget: Budget) -> str | None:
     """Record the budget and generator version a work folder is made with, or say how they differ
-    from the ones it was (its trainings and scores are reused by name, so they must match)."""
+    from the ones it was (its run folders and scores go by name, so they must match)."""
     path, settings = work / "budget.json", {**budget_settings(budget), "generator_version": GENERATOR_VERSION}
     if not path.exists():
         write_text(path, json.dumps(settings, indent=1) + "\n")
@@ -545,8 +370,7 @@ def row_settings(row: Row, budget: Budget) -> dict:
 
 
 def rerun_reason(made: dict, row: Row, budget: Budget) -> str | None:
-    """Why a recorded row cannot stand for ``row`` asked of ``budget`` (None: it can, if its seeds'
-    steps and scores still match the work folder's, which :meth:`Runner.row` checks)."""
+    """Why a recorded row cannot stand for ``row`` asked of ``budget`` (None: it can)."""
     if made.get("generator_version") != GENERATOR_VERSION:
         return f"was made with generator v{made.get('generator_version')}"
     if made.get("budget_settings") != budget_settings(budget):
@@ -576,28 +400,6 @@ def _mean(values: list) -> float | None:
     return statistics.mean(values) if values else None
 
 
-def _commit(files: list[Path], message: str) -> None:
-    """Commit ``files`` alone, when they changed; a failure is said in one line and the run goes on."""
-    names = [str(f) for f in files]
-    if (
-        subprocess.run(["git", "add", "--", *names], cwd=REPO).returncode == 0
-        and not subprocess.run(["git", "diff", "--cached", "--quiet", "--", *names], cwd=REPO).returncode
-    ):
-        return
-    proc = subprocess.run(
-        ["git", "commit", "-q", "-m", message, "--", *names], cwd=REPO, capture_output=True, text=True
-    )
-    if proc.returncode:
-        print(
-            f"paper.py: git commit of {message!r} failed: {(proc.stderr or proc.stdout).strip()}", flush=True
-        )
-
-
-def _git(*args: str) -> str:
-    proc = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
-    return proc.stdout.strip()
-
-
 def main(argv: list[str] | None = None) -> int:
     """``paper.py TABLE --budget B [--dry-run] ...``: see the module's docstring. Exit 1 if a row failed."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -609,7 +411,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seeds", type=int, help="seeds of every trained row [the budget's; dry run: 1]")
     parser.add_argument("--rows", nargs="+", help="only these rows (keys as in tables.py)")
-    parser.add_argument("--commit", action="store_true", help="git commit each row's result and RESULTS.md")
     args = parser.parse_args(argv)
 
     budget = BUDGETS[args.budget].dry() if args.dry_run else BUDGETS[args.budget]
@@ -639,20 +440,20 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{row.table} {row.key}: {exc}, rerun")
             made = None
         stale = rerun_reason(made, row, budget) if made else None
-        held = [] if made is None or stale else made["seeds"]
         if stale:
             print(f"{row.table} {row.key}: {path} {stale}, rerun")
-        elif made and not set(asked) <= set(held):
-            print(f"{row.table} {row.key}: {path} holds seeds {held}, {len(asked)} asked, rerun")
-        print(f"{row.table} {row.key}: {'checked' if made and not stale else 'started'}", flush=True)
+            made = None
+        elif made and set(asked) <= set(made["seeds"]):
+            print(f"{row.table} {row.key}: done ({path}), skipped", flush=True)
+            continue
+        elif made:
+            print(f"{row.table} {row.key}: {path} holds seeds {made['seeds']}, {len(asked)} asked, rerun")
+        print(f"{row.table} {row.key}: started", flush=True)
         try:
-            result = runner.row(row, sorted({*asked, *held}), None if stale else made)
+            result = runner.row(row, sorted({*asked, *(made or {}).get("seeds", [])}), made)
         except (RuntimeError, OSError, KeyError, ValueError) as exc:
             print(f"{row.table} {row.key}: FAILED: {exc}", flush=True)
             failed.append(row.key)
-            continue
-        if result is None:
-            print(f"{row.table} {row.key}: done ({path}), its steps and scores match, skipped", flush=True)
             continue
         print(
             f"{row.table} {row.key}: mIoU {100 * (result['miou'] or 0):.1f} (paper {row.paper}), "
@@ -662,11 +463,6 @@ def main(argv: list[str] | None = None) -> int:
         import report
 
         report.write(results.parent, work / "RESULTS.md" if args.dry_run else HERE / "RESULTS.md")
-        if args.commit and not args.dry_run:
-            _commit(
-                [path, HERE / "RESULTS.md", *results.glob("*.png")],
-                f"experiments: {args.budget} {row.table} {row.key}",
-            )
     print(
         f"{len(rows) - len(failed)} of {len(rows)} rows ok in {time.monotonic() - start:.0f} s"
         + (f"; failed: {', '.join(failed)}" if failed else "")

@@ -424,12 +424,17 @@ def write(results_root: Path, out: Path) -> None:
         results = load(results_root / budget)
         lines += [f"## Budget `{budget}`", ""]
         if results:
-            commits = sorted({c[:10] for r in results.values() for c in r.get("seed_commits", [r["commit"]])})
+            # (rows recorded before the runner stopped calling git name their commits)
+            commits = sorted(
+                {c[:10] for r in results.values() for c in r.get("seed_commits") or [r.get("commit")] if c}
+            )
             gens = sorted({str(r["generator_version"]) for r in results.values()})
             corpus = next(iter(results.values()))["corpus"]
             absent = sorted({c for r in results.values() for c in r.get("absent_from_test", [])})
             lines += [
-                f"Generator version {', '.join(gens)}; commit {', '.join(commits)}; corpus "
+                f"Generator version {', '.join(gens)}"
+                + (f"; commit {', '.join(commits)}" if commits else "")
+                + "; corpus "
                 f"{corpus['train']}/{corpus['val']}/{corpus['test']} rooms (train/val/test, seed "
                 f"{corpus['seed']})" + (f"; the test rooms hold no {', '.join(absent)}." if absent else "."),
                 "",

@@ -32,6 +32,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from jpseg.points.settings import WindowSettings
+
 #: The paper's column order (Tables 1-3) in jpseg's class names.
 PAPER_CLASSES = tuple(
     "floor, wall, chair, sofa, table, door, cabinet, bed, desk, toilet, sink, window, picture, bookshelf, "
@@ -50,7 +52,7 @@ class Row:
     ablation: str | None = "full"  # None: the 2D network alone (backproject --labels)
     source: str = "synthetic"
     views: float = 1.0  # share of the greedy synthetic view order
-    stride: float = 0.45  # predict's window stride (m)
+    stride: float = WindowSettings.stride  # predict's window stride (m)
     paper_classes: tuple[float, ...] | None = None  # per-class IoU (%) in PAPER_CLASSES order
     paper_extra: dict = field(default_factory=dict)
 

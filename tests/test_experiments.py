@@ -13,7 +13,6 @@ import pytest
 import torch
 
 from jpseg.evaluate import class_scores
-from jpseg.io.stamp import sha256
 from jpseg.points.config import ABLATIONS, preset
 from jpseg.points.network import JointNet
 
@@ -140,7 +139,6 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     result = json.loads((tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json").read_text())
     for key in (
         "commands",
-        "commit",
         "generator_version",
         "seeds",
         "per_seed",
@@ -173,6 +171,17 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     assert "| 1.5 m | 59.5 |" in (tmp_path / "RESULTS.md").read_text()
     second = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
     assert second.returncode == 0 and "skipped" in second.stdout, second.stdout + second.stderr
+    # a row whose result is gone runs its steps again, each as its stage decides: the finished
+    # training is kept, and predict --continue keeps the finished prediction of the same model
+    row_json = tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json"
+    (prediction,) = (tmp_path / "out" / "geometry" / "predictions").glob("*.txt")
+    written = prediction.stat().st_mtime_ns
+    row_json.unlink()
+    rerun = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
+    assert rerun.returncode == 0 and "started" in rerun.stdout, rerun.stdout + rerun.stderr
+    redone = json.loads(row_json.read_text())
+    assert redone["per_seed"] == result["per_seed"] and prediction.stat().st_mtime_ns == written
+    assert all(c.get("reused") for c in redone["commands"] if c["command"].startswith("jpseg train points"))
     third = subprocess.run(
         [*cmd, "--seeds", "2"], capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path}
     )
@@ -185,19 +194,7 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
         sum(c["command"].startswith("jpseg train points") and not c.get("reused") for c in again["commands"])
         == 1
     )
-    # a seed's scores made from other weights are scored again, not reused
-    seed0 = next((tmp_path / "scores").glob("*-1.5")) / "seed0"
-    inputs = json.loads((seed0 / "inputs.json").read_text())
-    run0 = tmp_path / "runs" / "points-global-geometry-s0"
-    assert inputs["weights"] == sha256(run0 / "best.safetensors") and inputs["stride"] == 1.5
-    (seed0 / "inputs.json").write_text(json.dumps({**inputs, "weights": "0" * 64}))
-    row_json = tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json"
-    fourth = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
-    assert (
-        fourth.returncode == 0 and "seed 0: scored from other inputs or code, scored again" in fourth.stdout
-    ), fourth.stdout + fourth.stderr
-    assert json.loads((seed0 / "inputs.json").read_text()) == inputs
-    # a recorded row that does not read is run again (its seeds' scores, still matching, reused)
+    # a recorded row that does not read is run again (from the same steps: the same scores)
     row_json.write_text('{"seeds": [0, 1], "per_seed"')
     fifth = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env={**_env(), **env_path})
     assert fifth.returncode == 0 and "does not read as a row result" in fifth.stdout, (
@@ -212,7 +209,7 @@ def _env() -> dict[str, str]:
     return dict(os.environ)
 
 
-def test_table5_takes_shares_of_the_greedy_views(tmp_path):
+def test_table5_takes_shares_of_the_greedy_views(tmp_path, monkeypatch):
     """With a cap, a share of it; without, a share of the mean count the full greedy render picked."""
     import budgets
     import paper
@@ -221,37 +218,17 @@ def test_table5_takes_shares_of_the_greedy_views(tmp_path):
     data.mkdir()
     for split, scenes in (("train", ["a", "b"]), ("val", ["c"]), ("test", ["d"])):
         (data / f"scannetv2_{split}.txt").write_text("\n".join(scenes))
-        (tmp_path / "steps").mkdir(exist_ok=True)
-        line = f"render --data-root {data} --split {split} --out {tmp_path / 'out' / 'synthetic-all'} --source synthetic --view-size 640x480 --quiet"
-        marker = paper.step_marker(
-            tmp_path, f"render-synthetic-all-{split}", line, f"v{paper.RENDER_VERSION}"
-        )
-        marker.write_text('{"command": "jpseg render"}')
     for scene, picked in zip("abcd", (30, 50, 40, 40), strict=True):
         meta = tmp_path / "out" / "synthetic-all" / scene / "views" / "synthetic" / "views.json"
         meta.parent.mkdir(parents=True)
         meta.write_text(json.dumps({"selected": picked, "coverage": 0.9}))
+    rendered = []  # (the full view set is there already: its render commands keep it)
     full = paper.Runner(budgets.BUDGETS["full"], tmp_path, tmp_path / "results", 1)
+    monkeypatch.setattr(full, "run", lambda args, capture=False: rendered.append(args[3:]) or "")
     assert [full.view_count(s) for s in (0.1, 0.3, 0.5, 1.0)] == [4, 12, 20, None]
+    assert all(a[0] == "render" and a[a.index("--view-size") + 1] == "640x480" for a in rendered)
     cpu = paper.Runner(budgets.BUDGETS["cpu"], tmp_path, tmp_path / "results", 1)
     assert [cpu.view_count(s) for s in (0.1, 0.3, 0.5, 1.0)] == [4, 12, 20, 40]
-
-
-def test_a_recorded_row_stands_only_for_the_seeds_just_scored():
-    import paper
-
-    now = [
-        {"seed": 0, "miou": 0.5, "commit": "a", "confusion": [[1]]},
-        {"seed": 1, "miou": 0.6, "commit": "a"},
-    ]
-    recorded = [{"seed": 0, "miou": 0.5, "commit": "a"}, {"seed": 1, "miou": 0.6, "commit": "a"}]
-    assert paper.same_seeds(recorded, now)
-    assert paper.same_seeds(
-        [{"seed": 0, "miou": 0.5}, {"seed": 1, "miou": 0.6}], now
-    )  # before per-seed commits
-    assert not paper.same_seeds([recorded[0], {**recorded[1], "miou": 0.7}], now)  # seed 1 scored again
-    assert not paper.same_seeds([recorded[0], {**recorded[1], "commit": "b"}], now)
-    assert not paper.same_seeds(recorded[:1], now) and not paper.same_seeds(recorded, now[:1])
 
 
 def test_rows_compare_over_the_classes_the_test_rooms_hold():
@@ -543,39 +520,35 @@ def test_a_work_folder_refuses_another_budget(tmp_path, monkeypatch):
     assert f"generator_version {version} → {version + 1}" in paper.claim_work(tmp_path, cpu)
 
 
-def test_a_training_made_from_other_inputs_is_moved_aside_and_redone(tmp_path, monkeypatch):
-    """Runner.train reuses a finished run only for the same command line and inputs digest."""
+def test_a_training_resumes_its_checkpoint_and_a_finished_one_is_kept(tmp_path, monkeypatch):
+    """Runner.train leaves what is done to the run folder: --resume where it holds a checkpoint
+    (the training refuses other settings there), nothing once summary.json says it finished."""
     import budgets
     import paper
 
     runner = paper.Runner(budgets.BUDGETS["cpu"], tmp_path, tmp_path / "results", 1)
     ran = []
 
-    def fake_run(args, marker=None, capture=False, made_of=""):  # a training that finishes
-        ran.append(args)
-        (run / "summary.json").write_text("{}")
+    def fake_run(args, capture=False):  # a training that stops after its first checkpoint, then finishes
+        ran.append(args[3:])
+        run.mkdir(parents=True, exist_ok=True)
+        (run / ("summary.json" if (run / "resume.pt").exists() else "resume.pt")).write_text("{}")
         (run / "log.csv").write_text("step,elapsed_s\n10,12.5\n")
         runner.commands.append({"command": "jpseg " + " ".join(map(str, args[3:]))})
         return ""
 
     monkeypatch.setattr(runner, "run", fake_run)
     run, args = tmp_path / "runs" / "points-x-s0", ["train", "points", "--steps", "10"]
-    runner.train(args, run, "features-A")
-    assert len(ran) == 1 and json.loads((run / "inputs.json").read_text())["inputs"] == "features-A"
-    runner.train(args, run, "features-A")  # the same: reused
-    assert len(ran) == 1 and runner.commands[-1] == {
+    runner.train(args, run)
+    assert ran == [["train", "points", "--steps", "10", "--quiet"]]
+    runner.train(args, run)  # a checkpoint and no summary: resumed
+    assert ran[-1] == ["train", "points", "--steps", "10", "--resume", "--quiet"]
+    runner.train(args, run)  # finished: kept
+    assert len(ran) == 2 and runner.commands[-1] == {
         "command": "jpseg train points --steps 10",
         "reused": True,
         "seconds": 12.5,
     }
-    runner.train(args, run, "features-B")  # other features: the old run moved aside, trained again
-    assert len(ran) == 2 and json.loads((run / "inputs.json").read_text())["inputs"] == "features-B"
-    (stale,) = (tmp_path / "runs" / "stale").iterdir()
-    assert (
-        stale.name.startswith("points-x-s0-")
-        and json.loads((stale / "inputs.json").read_text())["inputs"] == "features-A"
-    )
-    assert (stale / "summary.json").exists()
 
 
 def test_table_time_counts_each_command_once():
