@@ -2,8 +2,8 @@
 
 glibc's malloc serves large blocks (a training step's activations: tens to hundreds of MB each)
 with fresh ``mmap`` pages and returns them to the kernel on free, so every step pays the page
-faults of zeroing its whole working set again (measured: ~10⁵ faults and 0.2-0.4 s of kernel
-time per ``lite`` step on the 2-core CPU). :func:`keep_freed_memory` makes malloc take those blocks
+faults of zeroing its whole working set again (of the order of 10⁵ faults a ``lite`` step).
+:func:`keep_freed_memory` makes malloc take those blocks
 from its heap and keep freed memory there: later steps reuse it with no faults. Peak memory is
 about the same (one step's working set stays reserved). A no-op where the C library is not glibc,
 or with the environment variable ``JPSEG_MALLOC=default``.

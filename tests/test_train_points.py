@@ -267,8 +267,7 @@ OVERFIT_STEPS = 150  # measured: val mIoU 0.935 at step 150, 0.921 at 200 (seed 
 def test_lite_overfits_one_generated_scene(room, tmp_path):
     """The acceptance check: the lite preset (normals + scene encoder) reaches train mIoU ≥ 0.9 on
     one scene (measured as validation measures it: predict's sliding window over that scene, every
-    vertex scored). About 1.5 s per step on a quiet
-    2-core host (4 min); 10-17 s per step when the host is shared."""
+    vertex scored); marked slow."""
     cfg = tp.PointsTrainConfig(
         network=preset("lite", "global"),
         batch_size=6,

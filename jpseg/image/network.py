@@ -10,13 +10,12 @@ decoder) and ``large`` (ResNet-34-style basic blocks with a dilated last stage, 
 256 channels as in the paper; for GPUs). No pretrained weights exist here: training starts from
 scratch or from a jpseg weights file.
 
-Cost (``count_flops``, convolutions only, 2 FLOPs per multiply-add; times on this project's shared
-2-core CPU, batch 1, inference mode):
+Cost (``count_flops``, convolutions only, 2 FLOPs per multiply-add; batch 1):
 
-| encoder | parameters | GFLOPs 640×480 | GFLOPs 160×120 | forward 640×480 |
-| --- | --- | --- | --- | --- |
-| small | 0.56 M | 4.40 | 0.28 | 0.13–0.17 s (2 threads, light load); 0.45–0.65 s (1 thread, load ≈ 10) |
-| large | 22.5 M | 78.1 | 5.09 | ≈18× the small one's work; meant for GPUs |
+| encoder | parameters | GFLOPs 640×480 | GFLOPs 160×120 |
+| --- | --- | --- | --- |
+| small | 0.56 M | 4.40 | 0.28 |
+| large | 22.5 M | 78.1 | 5.09 (≈18× the small one's work; meant for GPUs) |
 """
 
 from __future__ import annotations

@@ -90,7 +90,7 @@ def _widen_last(levels: tuple[LevelConfig, ...], first: tuple[int, ...], last: t
 
 
 #: Named presets. ``paper``: the text. ``original``: the authors' code (SA1 (256, 256), SA4
-#: (512, 726, 726); about 5.17 M parameters). ``lite``: for CPU training on this machine: half the
+#: (512, 726, 726); about 5.17 M parameters). ``lite``: for CPU training: half the
 #: points per window and scene (4096 / 8192, with the FPS counts halved so every level keeps the
 #: paper's sampling ratio), the same radii and group sizes, and every MLP a quarter as wide
 #: (decoder 64, head 64). Compute scales with points × width²: 1.2 GFLOP per window and scene sample

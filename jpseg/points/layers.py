@@ -245,7 +245,7 @@ def _norm_relu_max(norm: nn.Module, h: torch.Tensor) -> torch.Tensor:
 
 class Dropout(nn.Dropout):
     """``nn.Dropout`` with the mask drawn as ``uniform >= p`` from the same generator (the same
-    distribution; torch's ``bernoulli_`` is ~3× slower than ``rand`` on the CPU)."""
+    distribution; torch's ``bernoulli_`` costs more than ``rand`` on the CPU)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0:

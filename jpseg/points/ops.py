@@ -24,7 +24,7 @@ import torch
 
 from jpseg.compiled import kernel
 
-#: Tree height of fpsample's bucket FPS (the fastest setting measured on this machine).
+#: Tree height of fpsample's bucket FPS (the fastest of the heights tried).
 FPS_TREE_HEIGHT = 5
 #: Squared distances at or below this count as an exact hit in interpolation.
 EXACT_HIT_D2 = 1e-10
