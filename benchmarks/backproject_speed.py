@@ -12,6 +12,7 @@ side by side in one run (this machine's CPU time is shared and noisy), so read t
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -19,12 +20,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from jpseg.image.accumulate import VertexAccumulator, dense_view_sums, finish
+from jpseg.image.accumulate import VertexAccumulator, finish
 from jpseg.image.network import NetworkConfig, build_network, count_flops
 from jpseg.io.scannet import scene_from_path
 from jpseg.render.cameras import look_at
 from jpseg.render.raycast import RayCaster
 from jpseg.synth.dataset import SynthSettings, generate_dataset
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from helpers import dense_view_sums  # noqa: E402 (the tests' reference)
 
 
 def scene_mesh(path: str | None, seed: int) -> tuple[np.ndarray, np.ndarray]:

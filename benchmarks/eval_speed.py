@@ -23,22 +23,8 @@ from jpseg.classes import VALID_CLASS_IDS
 from jpseg.evaluate import class_scores, evaluate
 from jpseg.io.benchmark import read_labels, write_labels
 
-
-def loop_confusion(pairs: list[tuple[Path, Path]]) -> np.ndarray:
-    """The official script's rules, written as it writes them: parse each line with ``int``, then
-    visit one vertex at a time, test it against the numpy array of valid ids and add to a 41 x 41
-    numpy matrix (the reference notes measured that script at ~64 k vertices/s on this machine)."""
-    valid = np.array(VALID_CLASS_IDS)
-    confusion = np.zeros((41, 41), dtype=np.uint64)
-    for pred_path, gt_path in pairs:
-        pred = np.array([int(x) for x in pred_path.read_text().splitlines()])
-        gt = np.array([int(x) for x in gt_path.read_text().splitlines()])
-        for i in range(gt.shape[0]):
-            if gt[i] not in valid:
-                continue
-            p = pred[i] if pred[i] in valid else 40
-            confusion[gt[i]][p] += 1
-    return confusion
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from helpers import loop_confusion  # noqa: E402 (the tests' reference: the official script's loop)
 
 
 def main() -> None:

@@ -2,7 +2,8 @@
 
 For each op at the paper's sizes (a window of 8192 points, a scene sample of 16384), on points
 sampled from the surfaces of a room-like box: jpseg's native CPU path, its torch path (what CUDA
-runs), and a naive reference (dense distances + sort / loop), with the ratio naive / jpseg and
+runs), and the tests' plain reference (``tests/helpers.py``: dense distances + sort, or the FPS
+loop), with the ratio naive / jpseg and
 whether the results are equal. CPU steal during the run is printed, since the machine is shared.
 
     .venv/bin/python benchmarks/ops_speed.py [--reps 3]
@@ -12,12 +13,17 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from jpseg.points import ops
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from helpers import brute_fps, dense_ball_query, dense_three_nn  # noqa: E402 (the tests' references)
 
 
 def room_points(n: int, size: tuple[float, float, float], seed: int) -> torch.Tensor:
@@ -49,26 +55,6 @@ def steal() -> tuple[int, int]:
     return v[7], sum(v)
 
 
-def naive_fps(xyz, n, start):
-    return ops.fps_torch(xyz, n, torch.tensor([start]))
-
-
-def naive_ball(xyz, centres, r, k):
-    d2 = torch.cdist(centres, xyz, compute_mode="donot_use_mm_for_euclid_dist") ** 2
-    n = xyz.shape[1]
-    key = torch.where(d2 < r * r, torch.arange(n), n).sort(dim=-1).values[..., :k]
-    first = torch.where(key[..., :1] == n, 0, key[..., :1])
-    return torch.where(key == n, first, key)
-
-
-def naive_three_nn(target, source, feats):
-    d2 = ((target[:, :, None, :] - source[:, None, :, :]) ** 2).sum(-1)
-    v, i = torch.topk(d2, 3, dim=-1, largest=False)
-    w = 1.0 / v.clamp_min(1e-10)
-    w = w / w.sum(-1, keepdim=True)
-    return i, ops.interpolate(feats, i, w)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=3)
@@ -82,7 +68,8 @@ def main() -> None:
         t_nat, i_nat = timed(lambda c=cloud, m=m: ops.farthest_point_sample(c, m), args.reps)
         start = int(i_nat[0, 0])
         t_tor, i_tor = timed(lambda c=cloud, m=m: ops.farthest_point_sample(c, m, backend="torch"), 1)
-        t_ref, i_ref = timed(lambda c=cloud, m=m, s=start: naive_fps(c, m, s), 1)
+        t_ref, picked = timed(lambda c=cloud, m=m, s=start: brute_fps(c[0].double().numpy(), m, s), 1)
+        i_ref = torch.tensor([picked])
         rows.append((name, t_nat, t_tor, t_ref, torch.equal(i_nat, i_ref) and torch.equal(i_tor, i_ref)))
     for name, cloud, m, r in (
         ("ball query 1024 c / 8192 p, r 0.1, k 32", window, 1024, 0.1),
@@ -91,7 +78,7 @@ def main() -> None:
         centres = ops.gather(cloud, ops.farthest_point_sample(cloud, m))
         t_nat, b_nat = timed(lambda c=cloud, x=centres, r=r: ops.ball_query(c, x, r, 32), args.reps)
         t_tor, b_tor = timed(lambda c=cloud, x=centres, r=r: ops.ball_query(c, x, r, 32, backend="torch"), 1)
-        t_ref, b_ref = timed(lambda c=cloud, x=centres, r=r: naive_ball(c, x, r, 32), 1)
+        t_ref, b_ref = timed(lambda c=cloud, x=centres, r=r: dense_ball_query(c, x, r, 32), 1)
         same = torch.equal(b_nat, b_tor)
         ref_rows = (b_nat == b_ref).all(-1).float().mean().item()
         rows.append((name + f" (naive rows equal: {ref_rows:.4f})", t_nat, t_tor, t_ref, same))
@@ -108,7 +95,7 @@ def main() -> None:
 
         t_nat, (i_nat, f_nat) = timed(jp, args.reps)
         t_tor, (i_tor, f_tor) = timed(lambda: jp(backend="torch"), 1)
-        t_ref, (i_ref, f_ref) = timed(lambda c=cloud, s=source, f=feats: naive_three_nn(c, s, f), 1)
+        t_ref, (i_ref, f_ref) = timed(lambda c=cloud, s=source, f=feats: dense_three_nn(c, s, f), 1)
         diff = (f_nat - f_ref).abs().max().item()
         same = torch.equal(i_nat, i_tor) and torch.equal(f_nat, f_tor) and torch.equal(i_nat, i_ref)
         rows.append((name + f" (max |Δ| vs naive {diff:.1e})", t_nat, t_tor, t_ref, same))

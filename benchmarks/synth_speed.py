@@ -27,22 +27,10 @@ from jpseg.synth.rooms import build_room
 from jpseg.synth.scene import generate_scene
 from jpseg.synth.writer import write_scene
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from helpers import loop_plane  # noqa: E402 (the tests' reference: one vertex at a time)
+
 BUDGET_PER_SCENE = 3.0
-
-
-def loop_plane(origin, eu, ev, us, vs) -> tuple[np.ndarray, np.ndarray]:
-    """The same grid as ``plane``, one vertex and one cell at a time."""
-    points, faces = [], []
-    for u in us:
-        for v in vs:
-            points.append([origin[k] + u * eu[k] + v * ev[k] for k in range(3)])
-    nv = len(vs)
-    cells = []
-    for i in range(len(us) - 1):
-        for j in range(nv - 1):
-            cells.append((i * nv + j, (i + 1) * nv + j, (i + 1) * nv + j + 1, i * nv + j + 1))
-    faces = [(a, b, c) for a, b, c, _ in cells] + [(a, c, d) for a, _, c, d in cells]
-    return np.array(points), np.array(faces)
 
 
 def main() -> None:

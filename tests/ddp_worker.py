@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_points_network import tiny  # noqa: E402
+from helpers import tiny  # noqa: E402
 
 from jpseg.io.scannet import scene_from_path  # noqa: E402
 from jpseg.train import points as tp  # noqa: E402

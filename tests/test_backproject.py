@@ -10,6 +10,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 from click.testing import CliRunner
+from helpers import dense_view_sums
 
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
@@ -17,7 +18,6 @@ from jpseg.image.accumulate import (
     VertexAccumulator,
     axis_taps,
     cell_ranges,
-    dense_view_sums,
 )
 from jpseg.image.network import NetworkConfig, build_network
 from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import write_scannet_scene
+from helpers import write_scannet_scene
 
 from jpseg.cli.main import cli
 from jpseg.io.benchmark import write_labels
@@ -183,9 +183,9 @@ def test_module_entry_point_and_legend():
 
 
 def test_bad_meshes_through_the_cli_are_one_line_exit_1(tmp_path):
-    from test_mesh_io import bad_inputs
+    from helpers import write_bad_meshes
 
-    for name, message in bad_inputs(tmp_path).items():
+    for name, message in write_bad_meshes(tmp_path).items():
         res = run("colorize", tmp_path / name, "--labels", tmp_path / "x.txt", "-o", tmp_path / "o.ply")
         assert res.exit_code == 1, name
         assert message in res.stderr and name in res.stderr and res.stderr.count("\n") == 1

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
-from conftest import grid_mesh, write_scannet_scene
+from helpers import grid_mesh, write_box_room, write_scannet_scene
 
 from jpseg.cli.main import cli
 from jpseg.io.benchmark import read_labels
@@ -32,33 +32,6 @@ def run(*args):
     return CliRunner().invoke(cli, ["predict", "--stride", "1.0", *[str(a) for a in args]])
 
 
-def room_mesh(path, height=2.6, up="z", colors=True):
-    """A box room (floor, walls) of 4.4 x 3.2 m as a grid mesh with 10 cm spacing."""
-    parts, faces, n = [], [], 0
-    for plane in ("floor", "x0", "x1", "y0", "y1"):
-        v, f, _ = grid_mesh(
-            45 if plane in ("floor", "y0", "y1") else 33, 33 if plane == "floor" else int(height * 10) + 1
-        )
-        # grid step 0.1 m
-        if plane == "x0" or plane == "x1":
-            v = np.stack([np.full(len(v), 0.0 if plane == "x0" else 4.4), v[:, 0], v[:, 1]], 1)
-        elif plane in ("y0", "y1"):
-            v = np.stack([v[:, 0], np.full(len(v), 0.0 if plane == "y0" else 3.2), v[:, 1]], 1)
-        parts.append(v)
-        faces.append(f + n)
-        n += len(v)
-    v = np.concatenate(parts).astype(np.float32)
-    if up == "y":
-        v = np.stack([v[:, 0], v[:, 2], -v[:, 1]], 1)
-    fields = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
-    if colors:
-        fields.update(
-            red=np.full(n, 200, np.uint8), green=np.full(n, 180, np.uint8), blue=np.full(n, 160, np.uint8)
-        )
-    write_ply(path, fields, np.concatenate(faces))
-    return n
-
-
 @pytest.mark.parametrize("kind", ["room", "tall", "wall", "nocolor", "cloud"])
 def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
     mesh = tmp_path / "m.ply"
@@ -72,7 +45,7 @@ def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
         write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]})
         n = 800
     else:
-        n = room_mesh(mesh, height=6.0 if kind == "tall" else 2.6, colors=kind != "nocolor")
+        n = write_box_room(mesh, height=6.0 if kind == "tall" else 2.6, colors=kind != "nocolor")
     bf16 = kind == "tall"  # one kind runs the bfloat16 network
     res = run(mesh, "--out", tmp_path / "out", "--weights", weights, "--json", *["--bf16"] * bf16)
     assert res.exit_code == 0, res.output
@@ -86,7 +59,7 @@ def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
 
 def test_y_up_mesh_warns_and_converts(tmp_path, weights):
     mesh = tmp_path / "y.ply"
-    n = room_mesh(mesh, up="y")
+    n = write_box_room(mesh, up="y")
     res = run(mesh, "--out", tmp_path / "out", "--weights", weights)
     assert res.exit_code == 0 and "--up y" in res.stderr
     res = run(mesh, "--out", tmp_path / "out2", "--weights", weights, "--up", "y")
@@ -106,7 +79,7 @@ def test_a_mesh_wound_inside_out_is_flipped_and_labelled_as_the_right_one(tmp_pa
     right, wrong = tmp_path / "right" / "m.ply", tmp_path / "wrong" / "m.ply"
     right.parent.mkdir()
     wrong.parent.mkdir()
-    room_mesh(right)
+    write_box_room(right)
     mesh = read_mesh(right)
     write_ply(
         wrong,
@@ -187,7 +160,7 @@ def test_shards_split_the_scenes(tmp_path, weights, scene_labels):
 def test_bad_weights_and_inputs_are_one_line_errors(tmp_path, weights):
     (tmp_path / "bad.safetensors").write_bytes(b"\x00" * 64)
     mesh = tmp_path / "m.ply"
-    room_mesh(mesh)
+    write_box_room(mesh)
     for args, message in [
         ((mesh, "--weights", tmp_path / "bad.safetensors"), "bad.safetensors"),
         ((tmp_path / "nothing.ply", "--weights", weights), "no such scene folder or mesh file"),
@@ -199,7 +172,7 @@ def test_bad_weights_and_inputs_are_one_line_errors(tmp_path, weights):
 def test_an_id_that_is_no_plain_folder_name_is_a_one_line_usage_error(tmp_path, weights):
     """--id names a folder of the output root: nothing outside it, nothing of jpseg's own."""
     mesh = tmp_path / "m.ply"
-    room_mesh(mesh)
+    write_box_room(mesh)
     out = tmp_path / "out"
     for scene_id, message in [
         ("../escape", "is not a plain folder name"),
@@ -273,7 +246,7 @@ def test_colourless_mesh_through_the_image_branch_sees_grey_shading(tmp_path, fu
 
     points, image = full_weights
     mesh = tmp_path / "grey.ply"
-    n = room_mesh(mesh, colors=False)
+    n = write_box_room(mesh, colors=False)
     res = run(
         mesh,
         "--out",

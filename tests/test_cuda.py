@@ -7,7 +7,7 @@ import copy
 
 import pytest
 import torch
-from test_points_network import _inputs, tiny
+from helpers import network_inputs, tiny
 
 from jpseg.points import ops
 from jpseg.points.network import JointNet
@@ -18,7 +18,7 @@ pytestmark = pytest.mark.cuda
 
 def test_point_ops_on_cuda_equal_the_native_cpu_ops():
     cfg = tiny("global")
-    xyz, _, sxyz, _ = _inputs(cfg)
+    xyz, _, sxyz, _ = network_inputs(cfg)
     centres = ops.gather(xyz, ops.farthest_point_sample(xyz, 64))
     cuda = xyz.cuda()
     assert torch.equal(
@@ -33,7 +33,7 @@ def test_point_ops_on_cuda_equal_the_native_cpu_ops():
 @pytest.mark.parametrize("bf16", [False, True])
 def test_training_step_on_cuda_matches_the_cpu(bf16):
     cfg = tiny("global", dropout=0.0)
-    xyz, feats, sxyz, sfeats = _inputs(cfg)
+    xyz, feats, sxyz, sfeats = network_inputs(cfg)
     labels = torch.randint(0, 20, xyz.shape[:2])
     weights = torch.ones(xyz.shape[:2])
     torch.manual_seed(0)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from ddp_worker import state_digest
-from test_points_data import write_room
+from helpers import write_room
 
 from jpseg.classes import IGNORE_INDEX, nyu40_to_index
 from jpseg.io.scannet import scene_from_path

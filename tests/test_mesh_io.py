@@ -4,33 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import grid_mesh
+from helpers import grid_mesh, ply_records, write_bad_meshes, write_with_plyfile
 from plyfile import PlyData, PlyElement
 
 from jpseg.classes import palette_colors
 from jpseg.errors import InputError
 from jpseg.io.mesh import read_mesh, write_labelled_ply, write_ply
-
-
-def ply_records(vertices, colors, labels=None):
-    dt = [("x", "f4"), ("y", "f4"), ("z", "f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")]
-    if labels is not None:
-        dt.append(("label", "u2"))
-    rec = np.empty(len(vertices), dtype=dt)
-    rec["x"], rec["y"], rec["z"] = vertices.T
-    rec["red"], rec["green"], rec["blue"] = colors.T
-    if labels is not None:
-        rec["label"] = labels
-    return rec
-
-
-def write_with_plyfile(path, vertices, faces, colors, text):
-    face = np.empty(len(faces), dtype=[("vertex_indices", "i4", (3,))])
-    face["vertex_indices"] = faces
-    PlyData(
-        [PlyElement.describe(ply_records(vertices, colors), "vertex"), PlyElement.describe(face, "face")],
-        text=text,
-    ).write(str(path))
 
 
 def test_labelled_ply_round_trip_through_plyfile_trimesh_open3d(tmp_path):
@@ -93,49 +72,8 @@ def test_obj_through_trimesh(tmp_path):
     assert m.faces.tolist() == [[0, 1, 2]] and m.colors[0].tolist() == [255, 0, 0]
 
 
-def bad_inputs(tmp_path):
-    v, f, c = grid_mesh(4, 4)
-    good = tmp_path / "good.ply"
-    write_with_plyfile(good, v, f, c, text=False)
-    data = good.read_bytes()
-    (tmp_path / "empty.ply").write_bytes(b"")
-    (tmp_path / "truncated.ply").write_bytes(data[: len(data) - 20])
-    (tmp_path / "novertex.ply").write_bytes(
-        b"ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n"
-    )
-    (tmp_path / "zero.ply").write_bytes(
-        b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
-        b"end_header\n"
-    )
-    nan_v = v.copy()
-    nan_v[2, 1] = np.nan
-    write_with_plyfile(tmp_path / "nan.ply", nan_v, f, c, text=False)
-    bad_f = f.copy()
-    bad_f[0, 0] = 99
-    write_with_plyfile(tmp_path / "range.ply", v, bad_f, c, text=False)
-    (tmp_path / "garbage.ply").write_bytes(b"not a ply at all\n")
-    write_with_plyfile(
-        tmp_path / "point.ply", np.full_like(v, 0.5), f, c, text=False
-    )  # every vertex at one spot
-    (tmp_path / "relative.obj").write_text(
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n"
-    )  # trimesh misreads these
-    return {
-        "empty.ply": "empty",
-        "truncated.ply": "truncated",
-        "novertex.ply": "no vertex element",
-        "zero.ply": "no vertices",
-        "nan.ply": "1 of 16 vertices have NaN",
-        "range.ply": "out of range",
-        "garbage.ply": "not a PLY",
-        "missing.ply": "no such file",
-        "point.ply": "all 16 vertices are at one point",
-        "relative.obj": "faces use relative",
-    }
-
-
 def test_bad_inputs_raise_one_line_errors_naming_the_file(tmp_path):
-    for name, message in bad_inputs(tmp_path).items():
+    for name, message in write_bad_meshes(tmp_path).items():
         with pytest.raises(InputError, match=message) as err:
             read_mesh(tmp_path / name)
         assert name in str(err.value) and "\n" not in str(err.value)

@@ -4,92 +4,19 @@ the zero-weight margin, class weights, windows, features."""
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import FLOOR, write_room
 
 from jpseg.classes import IGNORE_INDEX, nyu40_to_index
 from jpseg.errors import InputError
 from jpseg.geometry import vertex_normals
 from jpseg.io.layout import features_dir
-from jpseg.io.mesh import write_labelled_ply, write_ply
-from jpseg.io.scannet import MESH_SUFFIX, scene_from_path
+from jpseg.io.scannet import scene_from_path
 from jpseg.io.stamp import Stamp, file_record, mesh_counts
 from jpseg.points import data
 from jpseg.points.network import preset
-
-WALL, FLOOR, CHAIR, TABLE = 1, 2, 5, 7
-
-
-def _grid(origin, u, v, step: float):
-    """A triangulated rectangle origin + s·u + t·v with about ``step`` spacing."""
-    origin, u, v = (np.asarray(a, np.float64) for a in (origin, u, v))
-    nu = max(2, int(round(np.linalg.norm(u) / step)) + 1)
-    nv = max(2, int(round(np.linalg.norm(v) / step)) + 1)
-    s, t = np.meshgrid(np.linspace(0, 1, nu), np.linspace(0, 1, nv), indexing="ij")
-    verts = origin + s.reshape(-1, 1) * u + t.reshape(-1, 1) * v
-    idx = np.arange(nu * nv).reshape(nu, nv)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel()
-    faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
-    return verts, faces
-
-
-def _box(x0, y0, z0, sx, sy, sz, step):
-    """The five visible faces of an axis-aligned box (no bottom)."""
-    o = np.array([x0, y0, z0])
-    X, Y, Z = np.array([sx, 0, 0]), np.array([0, sy, 0]), np.array([0, 0, sz])
-    return [
-        _grid(o + Z, X, Y, step),
-        _grid(o, X, Z, step),
-        _grid(o + Y, Z, X, step),
-        _grid(o, Z, Y, step),
-        _grid(o + X, Y, Z, step),
-    ]
-
-
-def room_mesh(step: float = 0.1, unlabelled_half: bool = False, seed: int = 0):
-    """A 4 × 3 × 2.5 m room (floor, four walls) with a table and two chairs; per-vertex nyu40 ids.
-    ``unlabelled_half`` leaves everything with x < 2 unannotated (label 0)."""
-    parts = [(_grid((0, 0, 0), (4, 0, 0), (0, 3, 0), step), FLOOR)]
-    for o, u in (
-        ((0, 0, 0), (4, 0, 0)),
-        ((0, 3, 0), (4, 0, 0)),
-        ((0, 0, 0), (0, 3, 0)),
-        ((4, 0, 0), (0, 3, 0)),
-    ):
-        parts.append((_grid(o, u, (0, 0, 2.5), step), WALL))
-    parts += [(g, TABLE) for g in _box(2.6, 1.0, 0.0, 1.0, 0.8, 0.75, step / 2)]
-    parts += [(g, CHAIR) for g in _box(2.8, 0.4, 0.0, 0.45, 0.45, 0.9, step / 2)]
-    parts += [(g, CHAIR) for g in _box(0.8, 2.0, 0.0, 0.45, 0.45, 0.9, step / 2)]
-    verts, faces, labels, off = [], [], [], 0
-    for (v, f), lab in parts:
-        verts.append(v)
-        faces.append(f + off)
-        labels.append(np.full(len(v), lab))
-        off += len(v)
-    v = np.concatenate(verts).astype(np.float32)
-    rng = np.random.default_rng(seed)
-    v += rng.normal(0, 0.002, v.shape).astype(np.float32)  # scan-like noise, no exact ties
-    lab = np.concatenate(labels).astype(np.int32)
-    if unlabelled_half:
-        lab[v[:, 0] < 2.0] = 0
-    return v, np.concatenate(faces).astype(np.int32), lab
-
-
-def write_room(root: Path, scene_id: str = "scene1000_00", **kw) -> Path:
-    """The room in ScanNet layout: ``<id>_vh_clean_2.ply`` and ``.labels.ply``; returns the folder."""
-    v, f, lab = room_mesh(**kw)
-    folder = root / scene_id
-    folder.mkdir(parents=True, exist_ok=True)
-    grey = np.full(len(v), 128, np.uint8)
-    write_ply(
-        folder / f"{scene_id}{MESH_SUFFIX}",
-        {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": grey, "green": grey, "blue": grey},
-        f,
-    )
-    write_labelled_ply(folder / f"{scene_id}_vh_clean_2.labels.ply", v, f, lab)
-    return folder
 
 
 def test_vertex_normals_area_weighted_and_nan_safe():

@@ -7,7 +7,7 @@ import copy
 
 import pytest
 import torch
-from test_points_ops import surface_cloud
+from helpers import network_inputs, surface_cloud, tiny
 from torch import nn
 
 from jpseg.points import ops
@@ -21,36 +21,6 @@ from jpseg.points.network import (
     parameter_counts,
     preset,
 )
-
-TINY_LOCAL = (LevelConfig(128, 0.3, 8, (16, 16)), LevelConfig(32, 0.6, 8, (16, 24)))
-TINY_SCENE = (LevelConfig(256, 0.5, 8, (16, 16)), LevelConfig(64, 1.0, 8, (16, 20)))
-
-
-def tiny(ablation: str = "full", **kw) -> JointNetConfig:
-    return preset(
-        "lite",
-        ablation,
-        num_points=512,
-        scene_points=1024,
-        local_levels=TINY_LOCAL,
-        scene_levels=TINY_SCENE,
-        decoder_mlp=(16, 16),
-        head_channels=16,
-        image_feature_dim=5,
-        **kw,
-    )
-
-
-def _inputs(cfg: JointNetConfig, batch: int = 2, seed: int = 0):
-    g = torch.Generator().manual_seed(seed)
-    xyz = surface_cloud(cfg.num_points, seed, batch)
-    sxyz = surface_cloud(cfg.scene_points, seed + 1, batch) * 1.5
-    return (
-        xyz,
-        torch.randn(batch, cfg.num_points, cfg.in_channels, generator=g),
-        sxyz,
-        torch.randn(batch, cfg.scene_points, cfg.in_channels, generator=g),
-    )
 
 
 def _randomise_bn(module: nn.Module) -> None:
@@ -175,7 +145,7 @@ def test_every_ablation_runs_and_every_parameter_gets_a_gradient(ablation):
     cfg = tiny(ablation)
     torch.manual_seed(0)
     net = JointNet(cfg)
-    xyz, f, sx, sf = _inputs(cfg)
+    xyz, f, sx, sf = network_inputs(cfg)
     logits = net(xyz, f, sx, sf)
     assert logits.shape == (2, 512, 20)
     (logits * torch.randn_like(logits)).sum().backward()
@@ -187,7 +157,7 @@ def test_every_ablation_runs_and_every_parameter_gets_a_gradient(ablation):
 def test_scene_encoding_shapes_and_broadcast():
     cfg = tiny()
     net = JointNet(cfg).eval()
-    xyz, f, sx, sf = _inputs(cfg)
+    xyz, f, sx, sf = network_inputs(cfg)
     enc = net.encode_scene(sx[:1], sf[:1])
     assert [tuple(x.shape) for x, _ in enc.levels] == [(1, 256, 3), (1, 64, 3)]
     assert [tuple(h.shape) for _, h in enc.levels] == [(1, 256, 16), (1, 64, 20)]
@@ -198,7 +168,7 @@ def test_scene_encoding_shapes_and_broadcast():
     with pytest.raises(ValueError, match="global context"):
         net.forward_window(xyz, f, None)
     with pytest.raises(ValueError, match="scene encoding of batch 2 for 3 windows"):
-        net.forward_window(*_inputs(cfg, batch=3)[:2], net.encode_scene(sx, sf))
+        net.forward_window(*network_inputs(cfg, batch=3)[:2], net.encode_scene(sx, sf))
     with pytest.raises(ValueError, match="features must be"):
         net.forward_window(xyz, f[..., :2], enc)
 
@@ -208,7 +178,7 @@ def test_folded_network_equals_the_eval_network():
     torch.manual_seed(0)
     net = JointNet(cfg)
     _randomise_bn(net)
-    xyz, f, sx, sf = _inputs(cfg)
+    xyz, f, sx, sf = network_inputs(cfg)
     with pytest.raises(RuntimeError, match="eval mode"):
         net.head.fold_norms()  # a training-mode BN has no statistics to fold
     folded = net.folded()

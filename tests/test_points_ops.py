@@ -6,45 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from helpers import brute_ball, brute_fps, surface_cloud
 
 from jpseg.points import ops
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-
-
-def surface_cloud(n: int, seed: int, batch: int = 2) -> torch.Tensor:
-    """Points on the walls and floor of a 2 × 2 × 1 m box (like a scanned room corner), in random order."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(batch):
-        p = rng.random((n, 3)) * [2.0, 2.0, 1.0]
-        face = rng.integers(0, 3, n)
-        p[face == 0, 2] = 0.0
-        p[face == 1, 0] = 0.0
-        p[face == 2, 1] = 0.0
-        out.append(p + rng.normal(0, 0.005, (n, 3)))
-    return torch.tensor(np.stack(out), dtype=torch.float32)
-
-
-def brute_ball(xyz: np.ndarray, centres: np.ndarray, r: float, k: int) -> np.ndarray:
-    """Python reference: first k indices (index order) with d² < r², padded by the first."""
-    out = np.zeros((len(centres), k), np.int64)
-    for i, c in enumerate(centres):
-        d = xyz - c
-        d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
-        hits = [j for j in range(len(xyz)) if d2[j] < np.float32(r * r)][:k]
-        hits = hits or [0]
-        out[i] = hits + [hits[0]] * (k - len(hits))
-    return out
-
-
-def brute_fps(xyz: np.ndarray, n: int, start: int) -> list[int]:
-    picked = [start]
-    best = np.full(len(xyz), np.inf)
-    for _ in range(n - 1):
-        best = np.minimum(best, ((xyz - xyz[picked[-1]]) ** 2).sum(1))
-        picked.append(int(best.argmax()))
-    return picked
 
 
 def test_fps_hand_made_order():

@@ -554,7 +554,7 @@ def test_preview_looks_into_the_room_through_its_near_walls(tmp_path):
 
 
 def test_rerun_through_another_spelling_of_the_path_is_skipped(tmp_path):
-    from conftest import write_scannet_scene
+    from helpers import write_scannet_scene
 
     labels = np.array([1] * 40 + [2] * 41)
     write_scannet_scene(tmp_path / "data", "scene0000_00", labels)

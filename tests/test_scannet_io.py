@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import write_scannet_scene
+from helpers import write_scannet_scene
 
 from jpseg.errors import InputError, OptionError
 from jpseg.io.mesh import write_ply

@@ -14,8 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import write_scannet_scene
-from test_cli_predict import room_mesh
+from helpers import write_box_room, write_scannet_scene
 
 from jpseg import api
 from jpseg.cli.main import cli
@@ -48,7 +47,7 @@ def image_args(full_weights):
 
 def test_y_up_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args):
     mesh = tmp_path / "room.ply"
-    room_mesh(mesh, up="y")
+    write_box_room(mesh, up="y")
     code, err, _ = predict(mesh, "--out", tmp_path / "x", *image_args)
     assert code == 0 and "--up y" in err
     code, err, again = predict(mesh, "--out", tmp_path / "x", "--up", "y", *image_args)
@@ -66,7 +65,7 @@ def test_y_up_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args):
 def test_scale_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args):
     mesh = tmp_path / "room.ply"
     room = tmp_path / "metres.ply"
-    room_mesh(room)
+    write_box_room(room)
     m = read_mesh(room)
     v = m.vertices * 2  # the room in half-metre units
     write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, m.faces)
@@ -80,7 +79,7 @@ def test_scale_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args)
 
 
 def test_two_meshes_of_one_name_never_share_outputs(tmp_path, image_args):
-    room_mesh(tmp_path / "room.ply")
+    write_box_room(tmp_path / "room.ply")
     m = read_mesh(tmp_path / "room.ply")
     for name, v in (("c", m.vertices), ("d", m.vertices * np.float32([-1, -1, 1]))):  # d: rotated 180°
         (tmp_path / name).mkdir()
@@ -127,8 +126,6 @@ def test_view_settings_that_differ_from_the_weights_are_refused_or_rendered_agai
 
 def test_continue_redoes_a_scene_whose_mesh_changed(tmp_path):
     import shutil
-
-    from conftest import write_scannet_scene
 
     data, out = tmp_path / "data", tmp_path / "out"
     write_scannet_scene(data, "scene0000_00", np.ones(30, np.int64))
@@ -223,7 +220,7 @@ def test_api_predict_gives_the_cli_labels(tmp_path, image_args):
 
 def test_a_millimetre_mesh_is_refused_at_once_with_the_scale_hint(tmp_path):
     room = tmp_path / "room.ply"
-    room_mesh(room)
+    write_box_room(room)
     m = read_mesh(room)
     v = m.vertices * 1000
     write_ply(tmp_path / "mm.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, m.faces)
@@ -248,8 +245,6 @@ def test_help_loads_neither_torch_nor_open3d(command):
 
 
 def test_continue_with_save_scores_writes_the_scores_and_id_renames_only_bare_meshes(tmp_path):
-    from conftest import write_scannet_scene
-
     folder = write_scannet_scene(tmp_path / "data", "scene0000_00", np.ones(30, np.int64))
     xyz, out = _xyz_weights(tmp_path / "xyz.safetensors"), tmp_path / "out"
     assert predict(folder, "--out", out, "--weights", xyz)[0] == 0

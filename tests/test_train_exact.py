@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
-from test_points_data import write_room
-from test_points_network import tiny
+from helpers import tiny, write_room
 
 from jpseg.io.scannet import scene_from_path
 from jpseg.points import ops
@@ -155,9 +154,9 @@ def test_plan_gives_the_logits_of_inline_index_work():
     cfg = replace(tiny("global"), dropout=0.0)
     torch.manual_seed(0)
     net = JointNet(cfg).train()
-    from test_points_network import _inputs
+    from helpers import network_inputs
 
-    xyz, feats, sxyz, sfeats = _inputs(cfg)
+    xyz, feats, sxyz, sfeats = network_inputs(cfg)
     inline = net(xyz, feats, sxyz, sfeats)
     planned = net(xyz, feats, sxyz, sfeats, net.plan(xyz, sxyz))
     assert torch.equal(inline, planned)

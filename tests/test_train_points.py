@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
-from test_points_data import write_room
-from test_points_network import tiny
+from helpers import tiny, write_room
 
 from jpseg.cli.main import cli
 from jpseg.errors import InputError

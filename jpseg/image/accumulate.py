@@ -25,7 +25,6 @@ from functools import lru_cache
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from jpseg.compiled import kernel
 
@@ -332,24 +331,3 @@ def finish(features: np.ndarray, probs: np.ndarray, counts: np.ndarray) -> tuple
     total = probs.sum(axis=1, keepdims=True)
     prob = np.divide(probs, total, out=np.zeros_like(probs), where=total > 0)
     return feats.astype(np.float16), prob.astype(np.float16), counts.copy()
-
-
-def dense_view_sums(
-    triangle: np.ndarray, bary: np.ndarray, faces: np.ndarray, features: torch.Tensor, num_vertices: int
-) -> np.ndarray:
-    """The direct reference for one view: upsample to full resolution, L2-normalise every pixel,
-    scatter-add ``bary · feature`` into the three vertices. (N, C) float64 sums.
-
-    This materialises H×W×C floats; it exists to check and benchmark :class:`VertexAccumulator`."""
-    height, width = triangle.shape
-    up = F.interpolate(features[None].float(), size=(height, width), mode="bilinear", align_corners=False)[0]
-    up = F.normalize(up, dim=0, eps=NORM_EPS).reshape(up.shape[0], -1).T
-    hit = torch.from_numpy(triangle.ravel() >= 0)
-    tri = torch.from_numpy(triangle.ravel()[hit.numpy()])
-    b = torch.from_numpy(bary.reshape(-1, 3)[hit.numpy()]).double()
-    pix = up[hit].double()
-    out = torch.zeros(num_vertices, up.shape[1], dtype=torch.float64)
-    face_t = torch.from_numpy(np.asarray(faces, dtype=np.int64))
-    for k in range(3):
-        out.index_add_(0, face_t[tri, k], b[:, k : k + 1] * pix)
-    return out.numpy()
