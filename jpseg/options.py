@@ -10,8 +10,10 @@ Light to import (no numpy, torch or open3d): ``jpseg --help`` builds every comma
 from __future__ import annotations
 
 import math
+import typing
 from collections.abc import Callable, Iterator
 from dataclasses import MISSING, Field, dataclass, field, fields, is_dataclass
+from pathlib import Path
 from typing import Any
 
 from jpseg.device import DEVICE_HELP
@@ -90,7 +92,7 @@ def from_values(cls: type, values: dict[str, Any], _top: bool = True) -> Any:
     may also be given whole, ``windows=WindowSettings(...)``). What is not given keeps its default.
     The CLI and the API build every Options through this one function."""
     kwargs = {}
-    inner = nested(cls)
+    inner, hints = nested(cls), typing.get_type_hints(cls)
     for f, meta in settings_of(cls):
         if f.name in inner:
             given = values.pop(f.name, None)
@@ -102,11 +104,21 @@ def from_values(cls: type, values: dict[str, Any], _top: bool = True) -> Any:
             value = values.pop(meta.name)
             kwargs.update({name: getattr(value, name) for name in meta.fills})
         elif f.name in values and (meta is not None or _top):
-            kwargs[f.name] = values.pop(f.name)
+            kwargs[f.name] = _as_declared(values.pop(f.name), hints[f.name], f)
     for _, meta in settings_of(cls):
         if meta is not None and meta.fills:
             values.pop(meta.name, None)  # (None: the fields' own defaults)
     return cls(**kwargs)
+
+
+def _as_declared(value: Any, hint: Any, f: Field) -> Any:
+    """A path given as text as a Path, a sequence as the list or tuple its default is (the CLI
+    gives tuples), so that equal settings build equal Options from either side."""
+    if isinstance(value, str) and Path in (hint, *typing.get_args(hint)):
+        return Path(value)
+    if isinstance(value, tuple | list) and f.default is MISSING:
+        return type(field_default(f))(value)
+    return value
 
 
 def check_settings(options: Any) -> None:

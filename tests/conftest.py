@@ -1,6 +1,9 @@
-"""Shared fixtures: tiny ScanNet-layout scenes written in the real formats."""
+"""Shared fixtures (the shared helpers and references are in helpers.py), and the state every test
+starts from."""
 
 from __future__ import annotations
+
+import random
 
 import numpy as np
 import pytest
@@ -10,6 +13,26 @@ import pytest
 def scene_labels() -> np.ndarray:
     """nyu40 ids of a 30-vertex scene: benchmark classes, ignored ids (0, 22, 40)."""
     return np.array([1] * 8 + [2] * 8 + [3] * 4 + [5] * 4 + [0] * 3 + [22, 40, 4], dtype=np.int64)
+
+
+@pytest.fixture(autouse=True)
+def same_start_state():
+    """Every test starts from the same process state, whatever ran before it: the global RNGs
+    (Python's, numpy's, torch's) seeded alike, torch's thread count and default dtype as at the
+    session's start, the stamps' hash cache empty; what a test changes there is undone after it."""
+    import torch
+
+    from jpseg.io import stamp
+
+    threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
+    random.seed(0)
+    np.random.seed(0)
+    torch.manual_seed(0)
+    stamp._hash_cache.clear()
+    yield
+    torch.set_num_threads(threads)
+    torch.set_default_dtype(dtype)
+    stamp._hash_cache.clear()
 
 
 @pytest.fixture(autouse=True)

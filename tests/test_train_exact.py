@@ -4,6 +4,12 @@ malloc settings) gives the losses and weights of a plain-autograd reference run,
 The reference is PointNet++ as written: gather, concatenate [offset, feature], one linear map, BN,
 ReLU, the MLP, ``amax`` over each group; interpolate each decoder input by gather and weighted
 sum, concatenate, one linear map. Its data come from the same sample stream, cut inline.
+
+Both sides compute in float64 and the training comparisons step with plain SGD, so the two agree
+to float64 rounding by design: Adam would turn a gradient that is zero up to rounding (a dead
+channel's BN shift) into a full step of either sign, and float32 rounding of the ill-conditioned
+start would sit close to any useful bound. The bounds below are orders of magnitude above the
+rounding and orders below what a wrong kernel, plan or step gives.
 """
 
 from __future__ import annotations
@@ -57,18 +63,24 @@ def reference_fp(self: FeaturePropagation, inputs):
     return _mlp(F.linear(torch.cat(parts, dim=-1), w, self.first[0].bias), self.first_norm, self.mlp)
 
 
+def collate64(samples: list) -> dict[str, torch.Tensor]:
+    """``collate`` with every float tensor in float64."""
+    return {k: v.double() if v.is_floating_point() else v for k, v in collate(samples).items()}
+
+
 def reference_run(cfg: tp.PointsTrainConfig, scenes) -> tuple[list[float], dict[str, torch.Tensor]]:
-    """The training loop's recipe in plain autograd, one step after another, no data thread."""
+    """The training loop's recipe in plain autograd and float64, one step after another, no data
+    thread, stepped by plain SGD."""
     seed_everything(cfg.seed)
     stream = tp.SampleStream(scenes, cfg, class_weights(label_counts(scenes)))
     model = JointNet(cfg.network).train()
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt = torch.optim.SGD(model.parameters(), lr=cfg.lr)
     losses = []
     for step in range(cfg.steps):
         for m in model.modules():
             if isinstance(m, torch.nn.BatchNorm1d):
                 m.momentum = tp.bn_momentum(step)
-        batch = collate(stream.batch(step))
+        batch = collate64(stream.batch(step))
         logits = model(batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"])
         loss = tp.weighted_loss(logits, batch["labels"], batch["weights"])
         opt.zero_grad()
@@ -78,14 +90,14 @@ def reference_run(cfg: tp.PointsTrainConfig, scenes) -> tuple[list[float], dict[
     return losses, model.state_dict()
 
 
-def _before_batch_norm(name: str) -> bool:
-    """A linear layer's bias that a training-mode BN subtracts again (and the running mean that
-    records it): its gradient is zero up to rounding, which Adam scales up to full steps, so it is
-    noise in both runs; in training it has no effect on the outputs."""
-    linear_bias = name.endswith(("first_xyz.bias", "first.0.bias")) or (
-        ".linears." in name and name.endswith(".bias")
-    )
-    return linear_bias or name.endswith("running_mean")
+@pytest.fixture
+def float64(monkeypatch):
+    """Networks made in float64 and training batches in float64 (the data thread's too)."""
+    monkeypatch.setattr(tp, "collate", collate64)
+    before = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(before)
 
 
 @pytest.fixture(scope="module")
@@ -94,38 +106,37 @@ def room(tmp_path_factory):
 
 
 @pytest.mark.parametrize("ablation", ["global", "normal"])
-def test_training_equals_the_plain_autograd_reference(room, tmp_path, monkeypatch, ablation):
+def test_training_equals_the_plain_autograd_reference(room, tmp_path, monkeypatch, float64, ablation):
     cfg = tp.PointsTrainConfig(
         network=tiny(ablation), batch_size=2, steps=4, seed=3, val_every=100, checkpoint_every=100
     )
+    monkeypatch.setattr(torch.optim, "Adam", torch.optim.SGD)  # (train_points steps with Adam)
     fast = tp.train_points(cfg, [room], [], tmp_path / "run")
     trained, _ = load_weights(tmp_path / "run" / "last.safetensors", "points")
     monkeypatch.setattr(SetAbstraction, "forward", reference_sa)
     monkeypatch.setattr(FeaturePropagation, "forward", reference_fp)
     losses, ref = reference_run(cfg, [load_scene(room, cfg.network)])
-    assert fast["losses_this_session"] == pytest.approx(losses, rel=1e-5)
-    assert set(trained) == set(ref)
+    assert fast["losses_this_session"] == pytest.approx(losses, rel=1e-9)
+    torch.manual_seed(cfg.seed)
+    start = JointNet(cfg.network)
+    params = dict(start.named_parameters())
+    assert set(trained) == set(ref) and all(trained[k].dtype == torch.float64 for k in params)
+    # parameters on the scale of the largest update, buffers (BN statistics) on their own
+    steps = {k: ref[k] - p.detach() for k, p in params.items()}
+    scale = max(float(d.abs().max()) for d in steps.values())
     for k, v in ref.items():
-        if _before_batch_norm(k):
-            continue
-        # Adam turns a gradient that is zero up to rounding (a dead channel's BN shift: ~1e-8 with
-        # either sign, in both runs) into a full step of ±lr, so allow a few elements apart by up to
-        # one step per step; everything else agrees to float rounding
-        close = torch.isclose(trained[k], v, rtol=1e-4, atol=1e-5)
-        assert close.float().mean() >= 0.8, k
-        assert (trained[k] - v).abs().max() <= cfg.steps * cfg.lr, k
-    # the reference differs from an untrained network (the comparison has something to compare)
-    assert not torch.allclose(
-        ref["classifier.weight"], JointNet(cfg.network).state_dict()["classifier.weight"]
-    )
+        bound = 1e-6 * scale if k in params else 1e-8 * max(1.0, float(v.abs().max()))
+        assert float((trained[k] - v).abs().max()) <= bound, k
+    # the updates are no rounding: the reference moved off the network it started from
+    assert scale > 1e-4 and not torch.allclose(ref["classifier.weight"], params["classifier.weight"])
 
 
 @pytest.mark.parametrize("ablation", ["global", "xyz"])
-def test_gradients_equal_the_reference(room, monkeypatch, ablation):
+def test_gradients_equal_the_reference(room, monkeypatch, float64, ablation):
     cfg = tp.PointsTrainConfig(network=tiny(ablation), batch_size=3, seed=5)
     scene = load_scene(room, cfg.network)
     stream = tp.SampleStream([scene], cfg, class_weights(label_counts([scene])))
-    batch = collate(stream.batch(0))
+    batch = collate64(stream.batch(0))
     torch.manual_seed(0)
     net = JointNet(cfg.network).train()
 
@@ -141,13 +152,10 @@ def test_gradients_equal_the_reference(room, monkeypatch, ablation):
     monkeypatch.setattr(SetAbstraction, "forward", reference_sa)
     monkeypatch.setattr(FeaturePropagation, "forward", reference_fp)
     ref_loss, ref = grads([])
-    assert loss == pytest.approx(ref_loss, rel=1e-6)
-    for k, g in ref.items():
-        if not _before_batch_norm(k):  # (those are zero up to rounding)
-            # float32 sums over thousands of rows in another order: ~1e-5 of the gradient's scale
-            torch.testing.assert_close(
-                fast[k], g, rtol=1e-4, atol=1e-4 * float(g.abs().max()), msg=lambda m, k=k: f"{k}: {m}"
-            )
+    assert loss == pytest.approx(ref_loss, rel=1e-12)
+    scale = max(float(g.abs().max()) for g in ref.values())
+    for k, g in ref.items():  # (a linear bias before a BN has a gradient zero up to rounding)
+        assert float((fast[k] - g).abs().max()) <= 1e-6 * scale, k
 
 
 def test_plan_gives_the_logits_of_inline_index_work():
@@ -192,10 +200,10 @@ def test_samples_turn_the_scene_as_rotate_z(room):
 
 
 def test_image_training_step_in_channels_last_is_as_exact_as_the_contiguous_one(monkeypatch):
-    """Both float32 layouts against a float64 run: channels last errs about as little as the
-    contiguous layout does (the small network's batch-norm gradients at initialisation are
-    ill-conditioned: float32 rounding reaches ~1e-3 of the gradient scale, more or less with the
-    thread count and kernel)."""
+    """The two memory layouts give the same gradients: to float64 rounding in float64, and in
+    float32 (what training runs) within a tenth of the gradient scale of float64's (the small
+    network's batch-norm gradients at initialisation are ill-conditioned: float32 rounding reaches
+    a few 1e-3 of the scale; a wrong layout or kernel errs by O(1))."""
     from jpseg.image import network
     from jpseg.train.image import segmentation_loss
 
@@ -204,7 +212,7 @@ def test_image_training_step_in_channels_last_is_as_exact_as_the_contiguous_one(
     colors = torch.randint(0, 256, (3, 3, 64, 96), dtype=torch.uint8)
     labels = torch.randint(0, 20, (3, 64, 96))
 
-    def grads(fmt, dtype=torch.float32):
+    def grads(fmt, dtype):
         monkeypatch.setattr(
             network.DeepLab, "normalise_input", staticmethod(lambda im: im.to(dtype) * (2 / 255) - 1)
         )
@@ -213,15 +221,14 @@ def test_image_training_step_in_channels_last_is_as_exact_as_the_contiguous_one(
         loss.backward()
         return float(loss.detach()), {k: p.grad.double() for k, p in model.named_parameters()}
 
-    loss, fast = grads(torch.channels_last)
-    plain_loss, plain = grads(torch.contiguous_format)
     ref_loss, ref = grads(torch.contiguous_format, torch.float64)
-    assert loss == pytest.approx(ref_loss, rel=1e-5) and plain_loss == pytest.approx(ref_loss, rel=1e-5)
     scale = max(float(g.abs().max()) for g in ref.values())  # errors on the whole gradient's scale
+    loss64, last64 = grads(torch.channels_last, torch.float64)
+    loss32, last32 = grads(torch.channels_last, torch.float32)
+    assert loss64 == pytest.approx(ref_loss, rel=1e-12) and loss32 == pytest.approx(ref_loss, rel=1e-4)
     for k, g in ref.items():
-        err, plain_err = float((fast[k] - g).abs().max()) / scale, float((plain[k] - g).abs().max()) / scale
-        # (a wrong layout or kernel errs by O(1); float32 at this ill-conditioned start by up to ~1e-3)
-        assert err <= 3 * plain_err + 2e-3, (k, err, plain_err)
+        assert float((last64[k] - g).abs().max()) <= 1e-9 * scale, k
+        assert float((last32[k] - g).abs().max()) <= 0.1 * scale, k
 
 
 def _reference_sample(scene, net, cfg, weights, rng):
