@@ -203,6 +203,44 @@ def test_one_row_end_to_end_then_skipped(tmp_path):
     assert json.loads(row_json.read_text())["per_seed"] == [again["per_seed"][0]]
 
 
+def test_a_recorded_row_is_skipped_and_one_with_fewer_seeds_runs_the_others(tmp_path, monkeypatch, capsys):
+    """paper.py's own decision, the stages' aside: a row whose result stands is skipped; one with
+    fewer seeds than asked runs with the seeds it holds; one that does not read, or was made with
+    other budget settings, runs afresh."""
+    import paper
+
+    ran = []
+
+    def row(self, row, seeds, before=None):
+        ran.append((seeds, before is not None))
+        settings = {**paper.row_settings(row, self.budget), "max_views": None}
+        made = {
+            "seeds": seeds,
+            "generator_version": paper.GENERATOR_VERSION,
+            "settings": settings,
+            "budget_settings": paper.budget_settings(self.budget),
+            "miou": 0.5,
+            "seconds": 1.0,
+        }
+        paper.write_text(paper.result_path(self.results, row), json.dumps(made))
+        return made
+
+    monkeypatch.setattr(paper.Runner, "row", row)
+    monkeypatch.setattr(report, "write", lambda *_: None)
+    argv = ["table4", "--budget", "cpu", "--dry-run", "--rows", "stride-1.5", "--work", str(tmp_path)]
+    result = tmp_path / "results" / "cpu" / "table4" / "stride-1.5.json"
+    assert paper.main(argv) == 0 and ran == [([0], False)]
+    assert paper.main(argv) == 0 and ran == [([0], False)] and "skipped" in capsys.readouterr().out
+    assert paper.main([*argv, "--seeds", "2"]) == 0 and ran[-1] == ([0, 1], True)
+    result.write_text('{"seeds": [0, 1], "per_seed"')
+    assert paper.main(argv) == 0 and ran[-1] == ([0], False)
+    assert "does not read as a row result" in capsys.readouterr().out
+    made = json.loads(result.read_text())
+    result.write_text(json.dumps({**made, "budget_settings": {**made["budget_settings"], "seeds": 9}}))
+    assert paper.main(argv) == 0 and ran[-1] == ([0], False)
+    assert "was made with other budget settings, rerun" in capsys.readouterr().out
+
+
 def _env() -> dict[str, str]:
     import os
 
