@@ -48,6 +48,12 @@ class ViewSize:
         return f"{self.width}x{self.height}"
 
 
+def view_size_setting(default: Any, **declared: Any) -> Any:
+    """``--view-size``, declared once for every command that takes it: text ``WxH`` read by
+    :meth:`ViewSize.parse`, checked by :meth:`ViewSize.check`."""
+    return setting(default, "WIDTHxHEIGHT of the views.", parse=ViewSize.parse, metavar="WxH", **declared)
+
+
 @dataclass(frozen=True)
 class RenderOptions:
     """Settings of one render; defaults are the paper's (640x480 views, every valid greedy pick).
@@ -59,15 +65,8 @@ class RenderOptions:
         flags=("--source", "--poses"),
         choices=POSE_SOURCES,
     )
-    #: the paper's view size (predict renders what its weights record): ``--view-size WxH``
-    width: int = setting(
-        WIDTH,
-        "WIDTHxHEIGHT of the views.",
-        parse=ViewSize.parse,
-        metavar="WxH",
-        name="view_size",
-        fills=("width", "height"),
-    )
+    #: the paper's view size, ``--view-size WxH`` (predict renders what its weights record)
+    width: int = view_size_setting(WIDTH, name="view_size", fills=("width", "height"))
     height: int = HEIGHT
     intrinsics: str = setting(
         "depth",

@@ -22,7 +22,7 @@ from jpseg.options import (
     split_setting,
 )
 from jpseg.points.settings import WindowSettings
-from jpseg.render.options import ViewSize
+from jpseg.render.options import ViewSize, view_size_setting
 
 UP_AXES = ("z", "y")
 #: what --help says of predict's settings that the point weights record
@@ -126,9 +126,7 @@ class PredictOptions:
         None, "Views whose image features are used.", choices=POSE_SOURCES, shown=FROM_WEIGHTS
     )
     max_views: int | None = setting(None, "At most this many synthetic views.", min=1, shown=FROM_WEIGHTS)
-    view_size: ViewSize | None = setting(
-        None, "WIDTHxHEIGHT of rendered views.", parse=ViewSize.parse, metavar="WxH", shown=FROM_WEIGHTS
-    )
+    view_size: ViewSize | None = view_size_setting(None, shown=FROM_WEIGHTS)
     windows: WindowSettings = field(default_factory=WindowSettings)
     up: str = setting("z", "Up axis of bare meshes.", choices=UP_AXES)
     scale: float = setting(1.0, "Multiply coordinates (to metres).", above=0)
