@@ -519,3 +519,49 @@ def test_clutter_and_fragments_carry_nyu40_ids_outside_the_benchmark() -> None:
     assert 0 in outside and 40 in outside and len(outside & {15, 18, 21, 22, 23, 29, 35, 37, 38}) >= 4, (
         outside
     )
+
+
+def test_recolouring_changes_a_share_of_objects_and_keeps_their_texture() -> None:
+    """About a fifth of the objects (a tenth of walls and floors) get a new colour; a recoloured
+    object's texture (luminance relative to its mean) survives, the others are untouched."""
+    from jpseg.synth.scene import _recolour
+
+    rng = np.random.default_rng(0)
+    objects = 400
+    instance = np.repeat(np.arange(objects + 2), 30)
+    pattern = 1.0 + 0.2 * np.sin(np.arange(len(instance)))  # a texture within every object
+    albedo = np.clip(np.array([0.6, 0.5, 0.4]) * pattern[:, None], 0, 1)
+    names = ["wall", "floor"] + ["chair"] * objects
+    out = _recolour(albedo, instance, names, rng)
+    changed = np.array([not np.allclose(out[instance == i], albedo[instance == i]) for i in range(objects + 2)])
+    assert 0.14 < changed[2:].mean() < 0.26  # 80 of 400 expected
+    luma = lambda c: c @ np.array([0.299, 0.587, 0.114])  # noqa: E731
+    for i in np.flatnonzero(changed)[:20]:
+        m = instance == i
+        if out[m].max() < 1.0:  # not clipped: the texture is the same up to a factor
+            np.testing.assert_allclose(luma(out[m]) / luma(out[m]).mean(), pattern[m] / pattern[m].mean(), rtol=1e-9)
+
+
+def test_baked_colours_are_warm_on_average_and_rarely_clip() -> None:
+    """Grey surfaces under a bright lamp: over many scans the cast is warm (R/G > 1, B/G < 1, as in
+    real scans, R/G 1.12 and B/G 0.85 pooled), some scans neutral or cool, and the auto exposure
+    leaves at most a few per cent of the vertices with a channel at 255."""
+    from jpseg.synth.lighting import Light, bake
+    from jpseg.synth.meshing import breakpoints, plane
+
+    g = breakpoints(2.0, 0.05)
+    floor = plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), g, g)
+    n = len(floor.points)
+    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
+    albedo = np.full((n, 3), 0.6)
+    lamp = Light(np.array([1.0, 1.0, 0.5]), np.full(3, 3.0), 1.0, None, 0.1)
+    rg, bg, clipped = [], [], []
+    for seed in range(24):
+        rgb = bake(floor.points, normals, floor.faces, albedo, np.zeros(n, np.int64), [lamp],
+                   np.random.default_rng(seed)).astype(np.float64)  # fmt: skip
+        rg.append(rgb[:, 0].mean() / rgb[:, 1].mean())
+        bg.append(rgb[:, 2].mean() / rgb[:, 1].mean())
+        clipped.append((rgb.max(axis=1) == 255).mean())
+    assert np.mean(rg) > 1.02 and np.mean(bg) < 0.98  # a neutral balance gives 1.0 and 1.0
+    assert min(rg) < 1.02 or max(bg) > 0.98, "some scans are neutral or cool"
+    assert np.median(clipped) < 0.03
