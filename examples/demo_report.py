@@ -3,12 +3,13 @@
     python examples/demo_report.py WORK_DIR [--into DIR] [--candidate NAME=RUN ...]   # DIR: WORK_DIR/test
 
 Scores the recipe's three predictions of the held-out test rooms with ``jpseg eval`` (the joint
-network, the 2D network alone from ``backproject --labels``, the xyz-only PointNet++ baseline),
+network, the 2D network alone from ``backproject --labels``, the geometry-only point network),
 and writes into DIR: ``report.json`` (every score, the costliest confusion pairs, training times),
 ``report.md`` (the tables, beside the paper's ScanNet val numbers) and ``curves.png`` (val mIoU
 against training time for every training of the recipe; needs matplotlib, the ``experiments`` extra);
-and into ``WORK_DIR/ship/`` the two files to bundle: the image network as trained, and the joint
-network with these test scores added to its metadata (``training.test``; tensors unchanged).
+and into ``WORK_DIR/ship/`` the three files to bundle: the image network as trained, and the joint
+and the geometry-only networks with these test scores added to their metadata (``training.test``;
+tensors unchanged).
 """
 
 from __future__ import annotations
@@ -25,21 +26,23 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO / "experiments"), str(REPO)]
 
-from tables import PAPER_CLASSES, TABLE1  # noqa: E402
+from tables import PAPER_CLASSES, TABLE1, TABLE3  # noqa: E402
 
 from jpseg import api  # noqa: E402
 from jpseg.evaluate import confusion_pairs  # noqa: E402
 
-ROWS = {  # report column -> (predictions folder under WORK, the paper's Table 1 row)
+ROWS = {  # report column -> (predictions folder under WORK, the paper's row: Table 1's, or Table 3's xyz + n + gc)
     "joint": ("points/out/predictions", "ours-syn"),
     "2D only": ("points/out/predictions-2d", "deeplab"),
-    "xyz only": ("points/out-xyz/predictions", "pointnet2"),
+    "geometry only": ("points/out-geometry/predictions", "xyz+n+gc"),
 }
 RUNS = {
     "image network": "image/run",
     "joint (lite, all inputs)": "points/run",
-    "xyz only (lite)": "points/run-xyz",
+    "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
+#: shipped point weights -> their run folder under WORK
+SHIPPED = {"points_demo.safetensors": "points/run", "points_geometry.safetensors": "points/run-geometry"}
 
 
 def score(work: Path, folder: str) -> dict:
@@ -83,7 +86,7 @@ def plot(work: Path, runs: dict[str, str], path: Path) -> None:
 
 def markdown(report: dict) -> str:
     rows = report["rows"]
-    paper = {r.key: r for r in TABLE1}
+    paper = {r.key: r for r in (*TABLE1, *TABLE3)}
     head = [
         "class",
         *[f"{name} (test)" for name in rows],
@@ -116,25 +119,20 @@ def markdown(report: dict) -> str:
 
 
 def ship(work: Path, report: dict) -> Path:
-    """``WORK/ship/``: the image weights as trained, the joint weights with ``training.test``."""
+    """``WORK/ship/``: the image weights as trained, the point weights with ``training.test``."""
     from jpseg.weights import load_weights, save_weights
 
     folder = work / "ship"
     folder.mkdir(exist_ok=True)
     shutil.copyfile(work / "image/run/best.safetensors", folder / "image_demo.safetensors")
-    state, meta = load_weights(work / "points/run/best.safetensors", "points")
     rows = report["rows"]
     test = {"scenes": rows["joint"]["scene_ids"], "generator_version": report["generator_version"],
             **{key: {"miou": rows[name]["mean_iou"], "vertex_accuracy": rows[name]["vertex_accuracy"],
                      "class_iou": {c["name"]: c["iou"] for c in rows[name]["classes"]}}
-               for key, name in (("joint", "joint"), ("image_only", "2D only"), ("xyz_only", "xyz only"))}}  # fmt: skip
-    save_weights(
-        folder / "points_demo.safetensors",
-        state,
-        "points",
-        meta["config"],
-        {**meta["training"], "test": test},
-    )
+               for key, name in (("joint", "joint"), ("image_only", "2D only"), ("geometry_only", "geometry only"))}}  # fmt: skip
+    for name, run in SHIPPED.items():
+        state, meta = load_weights(work / run / "best.safetensors", "points")
+        save_weights(folder / name, state, "points", meta["config"], {**meta["training"], "test": test})
     return folder
 
 
