@@ -17,6 +17,7 @@ pixel accuracy and the joint network fed with the features it gives. Writes ``ga
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 from pathlib import Path
@@ -37,7 +38,8 @@ from jpseg.image.network import DeepLab, network_from_weights  # noqa: E402
 from jpseg.io.layout import features_dir, views_dir  # noqa: E402
 from jpseg.io.scannet import SceneRef, find_scene, read_split  # noqa: E402
 from jpseg.points.data import SceneArrays, read_features  # noqa: E402
-from jpseg.points.window import sliding_window  # noqa: E402
+from jpseg.points.settings import WindowSettings  # noqa: E402
+from jpseg.points.window import plan_chunks, sliding_window  # noqa: E402
 from jpseg.render.raycast import RayCaster  # noqa: E402
 from jpseg.render.views import ViewSet, read_view_set  # noqa: E402
 from jpseg.stages.predict import load_point_network  # noqa: E402
@@ -85,6 +87,33 @@ def adapt_bn(model: DeepLab, batches: list[np.ndarray]) -> DeepLab:
         for b in range(0, len(batches), 8):
             model(torch.from_numpy(np.stack(batches[b : b + 8])).permute(0, 3, 1, 2).contiguous())
     return model.eval()
+
+
+def adapt_point_bn(net, xyz: np.ndarray, feats: np.ndarray):
+    """A copy of the joint network with every BatchNorm's statistics re-estimated on the scene's
+    own windows and scene samples (cumulative averages over one pass, no weights changed)."""
+    net = copy.deepcopy(net)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.reset_running_stats()
+            m.momentum = None
+    net.train()
+    for m in net.modules():  # dropout stays off: only the statistics are re-estimated
+        if isinstance(m, torch.nn.Dropout):
+            m.eval()
+    cfg = net.config
+    rng = np.random.default_rng(0)
+    chunks, _ = plan_chunks(xyz, cfg.num_points, WindowSettings(), rng)
+    xyz_t, feat_t = torch.from_numpy(np.ascontiguousarray(xyz, np.float32)), torch.from_numpy(feats)
+    with torch.no_grad():
+        for b in range(0, len(chunks), 8):
+            idx = torch.from_numpy(np.stack([c.points for c in chunks[b : b + 8]]))
+            scene = None
+            if cfg.use_scene:
+                pick = torch.from_numpy(rng.integers(len(xyz), size=(len(idx), cfg.scene_points)))
+                scene = net.encode_scene(xyz_t[pick], feat_t[pick])
+            net.forward_window(xyz_t[idx], feat_t[idx], scene)
+    return net.eval()
 
 
 def pixel_confusion(model: DeepLab, views: ViewSet, size: tuple[int, int]) -> np.ndarray:
@@ -145,6 +174,7 @@ def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt:
     rows = {"own features": np.zeros((41, 41), np.uint64), "zero features": np.zeros((41, 41), np.uint64)}
     if adapt:
         rows["BN-adapted features"] = np.zeros((41, 41), np.uint64)
+        rows["own features, point BN adapted"] = np.zeros((41, 41), np.uint64)
     for scene in scenes:
         views = views_of(root, scene)
         mesh = scene.read_mesh()
@@ -156,14 +186,21 @@ def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt:
         xyz = mesh.vertices
         normals = vertex_normals(xyz, mesh.faces)
         variants = {"own features": own, "zero features": np.zeros_like(own)}
+        nets = {name: net for name in variants}
         if adapt:
             adapted, _ = network_from_weights(image_weights)
             adapted = adapt_bn(adapted, images(views, size))
             pixels_adapted += pixel_confusion(adapted, views, size)
             variants["BN-adapted features"] = backproject(adapted, scene, views, size)
+            nets["BN-adapted features"] = net
+            own_inputs = SceneArrays(scene.id, xyz, normals, np.zeros(0, np.uint8), own).point_features(
+                np.arange(len(xyz)), net.config
+            )
+            variants["own features, point BN adapted"] = own
+            nets["own features, point BN adapted"] = adapt_point_bn(net, xyz, own_inputs)
         for name, features in variants.items():
             arrays = SceneArrays(scene.id, xyz, normals, np.zeros(0, np.uint8), features)
-            result = sliding_window(net, xyz, arrays.point_features(np.arange(len(xyz)), net.config))
+            result = sliding_window(nets[name], xyz, arrays.point_features(np.arange(len(xyz)), net.config))
             rows[name] += confusion_matrix(gt, index_to_nyu40(result.labels(xyz)))
         print(f"  {scene.id}: done", flush=True)
     out = {
