@@ -71,8 +71,9 @@ def ring_mean(values: np.ndarray, e: np.ndarray, n: int) -> np.ndarray:
     return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
-def plane_rms(xyz: np.ndarray, tree: cKDTree, queries: np.ndarray, *, k: int | None = None,
-              radius: float | None = None) -> np.ndarray:  # fmt: skip
+def plane_rms(
+    xyz: np.ndarray, tree: cKDTree, queries: np.ndarray, *, k: int | None = None, radius: float | None = None
+) -> np.ndarray:
     """RMS distance of each query's neighbourhood (k nearest or within ``radius``, at least 6
     points) to its least-squares plane, in mm."""
     out = []
@@ -102,15 +103,21 @@ def measure(mesh_path: Path, labels: np.ndarray, seed: int = 0) -> dict[str, flo
     sizes = np.bincount(comp[used])
     rng = np.random.default_rng(seed)
     out = {
-        "S mean": s.mean(), "S median": np.median(s), "near-grey share (S < 0.1)": (s < 0.1).mean(),
-        "V mean": v.mean(), "V p10": np.percentile(v, 10), "V p90": np.percentile(v, 90),
+        "S mean": s.mean(),
+        "S median": np.median(s),
+        "near-grey share (S < 0.1)": (s < 0.1).mean(),
+        "V mean": v.mean(),
+        "V p10": np.percentile(v, 10),
+        "V p90": np.percentile(v, 90),
         "clipped share": (mesh.colors.max(1) == 255).mean(),
-        "cast R/G": rgb[:, 0].mean() / rgb[:, 1].mean(), "cast B/G": rgb[:, 2].mean() / rgb[:, 1].mean(),
-        "1-ring |dRGB| median": np.nanmedian(ring), "1-ring |dRGB| p90": np.nanpercentile(ring, 90),
+        "cast R/G": rgb[:, 0].mean() / rgb[:, 1].mean(),
+        "cast B/G": rgb[:, 2].mean() / rgb[:, 1].mean(),
+        "1-ring |dRGB| median": np.nanmedian(ring),
+        "1-ring |dRGB| p90": np.nanpercentile(ring, 90),
         "edge jump > 40 share": (diff.max(1) > 40).mean(),
         "edge length p90/p10": np.percentile(length, 90) / np.percentile(length, 10),
         "vertices outside the largest component (%)": 100 * (1 - sizes.max() / len(used)),
-    }  # fmt: skip
+    }
     if wall.sum() >= 200:
         w = np.flatnonzero(wall)
         tree = cKDTree(xyz[w])

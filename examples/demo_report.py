@@ -31,7 +31,8 @@ from tables import PAPER_CLASSES, TABLE1, TABLE3  # noqa: E402
 from jpseg import api  # noqa: E402
 from jpseg.evaluate import confusion_pairs  # noqa: E402
 
-ROWS = {  # report column -> (predictions folder under WORK, the paper's row: Table 1's, or Table 3's xyz + n + gc)
+#: report column -> (predictions folder under WORK, the paper's row: Table 1's, or Table 3's xyz + n + gc)
+ROWS = {
     "joint": ("points/out/predictions", "ours-syn"),
     "2D only": ("points/out/predictions-2d", "deeplab"),
     "geometry only": ("points/out-geometry/predictions", "xyz+n+gc"),
@@ -105,17 +106,34 @@ def markdown(report: dict) -> str:
     acc = [f"{100 * r['vertex_accuracy']:.1f}" for r in rows.values()]
     lines.append("| vertex accuracy | " + " | ".join(acc + ["", "", ""]) + " |")
     pairs = ["| ground truth | predicted as | vertices | share of the class |", "|---|---|---|---|"]
-    pairs += [f"| {p['truth']} | {p['predicted']} | {p['vertices']:,} | {100 * (p['share_of_truth'] or 0):.1f} % |"
-              for p in report["confusion_pairs"]]  # fmt: skip
+    pairs += [
+        f"| {p['truth']} | {p['predicted']} | {p['vertices']:,} | {100 * (p['share_of_truth'] or 0):.1f} % |"
+        for p in report["confusion_pairs"]
+    ]
     runs = ["| training | time (min) | steps | best val mIoU |", "|---|---|---|---|"]
     for name, r in report["trainings"].items():
         runs.append(f"| {name} | {r['minutes']:.1f} | {r['steps']} | {100 * r['best_val_miou']:.1f} |")
-    return "\n".join([
-        f"# Demo weights: held-out test rooms ({report['test_rooms']} generated v{report['generator_version']} rooms)",
-        "", "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1).", "", *lines,
-        "", "## The confusions that cost the joint network most", "", *pairs,
-        "", "## Trainings", "", *runs, "", "![val mIoU against training time](curves.png)", "",
-    ])  # fmt: skip
+    return "\n".join(
+        [
+            f"# Demo weights: held-out test rooms ({report['test_rooms']} generated "
+            f"v{report['generator_version']} rooms)",
+            "",
+            "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1).",
+            "",
+            *lines,
+            "",
+            "## The confusions that cost the joint network most",
+            "",
+            *pairs,
+            "",
+            "## Trainings",
+            "",
+            *runs,
+            "",
+            "![val mIoU against training time](curves.png)",
+            "",
+        ]
+    )
 
 
 def ship(work: Path, report: dict) -> Path:
@@ -126,10 +144,22 @@ def ship(work: Path, report: dict) -> Path:
     folder.mkdir(exist_ok=True)
     shutil.copyfile(work / "image/run/best.safetensors", folder / "image_demo.safetensors")
     rows = report["rows"]
-    test = {"scenes": rows["joint"]["scene_ids"], "generator_version": report["generator_version"],
-            **{key: {"miou": rows[name]["mean_iou"], "vertex_accuracy": rows[name]["vertex_accuracy"],
-                     "class_iou": {c["name"]: c["iou"] for c in rows[name]["classes"]}}
-               for key, name in (("joint", "joint"), ("image_only", "2D only"), ("geometry_only", "geometry only"))}}  # fmt: skip
+    test = {
+        "scenes": rows["joint"]["scene_ids"],
+        "generator_version": report["generator_version"],
+        **{
+            key: {
+                "miou": rows[name]["mean_iou"],
+                "vertex_accuracy": rows[name]["vertex_accuracy"],
+                "class_iou": {c["name"]: c["iou"] for c in rows[name]["classes"]},
+            }
+            for key, name in (
+                ("joint", "joint"),
+                ("image_only", "2D only"),
+                ("geometry_only", "geometry only"),
+            )
+        },
+    }
     for name, run in SHIPPED.items():
         state, meta = load_weights(work / run / "best.safetensors", "points")
         save_weights(folder / name, state, "points", meta["config"], {**meta["training"], "test": test})
@@ -140,8 +170,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("work", type=Path)
     parser.add_argument("--into", type=Path, help="output folder [WORK/test]")
-    parser.add_argument("--candidate", action="append", default=[], metavar="NAME=RUN",
-                        help="another training (run folder under WORK) for the curves and the trainings table")  # fmt: skip
+    parser.add_argument(
+        "--candidate",
+        action="append",
+        default=[],
+        metavar="NAME=RUN",
+        help="another training (run folder under WORK) for the curves and the trainings table",
+    )
     args = parser.parse_args(argv)
     runs = {**RUNS, **dict(c.split("=", 1) for c in args.candidate)}
     work, into = args.work, args.into or args.work / "test"
@@ -153,8 +188,11 @@ def main(argv: list[str] | None = None) -> int:
     trainings = {}
     for name, run in runs.items():
         s, points = summary(work / run), curve(work / run)
-        trainings[name] = {"minutes": (points[-1][0] if points else 0) / 60, "steps": s.get("steps"),
-                           "best_val_miou": max((m for _, m in points), default=float("nan"))}  # fmt: skip
+        trainings[name] = {
+            "minutes": (points[-1][0] if points else 0) / 60,
+            "steps": s.get("steps"),
+            "best_val_miou": max((m for _, m in points), default=float("nan")),
+        }
     report = {
         "generator_version": GENERATOR_VERSION,
         "test_rooms": rows["joint"]["scenes"],
@@ -167,9 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     plot(work, runs, into / "curves.png")
     shipped = ship(work, report)
     for name, r in rows.items():
-        print(
-            f"{name}: test mIoU {100 * r['mean_iou']:.1f} %, vertex accuracy {100 * r['vertex_accuracy']:.1f} %"
-        )
+        miou, accuracy = 100 * r["mean_iou"], 100 * r["vertex_accuracy"]
+        print(f"{name}: test mIoU {miou:.1f} %, vertex accuracy {accuracy:.1f} %")
     print(f"wrote {into / 'report.md'}, report.json, curves.png; weights to bundle in {shipped}")
     return 0
 

@@ -38,11 +38,11 @@ from jpseg.image.network import DeepLab, network_from_weights  # noqa: E402
 from jpseg.io.layout import features_dir, views_dir  # noqa: E402
 from jpseg.io.scannet import SceneRef, find_scene, read_split  # noqa: E402
 from jpseg.points.data import SceneArrays, read_features  # noqa: E402
+from jpseg.points.network import load_point_network  # noqa: E402
 from jpseg.points.settings import WindowSettings  # noqa: E402
 from jpseg.points.window import plan_chunks, sliding_window  # noqa: E402
 from jpseg.render.raycast import RayCaster  # noqa: E402
 from jpseg.render.views import ViewSet, read_view_set  # noqa: E402
-from jpseg.stages.predict import load_point_network  # noqa: E402
 from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
 
 SOURCE = "synthetic"
@@ -61,8 +61,11 @@ def view_statistics(views: ViewSet, size: tuple[int, int]) -> dict[str, float]:
     of pixels that hit nothing (holes, unscanned wall tops)."""
     s, v, clipped, holes = [], [], [], []
     for name, img in zip(views.names, images(views, size), strict=True):
-        depth = cv2.resize(cv2.imread(str(views.depth_path(name)), cv2.IMREAD_UNCHANGED), size,
-                           interpolation=cv2.INTER_NEAREST)  # fmt: skip
+        depth = cv2.resize(
+            cv2.imread(str(views.depth_path(name)), cv2.IMREAD_UNCHANGED),
+            size,
+            interpolation=cv2.INTER_NEAREST,
+        )
         hit = depth > 0
         hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
         s.append(hsv[..., 1][hit] / 255.0)
@@ -70,10 +73,15 @@ def view_statistics(views: ViewSet, size: tuple[int, int]) -> dict[str, float]:
         clipped.append((img[hit].max(axis=1) == 255).mean() if hit.any() else 0.0)
         holes.append(1.0 - hit.mean())
     s_all, v_all = np.concatenate(s), np.concatenate(v)
-    return {"S mean": float(s_all.mean()), "near-grey share": float((s_all < 0.1).mean()),
-            "V mean": float(v_all.mean()), "V p10": float(np.percentile(v_all, 10)),
-            "V p90": float(np.percentile(v_all, 90)), "clipped share": float(np.mean(clipped)),
-            "hole share": float(np.mean(holes))}  # fmt: skip
+    return {
+        "S mean": float(s_all.mean()),
+        "near-grey share": float((s_all < 0.1).mean()),
+        "V mean": float(v_all.mean()),
+        "V p10": float(np.percentile(v_all, 10)),
+        "V p90": float(np.percentile(v_all, 90)),
+        "clipped share": float(np.mean(clipped)),
+        "hole share": float(np.mean(holes)),
+    }
 
 
 def adapt_bn(model: DeepLab, batches: list[np.ndarray]) -> DeepLab:
@@ -140,8 +148,11 @@ def pixel_scores(conf: np.ndarray) -> dict:
         row = conf[c].copy()
         hit = int(row[c])
         row[c] = -1
-        out["classes"][CLASS_NAMES[c]] = {"pixels": int(truth[c]), "accuracy": hit / int(truth[c]),
-                                          "most often taken for": CLASS_NAMES[int(row.argmax())]}  # fmt: skip
+        out["classes"][CLASS_NAMES[c]] = {
+            "pixels": int(truth[c]),
+            "accuracy": hit / int(truth[c]),
+            "most often taken for": CLASS_NAMES[int(row.argmax())],
+        }
     return out
 
 
@@ -181,8 +192,11 @@ def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt:
         gt = scene.ground_truth()
         stats.append(view_statistics(views, size))
         pixels += pixel_confusion(model, views, size)
-        own = read_features(features_dir(root, scene.id, SOURCE) / "features.npy", mesh.num_vertices,
-                            net.config.image_feature_dim)  # fmt: skip
+        own = read_features(
+            features_dir(root, scene.id, SOURCE) / "features.npy",
+            mesh.num_vertices,
+            net.config.image_feature_dim,
+        )
         xyz = mesh.vertices
         normals = vertex_normals(xyz, mesh.faces)
         variants = {"own features": own, "zero features": np.zeros_like(own)}
@@ -213,8 +227,11 @@ def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt:
         out["2D pixels, BN adapted"] = pixel_scores(pixels_adapted)
     for name, conf in rows.items():
         got = summarize(conf)
-        out["joint"][name] = {"miou": got["miou"], "accuracy": got["accuracy"],
-                              "class_iou": {k: v for k, v in got["class_iou"].items() if v is not None}}  # fmt: skip
+        out["joint"][name] = {
+            "miou": got["miou"],
+            "accuracy": got["accuracy"],
+            "class_iou": {k: v for k, v in got["class_iou"].items() if v is not None},
+        }
     return out
 
 
@@ -222,15 +239,24 @@ def markdown(result: dict) -> str:
     kinds = list(result)
     rooms = ", ".join(f"{k} ({len(result[k]['scenes'])} scenes)" for k in kinds)
     lines = [f"# The real-scan gap: {rooms}", ""]
-    lines += ["## Views as the 2D network sees them", "", "| statistic | " + " | ".join(kinds) + " |",
-              "|---|" + "---:|" * len(kinds)]  # fmt: skip
+    lines += [
+        "## Views as the 2D network sees them",
+        "",
+        "| statistic | " + " | ".join(kinds) + " |",
+        "|---|" + "---:|" * len(kinds),
+    ]
     for key in result[kinds[0]]["views"]:
         lines.append(f"| {key} | " + " | ".join(f"{result[k]['views'][key]:.3f}" for k in kinds) + " |")
     for title in ("2D pixels", "2D pixels, BN adapted"):
         if title not in result[kinds[0]]:
             continue
-        lines += ["", f"## {title}: accuracy per class (most often taken for)", "",
-                  "| class | " + " | ".join(kinds) + " |", "|---|" + "---:|" * len(kinds)]  # fmt: skip
+        lines += [
+            "",
+            f"## {title}: accuracy per class (most often taken for)",
+            "",
+            "| class | " + " | ".join(kinds) + " |",
+            "|---|" + "---:|" * len(kinds),
+        ]
         names = sorted({c for k in kinds for c in result[k][title]["classes"]}, key=CLASS_NAMES.index)
         for c in names:
             cells = []
@@ -240,20 +266,33 @@ def markdown(result: dict) -> str:
                     "–" if got is None else f"{100 * got['accuracy']:.1f} ({got['most often taken for']})"
                 )
             lines.append(f"| {c} | " + " | ".join(cells) + " |")
-        lines.append("| **pixel accuracy** | " + " | ".join(f"**{100 * result[k][title]['pixel accuracy']:.1f}**"
-                                                         for k in kinds) + " |")  # fmt: skip
-    lines += ["", "## The joint network fed with", "", "| features | " + " | ".join(f"{k} mIoU / acc." for k in kinds) + " |",
-              "|---|" + "---:|" * len(kinds)]  # fmt: skip
+        lines.append(
+            "| **pixel accuracy** | "
+            + " | ".join(f"**{100 * result[k][title]['pixel accuracy']:.1f}**" for k in kinds)
+            + " |"
+        )
+    lines += [
+        "",
+        "## The joint network fed with",
+        "",
+        "| features | " + " | ".join(f"{k} mIoU / acc." for k in kinds) + " |",
+        "|---|" + "---:|" * len(kinds),
+    ]
     for name in result[kinds[0]]["joint"]:
-        cells = [f"{100 * result[k]['joint'][name]['miou']:.1f} / {100 * result[k]['joint'][name]['accuracy']:.1f}"
-                 for k in kinds]  # fmt: skip
+        cells = [
+            f"{100 * result[k]['joint'][name]['miou']:.1f} / {100 * result[k]['joint'][name]['accuracy']:.1f}"
+            for k in kinds
+        ]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument(
         "--real-work", type=Path, required=True, help="output root of the real scenes' joint run"
     )
@@ -284,8 +323,10 @@ def main(argv: list[str] | None = None) -> int:
         image = Path(
             json.loads((args.real_work / "predictions" / f"{real[0].id}.json").read_text())["image_weights"]
         )
-    result = {"real": measure(real, args.real_work, net, image, args.adapt_bn),
-              "generated": measure(generated, args.generated_work, net, image, args.adapt_bn)}  # fmt: skip
+    result = {
+        "real": measure(real, args.real_work, net, image, args.adapt_bn),
+        "generated": measure(generated, args.generated_work, net, image, args.adapt_bn),
+    }
     result["weights"] = {"points": str(weights), "image": str(image)}
     args.into.mkdir(parents=True, exist_ok=True)
     (args.into / "gap.json").write_text(json.dumps(result, indent=1) + "\n")

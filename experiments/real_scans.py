@@ -49,8 +49,11 @@ from jpseg.weights import bundled_weights  # noqa: E402
 
 GEOMETRY_WEIGHTS = "points_geometry.safetensors"
 #: report row -> (output root under WORK, predictions folder in it)
-ROWS = {"joint": ("joint", "predictions"), "2D only": ("joint", "predictions-2d"),
-        "geometry only": ("geometry", "predictions")}  # fmt: skip
+ROWS = {
+    "joint": ("joint", "predictions"),
+    "2D only": ("joint", "predictions-2d"),
+    "geometry only": ("geometry", "predictions"),
+}
 PANEL = (640, 480)
 
 
@@ -59,8 +62,13 @@ def scenes_of(data: Path) -> list[SceneRef]:
     it is one scene folder."""
     if any(p.suffix == ".ply" for p in data.glob("*_vh_clean_2.ply")):
         return [scene_from_path(data)]
-    folders = sorted(p for sub in (data, data / "scans") if sub.is_dir() for p in sub.iterdir()
-                     if p.is_dir() and (p / f"{p.name}_vh_clean_2.ply").is_file())  # fmt: skip
+    folders = sorted(
+        p
+        for sub in (data, data / "scans")
+        if sub.is_dir()
+        for p in sub.iterdir()
+        if p.is_dir() and (p / f"{p.name}_vh_clean_2.ply").is_file()
+    )
     if not folders:
         raise SystemExit(
             f"error: {data}: no ScanNet scene folders (<id>/<id>_vh_clean_2.ply) in it or in scans/"
@@ -95,8 +103,18 @@ def run_rows(scenes: list[SceneRef], work: Path, args: argparse.Namespace) -> No
     image = ["--image-weights", args.image_weights] if args.image_weights else []
     jpseg("predict", *paths, "--out", work / "joint", "--continue", "--quiet", *weights, *image)
     recorded = json.loads((work / "joint" / "predictions" / f"{scenes[0].id}.json").read_text())
-    jpseg("backproject", *paths, "--out", work / "joint", "--labels", "--quiet",
-          "--weights", recorded["image_weights"], "--source", recorded["source"])  # fmt: skip
+    jpseg(
+        "backproject",
+        *paths,
+        "--out",
+        work / "joint",
+        "--labels",
+        "--quiet",
+        "--weights",
+        recorded["image_weights"],
+        "--source",
+        recorded["source"],
+    )
     jpseg(
         "predict",
         *paths,
@@ -181,26 +199,45 @@ def markdown(report: dict) -> str:
         "|---|" + "---:|" * len(names),
     ]
     for sid in rows[names[0]]["per_scene"]:
-        cells = [f"{100 * rows[n]['per_scene'][sid]['miou']:.1f} / {100 * rows[n]['per_scene'][sid]['accuracy']:.1f}"
-                 for n in names]  # fmt: skip
+        got = [rows[n]["per_scene"][sid] for n in names]
+        cells = [f"{100 * g['miou']:.1f} / {100 * g['accuracy']:.1f}" for g in got]
         scenes.append(f"| {sid} | " + " | ".join(cells) + " |")
     pairs = ["| ground truth | predicted as | share of the class |", "|---|---|---:|"]
-    pairs += [f"| {p['truth']} | {p['predicted']} | {100 * p['share_of_truth']:.1f} % |"
-              for p in rows["joint"]["confusion_pairs"]]  # fmt: skip
-    return "\n".join([
-        f"# Real scans: {len(report['scenes'])} scene(s)", "",
-        f"Weights: joint `{report['weights']['points']}` with image network `{report['weights']['image']}`; "
-        f"geometry only `{report['weights']['geometry']}`. IoU % pooled over the scenes, counted as "
-        "`jpseg eval` (and ScanNet's evaluator) count: a class with neither ground truth nor prediction is "
-        "left out, one predicted but absent counts 0.", "",
-        *lines, "", "## Per scene", "", *scenes, "", "## The joint network's costliest confusions", "", *pairs, "",
-        *[f"![{sid}]({sid}.png)" for sid in report["scenes"]], "",
-    ])  # fmt: skip
+    pairs += [
+        f"| {p['truth']} | {p['predicted']} | {100 * p['share_of_truth']:.1f} % |"
+        for p in rows["joint"]["confusion_pairs"]
+    ]
+    return "\n".join(
+        [
+            f"# Real scans: {len(report['scenes'])} scene(s)",
+            "",
+            f"Weights: joint `{report['weights']['points']}` with image network "
+            f"`{report['weights']['image']}`; geometry only `{report['weights']['geometry']}`. IoU % pooled "
+            "over the scenes, counted as `jpseg eval` (and ScanNet's evaluator) count: a class with neither "
+            "ground truth nor prediction is left out, one predicted but absent counts 0.",
+            "",
+            *lines,
+            "",
+            "## Per scene",
+            "",
+            *scenes,
+            "",
+            "## The joint network's costliest confusions",
+            "",
+            *pairs,
+            "",
+            *[f"![{sid}]({sid}.png)" for sid in report["scenes"]],
+            "",
+        ]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     epilog=__doc__.split("\n\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog=__doc__.split("\n\n", 2)[2],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("data", type=Path, help="a folder of ScanNet scene folders (or one scene folder)")
     parser.add_argument(
         "--work", type=Path, default=Path("real-scans"), help="output root of the runs [./real-scans]"
@@ -209,8 +246,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--gt", type=Path, help="a folder of <scene>.txt ground truth [from the scenes]")
     parser.add_argument("--weights", type=Path, help="joint point weights [bundled]")
     parser.add_argument("--image-weights", type=Path, help="image weights [what the point weights record]")
-    parser.add_argument("--geometry-weights", type=Path, default=None,
-                        help=f"geometry-only point weights [bundled {GEOMETRY_WEIGHTS}]")  # fmt: skip
+    parser.add_argument(
+        "--geometry-weights",
+        type=Path,
+        default=None,
+        help=f"geometry-only point weights [bundled {GEOMETRY_WEIGHTS}]",
+    )
     args = parser.parse_args(argv)
     args.geometry_weights = args.geometry_weights or bundled_weights(GEOMETRY_WEIGHTS)
     scenes = scenes_of(args.data)
@@ -226,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
             "points": joint_json["weights"],
             "image": joint_json["image_weights"],
             "geometry": str(args.geometry_weights),
-        },  # fmt: skip
+        },
         "rows": {name: score(work / root / folder, gt, scenes) for name, (root, folder) in ROWS.items()},
     }
     for row in report["rows"].values():

@@ -99,8 +99,20 @@ def test_metadata_intrinsics_and_poses(tiny_root: Path) -> None:
     for scene in _scenes(tiny_root):
         meta = scene.meta()
         assert list(meta) == sorted(meta)
-        for key in ("colorHeight", "colorWidth", "depthHeight", "depthWidth", "fx_color", "fx_depth", "mx_depth",
-                    "my_depth", "numColorFrames", "numDepthFrames", "colorToDepthExtrinsics", "sceneType"):  # fmt: skip
+        for key in (
+            "colorHeight",
+            "colorWidth",
+            "depthHeight",
+            "depthWidth",
+            "fx_color",
+            "fx_depth",
+            "mx_depth",
+            "my_depth",
+            "numColorFrames",
+            "numDepthFrames",
+            "colorToDepthExtrinsics",
+            "sceneType",
+        ):
             assert key in meta
         assert meta["sceneType"] in SCENE_TYPES.values()
         assert (meta["depthWidth"], meta["depthHeight"]) == ("640", "480")
@@ -200,8 +212,12 @@ def test_context_rules_over_many_tiny_scenes(tmp_path: Path) -> None:
         a = scene.axis_alignment
         aligned = scene.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
         walls = aligned[scene.labels == 1]
-        planes = [(axis, v) for axis in (0, 1) for v in np.unique(np.round(walls[:, axis], 2))
-                  if (np.abs(walls[:, axis] - v) < 0.01).sum() > 50]  # fmt: skip
+        planes = [
+            (axis, v)
+            for axis in (0, 1)
+            for v in np.unique(np.round(walls[:, axis], 2))
+            if (np.abs(walls[:, axis] - v) < 0.01).sum() > 50
+        ]
         segs = scene.segments
         for raw, seg_ids in scene.groups:
             if label_map()[raw] != 11:
@@ -484,8 +500,20 @@ def test_lighting_darkens_corners_and_shadows_and_blur_keeps_flat_colours() -> N
     g = breakpoints(3.0, 0.04)
     floor = plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), g, g)
     wall = plane(np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), g, g)
-    cube = [plane(np.array([1.5, 1.3, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), *[breakpoints(0.4, 0.04)] * 2),
-            plane(np.array([1.3, 1.3, 0.4]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), *[breakpoints(0.4, 0.04)] * 2)]  # fmt: skip
+    cube = [
+        plane(
+            np.array([1.5, 1.3, 0]),
+            np.array([0, 1.0, 0]),
+            np.array([0, 0, 1.0]),
+            *[breakpoints(0.4, 0.04)] * 2,
+        ),
+        plane(
+            np.array([1.3, 1.3, 0.4]),
+            np.array([1.0, 0, 0]),
+            np.array([0, 1.0, 0]),
+            *[breakpoints(0.4, 0.04)] * 2,
+        ),
+    ]
     points = np.concatenate([floor.points, wall.points, *[c.points for c in cube]])
     occ = Occupancy(points)
     p = np.array([[0.02, 1.5, 0.0], [2.5, 2.5, 0.0]])
@@ -533,13 +561,17 @@ def test_recolouring_changes_a_share_of_objects_and_keeps_their_texture() -> Non
     albedo = np.clip(np.array([0.6, 0.5, 0.4]) * pattern[:, None], 0, 1)
     names = ["wall", "floor"] + ["chair"] * objects
     out = _recolour(albedo, instance, names, rng)
-    changed = np.array([not np.allclose(out[instance == i], albedo[instance == i]) for i in range(objects + 2)])
+    changed = np.array(
+        [not np.allclose(out[instance == i], albedo[instance == i]) for i in range(objects + 2)]
+    )
     assert 0.14 < changed[2:].mean() < 0.26  # 80 of 400 expected
     luma = lambda c: c @ np.array([0.299, 0.587, 0.114])  # noqa: E731
     for i in np.flatnonzero(changed)[:20]:
         m = instance == i
         if out[m].max() < 1.0:  # not clipped: the texture is the same up to a factor
-            np.testing.assert_allclose(luma(out[m]) / luma(out[m]).mean(), pattern[m] / pattern[m].mean(), rtol=1e-9)
+            np.testing.assert_allclose(
+                luma(out[m]) / luma(out[m]).mean(), pattern[m] / pattern[m].mean(), rtol=1e-9
+            )
 
 
 def test_baked_colours_are_warm_on_average_and_rarely_clip() -> None:
@@ -557,8 +589,15 @@ def test_baked_colours_are_warm_on_average_and_rarely_clip() -> None:
     lamp = Light(np.array([1.0, 1.0, 0.5]), np.full(3, 3.0), 1.0, None, 0.1)
     rg, bg, clipped = [], [], []
     for seed in range(24):
-        rgb = bake(floor.points, normals, floor.faces, albedo, np.zeros(n, np.int64), [lamp],
-                   np.random.default_rng(seed)).astype(np.float64)  # fmt: skip
+        rgb = bake(
+            floor.points,
+            normals,
+            floor.faces,
+            albedo,
+            np.zeros(n, np.int64),
+            [lamp],
+            np.random.default_rng(seed),
+        ).astype(np.float64)
         rg.append(rgb[:, 0].mean() / rgb[:, 1].mean())
         bg.append(rgb[:, 2].mean() / rgb[:, 1].mean())
         clipped.append((rgb.max(axis=1) == 255).mean())

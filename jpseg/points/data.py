@@ -85,9 +85,12 @@ class SceneArrays:
 
 
 def load_scene(
-    ref: SceneRef, config: JointNetConfig, out_root: Path | None = None, source: str = "synthetic",
+    ref: SceneRef,
+    config: JointNetConfig,
+    out_root: Path | None = None,
+    source: str = "synthetic",
     require_labels: bool = True,
-) -> SceneArrays:  # fmt: skip
+) -> SceneArrays:
     """Read a scene's mesh, ground truth (as train indices) and, when the config uses them, its
     back-projected image features from ``features_dir(out_root, id, source)/features.npy``."""
     mesh = ref.read_mesh()
@@ -104,22 +107,29 @@ def load_scene(
     features = None
     if config.use_image_features:
         if out_root is None:
-            raise InputError("this network uses image features: an output root with backproject results "
-                             "is needed", ref.mesh_path)  # fmt: skip
+            raise InputError(
+                "this network uses image features: an output root with backproject results is needed",
+                ref.mesh_path,
+            )
         folder = features_dir(out_root, ref.id, source)
         features = read_features(folder / FEATURES_FILE, n, config.image_feature_dim)
         if not made_from_mesh(backprojection_stamp(folder), ref.mesh_path, mesh):
-            raise InputError(f"the {source} features were not made from {ref.mesh_path.resolve()} as it is "
-                             "now: run `jpseg backproject` again", folder)  # fmt: skip
-    return SceneArrays(ref.id, mesh.vertices.astype(np.float32), vertex_normals(mesh.vertices, mesh.faces),
-                       labels, features)  # fmt: skip
+            raise InputError(
+                f"the {source} features were not made from {ref.mesh_path.resolve()} as it is "
+                "now: run `jpseg backproject` again",
+                folder,
+            )
+    return SceneArrays(
+        ref.id, mesh.vertices.astype(np.float32), vertex_normals(mesh.vertices, mesh.faces), labels, features
+    )
 
 
 def read_features(path: Path, num_vertices: int, dim: int) -> np.ndarray:
     """Per-vertex image features (memory-mapped), checked against the mesh and the network."""
     if not path.is_file():
-        raise InputError("no image features (run `jpseg backproject` first, or train without image "
-                         "features)", path)  # fmt: skip
+        raise InputError(
+            "no image features (run `jpseg backproject` first, or train without image features)", path
+        )
     try:
         arr = np.load(path, mmap_mode="r")
     except (ValueError, OSError) as exc:
@@ -191,9 +201,12 @@ Column = Callable[[int], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 def choose_subvolume(
-    xyz: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: SampleConfig,
+    xyz: np.ndarray,
+    labels: np.ndarray,
+    rng: np.random.Generator,
+    cfg: SampleConfig,
     column: Column | None = None,
-) -> SubVolume:  # fmt: skip
+) -> SubVolume:
     """Try up to ``cfg.tries`` random vertex centres until the annotated core points are at least
     ``min_annotated`` of the widened box's points; else keep the last try (as the original).
     ``column(vertex)``: ``(points, core mask, centre xy)`` of the column around that vertex, as
@@ -245,8 +258,11 @@ class _Turned:
 
         def column(v: int):
             centre = self[np.array([v])][0, :2]
-            cand = np.sort(np.asarray(self.scene.xy_tree().query_ball_point(self.scene.centred()[v, :2], reach),
-                                      np.int64))  # fmt: skip
+            cand = np.sort(
+                np.asarray(
+                    self.scene.xy_tree().query_ball_point(self.scene.centred()[v, :2], reach), np.int64
+                )
+            )
             idx, mask = box_points(self[cand], centre, half, margin)
             return cand[idx], mask, centre
 

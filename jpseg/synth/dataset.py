@@ -41,8 +41,13 @@ class SynthSettings:
 
     def key(self) -> dict:
         """What a finished scene's bytes depend on."""
-        return {"generator": GENERATOR_VERSION, "seed": self.seed, "sens": self.sens, "spacing": self.spacing,
-                "frames": self.frames}  # fmt: skip
+        return {
+            "generator": GENERATOR_VERSION,
+            "seed": self.seed,
+            "sens": self.sens,
+            "spacing": self.spacing,
+            "frames": self.frames,
+        }
 
 
 def scene_id(index: int) -> str:
@@ -88,8 +93,11 @@ def check_settings(out: Path, manifest: dict, settings: SynthSettings) -> None:
     others.discard(json.dumps(settings.key(), sort_keys=True))
     if others:
         old = _describe(json.loads(sorted(others)[0]) or {})
-        raise InputError(f"holds scenes made with other settings ({old}; now {_describe(settings.key())}); "
-                         "choose another folder, or pass --force to replace them", out)  # fmt: skip
+        raise InputError(
+            f"holds scenes made with other settings ({old}; now {_describe(settings.key())}); "
+            "choose another folder, or pass --force to replace them",
+            out,
+        )
 
 
 def read_manifest(out: Path) -> dict:
@@ -119,8 +127,11 @@ def generate_dataset(
         raise InputError(f"cannot create the output folder ({exc.strerror})", out) from None
     foreign = [p.name for p in sorted(out.glob("scannetv2_*.txt"))] if not (out / MANIFEST).is_file() else []
     if foreign and not force:
-        raise InputError(f"holds split lists that jpseg synth did not write ({', '.join(foreign)}); "
-                         "choose an empty folder, or pass --force to replace them", out)  # fmt: skip
+        raise InputError(
+            f"holds split lists that jpseg synth did not write ({', '.join(foreign)}); "
+            "choose an empty folder, or pass --force to replace them",
+            out,
+        )
     manifest = {} if force else read_manifest(out)
     check_settings(out, manifest, settings)
     scenes = dict(manifest.get("scenes", {}))
@@ -140,13 +151,22 @@ def generate_dataset(
                 from jpseg.synth.sensor import write_scene_sens  # loads open3d: only when asked
 
                 write_scene_sens(out / SCANS / sid / f"{sid}.sens", scene, reporter)
-            scenes[sid] = {"settings": settings.key(), "sceneType": scene.scene_type, "vertices": int(len(scene.vertices)),
-                           "faces": int(len(scene.faces)), "frames": int(len(scene.poses))}  # fmt: skip
+            scenes[sid] = {
+                "settings": settings.key(),
+                "sceneType": scene.scene_type,
+                "vertices": int(len(scene.vertices)),
+                "faces": int(len(scene.faces)),
+                "frames": int(len(scene.poses)),
+            }
             write_json(out / MANIFEST, {"scenes": scenes})
             generated += 1
             advance(1, scene=sid, vertices=len(scene.vertices))
     for name, ids in splits.items():
         write_text(out / f"scannetv2_{name}.txt", "".join(f"{s}\n" for s in ids))
-    return {"out": str(out), "generated": generated, "skipped": skipped,
-            "splits": {k: len(v) for k, v in splits.items()},
-            "scenes": {scene_id(i): scenes[scene_id(i)] for i in range(settings.scenes)}}  # fmt: skip
+    return {
+        "out": str(out),
+        "generated": generated,
+        "skipped": skipped,
+        "splits": {k: len(v) for k, v in splits.items()},
+        "scenes": {scene_id(i): scenes[scene_id(i)] for i in range(settings.scenes)},
+    }

@@ -20,11 +20,31 @@ from jpseg.synth.parts import Box, Cylinder, Group, Item, Sheet, compose, shift_
 #: Palettes of real materials as fused scans show them (``real_scan_appearance.md``: real scans are
 #: more saturated than washed-out renders, S median 0.26; doors and cabinets of wood reach S 0.5):
 #: oak, beech, walnut, birch, dark stain, cherry, pine.
-WOODS = ((0.6, 0.41, 0.24), (0.72, 0.53, 0.34), (0.42, 0.28, 0.17), (0.8, 0.67, 0.47), (0.28, 0.19, 0.13),
-         (0.56, 0.3, 0.17), (0.78, 0.58, 0.32))  # fmt: skip
-FABRICS = ((0.4, 0.42, 0.47), (0.55, 0.34, 0.3), (0.36, 0.43, 0.35), (0.64, 0.58, 0.5), (0.12, 0.12, 0.13),
-           (0.38, 0.44, 0.56), (0.62, 0.55, 0.4), (0.76, 0.73, 0.68), (0.56, 0.49, 0.45), (0.16, 0.2, 0.34),
-           (0.52, 0.16, 0.14), (0.2, 0.34, 0.26), (0.68, 0.52, 0.22), (0.07, 0.07, 0.08))  # fmt: skip
+WOODS = (
+    (0.6, 0.41, 0.24),
+    (0.72, 0.53, 0.34),
+    (0.42, 0.28, 0.17),
+    (0.8, 0.67, 0.47),
+    (0.28, 0.19, 0.13),
+    (0.56, 0.3, 0.17),
+    (0.78, 0.58, 0.32),
+)
+FABRICS = (
+    (0.4, 0.42, 0.47),
+    (0.55, 0.34, 0.3),
+    (0.36, 0.43, 0.35),
+    (0.64, 0.58, 0.5),
+    (0.12, 0.12, 0.13),
+    (0.38, 0.44, 0.56),
+    (0.62, 0.55, 0.4),
+    (0.76, 0.73, 0.68),
+    (0.56, 0.49, 0.45),
+    (0.16, 0.2, 0.34),
+    (0.52, 0.16, 0.14),
+    (0.2, 0.34, 0.26),
+    (0.68, 0.52, 0.22),
+    (0.07, 0.07, 0.08),
+)
 LAMINATES = ((0.88, 0.88, 0.86), (0.72, 0.72, 0.71), (0.32, 0.32, 0.33), (0.82, 0.76, 0.64))
 METALS = ((0.7, 0.72, 0.75), (0.25, 0.25, 0.27), (0.85, 0.86, 0.88), (0.1, 0.1, 0.11))
 CERAMIC = (0.93, 0.93, 0.92)
@@ -35,22 +55,46 @@ def pick(rng: np.random.Generator, options) -> tuple[float, float, float]:
     return jitter_color(rng, options[int(rng.integers(len(options)))])
 
 
-def mat(rng: np.random.Generator, options, texture: str = "plain", scale: float = 0.5,
-        accent: tuple[float, float, float] | None = None) -> Material:  # fmt: skip
+def mat(
+    rng: np.random.Generator,
+    options,
+    texture: str = "plain",
+    scale: float = 0.5,
+    accent: tuple[float, float, float] | None = None,
+) -> Material:
     """A material with a base colour drawn from ``options`` and a random texture seed."""
     base = pick(rng, options)
     acc = accent if accent is not None else tuple(float(c) * 0.6 for c in base)
     return Material(base, texture, scale, acc, int(rng.integers(1 << 30)))
 
 
-def box(x0: float, x1: float, y0: float, y1: float, z0: float, z1: float, m: Material,
-        skip: tuple[str, ...] = (), rounding: float = 0.004, sag: float = 0.0) -> Box:  # fmt: skip
+def box(
+    x0: float,
+    x1: float,
+    y0: float,
+    y1: float,
+    z0: float,
+    z1: float,
+    m: Material,
+    skip: tuple[str, ...] = (),
+    rounding: float = 0.004,
+    sag: float = 0.0,
+) -> Box:
     """A box part from its x, y and z ranges (edges bevelled by ``rounding``, top sagging by ``sag``)."""
     return Box((x0, y0, z0), (x1, y1, z1), m, skip, 0.0, rounding, sag)
 
 
-def soft(rng: np.random.Generator, x0: float, x1: float, y0: float, y1: float, z0: float, z1: float,
-         m: Material, skip: tuple[str, ...] = ()) -> Box:  # fmt: skip
+def soft(
+    rng: np.random.Generator,
+    x0: float,
+    x1: float,
+    y0: float,
+    y1: float,
+    z0: float,
+    z1: float,
+    m: Material,
+    skip: tuple[str, ...] = (),
+) -> Box:
     """An upholstered box: round edges, a top that sags where it is sat on."""
     r = float(rng.uniform(0.03, 0.07))
     return box(x0, x1, y0, y1, z0, z1, m, skip, r, float(rng.uniform(0.005, 0.025)))
@@ -88,12 +132,18 @@ def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
         w, d = rng.uniform(0.7, 0.9), rng.uniform(0.7, 0.9)
         fab = mat(rng, FABRICS, "fabric", 0.3)
         seat = rng.uniform(0.38, 0.45)
-        return Item("armchair", [
-            soft(rng, -w / 2, w / 2, -d / 2, d / 2, 0.05, seat, fab),
-            soft(rng, -w / 2, w / 2, -d / 2, -d / 2 + 0.18, seat - 0.05, seat + rng.uniform(0.35, 0.5), fab),
-            soft(rng, -w / 2, -w / 2 + 0.14, -d / 2 + 0.18, d / 2, seat - 0.05, seat + 0.2, fab),
-            soft(rng, w / 2 - 0.14, w / 2, -d / 2 + 0.18, d / 2, seat - 0.05, seat + 0.2, fab),
-        ], hides_floor=True)  # fmt: skip
+        return Item(
+            "armchair",
+            [
+                soft(rng, -w / 2, w / 2, -d / 2, d / 2, 0.05, seat, fab),
+                soft(
+                    rng, -w / 2, w / 2, -d / 2, -d / 2 + 0.18, seat - 0.05, seat + rng.uniform(0.35, 0.5), fab
+                ),
+                soft(rng, -w / 2, -w / 2 + 0.14, -d / 2 + 0.18, d / 2, seat - 0.05, seat + 0.2, fab),
+                soft(rng, w / 2 - 0.14, w / 2, -d / 2 + 0.18, d / 2, seat - 0.05, seat + 0.2, fab),
+            ],
+            hides_floor=True,
+        )
     w, d = rng.uniform(0.42, 0.55), rng.uniform(0.42, 0.55)
     seat = rng.uniform(0.43, 0.5)
     back_h = rng.uniform(0.35, 0.55)
@@ -121,8 +171,20 @@ def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
         if rng.random() < 0.7:  # armrests on posts
             for sx in (-1, 1):
                 x = sx * (w / 2 + 0.02)
-                parts += [box(x - 0.025, x + 0.025, -0.05, 0.03, seat, seat + 0.2, metal),
-                          box(x - 0.04, x + 0.04, -d / 2 + 0.05, d / 2 - 0.08, seat + 0.2, seat + 0.24, fab, (), 0.015)]  # fmt: skip
+                parts += [
+                    box(x - 0.025, x + 0.025, -0.05, 0.03, seat, seat + 0.2, metal),
+                    box(
+                        x - 0.04,
+                        x + 0.04,
+                        -d / 2 + 0.05,
+                        d / 2 - 0.08,
+                        seat + 0.2,
+                        seat + 0.24,
+                        fab,
+                        (),
+                        0.015,
+                    ),
+                ]
         return Item("office chair", parts)
     wood = mat(rng, WOODS + METALS[1:2], "grain", 0.2)
     seat_m = mat(rng, FABRICS + WOODS[:2], "plain", 0.3) if rng.random() < 0.6 else wood
@@ -143,27 +205,38 @@ def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
     if rng.random() < 0.5:  # a solid back
         parts.append(box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood, (), 0.01))
     else:  # two posts and a top rail
-        parts += [box(-w / 2, -w / 2 + 0.035, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood),
-                  box(w / 2 - 0.035, w / 2, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood),
-                  box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, seat + back_h * 0.55, seat + back_h, wood, (), 0.01)]  # fmt: skip
+        parts += [
+            box(-w / 2, -w / 2 + 0.035, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood),
+            box(w / 2 - 0.035, w / 2, -d / 2, -d / 2 + 0.03, seat, seat + back_h, wood),
+            box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, seat + back_h * 0.55, seat + back_h, wood, (), 0.01),
+        ]
     return Item("chair", parts)
 
 
 def pillow(rng: np.random.Generator, cx: float, cy: float, z: float, w: float, d: float = 0.4) -> Item:
     """A pillow or cushion: a puffed box (round edges, a top that bulges)."""
-    fab = mat(rng, FABRICS + ((0.86, 0.85, 0.82),), choice(rng, ("fabric", "fabric", "stripes")), 0.1,
-              accent=pick(rng, FABRICS))  # fmt: skip
+    fab = mat(
+        rng,
+        FABRICS + ((0.86, 0.85, 0.82),),
+        choice(rng, ("fabric", "fabric", "stripes")),
+        0.1,
+        accent=pick(rng, FABRICS),
+    )
     t = rng.uniform(0.1, 0.18)
-    return Item(choice(rng, ("pillow", "pillows", "cushion")),
-                [box(cx - w / 2, cx + w / 2, cy - d / 2, cy + d / 2, z, z + t, fab, (), t * 0.45, -0.03)])  # fmt: skip
+    return Item(
+        choice(rng, ("pillow", "pillows", "cushion")),
+        [box(cx - w / 2, cx + w / 2, cy - d / 2, cy + d / 2, z, z + t, fab, (), t * 0.45, -0.03)],
+    )
 
 
 def clothes(rng: np.random.Generator, cx: float, cy: float, z: float, w: float, d: float) -> Item:
     """A heap of clothes (or a jacket, a towel): a low, lumpy, sagging pile."""
     m = mat(rng, FABRICS, "fabric", 0.2)
     t = rng.uniform(0.04, 0.12)
-    return Item(choice(rng, ("clothes", "clothing", "clothes", "jacket", "towel")),
-                [box(cx - w / 2, cx + w / 2, cy - d / 2, cy + d / 2, z, z + t, m, (), t * 0.45, -t * 0.5)])  # fmt: skip
+    return Item(
+        choice(rng, ("clothes", "clothing", "clothes", "jacket", "towel")),
+        [box(cx - w / 2, cx + w / 2, cy - d / 2, cy + d / 2, z, z + t, m, (), t * 0.45, -t * 0.5)],
+    )
 
 
 def bed(rng: np.random.Generator, nightstands: bool = True) -> Group:
@@ -212,24 +285,56 @@ def bed(rng: np.random.Generator, nightstands: bool = True) -> Group:
         )
         if rng.random() < 0.5:  # a footboard
             parts.append(box(-w / 2, w / 2, hy - 0.05, hy, 0.05, mattress_top + 0.1, frame, (), 0.01))
-    items = [Item(choice(rng, ("bed", "bed", "mattress")), parts, hides_floor=True)]  # fmt: skip
+    items = [Item(choice(rng, ("bed", "bed", "mattress")), parts, hides_floor=True)]
     n_pillows = int(rng.integers(1, 3)) * (1 if w < 1.2 else 2)
     for k in range(n_pillows):
         cols = 1 if w < 1.2 else 2
         cx = 0.0 if cols == 1 else ((k % cols) - 0.5) * w / 2
-        items.append(pillow(rng, cx + rng.normal(0, 0.03), -hy + 0.3 + 0.12 * (k // cols), mattress_top - 0.01 + 0.08 * (k // cols),
-                            min(0.6, w / cols - 0.1), 0.38))  # fmt: skip
+        items.append(
+            pillow(
+                rng,
+                cx + rng.normal(0, 0.03),
+                -hy + 0.3 + 0.12 * (k // cols),
+                mattress_top - 0.01 + 0.08 * (k // cols),
+                min(0.6, w / cols - 0.1),
+                0.38,
+            )
+        )
     if rng.random() < 0.75:
         y0 = rng.uniform(-hy + 0.45, 0.2)
         blanket = mat(
             rng, FABRICS, choice(rng, ("fabric", "checks", "stripes")), 0.15, accent=pick(rng, FABRICS)
         )
-        items.append(Item("blanket", [
-            box(-w / 2 - 0.03, w / 2 + 0.03, y0, hy + 0.03, mattress_top - rng.uniform(0.15, 0.3), mattress_top + 0.04,
-                blanket, (), 0.035, 0.015)]))  # fmt: skip
+        items.append(
+            Item(
+                "blanket",
+                [
+                    box(
+                        -w / 2 - 0.03,
+                        w / 2 + 0.03,
+                        y0,
+                        hy + 0.03,
+                        mattress_top - rng.uniform(0.15, 0.3),
+                        mattress_top + 0.04,
+                        blanket,
+                        (),
+                        0.035,
+                        0.015,
+                    )
+                ],
+            )
+        )
     if rng.random() < 0.3:
-        items.append(clothes(rng, rng.uniform(-w / 4, w / 4), rng.uniform(0.0, hy - 0.3), mattress_top + 0.03, rng.uniform(0.3, 0.6),
-                             rng.uniform(0.25, 0.5)))  # fmt: skip
+        items.append(
+            clothes(
+                rng,
+                rng.uniform(-w / 4, w / 4),
+                rng.uniform(0.0, hy - 0.3),
+                mattress_top + 0.03,
+                rng.uniform(0.3, 0.6),
+                rng.uniform(0.25, 0.5),
+            )
+        )
     half_w = w / 2
     sides = [s for s in (-1, 1) if rng.random() < 0.75 and nightstands]
     for s in sides:
@@ -246,8 +351,7 @@ def bed(rng: np.random.Generator, nightstands: bool = True) -> Group:
 def nightstand(rng: np.random.Generator, w: float) -> list[Item]:
     h = rng.uniform(0.45, 0.65)
     wood = mat(rng, WOODS + LAMINATES[:1], "panels", rng.uniform(0.15, 0.25))
-    items = [Item("nightstand", [box(-w / 2, w / 2, -0.2, 0.2, 0.0, h, wood)],
-                  hides_floor=True)]  # fmt: skip
+    items = [Item("nightstand", [box(-w / 2, w / 2, -0.2, 0.2, 0.0, h, wood)], hides_floor=True)]
     if rng.random() < 0.7:
         items.append(lamp(rng, h))
     return items
@@ -258,11 +362,14 @@ def lamp(rng: np.random.Generator, z: float, at: tuple[float, float] = (0.0, 0.0
     base = mat(rng, METALS + WOODS[:2])
     shade = mat(rng, ((0.9, 0.87, 0.78), (0.85, 0.82, 0.74), (0.3, 0.3, 0.3)), "fabric", 0.1)
     r = rng.uniform(0.1, 0.16)
-    return Item(choice(rng, ("lamp", "table lamp")), [
-        Cylinder(at, 0.06, z, z + 0.03, base),
-        Cylinder(at, 0.015, z + 0.03, z + 0.3, base, top=False),
-        Cylinder(at, r, z + 0.25, z + 0.45, shade),
-    ])  # fmt: skip
+    return Item(
+        choice(rng, ("lamp", "table lamp")),
+        [
+            Cylinder(at, 0.06, z, z + 0.03, base),
+            Cylinder(at, 0.015, z + 0.03, z + 0.3, base, top=False),
+            Cylinder(at, r, z + 0.25, z + 0.45, shade),
+        ],
+    )
 
 
 def sofa(rng: np.random.Generator) -> list[Item]:
@@ -275,16 +382,20 @@ def sofa(rng: np.random.Generator) -> list[Item]:
     seat = rng.uniform(0.4, 0.46)
     arm = rng.uniform(0.15, 0.25)
     back = seat + rng.uniform(0.35, 0.5)
-    parts = [soft(rng, -w / 2, w / 2, -d / 2, d / 2, 0.05, seat - 0.12, fab),
-             soft(rng, -w / 2, w / 2, -d / 2, -d / 2 + 0.22, seat - 0.12, back, fab),
-             soft(rng, -w / 2, -w / 2 + arm, -d / 2 + 0.22, d / 2, seat - 0.12, seat + 0.18, fab)]  # fmt: skip
+    parts = [
+        soft(rng, -w / 2, w / 2, -d / 2, d / 2, 0.05, seat - 0.12, fab),
+        soft(rng, -w / 2, w / 2, -d / 2, -d / 2 + 0.22, seat - 0.12, back, fab),
+        soft(rng, -w / 2, -w / 2 + arm, -d / 2 + 0.22, d / 2, seat - 0.12, seat + 0.18, fab),
+    ]
     chaise = rng.random() < 0.4
     cw = (w - arm * (1 if chaise else 2)) / seats
     if chaise:  # an L: the right-hand seat runs forward
         reach = rng.uniform(0.6, 0.9)
-        parts += [soft(rng, w / 2 - cw, w / 2, d / 2, d / 2 + reach, 0.05, seat - 0.12, fab),
-                  soft(rng, w / 2 - cw + 0.01, w / 2 - 0.01, d / 2, d / 2 + reach - 0.02, seat - 0.12, seat, fab),
-                  soft(rng, w / 2 - 0.2, w / 2, -d / 2 + 0.22, d / 2 + reach, seat - 0.12, seat + 0.12, fab)]  # fmt: skip
+        parts += [
+            soft(rng, w / 2 - cw, w / 2, d / 2, d / 2 + reach, 0.05, seat - 0.12, fab),
+            soft(rng, w / 2 - cw + 0.01, w / 2 - 0.01, d / 2, d / 2 + reach - 0.02, seat - 0.12, seat, fab),
+            soft(rng, w / 2 - 0.2, w / 2, -d / 2 + 0.22, d / 2 + reach, seat - 0.12, seat + 0.12, fab),
+        ]
     else:
         parts.append(soft(rng, w / 2 - arm, w / 2, -d / 2 + 0.22, d / 2, seat - 0.12, seat + 0.18, fab))
     for k in range(seats):
@@ -345,9 +456,14 @@ def table(rng: np.random.Generator, kind: str | None = None) -> Item:
     top = rng.uniform(0.025, 0.05)
     if kind == "round table":
         r = rng.uniform(0.45, 0.65)
-        return Item(kind, [Cylinder((0.0, 0.0), r, h - top, h, wood),
-                           Cylinder((0.0, 0.0), 0.05, 0.02, h - top, wood, top=False),
-                           Cylinder((0.0, 0.0), 0.25, 0.0, 0.03, wood)])  # fmt: skip
+        return Item(
+            kind,
+            [
+                Cylinder((0.0, 0.0), r, h - top, h, wood),
+                Cylinder((0.0, 0.0), 0.05, 0.02, h - top, wood, top=False),
+                Cylinder((0.0, 0.0), 0.25, 0.0, 0.03, wood),
+            ],
+        )
     return Item(
         kind, [box(-w / 2, w / 2, -d / 2, d / 2, h - top, h, wood), *legs(w / 2, d / 2, h - top, 0.05, wood)]
     )
@@ -362,8 +478,13 @@ def dining_set(
     big = max_length is not None
     if big:
         w, d = min(rng.uniform(2.4, 4.0), max(max_length, 1.6)), rng.uniform(1.0, 1.4)
-        t = Item("table", [box(-w / 2, w / 2, -d / 2, d / 2, 0.72, 0.76, mat(rng, WOODS + LAMINATES, "grain", 0.3)),
-                           *legs(w / 2, d / 2, 0.72, 0.06, mat(rng, METALS))])  # fmt: skip
+        t = Item(
+            "table",
+            [
+                box(-w / 2, w / 2, -d / 2, d / 2, 0.72, 0.76, mat(rng, WOODS + LAMINATES, "grain", 0.3)),
+                *legs(w / 2, d / 2, 0.72, 0.06, mat(rng, METALS)),
+            ],
+        )
     lo, hi = t.extent()
     hx, hy = float(hi[0]), float(hi[1])
     items = [t]
@@ -395,8 +516,10 @@ def desk(rng: np.random.Generator) -> Group:
     w, d, h = rng.uniform(1.0, 1.8), rng.uniform(0.6, 0.8), rng.uniform(0.72, 0.77)
     m = mat(rng, WOODS + LAMINATES, "grain", 0.3)
     top = 0.03
-    parts = [box(-w / 2, w / 2, -d / 2, d / 2, h - top, h, m),
-             box(-w / 2, -w / 2 + 0.03, -d / 2, d / 2 - 0.05, 0.0, h - top, m)]  # fmt: skip
+    parts = [
+        box(-w / 2, w / 2, -d / 2, d / 2, h - top, h, m),
+        box(-w / 2, -w / 2 + 0.03, -d / 2, d / 2 - 0.05, 0.0, h - top, m),
+    ]
     if rng.random() < 0.5:
         parts.append(box(w / 2 - 0.42, w / 2, -d / 2, d / 2 - 0.05, 0.0, h - top, m))
     else:
@@ -406,8 +529,15 @@ def desk(rng: np.random.Generator) -> Group:
     dark = mat(rng, METALS[1:2] + ((0.1, 0.1, 0.1),))
     if rng.random() < 0.85:
         mw = rng.uniform(0.45, 0.65)
-        items.append(Item("monitor", [box(-mw / 2, mw / 2, -d / 2 + 0.1, -d / 2 + 0.14, h + 0.1, h + 0.1 + mw * 0.6, dark),
-                                      box(-0.1, 0.1, -d / 2 + 0.06, -d / 2 + 0.2, h, h + 0.1, dark)]))  # fmt: skip
+        items.append(
+            Item(
+                "monitor",
+                [
+                    box(-mw / 2, mw / 2, -d / 2 + 0.1, -d / 2 + 0.14, h + 0.1, h + 0.1 + mw * 0.6, dark),
+                    box(-0.1, 0.1, -d / 2 + 0.06, -d / 2 + 0.2, h, h + 0.1, dark),
+                ],
+            )
+        )
         items.append(Item("keyboard", [box(-0.22, 0.22, -d / 2 + 0.3, -d / 2 + 0.45, h, h + 0.025, dark)]))
     elif rng.random() < 0.7:
         items.append(Item("laptop", [box(-0.17, 0.17, -0.12, 0.12, h, h + 0.02, dark)]))
@@ -428,8 +558,13 @@ def desk(rng: np.random.Generator) -> Group:
 # ------------------------------------------------------------------------------ storage
 
 
-def cabinet(rng: np.random.Generator, w: float | None = None, h: float | None = None, d: float | None = None,
-            raw: str | None = None) -> Item:  # fmt: skip
+def cabinet(
+    rng: np.random.Generator,
+    w: float | None = None,
+    h: float | None = None,
+    d: float | None = None,
+    raw: str | None = None,
+) -> Item:
     """A cabinet: a box with door gaps and handles."""
     w = w if w is not None else rng.uniform(0.5, 1.4)
     h = h if h is not None else rng.uniform(0.7, 1.2)
@@ -452,8 +587,11 @@ def bookshelf(rng: np.random.Generator) -> Group:
     m = mat(rng, WOODS + LAMINATES, "grain", 0.3)
     t = 0.02
     n = max(2, int(h // 0.35))
-    parts = [box(-w / 2, -w / 2 + t, -d / 2, d / 2, 0.0, h, m), box(w / 2 - t, w / 2, -d / 2, d / 2, 0.0, h, m),
-             box(-w / 2 + t, w / 2 - t, -d / 2, -d / 2 + 0.01, 0.0, h, m)]  # fmt: skip
+    parts = [
+        box(-w / 2, -w / 2 + t, -d / 2, d / 2, 0.0, h, m),
+        box(w / 2 - t, w / 2, -d / 2, d / 2, 0.0, h, m),
+        box(-w / 2 + t, w / 2 - t, -d / 2, -d / 2 + 0.01, 0.0, h, m),
+    ]
     items = []
     for k in range(n + 1):
         z = k * (h - t) / n
@@ -499,8 +637,19 @@ def refrigerator(rng: np.random.Generator) -> Group:
     m = mat(rng, LAMINATES[:3] + METALS, "plain", 0.5)
     handle = mat(rng, METALS)
     split = h * rng.uniform(0.6, 0.72)
-    parts = [box(-w / 2, w / 2, -d / 2, d / 2, 0.0, split - 0.005, m), box(-w / 2, w / 2, -d / 2, d / 2, split + 0.005, h, m),
-             box(-w / 2 + 0.04, -w / 2 + 0.06, d / 2, d / 2 + 0.04, split - 0.4 if tall else 0.5, split - 0.05, handle)]  # fmt: skip
+    parts = [
+        box(-w / 2, w / 2, -d / 2, d / 2, 0.0, split - 0.005, m),
+        box(-w / 2, w / 2, -d / 2, d / 2, split + 0.005, h, m),
+        box(
+            -w / 2 + 0.04,
+            -w / 2 + 0.06,
+            d / 2,
+            d / 2 + 0.04,
+            split - 0.4 if tall else 0.5,
+            split - 0.05,
+            handle,
+        ),
+    ]
     return single(
         Item("refrigerator" if tall else "mini fridge", parts, hides_floor=True), True, "refrigerator"
     )
@@ -575,12 +724,14 @@ def sink_basin(rng: np.random.Generator, x: float, y: float, h: float) -> Item:
     m = mat(rng, METALS[:1] + (CERAMIC,), "plain", 0.3)
     t = 0.02
     z0 = h - depth
-    parts = [box(x - w / 2, x + w / 2, y - d / 2, y - d / 2 + t, z0, h + 0.01, m, ("-z",)),
-             box(x - w / 2, x + w / 2, y + d / 2 - t, y + d / 2, z0, h + 0.01, m, ("-z",)),
-             box(x - w / 2, x - w / 2 + t, y - d / 2, y + d / 2, z0, h + 0.01, m, ("-z",)),
-             box(x + w / 2 - t, x + w / 2, y - d / 2, y + d / 2, z0, h + 0.01, m, ("-z",)),
-             box(x - w / 2, x + w / 2, y - d / 2, y + d / 2, z0 - 0.01, z0, m),
-             box(x - 0.015, x + 0.015, y - d / 2 - 0.06, y - d / 2 - 0.02, h, h + 0.25, mat(rng, METALS))]  # fmt: skip
+    parts = [
+        box(x - w / 2, x + w / 2, y - d / 2, y - d / 2 + t, z0, h + 0.01, m, ("-z",)),
+        box(x - w / 2, x + w / 2, y + d / 2 - t, y + d / 2, z0, h + 0.01, m, ("-z",)),
+        box(x - w / 2, x - w / 2 + t, y - d / 2, y + d / 2, z0, h + 0.01, m, ("-z",)),
+        box(x + w / 2 - t, x + w / 2, y - d / 2, y + d / 2, z0, h + 0.01, m, ("-z",)),
+        box(x - w / 2, x + w / 2, y - d / 2, y + d / 2, z0 - 0.01, z0, m),
+        box(x - 0.015, x + 0.015, y - d / 2 - 0.06, y - d / 2 - 0.02, h, h + 0.25, mat(rng, METALS)),
+    ]
     return Item("sink", parts)
 
 
@@ -588,8 +739,20 @@ def vanity(rng: np.random.Generator) -> Group:
     """A bathroom vanity: cabinet, counter top with a sink; a mirror hangs above (added by the room)."""
     w, d, h = rng.uniform(0.6, 1.4), rng.uniform(0.45, 0.55), rng.uniform(0.8, 0.88)
     c = cabinet(rng, w, h - 0.03, d, choice(rng, ("bathroom vanity", "bathroom cabinet", "cabinet")))
-    top = Item(choice(rng, ("bathroom counter", "counter")), [box(-w / 2, w / 2, -d / 2, d / 2 + 0.02, h - 0.03, h,
-                                                                   mat(rng, LAMINATES + ((0.4, 0.4, 0.42),), "plain", 0.3))])  # fmt: skip
+    top = Item(
+        choice(rng, ("bathroom counter", "counter")),
+        [
+            box(
+                -w / 2,
+                w / 2,
+                -d / 2,
+                d / 2 + 0.02,
+                h - 0.03,
+                h,
+                mat(rng, LAMINATES + ((0.4, 0.4, 0.42),), "plain", 0.3),
+            )
+        ],
+    )
     items = [c, top, sink_basin(rng, 0.0, 0.02, h)]
     return Group(items, (w / 2, d / 2 + 0.02), True, 0.6, "vanity")
 
@@ -597,10 +760,14 @@ def vanity(rng: np.random.Generator) -> Group:
 def pedestal_sink(rng: np.random.Generator) -> Group:
     m = Material(jitter_color(rng, CERAMIC, 0.02), "plain", 0.3, seed=int(rng.integers(1 << 30)))
     w, d, h = rng.uniform(0.45, 0.6), rng.uniform(0.38, 0.48), rng.uniform(0.8, 0.88)
-    parts = [Cylinder((0.0, -0.05), 0.1, 0.0, h - 0.15, m, top=False),
-             box(-w / 2, w / 2, -d / 2, d / 2, h - 0.15, h - 0.12, m),
-             box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, h - 0.12, h, m), box(-w / 2, w / 2, d / 2 - 0.03, d / 2, h - 0.12, h, m),
-             box(-w / 2, -w / 2 + 0.03, -d / 2, d / 2, h - 0.12, h, m), box(w / 2 - 0.03, w / 2, -d / 2, d / 2, h - 0.12, h, m)]  # fmt: skip
+    parts = [
+        Cylinder((0.0, -0.05), 0.1, 0.0, h - 0.15, m, top=False),
+        box(-w / 2, w / 2, -d / 2, d / 2, h - 0.15, h - 0.12, m),
+        box(-w / 2, w / 2, -d / 2, -d / 2 + 0.03, h - 0.12, h, m),
+        box(-w / 2, w / 2, d / 2 - 0.03, d / 2, h - 0.12, h, m),
+        box(-w / 2, -w / 2 + 0.03, -d / 2, d / 2, h - 0.12, h, m),
+        box(w / 2 - 0.03, w / 2, -d / 2, d / 2, h - 0.12, h, m),
+    ]
     return single(Item("sink", parts), True, "sink", 0.4)
 
 
@@ -612,10 +779,12 @@ def toilet(rng: np.random.Generator) -> Group:
     m = Material(jitter_color(rng, CERAMIC, 0.02), "plain", 0.3, seed=int(rng.integers(1 << 30)))
     seat_h = rng.uniform(0.38, 0.43)
     tank_w = rng.uniform(0.36, 0.45)
-    parts = [box(-0.12, 0.12, -0.2, 0.15, 0.0, seat_h - 0.12, m),
-             Cylinder((0.0, 0.12), rng.uniform(0.17, 0.2), seat_h - 0.14, seat_h - 0.02, m, top=False),
-             Cylinder((0.0, 0.12), 0.19, seat_h - 0.02, seat_h, m),
-             box(-tank_w / 2, tank_w / 2, -0.35, -0.17, seat_h - 0.05, seat_h + rng.uniform(0.3, 0.4), m)]  # fmt: skip
+    parts = [
+        box(-0.12, 0.12, -0.2, 0.15, 0.0, seat_h - 0.12, m),
+        Cylinder((0.0, 0.12), rng.uniform(0.17, 0.2), seat_h - 0.14, seat_h - 0.02, m, top=False),
+        Cylinder((0.0, 0.12), 0.19, seat_h - 0.02, seat_h, m),
+        box(-tank_w / 2, tank_w / 2, -0.35, -0.17, seat_h - 0.05, seat_h + rng.uniform(0.3, 0.4), m),
+    ]
     items = [Item("toilet", parts)]
     if rng.random() < 0.4:
         items.append(Item("toilet paper", [Cylinder((tank_w / 2 + 0.12, -0.2), 0.055, 0.6, 0.7, m)]))
@@ -628,12 +797,25 @@ def bathtub(rng: np.random.Generator, length: float) -> Group:
     d, h = rng.uniform(0.7, 0.8), rng.uniform(0.5, 0.6)
     m = Material(jitter_color(rng, CERAMIC, 0.02), "plain", 0.3, seed=int(rng.integers(1 << 30)))
     t = 0.07
-    parts = [box(-w / 2, w / 2, d / 2 - t, d / 2, 0.0, h, m), box(-w / 2, w / 2, -d / 2, -d / 2 + t, 0.0, h, m),
-             box(-w / 2, -w / 2 + t, -d / 2, d / 2, 0.0, h, m), box(w / 2 - t, w / 2, -d / 2, d / 2, 0.0, h, m),
-             box(-w / 2 + t, w / 2 - t, -d / 2 + t, d / 2 - t, 0.0, 0.1, m)]  # fmt: skip
+    parts = [
+        box(-w / 2, w / 2, d / 2 - t, d / 2, 0.0, h, m),
+        box(-w / 2, w / 2, -d / 2, -d / 2 + t, 0.0, h, m),
+        box(-w / 2, -w / 2 + t, -d / 2, d / 2, 0.0, h, m),
+        box(w / 2 - t, w / 2, -d / 2, d / 2, 0.0, h, m),
+        box(-w / 2 + t, w / 2 - t, -d / 2 + t, d / 2 - t, 0.0, 0.1, m),
+    ]
     items = [Item("bathtub", parts, hides_floor=True)]
-    items.append(curtain_item(rng, "shower curtain", -w / 2, -w / 2 + w * rng.uniform(0.35, 1.0),
-                              d / 2 + 0.01, h + 0.05, rng.uniform(1.85, 2.0)))  # fmt: skip
+    items.append(
+        curtain_item(
+            rng,
+            "shower curtain",
+            -w / 2,
+            -w / 2 + w * rng.uniform(0.35, 1.0),
+            d / 2 + 0.01,
+            h + 0.05,
+            rng.uniform(1.85, 2.0),
+        )
+    )
     return Group(items, (w / 2, d / 2 + 0.06), True, 0.5, "bathtub")
 
 
@@ -656,8 +838,13 @@ def curtain_item(
     rng: np.random.Generator, raw: str, x0: float, x1: float, y: float, z0: float, z1: float
 ) -> Item:
     """A curtain (or shower curtain, identical in shape and colour): a folded sheet."""
-    m = mat(rng, FABRICS + ((0.9, 0.9, 0.85),), choice(rng, ("plain", "stripes", "checks")), rng.uniform(0.08, 0.25),
-            accent=pick(rng, FABRICS))  # fmt: skip
+    m = mat(
+        rng,
+        FABRICS + ((0.9, 0.9, 0.85),),
+        choice(rng, ("plain", "stripes", "checks")),
+        rng.uniform(0.08, 0.25),
+        accent=pick(rng, FABRICS),
+    )
     amp = rng.uniform(0.02, 0.05)
     return Item(raw, [Sheet(x0, x1, z0, z1, y + amp, amp, rng.uniform(0.12, 0.25), m)])
 
@@ -666,8 +853,12 @@ def picture(rng: np.random.Generator) -> Item:
     """A picture or poster: a thin box flush with the wall (1-2 cm), with a print."""
     w, h = rng.uniform(0.3, 1.2), rng.uniform(0.3, 0.9)
     t = rng.uniform(0.008, 0.015)
-    m = Material(jitter_color(rng, (rng.uniform(0.2, 0.9),) * 3, 0.3), "print", float(max(w, h)),
-                 seed=int(rng.integers(1 << 30)))  # fmt: skip
+    m = Material(
+        jitter_color(rng, (rng.uniform(0.2, 0.9),) * 3, 0.3),
+        "print",
+        float(max(w, h)),
+        seed=int(rng.integers(1 << 30)),
+    )
     return Item(
         choice(rng, ("picture", "picture", "poster", "painting")), [box(-w / 2, w / 2, 0.0, t, 0.0, h, m)]
     )
@@ -677,8 +868,10 @@ def whiteboard(rng: np.random.Generator) -> Item:
     w, h = rng.uniform(1.2, 2.4), rng.uniform(0.9, 1.2)
     m = Material(jitter_color(rng, (0.95, 0.95, 0.95), 0.02), "plain", 0.5)
     frame = mat(rng, METALS)
-    return Item("whiteboard", [box(-w / 2, w / 2, 0.0, 0.015, 0.0, h, m),
-                               box(-w / 2, w / 2, 0.0, 0.07, -0.03, 0.0, frame)])  # fmt: skip
+    return Item(
+        "whiteboard",
+        [box(-w / 2, w / 2, 0.0, 0.015, 0.0, h, m), box(-w / 2, w / 2, 0.0, 0.07, -0.03, 0.0, frame)],
+    )
 
 
 def mirror(rng: np.random.Generator) -> Item:
@@ -719,8 +912,16 @@ def other_furniture(rng: np.random.Generator, kind: str | None = None) -> Group:
         return single(item, rng.random() < 0.6, kind, 0.05)
     if kind == "ottoman":
         s = rng.uniform(0.4, 0.6)
-        return single(Item(kind, [box(-s / 2, s / 2, -s / 2, s / 2, 0.0, rng.uniform(0.35, 0.45), mat(rng, FABRICS))],
-                            hides_floor=True), False, kind, 0.3)  # fmt: skip
+        return single(
+            Item(
+                kind,
+                [box(-s / 2, s / 2, -s / 2, s / 2, 0.0, rng.uniform(0.35, 0.45), mat(rng, FABRICS))],
+                hides_floor=True,
+            ),
+            False,
+            kind,
+            0.3,
+        )
     if kind == "bench":
         w = rng.uniform(1.0, 1.6)
         m = mat(rng, WOODS, "grain", 0.3)
@@ -731,9 +932,19 @@ def other_furniture(rng: np.random.Generator, kind: str | None = None) -> Group:
             0.3,
         )
     if kind == "washing machine":
-        return single(Item(kind, [box(-0.3, 0.3, -0.3, 0.3, 0.0, 0.85, mat(rng, LAMINATES[:1])),
-                                   Cylinder((0.0, 0.3), 0.16, 0.0, 0.01, mat(rng, METALS[1:2]))], hides_floor=True),
-                       True, kind, 0.6)  # fmt: skip
+        return single(
+            Item(
+                kind,
+                [
+                    box(-0.3, 0.3, -0.3, 0.3, 0.0, 0.85, mat(rng, LAMINATES[:1])),
+                    Cylinder((0.0, 0.3), 0.16, 0.0, 0.01, mat(rng, METALS[1:2])),
+                ],
+                hides_floor=True,
+            ),
+            True,
+            kind,
+            0.6,
+        )
     w = rng.uniform(0.8, 1.8)
     h = rng.uniform(0.45, 0.65) if kind == "tv stand" else rng.uniform(0.6, 0.9)
     item = Item(
@@ -748,8 +959,22 @@ def other_furniture(rng: np.random.Generator, kind: str | None = None) -> Group:
 
 
 #: What stands on tables, desks, counters and shelves (None-labelled "object"s stay unannotated).
-PROPS = ("object", "object", "box", "bottle", "plant", "laptop", "bag", "cup", "telephone", "books", "books",
-         "paper", "lamp", "basket")  # fmt: skip
+PROPS = (
+    "object",
+    "object",
+    "box",
+    "bottle",
+    "plant",
+    "laptop",
+    "bag",
+    "cup",
+    "telephone",
+    "books",
+    "books",
+    "paper",
+    "lamp",
+    "basket",
+)
 
 
 def small_prop(
@@ -763,8 +988,13 @@ def small_prop(
         return Item(kind, [Cylinder((x, y), r, z, z + h, m)])
     if kind == "plant":
         green = mat(rng, ((0.25, 0.36, 0.2), (0.32, 0.4, 0.25)), "carpet", 0.04)
-        return Item(kind, [Cylinder((x, y), 0.08, z, z + 0.15, m),
-                           box(x - 0.14, x + 0.14, y - 0.14, y + 0.14, z + 0.15, z + 0.45, green, (), 0.12, -0.05)])  # fmt: skip
+        return Item(
+            kind,
+            [
+                Cylinder((x, y), 0.08, z, z + 0.15, m),
+                box(x - 0.14, x + 0.14, y - 0.14, y + 0.14, z + 0.15, z + 0.45, green, (), 0.12, -0.05),
+            ],
+        )
     if kind == "lamp":
         return lamp(rng, z, (x, y))
     if kind == "books":
@@ -783,8 +1013,23 @@ def small_prop(
         sx, sy, sz = 0.5, 0.35, 0.3
     raw = None if kind == "object" and rng.random() < 0.8 else kind
     if kind in ("bag", "backpack"):
-        return Item(raw, [box(x - sx / 2, x + sx / 2, y - sy / 2, y + sy / 2, z, z + sz, mat(rng, FABRICS, "fabric", 0.1), (),
-                              min(sx, sy) * 0.3, -0.02)])  # fmt: skip
+        return Item(
+            raw,
+            [
+                box(
+                    x - sx / 2,
+                    x + sx / 2,
+                    y - sy / 2,
+                    y + sy / 2,
+                    z,
+                    z + sz,
+                    mat(rng, FABRICS, "fabric", 0.1),
+                    (),
+                    min(sx, sy) * 0.3,
+                    -0.02,
+                )
+            ],
+        )
     return Item(raw, [box(x - sx / 2, x + sx / 2, y - sy / 2, y + sy / 2, z, z + sz, m, (), 0.006)])
 
 
@@ -817,8 +1062,14 @@ def floor_lamp(rng: np.random.Generator) -> Item:
     shade = mat(rng, ((0.9, 0.87, 0.78), (0.85, 0.82, 0.74), (0.3, 0.3, 0.3)), "fabric", 0.1)
     top = rng.uniform(1.3, 1.7)
     r = rng.uniform(0.15, 0.25)
-    return Item("lamp", [Cylinder((0.0, 0.0), 0.14, 0.0, 0.03, base), Cylinder((0.0, 0.0), 0.015, 0.03, top - 0.1, base, top=False),
-                         Cylinder((0.0, 0.0), r, top - 0.3, top, shade)])  # fmt: skip
+    return Item(
+        "lamp",
+        [
+            Cylinder((0.0, 0.0), 0.14, 0.0, 0.03, base),
+            Cylinder((0.0, 0.0), 0.015, 0.03, top - 0.1, base, top=False),
+            Cylinder((0.0, 0.0), r, top - 0.3, top, shade),
+        ],
+    )
 
 
 def shelf_unit(rng: np.random.Generator) -> Group:
@@ -886,5 +1137,10 @@ def rug(rng: np.random.Generator, w: float, d: float) -> Group:
         rng.uniform(0.1, 0.4),
         accent=pick(rng, FABRICS),
     )
-    return Group([Item("mat", [box(-w / 2, w / 2, -d / 2, d / 2, 0.0, 0.012, m)],
-                       hides_floor=True)], (w / 2, d / 2), False, 0.0, "rug")  # fmt: skip
+    return Group(
+        [Item("mat", [box(-w / 2, w / 2, -d / 2, d / 2, 0.0, 0.012, m)], hides_floor=True)],
+        (w / 2, d / 2),
+        False,
+        0.0,
+        "rug",
+    )

@@ -97,8 +97,10 @@ class Wall:
     def free(self, t0: float, t1: float, z0: float, z1: float, margin: float = 0.05) -> bool:
         """Whether the wall rectangle is clear of openings and occupied rectangles."""
         rects = [(o.t0, o.t1, o.z0, o.z1) for o in self.openings] + self.occupied
-        return all(t1 + margin <= a or t0 - margin >= b or z1 + margin <= c or z0 - margin >= d
-                   for a, b, c, d in rects)  # fmt: skip
+        return all(
+            t1 + margin <= a or t0 - margin >= b or z1 + margin <= c or z0 - margin >= d
+            for a, b, c, d in rects
+        )
 
 
 @dataclass
@@ -161,8 +163,9 @@ class Room:
 
     # ------------------------------------------------------------------------------ placement
 
-    def place_against_wall(self, group: Group, rng: np.random.Generator, tries: int = 30,
-                           walls: list[int] | None = None) -> bool:  # fmt: skip
+    def place_against_wall(
+        self, group: Group, rng: np.random.Generator, tries: int = 30, walls: list[int] | None = None
+    ) -> bool:
         """Put a group with its back to a random wall; False when no free spot was found."""
         hx, hy = group.half
         height = group.height
@@ -223,9 +226,16 @@ class Room:
         """Keep furniture out of a floor region (in front of doors, under curtains)."""
         self.footprints.append(fp)
 
-    def place_on_wall(self, item: Item, rng: np.random.Generator, z_range: tuple[float, float],
-                      gap: float = 0.005, walls: list[int] | None = None, tries: int = 30,
-                      t_range: tuple[float, float] | None = None) -> int | None:  # fmt: skip
+    def place_on_wall(
+        self,
+        item: Item,
+        rng: np.random.Generator,
+        z_range: tuple[float, float],
+        gap: float = 0.005,
+        walls: list[int] | None = None,
+        tries: int = 30,
+        t_range: tuple[float, float] | None = None,
+    ) -> int | None:
         """Hang an item (built from z = 0, facing +y) on a wall at a height in ``z_range`` (and an
         along-wall position in ``t_range``, if given); returns the wall index or None."""
         lo, hi = item.extent()

@@ -98,8 +98,9 @@ def ambient_occlusion(occ: Occupancy, points: np.ndarray, normals: np.ndarray) -
     return open_ / len(HEMISPHERE)
 
 
-def direct(occ: Occupancy, points: np.ndarray, normals: np.ndarray, light: Light,
-           rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+def direct(
+    occ: Occupancy, points: np.ndarray, normals: np.ndarray, light: Light, rng: np.random.Generator
+) -> np.ndarray:
     """Irradiance (N,) from one light: Lambert term, soft falloff, soft shadow (rays to 3 points of
     the light, each sampled every few voxels; the last 35 cm before the light, its own shade, is
     skipped). Beyond three reaches, where a lamp adds little, its shadows are not traced."""
@@ -155,8 +156,15 @@ def blur(values: np.ndarray, faces: np.ndarray, passes: int) -> np.ndarray:
     return out
 
 
-def bake(points: np.ndarray, normals: np.ndarray, faces: np.ndarray, albedo: np.ndarray,
-         instance: np.ndarray, lights: list[Light], rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+def bake(
+    points: np.ndarray,
+    normals: np.ndarray,
+    faces: np.ndarray,
+    albedo: np.ndarray,
+    instance: np.ndarray,
+    lights: list[Light],
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Vertex colours (N, 3) uint8 of a fused scan of the mesh under ``lights``."""
     occ = Occupancy(points)
     # one lighting sample per small cell and normal direction
@@ -198,8 +206,13 @@ def bake(points: np.ndarray, normals: np.ndarray, faces: np.ndarray, albedo: np.
     return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
 
 
-def scene_lights(rng: np.random.Generator, size: np.ndarray, height: float, windows: list[tuple[np.ndarray, np.ndarray, float]],
-                 lamps: list[np.ndarray]) -> list[Light]:  # fmt: skip
+def scene_lights(
+    rng: np.random.Generator,
+    size: np.ndarray,
+    height: float,
+    windows: list[tuple[np.ndarray, np.ndarray, float]],
+    lamps: list[np.ndarray],
+) -> list[Light]:
     """The room's lights: its windows (centre, inward normal, area), 0-3 ceiling lamps, its lamps."""
     daylight = rng.uniform(0.0, 1.0)  # from a dark evening to a bright afternoon
     sky = np.array([0.92, 0.97, 1.08])

@@ -39,8 +39,10 @@ def breakpoints(length: float, spacing: float, cuts: tuple[float, ...] | list[fl
     marks = np.unique(np.clip(np.asarray([0.0, length, *cuts], dtype=np.float64), 0.0, length))
     marks = marks[np.concatenate([[True], np.diff(marks) > 1e-4])]
     marks[-1] = length
-    pieces = [np.linspace(a, b, max(1, int(np.ceil((b - a) / spacing - 1e-6))) + 1)[:-1]
-              for a, b in zip(marks[:-1], marks[1:], strict=True)]  # fmt: skip
+    pieces = [
+        np.linspace(a, b, max(1, int(np.ceil((b - a) / spacing - 1e-6))) + 1)[:-1]
+        for a, b in zip(marks[:-1], marks[1:], strict=True)
+    ]
     return np.concatenate([*pieces, [length]]) if pieces else np.array([0.0, length])
 
 
@@ -87,8 +89,14 @@ def _compact(surface: Surface, keep: np.ndarray) -> Surface | None:
     if not len(faces):
         return None
     used, remap = used_vertices(faces, len(surface.points))
-    return Surface(surface.points[used], surface.normals[used], surface.uv[used], remap[faces],
-                   surface.patch[used], surface.num_patches)  # fmt: skip
+    return Surface(
+        surface.points[used],
+        surface.normals[used],
+        surface.uv[used],
+        remap[faces],
+        surface.patch[used],
+        surface.num_patches,
+    )
 
 
 def holes(
@@ -116,8 +124,15 @@ def holes(
     return keep
 
 
-def plane(origin: np.ndarray, eu: np.ndarray, ev: np.ndarray, us: np.ndarray, vs: np.ndarray,
-          keep: FaceMask | None = None, flip: bool = False) -> Surface | None:  # fmt: skip
+def plane(
+    origin: np.ndarray,
+    eu: np.ndarray,
+    ev: np.ndarray,
+    us: np.ndarray,
+    vs: np.ndarray,
+    keep: FaceMask | None = None,
+    flip: bool = False,
+) -> Surface | None:
     """A planar grid ``origin + u*eu + v*ev`` over the coordinates ``us`` x ``vs``.
 
     The normal is ``eu x ev`` (or its opposite with ``flip``); ``keep`` removes faces (openings,
@@ -133,8 +148,9 @@ def plane(origin: np.ndarray, eu: np.ndarray, ev: np.ndarray, us: np.ndarray, vs
     return _compact(surface, mask) if not mask.all() else surface
 
 
-def cylinder_side(centre: np.ndarray, radius: float, z0: float, z1: float, spacing: float,
-                  keep: FaceMask | None = None) -> Surface | None:  # fmt: skip
+def cylinder_side(
+    centre: np.ndarray, radius: float, z0: float, z1: float, spacing: float, keep: FaceMask | None = None
+) -> Surface | None:
     """The side of a vertical cylinder, normals pointing out; u runs along the circumference."""
     circumference = 2 * np.pi * radius
     n = max(8, int(np.ceil(circumference / spacing)))
@@ -177,8 +193,16 @@ def disk(centre: np.ndarray, radius: float, spacing: float, up: bool = True) -> 
     return Surface(points, normals, uv + radius, np.ascontiguousarray(faces), patch, count)
 
 
-def wavy(origin: np.ndarray, eu: np.ndarray, ev: np.ndarray, us: np.ndarray, vs: np.ndarray,
-         amplitude: float, wavelength: float, phase: float) -> Surface:  # fmt: skip
+def wavy(
+    origin: np.ndarray,
+    eu: np.ndarray,
+    ev: np.ndarray,
+    us: np.ndarray,
+    vs: np.ndarray,
+    amplitude: float,
+    wavelength: float,
+    phase: float,
+) -> Surface:
     """A vertical sheet with folds: ``plane`` displaced along its normal by a sine of u."""
     surface = plane(origin, eu, ev, us, vs)
     normal = surface.normals[0].copy()
@@ -220,8 +244,15 @@ class WeldedMesh:
         """The mesh with only the faces in ``keep_faces`` (a mask) and the vertices they use, in order."""
         faces = self.faces[keep_faces]
         used, remap = used_vertices(faces, len(self.vertices))
-        return WeldedMesh(self.vertices[used], self.normals[used], self.albedo[used], self.instance[used],
-                          self.patch[used], remap[faces].astype(np.int32), self.face_patch[keep_faces])  # fmt: skip
+        return WeldedMesh(
+            self.vertices[used],
+            self.normals[used],
+            self.albedo[used],
+            self.instance[used],
+            self.patch[used],
+            remap[faces].astype(np.int32),
+            self.face_patch[keep_faces],
+        )
 
 
 def weld(chunks: list[Chunk], tolerance: float = 2e-4) -> WeldedMesh:
@@ -248,5 +279,12 @@ def weld(chunks: list[Chunk], tolerance: float = 2e-4) -> WeldedMesh:
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     faces = inverse[faces]
     good = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
-    return WeldedMesh(points[first], normals[first], albedo[first], instance[first], patch[first],
-                      faces[good].astype(np.int32), face_patch[good])  # fmt: skip
+    return WeldedMesh(
+        points[first],
+        normals[first],
+        albedo[first],
+        instance[first],
+        patch[first],
+        faces[good].astype(np.int32),
+        face_patch[good],
+    )

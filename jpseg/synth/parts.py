@@ -219,8 +219,18 @@ def part_surfaces(part: Part, spacing: float, against_wall_back: float | None) -
         return out
     origin = np.array([part.x1, part.y, part.z0])  # u runs along -x so that the normal faces +y
     us, vs = breakpoints(part.x1 - part.x0, spacing), breakpoints(part.z1 - part.z0, spacing)
-    return [wavy(origin, np.array([-1.0, 0, 0]), np.array([0, 0, 1.0]), us, vs, part.amplitude,
-                 part.wavelength, 0.0)]  # fmt: skip
+    return [
+        wavy(
+            origin,
+            np.array([-1.0, 0, 0]),
+            np.array([0, 0, 1.0]),
+            us,
+            vs,
+            part.amplitude,
+            part.wavelength,
+            0.0,
+        )
+    ]
 
 
 def _transform(surface: Surface, pose: tuple[float, float, float]) -> Surface:
@@ -230,8 +240,14 @@ def _transform(surface: Surface, pose: tuple[float, float, float]) -> Surface:
     return surface
 
 
-def mesh_item(item: Item, pose: tuple[float, float, float], spacing: float, instance: int,
-              first_part: int, against_wall: bool) -> list[Chunk]:  # fmt: skip
+def mesh_item(
+    item: Item,
+    pose: tuple[float, float, float],
+    spacing: float,
+    instance: int,
+    first_part: int,
+    against_wall: bool,
+) -> list[Chunk]:
     """Chunks of an item placed at ``pose`` (its world pose); parts numbered from ``first_part``."""
     back = float(item.extent()[0][1]) if against_wall else None
     chunks = []

@@ -132,13 +132,18 @@ def door_items(rng: np.random.Generator, w: float, h: float, depth: float, pose,
     else:
         leaf = Box((x0, -depth - 0.04, 0.0), (x1, -depth, h), panel, ("-x", "+x", "-y", "+z", "-z"))
         knob = Box((x1 - 0.1, -depth, 0.95), (x1 - 0.06, -depth + 0.06, 1.0), handle, ("-y",))
-    parts = [leaf,
-             Box((x0 - 0.05, -depth, 0.0), (x0, 0.0, h), trim_m, ("-x", "-y", "+y", "+z", "-z")),
-             Box((x1, -depth, 0.0), (x1 + 0.05, 0.0, h), trim_m, ("+x", "-y", "+y", "+z", "-z")),
-             Box((x0, -depth, h), (x1, 0.0, h + 0.05), trim_m, ("-x", "+x", "-y", "+y", "+z")), knob]  # fmt: skip
-    trim = [Box((x0 - 0.07, 0.0, 0.0), (x0, 0.015, h + 0.07), trim_m, ("-y",)),
-            Box((x1, 0.0, 0.0), (x1 + 0.07, 0.015, h + 0.07), trim_m, ("-y",)),
-            Box((x0, 0.0, h), (x1, 0.015, h + 0.07), trim_m, ("-y",))]  # fmt: skip
+    parts = [
+        leaf,
+        Box((x0 - 0.05, -depth, 0.0), (x0, 0.0, h), trim_m, ("-x", "-y", "+y", "+z", "-z")),
+        Box((x1, -depth, 0.0), (x1 + 0.05, 0.0, h), trim_m, ("+x", "-y", "+y", "+z", "-z")),
+        Box((x0, -depth, h), (x1, 0.0, h + 0.05), trim_m, ("-x", "+x", "-y", "+y", "+z")),
+        knob,
+    ]
+    trim = [
+        Box((x0 - 0.07, 0.0, 0.0), (x0, 0.015, h + 0.07), trim_m, ("-y",)),
+        Box((x1, 0.0, 0.0), (x1 + 0.07, 0.015, h + 0.07), trim_m, ("-y",)),
+        Box((x0, 0.0, h), (x1, 0.015, h + 0.07), trim_m, ("-y",)),
+    ]
     if rng.random() < 0.5:
         return [(Item("door", parts + trim), pose, wi)]
     return [(Item(F.choice(rng, ("door", "doors")), parts), pose, wi), (Item("doorframe", trim), pose, wi)]
@@ -189,11 +194,19 @@ def window_item(rng: np.random.Generator, w: float, z0: float, z1: float, depth:
     reveal = F.mat(rng, ((0.9, 0.9, 0.88),))
     x0, x1 = -w / 2, w / 2
     y = -depth
-    parts = [Box((x0, y - 0.02, z0), (x1, y, z1), glass, ("-x", "+x", "-y", "+z", "-z"), float(rng.uniform(0.5, 4.0))),
-             Box((x0 - 0.05, y, z0), (x0, 0.0, z1), reveal, ("-x", "-y", "+y", "+z", "-z")),
-             Box((x1, y, z0), (x1 + 0.05, 0.0, z1), reveal, ("+x", "-y", "+y", "+z", "-z")),
-             Box((x0, y, z1), (x1, 0.0, z1 + 0.05), reveal, ("-x", "+x", "-y", "+y", "+z")),
-             Box((x0, y, z0 - 0.05), (x1, 0.0, z0), reveal, ("-x", "+x", "-y", "+y", "-z"))]  # fmt: skip
+    parts = [
+        Box(
+            (x0, y - 0.02, z0),
+            (x1, y, z1),
+            glass,
+            ("-x", "+x", "-y", "+z", "-z"),
+            float(rng.uniform(0.5, 4.0)),
+        ),
+        Box((x0 - 0.05, y, z0), (x0, 0.0, z1), reveal, ("-x", "-y", "+y", "+z", "-z")),
+        Box((x1, y, z0), (x1 + 0.05, 0.0, z1), reveal, ("+x", "-y", "+y", "+z", "-z")),
+        Box((x0, y, z1), (x1, 0.0, z1 + 0.05), reveal, ("-x", "+x", "-y", "+y", "+z")),
+        Box((x0, y, z0 - 0.05), (x1, 0.0, z0), reveal, ("-x", "+x", "-y", "+y", "-z")),
+    ]
     bars = [(x0, x0 + 0.05), (x1 - 0.05, x1)] + ([(-0.025, 0.025)] if w > 1.0 else [])
     for a, b in bars:
         parts.append(Box((a, y, z0), (b, y + 0.05, z1), frame, ("-y",)))
@@ -354,41 +367,112 @@ _TRASH = _other("trash can")
 Program = Callable[[Room, np.random.Generator], None]
 #: Per room type: the anchor (placed before the windows, so that it finds a wall) and the rest.
 PROGRAMS: dict[str, tuple[Program, Program]] = {
-    "bedroom": (_bed, _steps(
-        Step(0.6, lambda rng, room: F.wardrobe(rng)), Step(0.5, lambda rng, room: F.dresser(rng)),
-        Step(0.35, lambda rng, room: F.desk(rng)), Step(0.3, lambda rng, room: F.bookshelf(rng)),
-        Step(0.6, _CHAIR, "turned"), Step(0.4, _rug, "free", tries=20), Step((1, 3), _other()))),
-    "living room": (_steps(Step(1.0, lambda rng, room: F.sofa_set(rng), tries=60)), _steps(
-        Step(0.3, lambda rng, room: F.items_group(F.sofa(rng), True, "sofa", 0.4)),
-        Step((1, 3), _one(lambda rng: F.chair(rng, F.choice(rng, ("armchair", "chair"))), False, 0.3), "turned"),
-        Step(0.7, _other("tv stand")), Step((0, 2), lambda rng, room: F.bookshelf(rng)), Step(0.4, _CABINET),
-        Step(0.5, lambda rng, room: F.dining_set(rng)), Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
-        Step(0.6, _rug, "free", tries=20), Step((1, 3), _other()))),
-    "office": (_steps(Step(1.0, lambda rng, room: F.desk(rng), tries=40)), _steps(
-        Step((0, 3), lambda rng, room: F.desk(rng), tries=40), Step((0, 2), lambda rng, room: F.bookshelf(rng)),
-        Step((1, 2), _one(lambda rng: F.cabinet(rng, raw=F.choice(rng, ("file cabinet", "cabinet", "file cabinets"))), True, 0.4)),
-        Step(0.3, lambda rng, room: F.dining_set(rng, "table")), Step(0.8, _TRASH),
-        Step(0.15, lambda rng, room: F.refrigerator(rng)), Step(0.4, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
-        Step((1, 4), _CHAIR, "turned"), Step((0, 2), _other()))),
-    "kitchen": (_kitchen_runs, _steps(
-        Step(0.9, lambda rng, room: F.refrigerator(rng), tries=40),
-        Step(0.85, lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table")))),
-        Step((0, 2), _CHAIR, "turned"),
-        Step(0.7, _TRASH), Step(0.3, _CABINET), Step((0, 2), _other()))),
-    "bathroom": (_steps(_bath_or_shower, _toilet), _steps(
-        _sink_and_mirror,
-        Step(0.6, _TRASH), Step(0.25, _other("washing machine")),
-        Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
-        Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01))),
-    "conference room": (_meeting_table, _steps(
-        Step((3, 10), _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1), tries=10),
-        Step(0.5, _CABINET), Step(0.4, lambda rng, room: F.other_furniture(rng, F.choice(rng, ("tv stand", "stand", "bench")))),
-        Step(0.25, lambda rng, room: F.desk(rng)), Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
-        Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02), Step(0.6, _TRASH), Step((0, 2), _other()))),
-}  # fmt: skip
+    "bedroom": (
+        _bed,
+        _steps(
+            Step(0.6, lambda rng, room: F.wardrobe(rng)),
+            Step(0.5, lambda rng, room: F.dresser(rng)),
+            Step(0.35, lambda rng, room: F.desk(rng)),
+            Step(0.3, lambda rng, room: F.bookshelf(rng)),
+            Step(0.6, _CHAIR, "turned"),
+            Step(0.4, _rug, "free", tries=20),
+            Step((1, 3), _other()),
+        ),
+    ),
+    "living room": (
+        _steps(Step(1.0, lambda rng, room: F.sofa_set(rng), tries=60)),
+        _steps(
+            Step(0.3, lambda rng, room: F.items_group(F.sofa(rng), True, "sofa", 0.4)),
+            Step(
+                (1, 3),
+                _one(lambda rng: F.chair(rng, F.choice(rng, ("armchair", "chair"))), False, 0.3),
+                "turned",
+            ),
+            Step(0.7, _other("tv stand")),
+            Step((0, 2), lambda rng, room: F.bookshelf(rng)),
+            Step(0.4, _CABINET),
+            Step(0.5, lambda rng, room: F.dining_set(rng)),
+            Step(0.4, _one(lambda rng: F.table(rng, "side table"), False, 0.2)),
+            Step(0.6, _rug, "free", tries=20),
+            Step((1, 3), _other()),
+        ),
+    ),
+    "office": (
+        _steps(Step(1.0, lambda rng, room: F.desk(rng), tries=40)),
+        _steps(
+            Step((0, 3), lambda rng, room: F.desk(rng), tries=40),
+            Step((0, 2), lambda rng, room: F.bookshelf(rng)),
+            Step(
+                (1, 2),
+                _one(
+                    lambda rng: F.cabinet(
+                        rng, raw=F.choice(rng, ("file cabinet", "cabinet", "file cabinets"))
+                    ),
+                    True,
+                    0.4,
+                ),
+            ),
+            Step(0.3, lambda rng, room: F.dining_set(rng, "table")),
+            Step(0.8, _TRASH),
+            Step(0.15, lambda rng, room: F.refrigerator(rng)),
+            Step(0.4, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
+            Step((1, 4), _CHAIR, "turned"),
+            Step((0, 2), _other()),
+        ),
+    ),
+    "kitchen": (
+        _kitchen_runs,
+        _steps(
+            Step(0.9, lambda rng, room: F.refrigerator(rng), tries=40),
+            Step(
+                0.85,
+                lambda rng, room: F.dining_set(rng, F.choice(rng, ("dining table", "table", "round table"))),
+            ),
+            Step((0, 2), _CHAIR, "turned"),
+            Step(0.7, _TRASH),
+            Step(0.3, _CABINET),
+            Step((0, 2), _other()),
+        ),
+    ),
+    "bathroom": (
+        _steps(_bath_or_shower, _toilet),
+        _steps(
+            _sink_and_mirror,
+            Step(0.6, _TRASH),
+            Step(0.25, _other("washing machine")),
+            Step(0.3, _one(lambda rng: F.cabinet(rng, raw="bathroom cabinet"), True, 0.4)),
+            Step((0, 2), lambda rng, room: F.towel(rng), "hang", (0.9, 1.3), 0.01),
+        ),
+    ),
+    "conference room": (
+        _meeting_table,
+        _steps(
+            Step(
+                (3, 10),
+                _one(lambda rng: F.chair(rng, F.choice(rng, ("chair", "office chair"))), True, 0.1),
+                tries=10,
+            ),
+            Step(0.5, _CABINET),
+            Step(
+                0.4, lambda rng, room: F.other_furniture(rng, F.choice(rng, ("tv stand", "stand", "bench")))
+            ),
+            Step(0.25, lambda rng, room: F.desk(rng)),
+            Step(0.6, lambda rng, room: F.whiteboard(rng), "hang", (0.9, 1.1)),
+            Step(0.3, lambda rng, room: F.tv(rng), "hang", (1.0, 1.4), 0.02),
+            Step(0.6, _TRASH),
+            Step((0, 2), _other()),
+        ),
+    ),
+}
 
-_PICTURES = {"bedroom": (0, 3), "living room": (0, 4), "office": (0, 2), "kitchen": (0, 1), "bathroom": (0, 1),
-             "conference room": (0, 2)}  # fmt: skip
+_PICTURES = {
+    "bedroom": (0, 3),
+    "living room": (0, 4),
+    "office": (0, 2),
+    "kitchen": (0, 1),
+    "bathroom": (0, 1),
+    "conference room": (0, 2),
+}
 
 
 def _pictures(room: Room, rng: np.random.Generator, kind: str) -> None:

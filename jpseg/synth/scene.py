@@ -37,8 +37,17 @@ SPACING = (0.0185, 0.025)
 SHELL_COARSER = 1.25
 MAX_VERTICES = 400_000
 #: Wall paints: white, off-white, cream, beige, sage, light blue, greige, pale yellow, terracotta.
-WALL_PAINTS = ((0.93, 0.92, 0.88), (0.88, 0.88, 0.9), (0.9, 0.84, 0.72), (0.84, 0.76, 0.62), (0.76, 0.82, 0.72),
-               (0.72, 0.8, 0.88), (0.78, 0.75, 0.7), (0.92, 0.86, 0.6), (0.8, 0.6, 0.48))  # fmt: skip
+WALL_PAINTS = (
+    (0.93, 0.92, 0.88),
+    (0.88, 0.88, 0.9),
+    (0.9, 0.84, 0.72),
+    (0.84, 0.76, 0.62),
+    (0.76, 0.82, 0.72),
+    (0.72, 0.8, 0.88),
+    (0.78, 0.75, 0.7),
+    (0.92, 0.86, 0.6),
+    (0.8, 0.6, 0.48),
+)
 
 
 @dataclass
@@ -61,8 +70,13 @@ class SynthScene:
         return SCENE_TYPES[self.kind]
 
 
-def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: float | None = None,
-                   frames: int | None = None) -> SynthScene:  # fmt: skip
+def generate_scene(
+    scene_id: str,
+    kind: str,
+    rng: np.random.Generator,
+    spacing: float | None = None,
+    frames: int | None = None,
+) -> SynthScene:
     """Generate one scene of room type ``kind``. ``spacing`` overrides the mesh grid spacing (a
     coarse spacing makes tiny test scenes); ``frames`` overrides the trajectory length."""
     room = build_room(rng, kind)
@@ -97,8 +111,18 @@ def generate_scene(scene_id: str, kind: str, rng: np.random.Generator, spacing: 
     poses[:, :3, 3] -= centre
     valid = np.isfinite(poses).all(axis=(1, 2))
     poses[valid] = stored_from_aligned[None] @ poses[valid]
-    return SynthScene(scene_id, kind, vertices.astype(np.float32), mesh.faces, colors, labels, segments,
-                      groups, alignment, poses)  # fmt: skip
+    return SynthScene(
+        scene_id,
+        kind,
+        vertices.astype(np.float32),
+        mesh.faces,
+        colors,
+        labels,
+        segments,
+        groups,
+        alignment,
+        poses,
+    )
 
 
 # ------------------------------------------------------------------------------------ placement
@@ -127,8 +151,13 @@ def _windows(room: Room) -> list[tuple[np.ndarray, np.ndarray, float]]:
         for o in wall.openings:
             if o.kind == "window":
                 c = wall.point((o.t0 + o.t1) / 2)
-                out.append((np.array([c[0], c[1], (o.z0 + o.z1) / 2]), np.array([*wall.normal, 0.0]),
-                            (o.t1 - o.t0) * (o.z1 - o.z0)))  # fmt: skip
+                out.append(
+                    (
+                        np.array([c[0], c[1], (o.z0 + o.z1) / 2]),
+                        np.array([*wall.normal, 0.0]),
+                        (o.t1 - o.t0) * (o.z1 - o.z0),
+                    )
+                )
     return out
 
 
@@ -181,8 +210,14 @@ def _floor_hiders(placements) -> list[Footprint]:
     return out
 
 
-def _mesh_shell(room: Room, placements, spacing: float, rng: np.random.Generator,
-                instances: list[str | None], chunks: list[Chunk]) -> None:  # fmt: skip
+def _mesh_shell(
+    room: Room,
+    placements,
+    spacing: float,
+    rng: np.random.Generator,
+    instances: list[str | None],
+    chunks: list[Chunk],
+) -> None:
     """Floor, walls and (sometimes, partly) the ceiling, with openings, holes and hidden regions."""
     w, d, h = room.width, room.depth, room.height
     notch_cuts = () if room.notch is None else room.notch
@@ -318,15 +353,20 @@ def _scan_noise(
     ph = rng.uniform(0, 2 * np.pi, 6)
     wave = lambda i: np.sin(points @ k[i] + ph[i]) * np.cos(points @ k[i + 1] + ph[i + 1])  # noqa: E731
     upright = 1.0 + 0.6 * (np.abs(normals[:, 2]) < 0.5)  # walls, scanned at grazing angles, waver more
-    along = (rng.uniform(0.005, 0.015) * wave(0) + rng.uniform(0.008, 0.018) * upright * wave(2)
-             + rng.uniform(0.0005, 0.002) * wave(4) + rng.normal(0, rng.uniform(0.0007, 0.0015), len(points)))  # fmt: skip
+    along = (
+        rng.uniform(0.005, 0.015) * wave(0)
+        + rng.uniform(0.008, 0.018) * upright * wave(2)
+        + rng.uniform(0.0005, 0.002) * wave(4)
+        + rng.normal(0, rng.uniform(0.0007, 0.0015), len(points))
+    )
     shift = rng.normal(0, 0.25 * spacing, points.shape)
     shift -= (shift * normals).sum(axis=1, keepdims=True) * normals
     return points + along[:, None] * normals + shift
 
 
-def _recolour(albedo: np.ndarray, instance: np.ndarray, instances: list[str | None],
-              rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+def _recolour(
+    albedo: np.ndarray, instance: np.ndarray, instances: list[str | None], rng: np.random.Generator
+) -> np.ndarray:
     """A fifth of the objects (a tenth of walls, floors and ceilings, in muted colours) in a colour
     of any hue, saturation and value, their texture kept: real rooms hold objects of every colour (black
     office chairs, red sofas, green walls), so the 2D network learns shapes, not palettes."""
@@ -373,8 +413,15 @@ def _concat(meshes: list[WeldedMesh]) -> WeldedMesh:
     starts = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
     cat = lambda name: np.concatenate([getattr(m, name) for m in meshes])  # noqa: E731
     faces = np.concatenate([m.faces + s for m, s in zip(meshes, starts, strict=True)]).astype(np.int32)
-    return WeldedMesh(cat("vertices"), cat("normals"), cat("albedo"), cat("instance"), cat("patch"), faces,
-                      cat("face_patch"))  # fmt: skip
+    return WeldedMesh(
+        cat("vertices"),
+        cat("normals"),
+        cat("albedo"),
+        cat("instance"),
+        cat("patch"),
+        faces,
+        cat("face_patch"),
+    )
 
 
 def _segments(patch: np.ndarray) -> np.ndarray:
@@ -385,8 +432,9 @@ def _segments(patch: np.ndarray) -> np.ndarray:
     return first[patch]
 
 
-def _annotate(instances: list[str | None], vertex_instance: np.ndarray, segments: np.ndarray,
-              rng: np.random.Generator) -> tuple[np.ndarray, list[tuple[str, list[int]]]]:  # fmt: skip
+def _annotate(
+    instances: list[str | None], vertex_instance: np.ndarray, segments: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, list[tuple[str, list[int]]]]:
     """nyu40 label per vertex and the annotated instances (raw label, segment ids).
 
     Unannotated props stay out; annotators also miss a few segments (more of walls and floors).

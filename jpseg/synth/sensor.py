@@ -53,9 +53,21 @@ class _RenderedFrames(Sequence):
 
 def sens_header(num_frames: int) -> SensHeader:
     """The header of a generated scan's ``.sens`` (identity extrinsics: colour and depth coincide)."""
-    return SensHeader("StructureSensor", COLOR_INTRINSIC, np.eye(4), DEPTH_INTRINSIC, np.eye(4), "jpeg",
-                      "zlib_ushort", COLOR_SIZE[0], COLOR_SIZE[1], DEPTH_SIZE[0], DEPTH_SIZE[1], 1000.0,
-                      num_frames)  # fmt: skip
+    return SensHeader(
+        "StructureSensor",
+        COLOR_INTRINSIC,
+        np.eye(4),
+        DEPTH_INTRINSIC,
+        np.eye(4),
+        "jpeg",
+        "zlib_ushort",
+        COLOR_SIZE[0],
+        COLOR_SIZE[1],
+        DEPTH_SIZE[0],
+        DEPTH_SIZE[1],
+        1000.0,
+        num_frames,
+    )
 
 
 def write_scene_sens(path: Path, scene: SynthScene, reporter: Reporter = NULL) -> None:

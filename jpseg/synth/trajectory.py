@@ -1,9 +1,9 @@
 """The camera path of a simulated hand-held scan (what ScanNet's "SfM poses" are).
 
 The operator walks a smooth loop through the free floor at 1.2-1.8 m, looking across the room at
-the walls and furniture on the far side and sweeping left and right, tilted down; a few frames lose tracking (their
-pose is -inf, as in ScanNet). Poses are camera-to-world in the room's aligned frame, OpenCV axes
-(x right, y down, z forward).
+the walls and furniture on the far side and sweeping left and right, tilted down; a few frames lose
+tracking (their pose is -inf, as in ScanNet). Poses are camera-to-world in the room's aligned
+frame, OpenCV axes (x right, y down, z forward).
 """
 
 from __future__ import annotations
@@ -67,8 +67,9 @@ def _loop(points: np.ndarray, count: int) -> np.ndarray:
     )
 
 
-def scan_trajectory(room: Room, obstacles: list[Footprint], rng: np.random.Generator,
-                    frames: int | None = None) -> np.ndarray:  # fmt: skip
+def scan_trajectory(
+    room: Room, obstacles: list[Footprint], rng: np.random.Generator, frames: int | None = None
+) -> np.ndarray:
     """Camera-to-world poses (K, 4, 4) of one scan; lost-tracking frames are all -inf."""
     way = _waypoints(room, obstacles, rng)
     dense = _loop(way, 2000)

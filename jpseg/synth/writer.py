@@ -29,21 +29,44 @@ DEPTH_INTRINSIC = np.array([[577.870605, 0, 319.5, 0], [0, 577.870605, 239.5, 0]
 COLOR_INTRINSIC = np.array(
     [[1170.187988, 0, 647.75, 0], [0, 1170.187988, 483.75, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
 )
-SEGMENTATION_PARAMS = {"kThresh": "0.01", "segMinVerts": "20", "minPoints": "750", "maxPoints": "30000",
-                       "thinThresh": "0.05", "flatThresh": "0.001", "minLength": "0.02", "maxLength": "1"}  # fmt: skip
+SEGMENTATION_PARAMS = {
+    "kThresh": "0.01",
+    "segMinVerts": "20",
+    "minPoints": "750",
+    "maxPoints": "30000",
+    "thinThresh": "0.05",
+    "flatThresh": "0.001",
+    "minLength": "0.02",
+    "maxLength": "1",
+}
 
 
 def scene_files(scene_id: str) -> list[str]:
     """Names (relative to the scene folder) of the files every generated scene has."""
-    return [f"{scene_id}{MESH_SUFFIX}", f"{scene_id}{LABELS_SUFFIX}", f"{scene_id}{SEGS_SUFFIX}",
-            f"{scene_id}{AGGREGATION_SUFFIX}", f"{scene_id}.txt", "intrinsic/intrinsic_depth.txt",
-            "intrinsic/intrinsic_color.txt", "intrinsic/extrinsic_depth.txt", "intrinsic/extrinsic_color.txt"]  # fmt: skip
+    return [
+        f"{scene_id}{MESH_SUFFIX}",
+        f"{scene_id}{LABELS_SUFFIX}",
+        f"{scene_id}{SEGS_SUFFIX}",
+        f"{scene_id}{AGGREGATION_SUFFIX}",
+        f"{scene_id}.txt",
+        "intrinsic/intrinsic_depth.txt",
+        "intrinsic/intrinsic_color.txt",
+        "intrinsic/extrinsic_depth.txt",
+        "intrinsic/extrinsic_color.txt",
+    ]
 
 
 def _vertex_fields(scene: SynthScene, rgb: np.ndarray) -> dict[str, np.ndarray]:
     v = scene.vertices
-    return {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": rgb[:, 0], "green": rgb[:, 1], "blue": rgb[:, 2],
-            "alpha": np.full(len(v), 255, np.uint8)}  # fmt: skip
+    return {
+        "x": v[:, 0],
+        "y": v[:, 1],
+        "z": v[:, 2],
+        "red": rgb[:, 0],
+        "green": rgb[:, 1],
+        "blue": rgb[:, 2],
+        "alpha": np.full(len(v), 255, np.uint8),
+    }
 
 
 def metadata_text(scene: SynthScene) -> str:
@@ -98,11 +121,19 @@ def write_scene(folder: Path, scene: SynthScene) -> None:
     sid = scene.scene_id
     folder.mkdir(parents=True, exist_ok=True)
     _write_folder(folder / "pose", {f"{i}.txt": format_matrix(pose) for i, pose in enumerate(scene.poses)})
-    for name, m in (("intrinsic_depth", DEPTH_INTRINSIC), ("intrinsic_color", COLOR_INTRINSIC),
-                    ("extrinsic_depth", np.eye(4)), ("extrinsic_color", np.eye(4))):  # fmt: skip
+    for name, m in (
+        ("intrinsic_depth", DEPTH_INTRINSIC),
+        ("intrinsic_color", COLOR_INTRINSIC),
+        ("extrinsic_depth", np.eye(4)),
+        ("extrinsic_color", np.eye(4)),
+    ):
         write_text(folder / "intrinsic" / f"{name}.txt", format_matrix(m))
-    write_ply(folder / f"{sid}{MESH_SUFFIX}", _vertex_fields(scene, scene.colors), scene.faces,
-              comments=("VCGLIB generated",))  # fmt: skip
+    write_ply(
+        folder / f"{sid}{MESH_SUFFIX}",
+        _vertex_fields(scene, scene.colors),
+        scene.faces,
+        comments=("VCGLIB generated",),
+    )
     labelled = _vertex_fields(scene, palette_colors(scene.labels))
     labelled["label"] = scene.labels.astype(np.uint16)
     write_ply(folder / f"{sid}{LABELS_SUFFIX}", labelled, scene.faces, comments=("MLIB generated",))
@@ -116,7 +147,11 @@ def write_scene(folder: Path, scene: SynthScene) -> None:
         {"id": k, "objectId": k, "segments": segs_, "label": raw}
         for k, (raw, segs_) in enumerate(scene.groups)
     ]
-    aggregation = {"sceneId": f"scannet.{sid}", "appId": "Aggregator.v2", "segGroups": groups,
-                   "segmentsFile": f"scannet.{sid}{SEGS_SUFFIX}"}  # fmt: skip
+    aggregation = {
+        "sceneId": f"scannet.{sid}",
+        "appId": "Aggregator.v2",
+        "segGroups": groups,
+        "segmentsFile": f"scannet.{sid}{SEGS_SUFFIX}",
+    }
     write_text(folder / f"{sid}{AGGREGATION_SUFFIX}", json.dumps(aggregation))
     write_text(folder / f"{sid}.txt", metadata_text(scene))
