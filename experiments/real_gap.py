@@ -19,6 +19,8 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -32,17 +34,16 @@ sys.path.insert(0, str(REPO))
 from jpseg.classes import CLASS_NAMES, IGNORE_INDEX, NUM_CLASSES, index_to_nyu40, nyu40_to_index  # noqa: E402
 from jpseg.evaluate import confusion_matrix, summarize  # noqa: E402
 from jpseg.geometry import vertex_normals  # noqa: E402
-from jpseg.image.accumulate import VertexAccumulator  # noqa: E402
 from jpseg.image.data import read_color, read_label, resize_color  # noqa: E402
-from jpseg.image.network import DeepLab, network_from_weights  # noqa: E402
+from jpseg.image.network import DeepLab, adapt_batchnorm, network_from_weights  # noqa: E402
 from jpseg.io.layout import features_dir, views_dir  # noqa: E402
 from jpseg.io.scannet import SceneRef, find_scene, read_split  # noqa: E402
 from jpseg.points.data import SceneArrays, read_features  # noqa: E402
 from jpseg.points.network import load_point_network  # noqa: E402
 from jpseg.points.settings import WindowSettings  # noqa: E402
 from jpseg.points.window import plan_chunks, sliding_window  # noqa: E402
-from jpseg.render.raycast import RayCaster  # noqa: E402
 from jpseg.render.views import ViewSet, read_view_set  # noqa: E402
+from jpseg.stages.options import BackprojectOptions  # noqa: E402
 from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
 
 SOURCE = "synthetic"
@@ -82,19 +83,6 @@ def view_statistics(views: ViewSet, size: tuple[int, int]) -> dict[str, float]:
         "clipped share": float(np.mean(clipped)),
         "hole share": float(np.mean(holes)),
     }
-
-
-def adapt_bn(model: DeepLab, batches: list[np.ndarray]) -> DeepLab:
-    """The network with every BatchNorm's statistics re-estimated on ``batches`` (the scene's views)."""
-    for m in model.modules():
-        if isinstance(m, torch.nn.BatchNorm2d):
-            m.reset_running_stats()
-            m.momentum = None  # a cumulative average over the scene's views
-    model.train()
-    with torch.no_grad():
-        for b in range(0, len(batches), 8):
-            model(torch.from_numpy(np.stack(batches[b : b + 8])).permute(0, 3, 1, 2).contiguous())
-    return model.eval()
 
 
 def adapt_point_bn(net, xyz: np.ndarray, feats: np.ndarray):
@@ -156,25 +144,25 @@ def pixel_scores(conf: np.ndarray) -> dict:
     return out
 
 
-def backproject(model: DeepLab, scene: SceneRef, views: ViewSet, size: tuple[int, int]) -> np.ndarray:
-    """Per-vertex features of ``model`` on the views (as ``jpseg backproject`` computes them)."""
-    mesh = scene.read_mesh()
-    acc = VertexAccumulator(
-        mesh.num_vertices, mesh.faces, model.config.feature_channels, model.config.num_classes
-    )
-    caster = RayCaster(mesh.vertices, mesh.faces)
-    with torch.inference_mode():
-        for name, img in zip(views.names, images(views, size), strict=True):
-            feats, logits = model(torch.from_numpy(img).permute(2, 0, 1)[None].contiguous())
-            hits = caster.cast(views.intrinsic, views.pose(name), views.width, views.height)
-            acc.add(hits.triangle, hits.bary, feats[0].float(), logits.float().softmax(1)[0])
-    return acc.result()[0]
+def adapted_features(scene: SceneRef, root: Path, image_weights: Path, into: Path) -> np.ndarray:
+    """The scene's features from ``jpseg backproject --adapt-bn`` on its views (hard-linked from
+    ``root`` into ``into``, so the stage runs on them as it would at predict)."""
+    from jpseg.stages import backproject
+
+    source, target = views_dir(root, scene.id, SOURCE), views_dir(into, scene.id, SOURCE)
+    if not target.is_dir():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copytree(source, target, copy_function=os.link)
+    options = BackprojectOptions(weights=image_weights, adapt_bn=True)
+    backproject.run(scene, into, options)
+    count = scene.read_mesh().num_vertices
+    return read_features(features_dir(into, scene.id, SOURCE) / "features.npy", count, 256)
 
 
-def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt: bool) -> dict:
+def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt: Path | None) -> dict:
     """Every statistic over a set of scenes (views and features under ``root``): pooled pixel scores,
     the mean of the view statistics, and the joint network's confusion with the scenes' own,
-    zero and (``adapt``) BN-adapted features, pooled."""
+    zero and (with ``adapt``, an output root for them) BN-adapted features, pooled."""
     model, meta = network_from_weights(image_weights)
     size = tuple(meta["config"]["image_size"])
     stats, pixels, pixels_adapted = (
@@ -203,9 +191,12 @@ def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt:
         nets = {name: net for name in variants}
         if adapt:
             adapted, _ = network_from_weights(image_weights)
-            adapted = adapt_bn(adapted, images(views, size))
-            pixels_adapted += pixel_confusion(adapted, views, size)
-            variants["BN-adapted features"] = backproject(adapted, scene, views, size)
+            batches = [
+                torch.from_numpy(b).permute(0, 3, 1, 2).contiguous()
+                for b in np.array_split(np.stack(images(views, size)), max(1, len(views.names) // 8))
+            ]
+            pixels_adapted += pixel_confusion(adapt_batchnorm(adapted, batches), views, size)
+            variants["BN-adapted features"] = adapted_features(scene, root, image_weights, adapt)
             nets["BN-adapted features"] = net
             own_inputs = SceneArrays(scene.id, xyz, normals, np.zeros(0, np.uint8), own).point_features(
                 np.arange(len(xyz)), net.config
@@ -323,9 +314,10 @@ def main(argv: list[str] | None = None) -> int:
         image = Path(
             json.loads((args.real_work / "predictions" / f"{real[0].id}.json").read_text())["image_weights"]
         )
+    adapt = args.into / "adapted" if args.adapt_bn else None
     result = {
-        "real": measure(real, args.real_work, net, image, args.adapt_bn),
-        "generated": measure(generated, args.generated_work, net, image, args.adapt_bn),
+        "real": measure(real, args.real_work, net, image, adapt),
+        "generated": measure(generated, args.generated_work, net, image, adapt),
     }
     result["weights"] = {"points": str(weights), "image": str(image)}
     args.into.mkdir(parents=True, exist_ok=True)

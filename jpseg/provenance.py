@@ -97,11 +97,13 @@ def training_pipeline(
 @dataclass(frozen=True)
 class Pipeline:
     """What makes a scene's point-network inputs: the image weights, pose source and views (all
-    None for a network that uses no image features)."""
+    None for a network that uses no image features), and whether the image network's BatchNorms
+    are adapted to each scene's views (``jpseg backproject --adapt-bn``), as in the training."""
 
     image_weights: Path | None
     source: str | None
     views: RenderOptions | None
+    adapt_bn: bool = False
 
 
 def resolve_pipeline(
@@ -155,7 +157,7 @@ def resolve_pipeline(
         if not allow_mismatch:
             raise InputError(message + " (pass --allow-mismatch to run anyway)")
         reporter.warn(message + " (--allow-mismatch)")
-    return Pipeline(image, source, views)
+    return Pipeline(image, source, views, bool((recorded.get("features") or {}).get("adapt_bn", False)))
 
 
 def _image_weights(option: Path | None, recorded: dict[str, Any], weights: Path, problems: list[str]) -> Path:

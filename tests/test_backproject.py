@@ -309,3 +309,57 @@ def test_corrupt_and_wrong_kind_weights_give_one_line_errors(tmp_path) -> None:
         assert result.exit_code == 1, result.output
         lines = [line for line in result.output.splitlines() if line.strip()]
         assert len(lines) == 1 and message in lines[0] and str(path) in lines[0]
+
+
+def test_adapted_batchnorm_holds_the_statistics_of_the_images_it_saw() -> None:
+    """After adaptation the first BatchNorm's running mean and variance are those of the first
+    convolution's outputs over the images (the mean over batches of each batch's statistics), the
+    weights are untouched, and the model is back in eval mode."""
+    from jpseg.image.network import adapt_batchnorm
+
+    torch.manual_seed(0)
+    model = build_network(NetworkConfig(aspp_channels=16, decoder_channels=16, low_level_channels=8)).eval()
+    weights = {
+        k: v.clone() for k, v in model.state_dict().items() if "running" not in k and "num_batches" not in k
+    }
+    images = torch.randint(0, 256, (4, 3, 24, 32), dtype=torch.uint8)
+    conv, norm = model.low[0][0], model.low[0][1]
+    with torch.no_grad():
+        out = [conv(model.normalise_input(images[b : b + 2])) for b in (0, 2)]
+    means = [o.mean(dim=(0, 2, 3)) for o in out]
+    variances = [o.var(dim=(0, 2, 3), unbiased=True) for o in out]
+    adapt_batchnorm(model, [images[:2], images[2:]])
+    assert not model.training
+    torch.testing.assert_close(norm.running_mean, (means[0] + means[1]) / 2, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(norm.running_var, (variances[0] + variances[1]) / 2, rtol=1e-5, atol=1e-6)
+    for k, v in model.state_dict().items():
+        if k in weights:
+            torch.testing.assert_close(v, weights[k], rtol=0, atol=0)
+
+
+def test_adapted_features_are_their_own_stage_output_and_point_weights_carry_the_choice(tmp_path) -> None:
+    """``--adapt-bn`` gives other features, says so in the stamp (so plain features are not reused
+    for it, nor it for them), and the pipeline a training records from such features asks predict
+    for it again; features without it keep the stamp they always had."""
+    from jpseg.provenance import features_pipeline, resolve_pipeline
+
+    scene, root = make_scene(tmp_path)
+    weights = tmp_path / "w.safetensors"
+    make_weights(weights)
+    out = features_dir(root, scene.id, "synthetic")
+    run(scene, root, BackprojectOptions(weights=weights))
+    plain = np.load(out / "features.npy")
+    assert "adapt_bn" not in json.loads((out / "stamp.json").read_text())["settings"]
+    adapted = run(scene, root, BackprojectOptions(weights=weights, adapt_bn=True))
+    assert not adapted.skipped and adapted.redone
+    assert not np.array_equal(np.load(out / "features.npy")[:4], plain[:4])
+    made = features_pipeline(root, scene.id, "synthetic")
+    assert made["features"]["adapt_bn"] is True
+    assert run(scene, root, BackprojectOptions(weights=weights, adapt_bn=True)).skipped
+    assert not run(scene, root, BackprojectOptions(weights=weights)).skipped  # back to plain: redone
+    np.testing.assert_array_equal(np.load(out / "features.npy"), plain)
+    meta = {"training": {"pipeline": {**made, "image_weights": {"name": weights.name, "sha256": None}}}}
+    pipeline = resolve_pipeline(meta, True, tmp_path / "points.safetensors", image_weights=weights)
+    assert pipeline.adapt_bn
+    del meta["training"]["pipeline"]["features"]["adapt_bn"]
+    assert not resolve_pipeline(meta, True, tmp_path / "points.safetensors", image_weights=weights).adapt_bn

@@ -20,6 +20,7 @@ Cost (``count_flops``, convolutions only, 2 FLOPs per multiply-add; batch 1):
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -175,6 +176,26 @@ class DeepLab(nn.Module):
         """(features, logits), both at 1/4 resolution."""
         feats = self.features(images)
         return feats, self.classifier(feats)
+
+
+@torch.no_grad()
+def adapt_batchnorm(model: DeepLab, batches: Iterable[torch.Tensor]) -> DeepLab:
+    """Re-estimate every BatchNorm's running mean and variance on ``batches`` of images (B, 3, H, W,
+    0..255): the average over the batches of their statistics, weights unchanged. The model comes
+    back in eval mode; what it was trained on is forgotten (test-time adaptation to one scene)."""
+    norms = [m for m in model.modules() if isinstance(m, nn.BatchNorm2d)]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None  # a cumulative average over the batches
+    model.train()
+    for m in model.modules():  # (dropout stays off: it would widen the statistics it is measured on)
+        if isinstance(m, nn.Dropout2d | nn.Dropout):
+            m.eval()
+    for images in batches:
+        model.features(images)
+    for m in norms:
+        m.momentum = 0.1
+    return model.eval()
 
 
 def build_network(config: NetworkConfig | dict[str, Any] | None = None) -> DeepLab:

@@ -19,7 +19,7 @@ from jpseg.errors import InputError
 from jpseg.geometry import fill_uncovered
 from jpseg.image.accumulate import VertexAccumulator
 from jpseg.image.data import read_color, resize_color
-from jpseg.image.network import network_from_weights
+from jpseg.image.network import adapt_batchnorm, network_from_weights
 from jpseg.io.atomic import write_json, write_npy
 from jpseg.io.benchmark import write_prediction
 from jpseg.io.layout import (
@@ -71,15 +71,19 @@ def network_size(meta: dict[str, Any], views: ViewSet) -> tuple[int, int]:
 
 
 def backproject_stamp(
-    scene: SceneRef, mesh: Mesh, views: ViewSet, views_stamp: Stamp, weights: Path
+    scene: SceneRef, mesh: Mesh, views: ViewSet, views_stamp: Stamp, weights: Path, adapt_bn: bool = False
 ) -> Stamp:
-    """What the features of ``scene`` from ``views`` and the image network ``weights`` are made from."""
+    """What the features of ``scene`` from ``views`` and the image network ``weights`` (its
+    BatchNorms adapted to the views with ``adapt_bn``) are made from."""
+    settings = {"source": views.source, "views": views_stamp.settings}
+    if adapt_bn:  # (recorded only when on: features made before the option existed stay valid)
+        settings["adapt_bn"] = True
     return Stamp(
         "backproject",
         FORMAT_VERSION,
         inputs={"mesh": file_record(scene.mesh_path), "views": file_record(views.dir / STAMP_FILE)},
         mesh=mesh_counts(mesh),
-        settings={"source": views.source, "views": views_stamp.settings},
+        settings=settings,
         weights={"image": weights_record(weights)},
     )
 
@@ -118,7 +122,7 @@ def run(
             f"{scene.mesh_path.resolve()} as it is now: run `jpseg render` again",
             views.dir,
         )
-    stamp = backproject_stamp(scene, mesh, views, views_stamp, weights)
+    stamp = backproject_stamp(scene, mesh, views, views_stamp, weights, options.adapt_bn)
     complete = all((out / f).is_file() for f in (*FEATURE_FILES, FEATURES_JSON))
     reuse, redone = reusable(
         stamp,
@@ -153,11 +157,19 @@ def run(
     batches = [names[i : i + options.batch_size] for i in range(0, len(names), options.batch_size)]
     timing = {"cast_and_load": 0.0, "network": 0.0, "accumulate": 0.0}
 
+    def load(batch: list[str]) -> torch.Tensor:
+        images = np.stack([resize_color(read_color(views.color_path(n)), size) for n in batch])
+        return torch.from_numpy(images).permute(0, 3, 1, 2).contiguous()
+
     def prepare(batch: list[str]) -> tuple[torch.Tensor, list[Any], float]:
         t = time.perf_counter()
-        images = np.stack([resize_color(read_color(views.color_path(n)), size) for n in batch])
         hits = [caster.cast(views.intrinsic, views.pose(n), views.width, views.height) for n in batch]
-        return torch.from_numpy(images).permute(0, 3, 1, 2).contiguous(), hits, time.perf_counter() - t
+        return load(batch), hits, time.perf_counter() - t
+
+    if options.adapt_bn:
+        t = time.perf_counter()
+        adapt_batchnorm(model, (load(b).to(device, memory_format=torch.channels_last) for b in batches))
+        timing["adapt_bn"] = time.perf_counter() - t
 
     seen_per_view = []
     # the next batch's rays are cast (open3d releases the GIL) while the network runs on this one

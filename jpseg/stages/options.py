@@ -98,6 +98,11 @@ class BackprojectOptions:
     labels: bool = setting(
         False, "Also write the 2D-only prediction (the paper's DeepLab baseline) to OUT/predictions-2d/."
     )
+    adapt_bn: bool = setting(
+        False,
+        "Re-estimate the 2D network's BatchNorm statistics on each scene's own views before "
+        "back-projecting (test-time adaptation to the scene's colours and exposure).",
+    )
     batch_size: int = setting(8, "Views per network batch.", min=1)
     threads: int = setting(0, "Ray-casting threads (0 = all).", min=0)
     device: str = device_setting()

@@ -221,7 +221,12 @@ def run(
         stages["render"] = render.run(work, root, views, force, reporter).summary()
         timings["render"] = time.perf_counter() - t
         t = time.perf_counter()
-        bp = BackprojectOptions(weights=pipeline.image_weights, source=pipeline.source, device=str(device))
+        bp = BackprojectOptions(
+            weights=pipeline.image_weights,
+            source=pipeline.source,
+            adapt_bn=pipeline.adapt_bn,
+            device=str(device),
+        )
         stages["backproject"] = backproject.run(work, root, bp, force, reporter).summary()
         folder = features_dir(root, scene.id, pipeline.source)
         image = read_features(folder / "features.npy", mesh.num_vertices, cfg.image_feature_dim)
