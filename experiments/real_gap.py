@@ -8,9 +8,10 @@ against zero features (what an unseen vertex has), on real scans beside generate
 
 ``--real-work`` is the output root where ``experiments/real_scans.py`` ran the joint network
 (``WORK/joint``: its views and features), ``--generated-work`` the output root of the generated
-rooms' views and features (the recipe's ``points/out``). ``--adapt-bn`` adds a row: the 2D network
-with its BatchNorm statistics re-estimated on each scene's own views (test-time adaptation), its
-pixel accuracy and the joint network fed with the features it gives. Writes ``gap.json`` and
+rooms' views and features (the recipe's ``points/out``). ``--adapt-bn`` adds rows: the 2D network
+with its BatchNorm statistics re-estimated on each scene's own views (``jpseg backproject
+--adapt-bn``: test-time adaptation), its pixel accuracy and the joint network fed with the features
+it gives; and the joint network with its own BatchNorm statistics re-estimated on the scene. Writes ``gap.json`` and
 ``gap.md`` into DIR (default ``experiments/results/real``).
 """
 
@@ -191,9 +192,10 @@ def measure(scenes: list[SceneRef], root: Path, net, image_weights: Path, adapt:
         nets = {name: net for name in variants}
         if adapt:
             adapted, _ = network_from_weights(image_weights)
+            at_size = np.stack(images(views, size))  # in the stage's batches of 8
             batches = [
-                torch.from_numpy(b).permute(0, 3, 1, 2).contiguous()
-                for b in np.array_split(np.stack(images(views, size)), max(1, len(views.names) // 8))
+                torch.from_numpy(at_size[b : b + 8]).permute(0, 3, 1, 2).contiguous()
+                for b in range(0, len(at_size), 8)
             ]
             pixels_adapted += pixel_confusion(adapt_batchnorm(adapted, batches), views, size)
             variants["BN-adapted features"] = adapted_features(scene, root, image_weights, adapt)
