@@ -11,8 +11,8 @@ against zero features (what an unseen vertex has), on real scans beside generate
 rooms' views and features (the recipe's ``points/out``). ``--adapt-bn`` adds rows: the 2D network
 with its BatchNorm statistics re-estimated on each scene's own views (``jpseg backproject
 --adapt-bn``: test-time adaptation), its pixel accuracy and the joint network fed with the features
-it gives; and the joint network with its own BatchNorm statistics re-estimated on the scene. Writes ``gap.json`` and
-``gap.md`` into DIR (default ``experiments/results/real``).
+it gives; and the joint network with its own BatchNorm statistics re-estimated on the scene.
+Writes ``gap.json`` and ``gap.md`` into DIR (default ``experiments/results/real``).
 """
 
 from __future__ import annotations
