@@ -40,11 +40,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from jpseg.classes import NYU40_NAMES, palette_colors  # noqa: E402
+from jpseg.classes import palette_colors  # noqa: E402
 from jpseg.evaluate import GroundTruth, confusion_matrix, confusion_pairs, evaluate, summarize  # noqa: E402
 from jpseg.io.benchmark import read_labels, write_labels  # noqa: E402
 from jpseg.io.scannet import SceneRef, scene_from_path  # noqa: E402
-from jpseg.render.preview import render_preview  # noqa: E402
+from jpseg.render.preview import legend_strip, render_preview  # noqa: E402
 from jpseg.weights import bundled_weights  # noqa: E402
 
 GEOMETRY_WEIGHTS = "points_geometry.safetensors"
@@ -146,21 +146,6 @@ def panel(image: np.ndarray, title: str) -> np.ndarray:
     return out
 
 
-def legend(shown: np.ndarray, truth: np.ndarray, width: int) -> np.ndarray:
-    """Swatches of the nyu40 ids in ``shown`` (any panel), each with its share of the ground truth."""
-    entries = [(int(i), f"{NYU40_NAMES[i]} {100 * np.mean(truth == i):.1f}%") for i in np.unique(shown)]
-    per_row, cell = 5, width // 5
-    rows = (len(entries) + per_row - 1) // per_row
-    out = np.full((max(rows, 1) * 34 + 8, width, 3), 255, np.uint8)
-    for k, (nyu, text) in enumerate(entries):
-        x, y = (k % per_row) * cell + 12, (k // per_row) * 34 + 8
-        colour = tuple(int(c) for c in palette_colors(np.array([nyu]))[0][::-1])  # BGR, as cv2 draws
-        cv2.rectangle(out, (x, y), (x + 24, y + 24), colour, -1)
-        cv2.rectangle(out, (x, y), (x + 24, y + 24), (0, 0, 0), 1)
-        cv2.putText(out, text, (x + 32, y + 19), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
-    return out
-
-
 def figure(scene: SceneRef, gt: Path, work: Path, into: Path) -> Path:
     """``<scene>.png``: colour, ground truth and the rows' labels from one viewpoint, and a legend."""
     mesh = scene.read_mesh()
@@ -174,7 +159,7 @@ def figure(scene: SceneRef, gt: Path, work: Path, into: Path) -> Path:
     images = [panel(render_preview(mesh.vertices, mesh.faces, c, 960, 720)[..., ::-1], t) for t, c in shown]
     images.append(np.full_like(images[0], 255))
     grid = np.concatenate([np.concatenate(images[:3], 1), np.concatenate(images[3:], 1)], 0)
-    key = legend(np.concatenate(labels), truth, grid.shape[1])
+    key = legend_strip(truth, grid.shape[1], shown=np.concatenate(labels))[..., ::-1]  # RGB -> BGR
     path = into / f"{scene.id}.png"
     cv2.imwrite(str(path), np.concatenate([grid, key], 0))
     return path

@@ -12,6 +12,7 @@ import trimesh
 from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
+from jpseg.classes import palette_colors
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
 from jpseg.io.mesh import read_mesh, write_ply
@@ -550,7 +551,33 @@ def test_preview_looks_into_the_room_through_its_near_walls(tmp_path):
         ],
     )
     assert result.exit_code == 0, result.output
-    assert cv2.imread(str(tmp_path / "p.png")).shape == (960, 1280, 3)
+    written = cv2.imread(str(tmp_path / "p.png"))[..., ::-1]
+    present = np.unique(labels)
+    rows = -(-len(present) // (1280 // 240))  # the legend: one swatch per class present, 5 a row
+    assert written.shape == (960 + rows * 34 + 8, 1280, 3)
+    strip = written[960:]
+    for k, colour in enumerate(palette_colors(present)):  # each swatch in its class's colour
+        x, y = (k % 5) * 256 + 12, (k // 5) * 34 + 8
+        np.testing.assert_array_equal(strip[y + 12, x + 12], colour)
+
+
+def test_preview_fills_the_frame_with_the_room_not_its_bounding_box(tmp_path):
+    """The room spans nearly the whole width or height of the frame, also with a fragment of debris
+    floating 2 m off it (which the bounding box would have made room for)."""
+    folder = write_room(tmp_path / "data", poses=False)
+    mesh = scene_from_path(folder).read_mesh()
+    far = mesh.vertices.max(axis=0) + np.array([2.0, 2.0, -1.0])  # a fragment 2 m off the room
+    n = len(mesh.vertices)
+    vertices = np.concatenate([mesh.vertices, far + np.array([[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0]])])
+    faces = np.concatenate([mesh.faces, [[n, n + 1, n + 2]]])
+    colors = np.full((n + 3, 3), 200, np.uint8)
+    colors[n:] = (255, 0, 0)
+    for v, f, c in ((mesh.vertices, mesh.faces, colors[:n]), (vertices, faces, colors)):
+        image = render_preview(v, f, c, 320, 240)
+        room = ~(image == 255).all(axis=2) & ~((image[..., 0] > 200) & (image[..., 1] < 60))
+        ink = np.argwhere(room)
+        (y0, x0), (y1, x1) = ink.min(axis=0), ink.max(axis=0)
+        assert (x1 - x0) / 320 > 0.9 or (y1 - y0) / 240 > 0.9
 
 
 def test_rerun_through_another_spelling_of_the_path_is_skipped(tmp_path):

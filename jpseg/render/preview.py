@@ -1,8 +1,10 @@
-"""Preview images: an oblique bird's-eye view of a mesh with its ceiling cut away.
+"""Preview images: an oblique bird's-eye view of a mesh with its ceiling cut away, and a legend.
 
 Faces whose centre lies in the top :data:`CUT` of the mesh's height are dropped (the ceiling and
 the tops of the walls), and faces seen from behind are peeled away (the near walls of a room,
-whose faces point inwards), so the camera looks into the room like a doll's house.
+whose faces point inwards), so the camera looks into the room like a doll's house; the view is
+zoomed so that the mesh itself (not its bounding box) fills the frame. A labelled preview gets a
+legend strip below it: the colour, name and share of the vertices of every class present.
 """
 
 from __future__ import annotations
@@ -22,11 +24,15 @@ ELEVATION = 55.0  # degrees above the horizon
 AZIMUTH = 225.0  # degrees about +z of the camera's position around the scene, 0 = +x
 FIELD_OF_VIEW = 50.0  # degrees; sets the distance (perspective), the image is then zoomed to fit
 PEELS = 4  # back-facing layers looked through at most
+FIT_POINTS = 50_000  # vertices projected to fit the zoom (a regular subsample of larger meshes)
+STRAY = 0.002  # share of the projected vertices on each side that the frame may leave out
+LEGEND_ROW = 34  # pixels per row of the legend strip
 
 
 def preview_camera(vertices: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     """(intrinsic, camera-to-world) looking down at the vertices' bounding box at an angle, zoomed
-    and centred so that the box's projection fills the image."""
+    and centred so that the vertices' projection fills the image (all but the outermost
+    :data:`STRAY` of them on each side, which debris floating off a scan would otherwise claim)."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     centre = (lo + hi) / 2
     radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-3)
@@ -34,12 +40,13 @@ def preview_camera(vertices: np.ndarray, width: int, height: int) -> tuple[np.nd
     el, az = np.radians(ELEVATION), np.radians(AZIMUTH)
     direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     pose = look_at(centre + direction * radius / np.sin(half), centre)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    cam = (corners - pose[:3, 3]) @ pose[:3, :3]  # the sphere lies in front, so z > 0
+    step = max(1, len(vertices) // FIT_POINTS)
+    cam = (np.asarray(vertices[::step], np.float64) - pose[:3, 3]) @ pose[:3, :3]  # in front: z > 0
     xy = cam[:, :2] / cam[:, 2:]
-    span = np.maximum(xy.max(axis=0) - xy.min(axis=0), 1e-9)
+    first, last = np.percentile(xy, [100 * STRAY, 100 * (1 - STRAY)], axis=0)
+    span = np.maximum(last - first, 1e-9)
     f = 0.96 * min(width / span[0], height / span[1])
-    mid = (xy.max(axis=0) + xy.min(axis=0)) / 2
+    mid = (last + first) / 2
     intrinsic = np.array(
         [[f, 0.0, (width - 1) / 2 - f * mid[0]], [0.0, f, (height - 1) / 2 - f * mid[1]], [0.0, 0.0, 1.0]]
     )
@@ -102,3 +109,29 @@ def _on_white(image: np.ndarray, hit: np.ndarray) -> np.ndarray:
 def write_preview(path: str | Path, image: np.ndarray) -> None:
     """Write a preview image as PNG, atomically."""
     write_png(Path(path), image)
+
+
+def legend_strip(labels: np.ndarray, width: int, shown: np.ndarray | None = None) -> np.ndarray:
+    """An RGB strip (rows of :data:`LEGEND_ROW` pixels, ``width`` wide) with a swatch, the name and
+    the share of ``labels`` (nyu40 ids per vertex) of every id present in ``labels`` or in
+    ``shown`` (more labels drawn beside it: predictions next to their ground truth), in id order."""
+    import cv2
+
+    from jpseg.classes import NYU40_NAMES, palette_colors
+
+    ids = np.unique(np.concatenate([np.asarray(labels), [] if shown is None else np.asarray(shown)]))
+    ids = ids[(ids >= 0) & (ids < len(NYU40_NAMES))].astype(np.int64)
+    total = max(len(labels), 1)
+    shares = np.bincount(
+        np.clip(np.asarray(labels, np.int64), 0, len(NYU40_NAMES)), minlength=len(NYU40_NAMES) + 1
+    )
+    per_row = max(1, width // 240)
+    cell = width // per_row
+    out = np.full((max(1, -(-len(ids) // per_row)) * LEGEND_ROW + 8, width, 3), 255, np.uint8)
+    for k, (nyu, colour) in enumerate(zip(ids, palette_colors(ids), strict=True)):
+        x, y = (k % per_row) * cell + 12, (k // per_row) * LEGEND_ROW + 8
+        cv2.rectangle(out, (x, y), (x + 24, y + 24), tuple(int(c) for c in colour), -1)
+        cv2.rectangle(out, (x, y), (x + 24, y + 24), (0, 0, 0), 1)
+        text = f"{NYU40_NAMES[nyu]} {100 * shares[nyu] / total:.1f}%"
+        cv2.putText(out, text, (x + 32, y + 19), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    return out

@@ -6,6 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from jpseg.colorize import check_outputs, colorize, display_colors, legend, load_labelled
 from jpseg.errors import InputError
 from jpseg.stages.options import ColorizeOptions
@@ -35,7 +37,7 @@ def run(options: ColorizeOptions) -> ColorizeResult:
     if options.output is not None:
         colorize(labelled, options.output)
     if options.preview is not None:
-        from jpseg.render.preview import render_preview, write_preview
+        from jpseg.render.preview import legend_strip, render_preview, write_preview
 
         if labelled.is_point_cloud:
             raise InputError("has no faces: a preview needs a triangle mesh", options.mesh)
@@ -44,5 +46,8 @@ def run(options: ColorizeOptions) -> ColorizeResult:
                 "mesh has no 'confidence' vertex property (jpseg predict writes one)", options.mesh
             )
         colors = display_colors(labelled, options.confidence)
-        write_preview(options.preview, render_preview(labelled.vertices, labelled.faces, colors))
+        image = render_preview(labelled.vertices, labelled.faces, colors)
+        if labelled.labels is not None:  # which colour is which class, and how much of the scene
+            image = np.concatenate([image, legend_strip(labelled.labels, image.shape[1])])
+        write_preview(options.preview, image)
     return ColorizeResult(options.output, options.preview, labelled.num_vertices, rows)
