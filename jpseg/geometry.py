@@ -28,6 +28,44 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out.astype(np.float32)
 
 
+#: neighbours of a point that its estimated normal fits a plane to (within :data:`NORMAL_RADIUS` m)
+NORMAL_NEIGHBOURS = 30
+NORMAL_RADIUS = 0.1
+#: metres above the floor from where a point cloud's normals are turned to face: a scanner's height
+VIEWPOINT_HEIGHT = 1.5
+
+
+def point_normals(points: np.ndarray) -> np.ndarray:
+    """Unit normals (N, 3) float32 of a point cloud of a room (metres, z up): the least-squares plane
+    of each point's :data:`NORMAL_NEIGHBOURS` nearest neighbours within :data:`NORMAL_RADIUS` (PCA,
+    open3d), turned to face a viewpoint :data:`VIEWPOINT_HEIGHT` above the floor at the middle of
+    the room, as a mesh reconstructed from a scan faces the scanner: floors up, walls into the room.
+    A point with too few neighbours for a plane gets (0, 0, 0)."""
+    import open3d as o3d
+
+    xyz = np.asarray(points, np.float64)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    cloud.estimate_normals(
+        o3d.geometry.KDTreeSearchParamHybrid(radius=NORMAL_RADIUS, max_nn=NORMAL_NEIGHBOURS)
+    )
+    normals = np.asarray(cloud.normals, np.float64)
+    if len(normals) != len(xyz):
+        return np.zeros((len(xyz), 3), np.float32)
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    viewpoint = np.array(
+        [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, np.percentile(xyz[:, 2], 2) + VIEWPOINT_HEIGHT]
+    )
+    facing = np.einsum("ij,ij->i", normals, viewpoint - xyz)
+    normals[facing < 0] *= -1
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0.5).astype(np.float32)
+
+
+def surface_normals(mesh: Mesh) -> np.ndarray:
+    """A mesh's area-weighted vertex normals; a point cloud's estimated ones (:func:`point_normals`)."""
+    return point_normals(mesh.vertices) if mesh.is_point_cloud else vertex_normals(mesh.vertices, mesh.faces)
+
+
 def orientation_warnings(mesh: Mesh) -> list[str]:
     """Hints that a bare mesh is not in metres with z up, as jpseg assumes."""
     out = []

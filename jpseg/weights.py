@@ -19,6 +19,8 @@ from jpseg.io.atomic import atomic_path
 #: Weights shipped inside the package (trained on generated scenes; see the README).
 BUNDLED_IMAGE = "image_demo.safetensors"
 BUNDLED_POINTS = "points_demo.safetensors"
+#: the geometry-only point network (no image features): what predict labels point clouds with
+BUNDLED_GEOMETRY = "points_geometry.safetensors"
 FORMAT = "jpseg-weights"
 FORMAT_VERSION = 1
 KINDS = ("image", "points")

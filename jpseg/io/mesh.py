@@ -46,6 +46,8 @@ _NUMPY_TO_PLY = {
     "f8": "double",
 }
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb", ".gltf")
+#: Point-cloud formats that open3d reads (a PLY without faces is a point cloud too).
+POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 
 
 @dataclass
@@ -85,8 +87,11 @@ def read_mesh(path: str | Path) -> Mesh:
         mesh = _read_ply(path)
     elif suffix in MESH_SUFFIXES:
         mesh = _read_trimesh(path)
+    elif suffix in POINT_SUFFIXES:
+        mesh = _read_points(path)
     else:
-        raise InputError(f"unsupported mesh format {suffix!r} (use one of {', '.join(MESH_SUFFIXES)})", path)
+        known = ", ".join(MESH_SUFFIXES + POINT_SUFFIXES)
+        raise InputError(f"unsupported mesh format {suffix!r} (use one of {known})", path)
     mesh.path = path
     _validate(mesh, path)
     return mesh
@@ -289,6 +294,20 @@ def _read_trimesh(path: Path) -> Mesh:
             print(f"warning: {path}: could not read colours; the mesh is read without them", file=sys.stderr)
             colors = None
     return Mesh(vertices, faces, colors)
+
+
+def _read_points(path: Path) -> Mesh:
+    """A point cloud through open3d (PCD, XYZ, PTS, ...): points, and colours where the file has them."""
+    import open3d as o3d
+
+    cloud = o3d.io.read_point_cloud(str(path))
+    points = np.asarray(cloud.points, dtype=np.float32)
+    if not len(points):
+        raise InputError("holds no points that open3d could read", path)
+    colors = None
+    if cloud.has_colors():
+        colors = np.clip(np.round(np.asarray(cloud.colors) * 255), 0, 255).astype(np.uint8)
+    return Mesh(points, colors=colors)
 
 
 # ------------------------------------------------------------------------------------------ writing

@@ -22,7 +22,7 @@ import numpy as np
 
 from jpseg.errors import InputError, OptionError
 from jpseg.io.layout import scene_id_problem
-from jpseg.io.mesh import MESH_SUFFIXES, Mesh, read_mesh
+from jpseg.io.mesh import MESH_SUFFIXES, POINT_SUFFIXES, Mesh, read_mesh
 
 SPLITS = ("train", "val", "test")
 MESH_SUFFIX = "_vh_clean_2.ply"
@@ -234,7 +234,7 @@ def _scene_from_path(path: Path) -> SceneRef:
             candidates = sorted(
                 p
                 for p in path.iterdir()
-                if p.suffix.lower() in MESH_SUFFIXES and not p.name.endswith(LABELS_SUFFIX)
+                if p.suffix.lower() in MESH_SUFFIXES + POINT_SUFFIXES and not p.name.endswith(LABELS_SUFFIX)
             )
             if len(candidates) != 1:
                 raise InputError(

@@ -24,7 +24,7 @@ import torch
 
 from jpseg.classes import IGNORE_INDEX, NUM_CLASSES, nyu40_to_index
 from jpseg.errors import InputError
-from jpseg.geometry import vertex_normals
+from jpseg.geometry import surface_normals
 from jpseg.io.layout import features_dir
 from jpseg.io.scannet import SceneRef
 from jpseg.io.stamp import made_from_mesh
@@ -119,9 +119,7 @@ def load_scene(
                 "now: run `jpseg backproject` again",
                 folder,
             )
-    return SceneArrays(
-        ref.id, mesh.vertices.astype(np.float32), vertex_normals(mesh.vertices, mesh.faces), labels, features
-    )
+    return SceneArrays(ref.id, mesh.vertices.astype(np.float32), surface_normals(mesh), labels, features)
 
 
 def read_features(path: Path, num_vertices: int, dim: int) -> np.ndarray:

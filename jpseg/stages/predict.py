@@ -14,8 +14,10 @@ the stages; the labelled PLY is written in the input's own frame and units.
 
 from __future__ import annotations
 
+import functools
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -26,7 +28,7 @@ import torch
 from jpseg.classes import index_to_nyu40
 from jpseg.device import resolve_device
 from jpseg.errors import InputError, OptionError
-from jpseg.geometry import floor_faces_down, orientation_warnings, to_metres_z_up, vertex_normals
+from jpseg.geometry import floor_faces_down, orientation_warnings, surface_normals, to_metres_z_up
 from jpseg.io.atomic import write_npy
 from jpseg.io.benchmark import write_prediction
 from jpseg.io.layout import PredictionFiles, converted_mesh, features_dir, predictions_dir
@@ -41,6 +43,7 @@ from jpseg.provenance import Pipeline, resolve_pipeline
 from jpseg.stages import backproject, render
 from jpseg.stages.common import SceneResults, StageResult, for_each_scene, reusable
 from jpseg.stages.options import BackprojectOptions, PredictOptions, Scenes
+from jpseg.weights import BUNDLED_GEOMETRY, bundled_weights
 
 FORMAT_VERSION = (
     3  # 2: the prediction JSON holds its stamp, the PLY the input's frame; 3: a scene sample a window
@@ -150,14 +153,21 @@ def finished_stamp(files: PredictionFiles) -> Stamp | None:
 def run_scenes(
     scenes: Scenes, options: PredictOptions = PredictOptions(), reporter: Reporter = NULL
 ) -> SceneResults:
-    """Label every vertex of each selected scene (the network loaded once)."""
+    """Label every vertex of each selected scene (the networks loaded once)."""
     model = PointModel.load(options, reporter)
+    points = functools.cache(lambda: points_model(options, reporter))
     return for_each_scene(
         scenes,
-        lambda scene, root, force: run(scene, root, options, force, reporter, model),
+        lambda scene, root, force: run(scene, root, options, force, reporter, model, points),
         reporter,
         describe,
     )
+
+
+def points_model(options: PredictOptions, reporter: Reporter = NULL) -> PointModel:
+    """The network that labels point clouds when the options name no weights: the bundled
+    geometry-only one (image features need faces to render)."""
+    return PointModel.load(replace(options, weights=bundled_weights(BUNDLED_GEOMETRY)), reporter)
 
 
 def describe(summary: dict[str, Any]) -> str:
@@ -175,16 +185,28 @@ def run(
     force: bool = False,
     reporter: Reporter = NULL,
     model: PointModel | None = None,
+    points: Callable[[], PointModel] | None = None,
 ) -> StageResult:
     """Label every vertex of one scene into ``<root>/predictions/``; the result's stats are the
-    JSON summary that is also written there. ``model``: the loaded network (loaded here when None)."""
+    JSON summary that is also written there. ``model``: the loaded network (loaded here when None);
+    ``points``: the network for point clouds where ``model`` takes image features (by default
+    :func:`points_model`)."""
     model = model or PointModel.load(options, reporter)
     root = Path(root)
-    net, pipeline, device = model.net, model.pipeline, model.device
     files = PredictionFiles.of(predictions_dir(root), scene.id)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     mesh = scene.read_mesh()
+    if mesh.is_point_cloud and model.net.config.use_image_features:
+        if options.weights is not None:
+            raise InputError(
+                "has no faces: these point weights take image features, which need a triangle mesh to "
+                f"render; label a point cloud with weights that take none (the bundled {BUNDLED_GEOMETRY})",
+                scene.mesh_path,
+            )
+        model = (points or (lambda: points_model(options, reporter)))()
+        reporter.info(f"{scene.id}: a point cloud (no faces): labelled by the geometry-only network")
+    net, pipeline, device = model.net, model.pipeline, model.device
     stamp = predict_stamp(scene, mesh, options, model, root)
     done = finished_stamp(files) if options.resume else None
     complete = files.scores.is_file() or not options.save_scores
@@ -215,8 +237,6 @@ def run(
     stages: dict[str, Any] = {}
     image = None
     if cfg.use_image_features:
-        if mesh.is_point_cloud:
-            raise InputError("has no faces: image features need a triangle mesh to render", scene.mesh_path)
         views = replace(pipeline.views, threads=0)
         stages["render"] = render.run(work, root, views, force, reporter).summary()
         timings["render"] = time.perf_counter() - t
@@ -234,7 +254,7 @@ def run(
         stamp = predict_stamp(scene, mesh, options, model, root)  # the features are known now
         t = time.perf_counter()
     xyz = work_mesh.vertices
-    arrays = SceneArrays(scene.id, xyz, vertex_normals(xyz, work_mesh.faces), np.zeros(0, np.uint8), image)
+    arrays = SceneArrays(scene.id, xyz, surface_normals(work_mesh), np.zeros(0, np.uint8), image)
     feats = arrays.point_features(np.arange(mesh.num_vertices), cfg)
     result = sliding_window(net, xyz, feats, options.windows, device, reporter)
     timings["points"] = time.perf_counter() - t
