@@ -66,8 +66,33 @@ def surface_normals(mesh: Mesh) -> np.ndarray:
     return point_normals(mesh.vertices) if mesh.is_point_cloud else vertex_normals(mesh.vertices, mesh.faces)
 
 
-def orientation_warnings(mesh: Mesh) -> list[str]:
-    """Hints that a bare mesh is not in metres with z up, as jpseg assumes."""
+#: formats whose specification fixes the up axis
+Y_UP_FORMATS = (".glb", ".gltf")
+
+
+def choose_up(mesh: Mesh, scale: float = 1.0) -> tuple[str, str]:
+    """The up axis of a bare mesh (``"z"`` or ``"y"``) and, in words, why: glTF is y-up by its
+    specification; another mesh is up along the axis its floor faces (the larger area of faces
+    within 10 cm of the bottom and facing along that axis, in metres after ``scale``); a point
+    cloud, with no faces to find its floor by, is taken as z-up, as scanners write them."""
+    suffix = mesh.path.suffix.lower() if mesh.path is not None else ""
+    if suffix in Y_UP_FORMATS:
+        return "y", f"{suffix[1:].upper()} files are y-up by the glTF specification"
+    if mesh.is_point_cloud:
+        return "z", "a point cloud has no faces to find its floor by; z, as scanners write them"
+    v = np.asarray(mesh.vertices, np.float64) * scale
+    along_y, along_z = _floor_area(v, mesh.faces, 1), _floor_area(v, mesh.faces, 2)
+    if along_y > along_z:
+        return (
+            "y",
+            f"its floor faces along y ({along_y:.1f} m² of flat bottom against {along_z:.1f} m² along z)",
+        )
+    return "z", f"its floor faces along z ({along_z:.1f} m² of flat bottom against {along_y:.1f} m² along y)"
+
+
+def orientation_warnings(mesh: Mesh, up_given: bool = False) -> list[str]:
+    """Hints that a bare mesh is not in metres with z up, as jpseg assumes: its extent, and, where
+    z was given as its up axis (``up_given``), a floor that faces along y."""
     out = []
     extent = mesh.vertices.max(0) - mesh.vertices.min(0)
     if extent.max() > 100:
@@ -75,17 +100,17 @@ def orientation_warnings(mesh: Mesh) -> list[str]:
             f"the mesh is {extent.max():.0f} units across: if it is in millimetres or centimetres, "
             "pass --scale 0.001 or --scale 0.01"
         )
-    if len(mesh.faces) and _floor_area(mesh, 1) > _floor_area(mesh, 2):
+    if up_given and len(mesh.faces) and choose_up(mesh)[0] == "y":
         out.append(
             "the largest flat surface at the bottom faces along y, not z: if the mesh is y-up, pass --up y"
         )
     return out
 
 
-def _floor_area(mesh: Mesh, axis: int, band: float = 0.1) -> float:
-    """Area of faces lying within ``band`` of the mesh's minimum along ``axis`` with normals along it:
-    the floor, when ``axis`` points up."""
-    return float(np.abs(_floor_normals(mesh.vertices, mesh.faces, axis, band)).sum() / 2)
+def _floor_area(vertices: np.ndarray, faces: np.ndarray, axis: int, band: float = 0.1) -> float:
+    """Area of faces lying within ``band`` of the minimum along ``axis`` with normals along it: the
+    floor, when ``axis`` points up."""
+    return float(np.abs(_floor_normals(vertices, faces, axis, band)).sum() / 2)
 
 
 def _floor_normals(vertices: np.ndarray, faces: np.ndarray, axis: int, band: float) -> np.ndarray:

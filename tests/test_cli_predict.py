@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,9 @@ from jpseg.io.mesh import read_mesh, write_ply
 from jpseg.points.network import JointNet, preset
 from jpseg.train.points import PointsTrainConfig
 from jpseg.weights import save_weights
+
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scene1000_00"
 
 
 @pytest.fixture(scope="module")
@@ -57,13 +61,17 @@ def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
     assert np.array_equal(ply.labels, labels)
 
 
-def test_y_up_mesh_warns_and_converts(tmp_path, weights):
+def test_y_up_mesh_is_found_y_up_and_converted(tmp_path, weights):
+    """A y-up room is taken y-up with no option (one line says why) and labelled as with --up y;
+    --up z, given, takes it as it is, with a warning that its floor faces along y."""
     mesh = tmp_path / "y.ply"
     n = write_box_room(mesh, up="y")
     res = run(mesh, "--out", tmp_path / "out", "--weights", weights)
-    assert res.exit_code == 0 and "--up y" in res.stderr
+    assert res.exit_code == 0 and "up axis y: its floor faces along y" in res.stderr
     res = run(mesh, "--out", tmp_path / "out2", "--weights", weights, "--up", "y")
-    assert res.exit_code == 0 and "--up y" not in res.stderr
+    assert res.exit_code == 0 and "up axis" not in res.stderr and "warning" not in res.stderr
+    auto, given = (read_labels(tmp_path / o / "predictions" / "y.txt", n) for o in ("out", "out2"))
+    np.testing.assert_array_equal(auto, given)
     converted = read_mesh(tmp_path / "out2" / "y" / "y_upy_scale1.ply")
     stamp = (tmp_path / "out2" / "y" / "y_upy_scale1.ply").stat().st_mtime_ns
     assert run(mesh, "--out", tmp_path / "out2", "--weights", weights, "--up", "y").exit_code == 0
@@ -71,6 +79,8 @@ def test_y_up_mesh_warns_and_converts(tmp_path, weights):
     assert converted.num_vertices == n and np.isclose(
         converted.vertices[:, 2].max() - converted.vertices[:, 2].min(), 2.6, atol=0.06
     )
+    res = run(mesh, "--out", tmp_path / "out3", "--weights", weights, "--up", "z")
+    assert res.exit_code == 0 and "faces along y, not z" in res.stderr
 
 
 def test_a_mesh_wound_inside_out_is_flipped_and_labelled_as_the_right_one(tmp_path, weights):
@@ -272,3 +282,31 @@ def test_colourless_mesh_through_the_image_branch_sees_grey_shading(tmp_path, fu
     hit = rgb.sum(axis=2) > 30
     assert hit.mean() > 0.5 and np.abs(rgb[hit] - rgb[hit].mean(axis=1, keepdims=True)).max() <= 6
     assert rgb[hit].std() > 2  # shaded, not flat
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".obj"])
+def test_y_up_glb_and_obj_get_the_labels_of_the_z_up_ply(tmp_path, weights, suffix):
+    """The example room written y-up as GLB (y-up by the glTF specification) and as OBJ (found by its
+    floor), with no option: the labels of the z-up PLY of the same room, vertex for vertex."""
+    import trimesh
+
+    room = read_mesh(
+        Path(__file__).resolve().parents[1] / "examples/scene1000_00/scene1000_00_vh_clean_2.ply"
+    )
+    y_up = np.stack([room.vertices[:, 0], room.vertices[:, 2], -room.vertices[:, 1]], 1)
+    colours = np.concatenate([room.colors, np.full((room.num_vertices, 1), 255, np.uint8)], 1)
+    trimesh.Trimesh(y_up, room.faces, vertex_colors=colours, process=False).export(tmp_path / f"room{suffix}")
+    write_ply(
+        tmp_path / "room.ply",
+        {"x": room.vertices[:, 0], "y": room.vertices[:, 1], "z": room.vertices[:, 2]},
+        room.faces,
+    )
+    for name, out, up in ((f"room{suffix}", "out-y", "y"), ("room.ply", "out-z", "z")):
+        res = run(tmp_path / name, "--out", tmp_path / out, "--weights", weights)
+        assert res.exit_code == 0, res.output
+        assert f"up axis {up}: " in res.stderr
+    labels = [
+        read_labels(tmp_path / out / "predictions" / "room.txt", room.num_vertices)
+        for out in ("out-y", "out-z")
+    ]
+    assert np.mean(labels[0] == labels[1]) >= 0.99

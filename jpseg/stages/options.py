@@ -24,7 +24,7 @@ from jpseg.options import (
 from jpseg.points.settings import WindowSettings
 from jpseg.render.options import ViewSize, view_size_setting
 
-UP_AXES = ("z", "y")
+UP_AXES = ("auto", "z", "y")
 #: what --help says of predict's settings that the point weights record
 FROM_WEIGHTS = "what the point weights record"
 
@@ -133,7 +133,12 @@ class PredictOptions:
     max_views: int | None = setting(None, "At most this many synthetic views.", min=1, shown=FROM_WEIGHTS)
     view_size: ViewSize | None = view_size_setting(None, shown=FROM_WEIGHTS)
     windows: WindowSettings = field(default_factory=WindowSettings)
-    up: str = setting("z", "Up axis of bare meshes.", choices=UP_AXES)
+    up: str = setting(
+        "auto",
+        "Up axis of bare meshes; auto: y for glTF/GLB (their specification), else the axis the floor "
+        "faces (one line says which and why).",
+        choices=UP_AXES,
+    )
     scale: float = setting(1.0, "Multiply coordinates (to metres).", above=0)
     max_windows: int = setting(
         5000, "Refuse scenes that need more windows (a mesh in millimetres without --scale).", min=1

@@ -28,7 +28,7 @@ import torch
 from jpseg.classes import index_to_nyu40
 from jpseg.device import resolve_device
 from jpseg.errors import InputError, OptionError
-from jpseg.geometry import floor_faces_down, orientation_warnings, surface_normals, to_metres_z_up
+from jpseg.geometry import choose_up, floor_faces_down, orientation_warnings, surface_normals, to_metres_z_up
 from jpseg.io.atomic import write_npy
 from jpseg.io.benchmark import write_prediction
 from jpseg.io.layout import PredictionFiles, converted_mesh, features_dir, predictions_dir
@@ -80,6 +80,24 @@ class PointModel:
             reporter=reporter,
         )
         return cls(net, weights, pipeline, device)
+
+
+def up_axis(scene: SceneRef, mesh: Mesh, options: PredictOptions, reporter: Reporter = NULL) -> str:
+    """The up axis the scene is taken in: z for a ScanNet scene folder (an explicit other one or a
+    scale is a usage error there), the option's where it names one, else :func:`choose_up`'s,
+    said in one line."""
+    if scene.folder is not None:
+        if options.up == "y" or options.scale != 1.0:
+            raise OptionError(
+                "--up" if options.up == "y" else "--scale",
+                "--up and --scale convert bare meshes; a ScanNet scene folder is in metres, z up",
+            )
+        return "z"
+    if options.up != "auto":
+        return options.up
+    up, why = choose_up(mesh, options.scale)
+    reporter.info(f"{scene.id}: up axis {up}: {why} (--up z or --up y to choose)")
+    return up
 
 
 def _converted(
@@ -207,6 +225,8 @@ def run(
         model = (points or (lambda: points_model(options, reporter)))()
         reporter.info(f"{scene.id}: a point cloud (no faces): labelled by the geometry-only network")
     net, pipeline, device = model.net, model.pipeline, model.device
+    up_given = options.up == "z"  # (z named by the user: a floor along y deserves a warning)
+    options = replace(options, up=up_axis(scene, mesh, options, reporter))
     stamp = predict_stamp(scene, mesh, options, model, root)
     done = finished_stamp(files) if options.resume else None
     complete = files.scores.is_file() or not options.save_scores
@@ -222,13 +242,8 @@ def run(
     )
     if reuse:
         return StageResult(scene.id, files.json.parent, True, {"scene_id": scene.id, "skipped": True})
-    if scene.folder is not None and (options.up != "z" or options.scale != 1.0):
-        raise OptionError(
-            "--up" if options.up != "z" else "--scale",
-            "--up and --scale convert bare meshes; a ScanNet scene folder is in metres, z up",
-        )
-    if scene.folder is None and options.up == "z" and options.scale == 1.0:
-        for w in orientation_warnings(mesh):
+    if scene.folder is None and options.scale == 1.0:
+        for w in orientation_warnings(mesh, up_given):
             reporter.warn(f"{scene.mesh_path}: {w}")
     work = _converted(scene, mesh, options, root, reporter)
     work_mesh = mesh if work is scene else work.read_mesh()
