@@ -18,7 +18,6 @@ from jpseg.points.network import JointNet, preset
 from jpseg.train.points import PointsTrainConfig
 from jpseg.weights import save_weights
 
-
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scene1000_00"
 
 
