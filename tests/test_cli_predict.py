@@ -16,7 +16,7 @@ from jpseg.io.benchmark import read_labels
 from jpseg.io.mesh import read_mesh, write_ply
 from jpseg.points.network import JointNet, preset
 from jpseg.train.points import PointsTrainConfig
-from jpseg.weights import save_weights
+from jpseg.weights import BUNDLED_POINTS, bundled_weights, save_weights
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scene1000_00"
 
@@ -309,3 +309,61 @@ def test_y_up_glb_and_obj_get_the_labels_of_the_z_up_ply(tmp_path, weights, suff
         for out in ("out-y", "out-z")
     ]
     assert np.mean(labels[0] == labels[1]) >= 0.99
+
+
+def test_a_point_cloud_is_labelled_by_the_bundled_geometry_network(tmp_path):
+    """The example room's vertices as a point cloud (no faces) and no --weights: predict says it
+    uses the geometry-only network, labels every point with the bundled points_geometry weights
+    (normals estimated) and writes a labelled PLY of the points; weights that take image features,
+    given for a point cloud, are refused in one line naming the geometry weights."""
+    room = read_mesh(EXAMPLE / "scene1000_00_vh_clean_2.ply")
+    cloud = tmp_path / "cloud.ply"
+    v, c = room.vertices, room.colors
+    write_ply(
+        cloud, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": c[:, 0], "green": c[:, 1], "blue": c[:, 2]}
+    )
+    res = run(cloud, "--out", tmp_path / "out", "--json")
+    assert res.exit_code == 0, res.output
+    assert "labelled by the geometry-only network" in res.stderr and "up axis z" in res.stderr
+    summary = json.loads(res.stdout)["scenes"][0]
+    assert summary["weights"].endswith("points_geometry.safetensors") and summary["uncovered_vertices"] == 0
+    assert summary["inputs"] == {"normals": True, "global_context": True, "image_features": False}
+    labelled = read_mesh(tmp_path / "out" / "predictions" / "cloud_labels.ply")
+    assert labelled.is_point_cloud and labelled.num_vertices == room.num_vertices
+    labels = read_labels(tmp_path / "out" / "predictions" / "cloud.txt", room.num_vertices)
+    assert np.array_equal(labelled.labels, labels) and len(np.unique(labels)) > 1
+    res = run(cloud, "--out", tmp_path / "out2", "--weights", bundled_weights(BUNDLED_POINTS))
+    assert (
+        res.exit_code == 1 and "points_geometry.safetensors" in res.stderr and "Traceback" not in res.output
+    )
+
+
+def test_segment_vote_labels_whole_patches_and_the_weights_can_ask_for_it(tmp_path, weights):
+    """--vote segments gives every patch of the mesh's over-segmentation one label, is recorded in
+    the stamp (so --continue with the other vote predicts again) and is what weights recording
+    training.inference.vote = segments get by default."""
+    from jpseg.geometry import vertex_normals
+    from jpseg.segments import over_segmentation
+    from jpseg.weights import load_weights
+
+    mesh = tmp_path / "m.ply"
+    n = write_box_room(mesh)
+    res = run(mesh, "--out", tmp_path / "out", "--weights", weights, "--vote", "segments", "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)["scenes"][0]
+    assert summary["vote"] == "segments" and summary["stamp"]["settings"]["vote"] == "segments"
+    room = read_mesh(mesh)
+    patches = over_segmentation(room.vertices, room.faces, vertex_normals(room.vertices, room.faces))
+    labels = read_labels(tmp_path / "out" / "predictions" / "m.txt", n)
+    assert summary["segments"] == len(np.unique(patches))
+    for p in np.unique(patches):
+        assert len(np.unique(labels[patches == p])) == 1
+    res = run(mesh, "--out", tmp_path / "out", "--weights", weights, "--continue", "--json")
+    again = json.loads(res.stdout)["scenes"][0]
+    assert not again.get("skipped") and again["vote"] == "vertex" and "vote" not in again["stamp"]["settings"]
+    state, meta = load_weights(weights, "points")
+    asking = tmp_path / "asking.safetensors"
+    save_weights(asking, state, "points", meta["config"], {"inference": {"vote": "segments"}})
+    res = run(mesh, "--out", tmp_path / "out3", "--weights", asking, "--json")
+    assert json.loads(res.stdout)["scenes"][0]["vote"] == "segments"
+    np.testing.assert_array_equal(read_labels(tmp_path / "out3" / "predictions" / "m.txt", n), labels)

@@ -147,11 +147,19 @@ class WindowScores:
         """Train-index argmax per vertex; a vertex no window covered takes its nearest covered vertex's."""
         return fill_uncovered(xyz, self.scores.argmax(axis=1), self.votes > 0)
 
-    def confidence(self, xyz: np.ndarray) -> np.ndarray:
-        """Per vertex, the winning class's probability summed over the vertex's votes, divided by
-        the votes (float32 in [0, 1]); an uncovered vertex takes its nearest covered vertex's."""
-        best = self.scores.max(axis=1) / np.maximum(self.votes, 1)
-        return fill_uncovered(xyz, best.astype(np.float32), self.votes > 0)
+    def probabilities(self) -> np.ndarray:
+        """Per vertex, the class probabilities averaged over its votes (N, 20) float32; 0 where uncovered."""
+        return self.scores / np.maximum(self.votes, 1)[:, None]
+
+    def confidence(self, xyz: np.ndarray, labels: np.ndarray | None = None) -> np.ndarray:
+        """Per vertex, the probability of its label (train index; by default the winning class)
+        summed over the vertex's votes, divided by the votes (float32 in [0, 1]); an uncovered
+        vertex takes its nearest covered vertex's."""
+        chosen = self.scores.argmax(axis=1) if labels is None else labels
+        mean = np.take_along_axis(self.scores, chosen[:, None].astype(np.int64), 1)[:, 0] / np.maximum(
+            self.votes, 1
+        )
+        return fill_uncovered(xyz, mean.astype(np.float32), self.votes > 0)
 
 
 #: Scene samples encoded per pass; each window draws one of them. Training gives every window a

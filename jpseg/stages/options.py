@@ -25,6 +25,8 @@ from jpseg.points.settings import WindowSettings
 from jpseg.render.options import ViewSize, view_size_setting
 
 UP_AXES = ("auto", "z", "y")
+#: how predict turns per-vertex probabilities into labels (see jpseg.segments)
+VOTES = ("vertex", "segments")
 #: what --help says of predict's settings that the point weights record
 FROM_WEIGHTS = "what the point weights record"
 
@@ -142,6 +144,13 @@ class PredictOptions:
     scale: float = setting(1.0, "Multiply coordinates (to metres).", above=0)
     max_windows: int = setting(
         5000, "Refuse scenes that need more windows (a mesh in millimetres without --scale).", min=1
+    )
+    vote: str | None = setting(
+        None,
+        "vertex: each vertex its most probable class; segments: every patch of the mesh's "
+        "over-segmentation (ScanNet's segmentator on the normals) the class most probable over it.",
+        choices=VOTES,
+        shown=f"{FROM_WEIGHTS}, else vertex",
     )
     save_scores: bool = setting(False, "Also write per-vertex class probabilities (float16 .npy).")
     device: str = device_setting()

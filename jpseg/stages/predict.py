@@ -40,6 +40,7 @@ from jpseg.points.network import JointNet, load_point_network
 from jpseg.points.window import sliding_window, window_count
 from jpseg.progress import NULL, Reporter
 from jpseg.provenance import Pipeline, resolve_pipeline
+from jpseg.segments import over_segmentation, vote
 from jpseg.stages import backproject, render
 from jpseg.stages.common import SceneResults, StageResult, for_each_scene, reusable
 from jpseg.stages.options import BackprojectOptions, PredictOptions, Scenes
@@ -60,6 +61,7 @@ class PointModel:
     weights: Path
     pipeline: Pipeline
     device: torch.device
+    vote: str  # the options' --vote, else what the weights record (training.inference), else vertex
 
     @classmethod
     def load(cls, options: PredictOptions, reporter: Reporter = NULL) -> PointModel:
@@ -79,7 +81,8 @@ class PointModel:
             allow_mismatch=options.allow_mismatch,
             reporter=reporter,
         )
-        return cls(net, weights, pipeline, device)
+        recorded = ((meta.get("training") or {}).get("inference") or {}).get("vote")
+        return cls(net, weights, pipeline, device, options.vote or recorded or "vertex")
 
 
 def up_axis(scene: SceneRef, mesh: Mesh, options: PredictOptions, reporter: Reporter = NULL) -> str:
@@ -155,6 +158,8 @@ def predict_stamp(
         "source": pipeline.source,
         "views": pipeline.views.stamp_settings() if pipeline.views else None,
     }
+    if model.vote != "vertex":  # (recorded only when on: predictions made before it stay valid)
+        settings["vote"] = model.vote
     return Stamp("predict", FORMAT_VERSION, inputs, mesh_counts(mesh), settings, weight_records)
 
 
@@ -273,8 +278,15 @@ def run(
     feats = arrays.point_features(np.arange(mesh.num_vertices), cfg)
     result = sliding_window(net, xyz, feats, options.windows, device, reporter)
     timings["points"] = time.perf_counter() - t
-    labels = index_to_nyu40(result.labels(xyz))
-    confidence = result.confidence(xyz)
+    index = result.labels(xyz)
+    patches = None
+    if model.vote == "segments":
+        t = time.perf_counter()
+        patches = over_segmentation(xyz, work_mesh.faces, arrays.normals)
+        index = vote(result.probabilities(), patches, index)
+        timings["vote"] = time.perf_counter() - t
+    labels = index_to_nyu40(index)
+    confidence = result.confidence(xyz, index)
     summary = {
         "scene_id": scene.id,
         "mesh": str(scene.mesh_path),
@@ -292,6 +304,8 @@ def run(
         "device": str(device),
         "up": options.up,
         "scale": options.scale,
+        "vote": model.vote,
+        **({"segments": int(len(np.unique(patches)))} if patches is not None else {}),
         **result.stats,
         "mean_confidence": round(float(confidence.mean()), 4) if len(confidence) else None,
         "low_confidence_share": round(float((confidence < LOW_CONFIDENCE).mean()), 4)
@@ -304,7 +318,7 @@ def run(
     }
     if options.save_scores:
         summary["outputs"]["scores"] = str(files.scores)
-        write_npy(files.scores, (result.scores / np.maximum(result.votes, 1)[:, None]).astype(np.float16))
+        write_npy(files.scores, result.probabilities().astype(np.float16))
     else:
         files.scores.unlink(missing_ok=True)
     # the labelled PLY keeps the input's own frame and units: the input mesh's vertices, as read
