@@ -2,7 +2,7 @@
 network on a folder of ScanNet scenes with ground truth, each run as a user runs it.
 
     python experiments/real_scans.py DATA [--work WORK] [--into DIR] [--gt GT_DIR]
-        [--weights P] [--image-weights I] [--geometry-weights G]
+        [--weights P] [--image-weights I] [--geometry-weights G] [--vote vertex|segments]
 
 DATA holds ScanNet scene folders (directly, or under ``scans/``), each with its ground truth as
 ``segs.json`` + ``aggregation.json`` or ``_vh_clean_2.labels.ply``, or ``--gt`` names a folder of
@@ -11,8 +11,8 @@ DATA holds ScanNet scene folders (directly, or under ``scans/``), each with its 
 - the joint network: ``jpseg predict SCENE --out WORK/joint`` (the default command: synthetic
   views, the image network the point weights record, then the point network);
 - the 2D network alone: ``jpseg backproject SCENE --out WORK/joint --labels`` on the same views
-  (each vertex takes the argmax of its averaged 2D probabilities, an unseen vertex its nearest seen
-  neighbour's);
+  and with the same ``--adapt-bn`` as the joint row's features (each vertex takes the argmax of its
+  averaged 2D probabilities, an unseen vertex its nearest seen neighbour's);
 - a geometry-only point network (xyz, normals and the scene encoder; no image features):
   ``jpseg predict SCENE --out WORK/geometry --weights G``, by default the bundled
   ``points_geometry.safetensors``;
@@ -45,9 +45,8 @@ from jpseg.evaluate import GroundTruth, confusion_matrix, confusion_pairs, evalu
 from jpseg.io.benchmark import read_labels, write_labels  # noqa: E402
 from jpseg.io.scannet import SceneRef, scene_from_path  # noqa: E402
 from jpseg.render.preview import legend_strip, render_preview  # noqa: E402
-from jpseg.weights import bundled_weights  # noqa: E402
+from jpseg.weights import BUNDLED_GEOMETRY, bundled_weights  # noqa: E402
 
-GEOMETRY_WEIGHTS = "points_geometry.safetensors"
 #: report row -> (output root under WORK, predictions folder in it)
 ROWS = {
     "joint": ("joint", "predictions"),
@@ -101,8 +100,13 @@ def run_rows(scenes: list[SceneRef], work: Path, args: argparse.Namespace) -> No
     paths = [s.folder or s.mesh_path for s in scenes]
     weights = ["--weights", args.weights] if args.weights else []
     image = ["--image-weights", args.image_weights] if args.image_weights else []
-    jpseg("predict", *paths, "--out", work / "joint", "--continue", "--quiet", *weights, *image)
+    vote = ["--vote", args.vote] if args.vote else []
+    jpseg("predict", *paths, "--out", work / "joint", "--continue", "--quiet", *weights, *image, *vote)
     recorded = json.loads((work / "joint" / "predictions" / f"{scenes[0].id}.json").read_text())
+    made = json.loads(
+        (work / "joint" / scenes[0].id / "features" / recorded["source"] / "stamp.json").read_text()
+    )
+    adapt = ["--adapt-bn"] if made["settings"].get("adapt_bn") else []  # the features the joint row used
     jpseg(
         "backproject",
         *paths,
@@ -114,6 +118,7 @@ def run_rows(scenes: list[SceneRef], work: Path, args: argparse.Namespace) -> No
         recorded["image_weights"],
         "--source",
         recorded["source"],
+        *adapt,
     )
     jpseg(
         "predict",
@@ -124,6 +129,7 @@ def run_rows(scenes: list[SceneRef], work: Path, args: argparse.Namespace) -> No
         "--quiet",
         "--weights",
         args.geometry_weights,
+        *vote,
     )
 
 
@@ -232,13 +238,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--weights", type=Path, help="joint point weights [bundled]")
     parser.add_argument("--image-weights", type=Path, help="image weights [what the point weights record]")
     parser.add_argument(
+        "--vote",
+        choices=("vertex", "segments"),
+        help="predict's --vote for both point rows [what the weights record]",
+    )
+    parser.add_argument(
         "--geometry-weights",
         type=Path,
         default=None,
-        help=f"geometry-only point weights [bundled {GEOMETRY_WEIGHTS}]",
+        help=f"geometry-only point weights [bundled {BUNDLED_GEOMETRY}]",
     )
     args = parser.parse_args(argv)
-    args.geometry_weights = args.geometry_weights or bundled_weights(GEOMETRY_WEIGHTS)
+    args.geometry_weights = args.geometry_weights or bundled_weights(BUNDLED_GEOMETRY)
     scenes = scenes_of(args.data)
     work = args.work
     into = args.into or work / "report"
