@@ -12,7 +12,8 @@ rooms' views and features (the recipe's ``points/out``). ``--adapt-bn`` adds row
 with its BatchNorm statistics re-estimated on each scene's own views (``jpseg backproject
 --adapt-bn``: test-time adaptation), its pixel accuracy and the joint network fed with the features
 it gives; and the joint network with its own BatchNorm statistics re-estimated on the scene.
-Writes ``gap.json`` and ``gap.md`` into DIR (default ``experiments/results/real``).
+Writes ``gap.json``, ``gap.md`` and ``views.png`` (four views of the first real and the first
+generated scene at the 2D network's input size) into DIR (default ``experiments/results/real``).
 """
 
 from __future__ import annotations
@@ -84,6 +85,22 @@ def view_statistics(views: ViewSet, size: tuple[int, int]) -> dict[str, float]:
         "clipped share": float(np.mean(clipped)),
         "hole share": float(np.mean(holes)),
     }
+
+
+def contact_sheet(
+    rows: dict[str, list[SceneRef]], roots: dict[str, Path], size: tuple[int, int], path: Path
+) -> None:
+    """``path``: one row of 4 views (evenly spread over each scene's views) per scene kind, at the 2D
+    network's input size, as the network sees them; the first scene of each kind."""
+    sheet = []
+    for kind, scenes in rows.items():
+        views = views_of(roots[kind], scenes[0])
+        picks = [views.names[i] for i in np.linspace(0, len(views.names) - 1, 4).astype(int)]
+        row = np.concatenate([resize_color(read_color(views.color_path(n)), size) for n in picks], axis=1)
+        label = f"{kind}: {scenes[0].id}"
+        cv2.putText(row, label, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        sheet.append(row)
+    cv2.imwrite(str(path), cv2.cvtColor(np.concatenate(sheet, axis=0), cv2.COLOR_RGB2BGR))
 
 
 def adapt_point_bn(net, xyz: np.ndarray, feats: np.ndarray):
@@ -324,6 +341,13 @@ def main(argv: list[str] | None = None) -> int:
     result["weights"] = {"points": str(weights), "image": str(image)}
     args.into.mkdir(parents=True, exist_ok=True)
     (args.into / "gap.json").write_text(json.dumps(result, indent=1) + "\n")
+    size = tuple(network_from_weights(image)[1]["config"]["image_size"])
+    contact_sheet(
+        {"real": real, "generated": generated},
+        {"real": args.real_work, "generated": args.generated_work},
+        size,
+        args.into / "views.png",
+    )
     (args.into / "gap.md").write_text(markdown({k: v for k, v in result.items() if k != "weights"}))
     print((args.into / "gap.md").read_text())
     return 0

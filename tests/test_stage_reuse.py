@@ -48,14 +48,17 @@ def image_args(full_weights):
 def test_y_up_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args):
     mesh = tmp_path / "room.ply"
     write_box_room(mesh, up="y")
-    code, err, _ = predict(mesh, "--out", tmp_path / "x", *image_args)
-    assert code == 0 and "--up y" in err
+    code, err, _ = predict(mesh, "--out", tmp_path / "x", "--up", "z", *image_args)
+    assert code == 0 and "pass --up y" in err
     code, err, again = predict(mesh, "--out", tmp_path / "x", "--up", "y", *image_args)
     assert code == 0 and not again["stages"]["render"]["skipped"]
     assert again["stages"]["render"]["redone"].startswith("were made from")
     assert again["stages"]["render"]["redone"].endswith("room_upy_scale1.ply")
     code, _, _ = predict(mesh, "--out", tmp_path / "clean", "--up", "y", *image_args)
     np.testing.assert_array_equal(labels(tmp_path / "x", "room"), labels(tmp_path / "clean", "room"))
+    # --up auto (the default) finds the floor along y and reuses the --up y work
+    code, _, auto = predict(mesh, "--out", tmp_path / "x", *image_args)
+    assert code == 0 and auto["stages"]["render"]["skipped"]
     # the labelled PLY is in the input's own (y-up) frame
     np.testing.assert_array_equal(
         read_mesh(tmp_path / "x" / "predictions" / "room_labels.ply").vertices, read_mesh(mesh).vertices
