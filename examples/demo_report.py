@@ -1,6 +1,6 @@
 """The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
 
-    python examples/demo_report.py WORK_DIR [--into DIR] [--candidate NAME=RUN ...]   # DIR: WORK_DIR/test
+    python examples/demo_report.py WORK_DIR [--into DIR] [--vote VOTE] [--real JSON] [--candidate NAME=RUN]
 
 Scores the recipe's three predictions of the held-out test rooms with ``jpseg eval`` (the joint
 network, the 2D network alone from ``backproject --labels``, the geometry-only point network),
@@ -9,7 +9,9 @@ and writes into DIR: ``report.json`` (every score, the costliest confusion pairs
 against training time for every training of the recipe; needs matplotlib, the ``experiments`` extra);
 and into ``WORK_DIR/ship/`` the three files to bundle: the image network as trained, and the joint
 and the geometry-only networks with these test scores added to their metadata (``training.test``;
-tensors unchanged).
+tensors unchanged) and, with ``--vote``, the vote ``predict`` is to use with them
+(``training.inference.vote``; the test predictions must have been made with it). ``--real`` adds the
+real-scan report's rows (``experiments/real_scans.py``'s ``report.json``) to the report.
 """
 
 from __future__ import annotations
@@ -110,6 +112,34 @@ def markdown(report: dict) -> str:
         f"| {p['truth']} | {p['predicted']} | {p['vertices']:,} | {100 * (p['share_of_truth'] or 0):.1f} % |"
         for p in report["confusion_pairs"]
     ]
+    real = []
+    if "real" in report:
+        names = list(report["real"]["rows"])
+        real = [
+            "## Real scans",
+            "",
+            f"The same weights on real ScanNet scans ({', '.join(report['real']['scenes'])}; "
+            "`experiments/real_scans.py`): IoU % pooled over the scenes.",
+            "",
+            "| class | " + " | ".join(names) + " |",
+            "|---|" + "---:|" * len(names),
+        ]
+        rows_real = report["real"]["rows"]
+        ious_real = {n: {c["name"]: c["iou"] for c in r["classes"]} for n, r in rows_real.items()}
+        for cls in PAPER_CLASSES:
+            cells = [ious_real[n].get(cls) for n in names]
+            if all(c is None for c in cells):
+                continue
+            real.append(
+                f"| {cls} | " + " | ".join("–" if c is None else f"{100 * c:.1f}" for c in cells) + " |"
+            )
+        real.append(
+            "| **mIoU** | " + " | ".join(f"**{100 * rows_real[n]['mean_iou']:.1f}**" for n in names) + " |"
+        )
+        real.append(
+            "| vertex accuracy | " + " | ".join(f"{100 * rows_real[n]['accuracy']:.1f}" for n in names) + " |"
+        )
+        real.append("")
     runs = ["| training | time (min) | steps | best val mIoU |", "|---|---|---|---|"]
     for name, r in report["trainings"].items():
         runs.append(f"| {name} | {r['minutes']:.1f} | {r['steps']} | {100 * r['best_val_miou']:.1f} |")
@@ -118,10 +148,12 @@ def markdown(report: dict) -> str:
             f"# Demo weights: held-out test rooms ({report['test_rooms']} generated "
             f"v{report['generator_version']} rooms)",
             "",
-            "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1).",
+            "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1); "
+            f"point rows predicted with `--vote {report['vote']}`.",
             "",
             *lines,
             "",
+            *real,
             "## The confusions that cost the joint network most",
             "",
             *pairs,
@@ -136,8 +168,9 @@ def markdown(report: dict) -> str:
     )
 
 
-def ship(work: Path, report: dict) -> Path:
-    """``WORK/ship/``: the image weights as trained, the point weights with ``training.test``."""
+def ship(work: Path, report: dict, vote: str | None) -> Path:
+    """``WORK/ship/``: the image weights as trained, the point weights with ``training.test`` (and
+    ``training.inference.vote`` when ``vote`` is given)."""
     from jpseg.weights import load_weights, save_weights
 
     folder = work / "ship"
@@ -162,7 +195,10 @@ def ship(work: Path, report: dict) -> Path:
     }
     for name, run in SHIPPED.items():
         state, meta = load_weights(work / run / "best.safetensors", "points")
-        save_weights(folder / name, state, "points", meta["config"], {**meta["training"], "test": test})
+        training = {**meta["training"], "test": test}
+        if vote is not None:
+            training["inference"] = {"vote": vote}
+        save_weights(folder / name, state, "points", meta["config"], training)
     return folder
 
 
@@ -177,6 +213,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="NAME=RUN",
         help="another training (run folder under WORK) for the curves and the trainings table",
     )
+    parser.add_argument(
+        "--vote",
+        choices=("vertex", "segments"),
+        help="the vote the test predictions were made with, recorded in the shipped point weights",
+    )
+    parser.add_argument("--real", type=Path, help="report.json of experiments/real_scans.py to add")
     args = parser.parse_args(argv)
     runs = {**RUNS, **dict(c.split("=", 1) for c in args.candidate)}
     work, into = args.work, args.into or args.work / "test"
@@ -199,11 +241,21 @@ def main(argv: list[str] | None = None) -> int:
         "rows": {n: {k: v for k, v in r.items() if k != "confusion_matrix"} for n, r in rows.items()},
         "confusion_pairs": confusion_pairs(joint_confusion),
         "trainings": trainings,
+        "vote": args.vote or "vertex",
     }
+    if args.real is not None:
+        real = json.loads(args.real.read_text())
+        report["real"] = {
+            "scenes": real["scenes"],
+            "rows": {
+                name: {k: r[k] for k in ("mean_iou", "accuracy", "classes")}
+                for name, r in real["rows"].items()
+            },
+        }
     (into / "report.json").write_text(json.dumps(report, indent=1) + "\n")
     (into / "report.md").write_text(markdown(report))
     plot(work, runs, into / "curves.png")
-    shipped = ship(work, report)
+    shipped = ship(work, report, args.vote)
     for name, r in rows.items():
         miou, accuracy = 100 * r["mean_iou"], 100 * r["vertex_accuracy"]
         print(f"{name}: test mIoU {miou:.1f} %, vertex accuracy {accuracy:.1f} %")

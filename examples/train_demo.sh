@@ -53,6 +53,7 @@ for split in train val; do
 done
 step image-train train "$IMG/run" image --data-root "$IMG/data" --out "$IMG/out" --image-size 160x120 \
   --batch-size 8 --epochs 12 --class-weighted --val-stride 3 --seed 0
+IMAGE_WEIGHTS=$IMG/run/best.safetensors
 
 # 2. The point networks on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30 test
 #    rooms that nothing looks at before step 3. 40 views a room at 320x240 (what predict renders
@@ -66,7 +67,7 @@ for split in train val test; do
   step "points-render-$split" jpseg render --data-root "$PTS/data" --split "$split" --out "$PTS/out" \
     --view-size 320x240 --max-views 40 --quiet
   step "points-backproject-$split" jpseg backproject --data-root "$PTS/data" --split "$split" \
-    --out "$PTS/out" --weights "$IMG/run/best.safetensors" --labels --quiet
+    --out "$PTS/out" --weights "$IMAGE_WEIGHTS" --labels --quiet
 done
 step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --feature-dropout 0.5 --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
@@ -74,16 +75,20 @@ step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/da
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
 # 3. The held-out test rooms, once: the joint network, the 2D network alone (from step 2's
-#    backproject --labels) and the geometry-only network; the report and the curves; with
-#    REAL_DATA, the real-scan report of the shipped files.
+#    backproject --labels) and the geometry-only network, the point networks with the segments
+#    vote (every patch of the mesh's over-segmentation takes its most probable class), which the
+#    shipped point weights record as predict's default; with REAL_DATA, the real-scan report of
+#    the same weights; then the report, the curves and the files to ship.
 step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
-  --weights "$PTS/run/best.safetensors" --image-weights "$IMG/run/best.safetensors" --quiet
+  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote segments --quiet
 step test-predict-geometry jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-geometry" \
-  --weights "$PTS/run-geometry/best.safetensors" --quiet
-step test-eval python "$HERE/demo_report.py" "$WORK"
+  --weights "$PTS/run-geometry/best.safetensors" --vote segments --quiet
+REPORT_ARGS=(--vote segments)
 if [ -n "$REAL" ]; then
   step real-report python "$HERE/../experiments/real_scans.py" "$REAL" --work "$WORK/real" \
-    --weights "$WORK/ship/points_demo.safetensors" --image-weights "$WORK/ship/image_demo.safetensors" \
-    --geometry-weights "$WORK/ship/points_geometry.safetensors"
+    --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" \
+    --geometry-weights "$PTS/run-geometry/best.safetensors" --vote segments
+  REPORT_ARGS+=(--real "$WORK/real/report/report.json")
 fi
+step test-eval python "$HERE/demo_report.py" "$WORK" "${REPORT_ARGS[@]}"
 echo "weights to bundle: $WORK/ship/{image_demo,points_demo,points_geometry}.safetensors -> jpseg/data/weights/"

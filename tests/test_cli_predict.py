@@ -322,10 +322,10 @@ def test_a_point_cloud_is_labelled_by_the_bundled_geometry_network(tmp_path):
     write_ply(
         cloud, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": c[:, 0], "green": c[:, 1], "blue": c[:, 2]}
     )
-    res = run(cloud, "--out", tmp_path / "out", "--json")
+    res = run(cloud, "--out", tmp_path / "out")
     assert res.exit_code == 0, res.output
     assert "labelled by the geometry-only network" in res.stderr and "up axis z" in res.stderr
-    summary = json.loads(res.stdout)["scenes"][0]
+    summary = json.loads((tmp_path / "out" / "predictions" / "cloud.json").read_text())
     assert summary["weights"].endswith("points_geometry.safetensors") and summary["uncovered_vertices"] == 0
     assert summary["inputs"] == {"normals": True, "global_context": True, "image_features": False}
     labelled = read_mesh(tmp_path / "out" / "predictions" / "cloud_labels.ply")
