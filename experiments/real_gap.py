@@ -46,7 +46,7 @@ from jpseg.points.settings import WindowSettings  # noqa: E402
 from jpseg.points.window import plan_chunks, sliding_window  # noqa: E402
 from jpseg.render.views import ViewSet, read_view_set  # noqa: E402
 from jpseg.stages.options import BackprojectOptions  # noqa: E402
-from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
+from jpseg.weights import BUNDLED_POINTS, bundled_weights, read_metadata  # noqa: E402
 
 SOURCE = "synthetic"
 
@@ -341,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     result["weights"] = {"points": str(weights), "image": str(image)}
     args.into.mkdir(parents=True, exist_ok=True)
     (args.into / "gap.json").write_text(json.dumps(result, indent=1) + "\n")
-    size = tuple(network_from_weights(image)[1]["config"]["image_size"])
+    size = tuple(read_metadata(image)["config"]["image_size"])
     contact_sheet(
         {"real": real, "generated": generated},
         {"real": args.real_work, "generated": args.generated_work},

@@ -17,7 +17,7 @@ from plyfile import PlyData, PlyElement
 
 from jpseg.classes import VALID_CLASS_IDS
 from jpseg.image.accumulate import NORM_EPS
-from jpseg.io.mesh import write_labelled_ply, write_ply
+from jpseg.io.mesh import ply_fields, write_labelled_ply, write_ply
 from jpseg.io.scannet import MESH_SUFFIX
 from jpseg.points import ops
 from jpseg.points.network import JointNetConfig, LevelConfig, preset
@@ -53,15 +53,7 @@ def write_scannet_scene(root: Path, scene_id: str, labels: np.ndarray, seed: int
     faces = faces[(faces < n).all(axis=1)]
     folder = root / scene_id
     folder.mkdir(parents=True)
-    fields = {
-        "x": vertices[:, 0],
-        "y": vertices[:, 1],
-        "z": vertices[:, 2],
-        "red": colors[:, 0],
-        "green": colors[:, 1],
-        "blue": colors[:, 2],
-        "alpha": np.full(n, 255, np.uint8),
-    }
+    fields = {**ply_fields(vertices, colors), "alpha": np.full(n, 255, np.uint8)}
     write_ply(folder / f"{scene_id}_vh_clean_2.ply", fields, faces)
     write_ply(
         folder / f"{scene_id}_vh_clean_2.labels.ply", {**fields, "label": labels.astype(np.uint16)}, faces
@@ -150,12 +142,8 @@ def write_room(root: Path, scene_id: str = "scene1000_00", **kw) -> Path:
     v, f, lab = labelled_room(**kw)
     folder = root / scene_id
     folder.mkdir(parents=True, exist_ok=True)
-    grey = np.full(len(v), 128, np.uint8)
-    write_ply(
-        folder / f"{scene_id}{MESH_SUFFIX}",
-        {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": grey, "green": grey, "blue": grey},
-        f,
-    )
+    grey = np.full((len(v), 3), 128, np.uint8)
+    write_ply(folder / f"{scene_id}{MESH_SUFFIX}", ply_fields(v, grey), f)
     write_labelled_ply(folder / f"{scene_id}_vh_clean_2.labels.ply", v, f, lab)
     return folder
 
@@ -178,12 +166,8 @@ def write_box_room(path: Path, height: float = 2.6, up: str = "z", colors: bool 
     v = np.concatenate(parts).astype(np.float32)
     if up == "y":
         v = np.stack([v[:, 0], v[:, 2], -v[:, 1]], 1)
-    fields = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
-    if colors:
-        fields.update(
-            red=np.full(n, 200, np.uint8), green=np.full(n, 180, np.uint8), blue=np.full(n, 160, np.uint8)
-        )
-    write_ply(path, fields, np.concatenate(faces))
+    rgb = np.tile(np.array([200, 180, 160], np.uint8), (n, 1)) if colors else None
+    write_ply(path, ply_fields(v, rgb), np.concatenate(faces))
     return n
 
 

@@ -21,7 +21,7 @@ from jpseg.image.accumulate import (
 )
 from jpseg.image.network import NetworkConfig, build_network
 from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
-from jpseg.io.mesh import write_ply
+from jpseg.io.mesh import ply_fields, write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.render.raycast import RayCaster
 from jpseg.stages.backproject import labels_from_probs, run
@@ -202,14 +202,7 @@ def make_scene(tmp_path, views: bool = True):
     colors = np.full((len(v), 3), 128, np.uint8)
     write_ply(
         mesh,
-        {
-            "x": v[:, 0],
-            "y": v[:, 1],
-            "z": v[:, 2],
-            "red": colors[:, 0],
-            "green": colors[:, 1],
-            "blue": colors[:, 2],
-        },
+        ply_fields(v, colors),
         faces=QUAD_FACES,
     )
     scene = scene_from_path(folder)

@@ -13,7 +13,7 @@ from helpers import grid_mesh, write_box_room, write_scannet_scene
 
 from jpseg.cli.main import cli
 from jpseg.io.benchmark import read_labels
-from jpseg.io.mesh import read_mesh, write_ply
+from jpseg.io.mesh import ply_fields, read_mesh, write_ply
 from jpseg.points.network import JointNet, preset
 from jpseg.train.points import PointsTrainConfig
 from jpseg.weights import BUNDLED_POINTS, bundled_weights, save_weights
@@ -41,11 +41,11 @@ def test_bare_meshes_get_a_label_per_vertex(tmp_path, weights, kind):
     if kind == "wall":
         v, f, c = grid_mesh(30, 50)
         v = np.stack([v[:, 0], np.zeros(len(v), np.float32), v[:, 1]], 1)  # one 2.9 x 4.9 m wall in x-z
-        write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, f)
+        write_ply(mesh, ply_fields(v), f)
         n = len(v)
     elif kind == "cloud":
         v = np.random.default_rng(0).uniform(0, 2, (800, 3)).astype(np.float32)
-        write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]})
+        write_ply(mesh, ply_fields(v))
         n = 800
     else:
         n = write_box_room(mesh, height=6.0 if kind == "tall" else 2.6, colors=kind != "nocolor")
@@ -92,7 +92,7 @@ def test_a_mesh_wound_inside_out_is_flipped_and_labelled_as_the_right_one(tmp_pa
     mesh = read_mesh(right)
     write_ply(
         wrong,
-        {"x": mesh.vertices[:, 0], "y": mesh.vertices[:, 1], "z": mesh.vertices[:, 2]},
+        ply_fields(mesh.vertices),
         mesh.faces[:, ::-1].copy(),
     )
     res = run(right, "--out", tmp_path / "a", "--weights", weights)
@@ -297,7 +297,7 @@ def test_y_up_glb_and_obj_get_the_labels_of_the_z_up_ply(tmp_path, weights, suff
     trimesh.Trimesh(y_up, room.faces, vertex_colors=colours, process=False).export(tmp_path / f"room{suffix}")
     write_ply(
         tmp_path / "room.ply",
-        {"x": room.vertices[:, 0], "y": room.vertices[:, 1], "z": room.vertices[:, 2]},
+        ply_fields(room.vertices),
         room.faces,
     )
     for name, out, up in ((f"room{suffix}", "out-y", "y"), ("room.ply", "out-z", "z")):
@@ -319,9 +319,7 @@ def test_a_point_cloud_is_labelled_by_the_bundled_geometry_network(tmp_path):
     room = read_mesh(EXAMPLE / "scene1000_00_vh_clean_2.ply")
     cloud = tmp_path / "cloud.ply"
     v, c = room.vertices, room.colors
-    write_ply(
-        cloud, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2], "red": c[:, 0], "green": c[:, 1], "blue": c[:, 2]}
-    )
+    write_ply(cloud, ply_fields(v, c))
     res = run(cloud, "--out", tmp_path / "out")
     assert res.exit_code == 0, res.output
     assert "labelled by the geometry-only network" in res.stderr and "up axis z" in res.stderr

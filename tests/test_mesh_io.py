@@ -9,7 +9,7 @@ from plyfile import PlyData, PlyElement
 
 from jpseg.classes import palette_colors
 from jpseg.errors import InputError
-from jpseg.io.mesh import read_mesh, write_labelled_ply, write_ply
+from jpseg.io.mesh import ply_fields, read_mesh, write_labelled_ply, write_ply
 
 
 def test_labelled_ply_round_trip_through_plyfile_trimesh_open3d(tmp_path):
@@ -61,7 +61,7 @@ def test_quads_are_triangulated_and_point_clouds_load(tmp_path):
         str(tmp_path / "q.ply")
     )
     assert read_mesh(tmp_path / "q.ply").faces.tolist() == [[0, 1, 3], [0, 3, 2]]
-    write_ply(tmp_path / "p.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]})
+    write_ply(tmp_path / "p.ply", ply_fields(v))
     cloud = read_mesh(tmp_path / "p.ply")
     assert cloud.is_point_cloud and cloud.num_vertices == 4 and cloud.colors is None
 

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from jpseg.classes import palette_colors
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
-from jpseg.io.mesh import read_mesh, write_ply
+from jpseg.io.mesh import ply_fields, read_mesh, write_ply
 from jpseg.io.scannet import format_matrix, scene_from_path
 from jpseg.io.sens import SensFrame, SensHeader, encode_color, encode_depth, write_sens
 from jpseg.render import views as views_module
@@ -87,7 +87,7 @@ def _pose_folder(tmp: Path, frames: list[int], invalid: set[int]) -> Path:
         )
         (folder / "pose" / f"{f}.txt").write_text(format_matrix(pose))
     v, faces = _quad()
-    write_ply(folder / "scene1001_00_vh_clean_2.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, faces)
+    write_ply(folder / "scene1001_00_vh_clean_2.ply", ply_fields(v), faces)
     return folder
 
 
@@ -113,7 +113,7 @@ def test_sfm_poses_from_a_sparser_export(tmp_path):
 
 def test_sfm_poses_need_a_scan(tmp_path):
     v, faces = _quad()
-    write_ply(tmp_path / "bare.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, faces)
+    write_ply(tmp_path / "bare.ply", ply_fields(v), faces)
     with pytest.raises(InputError, match="no .sens file and no pose"):
         sfm_poses(scene_from_path(tmp_path / "bare.ply"))
 
@@ -308,14 +308,7 @@ def write_room(root: Path, scene_id: str = "scene1002_00", labels: bool = True, 
     colors = np.concatenate(cs)
     folder = root / scene_id
     folder.mkdir(parents=True)
-    fields = {
-        "x": stored[:, 0],
-        "y": stored[:, 1],
-        "z": stored[:, 2],
-        "red": colors[:, 0],
-        "green": colors[:, 1],
-        "blue": colors[:, 2],
-    }
+    fields = ply_fields(stored, colors)
     write_ply(folder / f"{scene_id}_vh_clean_2.ply", fields, faces)
     if labels:
         label_fields = {**fields, "label": np.concatenate(ls).astype(np.uint16)}
@@ -430,7 +423,7 @@ def test_rerun_skips_and_force_redoes(tmp_path):
     assert render_scene(scene, out, RenderOptions(max_views=2, **SMALL)).skipped
     mesh = read_mesh(scene.mesh_path)
     v = mesh.vertices + np.float32(0.001)
-    write_ply(scene.mesh_path, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, mesh.faces)
+    write_ply(scene.mesh_path, ply_fields(v), mesh.faces)
     assert not render_scene(scene, out, RenderOptions(max_views=2, **SMALL)).skipped
 
 
@@ -479,7 +472,7 @@ def test_bare_mesh_gets_no_label_images(tmp_path):
 
 def test_point_cloud_and_bad_view_sets_are_input_errors(tmp_path):
     v, _ = _quad()
-    write_ply(tmp_path / "cloud.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, None)
+    write_ply(tmp_path / "cloud.ply", ply_fields(v), None)
     with pytest.raises(InputError, match="no faces"):
         render_scene(scene_from_path(tmp_path / "cloud.ply"), tmp_path / "out")
     (tmp_path / "vs").mkdir()

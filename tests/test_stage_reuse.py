@@ -20,7 +20,7 @@ from jpseg import api
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
 from jpseg.io.benchmark import read_labels
-from jpseg.io.mesh import read_mesh, write_ply
+from jpseg.io.mesh import ply_fields, read_mesh, write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.stages.common import claim_scene
 from jpseg.weights import load_weights, save_weights
@@ -71,7 +71,7 @@ def test_scale_rerun_renders_again_and_matches_a_clean_run(tmp_path, image_args)
     write_box_room(room)
     m = read_mesh(room)
     v = m.vertices * 2  # the room in half-metre units
-    write_ply(mesh, {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, m.faces)
+    write_ply(mesh, ply_fields(v), m.faces)
     assert predict(mesh, "--out", tmp_path / "x", *image_args)[0] == 0
     code, err, again = predict(mesh, "--out", tmp_path / "x", "--scale", "0.5", *image_args)
     assert code == 0 and not again["stages"]["render"]["skipped"] and "redone" in again["stages"]["render"]
@@ -86,7 +86,7 @@ def test_two_meshes_of_one_name_never_share_outputs(tmp_path, image_args):
     m = read_mesh(tmp_path / "room.ply")
     for name, v in (("c", m.vertices), ("d", m.vertices * np.float32([-1, -1, 1]))):  # d: rotated 180°
         (tmp_path / name).mkdir()
-        write_ply(tmp_path / name / "mesh.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, m.faces)
+        write_ply(tmp_path / name / "mesh.ply", ply_fields(v), m.faces)
     out = tmp_path / "out"
     assert predict(tmp_path / "c" / "mesh.ply", "--out", out, *image_args)[0] == 0
     before = {p.name: p.read_bytes() for p in (out / "predictions").iterdir()}
@@ -226,7 +226,7 @@ def test_a_millimetre_mesh_is_refused_at_once_with_the_scale_hint(tmp_path):
     write_box_room(room)
     m = read_mesh(room)
     v = m.vertices * 1000
-    write_ply(tmp_path / "mm.ply", {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}, m.faces)
+    write_ply(tmp_path / "mm.ply", ply_fields(v), m.faces)
     code, err, _ = predict(
         tmp_path / "mm.ply", "--out", tmp_path / "out", "--weights", _xyz_weights(tmp_path / "w")
     )

@@ -313,6 +313,15 @@ def _read_points(path: Path) -> Mesh:
 # ------------------------------------------------------------------------------------------ writing
 
 
+def ply_fields(vertices: np.ndarray, colors: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The ``x y z`` (and, with ``colors``, ``red green blue``) vertex fields of :func:`write_ply`,
+    in the arrays' own dtypes."""
+    fields = {"x": vertices[:, 0], "y": vertices[:, 1], "z": vertices[:, 2]}
+    if colors is not None:
+        fields.update(red=colors[:, 0], green=colors[:, 1], blue=colors[:, 2])
+    return fields
+
+
 def write_ply(
     path: str | Path,
     vertex_fields: dict[str, np.ndarray],
@@ -372,15 +381,7 @@ def write_labelled_ply(
     if labels.shape != (len(vertices),):
         raise ValueError(f"{len(labels)} labels for {len(vertices)} vertices")
     rgb = palette_colors(labels)
-    fields = {
-        "x": vertices[:, 0].astype(np.float32),
-        "y": vertices[:, 1].astype(np.float32),
-        "z": vertices[:, 2].astype(np.float32),
-        "red": rgb[:, 0],
-        "green": rgb[:, 1],
-        "blue": rgb[:, 2],
-        "label": labels.astype(np.int32),
-    }
+    fields = {**ply_fields(np.asarray(vertices, np.float32), rgb), "label": labels.astype(np.int32)}
     if confidence is not None:
         fields["confidence"] = np.asarray(confidence, np.float32)
     write_ply(path, fields, faces, comments=("jpseg labels (nyu40 ids)",))

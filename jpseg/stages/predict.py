@@ -32,7 +32,7 @@ from jpseg.geometry import choose_up, floor_faces_down, orientation_warnings, su
 from jpseg.io.atomic import write_npy
 from jpseg.io.benchmark import write_prediction
 from jpseg.io.layout import PredictionFiles, converted_mesh, features_dir, predictions_dir
-from jpseg.io.mesh import Mesh, write_ply
+from jpseg.io.mesh import Mesh, ply_fields, write_ply
 from jpseg.io.scannet import SceneRef
 from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, sha256, weights_record
 from jpseg.points.data import SceneArrays, read_features
@@ -127,11 +127,8 @@ def _converted(
         + (", faces flipped" if flip else "")
     )
     if not (path.is_file() and f"comment {comment}\n".encode() in _ply_header(path)):
-        v = v.astype(np.float32)
-        fields_ = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
-        if mesh.colors is not None:
-            fields_.update(red=mesh.colors[:, 0], green=mesh.colors[:, 1], blue=mesh.colors[:, 2])
-        write_ply(path, fields_, mesh.faces[:, ::-1].copy() if flip else mesh.faces, comments=(comment,))
+        fields = ply_fields(v.astype(np.float32), mesh.colors)
+        write_ply(path, fields, mesh.faces[:, ::-1].copy() if flip else mesh.faces, comments=(comment,))
     return SceneRef(scene.id, path, None)
 
 

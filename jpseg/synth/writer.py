@@ -18,7 +18,7 @@ import numpy as np
 
 from jpseg.classes import palette_colors
 from jpseg.io.atomic import write_text
-from jpseg.io.mesh import write_ply
+from jpseg.io.mesh import ply_fields, write_ply
 from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, MESH_SUFFIX, SEGS_SUFFIX, format_matrix
 from jpseg.synth.scene import SynthScene
 
@@ -57,16 +57,7 @@ def scene_files(scene_id: str) -> list[str]:
 
 
 def _vertex_fields(scene: SynthScene, rgb: np.ndarray) -> dict[str, np.ndarray]:
-    v = scene.vertices
-    return {
-        "x": v[:, 0],
-        "y": v[:, 1],
-        "z": v[:, 2],
-        "red": rgb[:, 0],
-        "green": rgb[:, 1],
-        "blue": rgb[:, 2],
-        "alpha": np.full(len(v), 255, np.uint8),
-    }
+    return {**ply_fields(scene.vertices, rgb), "alpha": np.full(len(scene.vertices), 255, np.uint8)}
 
 
 def metadata_text(scene: SynthScene) -> str:
