@@ -25,6 +25,8 @@ K_THRESHOLD = 0.01
 MIN_VERTICES = 20
 #: neighbours each point of a point cloud is joined to
 CLOUD_NEIGHBOURS = 8
+#: edges weighed at a time
+EDGE_BLOCK = 1 << 20
 
 
 def mesh_edges(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -42,7 +44,9 @@ def mesh_edges(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         e = np.stack([np.repeat(np.arange(len(vertices)), k), near.ravel()], 1)
     e = np.sort(e, axis=1)
     e = e[e[:, 0] != e[:, 1]]
-    return np.unique(e, axis=0)
+    n = max(len(vertices), 1)  # (a, b) as one key a·n + b: one 1-D sort, same order as by rows
+    keys = np.unique(e[:, 0] * n + e[:, 1])
+    return np.stack(np.divmod(keys, n), axis=1)
 
 
 def over_segmentation(
@@ -57,10 +61,15 @@ def over_segmentation(
     v = np.asarray(vertices, np.float64)
     n = np.asarray(normals, np.float64)
     e = mesh_edges(v, faces)
-    a, b = e[:, 0], e[:, 1]
-    w = 1.0 - np.einsum("ij,ij->i", n[a], n[b])
-    convex = np.einsum("ij,ij->i", n[a], v[b] - v[a]) < 0  # b lies below a's tangent plane
-    w = np.where(convex, w * w, w)
+    a, b = np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1])
+    del e
+    w = np.empty(len(a))
+    for s in range(0, len(a), EDGE_BLOCK):  # (by blocks: no (E, 3) temporaries)
+        ea, eb = a[s : s + EDGE_BLOCK], b[s : s + EDGE_BLOCK]
+        na = n[ea]
+        ws = 1.0 - np.einsum("ij,ij->i", na, n[eb])
+        convex = np.einsum("ij,ij->i", na, v[eb] - v[ea]) < 0  # b lies below a's tangent plane
+        w[s : s + EDGE_BLOCK] = np.where(convex, ws * ws, ws)
     return _felzenszwalb(len(v), a, b, w, float(k), int(min_vertices))
 
 

@@ -18,6 +18,7 @@ from jpseg.image.accumulate import (
     VertexAccumulator,
     axis_taps,
     cell_ranges,
+    vertex_passes,
 )
 from jpseg.image.network import NetworkConfig, build_network
 from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
@@ -133,6 +134,32 @@ def test_sparse_map_equals_dense_reference(size: tuple[int, int, int, int]) -> N
     touched = np.zeros(300, bool)
     touched[faces[triangle[triangle >= 0]].ravel()] = True
     np.testing.assert_array_equal(acc.counts, touched.astype(np.int32))
+
+
+def test_vertex_ranges_summed_pass_by_pass_equal_one_pass_exactly() -> None:
+    rng = np.random.default_rng(7)
+    faces = rng.integers(0, 300, size=(400, 3))
+    views = [random_view(rng, 30, 40, len(faces)) for _ in range(3)]
+    maps = [(torch.randn(16, 8, 10), torch.rand(4, 8, 10)) for _ in views]
+    whole = VertexAccumulator(300, faces, 16, 4)
+    parts = [VertexAccumulator(300, faces, 16, 4, lo, hi) for lo, hi in [(0, 101), (101, 250), (250, 300)]]
+    for (triangle, bary), (feats, probs) in zip(views, maps, strict=True):
+        seen = whole.add(triangle, bary, feats, probs)
+        assert sum(p.add(triangle, bary, feats, probs) for p in parts) == seen
+    for got, want in zip(
+        (np.concatenate(x) for x in zip(*(p.result() for p in parts), strict=True)),
+        whole.result(),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(got, want)  # bit for bit: each vertex sums the same terms in order
+    with pytest.raises(ValueError, match="not within"):
+        VertexAccumulator(300, faces, 16, 4, 200, 301)
+
+
+def test_vertex_passes_cover_the_mesh_within_the_budget() -> None:
+    assert vertex_passes(10, 276, 4 * 276 * 4) == [(0, 4), (4, 8), (8, 10)]
+    assert vertex_passes(10, 276) == [(0, 10)]
+    assert vertex_passes(0, 276) == [(0, 0)]
 
 
 def test_cell_ranges_hold_the_pixels_that_read_each_cell() -> None:
@@ -266,6 +293,20 @@ def test_stage_writes_features_skips_reruns_and_labels(tmp_path) -> None:
     forced = run(scene, root, BackprojectOptions(weights=weights), force=True)
     assert not forced.skipped
     np.testing.assert_array_equal(np.load(out / "features.npy"), feats)
+
+
+def test_a_mesh_too_large_for_one_pass_gives_the_same_files(tmp_path, monkeypatch) -> None:
+    scene, root = make_scene(tmp_path)
+    weights = tmp_path / "w.safetensors"
+    make_weights(weights)
+    run(scene, root, BackprojectOptions(weights=weights))
+    out = features_dir(root, scene.id, "synthetic")
+    files = {f: (out / f).read_bytes() for f in ("features.npy", "probs.npy", "counts.npy")}
+    budget = 3 * (256 + 20) * 4  # three vertices a pass: 8 vertices in three passes
+    monkeypatch.setattr("jpseg.stages.backproject.vertex_passes", lambda n, c: vertex_passes(n, c, budget))
+    again = run(scene, root, BackprojectOptions(weights=weights), force=True)
+    assert again.stats["vertex_passes"] == 3 and again.stats["seen_vertices"] == 4
+    assert {f: (out / f).read_bytes() for f in files} == files
 
 
 def test_scene_without_views_says_render_first(tmp_path) -> None:

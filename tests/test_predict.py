@@ -91,6 +91,13 @@ def test_sliding_window_covers_every_vertex_with_the_lite_network():
     assert result.labels(xyz).shape == (2500,)
     again = sliding_window(net, xyz, normals, WindowSettings(batch_size=3))
     assert np.allclose(again.scores, result.scores, atol=1e-5)  # same seed, any batch size
+    asked = []
+    rows = sliding_window(
+        net, xyz, lambda idx: asked.append(len(idx)) or normals[idx], WindowSettings(batch_size=4)
+    )
+    np.testing.assert_array_equal(rows.scores, result.scores)  # the inputs made batch by batch
+    # asked a batch at a time: at most batch_size x scene_points rows a call, never the whole table at once
+    assert len(asked) > 1 and max(asked) <= 4 * 1024 and np.array_equal(rows.votes, result.votes)
 
 
 def test_every_window_draws_its_scene_sample_from_a_pool_as_in_training(monkeypatch):

@@ -57,3 +57,12 @@ def test_vote_sums_probabilities_per_patch_and_keeps_unseen_patches() -> None:
     # patch 5: 1.3 against 1.7 -> class 1; patch 9: 0.9 against 1.1 -> class 1; patch 7: unseen
     np.testing.assert_array_equal(vote(scores, patches, fallback), [1, 1, 1, 1, 1, 1])
     np.testing.assert_array_equal(vote(scores[:, ::-1], patches, fallback), [0, 0, 0, 0, 0, 1])
+
+
+def test_mesh_edges_are_the_unique_sorted_vertex_pairs_of_the_faces() -> None:
+    rng = np.random.default_rng(4)
+    faces = rng.integers(0, 40, size=(120, 3))
+    faces[0] = [5, 5, 7]  # a degenerate face: its self-edge is dropped
+    pairs = {tuple(sorted((int(f[i]), int(f[(i + 1) % 3])))) for f in faces for i in range(3)}
+    want = np.array(sorted(p for p in pairs if p[0] != p[1]))
+    np.testing.assert_array_equal(mesh_edges(rng.random((40, 3)), faces), want)

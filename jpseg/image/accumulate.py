@@ -30,6 +30,9 @@ from jpseg.compiled import kernel
 
 #: The per-pixel normalisation divides by ``max(norm, NORM_EPS)`` (torch's ``F.normalize``).
 NORM_EPS = 1e-12
+#: Bytes of float32 sums one pass over the views keeps (:func:`vertex_passes`): 1 GiB is about
+#: 970 k vertices of 256 features and 20 class probabilities; a larger mesh takes several passes.
+PASS_BYTES = 1 << 30
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,8 @@ def _sum_cells(
     x_frac,
     rows_from,
     rows_to,
+    lo,
+    hi,
     mark,
     slot,
     vertices,
@@ -128,10 +133,11 @@ def _sum_cells(
 ) -> int:
     """Sum the cells of rows ``rows_from:rows_to`` of one view: weighted features (per-pixel
     normalised) and probabilities (not normalised) into ``feat_rows`` / ``prob_rows``, one row per
-    vertex in the order the cells meet them (so the rows a cell updates sit together).
-    ``mark[v] == view`` flags a vertex met, ``slot[v]`` is its row, ``vertices`` lists them; inside
-    a cell, ``cell_of[v]`` holds the stamp of the last cell that met it (``counter`` counts cells)
-    and ``entry[v]`` its entry there. Returns the number of vertices met."""
+    vertex of ``lo:hi`` in the order the cells meet them (so the rows a cell updates sit together;
+    other vertices are passed over). For vertex ``v``, local index ``u = v - lo``:
+    ``mark[u] == view`` flags it met, ``slot[u]`` is its row, ``vertices`` lists the met ``u``;
+    inside a cell, ``cell_of[u]`` holds the stamp of the last cell that met it (``counter`` counts
+    cells) and ``entry[u]`` its entry there. Returns the number of vertices met."""
     low_h, low_w = len(y_start) - 1, len(x_start) - 1
     classes = probs.shape[2]
     most = 3 * int(np.max(np.diff(y_start))) * int(np.max(np.diff(x_start)))
@@ -178,19 +184,25 @@ def _sum_cells(
                         last = t
                         for k in range(3):
                             v = faces[t, k]
-                            if mark[v] != view:  # first seen in this view: a zeroed row of its own
-                                mark[v], slot[v], vertices[seen] = view, seen, v
+                            if v < lo or v >= hi:  # another pass's vertex
+                                offsets[k] = -1
+                                continue
+                            u = v - lo
+                            if mark[u] != view:  # first seen in this view: a zeroed row of its own
+                                mark[u], slot[u], vertices[seen] = view, seen, u
                                 feat_rows[seen] = 0.0
                                 prob_rows[seen] = 0.0
                                 seen += 1
-                            if cell_of[v] != stamp:  # first met in this cell: an entry of its own
-                                cell_of[v], entry[v], local[n] = stamp, n, slot[v]
+                            if cell_of[u] != stamp:  # first met in this cell: an entry of its own
+                                cell_of[u], entry[u], local[n] = stamp, n, slot[u]
                                 for c in range(8 * n, 8 * n + 8):
                                     weights[c] = 0.0
                                 n += 1
-                            offsets[k] = 8 * entry[v]
+                            offsets[k] = 8 * entry[u]
                     for k in range(3):
                         b, q = bary[i, j, k], offsets[k]
+                        if q < 0:
+                            continue
                         bn = b * inv
                         weights[q] += bn * w0
                         weights[q + 1] += bn * w1
@@ -252,17 +264,28 @@ def _pool() -> ThreadPoolExecutor:
 
 
 class VertexAccumulator:
-    """Sums view after view into per-vertex features, class probabilities and view counts."""
+    """Sums view after view into per-vertex features, class probabilities and view counts, for
+    the vertices ``lo:hi`` of the mesh (all by default: a pass of :func:`vertex_passes`)."""
 
-    def __init__(self, num_vertices: int, faces: np.ndarray, feature_channels: int, num_classes: int):
-        self.num_vertices = int(num_vertices)
-        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
-        self.features = np.zeros((self.num_vertices, feature_channels), dtype=np.float32)
-        self.probs = np.zeros((self.num_vertices, num_classes), dtype=np.float32)
-        self.counts = np.zeros(self.num_vertices, dtype=np.int32)
+    def __init__(
+        self,
+        num_vertices: int,
+        faces: np.ndarray,
+        feature_channels: int,
+        num_classes: int,
+        lo: int = 0,
+        hi: int | None = None,
+    ):
+        self.lo, self.hi = int(lo), int(num_vertices if hi is None else hi)
+        if not 0 <= self.lo <= self.hi <= num_vertices:
+            raise ValueError(f"vertex range {lo}:{hi} is not within the mesh's {num_vertices}")
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)  # (no copy when int64 already)
+        n = self.num_vertices = self.hi - self.lo
+        self.features = np.zeros((n, feature_channels), dtype=np.float32)
+        self.probs = np.zeros((n, num_classes), dtype=np.float32)
+        self.counts = np.zeros(n, dtype=np.int32)
         # the scratch of each half of a view's cells (:func:`_sum_cells`; np.empty: only the rows a
         # view uses are ever touched)
-        n = self.num_vertices
         self._halves = tuple(
             (
                 np.full(n, -1, np.int64),
@@ -286,7 +309,7 @@ class VertexAccumulator:
         probs: torch.Tensor | None = None,
     ) -> int:
         """Add one view: hits (H, W) and (H, W, 3), features (C, h, w), probabilities (K, h, w).
-        Returns the number of vertices the view saw."""
+        Returns the number of the accumulator's vertices the view saw."""
         height, width = triangle.shape
         low_h, low_w = features.shape[1:]
         feats = _channels_last(features)
@@ -305,8 +328,9 @@ class VertexAccumulator:
         # the two halves of the cell rows in two threads (always two halves: the same sums on
         # any machine), then merged in order
         mid = low_h // 2
-        second = _pool().submit(_sum_cells, *args, mid, low_h, *self._halves[1], self.views)
-        first_seen = _sum_cells(*args, 0, mid, *self._halves[0], self.views)
+        span = (self.lo, self.hi)
+        second = _pool().submit(_sum_cells, *args, mid, low_h, *span, *self._halves[1], self.views)
+        first_seen = _sum_cells(*args, 0, mid, *span, *self._halves[0], self.views)
         seen = _merge(
             self.features,
             self.probs,
@@ -319,15 +343,29 @@ class VertexAccumulator:
         return int(seen)
 
     def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(features N×C float16 unit rows, probabilities N×K float16 rows summing to 1, counts);
-        unseen vertices get zero rows."""
+        """(features n×C float16 unit rows, probabilities n×K float16 rows summing to 1, counts)
+        of the accumulator's n vertices; unseen vertices get zero rows."""
         return finish(self.features, self.probs, self.counts)
 
 
-def finish(features: np.ndarray, probs: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Unit-normalise the feature sums and turn the probability sums into averages (float16)."""
-    norm = np.linalg.norm(features, axis=1, keepdims=True)
-    feats = np.divide(features, norm, out=np.zeros_like(features), where=norm > 0)
-    total = probs.sum(axis=1, keepdims=True)
-    prob = np.divide(probs, total, out=np.zeros_like(probs), where=total > 0)
-    return feats.astype(np.float16), prob.astype(np.float16), counts.copy()
+def finish(
+    features: np.ndarray, probs: np.ndarray, counts: np.ndarray, block: int = 1 << 16
+) -> tuple[np.ndarray, ...]:
+    """Unit-normalise the feature sums and turn the probability sums into averages (float16),
+    ``block`` rows at a time (no float32 copy of the whole)."""
+    feats = np.empty(features.shape, np.float16)
+    prob = np.empty(probs.shape, np.float16)
+    for s in range(0, len(features), block):
+        f, p = features[s : s + block], probs[s : s + block]
+        norm = np.linalg.norm(f, axis=1, keepdims=True)
+        feats[s : s + block] = np.divide(f, norm, out=np.zeros_like(f), where=norm > 0)
+        total = p.sum(axis=1, keepdims=True)
+        prob[s : s + block] = np.divide(p, total, out=np.zeros_like(p), where=total > 0)
+    return feats, prob, counts.copy()
+
+
+def vertex_passes(num_vertices: int, channels: int, budget: int = PASS_BYTES) -> list[tuple[int, int]]:
+    """The vertex ranges ``(lo, hi)`` summed one pass at a time so that a pass's float32 sums of
+    ``channels`` a vertex stay within ``budget`` bytes (one range for a mesh that fits)."""
+    step = max(1, budget // (4 * max(channels, 1)))
+    return [(lo, min(lo + step, num_vertices)) for lo in range(0, max(num_vertices, 1), step)]

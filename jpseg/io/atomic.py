@@ -6,7 +6,7 @@ import contextlib
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,36 @@ def write_npy(target: str | Path, array: np.ndarray) -> None:
     """Write a ``.npy`` array to ``target`` atomically."""
     with atomic_path(target) as tmp, open(tmp, "wb") as fh:
         np.save(fh, array, allow_pickle=False)
+
+
+@contextlib.contextmanager
+def npy_rows(
+    target: str | Path, shape: tuple[int, ...], dtype: np.dtype | type
+) -> Iterator[Callable[[int, np.ndarray], None]]:
+    """Write a ``.npy`` array of ``shape`` range of rows by range, atomically: yields
+    ``write(start, rows)``, which puts ``rows`` at rows ``start:start + len(rows)``; the file
+    (as :func:`write_npy` would write the whole array) is renamed into place when the block ends,
+    and refused if a row was left unwritten."""
+    dtype = np.dtype(dtype)
+    row_bytes = dtype.itemsize * int(np.prod(shape[1:], dtype=np.int64))
+    written = np.zeros(shape[0], bool)
+    with atomic_path(target) as tmp, open(tmp, "wb") as fh:
+        header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False, "shape": tuple(shape)}
+        np.lib.format.write_array_header_1_0(fh, header)
+        base = fh.tell()
+        fh.truncate(base + row_bytes * shape[0])
+
+        def write(start: int, rows: np.ndarray) -> None:
+            rows = np.ascontiguousarray(rows, dtype)
+            if rows.shape[1:] != tuple(shape[1:]) or not 0 <= start <= shape[0] - len(rows):
+                raise ValueError(f"rows {start}:{start + len(rows)} of {rows.shape} do not fit {shape}")
+            fh.seek(base + start * row_bytes)
+            fh.write(rows.reshape(-1).view(np.uint8))  # (no copy)
+            written[start : start + len(rows)] = True
+
+        yield write
+        if not written.all():
+            raise ValueError(f"{target}: rows {np.flatnonzero(~written)[0]}... were never written")
 
 
 def same_file(a: str | Path, b: str | Path) -> bool:

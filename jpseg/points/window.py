@@ -171,7 +171,7 @@ SCENE_POOL = 32
 def _scene_pool(
     net: JointNet,
     xyz: torch.Tensor,
-    feats: torch.Tensor,
+    feats: Callable[[torch.Tensor], torch.Tensor],
     rng: np.random.Generator,
     batch: int,
     device: torch.device | str,
@@ -183,22 +183,34 @@ def _scene_pool(
         size = (min(batch, SCENE_POOL - start), net.config.scene_points)
         pick = torch.from_numpy(rng.integers(len(xyz), size=size))
         with autocast():
-            parts.append(net.encode_scene(xyz[pick].to(device), feats[pick].to(device)))
+            parts.append(net.encode_scene(xyz[pick].to(device), feats(pick).to(device)))
     return SceneEncoding.cat(parts)
+
+
+def _rows(
+    features: np.ndarray | Callable[[np.ndarray], np.ndarray],
+) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The gather ``idx (...) -> (..., C)`` float32 of :func:`sliding_window`'s ``features``."""
+    if callable(features):
+        return lambda idx: torch.from_numpy(features(idx.reshape(-1).numpy())).reshape(*idx.shape, -1)
+    table = torch.from_numpy(np.ascontiguousarray(features, np.float32))
+    return lambda idx: table[idx]
 
 
 @torch.inference_mode()
 def sliding_window(
     net: JointNet,
     xyz: np.ndarray,
-    features: np.ndarray,
+    features: np.ndarray | Callable[[np.ndarray], np.ndarray],
     settings: WindowSettings = WindowSettings(),
     device: torch.device | str = "cpu",
     reporter: Reporter = NULL,
 ) -> WindowScores:
-    """Score every vertex of a scene. ``xyz`` (N, 3) and ``features`` (N, C) are the network's
-    inputs for every vertex (C = ``net.config.in_channels``), in one frame. ``net`` itself is not
-    changed: the windows run through its BatchNorm-folded copy."""
+    """Score every vertex of a scene. ``xyz`` (N, 3) and ``features`` are the network's inputs
+    for every vertex, in one frame: an (N, C) array (C = ``net.config.in_channels``), or a function
+    that gives the (len(idx), C) float32 rows of vertex indices ``idx`` (so that a large scene's
+    inputs are made batch by batch, never all at once). ``net`` itself is not changed: the windows
+    run through its BatchNorm-folded copy."""
     net = net.folded()
     cfg = net.config
     rng = np.random.default_rng(settings.seed)
@@ -206,7 +218,7 @@ def sliding_window(
     t0 = time.perf_counter()
     chunks, windows = plan_chunks(xyz, cfg.num_points, settings, rng)
     xyz_t = torch.from_numpy(np.ascontiguousarray(xyz, np.float32))
-    feat_t = torch.from_numpy(np.ascontiguousarray(features, np.float32))
+    feat_t = _rows(features)
     scores = torch.zeros(n, NUM_CLASSES, dtype=torch.float32)
     votes = torch.zeros(n, dtype=torch.int32)
     samples = max(1, settings.scene_samples) if cfg.use_scene else 1
@@ -230,7 +242,7 @@ def sliding_window(
                     else pool.take(torch.from_numpy(rng.integers(SCENE_POOL, size=len(batch))))
                 )
                 with autocast():
-                    logits = net.forward_window(xyz_t[idx].to(device), feat_t[idx].to(device), scene)
+                    logits = net.forward_window(xyz_t[idx].to(device), feat_t(idx).to(device), scene)
                 probs = torch.softmax(logits.float(), dim=-1).cpu()
                 mask = torch.from_numpy(np.stack([c.votes for c in batch]))
                 target = idx[mask]

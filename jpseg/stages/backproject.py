@@ -17,10 +17,10 @@ from jpseg.classes import index_to_nyu40
 from jpseg.device import resolve_device
 from jpseg.errors import InputError
 from jpseg.geometry import fill_uncovered
-from jpseg.image.accumulate import VertexAccumulator
+from jpseg.image.accumulate import VertexAccumulator, vertex_passes
 from jpseg.image.data import read_color, resize_color
 from jpseg.image.network import adapt_batchnorm, network_from_weights
-from jpseg.io.atomic import write_json, write_npy
+from jpseg.io.atomic import npy_rows, write_json
 from jpseg.io.benchmark import write_prediction
 from jpseg.io.layout import (
     FEATURE_FILES,
@@ -149,9 +149,7 @@ def run(
     model = model.to(memory_format=torch.channels_last)  # features come out (h, w, C) in memory
     start = time.perf_counter()
     size = network_size(meta, views)
-    acc = VertexAccumulator(
-        mesh.num_vertices, mesh.faces, model.config.feature_channels, model.config.num_classes
-    )
+    channels, classes = model.config.feature_channels, model.config.num_classes
     caster = RayCaster(mesh.vertices, mesh.faces, nthreads=options.threads)
     names = views.names
     batches = [names[i : i + options.batch_size] for i in range(0, len(names), options.batch_size)]
@@ -161,42 +159,60 @@ def run(
         images = np.stack([resize_color(read_color(views.color_path(n)), size) for n in batch])
         return torch.from_numpy(images).permute(0, 3, 1, 2).contiguous()
 
-    def prepare(batch: list[str]) -> tuple[torch.Tensor, list[Any], float]:
+    def prepare(batch: list[str], images: bool) -> tuple[torch.Tensor | None, list[Any], float]:
         t = time.perf_counter()
         hits = [caster.cast(views.intrinsic, views.pose(n), views.width, views.height) for n in batch]
-        return load(batch), hits, time.perf_counter() - t
+        return load(batch) if images else None, hits, time.perf_counter() - t
 
     if options.adapt_bn:
         t = time.perf_counter()
         adapt_batchnorm(model, (load(b).to(device, memory_format=torch.channels_last) for b in batches))
         timing["adapt_bn"] = time.perf_counter() - t
 
-    seen_per_view = []
-    # the next batch's rays are cast (open3d releases the GIL) while the network runs on this one
+    # A mesh too large for one pass's sums is summed range by range of its vertices: every pass
+    # casts the rays again, the network runs once (its outputs kept for the later passes).
+    passes = vertex_passes(mesh.num_vertices, channels + classes)
+    kept: list[tuple[torch.Tensor, torch.Tensor]] = []
+    seen_per_view = np.zeros(len(names), np.int64)
     with (
         ThreadPoolExecutor(max_workers=1) as pool,
         torch.inference_mode(),
-        reporter.task(f"back-projecting {scene.id}", total=len(names)) as advance,
+        reporter.task(f"back-projecting {scene.id}", total=len(names) * len(passes)) as advance,
+        npy_rows(out / "features.npy", (mesh.num_vertices, channels), np.float16) as write_features,
+        npy_rows(out / "probs.npy", (mesh.num_vertices, classes), np.float16) as write_probs,
+        npy_rows(out / "counts.npy", (mesh.num_vertices,), np.int32) as write_counts,
     ):
-        pending: Future | None = pool.submit(prepare, batches[0]) if batches else None
-        for i in range(len(batches)):
-            images, hits, t_prep = pending.result()
-            pending = pool.submit(prepare, batches[i + 1]) if i + 1 < len(batches) else None
-            timing["cast_and_load"] += t_prep
-            t = time.perf_counter()
-            feats, logits = model(images.to(device, memory_format=torch.channels_last))
-            probs = logits.float().softmax(dim=1).cpu()
-            feats = feats.float().cpu()
-            timing["network"] += time.perf_counter() - t
-            t = time.perf_counter()
-            for b, h in enumerate(hits):
-                seen_per_view.append(acc.add(h.triangle, h.bary, feats[b], probs[b]))
-            timing["accumulate"] += time.perf_counter() - t
-            advance(len(hits))
-    features, probs_v, counts = acc.result()
-    write_npy(out / "features.npy", features)
-    write_npy(out / "probs.npy", probs_v)
-    write_npy(out / "counts.npy", counts)
+        for p, (lo, hi) in enumerate(passes):
+            acc = VertexAccumulator(mesh.num_vertices, caster.faces, channels, classes, lo, hi)
+            # the next batch's rays are cast (open3d releases the GIL) while this one is summed
+            pending: Future | None = pool.submit(prepare, batches[0], p == 0) if batches else None
+            view = 0
+            for i in range(len(batches)):
+                images, hits, t_prep = pending.result()
+                pending = pool.submit(prepare, batches[i + 1], p == 0) if i + 1 < len(batches) else None
+                timing["cast_and_load"] += t_prep
+                t = time.perf_counter()
+                if p == 0:
+                    feats, logits = model(images.to(device, memory_format=torch.channels_last))
+                    probs = logits.float().softmax(dim=1).cpu()
+                    feats = feats.float().cpu()
+                    if len(passes) > 1:
+                        kept.append((feats, probs))
+                else:
+                    feats, probs = kept[i]
+                timing["network"] += time.perf_counter() - t
+                t = time.perf_counter()
+                for b, h in enumerate(hits):
+                    seen_per_view[view] += acc.add(h.triangle, h.bary, feats[b], probs[b])
+                    view += 1
+                timing["accumulate"] += time.perf_counter() - t
+                advance(len(hits))
+            features, probs_v, counts = acc.result()
+            write_features(lo, features)
+            write_probs(lo, probs_v)
+            write_counts(lo, counts)
+            del acc, features, probs_v
+    counts = np.load(out / "counts.npy")
     seen = int((counts > 0).sum())
     stats = {
         "views": len(names),
@@ -205,8 +221,8 @@ def run(
         "coverage": seen / max(mesh.num_vertices, 1),
         "network_size": list(size),
         "view_size": [views.width, views.height],
-        "feature_channels": int(features.shape[1]),
-        "mean_vertices_per_view": float(np.mean(seen_per_view)) if seen_per_view else 0.0,
+        "feature_channels": channels,
+        "mean_vertices_per_view": float(np.mean(seen_per_view)) if len(names) else 0.0,
         "seconds": time.perf_counter() - start,
         "seconds_by_part": timing,
         "device": str(device),
@@ -216,8 +232,10 @@ def run(
         {"scene_id": scene.id, "source": options.source, "mesh": str(scene.mesh_path), "stats": stats},
     )
     stamp.write(out)
+    if len(passes) > 1:
+        stats["vertex_passes"] = len(passes)
     if options.labels:
-        stats.update(_write_prediction(scene, root, mesh, probs_v, counts))
+        stats.update(_write_prediction(scene, root, mesh, np.load(out / "probs.npy"), counts))
     return StageResult(scene.id, out, False, stats, redone)
 
 

@@ -272,14 +272,17 @@ def run(
         t = time.perf_counter()
     xyz = work_mesh.vertices
     arrays = SceneArrays(scene.id, xyz, surface_normals(work_mesh), np.zeros(0, np.uint8), image)
-    feats = arrays.point_features(np.arange(mesh.num_vertices), cfg)
-    result = sliding_window(net, xyz, feats, options.windows, device, reporter)
+    result = sliding_window(
+        net, xyz, lambda idx: arrays.point_features(idx, cfg), options.windows, device, reporter
+    )
+    normals = arrays.normals
+    del arrays, image  # (the features' memory map: nothing after the windows reads it)
     timings["points"] = time.perf_counter() - t
     index = result.labels(xyz)
     patches = None
     if model.vote == "segments":
         t = time.perf_counter()
-        patches = over_segmentation(xyz, work_mesh.faces, arrays.normals)
+        patches = over_segmentation(xyz, work_mesh.faces, normals)
         index = vote(result.probabilities(), patches, index)
         timings["vote"] = time.perf_counter() - t
     labels = index_to_nyu40(index)
