@@ -1,7 +1,9 @@
 """Read any mesh into one structure; write PLY files (labelled meshes, ScanNet-style meshes).
 
 PLY goes through a numpy fast path for the binary triangle layout ScanNet uses and through
-plyfile for everything else (ASCII, big-endian, polygons); OBJ/OFF/STL/GLB go through trimesh.
+plyfile for everything else (ASCII, big-endian, polygons, MeshLab's textured PLY); OBJ/OFF/STL/GLB
+go through trimesh. A textured mesh keeps its texture (:class:`Texture`) beside the colours sampled
+at its vertices.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 
 from jpseg.classes import palette_colors
 from jpseg.errors import InputError
-from jpseg.io.atomic import atomic_path
+from jpseg.io.atomic import atomic_path, write_bytes
 
 _PLY_TYPES = {
     "char": "i1",
@@ -51,12 +53,25 @@ POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 
 
 @dataclass
+class Texture:
+    """A mesh's colour texture: ``uv`` (F, 3, 2) float32, the texture coordinates of each face's
+    corners (OpenGL's convention: u to the right, v up, so v = 1 is the image's first row; wrapping
+    past 0..1); ``image`` (H, W, 3) uint8 RGB; ``files``, the files it was read from beyond the
+    mesh file itself (an OBJ's MTL and images), which stamps record."""
+
+    uv: np.ndarray
+    image: np.ndarray
+    files: tuple[Path, ...] = ()
+
+
+@dataclass
 class Mesh:
     """A triangle mesh or a point cloud (``faces`` with zero rows).
 
     vertices: (N, 3) float32 metres; faces: (F, 3) int32; colors: (N, 3) uint8 or None;
     labels: (N,) int32 nyu40 ids or None (from a ``label`` vertex property); confidence: (N,)
-    float32 in [0, 1] or None (from a ``confidence`` property, as jpseg's labelled PLY has).
+    float32 in [0, 1] or None (from a ``confidence`` property, as jpseg's labelled PLY has);
+    texture: the colour texture of a textured mesh, or None.
     """
 
     vertices: np.ndarray
@@ -65,6 +80,7 @@ class Mesh:
     labels: np.ndarray | None = None
     path: Path | None = None
     confidence: np.ndarray | None = None
+    texture: Texture | None = None
 
     @property
     def num_vertices(self) -> int:
@@ -110,6 +126,8 @@ def _validate(mesh: Mesh, path: Path) -> None:
             raise InputError(f"face vertex index {hi if hi >= n else lo} out of range for {n} vertices", path)
         if (mesh.vertices.min(0) == mesh.vertices.max(0)).all():
             raise InputError(f"all {n} vertices are at one point: a mesh without extent", path)
+    if mesh.texture is not None and not np.isfinite(mesh.texture.uv).all():
+        raise InputError("texture coordinates are NaN or infinite", path)
 
 
 # ---------------------------------------------------------------------------------------------- PLY
@@ -207,33 +225,78 @@ def _read_ply_binary(path: Path, elements: list, offset: int) -> Mesh | None:
 def _read_ply_generic(path: Path) -> Mesh:
     from plyfile import PlyData
 
+    texture = None
     try:
         ply = PlyData.read(str(path))
         vertex = ply["vertex"].data
         faces = None
         if "face" in ply:
             face_el = ply["face"]
-            prop = next(
-                (p.name for p in face_el.properties if p.name in ("vertex_indices", "vertex_index")), None
-            )
+            props = [p.name for p in face_el.properties]
+            prop = next((p for p in props if p in ("vertex_indices", "vertex_index")), None)
             if prop is None:
                 raise InputError("PLY face element has no vertex_indices property", path)
             faces = _triangulate(face_el.data[prop])
+            if "texcoord" in props:
+                texture = _ply_texture(ply.comments, face_el.data[prop], face_el.data["texcoord"], path)
     except InputError:
         raise
     except Exception as exc:  # plyfile raises many kinds on corrupt or truncated files
         raise InputError(f"cannot read PLY ({type(exc).__name__}: {exc})".replace("\n", " "), path) from None
-    return _mesh_from_vertex_records(vertex, faces, path)
+    mesh = _mesh_from_vertex_records(vertex, faces, path)
+    mesh.texture = texture
+    return mesh
 
 
-def _triangulate(polys: np.ndarray) -> np.ndarray:
-    """Fan-triangulate a sequence of polygons (PLY list property) into (F, 3) int32."""
+def _triangulate(polys: np.ndarray, item: int = 1) -> np.ndarray:
+    """Fan-triangulate a sequence of polygons (PLY list property) into (F, 3) int32; with ``item``
+    > 1, lists of ``item`` numbers a corner (a ``texcoord`` list: 2) into (F, 3, item) float32."""
+    shape, dtype = ((3,), np.int32) if item == 1 else ((3, item), np.float32)
     if len(polys) == 0:
-        return np.zeros((0, 3), np.int32)
-    if polys.dtype != object and polys.ndim == 2 and polys.shape[1] == 3:
-        return polys.astype(np.int32)
-    tris = [np.stack([np.full(len(p) - 2, p[0]), p[1:-1], p[2:]], 1) for p in polys if len(p) >= 3]
-    return np.concatenate(tris).astype(np.int32) if tris else np.zeros((0, 3), np.int32)
+        return np.zeros((0, *shape), dtype)
+    if polys.dtype != object and polys.ndim == 2 and polys.shape[1] == 3 * item:
+        return polys.reshape(-1, *shape).astype(dtype)
+    tris = []
+    for p in polys:
+        p = np.asarray(p).reshape(-1, *shape[1:])
+        if len(p) >= 3:
+            tris.append(np.stack([np.broadcast_to(p[0], p[1:-1].shape), p[1:-1], p[2:]], 1))
+    return np.concatenate(tris).astype(dtype) if tris else np.zeros((0, *shape), dtype)
+
+
+def _ply_texture(comments: list[str], polys: np.ndarray, texcoords: np.ndarray, path: Path) -> Texture | None:
+    """The texture of a PLY in MeshLab's layout: a ``comment TextureFile NAME`` (the image, beside
+    the PLY) and a face list ``texcoord`` of (u, v) per corner."""
+    names = [
+        c.split(None, 1)[1].strip() for c in comments if c.startswith("TextureFile ") and c.split(None, 1)[1:]
+    ]
+    if not names:
+        return None
+    if len(names) > 1:
+        raise InputError(f"{len(names)} texture files; jpseg reads PLY with one texture image only", path)
+    if len(polys) != len(texcoords) or any(
+        len(t) != 2 * len(p) for p, t in zip(polys, texcoords, strict=True)
+    ):
+        raise InputError("face texcoord lists do not hold two numbers for each corner", path)
+    image = _read_image(path.parent / names[0], path)
+    if image is None:
+        return None
+    return Texture(_triangulate(texcoords, 2), image, (path.parent / names[0],))
+
+
+def _read_image(image_path: Path, mesh_path: Path) -> np.ndarray | None:
+    """A texture image as (H, W, 3) uint8 RGB, or None, with a warning, where it is missing or unreadable."""
+    import cv2
+
+    image = cv2.imread(str(image_path), cv2.IMREAD_COLOR) if image_path.is_file() else None
+    if image is None:
+        print(
+            f"warning: {mesh_path}: texture image {image_path.name} is missing or unreadable: the mesh "
+            "is rendered from its vertex colours",
+            file=sys.stderr,
+        )
+        return None
+    return np.ascontiguousarray(image[:, :, ::-1])
 
 
 def _mesh_from_vertex_records(vertex: np.ndarray, faces: np.ndarray | None, path: Path) -> Mesh:
@@ -282,18 +345,88 @@ def _read_trimesh(path: Path) -> Mesh:
         raise InputError(f"cannot read mesh ({type(exc).__name__}: {exc})".replace("\n", " "), path) from None
     vertices = np.asarray(getattr(geom, "vertices", np.zeros((0, 3))), dtype=np.float32)
     faces = np.asarray(getattr(geom, "faces", np.zeros((0, 3))), dtype=np.int32).reshape(-1, 3)
-    colors = None
+    colors = texture = None
     visual = getattr(geom, "visual", None)
     if visual is not None and len(vertices):
         try:
             if visual.kind == "texture":
+                texture = _trimesh_texture(visual, faces, path)
                 visual = visual.to_color()
             if visual.kind in ("vertex", "face"):
                 colors = np.asarray(visual.vertex_colors, dtype=np.uint8)[:, :3]
         except Exception:  # a broken texture leaves the mesh colour-free; the geometry is still usable
             print(f"warning: {path}: could not read colours; the mesh is read without them", file=sys.stderr)
             colors = None
-    return Mesh(vertices, faces, colors)
+    if texture is not None:  # one vertex again where the UV seams split it (the texture is per corner)
+        keep, faces = _weld(vertices, faces)
+        vertices, colors = vertices[keep], None if colors is None else colors[keep]
+    return Mesh(vertices, faces, colors, texture=texture)
+
+
+def _trimesh_texture(visual: object, faces: np.ndarray, path: Path) -> Texture | None:
+    """The base-colour texture of a trimesh ``TextureVisuals`` (an OBJ's ``map_Kd``, a glTF's
+    ``baseColorTexture``), or None where it has no UVs or no image."""
+    uv = getattr(visual, "uv", None)
+    material = getattr(visual, "material", None)
+    image = getattr(material, "image", None)  # OBJ (SimpleMaterial)
+    if image is None:
+        image = getattr(material, "baseColorTexture", None)  # glTF (PBRMaterial)
+    if uv is None or image is None or len(faces) == 0 or len(uv) <= int(faces.max()):
+        return None
+    rgb = np.ascontiguousarray(np.asarray(image.convert("RGB"), dtype=np.uint8))
+    corners = np.ascontiguousarray(np.asarray(uv, dtype=np.float32)[:, :2][faces])
+    return Texture(corners, rgb, _texture_files(path))
+
+
+def _weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices to keep (one of each position, in the order they first appear) and the faces
+    on them: merges the copies a reader makes of a vertex along a texture's seams."""
+    rows = np.ascontiguousarray(vertices).view(np.dtype((np.void, vertices.dtype.itemsize * 3))).ravel()
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return first[order], rank[inverse.ravel()][faces].astype(np.int32)
+
+
+def _texture_files(path: Path) -> tuple[Path, ...]:
+    """The files beside a mesh that its texture comes from: an OBJ's MTL files and the images they
+    name, a glTF's external images (those that exist; a GLB's embedded images are in the file)."""
+    found: list[Path] = []
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        for name in re.findall(rb"(?m)^mtllib[ \t]+(.+?)[ \t]*\r?$", path.read_bytes()):
+            mtl = path.parent / name.decode(errors="replace")
+            if mtl.is_file():
+                found.append(mtl)
+                for image in re.findall(
+                    rb"(?m)^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*\r?$", mtl.read_bytes()
+                ):
+                    found.append(mtl.parent / image.decode(errors="replace"))
+    elif suffix in (".gltf", ".glb"):
+        found += [path.parent / uri for uri in _gltf_image_uris(path)]
+    return tuple(dict.fromkeys(p for p in found if p.is_file()))
+
+
+def _gltf_image_uris(path: Path) -> list[str]:
+    """The ``images[].uri`` of a glTF (JSON) or GLB (its JSON chunk) that name files, not data."""
+    import json
+    import struct
+
+    data = path.read_bytes()
+    try:
+        if data[:4] == b"glTF":
+            length, kind = struct.unpack_from("<I4s", data, 12)
+            data = data[20 : 20 + length] if kind == b"JSON" else b"{}"
+        doc = json.loads(data)
+    except (ValueError, struct.error):
+        return []
+    images = doc.get("images", []) if isinstance(doc, dict) else []
+    return [
+        i["uri"]
+        for i in images
+        if isinstance(i, dict) and "uri" in i and not str(i["uri"]).startswith("data:")
+    ]
 
 
 def _read_points(path: Path) -> Mesh:
@@ -328,11 +461,14 @@ def write_ply(
     faces: np.ndarray | None = None,
     comments: tuple[str, ...] = (),
     face_index_type: str = "i4",
+    texture: Texture | None = None,
 ) -> None:
     """Write a binary little-endian PLY atomically.
 
     ``vertex_fields`` maps property names to 1-D arrays of equal length (their dtype gives the PLY
     type, in the given order); ``faces`` is (F, 3) and is written as ``list uchar int vertex_indices``.
+    A ``texture`` is written as MeshLab writes one: a face list ``texcoord`` of six floats and a
+    ``TextureFile`` comment naming its image, a PNG written beside (``<stem>_texture.png``).
     """
     n = len(next(iter(vertex_fields.values())))
     dt = np.dtype([(k, "<" + np.asarray(v).dtype.str[1:]) for k, v in vertex_fields.items()])
@@ -343,19 +479,37 @@ def write_ply(
         "ply",
         "format binary_little_endian 1.0",
         *(f"comment {c}" for c in comments),
-        f"element vertex {n}",
     ]
+    image_path = None
+    if texture is not None:
+        image_path = Path(path).with_name(Path(path).stem + "_texture.png")
+        lines.append(f"comment TextureFile {image_path.name}")
+    lines.append(f"element vertex {n}")
     lines += [f"property {_NUMPY_TO_PLY[dt[k].str[1:]]} {k}" for k in dt.names]
     face_rec = None
     if faces is not None and len(faces):
         faces = np.asarray(faces)
-        face_rec = np.empty(len(faces), dtype=[("n", "u1"), ("v", "<" + face_index_type, (3,))])
+        layout = [("n", "u1"), ("v", "<" + face_index_type, (3,))]
+        if texture is not None:
+            layout += [("m", "u1"), ("t", "<f4", (6,))]
+        face_rec = np.empty(len(faces), dtype=layout)
         face_rec["n"] = 3
         face_rec["v"] = faces
         lines += [
             f"element face {len(faces)}",
             f"property list uchar {_NUMPY_TO_PLY[face_index_type]} vertex_indices",
         ]
+        if texture is not None:
+            face_rec["m"] = 6
+            face_rec["t"] = texture.uv.reshape(-1, 6)
+            lines.append("property list uchar float texcoord")
+    if image_path is not None:
+        import cv2
+
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(texture.image[:, :, ::-1]))
+        if not ok:
+            raise OSError(f"PNG encoding failed for {image_path}")
+        write_bytes(image_path, png.tobytes())
     lines.append("end_header")
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         fh.write(("\n".join(lines) + "\n").encode("ascii"))

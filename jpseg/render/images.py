@@ -10,6 +10,7 @@ import numpy as np
 
 from jpseg.compiled import kernel
 from jpseg.io.atomic import write_bytes
+from jpseg.io.mesh import Texture
 from jpseg.render.options import SHADINGS
 from jpseg.render.raycast import Hits
 
@@ -29,11 +30,13 @@ class Shader:
     """Turns the hits of one mesh into images.
 
     ``smooth`` interpolates vertex colours with the barycentric weights; ``flat`` gives each face
-    the integer mean of its vertex colours (the reference renderer). A mesh without colours is grey,
-    lit by a light at the camera. The label of a pixel is the nyu40 id of the hit face's vertex
-    with the largest weight (ties to the lower corner). Per-mesh tables are built once; per view,
-    one compiled pass over the pixels gives the labels and smooth colours (flat and lit colours are
-    gathers).
+    the integer mean of its vertex colours (the reference renderer). A textured mesh is coloured
+    from its texture instead, whatever the shading: each pixel samples the image (bilinear,
+    repeating past 0..1) at the hit point's UV, the corners' UVs weighted by the barycentrics.
+    A mesh without colours or texture is grey, lit by a light at the camera. The label of a pixel
+    is the nyu40 id of the hit face's vertex with the largest weight (ties to the lower corner).
+    Per-mesh tables are built once; per view, one compiled pass over the pixels gives the labels
+    and smooth colours, another the texture's (flat and lit colours are gathers).
     """
 
     def __init__(
@@ -42,6 +45,7 @@ class Shader:
         colors: np.ndarray | None,
         labels: np.ndarray | None = None,
         shading: str = "smooth",
+        texture: Texture | None = None,
     ):
         if shading not in SHADINGS:
             raise ValueError(f"shading must be one of {SHADINGS}, got {shading!r}")
@@ -50,7 +54,11 @@ class Shader:
         self.faces = faces.astype(np.int32)
         self.colors = None  # smooth: (N, 3) float32 vertex colours
         self.face_colors = None  # flat: (F, 3) uint8
-        if colors is not None and shading == "smooth":
+        self.texture = texture
+        if texture is not None:
+            if texture.uv.shape != (len(faces), 3, 2):
+                raise ValueError(f"texture coordinates {texture.uv.shape} for {len(faces)} faces")
+        elif colors is not None and shading == "smooth":
             self.colors = np.asarray(colors, dtype=np.float32)
         elif colors is not None:  # a black row after the last face: a miss (-1) wraps onto it
             mean = (np.asarray(colors, np.int64)[faces].sum(axis=1) // 3).astype(np.uint8)
@@ -74,7 +82,11 @@ class Shader:
         shape = hits.triangle.shape
         tri = hits.triangle.ravel()
         n = len(tri)
-        if self.colors is not None:  # filled by the compiled pass below
+        bary = np.ascontiguousarray(hits.bary.reshape(-1, 3), np.float32)
+        if self.texture is not None:
+            color = np.empty((n, 3), np.uint8)
+            _sample_texture(tri, bary, self.texture.uv, self.texture.image, color)
+        elif self.colors is not None:  # filled by the compiled pass below
             color = np.empty((n, 3), np.uint8)
         elif self.face_colors is not None:
             color = np.take(self.face_colors, tri, axis=0, mode="wrap")
@@ -88,7 +100,7 @@ class Shader:
         smooth = self.colors is not None
         _shade_pixels(
             tri,
-            np.ascontiguousarray(hits.bary.reshape(-1, 3), np.float32),
+            bary,
             self.faces,
             smooth,
             self.colors if smooth else _NO_COLORS,
@@ -131,6 +143,32 @@ def _shade_pixels(tri, w, faces, smooth, colors, labelled, face_labels, corner_l
                 k = 0 if w0 >= w1 and w0 >= w2 else (1 if w1 >= w2 else 2)
                 f = corner_labels[3 * t + k]
             label[i] = f
+
+
+@kernel()
+def _sample_texture(tri, w, uv, image, color) -> None:
+    """Per pixel: the texture ``image`` sampled bilinearly (texel centres at half-integers, wrapping
+    at the edges) at the weights' sum of the hit face's corner ``uv`` (v up: v = 1 is row 0),
+    + 0.5 and truncated; misses (-1) are 0."""
+    h, wd = image.shape[0], image.shape[1]
+    for i in range(len(tri)):
+        t = tri[i]
+        if t < 0:
+            color[i, 0] = color[i, 1] = color[i, 2] = 0
+            continue
+        u = w[i, 0] * uv[t, 0, 0] + w[i, 1] * uv[t, 1, 0] + w[i, 2] * uv[t, 2, 0]
+        v = w[i, 0] * uv[t, 0, 1] + w[i, 1] * uv[t, 1, 1] + w[i, 2] * uv[t, 2, 1]
+        x = (u - np.floor(u)) * wd - np.float32(0.5)
+        y = (np.float32(1.0) - (v - np.floor(v))) * h - np.float32(0.5)
+        x0, y0 = np.floor(x), np.floor(y)
+        fx, fy = x - x0, y - y0
+        xa, ya = (int(x0) + wd) % wd, (int(y0) + h) % h
+        xb, yb = (xa + 1) % wd, (ya + 1) % h
+        for ch in range(3):
+            top = (1 - fx) * image[ya, xa, ch] + fx * image[ya, xb, ch]
+            bottom = (1 - fx) * image[yb, xa, ch] + fx * image[yb, xb, ch]
+            value = (1 - fy) * top + fy * bottom + np.float32(0.5)
+            color[i, ch] = np.uint8(min(value, np.float32(255.0)))
 
 
 def headlight(normals: np.ndarray, directions: np.ndarray, base: np.ndarray | int) -> np.ndarray:

@@ -15,6 +15,7 @@ the stages; the labelled PLY is written in the input's own frame and units.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import time
 from collections.abc import Callable
@@ -125,11 +126,24 @@ def _converted(
     comment = (
         f"converted by jpseg from sha256 {sha256(scene.mesh_path)}: up {options.up}, scale {options.scale!r}"
         + (", faces flipped" if flip else "")
+        + _texture_note(mesh)
     )
     if not (path.is_file() and f"comment {comment}\n".encode() in _ply_header(path)):
         fields = ply_fields(v.astype(np.float32), mesh.colors)
-        write_ply(path, fields, mesh.faces[:, ::-1].copy() if flip else mesh.faces, comments=(comment,))
+        faces, texture = mesh.faces, mesh.texture
+        if flip:  # the corners in the other order, their texture coordinates with them
+            faces = faces[:, ::-1].copy()
+            texture = None if texture is None else replace(texture, uv=texture.uv[:, ::-1].copy())
+        write_ply(path, fields, faces, comments=(comment,), texture=texture)
     return SceneRef(scene.id, path, None)
+
+
+def _texture_note(mesh: Mesh) -> str:
+    """The converted mesh's note on its source's texture (the hashes of the files it came from)."""
+    if mesh.texture is None:
+        return ""
+    files = "".join(sha256(f) for f in mesh.texture.files)
+    return ", textured" + (f" (files sha256 {hashlib.sha256(files.encode()).hexdigest()})" if files else "")
 
 
 def _ply_header(path: Path) -> bytes:
@@ -272,11 +286,10 @@ def run(
         t = time.perf_counter()
     xyz = work_mesh.vertices
     arrays = SceneArrays(scene.id, xyz, surface_normals(work_mesh), np.zeros(0, np.uint8), image)
-    result = sliding_window(
-        net, xyz, lambda idx: arrays.point_features(idx, cfg), options.windows, device, reporter
-    )
+    gather = functools.partial(arrays.point_features, config=cfg)  # (the window batches' rows, made as asked)
+    result = sliding_window(net, xyz, gather, options.windows, device, reporter)
     normals = arrays.normals
-    del arrays, image  # (the features' memory map: nothing after the windows reads it)
+    del arrays, gather, image  # (the features' memory map: nothing after the windows reads it)
     timings["points"] = time.perf_counter() - t
     index = result.labels(xyz)
     patches = None

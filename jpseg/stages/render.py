@@ -44,6 +44,8 @@ from jpseg.stages.options import Scenes
 def render_stamp(scene: SceneRef, mesh: Mesh, options: RenderOptions) -> Stamp:
     """What a view set of ``scene`` rendered with ``options`` is made from."""
     inputs = {"mesh": file_record(scene.mesh_path)}
+    if mesh.texture is not None:  # an OBJ's MTL and images, a converted PLY's image: the views' colours
+        inputs.update({f"texture{i}": file_record(f) for i, f in enumerate(mesh.texture.files)})
     if scene.folder is not None:
         for suffix in (LABELS_SUFFIX, SEGS_SUFFIX, AGGREGATION_SUFFIX, ".txt", ".sens"):
             path = scene.folder / f"{scene.id}{suffix}"
@@ -232,7 +234,7 @@ def run(
     if not resume:  # files left from another render must never pass for this one's on a later resume
         remove_stale(out, [], True)
     stamp.write(out, STARTED_JSON)
-    shader = Shader(mesh.faces, mesh.colors, labels, options.shading)
+    shader = Shader(mesh.faces, mesh.colors, labels, options.shading, mesh.texture)
     renderer = _ViewRenderer(out, caster, camera, shader, resume, options.jpeg_quality)
     if options.poses == "sfm":
         info = _render_sfm(scene, options, camera, renderer, reporter)
