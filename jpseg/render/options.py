@@ -77,7 +77,8 @@ class RenderOptions:
     frame_skip: int = setting(20, "SfM: use every N-th frame.", min=1)
     shading: str = setting(
         "smooth",
-        "smooth: barycentric vertex colours; flat: mean face colour (the reference renderer).",
+        "smooth: barycentric vertex colours; flat: mean face colour (the reference renderer); "
+        "a textured mesh is coloured from its texture either way.",
         choices=SHADINGS,
     )
     max_views: int | None = setting(None, "Synthetic: keep at most N views (greedy order).", min=1)
