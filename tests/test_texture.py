@@ -70,7 +70,8 @@ def bake(faces: np.ndarray, colors: np.ndarray, detail: int) -> Texture:
 
 
 def reference_sample(texture: Texture, uv: np.ndarray) -> np.ndarray:
-    """Bilinear texture lookup with repeat, written out in numpy (the texels' centres at +0.5)."""
+    """Bilinear texture lookup, written out in numpy: the coordinates repeat, the texels' centres
+    at +0.5, the four texels clamped to the image."""
     h, w = texture.image.shape[:2]
     x = (uv[:, 0] % 1.0) * w - 0.5
     y = (1 - uv[:, 1] % 1.0) * h - 0.5
@@ -79,7 +80,7 @@ def reference_sample(texture: Texture, uv: np.ndarray) -> np.ndarray:
     img = texture.image.astype(np.float64)
 
     def at(yy, xx):
-        return img[yy % h, xx % w]
+        return img[np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)]
 
     top = (1 - fx) * at(y0, x0) + fx * at(y0, x0 + 1)
     bottom = (1 - fx) * at(y0 + 1, x0) + fx * at(y0 + 1, x0 + 1)
@@ -153,6 +154,12 @@ def test_textured_files_read_back_with_their_texture_and_one_vertex_per_position
     np.testing.assert_allclose(mesh.texture.uv, texture.uv, atol=1e-6)
     # the same triangles, corner by corner (an OBJ's text keeps about 8 digits)
     np.testing.assert_allclose(mesh.vertices[mesh.faces], v[f], atol=1e-6)
+    if suffix == ".ply":  # the numpy reader of this layout against plyfile's
+        from jpseg.io.mesh import _read_ply_generic
+
+        slow = _read_ply_generic(path)
+        np.testing.assert_array_equal(slow.texture.uv, mesh.texture.uv)
+        np.testing.assert_array_equal(slow.faces, mesh.faces)
     files = {p.name for p in mesh.texture.files}
     assert (
         files
@@ -201,7 +208,8 @@ def test_predict_renders_a_textured_mesh_from_its_texture(tmp_path, room, suffix
         first = sorted((tmp_path / "out" / "room" / "views" / "synthetic" / "color").glob("*.jpg"))[0]
         before = first.read_bytes()
         Image.fromarray(255 - texture.image).save(tmp_path / "material_0.png")
-        res = CliRunner().invoke(cli, [str(a) for a in ["predict", tmp_path / "room.obj", *args[:-1]]])
+        rerun = ["predict", tmp_path / "room.obj", *args[:-1], "--continue"]
+        res = CliRunner().invoke(cli, [str(a) for a in rerun])
         assert res.exit_code == 0, res.output
         assert "material_0.png before it changed: rendering again" in res.stderr, res.stderr
         assert first.read_bytes() != before
@@ -236,3 +244,20 @@ def test_a_textured_ply_quad_is_fanned_with_its_texture_coordinates(tmp_path, ca
     write("comment TextureFile gone.png\n")
     assert read_mesh(tmp_path / "q.ply").texture is None
     assert "texture image gone.png is missing or unreadable" in capsys.readouterr().err
+
+
+def test_an_obj_texture_is_found_as_trimesh_finds_it_and_welded_without_its_image(tmp_path, room, capsys):
+    """``map_kd`` in lower case and an image name with a space (trimesh takes the rest of the line):
+    the image is one of the texture's files (the stamps see it change); with the image gone, the
+    mesh keeps the same welded vertices, only untextured."""
+    v, f, colors = room
+    textured_trimesh(v, f, bake(f, colors, detail=40)).export(tmp_path / "room.obj")
+    (tmp_path / "material_0.png").rename(tmp_path / "my tex.png")
+    mtl = tmp_path / "material.mtl"
+    mtl.write_text(mtl.read_text().replace("map_Kd material_0.png", "map_kd my tex.png"))
+    mesh = read_mesh(tmp_path / "room.obj")
+    assert mesh.texture is not None and {p.name for p in mesh.texture.files} == {"material.mtl", "my tex.png"}
+    (tmp_path / "my tex.png").unlink()
+    bare = read_mesh(tmp_path / "room.obj")
+    assert bare.texture is None and bare.num_vertices == mesh.num_vertices == len(np.unique(v, axis=0))
+    np.testing.assert_array_equal(bare.faces, mesh.faces)

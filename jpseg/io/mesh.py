@@ -12,6 +12,7 @@ import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 
@@ -185,25 +186,44 @@ def _read_ply(path: Path) -> Mesh:
         p[0] == "scalar" for e in elements if e[0] != "face" for p in e[2]
     )
     face_props = next((e[2] for e in elements if e[0] == "face"), [])
-    if fast and face_props and not (len(face_props) == 1 and face_props[0][0] == "list"):
+    layouts = ([("list",)], [("list",), ("list", "texcoord")])  # the indices, and texcoords after them
+    if fast and face_props and [p[:1] if p[1] != "texcoord" else p[:2] for p in face_props] not in layouts:
         fast = False
     if fast:
-        mesh = _read_ply_binary(path, elements, offset)
-        if mesh is not None:
+        read = _read_ply_binary(path, elements, offset)
+        if read is not None:
+            mesh, uv = read
+            if uv is not None:
+                mesh.texture = _ply_texture(_header_comments(head[:offset]), uv, path)
             return mesh
     return _read_ply_generic(path)
 
 
-def _read_ply_binary(path: Path, elements: list, offset: int) -> Mesh | None:
-    """Numpy reader for binary little-endian PLY with triangle faces; None if faces are not all
-    triangles (the generic reader handles polygons)."""
+def _header_comments(head: bytes) -> list[str]:
+    """The ``comment`` lines of a PLY header, without the keyword."""
+    lines = head.decode("ascii", "replace").splitlines()
+    return [
+        line.split(None, 1)[1] if line.split(None, 1)[1:] else ""
+        for line in lines
+        if line.startswith("comment")
+    ]
+
+
+def _read_ply_binary(path: Path, elements: list, offset: int) -> tuple[Mesh, np.ndarray | None] | None:
+    """Numpy reader for binary little-endian PLY with triangle faces, and their (F, 3, 2) texcoords
+    where the faces have them (else None); None if faces are not all triangles (the generic reader
+    handles polygons)."""
     data = np.memmap(path, dtype=np.uint8, mode="r")
     vertex = faces = None
     pos = offset
+    uv = None
     for name, count, props in elements:
         if name == "face":
             _, _, cnt_t, idx_t = props[0]
-            dt = np.dtype([("n", "<" + cnt_t), ("v", "<" + idx_t, (3,))])
+            layout = [("n", "<" + cnt_t), ("v", "<" + idx_t, (3,))]
+            if len(props) == 2:  # texcoord: six numbers a triangle
+                layout += [("m", "<" + props[1][2]), ("t", "<" + props[1][3], (6,))]
+            dt = np.dtype(layout)
         else:
             dt = np.dtype([(p[1], "<" + p[2]) for p in props])
         size = count * dt.itemsize
@@ -213,13 +233,15 @@ def _read_ply_binary(path: Path, elements: list, offset: int) -> Mesh | None:
             )
         arr = np.frombuffer(data, dtype=dt, count=count, offset=pos)
         if name == "face":
-            if count and not (arr["n"] == 3).all():
+            if count and not (arr["n"] == 3).all() or len(props) == 2 and count and not (arr["m"] == 6).all():
                 return None
             faces = arr["v"].astype(np.int32)
+            if len(props) == 2:
+                uv = arr["t"].reshape(-1, 3, 2).astype(np.float32)
         elif name == "vertex":
             vertex = arr
         pos += size
-    return _mesh_from_vertex_records(vertex, faces, path)
+    return _mesh_from_vertex_records(vertex, faces, path), uv
 
 
 def _read_ply_generic(path: Path) -> Mesh:
@@ -238,7 +260,10 @@ def _read_ply_generic(path: Path) -> Mesh:
                 raise InputError("PLY face element has no vertex_indices property", path)
             faces = _triangulate(face_el.data[prop])
             if "texcoord" in props:
-                texture = _ply_texture(ply.comments, face_el.data[prop], face_el.data["texcoord"], path)
+                polys, texcoords = face_el.data[prop], face_el.data["texcoord"]
+                if any(len(t) != 2 * len(p) for p, t in zip(polys, texcoords, strict=True)):
+                    raise InputError("face texcoord lists do not hold two numbers for each corner", path)
+                texture = _ply_texture(ply.comments, _triangulate(texcoords, 2), path)
     except InputError:
         raise
     except Exception as exc:  # plyfile raises many kinds on corrupt or truncated files
@@ -264,9 +289,9 @@ def _triangulate(polys: np.ndarray, item: int = 1) -> np.ndarray:
     return np.concatenate(tris).astype(dtype) if tris else np.zeros((0, *shape), dtype)
 
 
-def _ply_texture(comments: list[str], polys: np.ndarray, texcoords: np.ndarray, path: Path) -> Texture | None:
-    """The texture of a PLY in MeshLab's layout: a ``comment TextureFile NAME`` (the image, beside
-    the PLY) and a face list ``texcoord`` of (u, v) per corner."""
+def _ply_texture(comments: list[str], uv: np.ndarray, path: Path) -> Texture | None:
+    """The texture of a PLY in MeshLab's layout: the image a ``comment TextureFile NAME`` names
+    (beside the PLY) and the corners' (u, v) from the face list ``texcoord``, (F, 3, 2)."""
     names = [
         c.split(None, 1)[1].strip() for c in comments if c.startswith("TextureFile ") and c.split(None, 1)[1:]
     ]
@@ -274,14 +299,10 @@ def _ply_texture(comments: list[str], polys: np.ndarray, texcoords: np.ndarray, 
         return None
     if len(names) > 1:
         raise InputError(f"{len(names)} texture files; jpseg reads PLY with one texture image only", path)
-    if len(polys) != len(texcoords) or any(
-        len(t) != 2 * len(p) for p, t in zip(polys, texcoords, strict=True)
-    ):
-        raise InputError("face texcoord lists do not hold two numbers for each corner", path)
     image = _read_image(path.parent / names[0], path)
     if image is None:
         return None
-    return Texture(_triangulate(texcoords, 2), image, (path.parent / names[0],))
+    return Texture(uv, image, (path.parent / names[0],))
 
 
 def _read_image(image_path: Path, mesh_path: Path) -> np.ndarray | None:
@@ -346,10 +367,12 @@ def _read_trimesh(path: Path) -> Mesh:
     vertices = np.asarray(getattr(geom, "vertices", np.zeros((0, 3))), dtype=np.float32)
     faces = np.asarray(getattr(geom, "faces", np.zeros((0, 3))), dtype=np.int32).reshape(-1, 3)
     colors = texture = None
+    seams = False  # texture coordinates: the reader split the vertices along the seams
     visual = getattr(geom, "visual", None)
     if visual is not None and len(vertices):
         try:
             if visual.kind == "texture":
+                seams = getattr(visual, "uv", None) is not None
                 texture = _trimesh_texture(visual, faces, path)
                 visual = visual.to_color()
             if visual.kind in ("vertex", "face"):
@@ -357,7 +380,7 @@ def _read_trimesh(path: Path) -> Mesh:
         except Exception:  # a broken texture leaves the mesh colour-free; the geometry is still usable
             print(f"warning: {path}: could not read colours; the mesh is read without them", file=sys.stderr)
             colors = None
-    if texture is not None:  # one vertex again where the UV seams split it (the texture is per corner)
+    if seams:  # one vertex again where the seams split it (with or without its image: same vertices)
         keep, faces = _weld(vertices, faces)
         vertices, colors = vertices[keep], None if colors is None else colors[keep]
     return Mesh(vertices, faces, colors, texture=texture)
@@ -390,21 +413,25 @@ def _weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def _texture_files(path: Path) -> tuple[Path, ...]:
-    """The files beside a mesh that its texture comes from: an OBJ's MTL files and the images they
-    name, a glTF's external images (those that exist; a GLB's embedded images are in the file)."""
+    """The files beside a mesh that its texture comes from, found as trimesh finds them: an OBJ's
+    MTL (its first ``mtllib``, the rest of that line) and the images it names (``map_Kd`` in any
+    case, the rest of the line), both relative to the OBJ; a glTF's external images (a GLB's
+    embedded images are in the file). Those that exist."""
     found: list[Path] = []
     suffix = path.suffix.lower()
     if suffix == ".obj":
-        for name in re.findall(rb"(?m)^mtllib[ \t]+(.+?)[ \t]*\r?$", path.read_bytes()):
-            mtl = path.parent / name.decode(errors="replace")
+        text = path.read_bytes().decode(errors="replace")
+        at = text.find("mtllib")
+        if at >= 0:
+            mtl = path.parent / text[at + 6 :].split("\n", 1)[0].strip()
             if mtl.is_file():
                 found.append(mtl)
-                for image in re.findall(
-                    rb"(?m)^[ \t]*map_Kd[ \t]+(?:.*[ \t])?(\S+)[ \t]*\r?$", mtl.read_bytes()
-                ):
-                    found.append(mtl.parent / image.decode(errors="replace"))
+                for line in mtl.read_bytes().decode(errors="replace").splitlines():
+                    words = line.strip().split()
+                    if len(words) > 1 and words[0].lower() == "map_kd":
+                        found.append(path.parent / line[line.lower().index("map_kd") + 6 :].strip())
     elif suffix in (".gltf", ".glb"):
-        found += [path.parent / uri for uri in _gltf_image_uris(path)]
+        found += [path.parent / unquote(uri) for uri in _gltf_image_uris(path)]
     return tuple(dict.fromkeys(p for p in found if p.is_file()))
 
 

@@ -32,7 +32,8 @@ class Shader:
     ``smooth`` interpolates vertex colours with the barycentric weights; ``flat`` gives each face
     the integer mean of its vertex colours (the reference renderer). A textured mesh is coloured
     from its texture instead, whatever the shading: each pixel samples the image (bilinear,
-    repeating past 0..1) at the hit point's UV, the corners' UVs weighted by the barycentrics.
+    clamped at the edges, repeating past 0..1) at the hit point's UV, the corners' UVs weighted
+    by the barycentrics.
     A mesh without colours or texture is grey, lit by a light at the camera. The label of a pixel
     is the nyu40 id of the hit face's vertex with the largest weight (ties to the lower corner).
     Per-mesh tables are built once; per view, one compiled pass over the pixels gives the labels
@@ -147,9 +148,10 @@ def _shade_pixels(tri, w, faces, smooth, colors, labelled, face_labels, corner_l
 
 @kernel()
 def _sample_texture(tri, w, uv, image, color) -> None:
-    """Per pixel: the texture ``image`` sampled bilinearly (texel centres at half-integers, wrapping
-    at the edges) at the weights' sum of the hit face's corner ``uv`` (v up: v = 1 is row 0),
-    + 0.5 and truncated; misses (-1) are 0."""
+    """Per pixel: the texture ``image`` sampled bilinearly (texel centres at half-integers; the
+    coordinates repeat past 0..1, the filter clamps at the image's edges, so an atlas chart at the
+    border takes nothing from the opposite side) at the weights' sum of the hit face's corner
+    ``uv`` (v up: v = 1 is row 0), + 0.5 and truncated; misses (-1) are 0."""
     h, wd = image.shape[0], image.shape[1]
     for i in range(len(tri)):
         t = tri[i]
@@ -162,8 +164,8 @@ def _sample_texture(tri, w, uv, image, color) -> None:
         y = (np.float32(1.0) - (v - np.floor(v))) * h - np.float32(0.5)
         x0, y0 = np.floor(x), np.floor(y)
         fx, fy = x - x0, y - y0
-        xa, ya = (int(x0) + wd) % wd, (int(y0) + h) % h
-        xb, yb = (xa + 1) % wd, (ya + 1) % h
+        xa, ya = max(int(x0), 0), max(int(y0), 0)
+        xb, yb = min(int(x0) + 1, wd - 1), min(int(y0) + 1, h - 1)
         for ch in range(3):
             top = (1 - fx) * image[ya, xa, ch] + fx * image[ya, xb, ch]
             bottom = (1 - fx) * image[yb, xa, ch] + fx * image[yb, xb, ch]

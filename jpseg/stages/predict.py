@@ -161,6 +161,8 @@ def predict_stamp(
     weight_records = {"points": weights_record(model.weights)}
     if pipeline.image_weights is not None:
         inputs["features"] = file_record(features_dir(root, scene.id, pipeline.source) / STAMP_FILE)
+        if mesh.texture is not None:  # the views' colours: a changed image makes new features
+            inputs.update({f"texture{i}": file_record(f) for i, f in enumerate(mesh.texture.files)})
         weight_records["image"] = weights_record(pipeline.image_weights)
     settings = {
         "windows": asdict(options.windows),
