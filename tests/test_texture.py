@@ -212,6 +212,10 @@ def test_predict_renders_a_textured_mesh_from_its_texture(tmp_path, room, suffix
         res = CliRunner().invoke(cli, [str(a) for a in rerun])
         assert res.exit_code == 0, res.output
         assert "material_0.png before it changed: rendering again" in res.stderr, res.stderr
+        assert (
+            f"room: views coloured from its {texture.image.shape[1]}x{texture.image.shape[0]} texture"
+            in res.stderr
+        )
         assert first.read_bytes() != before
 
 

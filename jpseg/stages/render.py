@@ -235,6 +235,9 @@ def run(
         remove_stale(out, [], True)
     stamp.write(out, STARTED_JSON)
     shader = Shader(mesh.faces, mesh.colors, labels, options.shading, mesh.texture)
+    if mesh.texture is not None:
+        h, w = mesh.texture.image.shape[:2]
+        reporter.info(f"{scene.id}: views coloured from its {w}x{h} texture")
     renderer = _ViewRenderer(out, caster, camera, shader, resume, options.jpeg_quality)
     if options.poses == "sfm":
         info = _render_sfm(scene, options, camera, renderer, reporter)
