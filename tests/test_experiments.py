@@ -21,6 +21,7 @@ sys.path.insert(0, str(REPO / "experiments"))
 
 import report  # noqa: E402
 import tables  # noqa: E402
+import texture_gain  # noqa: E402
 
 SWITCHES = {  # the paper's Table 3 rows: (normals, scene encoder / gc, image features / d)
     "xyz": (False, False, False),
@@ -628,3 +629,36 @@ def test_border_distance_to_the_non_overlapping_window_cores():
     xyz = np.array([[0.0, 0.0, 0.0], [1.0, 0.25, 1.0], [0.9, 1.6, 2.0], [1.75, 1.75, 0.0], [3.0, 3.0, 0.5]])
     got = borders.border_distance(xyz, WindowSettings())
     np.testing.assert_allclose(got, [0.5, 0.0, 0.1, 0.75, 0.5], atol=1e-12)
+
+
+def test_texture_gain_bakes_the_fine_surface_into_the_coarse_mesh_texture():
+    """A 2 x 1 m floor as a fine grid whose red grows linearly along x, decimated to its two corner
+    triangles: the fine colours baked into their atlas, rendered from above, give each pixel the red
+    of its x; the green stripe of the vertices at x in [0.9, 1.1], which the two triangles' corners
+    do not hold, is there, and nowhere else."""
+    from helpers import grid_mesh
+
+    from jpseg.render.images import Shader
+    from jpseg.render.raycast import RayCaster
+
+    v, f, _ = grid_mesh(21, 11)  # 0.1 m steps: x 0..2, y 0..1
+    v = np.column_stack([v[:, 0], v[:, 1], np.zeros(len(v))]).astype(np.float32)
+    colors = np.zeros((len(v), 3), np.uint8)
+    colors[:, 0] = np.round(v[:, 0] / 2 * 200).astype(np.uint8)
+    colors[np.abs(v[:, 0] - 1.0) < 0.15, 1] = 250  # the vertices at x 0.9, 1.0 and 1.1
+    surface = texture_gain.Surface(v, f, colors, np.zeros(len(v), np.int32))
+    coarse_v = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [0, 1, 0]], np.float32)
+    coarse_f = np.array([[0, 1, 2], [0, 2, 3]], np.int32)
+    texture = texture_gain.bake_atlas(coarse_v, coarse_f, surface, cell=64)
+    k = np.array([[100.0, 0, 100], [0, 100.0, 50], [0, 0, 1]])
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking down -z
+    pose[:3, 3] = [1.0, 0.5, 1.0]
+    hits = RayCaster(coarse_v, coarse_f).cast(k, pose, 200, 100)
+    color = Shader(coarse_f, None, texture=texture).shade(hits).color.reshape(-1, 3).astype(float)
+    x = RayCaster(coarse_v, coarse_f).hit_points(hits).reshape(-1, 3)[:, 0]
+    hit = hits.hit.ravel()
+    assert hit.mean() > 0.9
+    away = hit & (np.abs(x - 1.0) > 0.25)  # green ramps up over 0.8..0.9 (and down over 1.1..1.2)
+    assert np.abs(color[away, 0] - x[away] / 2 * 200).max() <= 6  # a texel (3 cm) of red
+    assert (color[away, 1] == 0).all() and (color[hit & (np.abs(x - 1.0) < 0.05), 1] > 200).all()
