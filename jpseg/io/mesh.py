@@ -186,8 +186,8 @@ def _read_ply(path: Path) -> Mesh:
         p[0] == "scalar" for e in elements if e[0] != "face" for p in e[2]
     )
     face_props = next((e[2] for e in elements if e[0] == "face"), [])
-    layouts = ([("list",)], [("list",), ("list", "texcoord")])  # the indices, and texcoords after them
-    if fast and face_props and [p[:1] if p[1] != "texcoord" else p[:2] for p in face_props] not in layouts:
+    kinds = [(p[0], p[1] == "texcoord") for p in face_props]  # the indices' list, then texcoords'
+    if fast and face_props and kinds not in ([("list", False)], [("list", False), ("list", True)]):
         fast = False
     if fast:
         read = _read_ply_binary(path, elements, offset)
@@ -202,11 +202,7 @@ def _read_ply(path: Path) -> Mesh:
 def _header_comments(head: bytes) -> list[str]:
     """The ``comment`` lines of a PLY header, without the keyword."""
     lines = head.decode("ascii", "replace").splitlines()
-    return [
-        line.split(None, 1)[1] if line.split(None, 1)[1:] else ""
-        for line in lines
-        if line.startswith("comment")
-    ]
+    return [line[len("comment") :].strip() for line in lines if line.split()[:1] == ["comment"]]
 
 
 def _read_ply_binary(path: Path, elements: list, offset: int) -> tuple[Mesh, np.ndarray | None] | None:
@@ -233,7 +229,9 @@ def _read_ply_binary(path: Path, elements: list, offset: int) -> tuple[Mesh, np.
             )
         arr = np.frombuffer(data, dtype=dt, count=count, offset=pos)
         if name == "face":
-            if count and not (arr["n"] == 3).all() or len(props) == 2 and count and not (arr["m"] == 6).all():
+            if count and not (arr["n"] == 3).all():
+                return None
+            if count and len(props) == 2 and not (arr["m"] == 6).all():
                 return None
             faces = arr["v"].astype(np.int32)
             if len(props) == 2:
@@ -292,9 +290,8 @@ def _triangulate(polys: np.ndarray, item: int = 1) -> np.ndarray:
 def _ply_texture(comments: list[str], uv: np.ndarray, path: Path) -> Texture | None:
     """The texture of a PLY in MeshLab's layout: the image a ``comment TextureFile NAME`` names
     (beside the PLY) and the corners' (u, v) from the face list ``texcoord``, (F, 3, 2)."""
-    names = [
-        c.split(None, 1)[1].strip() for c in comments if c.startswith("TextureFile ") and c.split(None, 1)[1:]
-    ]
+    names = [c[len("TextureFile") :].strip() for c in comments if c.split()[:1] == ["TextureFile"]]
+    names = [name for name in names if name]
     if not names:
         return None
     if len(names) > 1:

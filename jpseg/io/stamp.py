@@ -66,6 +66,13 @@ def mesh_counts(mesh: Any) -> dict[str, int]:
     return {"vertices": int(mesh.num_vertices), "faces": int(len(mesh.faces))}
 
 
+def texture_records(mesh: Any) -> dict[str, dict[str, Any]]:
+    """The records of a textured mesh's texture files (``texture0``, ``texture1``, ...: an OBJ's MTL
+    and images), which make the colours of its views; none for a mesh without a texture."""
+    texture = mesh.texture
+    return {} if texture is None else {f"texture{i}": file_record(f) for i, f in enumerate(texture.files)}
+
+
 def made_from_mesh(stamp: Stamp, mesh_path: str | Path, mesh: Any) -> bool:
     """Whether ``stamp``'s output was made from the mesh file at ``mesh_path`` as it is now (its
     record and its vertex and face counts)."""

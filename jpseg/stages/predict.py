@@ -35,7 +35,15 @@ from jpseg.io.benchmark import write_prediction
 from jpseg.io.layout import PredictionFiles, converted_mesh, features_dir, predictions_dir
 from jpseg.io.mesh import Mesh, ply_fields, write_ply
 from jpseg.io.scannet import SceneRef
-from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, sha256, weights_record
+from jpseg.io.stamp import (
+    STAMP_FILE,
+    Stamp,
+    file_record,
+    mesh_counts,
+    sha256,
+    texture_records,
+    weights_record,
+)
 from jpseg.points.data import SceneArrays, read_features
 from jpseg.points.network import JointNet, load_point_network
 from jpseg.points.window import sliding_window, window_count
@@ -161,8 +169,7 @@ def predict_stamp(
     weight_records = {"points": weights_record(model.weights)}
     if pipeline.image_weights is not None:
         inputs["features"] = file_record(features_dir(root, scene.id, pipeline.source) / STAMP_FILE)
-        if mesh.texture is not None:  # the views' colours: a changed image makes new features
-            inputs.update({f"texture{i}": file_record(f) for i, f in enumerate(mesh.texture.files)})
+        inputs.update(texture_records(mesh))  # (checked before the features' stamp is made again)
         weight_records["image"] = weights_record(pipeline.image_weights)
     settings = {
         "windows": asdict(options.windows),
