@@ -129,9 +129,13 @@ def test_a_view_of_a_textured_room_shows_the_texture_not_the_vertex_colours(room
 
 
 def textured_trimesh(vertices, faces, texture: Texture) -> trimesh.Trimesh:
-    """The mesh with its texture as trimesh exports it: a vertex per face corner (the UVs differ)."""
+    """The mesh with its texture as trimesh exports it: a vertex per face corner (the UVs differ);
+    a white base colour (trimesh's default material would write glTF's baseColorFactor 0.4)."""
     corners = faces.reshape(-1)
-    visual = trimesh.visual.TextureVisuals(uv=texture.uv.reshape(-1, 2), image=Image.fromarray(texture.image))
+    material = trimesh.visual.material.PBRMaterial(
+        baseColorTexture=Image.fromarray(texture.image), baseColorFactor=[1.0, 1.0, 1.0, 1.0]
+    )
+    visual = trimesh.visual.TextureVisuals(uv=texture.uv.reshape(-1, 2), material=material)
     return trimesh.Trimesh(
         vertices[corners], np.arange(len(corners)).reshape(-1, 3), visual=visual, process=False
     )
@@ -265,3 +269,17 @@ def test_an_obj_texture_is_found_as_trimesh_finds_it_and_welded_without_its_imag
     bare = read_mesh(tmp_path / "room.obj")
     assert bare.texture is None and bare.num_vertices == mesh.num_vertices == len(np.unique(v, axis=0))
     np.testing.assert_array_equal(bare.faces, mesh.faces)
+
+
+def test_a_gltf_base_colour_factor_scales_the_texture_in_linear_light(tmp_path):
+    """glTF's baseColorFactor multiplies the texels decoded to linear light: sRGB 200 (linear 0.578)
+    by 0.5 is linear 0.289, sRGB 147; a factor of 1 leaves the texels as they are."""
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    material = trimesh.visual.material.PBRMaterial(
+        baseColorTexture=Image.fromarray(np.full((4, 4, 3), 200, np.uint8)),
+        baseColorFactor=[0.5, 1.0, 1.0, 1.0],
+    )
+    visual = trimesh.visual.TextureVisuals(uv=uv, material=material)
+    trimesh.Trimesh(square, [[0, 1, 2], [0, 2, 3]], visual=visual, process=False).export(tmp_path / "m.glb")
+    assert read_mesh(tmp_path / "m.glb").texture.image[0, 0].tolist() == [147, 200, 200]

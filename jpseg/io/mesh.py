@@ -394,8 +394,20 @@ def _trimesh_texture(visual: object, faces: np.ndarray, path: Path) -> Texture |
     if uv is None or image is None or len(faces) == 0 or len(uv) <= int(faces.max()):
         return None
     rgb = np.ascontiguousarray(np.asarray(image.convert("RGB"), dtype=np.uint8))
+    factor = getattr(material, "baseColorFactor", None)  # glTF: linear multipliers of the texels
+    if factor is not None and (np.asarray(factor)[:3] != 255).any():
+        rgb = _scale_srgb(rgb, np.asarray(factor, np.float64)[:3] / 255.0)
     corners = np.ascontiguousarray(np.asarray(uv, dtype=np.float32)[:, :2][faces])
     return Texture(corners, rgb, _texture_files(path))
+
+
+def _scale_srgb(rgb: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    """sRGB colours multiplied by linear ``factor`` per channel, as glTF's base colour is
+    (the texels decoded to linear light, scaled, encoded again)."""
+    c = rgb / 255.0
+    linear = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4) * factor
+    out = np.where(linear <= 0.0031308, linear * 12.92, 1.055 * np.power(linear, 1 / 2.4) - 0.055)
+    return np.clip(out * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
 def _weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
