@@ -21,7 +21,7 @@ from jpseg.image.accumulate import (
     vertex_passes,
 )
 from jpseg.image.network import NetworkConfig, build_network
-from jpseg.io.layout import features_dir, predictions_2d_dir, views_dir
+from jpseg.io.layout import FEATURES_JSON, features_dir, predictions_2d_dir, views_dir
 from jpseg.io.mesh import ply_fields, write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.render.raycast import RayCaster
@@ -306,6 +306,7 @@ def test_a_mesh_too_large_for_one_pass_gives_the_same_files(tmp_path, monkeypatc
     monkeypatch.setattr("jpseg.stages.backproject.vertex_passes", lambda n, c: vertex_passes(n, c, budget))
     again = run(scene, root, BackprojectOptions(weights=weights), force=True)
     assert again.stats["vertex_passes"] == 3 and again.stats["seen_vertices"] == 4
+    assert json.loads((out / FEATURES_JSON).read_text())["stats"]["vertex_passes"] == 3
     assert {f: (out / f).read_bytes() for f in files} == files
 
 

@@ -164,7 +164,7 @@ def test_textured_files_read_back_with_their_texture_and_one_vertex_per_position
         slow = _read_ply_generic(path)
         np.testing.assert_array_equal(slow.texture.uv, mesh.texture.uv)
         np.testing.assert_array_equal(slow.faces, mesh.faces)
-    files = {p.name for p in mesh.texture.files}
+    files = {p.name for p in mesh.sidecars}
     assert (
         files
         == {".obj": {"material.mtl", "material_0.png"}, ".glb": set(), ".ply": {"room_texture.png"}}[suffix]
@@ -245,7 +245,7 @@ def test_a_textured_ply_quad_is_fanned_with_its_texture_coordinates(tmp_path, ca
     mesh = read_mesh(tmp_path / "q.ply")
     assert mesh.faces.tolist() == [[0, 1, 2], [0, 2, 3]]
     assert mesh.texture.uv.tolist() == [[[0, 0], [0.5, 0], [0.5, 0.25]], [[0, 0], [0.5, 0.25], [0, 0.25]]]
-    assert mesh.texture.image.shape == (2, 2, 3) and [p.name for p in mesh.texture.files] == ["t.png"]
+    assert mesh.texture.image.shape == (2, 2, 3) and [p.name for p in mesh.sidecars] == ["t.png"]
     write("comment TextureFile t.png\ncomment TextureFile u.png\n")
     with pytest.raises(InputError, match="2 texture files"):
         read_mesh(tmp_path / "q.ply")
@@ -264,7 +264,7 @@ def test_an_obj_texture_is_found_as_trimesh_finds_it_and_welded_without_its_imag
     mtl = tmp_path / "material.mtl"
     mtl.write_text(mtl.read_text().replace("map_Kd material_0.png", "map_kd my tex.png"))
     mesh = read_mesh(tmp_path / "room.obj")
-    assert mesh.texture is not None and {p.name for p in mesh.texture.files} == {"material.mtl", "my tex.png"}
+    assert mesh.texture is not None and {p.name for p in mesh.sidecars} == {"material.mtl", "my tex.png"}
     (tmp_path / "my tex.png").unlink()
     bare = read_mesh(tmp_path / "room.obj")
     assert bare.texture is None and bare.num_vertices == mesh.num_vertices == len(np.unique(v, axis=0))
@@ -283,3 +283,22 @@ def test_a_gltf_base_colour_factor_scales_the_texture_in_linear_light(tmp_path):
     visual = trimesh.visual.TextureVisuals(uv=uv, material=material)
     trimesh.Trimesh(square, [[0, 1, 2], [0, 2, 3]], visual=visual, process=False).export(tmp_path / "m.glb")
     assert read_mesh(tmp_path / "m.glb").texture.image[0, 0].tolist() == [147, 200, 200]
+
+
+def test_a_gltf_is_read_with_its_external_buffers_as_sidecars(tmp_path):
+    """A .gltf keeps its geometry and images in external buffers: they are the mesh's sidecars (so
+    the stamps see them change), the JSON's data: URIs are not."""
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    material = trimesh.visual.material.PBRMaterial(
+        baseColorTexture=Image.fromarray(np.full((4, 4, 3), 90, np.uint8)),
+        baseColorFactor=[1.0, 1.0, 1.0, 1.0],
+    )
+    visual = trimesh.visual.TextureVisuals(uv=square[:, :2], material=material)
+    mesh = trimesh.Trimesh(square, [[0, 1, 2], [0, 2, 3]], visual=visual, process=False)
+    files = trimesh.exchange.gltf.export_gltf(mesh)
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    read = read_mesh(tmp_path / "model.gltf")
+    buffers = {name for name in files if name != "model.gltf"}
+    assert {p.name for p in read.sidecars} == buffers and len(buffers) > 1
+    assert read.texture.image[0, 0].tolist() == [90, 90, 90]

@@ -57,12 +57,10 @@ POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 class Texture:
     """A mesh's colour texture: ``uv`` (F, 3, 2) float32, the texture coordinates of each face's
     corners (OpenGL's convention: u to the right, v up, so v = 1 is the image's first row; wrapping
-    past 0..1); ``image`` (H, W, 3) uint8 RGB; ``files``, the files it was read from beyond the
-    mesh file itself (an OBJ's MTL and images), which stamps record."""
+    past 0..1); ``image`` (H, W, 3) uint8 RGB."""
 
     uv: np.ndarray
     image: np.ndarray
-    files: tuple[Path, ...] = ()
 
 
 @dataclass
@@ -72,7 +70,9 @@ class Mesh:
     vertices: (N, 3) float32 metres; faces: (F, 3) int32; colors: (N, 3) uint8 or None;
     labels: (N,) int32 nyu40 ids or None (from a ``label`` vertex property); confidence: (N,)
     float32 in [0, 1] or None (from a ``confidence`` property, as jpseg's labelled PLY has);
-    texture: the colour texture of a textured mesh, or None.
+    texture: the colour texture of a textured mesh, or None; sidecars: the files beside the mesh
+    file that it was read from (an OBJ's MTL and the images it names, a glTF's external buffers and
+    images, a textured PLY's image; missing ones too), which stamps record.
     """
 
     vertices: np.ndarray
@@ -82,6 +82,7 @@ class Mesh:
     path: Path | None = None
     confidence: np.ndarray | None = None
     texture: Texture | None = None
+    sidecars: tuple[Path, ...] = ()
 
     @property
     def num_vertices(self) -> int:
@@ -194,7 +195,7 @@ def _read_ply(path: Path) -> Mesh:
         if read is not None:
             mesh, uv = read
             if uv is not None:
-                mesh.texture = _ply_texture(_header_comments(head[:offset]), uv, path)
+                mesh.texture, mesh.sidecars = _ply_texture(_header_comments(head[:offset]), uv, path)
             return mesh
     return _read_ply_generic(path)
 
@@ -245,7 +246,7 @@ def _read_ply_binary(path: Path, elements: list, offset: int) -> tuple[Mesh, np.
 def _read_ply_generic(path: Path) -> Mesh:
     from plyfile import PlyData
 
-    texture = None
+    texture, sidecars = None, ()
     try:
         ply = PlyData.read(str(path))
         vertex = ply["vertex"].data
@@ -261,13 +262,13 @@ def _read_ply_generic(path: Path) -> Mesh:
                 polys, texcoords = face_el.data[prop], face_el.data["texcoord"]
                 if any(len(t) != 2 * len(p) for p, t in zip(polys, texcoords, strict=True)):
                     raise InputError("face texcoord lists do not hold two numbers for each corner", path)
-                texture = _ply_texture(ply.comments, _triangulate(texcoords, 2), path)
+                texture, sidecars = _ply_texture(ply.comments, _triangulate(texcoords, 2), path)
     except InputError:
         raise
     except Exception as exc:  # plyfile raises many kinds on corrupt or truncated files
         raise InputError(f"cannot read PLY ({type(exc).__name__}: {exc})".replace("\n", " "), path) from None
     mesh = _mesh_from_vertex_records(vertex, faces, path)
-    mesh.texture = texture
+    mesh.texture, mesh.sidecars = texture, sidecars
     return mesh
 
 
@@ -287,19 +288,18 @@ def _triangulate(polys: np.ndarray, item: int = 1) -> np.ndarray:
     return np.concatenate(tris).astype(dtype) if tris else np.zeros((0, *shape), dtype)
 
 
-def _ply_texture(comments: list[str], uv: np.ndarray, path: Path) -> Texture | None:
-    """The texture of a PLY in MeshLab's layout: the image a ``comment TextureFile NAME`` names
-    (beside the PLY) and the corners' (u, v) from the face list ``texcoord``, (F, 3, 2)."""
+def _ply_texture(comments: list[str], uv: np.ndarray, path: Path) -> tuple[Texture | None, tuple[Path, ...]]:
+    """The texture of a PLY in MeshLab's layout (the image a ``comment TextureFile NAME`` names,
+    beside the PLY, and the corners' (u, v) from the face list ``texcoord``, (F, 3, 2)), or None
+    where it names none or the image is unreadable; and the image's path, for the stamps."""
     names = [c[len("TextureFile") :].strip() for c in comments if c.split()[:1] == ["TextureFile"]]
     names = [name for name in names if name]
     if not names:
-        return None
+        return None, ()
     if len(names) > 1:
         raise InputError(f"{len(names)} texture files; jpseg reads PLY with one texture image only", path)
     image = _read_image(path.parent / names[0], path)
-    if image is None:
-        return None
-    return Texture(uv, image, (path.parent / names[0],))
+    return (None if image is None else Texture(uv, image)), (path.parent / names[0],)
 
 
 def _read_image(image_path: Path, mesh_path: Path) -> np.ndarray | None:
@@ -380,7 +380,7 @@ def _read_trimesh(path: Path) -> Mesh:
     if seams:  # one vertex again where the seams split it (with or without its image: same vertices)
         keep, faces = _weld(vertices, faces)
         vertices, colors = vertices[keep], None if colors is None else colors[keep]
-    return Mesh(vertices, faces, colors, texture=texture)
+    return Mesh(vertices, faces, colors, texture=texture, sidecars=_sidecar_files(path))
 
 
 def _trimesh_texture(visual: object, faces: np.ndarray, path: Path) -> Texture | None:
@@ -398,7 +398,7 @@ def _trimesh_texture(visual: object, faces: np.ndarray, path: Path) -> Texture |
     if factor is not None and (np.asarray(factor)[:3] != 255).any():
         rgb = _scale_srgb(rgb, np.asarray(factor, np.float64)[:3] / 255.0)
     corners = np.ascontiguousarray(np.asarray(uv, dtype=np.float32)[:, :2][faces])
-    return Texture(corners, rgb, _texture_files(path))
+    return Texture(corners, rgb)
 
 
 def _scale_srgb(rgb: np.ndarray, factor: np.ndarray) -> np.ndarray:
@@ -421,18 +421,18 @@ def _weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return first[order], rank[inverse.ravel()][faces].astype(np.int32)
 
 
-def _texture_files(path: Path) -> tuple[Path, ...]:
-    """The files beside a mesh that its texture comes from, found as trimesh finds them: an OBJ's
+def _sidecar_files(path: Path) -> tuple[Path, ...]:
+    """The files beside a mesh that trimesh reads it from, found as trimesh finds them: an OBJ's
     MTL (its first ``mtllib``, the rest of that line) and the images it names (``map_Kd`` in any
-    case, the rest of the line), both relative to the OBJ; a glTF's external images (a GLB's
-    embedded images are in the file). Those that exist."""
+    case, the rest of the line), both relative to the OBJ; a glTF's external buffers and images
+    (a GLB's are usually inside it)."""
     found: list[Path] = []
     suffix = path.suffix.lower()
     if suffix == ".obj":
-        text = path.read_bytes().decode(errors="replace")
-        at = text.find("mtllib")
-        if at >= 0:
-            mtl = path.parent / text[at + 6 :].split("\n", 1)[0].strip()
+        with open(path, "rb") as fh:  # (line by line: an OBJ names its MTL near the top)
+            name = next((raw[raw.find(b"mtllib") + 6 :] for raw in fh if b"mtllib" in raw), None)
+        if name is not None:
+            mtl = path.parent / name.decode(errors="replace").strip()
             if mtl.is_file():
                 found.append(mtl)
                 for line in mtl.read_bytes().decode(errors="replace").splitlines():
@@ -440,28 +440,34 @@ def _texture_files(path: Path) -> tuple[Path, ...]:
                     if len(words) > 1 and words[0].lower() == "map_kd":
                         found.append(path.parent / line[line.lower().index("map_kd") + 6 :].strip())
     elif suffix in (".gltf", ".glb"):
-        found += [path.parent / unquote(uri) for uri in _gltf_image_uris(path)]
-    return tuple(dict.fromkeys(p for p in found if p.is_file()))
+        found += [path.parent / unquote(uri) for uri in _gltf_uris(path)]
+    return tuple(dict.fromkeys(found))
 
 
-def _gltf_image_uris(path: Path) -> list[str]:
-    """The ``images[].uri`` of a glTF (JSON) or GLB (its JSON chunk) that name files, not data."""
+def _gltf_uris(path: Path) -> list[str]:
+    """The ``buffers[].uri`` and ``images[].uri`` of a glTF (JSON) or GLB (its JSON chunk) that
+    name files, not data."""
     import json
     import struct
 
-    data = path.read_bytes()
     try:
-        if data[:4] == b"glTF":
-            length, kind = struct.unpack_from("<I4s", data, 12)
-            data = data[20 : 20 + length] if kind == b"JSON" else b"{}"
+        with open(path, "rb") as fh:  # a GLB: its 12-byte header, then the JSON chunk (read alone)
+            data = fh.read(20)
+            if data[:4] == b"glTF":
+                length, kind = struct.unpack_from("<I4s", data, 12)
+                data = fh.read(length) if kind == b"JSON" else b"{}"
+            else:
+                data += fh.read()
         doc = json.loads(data)
     except (ValueError, struct.error):
         return []
-    images = doc.get("images", []) if isinstance(doc, dict) else []
+    if not isinstance(doc, dict):
+        return []
+    items = [i for key in ("buffers", "images") if isinstance(doc.get(key), list) for i in doc[key]]
     return [
         i["uri"]
-        for i in images
-        if isinstance(i, dict) and "uri" in i and not str(i["uri"]).startswith("data:")
+        for i in items
+        if isinstance(i, dict) and isinstance(i.get("uri"), str) and not i["uri"].startswith("data:")
     ]
 
 

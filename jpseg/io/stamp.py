@@ -66,11 +66,10 @@ def mesh_counts(mesh: Any) -> dict[str, int]:
     return {"vertices": int(mesh.num_vertices), "faces": int(len(mesh.faces))}
 
 
-def texture_records(mesh: Any) -> dict[str, dict[str, Any]]:
-    """The records of a textured mesh's texture files (``texture0``, ``texture1``, ...: an OBJ's MTL
-    and images), which make the colours of its views; none for a mesh without a texture."""
-    texture = mesh.texture
-    return {} if texture is None else {f"texture{i}": file_record(f) for i, f in enumerate(texture.files)}
+def sidecar_records(mesh: Any) -> dict[str, dict[str, Any]]:
+    """The records of the files a mesh was read from beside its own (``sidecar0``, ...: an OBJ's MTL
+    and images, a glTF's buffers and images, a textured PLY's image; :class:`jpseg.io.mesh.Mesh`)."""
+    return {f"sidecar{i}": file_record(f) for i, f in enumerate(mesh.sidecars)}
 
 
 def made_from_mesh(stamp: Stamp, mesh_path: str | Path, mesh: Any) -> bool:

@@ -227,13 +227,13 @@ def run(
         "seconds_by_part": timing,
         "device": str(device),
     }
+    if len(passes) > 1:  # (recorded in the features' JSON too)
+        stats["vertex_passes"] = len(passes)
     write_json(
         out / FEATURES_JSON,
         {"scene_id": scene.id, "source": options.source, "mesh": str(scene.mesh_path), "stats": stats},
     )
     stamp.write(out)
-    if len(passes) > 1:
-        stats["vertex_passes"] = len(passes)
     if options.labels:
         stats.update(_write_prediction(scene, root, mesh, np.load(out / "probs.npy"), counts))
     return StageResult(scene.id, out, False, stats, redone)

@@ -41,7 +41,7 @@ from jpseg.io.stamp import (
     file_record,
     mesh_counts,
     sha256,
-    texture_records,
+    sidecar_records,
     weights_record,
 )
 from jpseg.points.data import SceneArrays, read_features
@@ -134,7 +134,7 @@ def _converted(
     comment = (
         f"converted by jpseg from sha256 {sha256(scene.mesh_path)}: up {options.up}, scale {options.scale!r}"
         + (", faces flipped" if flip else "")
-        + _texture_note(mesh)
+        + _sidecar_note(mesh)
     )
     if not (path.is_file() and f"comment {comment}\n".encode() in _ply_header(path)):
         fields = ply_fields(v.astype(np.float32), mesh.colors)
@@ -146,12 +146,12 @@ def _converted(
     return SceneRef(scene.id, path, None)
 
 
-def _texture_note(mesh: Mesh) -> str:
-    """The converted mesh's note on its source's texture (the hashes of the files it came from)."""
-    if mesh.texture is None:
-        return ""
-    files = "".join(sha256(f) for f in mesh.texture.files)
-    return ", textured" + (f" (files sha256 {hashlib.sha256(files.encode()).hexdigest()})" if files else "")
+def _sidecar_note(mesh: Mesh) -> str:
+    """The converted mesh's note on the rest of its source: textured or not, and one hash of the
+    files beside it that it was read from (an OBJ's MTL and images, a glTF's buffers)."""
+    files = "".join(f"{f.name}:{sha256(f) if f.is_file() else 'missing'}" for f in mesh.sidecars)
+    note = ", textured" if mesh.texture is not None else ""
+    return note + (f", files sha256 {hashlib.sha256(files.encode()).hexdigest()}" if files else "")
 
 
 def _ply_header(path: Path) -> bytes:
@@ -165,11 +165,10 @@ def predict_stamp(
 ) -> Stamp:
     """What a scene's prediction is made from (kept inside the prediction's JSON)."""
     pipeline = model.pipeline
-    inputs = {"mesh": file_record(scene.mesh_path)}
+    inputs = {"mesh": file_record(scene.mesh_path), **sidecar_records(mesh)}
     weight_records = {"points": weights_record(model.weights)}
     if pipeline.image_weights is not None:
         inputs["features"] = file_record(features_dir(root, scene.id, pipeline.source) / STAMP_FILE)
-        inputs.update(texture_records(mesh))  # (checked before the features' stamp is made again)
         weight_records["image"] = weights_record(pipeline.image_weights)
     settings = {
         "windows": asdict(options.windows),

@@ -22,7 +22,7 @@ from jpseg.io.atomic import write_json
 from jpseg.io.layout import STARTED_JSON, VIEWS_JSON, views_dir
 from jpseg.io.mesh import Mesh
 from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, SEGS_SUFFIX, SceneRef, format_matrix
-from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, read_stamp, texture_records
+from jpseg.io.stamp import STAMP_FILE, Stamp, file_record, mesh_counts, read_stamp, sidecar_records
 from jpseg.progress import NULL, Reporter
 from jpseg.render.cameras import (
     Camera,
@@ -44,7 +44,7 @@ from jpseg.stages.options import Scenes
 def render_stamp(scene: SceneRef, mesh: Mesh, options: RenderOptions) -> Stamp:
     """What a view set of ``scene`` rendered with ``options`` is made from."""
     inputs = {"mesh": file_record(scene.mesh_path)}
-    inputs.update(texture_records(mesh))
+    inputs.update(sidecar_records(mesh))
     if scene.folder is not None:
         for suffix in (LABELS_SUFFIX, SEGS_SUFFIX, AGGREGATION_SUFFIX, ".txt", ".sens"):
             path = scene.folder / f"{scene.id}{suffix}"
