@@ -5,7 +5,8 @@ with the scene encoder run once per scene (jpseg) against once per window (the o
 the latter timed on ``--sample-windows`` windows and scaled to the scene's window count; windows/s,
 seconds, and the achieved GFLOP/s next to a plain float32 matmul measured in the same run. Then,
 if the package holds bundled weights, the whole bare-mesh pipeline (`jpseg predict scene.ply`:
-render, back-projection, point network) in a subprocess, with its peak memory.
+render, back-projection, point network) in subprocesses, the joint network alone and with the
+geometry blend the bundled weights ask for, alternately twice, with the ratio and peak memory.
 
     .venv/bin/python benchmarks/predict_speed.py [--presets paper,lite] [--scene MESH_OR_FOLDER] [--bf16]
 """
@@ -34,6 +35,10 @@ from jpseg.io.scannet import scene_from_path  # noqa: E402
 from jpseg.points.network import JointNet, flop_count, preset  # noqa: E402
 from jpseg.points.window import WindowSettings, plan_chunks, sliding_window  # noqa: E402
 from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
+
+#: the whole pipeline, timed side by side: the bundled joint weights alone, and as they run by
+#: default (the geometry-only network's probabilities blended in)
+PIPELINES = {"alone": ["--geometry-share", "0"], "blend": []}
 
 
 def generated_scene(tmp: Path) -> Path:
@@ -133,15 +138,19 @@ def main() -> None:
         else:
             bare = tmp / f"{ref.id}.ply"
             shutil.copy(ref.mesh_path, bare)
-            t = time.perf_counter()
-            subprocess.run(
-                [sys.executable, "-m", "jpseg", "predict", str(bare), "--out", str(tmp / "out"), "--quiet"],
-                check=True,
-            )
+            best: dict[str, float] = {}
+            for run, (name, extra) in enumerate(2 * list(PIPELINES.items())):
+                t = time.perf_counter()
+                out = tmp / f"out{run}"  # (fresh: every run renders and back-projects)
+                cmd = [sys.executable, "-m", "jpseg", "predict", str(bare), "--out", str(out), "--quiet"]
+                subprocess.run(cmd + extra, check=True)
+                best[name] = min(best.get(name, np.inf), time.perf_counter() - t)
             child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024**2
+            alone, blended = best.values()
             print(
-                f"whole bare-mesh pipeline with the bundled weights: {time.perf_counter() - t:.1f} s, "
-                f"peak memory {child:.2f} GB"
+                f"whole bare-mesh pipeline with the bundled weights, best of two: joint network alone "
+                f"{alone:.1f} s, with the geometry blend (the default) {blended:.1f} s: "
+                f"{blended / alone:.2f}x; peak memory {child:.2f} GB"
             )
     s1 = steal()
     print(f"CPU steal during the run: {100 * (s1[0] - s0[0]) / max(s1[1] - s0[1], 1):.1f} %")

@@ -1,16 +1,20 @@
 """The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
 
-    python examples/demo_report.py WORK_DIR [--into DIR] [--vote VOTE] [--real JSON] [--candidate NAME=RUN]
+    python examples/demo_report.py WORK_DIR [--into DIR] [--vote VOTE] [--geometry-share S]
+        [--real JSON] [--candidate NAME=RUN]
 
-Scores the recipe's three predictions of the held-out test rooms with ``jpseg eval`` (the joint
-network, the 2D network alone from ``backproject --labels``, the geometry-only point network),
+Scores the recipe's four predictions of the held-out test rooms with ``jpseg eval`` (what predict
+gives with the shipped weights: the joint network with the geometry-only one blended in; the joint
+network alone; the 2D network alone from ``backproject --labels``; the geometry-only network),
 and writes into DIR: ``report.json`` (every score, the costliest confusion pairs, training times),
 ``report.md`` (the tables, beside the paper's ScanNet val numbers) and ``curves.png`` (val mIoU
 against training time for every training of the recipe; needs matplotlib, the ``experiments`` extra);
 and into ``WORK_DIR/ship/`` the three files to bundle: the image network as trained, and the joint
 and the geometry-only networks with these test scores added to their metadata (``training.test``;
 tensors unchanged) and, with ``--vote``, the vote ``predict`` is to use with them
-(``training.inference.vote``; the test predictions must have been made with it). ``--real`` adds the
+(``training.inference.vote``; the test predictions must have been made with it) and, with
+``--geometry-share``, the blend of the geometry-only network into the joint one's probabilities
+(``training.inference.geometry``: the shipped geometry file and the share). ``--real`` adds the
 real-scan report's rows (``experiments/real_scans.py``'s ``report.json``) to the report.
 """
 
@@ -36,6 +40,7 @@ from jpseg.evaluate import confusion_pairs  # noqa: E402
 #: report column -> (predictions folder under WORK, the paper's row: Table 1's, or Table 3's xyz + n + gc)
 ROWS = {
     "joint": ("points/out/predictions", "ours-syn"),
+    "joint alone": ("points/out-joint/predictions", None),
     "2D only": ("points/out/predictions-2d", "deeplab"),
     "geometry only": ("points/out-geometry/predictions", "xyz+n+gc"),
 }
@@ -93,20 +98,24 @@ def markdown(report: dict) -> str:
     head = [
         "class",
         *[f"{name} (test)" for name in rows],
-        *[f"paper {paper[k].name}" for _, k in ROWS.values()],
+        *[f"paper {paper[k].name}" for _, k in ROWS.values() if k],
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     ious = {name: {c["name"]: c["iou"] for c in r["classes"]} for name, r in rows.items()}
     for i, cls in enumerate(PAPER_CLASSES):
         ours = [f"{100 * ious[n][cls]:.1f}" if ious[n][cls] is not None else "absent" for n in rows]
-        theirs = [f"{paper[k].paper_classes[i]:.1f}" for _, k in ROWS.values()]
+        theirs = [f"{paper[k].paper_classes[i]:.1f}" for _, k in ROWS.values() if k]
         lines.append(f"| {cls} | " + " | ".join(ours + theirs) + " |")
     miou = [f"**{100 * r['mean_iou']:.1f}**" for r in rows.values()]
     lines.append(
-        "| **mIoU** | " + " | ".join(miou + [f"**{paper[k].paper:.1f}**" for _, k in ROWS.values()]) + " |"
+        "| **mIoU** | "
+        + " | ".join(miou + [f"**{paper[k].paper:.1f}**" for _, k in ROWS.values() if k])
+        + " |"
     )
     acc = [f"{100 * r['vertex_accuracy']:.1f}" for r in rows.values()]
-    lines.append("| vertex accuracy | " + " | ".join(acc + ["", "", ""]) + " |")
+    lines.append(
+        "| vertex accuracy | " + " | ".join(acc + [""] * sum(1 for _, k in ROWS.values() if k)) + " |"
+    )
     pairs = ["| ground truth | predicted as | vertices | share of the class |", "|---|---|---|---|"]
     pairs += [
         f"| {p['truth']} | {p['predicted']} | {p['vertices']:,} | {100 * (p['share_of_truth'] or 0):.1f} % |"
@@ -149,7 +158,9 @@ def markdown(report: dict) -> str:
             f"v{report['generator_version']} rooms)",
             "",
             "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1); "
-            f"point rows predicted with `--vote {report['vote']}`.",
+            f"point rows predicted with `--vote {report['vote']}`; joint: the joint network with "
+            f"{100 * report.get('geometry_share', 0):g} % of the geometry-only network's probabilities "
+            "blended in (what `jpseg predict` gives with the shipped weights).",
             "",
             *lines,
             "",
@@ -168,9 +179,10 @@ def markdown(report: dict) -> str:
     )
 
 
-def ship(work: Path, report: dict, vote: str | None) -> Path:
+def ship(work: Path, report: dict, vote: str | None, share: float | None) -> Path:
     """``WORK/ship/``: the image weights as trained, the point weights with ``training.test`` (and
-    ``training.inference.vote`` when ``vote`` is given)."""
+    ``training.inference``: ``vote`` when given, and for the joint weights the geometry blend when
+    ``share`` is)."""
     from jpseg.weights import load_weights, save_weights
 
     folder = work / "ship"
@@ -188,6 +200,7 @@ def ship(work: Path, report: dict, vote: str | None) -> Path:
             }
             for key, name in (
                 ("joint", "joint"),
+                ("joint_alone", "joint alone"),
                 ("image_only", "2D only"),
                 ("geometry_only", "geometry only"),
             )
@@ -196,8 +209,11 @@ def ship(work: Path, report: dict, vote: str | None) -> Path:
     for name, run in SHIPPED.items():
         state, meta = load_weights(work / run / "best.safetensors", "points")
         training = {**meta["training"], "test": test}
-        if vote is not None:
-            training["inference"] = {"vote": vote}
+        inference = {"vote": vote} if vote is not None else {}
+        if share is not None and name == "points_demo.safetensors":
+            inference["geometry"] = {"weights": "points_geometry.safetensors", "share": share}
+        if inference:
+            training["inference"] = inference
         save_weights(folder / name, state, "points", meta["config"], training)
     return folder
 
@@ -217,6 +233,11 @@ def main(argv: list[str] | None = None) -> int:
         "--vote",
         choices=("vertex", "segments"),
         help="the vote the test predictions were made with, recorded in the shipped point weights",
+    )
+    parser.add_argument(
+        "--geometry-share",
+        type=float,
+        help="the geometry blend the test predictions were made with, recorded in the shipped joint weights",
     )
     parser.add_argument("--real", type=Path, help="report.json of experiments/real_scans.py to add")
     args = parser.parse_args(argv)
@@ -242,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         "confusion_pairs": confusion_pairs(joint_confusion),
         "trainings": trainings,
         "vote": args.vote or "vertex",
+        "geometry_share": args.geometry_share or 0.0,
     }
     if args.real is not None:
         real = json.loads(args.real.read_text())
@@ -255,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     (into / "report.json").write_text(json.dumps(report, indent=1) + "\n")
     (into / "report.md").write_text(markdown(report))
     plot(work, runs, into / "curves.png")
-    shipped = ship(work, report, args.vote)
+    shipped = ship(work, report, args.vote, args.geometry_share)
     for name, r in rows.items():
         miou, accuracy = 100 * r["mean_iou"], 100 * r["vertex_accuracy"]
         print(f"{name}: test mIoU {miou:.1f} %, vertex accuracy {accuracy:.1f} %")

@@ -74,20 +74,25 @@ step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/ou
 step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
-# 3. The held-out test rooms, once: the joint network, the 2D network alone (from step 2's
-#    backproject --labels) and the geometry-only network, the point networks with the segments
-#    vote (every patch of the mesh's over-segmentation takes its most probable class), which the
-#    shipped point weights record as predict's default; with REAL_DATA, the real-scan report of
-#    the same weights; then the report, the curves and the files to ship.
+# 3. The held-out test rooms, once: the joint network with the geometry-only network's class
+#    probabilities blended in at an equal share (what predict does with the shipped weights), the
+#    joint network alone, the 2D network alone (from step 2's backproject --labels) and the
+#    geometry-only network, the point networks with the segments vote (every patch of the mesh's
+#    over-segmentation takes its most probable class); the shipped joint weights record the vote
+#    and the blend as predict's defaults. With REAL_DATA, the real-scan report of the same
+#    weights; then the report, the curves and the files to ship.
 step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
+  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote segments \
+  --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share 0.5 --quiet
+step test-predict-joint-alone jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-joint" \
   --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote segments --quiet
 step test-predict-geometry jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-geometry" \
   --weights "$PTS/run-geometry/best.safetensors" --vote segments --quiet
-REPORT_ARGS=(--vote segments)
+REPORT_ARGS=(--vote segments --geometry-share 0.5)
 if [ -n "$REAL" ]; then
   step real-report python "$HERE/../experiments/real_scans.py" "$REAL" --work "$WORK/real" \
     --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" \
-    --geometry-weights "$PTS/run-geometry/best.safetensors" --vote segments
+    --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share 0.5 --vote segments
   REPORT_ARGS+=(--real "$WORK/real/report/report.json")
 fi
 step test-eval python "$HERE/demo_report.py" "$WORK" "${REPORT_ARGS[@]}"

@@ -2,14 +2,17 @@
 network on a folder of ScanNet scenes with ground truth, each run as a user runs it.
 
     python experiments/real_scans.py DATA [--work WORK] [--into DIR] [--gt GT_DIR]
-        [--weights P] [--image-weights I] [--geometry-weights G] [--vote vertex|segments]
+        [--weights P] [--image-weights I] [--geometry-weights G] [--geometry-share S]
+        [--vote vertex|segments]
 
 DATA holds ScanNet scene folders (directly, or under ``scans/``), each with its ground truth as
 ``segs.json`` + ``aggregation.json`` or ``_vh_clean_2.labels.ply``, or ``--gt`` names a folder of
 ``<scene>.txt`` ground-truth files. For every scene it runs
 
 - the joint network: ``jpseg predict SCENE --out WORK/joint`` (the default command: synthetic
-  views, the image network the point weights record, then the point network);
+  views, the image network the point weights record, then the point network, with the geometry-only
+  network blended in when the weights record it or ``--geometry-share`` asks for it);
+- the joint network alone: the same with ``--geometry-share 0``, into ``WORK/joint-alone``;
 - the 2D network alone: ``jpseg backproject SCENE --out WORK/joint --labels`` on the same views
   and with the same ``--adapt-bn`` as the joint row's features (each vertex takes the argmax of its
   averaged 2D probabilities, an unseen vertex its nearest seen neighbour's);
@@ -19,8 +22,8 @@ DATA holds ScanNet scene folders (directly, or under ``scans/``), each with its 
 
 then scores the three folders with ``jpseg eval``'s counting (pooled over the scenes, and per
 scene) and writes into DIR (default ``WORK/report``): ``report.md`` (mIoU, vertex accuracy and
-per-class IoU of the three rows), ``report.json`` (every number, the costliest confusions) and one
-``<scene>.png`` per scene: its colours, its ground truth and the three predictions, rendered from
+per-class IoU of the four rows), ``report.json`` (every number, the costliest confusions) and one
+``<scene>.png`` per scene: its colours, its ground truth and the four predictions, rendered from
 the same viewpoint, with a legend of the classes shown and their share of the ground truth.
 Every step reuses finished work whose stamps match (``--continue``), so a rerun only scores.
 """
@@ -50,6 +53,7 @@ from jpseg.weights import BUNDLED_GEOMETRY, bundled_weights  # noqa: E402
 #: report row -> (output root under WORK, predictions folder in it)
 ROWS = {
     "joint": ("joint", "predictions"),
+    "joint alone": ("joint-alone", "predictions"),
     "2D only": ("joint", "predictions-2d"),
     "geometry only": ("geometry", "predictions"),
 }
@@ -101,7 +105,12 @@ def run_rows(scenes: list[SceneRef], work: Path, args: argparse.Namespace) -> No
     weights = ["--weights", args.weights] if args.weights else []
     image = ["--image-weights", args.image_weights] if args.image_weights else []
     vote = ["--vote", args.vote] if args.vote else []
-    jpseg("predict", *paths, "--out", work / "joint", "--continue", "--quiet", *weights, *image, *vote)
+    blend = []
+    if args.geometry_share is not None:
+        blend = ["--geometry-share", args.geometry_share, "--geometry-weights", args.geometry_weights]
+    common = ["--continue", "--quiet", *weights, *image, *vote]
+    jpseg("predict", *paths, "--out", work / "joint", *common, *blend)
+    jpseg("predict", *paths, "--out", work / "joint-alone", *common, "--geometry-share", "0")
     recorded = json.loads((work / "joint" / "predictions" / f"{scenes[0].id}.json").read_text())
     made = json.loads(
         (work / "joint" / scenes[0].id / "features" / recorded["source"] / "stamp.json").read_text()
@@ -163,12 +172,19 @@ def figure(scene: SceneRef, gt: Path, work: Path, into: Path) -> Path:
         labels.append(pred)
         shown.append((name, palette_colors(pred)))
     images = [panel(render_preview(mesh.vertices, mesh.faces, c, 960, 720)[..., ::-1], t) for t, c in shown]
-    images.append(np.full_like(images[0], 255))
-    grid = np.concatenate([np.concatenate(images[:3], 1), np.concatenate(images[3:], 1)], 0)
+    images += [np.full_like(images[0], 255)] * (-len(images) % 3)  # (rows of three panels)
+    grid = np.concatenate([np.concatenate(images[i : i + 3], 1) for i in range(0, len(images), 3)], 0)
     key = legend_strip(truth, grid.shape[1], shown=np.concatenate(labels))[..., ::-1]  # RGB -> BGR
     path = into / f"{scene.id}.png"
     cv2.imwrite(str(path), np.concatenate([grid, key], 0))
     return path
+
+
+def blend_note(blend: dict | None) -> str:
+    """What the joint row blends in, for the report's first line."""
+    if not blend:
+        return ""
+    return f", {100 * blend['share']:g} % of `{blend['weights']}`'s probabilities blended in"
 
 
 def markdown(report: dict) -> str:
@@ -203,7 +219,8 @@ def markdown(report: dict) -> str:
             f"# Real scans: {len(report['scenes'])} scene(s)",
             "",
             f"Weights: joint `{report['weights']['points']}` with image network "
-            f"`{report['weights']['image']}`; geometry only `{report['weights']['geometry']}`. IoU % pooled "
+            f"`{report['weights']['image']}`{blend_note(report['weights'].get('joint_blend'))}; "
+            f"geometry only `{report['weights']['geometry']}`. IoU % pooled "
             "over the scenes, counted as `jpseg eval` (and ScanNet's evaluator) count: a class with neither "
             "ground truth nor prediction is left out, one predicted but absent counts 0.",
             "",
@@ -238,6 +255,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--weights", type=Path, help="joint point weights [bundled]")
     parser.add_argument("--image-weights", type=Path, help="image weights [what the point weights record]")
     parser.add_argument(
+        "--geometry-share",
+        type=float,
+        help="share of the geometry-only network (--geometry-weights) blended into the joint row's "
+        "probabilities [what the joint weights record]",
+    )
+    parser.add_argument(
         "--vote",
         choices=("vertex", "segments"),
         help="predict's --vote for both point rows [what the weights record]",
@@ -246,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
         "--geometry-weights",
         type=Path,
         default=None,
-        help=f"geometry-only point weights [bundled {BUNDLED_GEOMETRY}]",
+        help=f"geometry-only point weights: the geometry row, and the joint row's blend with "
+        f"--geometry-share [bundled {BUNDLED_GEOMETRY}]",
     )
     args = parser.parse_args(argv)
     args.geometry_weights = args.geometry_weights or bundled_weights(BUNDLED_GEOMETRY)
@@ -263,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
             "points": joint_json["weights"],
             "image": joint_json["image_weights"],
             "geometry": str(args.geometry_weights),
+            "joint_blend": joint_json.get("geometry_blend"),
         },
         "rows": {name: score(work / root / folder, gt, scenes) for name, (root, folder) in ROWS.items()},
     }

@@ -365,3 +365,65 @@ def test_segment_vote_labels_whole_patches_and_the_weights_can_ask_for_it(tmp_pa
     res = run(mesh, "--out", tmp_path / "out3", "--weights", asking, "--json")
     assert json.loads(res.stdout)["scenes"][0]["vote"] == "segments"
     np.testing.assert_array_equal(read_labels(tmp_path / "out3" / "predictions" / "m.txt", n), labels)
+
+
+def test_geometry_blend_averages_the_two_networks_and_the_weights_can_ask_for_it(
+    tmp_path, weights, full_weights
+):
+    """--geometry-share S blends the geometry-only network's probabilities into the joint one's:
+    the saved scores are (1 - S)·joint + S·geometry of the two networks run alone (every vertex is
+    covered by both here); the stamp names the geometry weights and the share, so --continue with
+    another share predicts again; joint weights that record ``inference.geometry`` (a file beside
+    them) blend by default; a missing partner and a partner that takes image features are one-line
+    errors."""
+    import shutil
+
+    from jpseg.weights import load_weights
+
+    points, image = full_weights
+    mesh = tmp_path / "m.ply"
+    n = write_box_room(mesh)
+    out, pred = tmp_path / "out", tmp_path / "out" / "predictions"
+    base = [mesh, "--out", out, "--image-weights", image, "--save-scores", "--json"]
+
+    def scores(*args):
+        res = run(*base, *args)
+        assert res.exit_code == 0, res.output
+        return json.loads(res.stdout)["scenes"][0], np.load(pred / "m_scores.npy").astype(np.float64)
+
+    _, joint = scores("--weights", points)
+    _, shape = scores("--weights", weights)
+    summary, mixed = scores("--weights", points, "--geometry-weights", weights, "--geometry-share", "0.25")
+    np.testing.assert_allclose(mixed, 0.75 * joint + 0.25 * shape, atol=2e-3)
+    assert summary["geometry_blend"] == {"weights": str(weights), "share": 0.25}
+    assert (
+        summary["stamp"]["settings"]["geometry_share"] == 0.25 and "geometry" in summary["stamp"]["weights"]
+    )
+    assert "geometry" in summary["timings"]
+    again, _ = scores(
+        "--weights", points, "--geometry-weights", weights, "--geometry-share", "0.5", "--continue"
+    )
+    assert not again.get("skipped")
+    same, _ = scores(
+        "--weights", points, "--geometry-weights", weights, "--geometry-share", "0.5", "--continue"
+    )
+    assert same.get("skipped")
+    state, meta = load_weights(points, "points")
+    folder = tmp_path / "ship"
+    folder.mkdir()
+    shutil.copyfile(weights, folder / "g.safetensors")
+    asking = folder / "joint.safetensors"
+    training = {**meta["training"], "inference": {"geometry": {"weights": "g.safetensors", "share": 0.25}}}
+    save_weights(asking, state, "points", meta["config"], training)
+    default, recorded = scores("--weights", asking)
+    np.testing.assert_array_equal(recorded, mixed)
+    assert default["geometry_blend"] == {"weights": str(folder / "g.safetensors"), "share": 0.25}
+    off, alone = scores("--weights", asking, "--geometry-share", "0")
+    assert "geometry_blend" not in off and "geometry_share" not in off["stamp"]["settings"]
+    np.testing.assert_array_equal(alone, joint)
+    (folder / "g.safetensors").unlink()
+    res = run(*base, "--weights", asking)
+    assert res.exit_code == 1 and "g.safetensors" in res.stderr and "Traceback" not in res.output
+    res = run(*base, "--weights", points, "--geometry-weights", points, "--geometry-share", "0.5")
+    assert res.exit_code == 2 and "takes image features" in res.output and "Traceback" not in res.output
+    assert len(read_labels(pred / "m.txt")) == n

@@ -202,3 +202,22 @@ def test_labelled_ply_round_trips_confidence_and_colorize_darkens_the_unsure(tmp
     full = palette_colors(labels).astype(int)
     np.testing.assert_allclose(shaded, np.round(full * np.array([1.0, 0.575, 0.15])[:, None]), atol=1)
     assert (display_colors(mesh) == palette_colors(labels)).all()
+
+
+def test_blended_scores_mix_the_mean_probabilities_and_keep_a_lone_networks():
+    """Hand-computed: vertex 0 seen by both (a's mean 0.6/0.4 over 2 votes, b's 0.2/0.8): 0.75·a +
+    0.25·b; vertex 1 seen by b alone and vertex 2 by a alone take that network's; vertex 3 by none
+    stays uncovered."""
+    from jpseg.points.window import WindowScores
+
+    a = WindowScores(
+        np.array([[1.2, 0.8], [0, 0], [0.1, 0.9], [0, 0]], np.float32), np.array([2, 0, 1, 0]), {"w": 1}
+    )
+    b = WindowScores(
+        np.array([[0.2, 0.8], [0.7, 0.3], [0, 0], [0, 0]], np.float32), np.array([1, 1, 0, 0]), {}
+    )
+    mix = a.blended(b, 0.25)
+    expected = [[0.75 * 0.6 + 0.25 * 0.2, 0.75 * 0.4 + 0.25 * 0.8], [0.7, 0.3], [0.1, 0.9], [0, 0]]
+    np.testing.assert_allclose(mix.probabilities(), expected, rtol=1e-6)
+    assert mix.votes.tolist() == [1, 1, 1, 0] and mix.stats == {"w": 1}
+    np.testing.assert_allclose(a.blended(b, 1.0).probabilities()[:3], [[0.2, 0.8], [0.7, 0.3], [0.1, 0.9]])

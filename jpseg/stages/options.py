@@ -152,6 +152,19 @@ class PredictOptions:
         choices=VOTES,
         shown=f"{FROM_WEIGHTS}, else vertex",
     )
+    geometry_weights: Path | None = setting(
+        None,
+        "A geometry-only point network (no image features) whose class probabilities are blended "
+        "with the point network's, --geometry-share of them.",
+        shown=f"{FROM_WEIGHTS}, else the bundled geometry-only network",
+    )
+    geometry_share: float | None = setting(
+        None,
+        "Share of the geometry-only network in the blended class probabilities; 0: no blend.",
+        min=0,
+        max=1,
+        shown=f"{FROM_WEIGHTS}, else 0",
+    )
     save_scores: bool = setting(False, "Also write per-vertex class probabilities (float16 .npy).")
     device: str = device_setting()
     allow_mismatch: bool = setting(

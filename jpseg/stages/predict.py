@@ -71,6 +71,9 @@ class PointModel:
     pipeline: Pipeline
     device: torch.device
     vote: str  # the options' --vote, else what the weights record (training.inference), else vertex
+    geometry: JointNet | None = None  # the geometry-only network blended in (None: no blend)
+    geometry_weights: Path | None = None
+    geometry_share: float = 0.0
 
     @classmethod
     def load(cls, options: PredictOptions, reporter: Reporter = NULL) -> PointModel:
@@ -90,8 +93,47 @@ class PointModel:
             allow_mismatch=options.allow_mismatch,
             reporter=reporter,
         )
-        recorded = ((meta.get("training") or {}).get("inference") or {}).get("vote")
-        return cls(net, weights, pipeline, device, options.vote or recorded or "vertex")
+        inference = (meta.get("training") or {}).get("inference") or {}
+        vote = options.vote or inference.get("vote") or "vertex"
+        share, partner = geometry_blend(options, inference.get("geometry"), weights)
+        if share == 0:
+            return cls(net, weights, pipeline, device, vote)
+        geometry, _ = load_point_network(partner, device)
+        if geometry.config.use_image_features:
+            raise OptionError(
+                "--geometry-weights",
+                f"{partner} takes image features; the blend takes a geometry-only network",
+            )
+        return cls(net, weights, pipeline, device, vote, geometry, partner, share)
+
+
+def geometry_blend(options: PredictOptions, recorded: Any, weights: Path) -> tuple[float, Path]:
+    """(share, weights file) of the geometry-only network blended into ``weights``' probabilities:
+    the options', else what the weights record (``training.inference.geometry``: a file beside them
+    and its share), else no blend (and the bundled geometry-only network, for a share given alone)."""
+    if recorded is not None and not (
+        isinstance(recorded, dict)
+        and isinstance(recorded.get("weights"), str)
+        and isinstance(recorded.get("share"), (int, float))
+        and 0 <= recorded["share"] <= 1
+    ):
+        raise InputError(
+            f"training.inference.geometry is not a weights name and a share in 0..1: {recorded}", weights
+        )
+    recorded = recorded or {}
+    share = options.geometry_share
+    if share is None:
+        share = float(recorded.get("share", 0.0))
+    if options.geometry_weights is not None:
+        return share, Path(options.geometry_weights)
+    if "weights" in recorded:
+        partner = weights.parent / recorded["weights"]
+        if share > 0 and not partner.is_file():
+            raise InputError(
+                f"records {recorded['weights']} beside it for its blend, which is not there", weights
+            )
+        return share, partner
+    return share, bundled_weights(BUNDLED_GEOMETRY)
 
 
 def up_axis(scene: SceneRef, mesh: Mesh, options: PredictOptions, reporter: Reporter = NULL) -> str:
@@ -179,6 +221,9 @@ def predict_stamp(
     }
     if model.vote != "vertex":  # (recorded only when on: predictions made before it stay valid)
         settings["vote"] = model.vote
+    if model.geometry is not None:  # (the same)
+        settings["geometry_share"] = model.geometry_share
+        weight_records["geometry"] = weights_record(model.geometry_weights)
     return Stamp("predict", FORMAT_VERSION, inputs, mesh_counts(mesh), settings, weight_records)
 
 
@@ -209,7 +254,9 @@ def run_scenes(
 def points_model(options: PredictOptions, reporter: Reporter = NULL) -> PointModel:
     """The network that labels point clouds when the options name no weights: the bundled
     geometry-only one (image features need faces to render)."""
-    return PointModel.load(replace(options, weights=bundled_weights(BUNDLED_GEOMETRY)), reporter)
+    return PointModel.load(
+        replace(options, weights=bundled_weights(BUNDLED_GEOMETRY), geometry_share=0.0), reporter
+    )
 
 
 def describe(summary: dict[str, Any]) -> str:
@@ -296,9 +343,16 @@ def run(
     arrays = SceneArrays(scene.id, xyz, surface_normals(work_mesh), np.zeros(0, np.uint8), image)
     gather = functools.partial(arrays.point_features, config=cfg)  # (the window batches' rows, made as asked)
     result = sliding_window(net, xyz, gather, options.windows, device, reporter)
+    timings["points"] = time.perf_counter() - t
+    if model.geometry is not None:
+        t = time.perf_counter()
+        shape = functools.partial(arrays.point_features, config=model.geometry.config)
+        shape_scores = sliding_window(model.geometry, xyz, shape, options.windows, device, reporter)
+        result = result.blended(shape_scores, model.geometry_share)
+        del shape_scores
+        timings["geometry"] = time.perf_counter() - t
     normals = arrays.normals
     del arrays, gather, image  # (the features' memory map: nothing after the windows reads it)
-    timings["points"] = time.perf_counter() - t
     index = result.labels(xyz)
     patches = None
     if model.vote == "segments":
@@ -326,6 +380,11 @@ def run(
         "up": options.up,
         "scale": options.scale,
         "vote": model.vote,
+        **(
+            {"geometry_blend": {"weights": str(model.geometry_weights), "share": model.geometry_share}}
+            if model.geometry is not None
+            else {}
+        ),
         **({"segments": int(len(np.unique(patches)))} if patches is not None else {}),
         **result.stats,
         "mean_confidence": round(float(confidence.mean()), 4) if len(confidence) else None,
