@@ -1,7 +1,7 @@
 """The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
 
     python examples/demo_report.py WORK_DIR [--into DIR] [--vote VOTE] [--geometry-share S]
-        [--real JSON] [--candidate NAME=RUN]
+        [--real JSON] [--candidate NAME=RUN] [--trainings-from JSON]
 
 Scores the recipe's four predictions of the held-out test rooms with ``jpseg eval`` (what predict
 gives with the shipped weights: the joint network with the geometry-only one blended in; the joint
@@ -70,6 +70,16 @@ def curve(run: Path) -> list[tuple[float, float]]:
 
 def summary(run: Path) -> dict:
     return json.loads((run / "summary.json").read_text())
+
+
+def training(run: Path) -> dict:
+    """A training's row of the report: its minutes, steps and best val mIoU."""
+    points = curve(run)
+    return {
+        "minutes": (points[-1][0] if points else 0) / 60,
+        "steps": summary(run).get("steps"),
+        "best_val_miou": max((m for _, m in points), default=float("nan")),
+    }
 
 
 def plot(work: Path, runs: dict[str, str], path: Path) -> None:
@@ -240,6 +250,13 @@ def main(argv: list[str] | None = None) -> int:
         help="the geometry blend the test predictions were made with, recorded in the shipped joint weights",
     )
     parser.add_argument("--real", type=Path, help="report.json of experiments/real_scans.py to add")
+    parser.add_argument(
+        "--trainings-from",
+        type=Path,
+        metavar="JSON",
+        help="take the trainings table from this earlier report.json and leave curves.png as it is "
+        "(step 3 run again on shipped runs whose training logs are gone)",
+    )
     args = parser.parse_args(argv)
     runs = {**RUNS, **dict(c.split("=", 1) for c in args.candidate)}
     work, into = args.work, args.into or args.work / "test"
@@ -248,14 +265,10 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = {name: score(work, folder) for name, (folder, _) in ROWS.items()}
     joint_confusion = np.array(rows["joint"]["confusion_matrix"]["rows_gt_cols_pred"])
-    trainings = {}
-    for name, run in runs.items():
-        s, points = summary(work / run), curve(work / run)
-        trainings[name] = {
-            "minutes": (points[-1][0] if points else 0) / 60,
-            "steps": s.get("steps"),
-            "best_val_miou": max((m for _, m in points), default=float("nan")),
-        }
+    if args.trainings_from:
+        trainings = json.loads(args.trainings_from.read_text())["trainings"]
+    else:
+        trainings = {name: training(work / run) for name, run in runs.items()}
     report = {
         "generator_version": GENERATOR_VERSION,
         "test_rooms": rows["joint"]["scenes"],
@@ -276,12 +289,14 @@ def main(argv: list[str] | None = None) -> int:
         }
     (into / "report.json").write_text(json.dumps(report, indent=1) + "\n")
     (into / "report.md").write_text(markdown(report))
-    plot(work, runs, into / "curves.png")
+    if not args.trainings_from:
+        plot(work, runs, into / "curves.png")
     shipped = ship(work, report, args.vote, args.geometry_share)
     for name, r in rows.items():
         miou, accuracy = 100 * r["mean_iou"], 100 * r["vertex_accuracy"]
         print(f"{name}: test mIoU {miou:.1f} %, vertex accuracy {accuracy:.1f} %")
-    print(f"wrote {into / 'report.md'}, report.json, curves.png; weights to bundle in {shipped}")
+    curves = "" if args.trainings_from else ", curves.png"
+    print(f"wrote {into / 'report.md'}, report.json{curves}; weights to bundle in {shipped}")
     return 0
 
 

@@ -26,3 +26,22 @@ def test_a_row_left_unwritten_or_out_of_range_leaves_no_file(tmp_path) -> None:
     with pytest.raises(ValueError, match="do not fit"), npy_rows(target, (10, 2), np.float32) as write:
         write(5, np.ones((6, 2)))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_get_the_umasks_permissions_even_from_a_writer_that_makes_the_file_anew(tmp_path) -> None:
+    """safetensors writes a file of its own in place of the temporary one: weights came out 0600."""
+    import os
+    import stat
+
+    import torch
+
+    from jpseg.weights import save_weights
+
+    old = os.umask(0o022)
+    try:
+        save_weights(tmp_path / "w.safetensors", {"x": torch.zeros(2)}, "points", {})
+        write_npy(tmp_path / "a.npy", np.zeros(3))
+    finally:
+        os.umask(old)
+    for name in ("w.safetensors", "a.npy"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644

@@ -426,4 +426,6 @@ def test_geometry_blend_averages_the_two_networks_and_the_weights_can_ask_for_it
     assert res.exit_code == 1 and "g.safetensors" in res.stderr and "Traceback" not in res.output
     res = run(*base, "--weights", points, "--geometry-weights", points, "--geometry-share", "0.5")
     assert res.exit_code == 2 and "takes image features" in res.output and "Traceback" not in res.output
+    res = run(*base, "--weights", points, "--geometry-weights", weights)
+    assert res.exit_code == 2 and "--geometry-share" in res.output and "Traceback" not in res.output
     assert len(read_labels(pred / "m.txt")) == n

@@ -36,9 +36,11 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         raise InputError(f"cannot write there ({exc.strerror or exc})", target) from None
     os.close(fd)
     tmp_path = Path(tmp)
-    os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual permissions
     try:
         yield tmp_path
+        # mkstemp makes 0600, as does a writer that makes the file anew (safetensors): outputs get the
+        # usual permissions
+        os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, target)
     finally:
         if tmp_path.exists():

@@ -125,6 +125,8 @@ def geometry_blend(options: PredictOptions, recorded: Any, weights: Path) -> tup
     if share is None:
         share = float(recorded.get("share", 0.0))
     if options.geometry_weights is not None:
+        if share == 0:
+            raise OptionError("--geometry-weights", "given without a blend: add --geometry-share (above 0)")
         return share, Path(options.geometry_weights)
     if "weights" in recorded:
         partner = weights.parent / recorded["weights"]
