@@ -254,8 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         "--trainings-from",
         type=Path,
         metavar="JSON",
-        help="take the trainings table from this earlier report.json and leave curves.png as it is "
-        "(step 3 run again on shipped runs whose training logs are gone)",
+        help="take the trainings table's rows of runs with no log.csv from this earlier report.json, "
+        "and leave curves.png as it is (step 3 run again on shipped runs whose training logs are gone)",
     )
     args = parser.parse_args(argv)
     runs = {**RUNS, **dict(c.split("=", 1) for c in args.candidate)}
@@ -265,10 +265,10 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = {name: score(work, folder) for name, (folder, _) in ROWS.items()}
     joint_confusion = np.array(rows["joint"]["confusion_matrix"]["rows_gt_cols_pred"])
-    if args.trainings_from:
-        trainings = json.loads(args.trainings_from.read_text())["trainings"]
-    else:
-        trainings = {name: training(work / run) for name, run in runs.items()}
+    trainings = json.loads(args.trainings_from.read_text())["trainings"] if args.trainings_from else {}
+    for name, run in runs.items():
+        if not args.trainings_from or (work / run / "log.csv").is_file():
+            trainings[name] = training(work / run)
     report = {
         "generator_version": GENERATOR_VERSION,
         "test_rooms": rows["joint"]["scenes"],

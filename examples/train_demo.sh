@@ -6,7 +6,8 @@
 # REAL_DATA (optional): a folder of real ScanNet scenes with ground truth; the real-scan report
 # (experiments/real_scans.py) then scores the new weights on them too (WORK_DIR/real/report).
 # Every step is seeded and skips finished work, so an interrupted run continues where it stopped
-# (a training resumes from its resume.pt). Each step's wall time goes to WORK_DIR/times.tsv.
+# (a training resumes from its resume.pt). Each step's wall time goes to WORK_DIR/times.tsv. A
+# WORK_DIR made by an earlier recipe keeps its finished steps: start a new one to get these weights.
 # The same jpseg version gives the same rooms and views; the weights match to the last bits only
 # on the same machine and thread count (torch's CPU kernels differ elsewhere).
 set -euo pipefail
@@ -57,10 +58,12 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 
 # 2. The point networks on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30 test
 #    rooms that nothing looks at before step 3. 40 views a room at 320x240 (what predict renders
-#    for these weights). The joint network: the lite preset with all inputs, 3000 steps, poly
-#    learning rate, the image features of half the samples zeroed (--feature-dropout 0.5) so that it
-#    labels from geometry where the 2D network is wrong. The geometry-only network (xyz, normals,
-#    scene encoder; no image features: what labels point clouds, and the report's geometry row).
+#    for these weights). The joint network: the lite preset with all inputs, 6000 steps (its val
+#    mIoU still rose from 54 to 61 % over the last 2000), poly learning rate, the image features of
+#    half the samples zeroed (--feature-dropout 0.5) so that it labels from geometry where the 2D
+#    network is wrong. The geometry-only network (xyz, normals, scene encoder; no image features:
+#    what labels point clouds, what predict blends into the joint network's labels, and the
+#    report's geometry row): 3000 steps.
 PTS=$WORK/points
 step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --quiet
 for split in train val test; do
@@ -70,7 +73,7 @@ for split in train val test; do
     --out "$PTS/out" --weights "$IMAGE_WEIGHTS" --labels --quiet
 done
 step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
-  --ablation full --feature-dropout 0.5 --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
+  --ablation full --feature-dropout 0.5 --steps 6000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
