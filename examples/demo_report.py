@@ -185,6 +185,11 @@ def markdown(report: dict) -> str:
             "",
             "![val mIoU against training time](curves.png)",
             "",
+            *(
+                [f"The curves are from an earlier run of this report; {report['curves_note']}", ""]
+                if report.get("curves_note")
+                else []
+            ),
         ]
     )
 
@@ -278,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
         "vote": args.vote or "vertex",
         "geometry_share": args.geometry_share or 0.0,
     }
+    if args.trainings_from:
+        measured = [name for name, run in runs.items() if (work / run / "log.csv").is_file()]
+        report["curves_note"] = f"they do not show the runs measured here: {', '.join(measured) or 'none'}."
     if args.real is not None:
         real = json.loads(args.real.read_text())
         report["real"] = {

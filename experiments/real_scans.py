@@ -107,7 +107,9 @@ def run_rows(scenes: list[SceneRef], work: Path, args: argparse.Namespace) -> No
     vote = ["--vote", args.vote] if args.vote else []
     blend = []
     if args.geometry_share is not None:
-        blend = ["--geometry-share", args.geometry_share, "--geometry-weights", args.geometry_weights]
+        blend = ["--geometry-share", args.geometry_share]
+        if args.geometry_share > 0:
+            blend += ["--geometry-weights", args.geometry_weights]
     common = ["--continue", "--quiet", *weights, *image, *vote]
     jpseg("predict", *paths, "--out", work / "joint", *common, *blend)
     jpseg("predict", *paths, "--out", work / "joint-alone", *common, "--geometry-share", "0")

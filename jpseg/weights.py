@@ -80,6 +80,8 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
         meta = json.loads(raw)
     except json.JSONDecodeError:
         raise InputError("jpseg metadata is not valid JSON", path) from None
+    if not isinstance(meta, dict):
+        raise InputError("jpseg metadata is not a JSON object", path)
     if meta.get("format") != FORMAT:
         raise InputError(f"metadata format is {meta.get('format')!r}, expected {FORMAT!r}", path)
     if int(meta.get("format_version", 0)) > FORMAT_VERSION:
@@ -88,6 +90,9 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
             f"reads ({FORMAT_VERSION}); upgrade jpseg",
             path,
         )
+    for key in ("classes", "config", "training"):
+        if not isinstance(meta.get(key, {}), dict):
+            raise InputError(f"metadata field {key!r} is not a JSON object", path)
     if meta.get("classes", {}).get("nyu40_ids") != list(VALID_CLASS_IDS):
         raise InputError("weights were trained for another class table than the 20 ScanNet classes", path)
     return meta

@@ -316,6 +316,9 @@ def test_a_point_cloud_is_labelled_by_the_bundled_geometry_network(tmp_path):
     uses the geometry-only network, labels every point with the bundled points_geometry weights
     (normals estimated) and writes a labelled PLY of the points; weights that take image features,
     given for a point cloud, are refused in one line naming the geometry weights."""
+    from jpseg.weights import BUNDLED_GEOMETRY
+
+    geometry = bundled_weights(BUNDLED_GEOMETRY)
     room = read_mesh(EXAMPLE / "scene1000_00_vh_clean_2.ply")
     cloud = tmp_path / "cloud.ply"
     v, c = room.vertices, room.colors
@@ -330,6 +333,11 @@ def test_a_point_cloud_is_labelled_by_the_bundled_geometry_network(tmp_path):
     assert labelled.is_point_cloud and labelled.num_vertices == room.num_vertices
     labels = read_labels(tmp_path / "out" / "predictions" / "cloud.txt", room.num_vertices)
     assert np.array_equal(labelled.labels, labels) and len(np.unique(labels)) > 1
+    blended = run(
+        cloud, "--out", tmp_path / "out3", "--geometry-share", "0.5", "--geometry-weights", geometry
+    )
+    assert blended.exit_code == 0, blended.output  # (a point cloud: the geometry-only network alone)
+    np.testing.assert_array_equal(read_labels(tmp_path / "out3" / "predictions" / "cloud.txt"), labels)
     res = run(cloud, "--out", tmp_path / "out2", "--weights", bundled_weights(BUNDLED_POINTS))
     assert (
         res.exit_code == 1 and "points_geometry.safetensors" in res.stderr and "Traceback" not in res.output
@@ -428,4 +436,19 @@ def test_geometry_blend_averages_the_two_networks_and_the_weights_can_ask_for_it
     assert res.exit_code == 2 and "takes image features" in res.output and "Traceback" not in res.output
     res = run(*base, "--weights", points, "--geometry-weights", weights)
     assert res.exit_code == 2 and "--geometry-share" in res.output and "Traceback" not in res.output
+    for bad in (
+        {"weights": "../g.safetensors", "share": 0.5},  # (not beside the weights)
+        {"weights": "g.safetensors", "share": True},
+        "g.safetensors",
+    ):
+        save_weights(asking, state, "points", meta["config"], {**training, "inference": {"geometry": bad}})
+        res = run(*base, "--weights", asking)
+        assert res.exit_code == 1 and "training.inference.geometry" in res.stderr, res.output
+    save_weights(asking, state, "points", meta["config"], {**training, "inference": "segments"})
+    res = run(*base, "--weights", asking)
+    assert res.exit_code == 1 and "training.inference" in res.stderr and "Traceback" not in res.output
+    shutil.copyfile(points, folder / "g.safetensors")  # a recorded partner that takes image features
+    save_weights(asking, state, "points", meta["config"], training)
+    res = run(*base, "--weights", asking)
+    assert res.exit_code == 1 and "takes image features" in res.stderr and "joint.safetensors" in res.stderr
     assert len(read_labels(pred / "m.txt")) == n

@@ -210,14 +210,16 @@ def test_blended_scores_mix_the_mean_probabilities_and_keep_a_lone_networks():
     stays uncovered."""
     from jpseg.points.window import WindowScores
 
-    a = WindowScores(
-        np.array([[1.2, 0.8], [0, 0], [0.1, 0.9], [0, 0]], np.float32), np.array([2, 0, 1, 0]), {"w": 1}
-    )
-    b = WindowScores(
-        np.array([[0.2, 0.8], [0.7, 0.3], [0, 0], [0, 0]], np.float32), np.array([1, 1, 0, 0]), {}
-    )
-    mix = a.blended(b, 0.25)
+    def pair():
+        a = np.array([[1.2, 0.8], [0, 0], [0.1, 0.9], [0, 0]], np.float32)
+        b = np.array([[0.2, 0.8], [0.7, 0.3], [0, 0], [0, 0]], np.float32)
+        return WindowScores(a, np.array([2, 0, 1, 0]), {"w": 1}), WindowScores(b, np.array([1, 1, 0, 0]), {})
+
+    a, b = pair()
+    mix = a.blend_in(b, 0.25)
     expected = [[0.75 * 0.6 + 0.25 * 0.2, 0.75 * 0.4 + 0.25 * 0.8], [0.7, 0.3], [0.1, 0.9], [0, 0]]
     np.testing.assert_allclose(mix.probabilities(), expected, rtol=1e-6)
     assert mix.votes.tolist() == [1, 1, 1, 0] and mix.stats == {"w": 1}
-    np.testing.assert_allclose(a.blended(b, 1.0).probabilities()[:3], [[0.2, 0.8], [0.7, 0.3], [0.1, 0.9]])
+    assert mix.scores is a.scores  # (in place: no third (N, 20) array)
+    a, b = pair()
+    np.testing.assert_allclose(a.blend_in(b, 1.0).probabilities()[:3], [[0.2, 0.8], [0.7, 0.3], [0.1, 0.9]])

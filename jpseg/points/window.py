@@ -151,14 +151,16 @@ class WindowScores:
         """Per vertex, the class probabilities averaged over its votes (N, 20) float32; 0 where uncovered."""
         return self.scores / np.maximum(self.votes, 1)[:, None]
 
-    def blended(self, other: WindowScores, share: float) -> WindowScores:
+    def blend_in(self, other: WindowScores, share: float) -> WindowScores:
         """Per vertex, ``1 - share`` of these probabilities plus ``share`` of ``other``'s, as one
-        vote (a vertex only one of the two covered takes that one's); the stats stay these."""
+        vote (a vertex only one of the two covered takes that one's); the stats stay these. The
+        result holds this object's scores array, scaled in place (as is ``other``'s: a large scene
+        holds no third (N, 20) array), so neither object is to be read after."""
         mine, theirs = self.votes > 0, other.votes > 0
-        w_mine = np.where(theirs, 1.0 - share, 1.0) * mine / np.maximum(self.votes, 1)
-        w_theirs = np.where(mine, share, 1.0) * theirs / np.maximum(other.votes, 1)
-        mix = self.scores * w_mine[:, None].astype(np.float32)
-        mix += other.scores * w_theirs[:, None].astype(np.float32)
+        w_mine = np.where(theirs, np.float32(1.0 - share), np.float32(1.0)) * mine / np.maximum(self.votes, 1)
+        w_theirs = np.where(mine, np.float32(share), np.float32(1.0)) * theirs / np.maximum(other.votes, 1)
+        mix = np.multiply(self.scores, w_mine[:, None].astype(np.float32), out=self.scores)
+        mix += np.multiply(other.scores, w_theirs[:, None].astype(np.float32), out=other.scores)
         return WindowScores(mix, (mine | theirs).astype(self.votes.dtype), self.stats)
 
     def confidence(self, xyz: np.ndarray, labels: np.ndarray | None = None) -> np.ndarray:

@@ -93,17 +93,19 @@ class PointModel:
             allow_mismatch=options.allow_mismatch,
             reporter=reporter,
         )
-        inference = (meta.get("training") or {}).get("inference") or {}
+        inference = (meta.get("training") or {}).get("inference") or {}  # (training: an object, checked)
+        if not isinstance(inference, dict):
+            raise InputError("metadata field training.inference is not a JSON object", weights)
         vote = options.vote or inference.get("vote") or "vertex"
         share, partner = geometry_blend(options, inference.get("geometry"), weights)
         if share == 0:
             return cls(net, weights, pipeline, device, vote)
         geometry, _ = load_point_network(partner, device)
         if geometry.config.use_image_features:
-            raise OptionError(
-                "--geometry-weights",
-                f"{partner} takes image features; the blend takes a geometry-only network",
-            )
+            problem = f"{partner} takes image features; the blend takes a geometry-only network"
+            if options.geometry_weights is not None:
+                raise OptionError("--geometry-weights", problem)
+            raise InputError(f"training.inference.geometry: {problem}", weights)
         return cls(net, weights, pipeline, device, vote, geometry, partner, share)
 
 
@@ -114,11 +116,14 @@ def geometry_blend(options: PredictOptions, recorded: Any, weights: Path) -> tup
     if recorded is not None and not (
         isinstance(recorded, dict)
         and isinstance(recorded.get("weights"), str)
+        and Path(recorded["weights"]).name == recorded["weights"]  # (a file beside the weights)
         and isinstance(recorded.get("share"), (int, float))
+        and not isinstance(recorded["share"], bool)
         and 0 <= recorded["share"] <= 1
     ):
         raise InputError(
-            f"training.inference.geometry is not a weights name and a share in 0..1: {recorded}", weights
+            f"training.inference.geometry is not a file name beside it and a share in 0..1: {recorded}",
+            weights,
         )
     recorded = recorded or {}
     share = options.geometry_share
@@ -257,7 +262,10 @@ def points_model(options: PredictOptions, reporter: Reporter = NULL) -> PointMod
     """The network that labels point clouds when the options name no weights: the bundled
     geometry-only one (image features need faces to render)."""
     return PointModel.load(
-        replace(options, weights=bundled_weights(BUNDLED_GEOMETRY), geometry_share=0.0), reporter
+        replace(
+            options, weights=bundled_weights(BUNDLED_GEOMETRY), geometry_share=0.0, geometry_weights=None
+        ),
+        reporter,
     )
 
 
@@ -350,7 +358,7 @@ def run(
         t = time.perf_counter()
         shape = functools.partial(arrays.point_features, config=model.geometry.config)
         shape_scores = sliding_window(model.geometry, xyz, shape, options.windows, device, reporter)
-        result = result.blended(shape_scores, model.geometry_share)
+        result = result.blend_in(shape_scores, model.geometry_share)
         del shape_scores
         timings["geometry"] = time.perf_counter() - t
     normals = arrays.normals
