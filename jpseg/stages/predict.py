@@ -353,16 +353,17 @@ def run(
     arrays = SceneArrays(scene.id, xyz, surface_normals(work_mesh), np.zeros(0, np.uint8), image)
     gather = functools.partial(arrays.point_features, config=cfg)  # (the window batches' rows, made as asked)
     result = sliding_window(net, xyz, gather, options.windows, device, reporter)
+    normals = arrays.normals
+    del arrays, gather, image  # (the features' memory map: nothing after the windows reads it)
     timings["points"] = time.perf_counter() - t
     if model.geometry is not None:
         t = time.perf_counter()
-        shape = functools.partial(arrays.point_features, config=model.geometry.config)
-        shape_scores = sliding_window(model.geometry, xyz, shape, options.windows, device, reporter)
+        shape = SceneArrays(scene.id, xyz, normals, np.zeros(0, np.uint8), None)  # (no image features)
+        gather = functools.partial(shape.point_features, config=model.geometry.config)
+        shape_scores = sliding_window(model.geometry, xyz, gather, options.windows, device, reporter)
         result = result.blend_in(shape_scores, model.geometry_share)
-        del shape_scores
+        del shape, gather, shape_scores
         timings["geometry"] = time.perf_counter() - t
-    normals = arrays.normals
-    del arrays, gather, image  # (the features' memory map: nothing after the windows reads it)
     index = result.labels(xyz)
     patches = None
     if model.vote == "segments":
