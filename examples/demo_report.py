@@ -104,28 +104,23 @@ def plot(work: Path, runs: dict[str, str], path: Path) -> None:
 
 def markdown(report: dict) -> str:
     rows = report["rows"]
-    paper = {r.key: r for r in (*TABLE1, *TABLE3)}
+    table = {r.key: r for r in (*TABLE1, *TABLE3)}
+    paper = [table[k] for _, k in ROWS.values() if k]  # (the paper's rows beside ours)
     head = [
         "class",
         *[f"{name} (test)" for name in rows],
-        *[f"paper {paper[k].name}" for _, k in ROWS.values() if k],
+        *[f"paper {p.name}" for p in paper],
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     ious = {name: {c["name"]: c["iou"] for c in r["classes"]} for name, r in rows.items()}
     for i, cls in enumerate(PAPER_CLASSES):
         ours = [f"{100 * ious[n][cls]:.1f}" if ious[n][cls] is not None else "absent" for n in rows]
-        theirs = [f"{paper[k].paper_classes[i]:.1f}" for _, k in ROWS.values() if k]
+        theirs = [f"{p.paper_classes[i]:.1f}" for p in paper]
         lines.append(f"| {cls} | " + " | ".join(ours + theirs) + " |")
     miou = [f"**{100 * r['mean_iou']:.1f}**" for r in rows.values()]
-    lines.append(
-        "| **mIoU** | "
-        + " | ".join(miou + [f"**{paper[k].paper:.1f}**" for _, k in ROWS.values() if k])
-        + " |"
-    )
+    lines.append("| **mIoU** | " + " | ".join(miou + [f"**{p.paper:.1f}**" for p in paper]) + " |")
     acc = [f"{100 * r['vertex_accuracy']:.1f}" for r in rows.values()]
-    lines.append(
-        "| vertex accuracy | " + " | ".join(acc + [""] * sum(1 for _, k in ROWS.values() if k)) + " |"
-    )
+    lines.append("| vertex accuracy | " + " | ".join(acc + [""] * len(paper)) + " |")
     pairs = ["| ground truth | predicted as | vertices | share of the class |", "|---|---|---|---|"]
     pairs += [
         f"| {p['truth']} | {p['predicted']} | {p['vertices']:,} | {100 * (p['share_of_truth'] or 0):.1f} % |"
