@@ -17,6 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from jpseg.errors import JpsegError
 from jpseg.options import from_values
 from jpseg.progress import NULL, Reporter
 from jpseg.render.options import RenderOptions
@@ -27,6 +28,7 @@ from jpseg.stages.options import (
     PredictOptions,
     Scenes,
     SynthOptions,
+    ViewOptions,
 )
 from jpseg.train.config import ImageRun, ImageTrainConfig, PointsRun, PointsTrainConfig, TrainingScenes
 
@@ -38,6 +40,7 @@ SETTINGS: dict[str, tuple[type, ...]] = {
     "predict": (Scenes, PredictOptions),
     "eval": (EvaluateOptions,),
     "colorize": (ColorizeOptions,),
+    "view": (ViewOptions,),
     "synth": (SynthOptions,),
     "train image": (TrainingScenes, ImageRun, ImageTrainConfig),
     "train points": (TrainingScenes, PointsRun, PointsTrainConfig),
@@ -105,6 +108,27 @@ def colorize(mesh: str | Path | None = None, **settings: Any):
 
     (colorize_options,) = options("colorize", {**settings, "mesh": mesh})
     return stage.run(colorize_options)
+
+
+def view(paths: ScenePaths | None = None, reporter: Reporter = NULL, **settings: Any):
+    """``jpseg view``: serve the scenes of ``paths`` in the browser; the running
+    :class:`~jpseg.view.server.Viewer` (its ``url``; ``stop()`` it). JpsegError, saying how to install
+    it, where viser (the extra ``jpseg[view]``) is missing."""
+    (view_options,) = options("view", _with_paths(paths, settings))
+    try:
+        from jpseg.view.server import Viewer
+    except ImportError as exc:
+        if (exc.name or "").startswith("jpseg"):
+            raise
+        raise JpsegError(
+            f"jpseg view needs viser, which is missing ({exc}): pip install 'jpseg[view]' "
+            "(in a checkout: pip install -e '.[view]')"
+        ) from None
+    from jpseg.view.scenes import find_sources
+
+    sources = find_sources(view_options.paths, view_options.out)
+    o = view_options
+    return Viewer(sources, o.host, o.port, o.max_faces, reporter)
 
 
 def synth(out_dir: str | Path | None = None, reporter: Reporter = NULL, **settings: Any) -> dict[str, Any]:

@@ -44,6 +44,23 @@ def isolated_environment(monkeypatch, tmp_path):
 
 
 @pytest.fixture(scope="session")
+def geometry_weights(tmp_path_factory):
+    """A tiny random point network that takes no image features (``global``: xyz, normals and the
+    scene encoder), so that predict runs in seconds."""
+    import torch
+
+    from jpseg.points.network import JointNet, preset
+    from jpseg.train.points import PointsTrainConfig
+    from jpseg.weights import save_weights
+
+    torch.manual_seed(0)
+    cfg = PointsTrainConfig(network=preset("lite", ablation="global", num_points=256, scene_points=512))
+    path = tmp_path_factory.mktemp("w") / "points.safetensors"
+    save_weights(path, JointNet(cfg.network).state_dict(), "points", cfg.to_dict())
+    return path
+
+
+@pytest.fixture(scope="session")
 def full_weights(tmp_path_factory):
     """A tiny point network that uses image features, and a small image network at 32x24; the point
     weights record that image network and 3 synthetic views at 64x48 as their pipeline."""

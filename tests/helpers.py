@@ -39,18 +39,26 @@ def grid_mesh(nx: int = 6, ny: int = 5, seed: int = 0) -> tuple[np.ndarray, np.n
     return vertices, faces, colors
 
 
-def write_scannet_scene(root: Path, scene_id: str, labels: np.ndarray, seed: int = 0) -> Path:
-    """A ScanNet-layout folder whose mesh has len(labels) vertices (labels: nyu40 ids, 0 = none).
+def write_scannet_scene(
+    root: Path, scene_id: str, labels: np.ndarray, seed: int = 0, mesh: tuple | None = None
+) -> Path:
+    """A ScanNet-layout folder whose mesh has len(labels) vertices (labels: nyu40 ids, 0 = none):
+    a flat grid, or ``mesh`` (vertices, faces) with random colours.
 
     Each vertex is its own segment (ids = vertex index * 2, so they are not contiguous) and each
     labelled vertex is grouped under a raw category name that maps to its nyu40 id.
     """
-    names = {1: "wall", 2: "floor", 3: "cabinet", 4: "bed", 5: "chair", 22: "ceiling", 40: "object"}
+    names = {1: "wall", 2: "floor", 3: "cabinet", 4: "bed", 5: "chair", 7: "table", 22: "ceiling"}
+    names[40] = "object"
     n = len(labels)
-    nx = int(np.ceil(np.sqrt(n)))
-    vertices, faces, colors = grid_mesh(nx, int(np.ceil(n / nx)) + 1, seed)
-    vertices, colors = vertices[:n], colors[:n]
-    faces = faces[(faces < n).all(axis=1)]
+    if mesh is None:
+        nx = int(np.ceil(np.sqrt(n)))
+        vertices, faces, colors = grid_mesh(nx, int(np.ceil(n / nx)) + 1, seed)
+        vertices, colors = vertices[:n], colors[:n]
+        faces = faces[(faces < n).all(axis=1)]
+    else:
+        vertices, faces = mesh
+        colors = np.random.default_rng(seed).integers(0, 256, (n, 3), dtype=np.uint8)
     folder = root / scene_id
     folder.mkdir(parents=True)
     fields = {**ply_fields(vertices, colors), "alpha": np.full(n, 255, np.uint8)}

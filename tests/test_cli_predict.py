@@ -7,27 +7,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from click.testing import CliRunner
 from helpers import grid_mesh, write_box_room, write_scannet_scene
 
 from jpseg.cli.main import cli
 from jpseg.io.benchmark import read_labels
 from jpseg.io.mesh import ply_fields, read_mesh, write_ply
-from jpseg.points.network import JointNet, preset
-from jpseg.train.points import PointsTrainConfig
 from jpseg.weights import BUNDLED_POINTS, bundled_weights, save_weights
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scene1000_00"
 
 
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory):
-    torch.manual_seed(0)
-    cfg = PointsTrainConfig(network=preset("lite", ablation="global", num_points=256, scene_points=512))
-    path = tmp_path_factory.mktemp("w") / "points.safetensors"
-    save_weights(path, JointNet(cfg.network).state_dict(), "points", cfg.to_dict())
-    return path
+@pytest.fixture
+def weights(geometry_weights):
+    """(conftest's tiny network without image features)"""
+    return geometry_weights
 
 
 def run(*args):

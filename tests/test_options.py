@@ -30,6 +30,7 @@ COMMAND_LINES = {
     "eval": (["eval", "--gt", "{scene}"], "evaluate", "jpseg.stages.evaluate.run"),
     "colorize": (["colorize", "--legend"], "colorize", "jpseg.stages.colorize.run"),
     "synth": (["synth", "{scene}"], "synth", "jpseg.synth.generate_dataset"),
+    "view": (["view", "{scene}/scene0000_00_vh_clean_2.labels.ply"], "view", "jpseg.view.server.Viewer"),
     "train image": (["train", "image", "{scene}"], "train_image", "jpseg.train.image.train_image"),
     "train points": (["train", "points", "{scene}"], "train_points", "jpseg.train.points.train_points"),
 }
@@ -119,6 +120,10 @@ def _empty_result(name: str, root: Path):
         return EvaluateResult(None, root / "r.txt", root / "r.json", [])
     if name == "synth":
         return {"scenes": {"s": {"vertices": 1}}, "generated": 0, "skipped": 1, "splits": {}}
+    if name == "view":  # (a viewer that has already been stopped)
+        from types import SimpleNamespace
+
+        return SimpleNamespace(url="http://127.0.0.1:1/", labels=["s"], wait=lambda: None, stop=lambda: None)
     return {"steps": 0, "train_views": 0, "run_dir": str(root), "rank": 0}
 
 

@@ -13,6 +13,7 @@ import signal
 import sys
 
 import click
+from rich.markup import escape
 
 from jpseg import __version__
 from jpseg.cli.output import console
@@ -42,6 +43,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("predict", "Label every vertex of scenes (runs missing stages)."),
     "eval": ("evaluate", "Score predictions exactly as the ScanNet benchmark."),
     "colorize": ("colorize", "Colour meshes by label; legend; previews."),
+    "view": ("view", "Look at labelled scenes in the browser (the extra jpseg[view])."),
 }
 
 
@@ -84,7 +86,9 @@ class JpsegGroup(click.Group):
         except JpsegError as exc:
             if (ctx.obj or {}).get("debug"):
                 raise
-            console.print(f"[red]error:[/red] {exc}", markup=True, highlight=False, soft_wrap=True)
+            console.print(
+                f"[red]error:[/red] {escape(str(exc))}", markup=True, highlight=False, soft_wrap=True
+            )
             ctx.exit(EXIT_USER_ERROR)
         except MemoryError as exc:  # a setting too large for this machine (a view size, a batch)
             if (ctx.obj or {}).get("debug"):
@@ -98,14 +102,14 @@ class JpsegGroup(click.Group):
             if (ctx.obj or {}).get("debug"):
                 raise
             where = f"{exc.filename}: " if exc.filename else ""
-            console.print(f"[red]error:[/red] {where}{exc.strerror or exc}", soft_wrap=True)
+            console.print(f"[red]error:[/red] {escape(f'{where}{exc.strerror or exc}')}", soft_wrap=True)
             ctx.exit(EXIT_USER_ERROR)
         except Exception as exc:
             if isinstance(exc.__context__, KeyboardInterrupt):  # e.g. Ctrl-C inside an import: ImportError
                 _stopped(ctx, exc.__context__)
             if (ctx.obj or {}).get("debug"):
                 raise
-            msg = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+            msg = escape(f"{type(exc).__name__}: {exc}".replace("\n", " "))
             console.print(
                 f"[red]internal error:[/red] {msg} (rerun with --debug for the traceback)", soft_wrap=True
             )

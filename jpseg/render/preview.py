@@ -75,6 +75,18 @@ def render_preview(
     caster = RayCaster(vertices, kept, nthreads)
     intrinsic, pose = preview_camera(vertices[np.unique(kept)], width, height)
     rays = pinhole_rays(intrinsic, pose, width, height)
+    hits = front_hits(caster, rays)
+    shaded = Shader(kept, colors, None).shade(hits, rays[..., 3:])
+    if colors is None:
+        return _on_white(shaded.color, hits.hit)
+    flat = shaded.color.reshape(-1, 3)
+    lit = headlight(hits.normal.reshape(-1, 3), rays[..., 3:].reshape(-1, 3), flat).reshape(height, width, 3)
+    return _on_white(lit, hits.hit)
+
+
+def front_hits(caster: RayCaster, rays: np.ndarray, peels: int = PEELS) -> Hits:
+    """The first front-facing faces that ``rays`` (..., 6) hit: a ray that hits a face from behind
+    goes on through it, up to ``peels`` times (a browser that culls back faces shows the same)."""
     hits = caster.cast_rays(rays)
     triangle, bary, depth, normal = (
         hits.triangle.copy(),
@@ -82,7 +94,7 @@ def render_preview(
         hits.depth.copy(),
         hits.normal.copy(),
     )
-    for _ in range(PEELS):
+    for _ in range(peels):
         back = back_facing(Hits(triangle, bary, depth, normal), rays[..., 3:])
         if not back.any():
             break
@@ -91,13 +103,7 @@ def render_preview(
         more = caster.cast_rays(again)
         triangle[back], bary[back], normal[back] = more.triangle, more.bary, more.normal
         depth[back] = depth[back] + 1e-4 + more.depth
-    hits = Hits(triangle, bary, depth, normal)
-    shaded = Shader(kept, colors, None).shade(hits, rays[..., 3:])
-    if colors is None:
-        return _on_white(shaded.color, hits.hit)
-    flat = shaded.color.reshape(-1, 3)
-    lit = headlight(normal.reshape(-1, 3), rays[..., 3:].reshape(-1, 3), flat).reshape(height, width, 3)
-    return _on_white(lit, hits.hit)
+    return Hits(triangle, bary, depth, normal)
 
 
 def _on_white(image: np.ndarray, hit: np.ndarray) -> np.ndarray:

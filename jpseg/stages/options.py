@@ -264,6 +264,37 @@ class ColorizeOptions:
 
 
 @dataclass(frozen=True)
+class ViewOptions:
+    """What ``jpseg view`` shows and where it serves it."""
+
+    paths: tuple[str, ...] = setting(
+        (),
+        "Labelled PLYs, output roots (every scene predicted there) or scene folders (their "
+        "prediction under --out).",
+        argument=True,
+    )
+    out: Path | None = setting(
+        None, "Output root holding the scene folders' predictions.", shown="$JPSEG_OUT, else ./jpseg-out"
+    )
+    host: str = setting(
+        "127.0.0.1", "Address to serve on (0.0.0.0: to every machine that can reach this one)."
+    )
+    port: int = setting(0, "Port to serve on.", shown="a free one", min=0, max=65535)
+    max_faces: int = setting(
+        1_000_000,
+        "Faces drawn at most: a larger mesh is decimated for viewing, a point cloud thinned to as many "
+        "points.",
+        min=100,
+    )
+
+    def check(self) -> None:
+        """UsageError without PATHS; OptionError for a value out of its bounds."""
+        check_settings(self)
+        if not self.paths:
+            raise UsageError("give PATHS: labelled PLYs, output roots or scene folders")
+
+
+@dataclass(frozen=True)
 class SynthOptions:
     """A generated data set: how many scenes, the seed, the splits and what each scene holds."""
 
