@@ -15,7 +15,6 @@ import subprocess
 import tempfile
 import time
 import urllib.request
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -106,6 +105,11 @@ class Browser:
             if reply.get("method"):
                 self._events.append(reply["method"])
 
+    def evaluate(self, expression: str) -> object:
+        """The value of a JavaScript expression in the page."""
+        reply = self._call("Runtime.evaluate", expression=expression, returnByValue=True)
+        return reply["result"].get("value")
+
     def screenshot(self) -> np.ndarray:
         """The page as RGB (H, W, 3) uint8."""
         png = base64.b64decode(self._call("Page.captureScreenshot", format="png")["data"])
@@ -127,9 +131,6 @@ class Browser:
         raise TimeoutError(
             f"the page did not settle{' into a change' if unlike is not None else ''} in {timeout:g} s"
         )
-
-    def save(self, path: Path) -> None:
-        cv2.imwrite(str(path), self.screenshot()[:, :, ::-1])
 
     def close(self) -> None:
         self._socket.close()

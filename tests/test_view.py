@@ -218,6 +218,33 @@ def test_an_output_root_offers_each_of_its_scenes(predicted, tmp_path):
         viewer.stop()
 
 
+def test_a_scene_folder_is_viewed_with_its_prediction_under_out(predicted, tmp_path):
+    root, folder, truth, _ = predicted
+    viewer = api.view(str(folder), out=root)
+    try:
+        assert viewer.scene.id == SCENE and np.array_equal(viewer.scene.ground_truth, truth)
+        assert viewer.layer.options[-2:] == ("ground truth", "errors")
+    finally:
+        viewer.stop()
+
+
+def test_a_layer_whose_file_does_not_fit_is_left_out_with_a_note(predicted, tmp_path):
+    import shutil
+
+    root = tmp_path / "out"
+    shutil.copytree(predicted[0] / "predictions", root / "predictions")
+    vertices, faces, labels = labelled_room(step=0.5)  # (another mesh)
+    write_prediction(PredictionFiles.of(predictions_2d_dir(root), SCENE), vertices, faces, labels)
+    viewer = api.view(str(root))
+    try:
+        assert "2D-only labels" not in viewer.layer.options and "ground truth" in viewer.layer.options
+        (note,) = viewer.scene.notes
+        assert note.startswith("no 2D-only labels") and f"has {len(vertices)} vertices" in note
+        assert "no 2D-only labels" in viewer.title.content
+    finally:
+        viewer.stop()
+
+
 def run_view(*args):
     return CliRunner().invoke(cli, ["view", *[str(a) for a in args]])
 

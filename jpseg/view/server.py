@@ -87,8 +87,12 @@ class Viewer:
             self.stop()
             raise InputError(f"port {port} on {host} is in use: choose another --port, or leave it out")
         self.host, self.port = host, self.server.get_port()
-        self._panel()
-        self._show(first)
+        try:
+            self._panel()
+            self._show(first)
+        except BaseException:
+            self.stop()
+            raise
         self.server.scene.on_click()(lambda event: self.click(event.ray_origin, event.ray_direction))
 
     @property
