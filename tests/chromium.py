@@ -9,12 +9,12 @@ from __future__ import annotations
 import base64
 import itertools
 import json
-import re
 import shutil
 import subprocess
 import tempfile
 import time
 import urllib.request
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -56,17 +56,17 @@ class Browser:
                 "about:blank",
             ],
             stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
+            stderr=subprocess.DEVNULL,
         )
-        port = None
+        active = Path(self._profile.name) / "DevToolsActivePort"  # (the port it chose, first line)
         deadline = time.monotonic() + timeout
-        while port is None and time.monotonic() < deadline:
-            line = self.process.stderr.readline()
-            if not line and self.process.poll() is not None:
+        while not (active.is_file() and active.read_text().count("\n") >= 1):
+            if self.process.poll() is not None:
                 raise RuntimeError(f"chromium exited with {self.process.returncode}")
-            found = re.search(r"DevTools listening on ws://[^:]+:(\d+)/", line)
-            port = found and found.group(1)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"chromium did not start in {timeout:g} s")
+            time.sleep(0.1)
+        port = active.read_text().split()[0]
         pages = json.load(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=timeout))
         page = next(p for p in pages if p["type"] == "page")
         self._socket = connect(page["webSocketDebuggerUrl"], max_size=2**28, open_timeout=timeout)
@@ -140,7 +140,6 @@ class Browser:
         except subprocess.TimeoutExpired:
             self.process.kill()
             self.process.wait()
-        self.process.stderr.close()
         self._profile.cleanup()
 
     def __enter__(self) -> Browser:
