@@ -53,7 +53,18 @@ REAL = {
     "floor roughness 25 cm ball (mm)": (4.27, 3.22, 5.57),
     "edge length p90/p10": (4.83, 2.90, 3.12),
     "vertices outside the largest component (%)": (4.93, 0.0, 9.25),
+    # the structure of a fused reconstruction (issue 32: three real scans, their range; no pooled value)
+    "vertices in the largest component (%)": (95.07, 91.0, 100.0),
+    "connected pieces": (float("nan"), 1.0, 5.0),
+    "area facing down > 5 cm above the floor (%)": (float("nan"), 1.7, 6.7),
 }
+#: statistics of the structure (whose medians version 7 must bring into the real range)
+STRUCTURE = (
+    "vertices in the largest component (%)",
+    "connected pieces",
+    "edge length p90/p10",
+    "area facing down > 5 cm above the floor (%)",
+)
 QUERIES = 5000  # query vertices per class and room (a seeded subset)
 
 
@@ -84,6 +95,17 @@ def plane_rms(
         p = xyz[np.asarray(g)]
         out.append(np.sqrt(max(np.linalg.eigvalsh(np.cov((p - p.mean(0)).T, bias=True))[0], 0.0)) * 1000)
     return np.array(out)
+
+
+def down_facing(xyz: np.ndarray, faces: np.ndarray, floor: np.ndarray) -> float:
+    """Share (%) of the surface area facing down (normal z < -0.7) whose centre lies more than
+    5 cm above the floor level (the 2nd percentile of the floor vertices' z; z is up)."""
+    cross = np.cross(xyz[faces[:, 1]] - xyz[faces[:, 0]], xyz[faces[:, 2]] - xyz[faces[:, 0]])
+    area = np.linalg.norm(cross, axis=1) / 2
+    nz = cross[:, 2] / np.maximum(2 * area, 1e-12)
+    z0 = np.percentile(xyz[floor, 2], 2) if floor.sum() else xyz[:, 2].min()
+    above = xyz[faces].mean(axis=1)[:, 2] - z0 > 0.05
+    return float(100 * area[(nz < -0.7) & above].sum() / max(area.sum(), 1e-12))
 
 
 def measure(mesh_path: Path, labels: np.ndarray, seed: int = 0) -> dict[str, float]:
@@ -117,6 +139,9 @@ def measure(mesh_path: Path, labels: np.ndarray, seed: int = 0) -> dict[str, flo
         "edge jump > 40 share": (diff.max(1) > 40).mean(),
         "edge length p90/p10": np.percentile(length, 90) / np.percentile(length, 10),
         "vertices outside the largest component (%)": 100 * (1 - sizes.max() / len(used)),
+        "vertices in the largest component (%)": 100 * sizes.max() / len(used),
+        "connected pieces": int((sizes > 0).sum()),
+        "area facing down > 5 cm above the floor (%)": down_facing(xyz, mesh.faces, floor),
     }
     if wall.sum() >= 200:
         w = np.flatnonzero(wall)
@@ -145,6 +170,11 @@ def scene_files(root: Path) -> list[tuple[Path, Path]]:
     return [(p.with_name(p.name.replace(".labels.ply", ".ply")), p) for p in labels]
 
 
+def within(value: float, lo: float, hi: float) -> bool:
+    """Inside the real range, or within 25 % of its nearest end (issue 32's realism line)."""
+    return lo * 0.75 <= value <= hi * 1.25
+
+
 def table(generated: list[dict[str, float]], real: dict[str, dict[str, float]]) -> str:
     head = f"{'statistic':44} {'real':>7} {'real range':>15} {'generated':>9} {'p10-p90 rooms':>17}"
     head += "".join(f" {name[:12]:>12}" for name in real)
@@ -156,6 +186,8 @@ def table(generated: list[dict[str, float]], real: dict[str, dict[str, float]]) 
         p10, p50, p90 = np.percentile(values, [10, 50, 90])
         row = f"{key:44} {pooled:7.3f} {lo:7.3f}-{hi:7.3f} {p50:9.3f} {p10:8.3f}-{p90:8.3f}"
         row += "".join(f" {r.get(key, float('nan')):12.3f}" for r in real.values())
+        if key in STRUCTURE:
+            row += "  in range" if within(p50, lo, hi) else "  OUT of range"
         rows.append(row)
     return "\n".join(rows)
 

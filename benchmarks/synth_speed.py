@@ -1,11 +1,14 @@
-"""Speed of ``jpseg synth`` against its budget (3 s per scene), with a stage breakdown and
-the vectorised grid mesher side by side with a per-vertex Python loop.
+"""Speed of ``jpseg synth`` against its budget (a minute per scene), with a stage breakdown (the
+scan's sensor frames and TSDF integration per fused frame among them) and the vectorised grid
+mesher side by side with a per-vertex Python loop.
 
-    python benchmarks/synth_speed.py [--scenes 20] [--seed 0]
+    python benchmarks/synth_speed.py [--scenes 3] [--seed 0]
 
 1. Runs the real command (``jpseg synth TMP --scenes N``, in a subprocess) and prints the time per
-   scene and its ratio to the 3 s-per-scene budget.
-2. Times the library's stages (room layout, meshing + annotation, writing the files) per scene.
+   scene and its ratio to the 60 s-per-scene budget.
+2. Times the library's stages per scene: modelling the room, the scan (sensor frames, integration
+   into the TSDF volume, and per fused frame; extraction, cleaning and decimation), annotation
+   (label transfer and over-segmentation) and writing the files.
 3. Meshes one wall-sized grid with ``jpseg.synth.meshing.plane`` and with a plain Python loop,
    checks that both give the same vertices and faces, and prints the speed ratio.
 """
@@ -23,21 +26,20 @@ import numpy as np
 
 from jpseg.synth.dataset import room_kind, scene_id
 from jpseg.synth.meshing import breakpoints, plane
-from jpseg.synth.rooms import build_room
 from jpseg.synth.scene import generate_scene
 from jpseg.synth.writer import write_scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from helpers import loop_plane  # noqa: E402 (the tests' reference: one vertex at a time)
 
-BUDGET_PER_SCENE = 3.0
+BUDGET_PER_SCENE = 60.0
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--scenes", type=int, default=20)
+    parser.add_argument("--scenes", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -66,23 +68,26 @@ def main() -> None:
             f"= {per / BUDGET_PER_SCENE:.2f} x the budget of {BUDGET_PER_SCENE:.1f} s per scene"
         )
 
-        layout = mesh = write = 0.0
-        vertices = 0
-        n = min(args.scenes, 6)
+        stages: dict[str, float] = {}
+        vertices = fused = 0
+        n = min(args.scenes, 3)
         for i in range(n):
-            kind = room_kind(args.seed, i)
+            scene = generate_scene(
+                scene_id(i), room_kind(args.seed, i), np.random.default_rng([args.seed, i])
+            )
             t0 = time.perf_counter()
-            build_room(np.random.default_rng([args.seed, i]), kind)
-            t1 = time.perf_counter()
-            scene = generate_scene(scene_id(i), kind, np.random.default_rng([args.seed, i]))
-            t2 = time.perf_counter()
             write_scene(Path(tmp) / "stages" / scene.scene_id, scene)
-            t3 = time.perf_counter()
-            layout, mesh, write = layout + t1 - t0, mesh + (t2 - t1) - (t1 - t0), write + t3 - t2
+            for name, seconds in (scene.seconds | {"writing": time.perf_counter() - t0}).items():
+                stages[name] = stages.get(name, 0.0) + seconds / n
             vertices += len(scene.vertices)
+            fused += scene.fused / n
         print(
-            f"per scene ({n} scenes, {vertices / n / 1e3:.0f}k vertices): layout {layout / n:.3f} s, "
-            f"meshing + annotation {mesh / n:.3f} s, writing {write / n:.3f} s"
+            f"per scene ({n} scenes, {vertices / n / 1e3:.0f}k vertices, {fused:.0f} frames fused): "
+            + ", ".join(f"{name} {seconds:.1f} s" for name, seconds in stages.items())
+        )
+        print(
+            f"per fused frame: sensor {stages['sensor'] / fused * 1e3:.0f} ms, "
+            f"integration {stages['integration'] / fused * 1e3:.0f} ms"
         )
 
     origin, eu, ev = np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])

@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# The recipe of jpseg's bundled demo weights (jpseg/data/weights/), from generated v6 rooms, on a CPU.
+# The recipe of jpseg's bundled demo weights (jpseg/data/weights/), from generated rooms, on a CPU.
+# It now generates version-7 rooms (simulated scans); the bundled weights were made by it from
+# version-6 rooms (modelled only), before the generator scanned them.
 #
 #   bash examples/train_demo.sh [WORK_DIR [REAL_DATA]]   # default: ./demo-train; then copy WORK_DIR/ship/*
 #

@@ -27,6 +27,7 @@ from jpseg.io.scannet import (
 from jpseg.synth import SynthSettings, generate_dataset, generate_scene
 from jpseg.synth.dataset import room_kind, split_assignment
 from jpseg.synth.rooms import ROOM_KINDS, SCENE_TYPES
+from jpseg.synth.scene import SynthScene, model_room
 
 TINY = {"spacing": 0.1, "frames": 24}
 
@@ -145,16 +146,21 @@ def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) ->
             if raw == "shower floor":  # a shower tray (top and sides 0-5 cm up), annotated as floor
                 assert np.abs(aligned[idx, 2] - 0.025).max() < 0.05
                 floor[idx] = False
-        # warp (at most 1.5 cm), ripples (1.8 + 0.2 cm), jitter (3 sigma 0.45 cm): a few cm at most
-        assert np.abs(aligned[floor, 2]).max() < 0.045, "floor at z = 0"
-        assert 0.002 < aligned[floor, 2].std() < 0.015, "millimetres of noise, a centimetre of warp"
-        assert np.abs(stored[floor, 2] - stored[floor, 2].mean()).max() < 0.06, "rotation is about z only"
+        # warp, fusion noise and drift, and segments that take the foot of an object along: as in
+        # real scans, 95 % of the floor lies within 4-10 cm of its level
+        assert np.percentile(np.abs(aligned[floor, 2]), 95) < 0.1, "floor at z = 0"
+        assert 0.002 < aligned[floor, 2].std() < 0.06, "millimetres of noise, centimetres of warp"
+        spread = stored[floor, 2] - stored[floor, 2].mean()
+        assert np.percentile(np.abs(spread), 95) < 0.1, "rotation is about z only"
+        off_axis = []  # degrees between each wall's normal and the nearest horizontal axis
         for raw, idx in _instances(scene):
             if raw != "wall":
                 continue
             pts = aligned[idx]
             normal = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][-1]
-            assert abs(normal[2]) < 0.01 and max(abs(normal[0]), abs(normal[1])) > 0.9998, normal
+            off_axis.append(np.degrees(np.arccos(min(1.0, np.abs(normal[:2]).max()))))
+        # the warp and the coarse fusion of these tiny rooms tilt a short wall by degrees
+        assert max(off_axis) < 10 and np.median(off_axis) < 2, off_axis
 
 
 def test_split_lists_cover_the_scenes_and_work_as_a_data_root(tiny_root: Path) -> None:
@@ -198,33 +204,33 @@ def test_room_types_cycle_and_raw_categories_map_to_their_classes(tiny_root: Pat
     )
 
 
-def test_context_rules_over_many_tiny_scenes(tmp_path: Path) -> None:
-    """Shower curtains only in bathrooms, pictures flat on a wall, every benchmark class appears."""
+def test_context_rules_over_many_tiny_rooms() -> None:
+    """Shower curtains only in bathrooms, pictures flat on a wall, every benchmark class appears
+    (in the modelled rooms: what a scan can keep of them is tested below)."""
     seen: set[int] = set()
     pictures = 0
     for i in range(18):
         kind = ROOM_KINDS[i % 6]
-        scene = generate_scene("scene1000_00", kind, np.random.default_rng([11, i]), **TINY)
-        labels = set(np.unique(scene.labels).tolist())
-        seen |= labels
+        room = model_room(kind, np.random.default_rng([11, i]), **TINY)
+        labels = room.labels
+        seen |= set(np.unique(labels).tolist())
         if kind != "bathroom":
             assert 28 not in labels and 36 not in labels
-        a = scene.axis_alignment
-        aligned = scene.vertices.astype(np.float64) @ a[:3, :3].T + a[:3, 3]
-        walls = aligned[scene.labels == 1]
+        a = room.axis_alignment
+        aligned = room.model.vertices @ a[:3, :3].T + a[:3, 3]
+        walls = aligned[labels == 1]
         planes = [
             (axis, v)
             for axis in (0, 1)
             for v in np.unique(np.round(walls[:, axis], 2))
             if (np.abs(walls[:, axis] - v) < 0.01).sum() > 50
         ]
-        segs = scene.segments
-        for raw, seg_ids in scene.groups:
-            if label_map()[raw] != 11:
+        for inst, raw in enumerate(room.instances):
+            if raw is None or label_map()[raw] != 11:
                 continue
-            pts = aligned[np.isin(segs, seg_ids)]
+            pts = aligned[room.instance == inst]
             dist = min(np.abs(pts[:, axis] - v).max() for axis, v in planes)
-            # the wall and its picture waver together by up to 3 cm about the wall's plane
+            # the wall and its picture waver together by up to 2.5 cm about the wall's plane
             assert dist < 0.06, f"picture {dist:.3f} m from the nearest wall"
             pictures += 1
     assert pictures >= 10
@@ -232,6 +238,7 @@ def test_context_rules_over_many_tiny_scenes(tmp_path: Path) -> None:
     assert {0, 22, 40} <= seen
 
 
+@pytest.mark.slow
 def test_normal_scenes_have_scan_density_and_poses_that_look_at_the_room(tmp_path: Path) -> None:
     from jpseg.render.raycast import RayCaster
 
@@ -242,14 +249,14 @@ def test_normal_scenes_have_scan_density_and_poses_that_look_at_the_room(tmp_pat
         v, f = scene.vertices.astype(np.float64), scene.faces
         edges = np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).ravel()
         assert 0.018 < np.median(edges) < 0.04
-        assert np.mean((edges > 0.01) & (edges < 0.05)) > 0.9
-        assert np.percentile(edges, 99) < 0.06
+        assert np.mean((edges > 0.007) & (edges < 0.06)) > 0.9, "decimated: uneven, but about 2-4 cm"
+        assert np.percentile(edges, 99) < 0.09
         valid = np.isfinite(scene.poses).all(axis=(1, 2))
         poses = scene.poses[valid]
         assert valid.mean() > 0.8 and len(poses) >= 200
         a = scene.axis_alignment
         heights = (poses[:, :3, 3] @ a[:3, :3].T + a[:3, 3])[:, 2]
-        assert heights.min() >= 1.19 and heights.max() <= 1.81
+        assert heights.min() >= 0.79 and heights.max() <= 1.81 and np.median(heights) > 1.2
         rays = np.concatenate([poses[:, :3, 3], poses[:, :3, 2]], axis=1)
         hits = RayCaster(scene.vertices, scene.faces).cast_rays(rays.astype(np.float32))
         # most principal rays hit the mesh; the rest leave through holes, windows, open doors, unscanned
@@ -264,7 +271,7 @@ def test_normal_scenes_have_scan_density_and_poses_that_look_at_the_room(tmp_pat
         for pose in poses[::40]:
             view = caster.cast(depth_k, pose, 640, 480)
             seen[scene.faces[view.triangle[view.hit]].ravel()] = True
-        assert 0.4 < seen.mean() < 0.97, "the scan sees most, but not all, of the room"
+        assert seen.mean() > 0.4, "a fifth of the frames sees most of what was fused"
 
 
 @pytest.mark.slow
@@ -285,51 +292,62 @@ def test_twenty_scenes_statistics(tmp_path: Path) -> None:
     assert sum(f > 0 for f in lost) >= 5 and max(lost) < 0.15, "some scans lose tracking for a few frames"
 
 
-# ------------------------------------------------------------------------------------ scan visibility
+# ------------------------------------------------------------------------------------ the simulated scan
 
 
-def test_visibility_drops_what_no_scanner_sees_and_keeps_the_rest() -> None:
-    """A 2 m floor with a closed 0.6 m box on it, seen from 1.5 m high all around: the box's bottom
-    and the floor under it go; its top, sides and the open floor stay; faces keep their corners."""
-    from jpseg.synth.appearance import Material
-    from jpseg.synth.meshing import Chunk, breakpoints, plane, weld
-    from jpseg.synth.parts import Box, box_surfaces
-    from jpseg.synth.visibility import seen_faces
+@pytest.fixture(scope="module")
+def scanned() -> SynthScene:
+    """One small room, modelled and scanned (coarse: 8 cm grid, 3.2 cm voxels, 60 frames)."""
+    return generate_scene("scene1000_00", "office", np.random.default_rng([4, 2]), spacing=0.08, frames=60)
 
-    grid = breakpoints(2.0, 0.05)
-    floor = plane(np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), grid, grid)
-    box = box_surfaces(Box((0.7, 0.7, 0.0), (1.3, 1.3, 0.6), Material((0.5, 0.5, 0.5))), 0.05, set())
-    chunks = [Chunk(s, k, k, np.zeros((len(s.points), 3))) for k, s in enumerate([floor, *box])]
-    mesh = weld(chunks)
-    rng = np.random.default_rng(0)
-    angle = np.linspace(0, 2 * np.pi, 12, endpoint=False)
-    eyes = np.column_stack([1 + 0.85 * np.cos(angle), 1 + 0.85 * np.sin(angle), np.full(12, 1.5)])
-    dirs = rng.normal(size=(12, 8000, 3))
-    dirs[..., 2] = -np.abs(dirs[..., 2])
-    rays = np.concatenate([np.broadcast_to(eyes[:, None], dirs.shape), dirs], -1).reshape(-1, 6)
-    seen = seen_faces(mesh, rays.astype(np.float32))
 
-    v, f = mesh.vertices, mesh.faces
-    centre = v[f].mean(axis=1)
-    normal = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-    flat = np.abs(centre[:, 2]) < 1e-6
-    inside = (np.abs(centre[:, :2] - 1.0) < 0.3).all(axis=1)
-    under = (np.abs(centre[:, :2] - 1.0) < 0.3 - 0.13).all(axis=1)  # two voxels in from the edge
-    bottom = flat & inside & (normal[:, 2] < -0.5)
-    assert bottom.sum() > 200 and not seen[bottom].any(), "the box's bottom rests on the floor"
-    assert not seen[flat & under & (normal[:, 2] > 0.5)].any(), "the floor under the box is hidden"
-    open_floor = flat & (np.abs(centre[:, :2] - 1.0).max(axis=1) > 0.5) & (normal[:, 2] > 0.5)
-    assert seen[open_floor].mean() > 0.99
-    top = np.abs(centre[:, 2] - 0.6) < 1e-6
-    assert seen[top].all() and seen[(normal[:, 2] == 0) & ~flat].mean() > 0.99
+def test_the_fused_room_lies_on_the_modelled_room_where_seen_and_has_holes_where_not(scanned) -> None:
+    from scipy.spatial import cKDTree
 
-    kept = mesh.subset(seen)
-    np.testing.assert_array_equal(kept.vertices[kept.faces], v[f[seen]])
-    np.testing.assert_array_equal(kept.face_patch, mesh.face_patch[seen])
-    used = np.zeros(len(kept.vertices), bool)
-    used[kept.faces.ravel()] = True
-    assert used.all() and len(kept.vertices) < len(v)
+    from jpseg.render.raycast import RayCaster
+    from jpseg.synth.scan import DEPTH_INTRINSIC, fusion_camera, nearest_faces, voxel_for
+
+    model, fused = scanned.room.model, scanned.vertices.astype(np.float64)
+    _, distance = nearest_faces(model, fused)
+    assert np.median(distance) < 0.012 and np.percentile(distance, 95) < 0.05, "on the modelled surface"
+    # what the fused frames' rays hit (brute force over every tracked frame) against what is fused
+    k, size = fusion_camera(voxel_for(0.08), DEPTH_INTRINSIC)
+    caster = RayCaster(model.vertices, model.faces)
+    hit = np.zeros(len(model.faces), bool)
+    poses = scanned.room.poses
+    for pose in poses[np.isfinite(poses).all(axis=(1, 2))]:
+        hits = caster.cast(k, pose, *size)
+        hit[hits.triangle[hits.hit & (hits.depth < 3.0)]] = True
+    centres = model.vertices[model.faces].mean(axis=1)
+    near = cKDTree(fused).query(centres, distance_upper_bound=0.06)[0] < 0.06
+    area = np.linalg.norm(
+        np.cross(*(model.vertices[model.faces[:, 1:]] - centres[:, None]).transpose(1, 0, 2)), axis=1
+    )
+    assert (area * near)[hit].sum() / area[hit].sum() > 0.75, "most of what the sensor saw is fused"
+    assert (area * near)[~hit].sum() / area[~hit].sum() < 0.3, "what it never saw is a hole"
+    assert 10_000 > len(fused) > 1000
+
+
+def test_the_fused_room_is_one_surface_and_its_labels_come_from_the_modelled_room(scanned) -> None:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n, f = len(scanned.vertices), scanned.faces
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
+    _, piece = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)))
+    assert np.bincount(piece).max() / n > 0.8, "objects fused into the floor and walls"
+    # an independent label transfer: the nearest modelled vertex's class, voted per segment
+    nearest = cKDTree(scanned.room.model.vertices).query(scanned.vertices)[1]
+    votes = scanned.room.labels[nearest]
+    annotated = scanned.labels > 0
+    assert annotated.mean() > 0.8
+    seg_ids, index = np.unique(scanned.segments, return_inverse=True)
+    counts = np.zeros((len(seg_ids), 41))
+    np.add.at(counts, (index, votes), 1)
+    majority = counts.argmax(axis=1)[index]
+    assert (majority[annotated] == scanned.labels[annotated]).mean() > 0.9
+    assert len(seg_ids) > 20 and np.bincount(index).min() >= 20, "segments of 20 vertices or more"
 
 
 def test_synthetic_views_cover_nearly_every_vertex(tmp_path: Path) -> None:
@@ -416,11 +434,15 @@ def test_cli(tmp_path: Path) -> None:
     assert runner.invoke(cli, ["synth", str(tmp_path / "y"), "--seed", "-1"]).exit_code == 2
 
 
-def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None:
+def test_sens_stream_is_the_sensor_seeing_the_modelled_room(tmp_path: Path) -> None:
+    """The .sens frames are the scan's sensor frames: depth of the modelled room from the true
+    poses, noisy and with holes, colour as auto-exposed; the poses are the estimates the mesh was
+    fused with, and the mesh lies where the depth says."""
     from jpseg.io.sens import SensFile
     from jpseg.render.raycast import RayCaster
 
     generate_dataset(tmp_path, SynthSettings(1, seed=2, sens=True, spacing=0.1, frames=4))
+    scene = generate_scene("scene1000_00", room_kind(2, 0), np.random.default_rng([2, 0]), 0.1, 4)
     folder = tmp_path / "scans" / "scene1000_00"
     sens = SensFile(folder / "scene1000_00.sens")
     h = sens.header
@@ -430,22 +452,32 @@ def test_sens_stream_matches_the_trajectory_and_the_mesh(tmp_path: Path) -> None
     np.testing.assert_allclose(
         h.intrinsic_depth, read_matrix(folder / "intrinsic" / "intrinsic_depth.txt"), atol=1e-4
     )
-    scene = scene_from_path(folder)
-    mesh = scene.read_mesh()
-    caster = RayCaster(mesh.vertices, mesh.faces)
-    for (_, pose), frame in zip(
-        read_exported_poses(folder / "pose"), (sens.frame(k) for k in range(4)), strict=True
+    mesh = scene_from_path(folder).read_mesh()
+    model = RayCaster(scene.room.model.vertices, scene.room.model.faces)
+    fused = RayCaster(mesh.vertices, mesh.faces)
+    k = h.intrinsic_depth[:3, :3]
+    for i, ((_, pose), frame) in enumerate(
+        zip(read_exported_poses(folder / "pose"), (sens.frame(k) for k in range(4)), strict=True)
     ):
         if not pose_is_valid(pose):
             assert not frame.pose_valid
             continue
         np.testing.assert_allclose(frame.camera_to_world, pose, atol=2e-6)
+        np.testing.assert_allclose(pose, scene.poses[i], atol=2e-6)
+        drift = np.linalg.norm(pose[:3, 3] - scene.room.poses[i][:3, 3])
+        assert drift < 0.03, "the estimate drifts by millimetres to a centimetre or two"
         depth = sens.depth(frame).astype(np.float64) / 1000.0
-        expected = caster.cast(h.intrinsic_depth[:3, :3], pose, 640, 480).depth
-        hit = np.isfinite(expected)
-        assert hit.mean() > 0.5
-        close = np.abs(depth - expected) < 2e-3  # all but silhouette pixels (poses are stored to 1e-6)
-        assert close[hit].mean() > 0.995 and (depth[~hit] == 0).sum() >= (~hit).sum() - 0.01 * hit.size
+        truth = model.cast(k, scene.room.poses[i], 640, 480).depth
+        returned = depth > 0
+        hit = np.isfinite(truth)
+        assert 0.5 < returned.sum() / hit.sum() < 0.99, "the sensor returns most, not all, of the depth"
+        assert not (returned & ~hit).any(), "no depth where nothing is"
+        near = returned & (truth < 2.0)
+        error = np.abs(depth - truth)[near]
+        assert 0.0005 < np.median(error) < 0.01 and np.percentile(error, 80) < 0.03
+        seen = fused.cast(k, pose, 640, 480).depth
+        both = returned & np.isfinite(seen) & (truth < 3.0)
+        assert np.median(np.abs(seen - depth)[both]) < 0.03, "the mesh lies where the depth says"
         color = sens.color(frame)
         assert color.shape == (968, 1296, 3) and color.std() > 5
 
@@ -534,14 +566,14 @@ def test_lighting_darkens_corners_and_shadows_and_blur_keeps_flat_colours() -> N
     assert 5 <= (out > 0.41).sum() <= 7, "it spread to its neighbours"
 
 
-def test_clutter_and_fragments_carry_nyu40_ids_outside_the_benchmark() -> None:
+def test_clutter_carries_nyu40_ids_outside_the_benchmark() -> None:
     """A generated room holds clutter labelled with its nyu40 ids (pillows, boxes, books, lamps,
-    ceiling, ...) and unannotated (id 0) fragments floating off the surfaces."""
+    ceiling, ...) and unannotated (id 0) props."""
     seen: set[int] = set()
     for i, kind in enumerate(("bedroom", "living room", "office")):
-        scene = generate_scene("scene1000_00", kind, np.random.default_rng([21, i]), spacing=0.08, frames=24)
-        seen |= set(np.unique(scene.labels).tolist())
-        annotated = {raw for raw, _ in scene.groups}
+        room = model_room(kind, np.random.default_rng([21, i]), spacing=0.08, frames=24)
+        seen |= set(np.unique(room.labels).tolist())
+        annotated = {raw for raw in room.instances if raw is not None}
         assert annotated <= set(label_map()), annotated - set(label_map())
     outside = seen - set(VALID_CLASS_IDS)
     assert 0 in outside and 40 in outside and len(outside & {15, 18, 21, 22, 23, 29, 35, 37, 38}) >= 4, (

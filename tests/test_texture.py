@@ -17,7 +17,7 @@ from jpseg.io.mesh import Texture, ply_fields, read_mesh, write_ply
 from jpseg.render.cameras import look_at
 from jpseg.render.images import Shader
 from jpseg.render.raycast import RayCaster
-from jpseg.synth.scene import generate_scene
+from jpseg.synth.scene import model_room
 
 CELL = 8  # texels a side of each face's cell in the atlas
 MARGIN = 1.5  # texels between a face's corners and its cell's border: bilinear reads stay in the cell
@@ -25,9 +25,15 @@ MARGIN = 1.5  # texels between a face's corners and its cell's border: bilinear 
 
 @pytest.fixture(scope="module")
 def room():
-    """A small generated room (coarse grid: large faces, as a decimated scan has)."""
-    scene = generate_scene("scene1000_00", "office", np.random.default_rng([3, 1]), spacing=0.12, frames=8)
-    return scene.vertices.astype(np.float32), scene.faces.astype(np.int32), scene.colors
+    """A small modelled room (coarse grid: large faces, as a decimated scan has), one vertex a
+    position (the parts of a modelled room meet at vertices of their own)."""
+    model = model_room("office", np.random.default_rng([3, 1]), spacing=0.12, frames=8).model
+    vertices, first, index = np.unique(
+        model.vertices.astype(np.float32), axis=0, return_index=True, return_inverse=True
+    )
+    faces = index.ravel()[model.faces]
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
+    return vertices, faces.astype(np.int32), model.colors[first]
 
 
 def atlas(faces: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:

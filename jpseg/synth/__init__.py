@@ -5,9 +5,10 @@ their textures), ``lighting`` (baked lighting and the colour fusion leaves), ``p
 cylinders, sheets, rounded and sagging; items and groups), ``furniture`` (the
 per-class builders), ``layout`` (floor plan, walls, openings, non-overlapping placement),
 ``rooms`` (room types and their furnishing programs), ``trajectory`` (the hand-held camera path),
-``visibility`` (dropping the faces no scanner position sees), ``scene`` (one annotated, aligned
-scene), ``writer`` (the ScanNet files), ``sensor`` (``.sens`` rendering) and ``dataset`` (many
-scenes, splits, resuming).
+``scan`` (the sensor model, TSDF fusion, cleaning and decimation of the simulated scan, and the
+modelled surface nearest each fused vertex), ``scene`` (the modelled room, then its scan annotated
+by segments, aligned), ``writer`` (the ScanNet files), ``sensor`` (``.sens`` rendering) and
+``dataset`` (many scenes, splits, resuming).
 """
 
 from jpseg.synth.dataset import SynthSettings, generate_dataset

@@ -21,10 +21,11 @@ from jpseg.io.atomic import write_json, write_text
 from jpseg.progress import NULL, Reporter
 from jpseg.synth.rooms import ROOM_KINDS
 from jpseg.synth.scene import generate_scene
+from jpseg.synth.sensor import write_scene_sens
 from jpseg.synth.writer import scene_files, write_scene
 
 #: Bump when the generator's output changes, so old data sets are regenerated rather than mixed.
-GENERATOR_VERSION = 6
+GENERATOR_VERSION = 7
 FIRST_SCENE = 1000
 MANIFEST = "synth.json"
 SCANS = "scans"
@@ -148,8 +149,6 @@ def generate_dataset(
             scene = generate_scene(sid, kind, rng, settings.spacing, settings.frames)
             write_scene(out / SCANS / sid, scene)
             if settings.sens:
-                from jpseg.synth.sensor import write_scene_sens  # loads open3d: only when asked
-
                 write_scene_sens(out / SCANS / sid / f"{sid}.sens", scene, reporter)
             scenes[sid] = {
                 "settings": settings.key(),
@@ -157,6 +156,7 @@ def generate_dataset(
                 "vertices": int(len(scene.vertices)),
                 "faces": int(len(scene.faces)),
                 "frames": int(len(scene.poses)),
+                "fused": scene.fused,
             }
             write_json(out / MANIFEST, {"scenes": scenes})
             generated += 1

@@ -152,8 +152,11 @@ def chair(rng: np.random.Generator, kind: str | None = None) -> Item:
         metal = mat(rng, METALS)
         parts = [Cylinder((0.0, 0.0), 0.03, 0.08, seat - 0.06, metal, top=False)]
         for a in np.linspace(0, 2 * np.pi, 5, endpoint=False) + rng.uniform(0, 1):
-            cx, cy = 0.17 * np.cos(a), 0.17 * np.sin(a)
-            parts.append(box(cx - 0.04, cx + 0.04, cy - 0.04, cy + 0.04, 0.02, 0.08, metal))
+            # a star base: five arms from the pedestal, a castor on the floor at each tip
+            for r in (0.06, 0.12, 0.18, 0.24):
+                cx, cy = r * np.cos(a), r * np.sin(a)
+                parts.append(box(cx - 0.035, cx + 0.035, cy - 0.035, cy + 0.035, 0.04, 0.08, metal))
+            parts.append(Cylinder((0.27 * np.cos(a), 0.27 * np.sin(a)), 0.025, 0.0, 0.05, metal))
         parts += [
             box(-w / 2, w / 2, -d / 2, d / 2, seat - 0.06, seat + 0.02, fab, (), 0.03, 0.01),
             box(

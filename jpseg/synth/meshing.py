@@ -3,7 +3,7 @@ accumulator that welds them into one scene mesh.
 
 Every surface is a (u, v) grid whose lines are spaced at most ``spacing`` apart, so triangle edges
 have the density of ScanNet's ``vh_clean_2`` meshes. A surface carries per-vertex positions,
-normals, (u, v) coordinates in metres (for textures) and a patch index (for the over-segmentation).
+normals and (u, v) coordinates in metres (for textures).
 """
 
 from __future__ import annotations
@@ -13,24 +13,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Size of one over-segmentation patch along u and v, in metres.
-PATCH_SIZE = 0.4
-
 FaceMask = Callable[[np.ndarray], np.ndarray]
 """Maps face-centre (u, v) coordinates (M, 2) to a boolean keep mask (M,)."""
 
 
 @dataclass
 class Surface:
-    """One meshed grid: vertices (N, 3), normals (N, 3), uv (N, 2) metres, faces (F, 3), and a
-    patch index per vertex in 0..num_patches-1."""
+    """One meshed grid: vertices (N, 3), normals (N, 3), uv (N, 2) metres and faces (F, 3)."""
 
     points: np.ndarray
     normals: np.ndarray
     uv: np.ndarray
     faces: np.ndarray
-    patch: np.ndarray
-    num_patches: int
 
 
 def breakpoints(length: float, spacing: float, cuts: tuple[float, ...] | list[float] = ()) -> np.ndarray:
@@ -64,17 +58,6 @@ def _grid(
     return uv, faces, centres, np.stack([iu.ravel(), iv.ravel()], 1)
 
 
-def _patches(uv: np.ndarray, lu: float, lv: float) -> tuple[np.ndarray, int]:
-    nu = max(1, int(round(lu / PATCH_SIZE)))
-    nv = max(1, int(round(lv / PATCH_SIZE)))
-    # patch borders wander (as a normal-based over-segmentation's do) instead of running straight
-    u = uv[:, 0] + 0.06 * np.sin(uv[:, 1] * 9.0) + 0.04 * np.sin(uv[:, 1] * 23.0 + 1.0)
-    v = uv[:, 1] + 0.06 * np.sin(uv[:, 0] * 8.0 + 2.0) + 0.04 * np.sin(uv[:, 0] * 21.0)
-    pu = np.clip((u / max(lu, 1e-9) * nu).astype(np.int64), 0, nu - 1)
-    pv = np.clip((v / max(lv, 1e-9) * nv).astype(np.int64), 0, nv - 1)
-    return pu * nv + pv, nu * nv
-
-
 def used_vertices(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, np.ndarray]:
     """Mask of the vertices the faces use, and the new index of every vertex once the unused ones
     are dropped (meaningful only where used)."""
@@ -94,8 +77,6 @@ def _compact(surface: Surface, keep: np.ndarray) -> Surface | None:
         surface.normals[used],
         surface.uv[used],
         remap[faces],
-        surface.patch[used],
-        surface.num_patches,
     )
 
 
@@ -142,8 +123,7 @@ def plane(
     points = origin[None, :] + uv[:, :1] * eu[None, :] + uv[:, 1:] * ev[None, :]
     normal = np.cross(eu, ev) * (-1.0 if flip else 1.0)
     normals = np.broadcast_to(normal / np.linalg.norm(normal), points.shape)
-    patch, count = _patches(uv, float(us[-1]), float(vs[-1]))
-    surface = Surface(points, normals, uv, faces, patch, count)
+    surface = Surface(points, normals, uv, faces)
     mask = np.ones(len(faces), bool) if keep is None else keep(centres)
     return _compact(surface, mask) if not mask.all() else surface
 
@@ -165,8 +145,7 @@ def cylinder_side(
     remap = np.arange(len(points))
     remap[seam] = grid_idx[seam, 1]
     faces = remap[faces]
-    patch, count = _patches(uv, circumference, z1 - z0)
-    surface = Surface(points, radial, uv, faces, patch, count)
+    surface = Surface(points, radial, uv, faces)
     mask = np.ones(len(faces), bool) if keep is None else keep(centres)
     return _compact(surface, mask)
 
@@ -189,8 +168,7 @@ def disk(centre: np.ndarray, radius: float, spacing: float, up: bool = True) -> 
     if not up:
         faces = faces[:, ::-1]
     normals = np.broadcast_to(np.array([0.0, 0.0, 1.0 if up else -1.0]), points.shape)
-    patch, count = _patches(uv + radius, 2 * radius, 2 * radius)
-    return Surface(points, normals, uv + radius, np.ascontiguousarray(faces), patch, count)
+    return Surface(points, normals, uv + radius, np.ascontiguousarray(faces))
 
 
 def wavy(
@@ -220,58 +198,43 @@ def wavy(
 
 @dataclass
 class Chunk:
-    """A surface placed in the scene with its part, instance and per-vertex albedo (N, 3) in 0..1."""
+    """A surface placed in the scene with its part, instance and per-vertex albedo (N, 3) in 0..1;
+    ``glass`` for glass and mirrors (the sensor gets no depth from them)."""
 
     surface: Surface
     part: int
     instance: int
     albedo: np.ndarray
+    glass: bool = False
 
 
 @dataclass
 class WeldedMesh:
-    """The scene mesh after welding: per-vertex arrays, faces and the patch of each face."""
+    """The scene mesh after welding: per-vertex arrays and faces."""
 
     vertices: np.ndarray
     normals: np.ndarray
     albedo: np.ndarray
     instance: np.ndarray
-    patch: np.ndarray
     faces: np.ndarray
-    face_patch: np.ndarray
-
-    def subset(self, keep_faces: np.ndarray) -> WeldedMesh:
-        """The mesh with only the faces in ``keep_faces`` (a mask) and the vertices they use, in order."""
-        faces = self.faces[keep_faces]
-        used, remap = used_vertices(faces, len(self.vertices))
-        return WeldedMesh(
-            self.vertices[used],
-            self.normals[used],
-            self.albedo[used],
-            self.instance[used],
-            self.patch[used],
-            remap[faces].astype(np.int32),
-            self.face_patch[keep_faces],
-        )
+    glass: np.ndarray
 
 
 def weld(chunks: list[Chunk], tolerance: float = 2e-4) -> WeldedMesh:
     """Concatenate chunks and merge coincident vertices of the same part (shared box edges).
 
-    Vertices are ordered by part, then spatially within a part; each patch of each chunk gets a
-    global patch number. Degenerate faces (two corners merged) are dropped.
+    Vertices are ordered by part, then spatially within a part. Degenerate faces (two corners
+    merged) are dropped.
     """
     sizes = np.array([len(c.surface.points) for c in chunks])
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    patch_starts = np.concatenate([[0], np.cumsum([c.surface.num_patches for c in chunks])[:-1]])
     points = np.concatenate([c.surface.points for c in chunks])
     normals = np.concatenate([c.surface.normals for c in chunks])
     albedo = np.concatenate([c.albedo for c in chunks])
     part = np.repeat([c.part for c in chunks], sizes)
     instance = np.repeat([c.instance for c in chunks], sizes)
-    patch = np.concatenate([c.surface.patch + p for c, p in zip(chunks, patch_starts, strict=True)])
+    glass = np.repeat([c.glass for c in chunks], sizes)
     faces = np.concatenate([c.surface.faces + s for c, s in zip(chunks, starts, strict=True)])
-    face_patch = patch[faces[:, 0]]  # before welding: the patch of the face's own surface
     q = np.round((points - points.min(axis=0)) / tolerance).astype(np.int64)
     if q.max() >= 1 << 16:
         raise ValueError("scene too large to weld at this tolerance")
@@ -284,7 +247,6 @@ def weld(chunks: list[Chunk], tolerance: float = 2e-4) -> WeldedMesh:
         normals[first],
         albedo[first],
         instance[first],
-        patch[first],
         faces[good].astype(np.int32),
-        face_patch[good],
+        glass[first],
     )

@@ -254,5 +254,6 @@ def mesh_item(
     for k, part in enumerate(item.parts):
         for surface in part_surfaces(part, spacing, back):
             colour = albedo(part.material, surface.uv)
-            chunks.append(Chunk(_transform(surface, pose), first_part + k, instance, colour))
+            glass = part.material.texture == "glass"
+            chunks.append(Chunk(_transform(surface, pose), first_part + k, instance, colour, glass))
     return chunks

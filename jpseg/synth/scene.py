@@ -1,35 +1,38 @@
-"""One generated scene: a furnished room meshed like a ScanNet reconstruction, its annotation
-(instances, over-segmentation, nyu40 labels), its axis alignment and its camera trajectory.
+"""One generated scene: a furnished room as modelled (the source of its ground truth), its
+simulated scan and reconstruction (the scene's mesh, :mod:`jpseg.synth.scan`), the annotation of
+that reconstruction (over-segmentation, instances, nyu40 labels), its axis alignment and its
+camera trajectory.
 
-Real reconstructions are decimated (flat walls and floors keep fewer vertices than objects), warped
-by a centimetre over metres, incomplete (holes, wall tops and stretches the operator never
-scanned, a ceiling seen in part, the floor under furniture) and littered with floating fragments;
-annotators leave some segments unlabelled. The generator meshes the room shell coarser than the
-objects, cuts the same gaps, copies a few small patches off their surfaces as unannotated
-fragments, warps and jitters every vertex along its normal, bakes the lighting (``lighting``) and
-leaves out a share of the segments from the annotation.
+The modelled room is meshed on grids (the shell coarser than the objects), cut where an operator
+never scans (holes, wall tops and stretches, a ceiling seen in part, the floor under furniture),
+bent by a smooth warp and lit (``lighting``). ScanNet's annotators labelled the segments of the
+reconstruction's over-segmentation; here each segment takes the object that most of its vertices
+lie on in the modelled room (a segment mostly far from it stays unannotated), and a share of the
+segments is left out, as annotators missed some.
 
 The room is built in its aligned frame and stored rotated about z and shifted, as real scans
-are; ``axis_alignment`` maps stored coordinates back to the aligned frame.
+are, and scanned there; ``axis_alignment`` maps stored coordinates back to the aligned frame.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from jpseg.io.scannet import label_map
+from jpseg.segments import over_segmentation
 from jpseg.synth.appearance import Material, albedo
 from jpseg.synth.furniture import FABRICS, LAMINATES, WOODS, mat
 from jpseg.synth.layout import Footprint, Room
 from jpseg.synth.lighting import bake, scene_lights
-from jpseg.synth.meshing import Chunk, WeldedMesh, breakpoints, holes, plane, weld
+from jpseg.synth.meshing import Chunk, breakpoints, holes, plane, weld
 from jpseg.synth.parts import Box, Cylinder, Item, compose, mesh_item, rotation
 from jpseg.synth.rooms import SCENE_TYPES, build_room
+from jpseg.synth.scan import DEPTH_INTRINSIC, Model, Sensor, model_instance, reconstruct, voxel_for
 from jpseg.synth.trajectory import scan_trajectory
-from jpseg.synth.visibility import cull_unseen
 
 #: Grid spacing range (m): triangle edges of 2-4 cm, the density of ``vh_clean_2``.
 SPACING = (0.0185, 0.025)
@@ -51,8 +54,33 @@ WALL_PAINTS = (
 
 
 @dataclass
+class ModelledRoom:
+    """A furnished room as modelled, in the stored frame: what the sensor sees (``model``), the
+    instance of every modelled vertex (an index into ``instances``, raw labels, None for
+    unannotated props), the true camera-to-world poses of the scan, the axis alignment and the
+    grid spacing it was meshed at."""
+
+    kind: str
+    model: Model
+    instance: np.ndarray
+    instances: list[str | None]
+    poses: np.ndarray
+    axis_alignment: np.ndarray
+    spacing: float
+
+    @property
+    def labels(self) -> np.ndarray:
+        """The nyu40 id of every modelled vertex (0 for unannotated props)."""
+        lmap = label_map()
+        ids = np.array([0 if raw is None else lmap[raw] for raw in self.instances], np.int32)
+        return ids[self.instance]
+
+
+@dataclass
 class SynthScene:
-    """A generated scene, in the stored (unaligned) frame."""
+    """A generated scene, in the stored (unaligned) frame: the reconstruction of its simulated scan
+    (vertices, faces, colours), its annotation, the poses it was fused with (the tracker's
+    drifting estimates) and the modelled room it is a scan of."""
 
     scene_id: str
     kind: str
@@ -64,21 +92,26 @@ class SynthScene:
     groups: list[tuple[str, list[int]]]
     axis_alignment: np.ndarray
     poses: np.ndarray
+    room: ModelledRoom
+    sensor_seed: int
+    fused: int  # frames fused
+    seconds: dict[str, float]  # time spent modelling, scanning (by step) and annotating
 
     @property
     def scene_type(self) -> str:
         return SCENE_TYPES[self.kind]
 
+    def sensor(self) -> Sensor:
+        """The sensor of this scene's scan (the same frames as were fused)."""
+        return Sensor(self.room.model, self.sensor_seed)
 
-def generate_scene(
-    scene_id: str,
-    kind: str,
-    rng: np.random.Generator,
-    spacing: float | None = None,
-    frames: int | None = None,
-) -> SynthScene:
-    """Generate one scene of room type ``kind``. ``spacing`` overrides the mesh grid spacing (a
-    coarse spacing makes tiny test scenes); ``frames`` overrides the trajectory length."""
+
+def model_room(
+    kind: str, rng: np.random.Generator, spacing: float | None = None, frames: int | None = None
+) -> ModelledRoom:
+    """Model a furnished room of type ``kind`` and its scan trajectory. ``spacing`` overrides the
+    mesh grid spacing (a coarse spacing makes tiny test scenes); ``frames`` overrides the
+    trajectory length."""
     room = build_room(rng, kind)
     placements = _placements(room)
     natural = max(
@@ -96,32 +129,57 @@ def generate_scene(
         chunks += new
         part += len(item.parts)
     poses = scan_trajectory(room, room.footprints, rng, frames)
-    mesh = _fragments(cull_unseen(weld(chunks), room, poses, rng), rng, instances)
-    points = _scan_noise(mesh.vertices, mesh.normals, spacing, rng)
+    mesh = weld(chunks)
+    points = _warp(mesh.vertices, rng)
     lights = scene_lights(rng, room.size, room.height, _windows(room), _lamps(placements))
     albedo = _recolour(mesh.albedo, mesh.instance, instances, rng)
     colors = bake(points, mesh.normals, mesh.faces, albedo, mesh.instance, lights, rng)
-    segments = _segments(mesh.patch)
-    labels, groups = _annotate(instances, mesh.instance, segments, rng)
+    # the room is stored rotated about z and shifted, as real scans are; it is scanned there
     centre = np.array([room.width / 2, room.depth / 2, 0.0])
     alignment = _random_alignment(rng)
     stored_from_aligned = np.linalg.inv(alignment)
-    aligned = points - centre
-    vertices = aligned @ stored_from_aligned[:3, :3].T + stored_from_aligned[:3, 3]
+    vertices = (points - centre) @ stored_from_aligned[:3, :3].T + stored_from_aligned[:3, 3]
     poses[:, :3, 3] -= centre
     valid = np.isfinite(poses).all(axis=(1, 2))
     poses[valid] = stored_from_aligned[None] @ poses[valid]
+    model = Model(vertices, mesh.faces, colors, mesh.glass[mesh.faces].all(axis=1))
+    return ModelledRoom(kind, model, mesh.instance, instances, poses, alignment, spacing)
+
+
+def generate_scene(
+    scene_id: str,
+    kind: str,
+    rng: np.random.Generator,
+    spacing: float | None = None,
+    frames: int | None = None,
+) -> SynthScene:
+    """Generate one scene of room type ``kind``: model the room (:func:`model_room`), scan it and
+    annotate the reconstruction as ScanNet's annotators did, by segments."""
+    t0 = time.perf_counter()
+    room = model_room(kind, rng, spacing, frames)
+    seconds = {"modelling": time.perf_counter() - t0}
+    seed = int(rng.integers(1 << 31))
+    scan = reconstruct(Sensor(room.model, seed), room.poses, DEPTH_INTRINSIC, room.spacing, MAX_VERTICES, rng)
+    t0 = time.perf_counter()
+    instance = model_instance(room.model, room.instance, scan.vertices, voxel_for(room.spacing))
+    segments = over_segmentation(scan.vertices, scan.faces, scan.normals)
+    labels, groups = _annotate(room.instances, instance, segments, rng)
+    seconds |= scan.seconds | {"annotation": time.perf_counter() - t0}
     return SynthScene(
         scene_id,
         kind,
-        vertices.astype(np.float32),
-        mesh.faces,
-        colors,
+        scan.vertices.astype(np.float32),
+        scan.faces,
+        scan.colors,
         labels,
         segments,
         groups,
-        alignment,
-        poses,
+        room.axis_alignment,
+        scan.poses,
+        room,
+        seed,
+        scan.fused,
+        seconds,
     )
 
 
@@ -342,26 +400,20 @@ def _add(chunks: list[Chunk], instances: list[str | None], raw: str, surface, ma
 # ------------------------------------------------------------------------------ scan imperfections
 
 
-def _scan_noise(
-    points: np.ndarray, normals: np.ndarray, spacing: float, rng: np.random.Generator
-) -> np.ndarray:
-    """Surfaces not planar, as fusion leaves them (real walls: 2.5 mm RMS off a plane over 20
-    neighbours, 9 mm over 25 cm): a warp of 0.5-1.5 cm over metres, ripples of a few mm over
-    decimetres, per-vertex jitter along the normal, and vertices shifted along the surface by a
-    quarter of the grid spacing, so edges are as uneven as a decimated reconstruction's."""
-    k = rng.normal(0, 1, (6, 3)) * 2 * np.pi / np.array([[2.0], [2.0], [0.6], [0.6], [0.15], [0.15]])
-    ph = rng.uniform(0, 2 * np.pi, 6)
-    wave = lambda i: np.sin(points @ k[i] + ph[i]) * np.cos(points @ k[i + 1] + ph[i + 1])  # noqa: E731
-    upright = 1.0 + 0.6 * (np.abs(normals[:, 2]) < 0.5)  # walls, scanned at grazing angles, waver more
-    along = (
-        rng.uniform(0.005, 0.015) * wave(0)
-        + rng.uniform(0.008, 0.018) * upright * wave(2)
-        + rng.uniform(0.0005, 0.002) * wave(4)
-        + rng.normal(0, rng.uniform(0.0007, 0.0015), len(points))
-    )
-    shift = rng.normal(0, 0.25 * spacing, points.shape)
-    shift -= (shift * normals).sum(axis=1, keepdims=True) * normals
-    return points + along[:, None] * normals + shift
+def _warp(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Modelled rooms are not straight either, nor do fused ones keep them straight: a smooth
+    displacement field bends floors, walls and furniture alike by 0.5-1.5 cm over metres and by 1-2 cm
+    over decimetres (real walls: 9 mm RMS off a plane over 25 cm), so what touches keeps
+    touching; the fusion adds the millimetres of roughness."""
+    out = points.copy()
+    for wavelength, amplitude in ((2.0, (0.005, 0.015)), (0.6, (0.01, 0.02))):
+        k = rng.normal(0, 1, (3, 2, 3)) * 2 * np.pi / wavelength
+        ph = rng.uniform(0, 2 * np.pi, (3, 2))
+        field = np.stack(
+            [np.sin(points @ k[a, 0] + ph[a, 0]) * np.cos(points @ k[a, 1] + ph[a, 1]) for a in range(3)], 1
+        )
+        out += rng.uniform(*amplitude) * field
+    return out
 
 
 def _recolour(
@@ -387,65 +439,21 @@ def _recolour(
     return out
 
 
-def _fragments(mesh: WeldedMesh, rng: np.random.Generator, instances: list[str | None]) -> WeldedMesh:
-    """Floating fragments (reconstruction debris): a few small patches of the mesh copied a few cm
-    to dm off their surface, each an unannotated instance of its own."""
-    pieces = []
-    for _ in range(int(rng.integers(2, 9))):
-        centre = mesh.vertices[int(rng.integers(len(mesh.vertices)))]
-        mark = np.abs(mesh.vertices - centre).max(axis=1) < rng.uniform(0.1, 0.3)
-        near = np.flatnonzero(mark)
-        keep = mark[mesh.faces].all(axis=1)
-        if keep.sum() < 4:
-            continue
-        piece = mesh.subset(keep)
-        piece.vertices = (
-            piece.vertices + mesh.normals[near[0]] * rng.uniform(0.03, 0.15) + rng.normal(0, 0.02, 3)
-        )
-        piece.instance = np.full(len(piece.vertices), len(instances))
-        piece.patch = np.full(len(piece.vertices), int(mesh.patch.max()) + 1 + len(pieces))
-        instances.append(None)
-        pieces.append(piece)
-    return _concat([mesh, *pieces])
-
-
-def _concat(meshes: list[WeldedMesh]) -> WeldedMesh:
-    starts = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
-    cat = lambda name: np.concatenate([getattr(m, name) for m in meshes])  # noqa: E731
-    faces = np.concatenate([m.faces + s for m, s in zip(meshes, starts, strict=True)]).astype(np.int32)
-    return WeldedMesh(
-        cat("vertices"),
-        cat("normals"),
-        cat("albedo"),
-        cat("instance"),
-        cat("patch"),
-        faces,
-        cat("face_patch"),
-    )
-
-
-def _segments(patch: np.ndarray) -> np.ndarray:
-    """Segment id per vertex: the smallest vertex index of its patch (ids look like ScanNet's
-    union-find roots: vertex indices, not contiguous)."""
-    first = np.full(int(patch.max()) + 1, len(patch), dtype=np.int64)
-    np.minimum.at(first, patch, np.arange(len(patch), dtype=np.int64))
-    return first[patch]
-
-
 def _annotate(
     instances: list[str | None], vertex_instance: np.ndarray, segments: np.ndarray, rng: np.random.Generator
 ) -> tuple[np.ndarray, list[tuple[str, list[int]]]]:
     """nyu40 label per vertex and the annotated instances (raw label, segment ids).
 
+    Each segment belongs to the instance most of its vertices lie on (``vertex_instance``, -1 for
+    a vertex far from every modelled surface: a segment mostly of those stays unannotated).
     Unannotated props stay out; annotators also miss a few segments (more of walls and floors).
     """
     lmap = label_map()
-    seg_ids, first = np.unique(segments, return_index=True)
-    seg_instance = vertex_instance[first]
-    annotated = np.ones(len(seg_ids), bool)
-    structural = np.array([raw in ("wall", "floor") for raw in instances])
+    seg_ids, index = np.unique(segments, return_inverse=True)
+    seg_instance = _majority(index, vertex_instance, len(seg_ids))
+    structural = np.array([raw in ("wall", "floor") for raw in instances] + [False])
     miss = np.where(structural[seg_instance], 0.09, 0.05)
-    annotated &= rng.random(len(seg_ids)) >= miss
+    annotated = (rng.random(len(seg_ids)) >= miss) & (seg_instance >= 0)
     seg_label = np.zeros(len(seg_ids), np.int32)
     groups = []
     order = np.argsort(seg_instance, kind="stable")
@@ -461,6 +469,17 @@ def _annotate(
         groups.append((raw, [int(s) for s in seg_ids[members]]))
     labels = seg_label[np.searchsorted(seg_ids, segments)]
     return labels, groups
+
+
+def _majority(group: np.ndarray, values: np.ndarray, groups: int) -> np.ndarray:
+    """Per group 0..groups-1, its most frequent value (the lowest on a tie); values are >= -1."""
+    pairs, count = np.unique(np.stack([group, values], 1), axis=0, return_counts=True)
+    order = np.lexsort((pairs[:, 1], -count, pairs[:, 0]))  # by group, then most frequent, lowest
+    pairs = pairs[order]
+    first = np.concatenate([[True], pairs[1:, 0] != pairs[:-1, 0]])
+    out = np.full(groups, -1, np.int64)
+    out[pairs[first, 0]] = pairs[first, 1]
+    return out
 
 
 def _random_alignment(rng: np.random.Generator) -> np.ndarray:

@@ -1,5 +1,7 @@
-"""The RGB-D stream of a generated scan: colour and depth rendered along its trajectory into a
-ScanNet ``.sens`` file (JPEG colour at 1296x968, zlib depth in millimetres at 640x480).
+"""The RGB-D stream of a generated scan: colour and depth of the modelled room through the scan's
+sensor model (:class:`jpseg.synth.scan.Sensor`), from the true poses, into a ScanNet ``.sens``
+file (JPEG colour at 1296x968, zlib depth in millimetres at 640x480) that records the estimated
+poses the mesh was fused with, as ScanNet's do.
 
 Frames whose tracking was lost keep their -inf pose, but their images are rendered from the last
 pose that was tracked, as the sensor kept recording while the reconstruction had lost it.
@@ -15,10 +17,9 @@ import numpy as np
 
 from jpseg.io.sens import SensFrame, SensHeader, encode_color, encode_depth, write_sens
 from jpseg.progress import NULL, Reporter
-from jpseg.render.images import Shader, depth_mm
-from jpseg.render.raycast import RayCaster
+from jpseg.render.images import depth_mm
+from jpseg.synth.scan import COLOR_INTRINSIC, COLOR_SIZE, DEPTH_INTRINSIC, DEPTH_SIZE
 from jpseg.synth.scene import SynthScene
-from jpseg.synth.writer import COLOR_INTRINSIC, COLOR_SIZE, DEPTH_INTRINSIC, DEPTH_SIZE
 
 FRAME_INTERVAL_US = 33_333  # 30 Hz
 
@@ -28,8 +29,7 @@ class _RenderedFrames(Sequence):
 
     def __init__(self, scene: SynthScene, advance) -> None:
         self.scene = scene
-        self.caster = RayCaster(scene.vertices, scene.faces)
-        self.shader = Shader(scene.faces, scene.colors)
+        self.sensor = scene.sensor()
         valid = np.isfinite(scene.poses).all(axis=(1, 2))
         if not valid.any():
             raise ValueError("a trajectory without any tracked pose cannot be rendered")
@@ -43,9 +43,10 @@ class _RenderedFrames(Sequence):
     def __getitem__(self, i: int) -> SensFrame:
         if not 0 <= i < len(self):
             raise IndexError(i)
-        pose = self.scene.poses[self.source[i]]
-        color = self.shader.shade(self.caster.cast(COLOR_INTRINSIC[:3, :3], pose, *COLOR_SIZE)).color
-        depth = depth_mm(self.caster.cast(DEPTH_INTRINSIC[:3, :3], pose, *DEPTH_SIZE).depth)
+        pose = self.scene.room.poses[self.source[i]]
+        caster, k = self.sensor.caster, DEPTH_INTRINSIC[:3, :3]
+        color = self.sensor.color(caster.cast(COLOR_INTRINSIC[:3, :3], pose, *COLOR_SIZE), i)
+        depth = depth_mm(self.sensor.depth(caster.cast(k, pose, *DEPTH_SIZE), pose, i, k))
         stamp = i * FRAME_INTERVAL_US
         self.advance(1)
         return SensFrame(self.scene.poses[i], stamp, stamp, encode_color(color), encode_depth(depth))

@@ -1,7 +1,8 @@
 """The camera path of a simulated hand-held scan (what ScanNet's "SfM poses" are).
 
-The operator walks a smooth loop through the free floor at 1.2-1.8 m, looking across the room at
-the walls and furniture on the far side and sweeping left and right, tilted down; a few frames lose
+The operator walks a smooth loop through the free floor at 1.2-1.8 m, crouching now and then,
+looking in turn at the walls and furniture beside the path (scanned from 1-2 m) and across the
+room, sweeping left and right and up and down, tilted down on the whole; a few frames lose
 tracking (their pose is -inf, as in ScanNet). Poses are camera-to-world in the room's aligned
 frame, OpenCV axes (x right, y down, z forward).
 """
@@ -93,17 +94,21 @@ def scan_trajectory(
         ph = rng.uniform(0, 2 * np.pi, 2)
         return amplitude * (0.6 * np.sin(f[0] * s + ph[0]) + 0.4 * np.sin(f[1] * s + ph[1]))
 
-    height = rng.uniform(1.35, 1.65) + wobble(0.15, (2, 7))
+    # at 1.2-1.8 m, crouching now and then (to see under tables and into shelves)
+    crouch = np.maximum(wobble(0.9, (1, 4)) - 0.45, 0.0)
+    height = rng.uniform(1.35, 1.65) + wobble(0.15, (2, 7)) - crouch
     centre = np.array([room.width / 2, room.depth / 2])
     inward = np.arctan2(centre[1] - xy[:, 1], centre[0] - xy[:, 0])
-    yaw = np.unwrap(inward) + wobble(np.radians(rng.uniform(45, 75)), (3, 11))
-    pitch = -np.radians(rng.uniform(18, 32)) + wobble(np.radians(12), (4, 13))
+    # in turn towards the walls and furniture beside the path (scanned from 1-2 m) and across the room
+    facing = np.pi / 2 * (1 + np.cos(2 * s + rng.uniform(0, 2 * np.pi)))
+    yaw = np.unwrap(inward) + facing + wobble(np.radians(rng.uniform(45, 75)), (3, 11))
+    pitch = -np.radians(rng.uniform(8, 24)) + wobble(np.radians(24), (4, 13))
     roll = rng.normal(0, np.radians(1.5), count)
     forward = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)], 1)
     poses = np.tile(np.eye(4), (count, 1, 1))
     poses[:, :3, :3] = look_rotation(forward, roll)
     poses[:, :2, 3] = xy + rng.normal(0, 0.004, xy.shape)
-    poses[:, 2, 3] = np.clip(height, 1.2, 1.8)
+    poses[:, 2, 3] = np.clip(height, 0.8, 1.8)
     for _ in range(int(rng.integers(0, 3))):  # lost tracking: short runs, never the first frame
         run = min(int(rng.integers(3, 25)), count // 20)
         start = int(rng.integers(1, count))

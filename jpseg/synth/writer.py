@@ -20,15 +20,9 @@ from jpseg.classes import palette_colors
 from jpseg.io.atomic import write_text
 from jpseg.io.mesh import ply_fields, write_ply
 from jpseg.io.scannet import AGGREGATION_SUFFIX, LABELS_SUFFIX, MESH_SUFFIX, SEGS_SUFFIX, format_matrix
+from jpseg.synth.scan import COLOR_INTRINSIC, COLOR_SIZE, DEPTH_INTRINSIC, DEPTH_SIZE
 from jpseg.synth.scene import SynthScene
 
-#: The Structure sensor intrinsics ScanNet reports (depth 640x480, colour 1296x968).
-DEPTH_SIZE = (640, 480)
-COLOR_SIZE = (1296, 968)
-DEPTH_INTRINSIC = np.array([[577.870605, 0, 319.5, 0], [0, 577.870605, 239.5, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
-COLOR_INTRINSIC = np.array(
-    [[1170.187988, 0, 647.75, 0], [0, 1170.187988, 483.75, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
-)
 SEGMENTATION_PARAMS = {
     "kThresh": "0.01",
     "segMinVerts": "20",
