@@ -111,6 +111,26 @@ def confusion_pairs(confusion: np.ndarray, top: int = 8, by_share: bool = False)
     return pairs
 
 
+def auroc(scores: np.ndarray, positive: np.ndarray) -> float | None:
+    """The area under the ROC curve of ``scores`` separating ``positive`` from the rest: the chance
+    that a random positive scores above a random negative, ties counting half (Mann-Whitney U
+    from the ranks); None when either side is empty."""
+    scores = np.asarray(scores, np.float64).ravel()
+    positive = np.asarray(positive, bool).ravel()
+    n_pos, n_neg = int(positive.sum()), int((~positive).sum())
+    if not n_pos or not n_neg:
+        return None
+    order = np.argsort(scores, kind="mergesort")
+    ranks = np.empty(len(scores))
+    sorted_scores = scores[order]
+    first = np.concatenate([[True], sorted_scores[1:] != sorted_scores[:-1]])
+    starts = np.flatnonzero(first)
+    ends = np.append(starts[1:], len(scores))
+    group = np.cumsum(first) - 1
+    ranks[order] = ((starts + ends + 1) / 2.0)[group]  # the mean 1-based rank of each tie group
+    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
 def mean_iou(ious: Iterable[float]) -> float:
     """Left-to-right sum of the defined (non-NaN) IoUs divided by their count."""
     total, count = 0.0, 0

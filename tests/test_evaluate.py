@@ -136,3 +136,17 @@ def test_confusion_pairs_by_hand():
         ("chair", "sofa"),
         ("wall", "floor"),
     ]
+
+
+def test_auroc_is_the_share_of_positive_negative_pairs_ranked_right() -> None:
+    from jpseg.evaluate import auroc
+
+    rng = np.random.default_rng(3)
+    scores = rng.integers(0, 6, 300).astype(float)  # many ties
+    positive = rng.random(300) < scores / 8
+    pos, neg = scores[positive], scores[~positive]
+    brute = ((pos[:, None] > neg[None, :]) + 0.5 * (pos[:, None] == neg[None, :])).mean()
+    assert abs(auroc(scores, positive) - brute) < 1e-12
+    assert auroc([0.1, 0.2, 0.9], [False, False, True]) == 1.0
+    assert auroc([0.9, 0.2], [False, True]) == 0.0
+    assert auroc([1.0, 2.0], [True, True]) is None

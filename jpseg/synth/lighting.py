@@ -165,7 +165,8 @@ def bake(
     lights: list[Light],
     rng: np.random.Generator,
 ) -> np.ndarray:
-    """Vertex colours (N, 3) uint8 of a fused scan of the mesh under ``lights``."""
+    """Vertex colours (N, 3) uint8 of the mesh under ``lights``, with the exposure drift and
+    blotches a fused scan shows."""
     occ = Occupancy(points)
     # one lighting sample per small cell and normal direction
     axis = np.abs(normals).argmax(axis=1)
@@ -199,10 +200,6 @@ def bake(
     luma = rgb @ np.array([0.299, 0.587, 0.114])
     rgb = luma[:, None] + rng.uniform(0.7, 1.0) * (rgb - luma[:, None])
     rgb = blur(rgb, faces, 1)
-    # sensor noise, and a heavy tail of outliers (misregistered frames, specular flecks)
-    rgb += rng.normal(0, rng.uniform(0.01, 0.025), rgb.shape)
-    odd = rng.random(len(rgb)) < rng.uniform(0.04, 0.12)
-    rgb[odd] += rng.normal(0, 0.04, (int(odd.sum()), 3)) + rng.normal(0, 0.16, (int(odd.sum()), 1))
     return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
 
 

@@ -121,7 +121,7 @@ class Sensor:
         t = float(index)
         wave = np.sin(self.exposure_rate * t + self.exposure_phase)  # (4, 2)
         wave = wave.mean(axis=1)
-        auto = np.clip((self.target / max(mean_luma, 1e-3)) ** 0.35, 0.75, 1.3)
+        auto = np.clip((self.target / max(mean_luma, 1e-3)) ** 0.2, 0.8, 1.25)
         exposure = auto * np.exp(0.08 * wave[0])
         white = np.exp(0.035 * wave[1:])
         return exposure * white
@@ -270,10 +270,20 @@ def reconstruct(
         raise InputError(f"the simulated scan of {len(frames)} frames fused no surface: give more frames")
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.triangles, dtype=np.int32)
-    colors = np.clip(np.round(np.asarray(mesh.vertex_colors) * 255.0), 0, 255).astype(np.uint8)
+    colors = _voxel_noise(np.asarray(mesh.vertex_colors), rng)
     mesh.compute_vertex_normals()
     normals = np.asarray(mesh.vertex_normals, np.float64)
     return Reconstruction(vertices, faces, colors, normals, estimated, len(frames), seconds)
+
+
+def _voxel_noise(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Fused colours (0..1) to uint8, with the noise a real fusion leaves in them and averaging
+    over this simulation's frames removes: sensor noise, and a heavy tail of outliers (voxels
+    coloured by a few misregistered frames, specular flecks)."""
+    rgb = rgb + rng.normal(0, rng.uniform(0.01, 0.025), rgb.shape)
+    odd = rng.random(len(rgb)) < rng.uniform(0.04, 0.12)
+    rgb[odd] += rng.normal(0, 0.04, (int(odd.sum()), 3)) + rng.normal(0, 0.16, (int(odd.sum()), 1))
+    return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
 
 
 def _clean(mesh: o3d.geometry.TriangleMesh, spacing: float, max_vertices: int) -> o3d.geometry.TriangleMesh:
