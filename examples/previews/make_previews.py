@@ -31,6 +31,8 @@ def jpseg(*args: str) -> None:
 
 def side_by_side(colours: Path, labels: Path) -> np.ndarray:
     a, b = cv2.imread(str(colours)), cv2.imread(str(labels))
+    h = max(len(a), len(b))  # (a labels preview with a long legend is the taller)
+    a, b = (np.pad(img, ((0, h - len(img)), (0, 0), (0, 0)), constant_values=255) for img in (a, b))
     ink = np.argwhere((np.minimum(a, b) < 250).any(axis=2))
     (y0, x0), (y1, x1) = ink.min(axis=0), ink.max(axis=0) + 1
     crops = [img[y0:y1, x0:x1] for img in (a, b)]

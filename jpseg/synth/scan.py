@@ -95,7 +95,6 @@ class Sensor:
     """
 
     def __init__(self, model: Model, seed: int) -> None:
-        self.model = model
         self.caster = RayCaster(model.vertices, model.faces)
         self.shader = Shader(model.faces, model.colors)
         self.seed = seed
@@ -116,7 +115,6 @@ class Sensor:
         ph = rng.uniform(0, 2 * np.pi, 3)
         field = np.sin(centres @ k.T + ph).sum(axis=1) / 3.0  # about -1..1, blobs of ~10 cm
         self.threshold = (0.5 + 0.5 * np.clip(field * 1.6, -1, 1)).astype(np.float32)
-        self.threshold = np.append(self.threshold, np.float32(2.0))  # misses (-1) never drop here
 
     def _gain(self, index: int, mean_luma: float) -> np.ndarray:
         """Auto exposure (towards the scan's mean brightness, partly) and a drifting white balance."""
@@ -167,8 +165,8 @@ class Sensor:
         depth = (BASELINE_FOCAL / np.maximum(disparity, DISPARITY_STEP)).astype(np.float32)
         # no return: glass, mirrors and dark patches (the same patches in every frame, more of
         # them at grazing angles), grazing incidence, out of range
-        tri = np.where(hit, hits.triangle, -1)
         grazing = np.clip((0.35 - cos) / 0.25, 0.0, 1.0)
+        tri = hits.triangle  # (-1 on a miss, which is lost below whatever it wraps onto here)
         p_drop = np.take(self.no_return, tri, mode="wrap") * (1.0 + grazing)
         lost = np.take(self.threshold, tri, mode="wrap") < p_drop
         lost |= rng.random(z.shape, np.float32) < grazing
