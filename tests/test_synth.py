@@ -149,7 +149,7 @@ def test_axis_alignment_puts_floor_at_zero_and_walls_on_axes(tiny_root: Path) ->
         # warp, fusion noise and drift, and segments that take the foot of an object along: as in
         # real scans, 95 % of the floor lies within 4-10 cm of its level
         assert np.percentile(np.abs(aligned[floor, 2]), 95) < 0.1, "floor at z = 0"
-        assert 0.001 < np.median(np.abs(aligned[floor, 2])) < 0.03, "millimetres of noise, centimetres of warp"
+        assert 0.001 < np.median(np.abs(aligned[floor, 2])) < 0.03, "millimetres of noise, cm of warp"
         spread = stored[floor, 2] - stored[floor, 2].mean()
         assert np.percentile(np.abs(spread), 95) < 0.1, "rotation is about z only"
         off_axis = []  # degrees between each wall's normal and the nearest horizontal axis
