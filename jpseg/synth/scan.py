@@ -9,7 +9,7 @@ with drifting pose estimates (a smooth error of a few millimetres and a few tent
 into a truncated signed distance volume (open3d's ``ScalableTSDFVolume``); marching cubes extracts
 the surface, small islands are dropped and the rest is decimated to ScanNet's density, as ScanNet's
 cleaning does. The reconstruction is the scene's mesh; the modelled room is only the source of its
-ground truth (:func:`transfer_labels`).
+ground truth (:func:`model_instance`: the modelled object nearest each fused vertex).
 """
 
 from __future__ import annotations
