@@ -39,7 +39,7 @@ COLOR_INTRINSIC = np.array(
 VOXEL = 0.01
 #: Truncation of the signed distance, in voxels.
 TRUNCATION = 4.0
-#: Frames fused at most per scan (every k-th tracked frame); and the fusion resolution at 1 cm.
+#: Frames fused at most per scan (every k-th tracked frame, at the depth camera's size at 1 cm voxels).
 MAX_FUSED = 180
 #: Depth the sensor returns (m): nearest, farthest range drawn per scan; and the farthest fused
 #: (the noise beyond it is larger than the truncation).
