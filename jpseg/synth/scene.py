@@ -60,7 +60,6 @@ class ModelledRoom:
     unannotated props), the true camera-to-world poses of the scan, the axis alignment and the
     grid spacing it was meshed at."""
 
-    kind: str
     model: Model
     instance: np.ndarray
     instances: list[str | None]
@@ -143,7 +142,7 @@ def model_room(
     valid = np.isfinite(poses).all(axis=(1, 2))
     poses[valid] = stored_from_aligned[None] @ poses[valid]
     model = Model(vertices, mesh.faces, colors, mesh.glass[mesh.faces].all(axis=1))
-    return ModelledRoom(kind, model, mesh.instance, instances, poses, alignment, spacing)
+    return ModelledRoom(model, mesh.instance, instances, poses, alignment, spacing)
 
 
 def generate_scene(
