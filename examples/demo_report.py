@@ -220,7 +220,7 @@ def ship(work: Path, report: dict, vote: str | None, share: float | None) -> Pat
         state, meta = load_weights(work / run / "best.safetensors", "points")
         training = {**meta["training"], "test": test}
         inference = {"vote": vote} if vote is not None else {}
-        if share is not None and name == "points_demo.safetensors":
+        if share and name == "points_demo.safetensors":  # (share 0: no blend to record)
             inference["geometry"] = {"weights": "points_geometry.safetensors", "share": share}
         if inference:
             training["inference"] = inference

@@ -79,25 +79,41 @@ step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/ou
 step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
-# 3. The held-out test rooms, once: the joint network with the geometry-only network's class
-#    probabilities blended in at an equal share (what predict does with the shipped weights), the
-#    joint network alone, the 2D network alone (from step 2's backproject --labels) and the
-#    geometry-only network, the point networks with the segments vote (every patch of the mesh's
-#    over-segmentation takes its most probable class); the shipped joint weights record the vote
-#    and the blend as predict's defaults. With REAL_DATA, the real-scan report of the same
-#    weights; then the report, the curves and the files to ship.
+# 3. predict's defaults for these weights, chosen on the 10 val rooms only (never on the test
+#    rooms or a real scan): the share of the geometry-only network's class probabilities blended
+#    into the joint network's (0 to 1 in quarters: 0 is the joint network alone, 1 the geometry-only
+#    one) and the vote (vertex, or segments: every patch of the mesh's over-segmentation takes its
+#    most probable class), by pooled val mIoU (examples/choose_inference.py; WORK/choice.json holds
+#    every pair's scores).
+step val-predict-joint jpseg predict --data-root "$PTS/data" --split val --out "$PTS/val-joint" \
+  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote vertex --save-scores --quiet
+step val-predict-geometry jpseg predict --data-root "$PTS/data" --split val --out "$PTS/val-geometry" \
+  --weights "$PTS/run-geometry/best.safetensors" --vote vertex --save-scores --quiet
+step val-choose python "$HERE/choose_inference.py" "$WORK"
+read -r SHARE VOTE < <(python -c 'import json, sys; c = json.load(open(sys.argv[1]))["chosen"]
+print(f"{c['share']:g}", c["vote"])' "$WORK/choice.json")
+echo "chosen on val: geometry share $SHARE, $VOTE vote"
+BLEND=()
+if [ "$SHARE" != 0 ]; then
+  BLEND=(--geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE")
+fi
+
+# 4. The held-out test rooms, once, with the chosen share and vote (what predict does with the
+#    shipped weights, which record them as its defaults): the blend, the joint network alone, the
+#    2D network alone (from step 2's backproject --labels) and the geometry-only network. With
+#    REAL_DATA, the real-scan report of the same weights; then the report, the curves and the
+#    files to ship.
 step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
-  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote segments \
-  --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share 0.5 --quiet
+  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --quiet
 step test-predict-joint-alone jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-joint" \
-  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote segments --quiet
+  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" --quiet
 step test-predict-geometry jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-geometry" \
-  --weights "$PTS/run-geometry/best.safetensors" --vote segments --quiet
-REPORT_ARGS=(--vote segments --geometry-share 0.5)
+  --weights "$PTS/run-geometry/best.safetensors" --vote "$VOTE" --quiet
+REPORT_ARGS=(--vote "$VOTE" --geometry-share "$SHARE")
 if [ -n "$REAL" ]; then
   step real-report python "$HERE/../experiments/real_scans.py" "$REAL" --work "$WORK/real" \
     --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" \
-    --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share 0.5 --vote segments
+    --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE" --vote "$VOTE"
   REPORT_ARGS+=(--real "$WORK/real/report/report.json")
 fi
 step test-eval python "$HERE/demo_report.py" "$WORK" "${REPORT_ARGS[@]}"
