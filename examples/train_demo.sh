@@ -59,7 +59,7 @@ step image-train train "$IMG/run" image --data-root "$IMG/data" --out "$IMG/out"
 IMAGE_WEIGHTS=$IMG/run/best.safetensors
 
 # 2. The point networks on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30 test
-#    rooms that nothing looks at before step 3. 40 views a room at 320x240 (what predict renders
+#    rooms that nothing looks at before step 4. 40 views a room at 320x240 (what predict renders
 #    for these weights). The joint network: the lite preset with all inputs, 6000 steps (its val
 #    mIoU still rose from 54 to 61 % over the last 2000), poly learning rate, the image features of
 #    half the samples zeroed (--feature-dropout 0.5) so that it labels from geometry where the 2D
