@@ -138,7 +138,7 @@ def synth(out_dir: str | Path | None = None, reporter: Reporter = NULL, **settin
     (synth_options,) = options("synth", {**settings, "out_dir": out_dir})
     o = synth_options
     settings_ = SynthSettings(o.scenes, o.seed, o.fractions(), o.sens, o.spacing, o.frames)
-    return generate_dataset(Path(o.out_dir), settings_, o.force, reporter)
+    return generate_dataset(Path(o.out_dir), settings_, o.force, reporter, o.workers)
 
 
 def train_image(

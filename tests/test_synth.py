@@ -377,7 +377,7 @@ def test_synthetic_views_cover_nearly_every_vertex(tmp_path: Path) -> None:
 def test_same_seed_same_bytes_and_reruns_skip(tmp_path: Path) -> None:
     settings = SynthSettings(2, seed=9, **TINY)
     generate_dataset(tmp_path / "a", settings)
-    generate_dataset(tmp_path / "b", settings)
+    generate_dataset(tmp_path / "b", settings, workers=2)  # two processes, scenes done in any order
     files_a = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
     files_b = sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*") if p.is_file())
     assert files_a == files_b and len(files_a) > 40

@@ -317,6 +317,9 @@ class SynthOptions:
         False,
         "Regenerate scenes that are already there, also over scenes made with another seed or settings.",
     )
+    workers: int = setting(
+        1, "Scenes generated at once, each in its own process (the bytes do not depend on it).", min=1
+    )
 
     def check(self) -> None:
         check_settings(self)

@@ -11,6 +11,8 @@ refuses (without ``--force``) to write over scenes made with other ones.
 from __future__ import annotations
 
 import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,10 +113,29 @@ def read_manifest(out: Path) -> dict:
         raise InputError("corrupt generator manifest (delete it or use --force)", path) from None
 
 
+def _make_scene(out: Path, index: int, settings: SynthSettings, reporter: Reporter = NULL) -> dict:
+    """Generate and write scene ``index``; its manifest entry."""
+    sid = scene_id(index)
+    rng = np.random.default_rng([settings.seed, index])
+    scene = generate_scene(sid, room_kind(settings.seed, index), rng, settings.spacing, settings.frames)
+    write_scene(out / SCANS / sid, scene)
+    if settings.sens:
+        write_scene_sens(out / SCANS / sid / f"{sid}.sens", scene, reporter)
+    return {
+        "settings": settings.key(),
+        "sceneType": scene.scene_type,
+        "vertices": int(len(scene.vertices)),
+        "faces": int(len(scene.faces)),
+        "frames": int(len(scene.poses)),
+        "fused": scene.fused,
+    }
+
+
 def generate_dataset(
-    out: Path, settings: SynthSettings, force: bool = False, reporter: Reporter = NULL
+    out: Path, settings: SynthSettings, force: bool = False, reporter: Reporter = NULL, workers: int = 1
 ) -> dict:
-    """Generate (or complete) a data set under ``out``; returns a summary of every scene."""
+    """Generate (or complete) a data set under ``out``, ``workers`` scenes at once (each in its own
+    process); returns a summary of every scene."""
     if settings.scenes < 1:
         raise InputError("--scenes must be at least 1")
     if out.exists() and not out.is_dir():
@@ -136,37 +157,33 @@ def generate_dataset(
     manifest = {} if force else read_manifest(out)
     check_settings(out, manifest, settings)
     scenes = dict(manifest.get("scenes", {}))
-    generated = skipped = 0
+    todo = [i for i in range(settings.scenes) if force or not _finished(out, scene_id(i), manifest, settings)]
     with reporter.task("generating scenes", total=settings.scenes) as advance:
-        for i in range(settings.scenes):
-            sid = scene_id(i)
-            if not force and _finished(out, sid, manifest, settings):
-                skipped += 1
-                advance(1, scene=sid)
-                continue
-            kind = room_kind(settings.seed, i)
-            rng = np.random.default_rng([settings.seed, i])
-            scene = generate_scene(sid, kind, rng, settings.spacing, settings.frames)
-            write_scene(out / SCANS / sid, scene)
-            if settings.sens:
-                write_scene_sens(out / SCANS / sid / f"{sid}.sens", scene, reporter)
-            scenes[sid] = {
-                "settings": settings.key(),
-                "sceneType": scene.scene_type,
-                "vertices": int(len(scene.vertices)),
-                "faces": int(len(scene.faces)),
-                "frames": int(len(scene.poses)),
-                "fused": scene.fused,
-            }
-            write_json(out / MANIFEST, {"scenes": scenes})
-            generated += 1
-            advance(1, scene=sid, vertices=len(scene.vertices))
+        advance(settings.scenes - len(todo))
+
+        def record(i: int, entry: dict) -> None:
+            scenes[scene_id(i)] = entry
+            write_json(out / MANIFEST, {"scenes": dict(sorted(scenes.items()))})
+            advance(1, scene=scene_id(i), vertices=entry["vertices"])
+
+        if workers <= 1 or len(todo) <= 1:
+            for i in todo:
+                record(i, _make_scene(out, i, settings, reporter))
+        else:  # (scene i depends on (seed, i) alone: the same bytes in any order)
+            context = multiprocessing.get_context("spawn")  # (no fork of a process holding threads)
+            pool = ProcessPoolExecutor(min(workers, len(todo)), mp_context=context)
+            try:
+                futures = {pool.submit(_make_scene, out, i, settings): i for i in todo}
+                for future in as_completed(futures):
+                    record(futures[future], future.result())
+            finally:
+                pool.shutdown(cancel_futures=True)
     for name, ids in splits.items():
         write_text(out / f"scannetv2_{name}.txt", "".join(f"{s}\n" for s in ids))
     return {
         "out": str(out),
-        "generated": generated,
-        "skipped": skipped,
+        "generated": len(todo),
+        "skipped": settings.scenes - len(todo),
         "splits": {k: len(v) for k, v in splits.items()},
         "scenes": {scene_id(i): scenes[scene_id(i)] for i in range(settings.scenes)},
     }
