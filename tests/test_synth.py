@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -399,6 +403,32 @@ def test_same_seed_same_bytes_and_reruns_skip(tmp_path: Path) -> None:
     assert (tmp_path / "a" / "scans" / "scene1000_00" / "scene1000_00.txt").read_bytes() != (
         tmp_path / "b" / "scans" / "scene1000_00" / "scene1000_00.txt"
     ).read_bytes()
+
+
+def test_workers_stop_on_sigterm_with_one_line_and_a_rerun_completes_the_same_bytes(tmp_path: Path) -> None:
+    out, reference = tmp_path / "data", tmp_path / "reference"
+    args = ["synth", str(out), "--scenes", "4", "--seed", "3", "--spacing", "0.1", "--frames", "24"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jpseg", *args, "--workers", "2", "-q"], stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + 120
+    while not (out / "synth.json").is_file() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)  # (stopped after its first scene, the others in progress or waiting)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and len(err.strip().splitlines()) == 1, err
+    assert "terminated" in err
+    done = len(json.loads((out / "synth.json").read_text())["scenes"])
+    assert 1 <= done < 4
+    rerun = subprocess.run(
+        [sys.executable, "-m", "jpseg", *args, "--workers", "2", "--json"], capture_output=True
+    )
+    assert rerun.returncode == 0 and json.loads(rerun.stdout)["skipped"] == done
+    generate_dataset(reference, SynthSettings(4, seed=3, spacing=0.1, frames=24))
+    files = sorted(p.relative_to(reference) for p in reference.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
+    for rel in files:
+        assert (out / rel).read_bytes() == (reference / rel).read_bytes(), rel
 
 
 def test_cli(tmp_path: Path) -> None:

@@ -10,9 +10,13 @@ refuses (without ``--force``) to write over scenes made with other ones.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import os
+import signal
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -131,6 +135,60 @@ def _make_scene(out: Path, index: int, settings: SynthSettings, reporter: Report
     }
 
 
+def _ignore_interrupts() -> None:
+    """A worker leaves Ctrl-C (sent to the terminal's whole process group) to its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _make_scene_job(job: tuple[Path, int, SynthSettings]) -> dict:
+    return _make_scene(*job)
+
+
+#: What limits the CPU threads of numpy's BLAS, open3d's OpenMP and the like, read as they load.
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _one_thread_each() -> Iterator[None]:
+    """The environment of processes spawned meanwhile: one CPU thread each."""
+    saved = {name: os.environ.get(name) for name in _THREAD_VARIABLES}
+    os.environ.update(dict.fromkeys(_THREAD_VARIABLES, "1"))
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _in_processes(
+    out: Path, todo: list[int], settings: SynthSettings, workers: int, record: Callable[[int, dict], None]
+) -> None:
+    """Generate scenes ``todo`` in ``workers`` spawned processes of one CPU thread each (two threaded
+    ones on two cores stall each other), recording each in order. Scene i depends on (seed, i)
+    alone: the bytes are those one process makes."""
+    with _one_thread_each():
+        pool = multiprocessing.get_context("spawn").Pool(min(workers, len(todo)), _ignore_interrupts)
+    interrupted: type[BaseException] | None = None
+    try:
+        jobs = [(out, i, settings) for i in todo]
+        for i, entry in zip(todo, pool.imap(_make_scene_job, jobs), strict=True):
+            record(i, entry)
+    except KeyboardInterrupt as stop:  # (the CLI's SIGTERM too)
+        interrupted = type(stop)
+    finally:
+        pool.terminate()  # (the scenes in progress stop; a rerun makes them again)
+        pool.join()
+    if interrupted is not None:
+        # raised afresh, without the traceback that holds the pool, so that the pool and its
+        # semaphores go now: an interrupted CLI exits without running finalizers
+        del pool
+        gc.collect()
+        raise interrupted
+
+
 def generate_dataset(
     out: Path, settings: SynthSettings, force: bool = False, reporter: Reporter = NULL, workers: int = 1
 ) -> dict:
@@ -169,15 +227,8 @@ def generate_dataset(
         if workers <= 1 or len(todo) <= 1:
             for i in todo:
                 record(i, _make_scene(out, i, settings, reporter))
-        else:  # (scene i depends on (seed, i) alone: the same bytes in any order)
-            context = multiprocessing.get_context("spawn")  # (no fork of a process holding threads)
-            pool = ProcessPoolExecutor(min(workers, len(todo)), mp_context=context)
-            try:
-                futures = {pool.submit(_make_scene, out, i, settings): i for i in todo}
-                for future in as_completed(futures):
-                    record(futures[future], future.result())
-            finally:
-                pool.shutdown(cancel_futures=True)
+        else:
+            _in_processes(out, todo, settings, workers, record)
     for name, ids in splits.items():
         write_text(out / f"scannetv2_{name}.txt", "".join(f"{s}\n" for s in ids))
     return {
