@@ -2,10 +2,11 @@
 scan's sensor frames and TSDF integration per fused frame among them) and the vectorised grid
 mesher side by side with a per-vertex Python loop.
 
-    python benchmarks/synth_speed.py [--scenes 3] [--seed 0]
+    python benchmarks/synth_speed.py [--scenes 4] [--seed 0]
 
-1. Runs the real command (``jpseg synth TMP --scenes N``, in a subprocess) and prints the time per
-   scene and its ratio to the 60 s-per-scene budget.
+1. Runs the real command (``jpseg synth TMP --scenes N``, in a subprocess) with ``--workers 1`` and
+   ``--workers 2`` and prints the time per scene, its ratio to the 60 s-per-scene budget, and the
+   two runs' ratio.
 2. Times the library's stages per scene: modelling the room, the scan (sensor frames, integration
    into the TSDF volume, and per fused frame; extraction, cleaning and decimation), annotation
    (label transfer and over-segmentation) and writing the files.
@@ -35,38 +36,31 @@ from helpers import loop_plane  # noqa: E402 (the tests' reference: one vertex a
 BUDGET_PER_SCENE = 60.0
 
 
+def timed_synth(out: Path, scenes: int, seed: int, workers: int) -> float:
+    """Wall seconds of the real command (a subprocess) making ``scenes`` rooms into ``out``."""
+    t0 = time.perf_counter()
+    command = ["jpseg", "synth", str(out), "--scenes", str(scenes), "--seed", str(seed), "-q"]
+    subprocess.run([sys.executable, "-m", *command, "--workers", str(workers)], check=True)
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--scenes", type=int, default=3)
+    parser.add_argument("--scenes", type=int, default=4)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "data"
-        t0 = time.perf_counter()
-        subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "jpseg",
-                "synth",
-                str(out),
-                "--scenes",
-                str(args.scenes),
-                "--seed",
-                str(args.seed),
-                "-q",
-            ],
-            check=True,
-        )
-        total = time.perf_counter() - t0
-        per = total / args.scenes
-        print(
-            f"jpseg synth --scenes {args.scenes}: {total:.1f} s, {per:.2f} s per scene "
-            f"= {per / BUDGET_PER_SCENE:.2f} x the budget of {BUDGET_PER_SCENE:.1f} s per scene"
-        )
+        seconds = {w: timed_synth(Path(tmp) / f"workers-{w}", args.scenes, args.seed, w) for w in (1, 2)}
+        for workers, total in seconds.items():
+            per = total / args.scenes
+            print(
+                f"jpseg synth --scenes {args.scenes} --workers {workers}: {total:.1f} s, {per:.2f} s per "
+                f"scene = {per / BUDGET_PER_SCENE:.2f} x the budget of {BUDGET_PER_SCENE:.1f} s per scene"
+            )
+        print(f"--workers 2 against 1: {seconds[1] / seconds[2]:.2f}x as fast")
 
         stages: dict[str, float] = {}
         vertices = fused = 0

@@ -49,7 +49,7 @@ train() {
 #    rooms get features from a network that never saw them: 60 synthetic views a room at 320x240,
 #    the small encoder at 160x120, class-weighted loss, 12 epochs.
 IMG=$WORK/image
-step image-synth jpseg synth "$IMG/data" --scenes 60 --seed 11 --val 0.2 --test 0 --quiet
+step image-synth jpseg synth "$IMG/data" --scenes 60 --seed 11 --val 0.2 --test 0 --workers 2 --quiet
 for split in train val; do
   step "image-render-$split" jpseg render --data-root "$IMG/data" --split "$split" --out "$IMG/out" \
     --view-size 320x240 --max-views 60 --quiet
@@ -67,7 +67,8 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    what labels point clouds, what predict blends into the joint network's labels, and the
 #    report's geometry row): 3000 steps.
 PTS=$WORK/points
-step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --quiet
+step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --workers 2 \
+  --quiet
 for split in train val test; do
   step "points-render-$split" jpseg render --data-root "$PTS/data" --split "$split" --out "$PTS/out" \
     --view-size 320x240 --max-views 40 --quiet
