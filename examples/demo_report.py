@@ -15,7 +15,9 @@ tensors unchanged) and, with ``--vote``, the vote ``predict`` is to use with the
 (``training.inference.vote``; the test predictions must have been made with it) and, with
 ``--geometry-share``, the blend of the geometry-only network into the joint one's probabilities
 (``training.inference.geometry``: the shipped geometry file and the share). ``--real`` adds the
-real-scan report's rows (``experiments/real_scans.py``'s ``report.json``) to the report.
+real-scan report's rows (``experiments/real_scans.py``'s ``report.json``) to the report, and
+``WORK_DIR/choice.json`` (``examples/choose_inference.py``) the val rooms' table of the blend and
+vote that predict's defaults were chosen by.
 """
 
 from __future__ import annotations
@@ -102,6 +104,29 @@ def plot(work: Path, runs: dict[str, str], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def choice_table(choice: dict) -> list[str]:
+    """The report's section on predict's defaults: examples/choose_inference.py's table of the val
+    rooms' scores by blend share and vote, and the pair chosen."""
+    pick = choice["chosen"]
+    lines = [
+        "## predict's defaults, chosen on the val rooms",
+        "",
+        f"Pooled over the {len(choice['val_scenes'])} val rooms, mIoU / vertex accuracy %, by the "
+        "geometry-only network's share of the blend (0: the joint network alone, 1: the "
+        f"geometry-only one) and the vote; chosen: share {pick['share']:g}, {pick['vote']} vote "
+        f"({choice['rule']}).",
+        "",
+        "| share | vertex vote | segments vote |",
+        "|---:|---:|---:|",
+    ]
+    cells = {(r["share"], r["vote"]): r for r in choice["rows"]}
+    for share in sorted({r["share"] for r in choice["rows"]}):
+        pair = [cells.get((share, v)) for v in ("vertex", "segments")]
+        scores = ["–" if r is None else f"{100 * r['miou']:.1f} / {100 * r['accuracy']:.1f}" for r in pair]
+        lines.append(f"| {share:g} | " + " | ".join(scores) + " |")
+    return [*lines, ""]
+
+
 def markdown(report: dict) -> str:
     rows = report["rows"]
     table = {r.key: r for r in (*TABLE1, *TABLE3)}
@@ -154,6 +179,7 @@ def markdown(report: dict) -> str:
             "| vertex accuracy | " + " | ".join(f"{100 * rows_real[n]['accuracy']:.1f}" for n in names) + " |"
         )
         real.append("")
+    chosen = choice_table(report["choice"]) if "choice" in report else []
     runs = ["| training | time (min) | steps | best val mIoU |", "|---|---|---|---|"]
     for name, r in report["trainings"].items():
         runs.append(f"| {name} | {r['minutes']:.1f} | {r['steps']} | {100 * r['best_val_miou']:.1f} |")
@@ -170,6 +196,7 @@ def markdown(report: dict) -> str:
             *lines,
             "",
             *real,
+            *chosen,
             "## The confusions that cost the joint network most",
             "",
             *pairs,
@@ -281,6 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.trainings_from:
         measured = [name for name, run in runs.items() if (work / run / "log.csv").is_file()]
         report["curves_note"] = f"they do not show the runs measured here: {', '.join(measured) or 'none'}."
+    if (work / "choice.json").is_file():
+        report["choice"] = json.loads((work / "choice.json").read_text())
     if args.real is not None:
         real = json.loads(args.real.read_text())
         report["real"] = {

@@ -16,3 +16,20 @@ def test_curve_reads_validations_only(tmp_path) -> None:
         "step,loss,val_miou,elapsed_s\n10,1.0,,5.0\n20,0.9,0.25,12.5\n30,0.8,,20.0\n40,0.7,0.5,31.0\n"
     )
     assert demo_report.curve(tmp_path) == [(12.5, 0.25), (31.0, 0.5)]
+
+
+def test_choice_table_rows_by_share_and_the_chosen_pair() -> None:
+    rows = [
+        {"share": 0.5, "vote": "segments", "miou": 0.6, "accuracy": 0.9},
+        {"share": 0.0, "vote": "vertex", "miou": 0.5, "accuracy": 0.85},
+        {"share": 0.0, "vote": "segments", "miou": 0.55, "accuracy": 0.875},
+    ]
+    choice = {
+        "rule": "highest",
+        "val_scenes": ["a", "b"],
+        "rows": rows,
+        "chosen": {"share": 0.5, "vote": "segments"},
+    }
+    lines = demo_report.choice_table(choice)
+    assert "2 val rooms" in lines[2] and "chosen: share 0.5, segments vote" in lines[2]
+    assert lines[6:8] == ["| 0 | 50.0 / 85.0 | 55.0 / 87.5 |", "| 0.5 | – | 60.0 / 90.0 |"]
