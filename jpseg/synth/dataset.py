@@ -11,6 +11,7 @@ refuses (without ``--force``) to write over scenes made with other ones.
 from __future__ import annotations
 
 import contextlib
+import functools
 import gc
 import json
 import multiprocessing
@@ -140,10 +141,6 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _make_scene_job(job: tuple[Path, int, SynthSettings]) -> dict:
-    return _make_scene(*job)
-
-
 #: What limits the CPU threads of numpy's BLAS, open3d's OpenMP and the like, read as they load.
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -173,8 +170,8 @@ def _in_processes(
         pool = multiprocessing.get_context("spawn").Pool(min(workers, len(todo)), _ignore_interrupts)
     interrupted: type[BaseException] | None = None
     try:
-        jobs = [(out, i, settings) for i in todo]
-        for i, entry in zip(todo, pool.imap(_make_scene_job, jobs), strict=True):
+        make = functools.partial(_make_scene, out, settings=settings)
+        for i, entry in zip(todo, pool.imap(make, todo), strict=True):
             record(i, entry)
     except KeyboardInterrupt as stop:  # (the CLI's SIGTERM too)
         interrupted = type(stop)
