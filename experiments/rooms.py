@@ -49,7 +49,8 @@ def subset_root(points: Path, rooms: int) -> Path:
 
 def train(data: Path, out: Path, run: Path) -> None:
     """Train (or resume, or keep) the geometry-only network of the recipe's settings on ``data``."""
-    if (run / "best.safetensors").is_file() and validations(run) and validations(run)[-1][0] >= STEPS:
+    done = (run / "best.safetensors").is_file() and validations(run)
+    if done and done[-1][0] >= STEPS:
         return
     resume = ("--resume",) if (run / "resume.pt").is_file() else ()
     command = ["jpseg", "train", "points", "--data-root", str(data), "--out", str(out), "--run", str(run)]
