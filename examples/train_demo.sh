@@ -92,7 +92,7 @@ step val-predict-geometry jpseg predict --data-root "$PTS/data" --split val --ou
   --weights "$PTS/run-geometry/best.safetensors" --vote vertex --save-scores --quiet
 step val-choose python "$HERE/choose_inference.py" "$WORK"
 read -r SHARE VOTE < <(python -c 'import json, sys; c = json.load(open(sys.argv[1]))["chosen"]
-print(f"{c['share']:g}", c["vote"])' "$WORK/choice.json")
+print("%g" % c["share"], c["vote"])' "$WORK/choice.json")
 echo "chosen on val: geometry share $SHARE, $VOTE vote"
 BLEND=()
 if [ "$SHARE" != 0 ]; then
