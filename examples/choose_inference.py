@@ -2,6 +2,7 @@
 validation rooms only (``examples/train_demo.sh``, between steps 2 and 3).
 
     python examples/choose_inference.py WORK_DIR [--shares 0,0.25,0.5,0.75,1]
+    python examples/choose_inference.py WORK_DIR --chosen   # prints the chosen SHARE VOTE of choice.json
 
 Reads the validation rooms' class probabilities of the joint network alone (``WORK/points/val-joint``)
 and of the geometry-only network (``WORK/points/val-geometry``), both predicted with ``--save-scores``
@@ -87,10 +88,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("work", type=Path)
     parser.add_argument("--shares", default="0,0.25,0.5,0.75,1", help="geometry shares to try")
+    parser.add_argument("--chosen", action="store_true", help="print the pair WORK/choice.json chose")
     args = parser.parse_args(argv)
+    out = args.work / "choice.json"
+    if args.chosen:
+        if not out.is_file():
+            raise SystemExit(f"{out}: no choice made yet (run without --chosen first)")
+        print(chosen_words(json.loads(out.read_text())))
+        return 0
     shares = [float(s) for s in args.shares.split(",")]
     result = choose(args.work, shares)
-    out = args.work / "choice.json"
     tmp = out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(result, indent=1) + "\n")
     tmp.replace(out)
@@ -100,8 +107,13 @@ def main(argv: list[str] | None = None) -> int:
             f"accuracy {100 * r['accuracy']:.1f} %",
             file=sys.stderr,
         )
-    print(result["chosen"]["share"], result["chosen"]["vote"])
+    print(chosen_words(result))
     return 0
+
+
+def chosen_words(result: dict) -> str:
+    """``SHARE VOTE`` of a choice, as the recipe reads them (``0.25 segments``; ``0`` for no blend)."""
+    return f"{result['chosen']['share']:g} {result['chosen']['vote']}"
 
 
 if __name__ == "__main__":

@@ -91,8 +91,7 @@ step val-predict-joint jpseg predict --data-root "$PTS/data" --split val --out "
 step val-predict-geometry jpseg predict --data-root "$PTS/data" --split val --out "$PTS/val-geometry" \
   --weights "$PTS/run-geometry/best.safetensors" --vote vertex --save-scores --quiet
 step val-choose python "$HERE/choose_inference.py" "$WORK"
-read -r SHARE VOTE < <(python -c 'import json, sys; c = json.load(open(sys.argv[1]))["chosen"]
-print("%g" % c["share"], c["vote"])' "$WORK/choice.json")
+read -r SHARE VOTE < <(python "$HERE/choose_inference.py" "$WORK" --chosen)
 echo "chosen on val: geometry share $SHARE, $VOTE vote"
 BLEND=()
 if [ "$SHARE" != 0 ]; then
