@@ -1,7 +1,6 @@
 #!/usr/bin/env bash
 # The recipe of jpseg's bundled demo weights (jpseg/data/weights/), from generated rooms, on a CPU.
-# It now generates version-7 rooms (simulated scans); the bundled weights were made by it from
-# version-6 rooms (modelled only), before the generator scanned them.
+# It generates version-7 rooms (simulated scans); the bundled weights are its output.
 #
 #   bash examples/train_demo.sh [WORK_DIR [REAL_DATA]]   # default: ./demo-train; then copy WORK_DIR/ship/*
 #
@@ -61,7 +60,7 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 # 2. The point networks on 190 other rooms: 150 train, 10 val (checkpoint selection) and 30 test
 #    rooms that nothing looks at before step 4. 40 views a room at 320x240 (what predict renders
 #    for these weights). The joint network: the lite preset with all inputs, 6000 steps (its val
-#    mIoU still rose from 54 to 61 % over the last 2000), poly learning rate, the image features of
+#    mIoU still rose from 41 to 51 % over the last 2000), poly learning rate, the image features of
 #    half the samples zeroed (--feature-dropout 0.5) so that it labels from geometry where the 2D
 #    network is wrong. The geometry-only network (xyz, normals, scene encoder; no image features:
 #    what labels point clouds, what predict blends into the joint network's labels, and the

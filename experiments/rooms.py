@@ -53,7 +53,19 @@ def train(data: Path, out: Path, run: Path) -> None:
     if done and done[-1][0] >= STEPS:
         return
     resume = ("--resume",) if (run / "resume.pt").is_file() else ()
-    command = ["jpseg", "train", "points", "--data-root", str(data), "--out", str(out), "--run", str(run)]
+    command = [
+        sys.executable,
+        "-m",
+        "jpseg",
+        "train",
+        "points",
+        "--data-root",
+        str(data),
+        "--out",
+        str(out),
+        "--run",
+        str(run),
+    ]
     subprocess.run([*command, *TRAIN_ARGS, *resume], check=True)
 
 
