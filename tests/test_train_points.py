@@ -247,6 +247,33 @@ def test_a_diverged_training_stops_and_keeps_its_checkpoint(room, tmp_path, monk
         )
 
 
+def test_init_starts_from_the_given_weights_and_refuses_another_network(room, tmp_path):
+    """--init: the run's first network is the file's (a step at a vanishing learning rate leaves
+    every parameter where the file had it; without --init the run starts elsewhere); weights of
+    another network are refused with one line naming the file."""
+    start = tp.train_points(replace(_cfg(), steps=3), [room], [], tmp_path / "start")
+    given = tmp_path / "start" / "last.safetensors"
+    before, _ = load_weights(given, "points")
+    params = [n for n, _ in JointNet(tiny("global")).named_parameters()]
+
+    def after(run, **kw):
+        tp.train_points(replace(_cfg(), steps=1, lr=1e-12, **kw), [room], [], tmp_path / run)
+        return load_weights(tmp_path / run / "last.safetensors", "points")
+
+    tuned, meta = after("tuned", init=str(given))
+    assert start["steps"] == 3 and meta["config"]["init"] == str(given)
+    assert all(torch.allclose(tuned[n], before[n], rtol=0, atol=1e-9) for n in params)
+    fresh, _ = after("fresh")
+    assert not all(torch.allclose(fresh[n], before[n], rtol=0, atol=1e-6) for n in params)
+    res = CliRunner().invoke(
+        cli,
+        ["train", "points", str(room.folder), "--preset", "lite", "--ablation", "xyz", "--init", str(given)]
+        + ["--steps", "1", "--run", str(tmp_path / "other")],
+    )
+    assert res.exit_code == 1 and res.output.count("\n") == 1, res.output
+    assert f"{given}: these weights are of another network" in res.output
+
+
 def test_the_default_train_split_without_a_data_root_names_the_data_root(tmp_path, monkeypatch):
     monkeypatch.delenv("JPSEG_DATA_ROOT", raising=False)
     res = CliRunner().invoke(cli, ["train", "points", "--run", str(tmp_path / "r")])

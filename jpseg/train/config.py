@@ -152,6 +152,9 @@ class PointsTrainConfig:
     log_every: int = setting(10, "Steps between log rows.", min=1)
     checkpoint_every: int = setting(100, "Steps between checkpoints (resume.pt).", min=1)
     bf16: bool = setting(False, "bfloat16 autocast (AMX CPUs, GPUs); the loss runs a few % above float32's.")
+    init: str | None = setting(
+        None, "Start from these point weights (of the same preset and ablation): fine-tuning."
+    )  # (recorded: where it started)
 
     def check(self) -> None:
         """Raise OptionError (naming the option) for settings that cannot work."""

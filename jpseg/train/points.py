@@ -50,7 +50,7 @@ from jpseg.points.data import (
     load_scene,
     make_sample,
 )
-from jpseg.points.network import JointNet, JointNetConfig
+from jpseg.points.network import JointNet, JointNetConfig, load_point_network
 from jpseg.points.window import WindowSettings, sliding_window
 from jpseg.progress import NULL, Reporter
 from jpseg.provenance import training_pipeline
@@ -204,6 +204,8 @@ def train_points(
     total = total_steps(cfg, len(train), world)
 
     model = JointNet(cfg.network).to(device)
+    if cfg.init:
+        _start_from(model, cfg.init)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(cfg, s, total))
     run = RunDir(run_dir, "points", cfg.to_dict())
@@ -262,6 +264,20 @@ def train_points(
     if started:
         end_distributed()
     return summary
+
+
+def _start_from(model: JointNet, path: str) -> None:
+    """Load the weights at ``path`` into ``model``; they must describe the same network."""
+    start, _ = load_point_network(path)
+    if start.config != model.config:
+        raise InputError(
+            f"these weights are of another network (preset {start.config.preset}, "
+            f"{start.config.in_channels} input channels, scene encoder {start.config.use_scene}) "
+            f"than this run's (preset {model.config.preset}, {model.config.in_channels}, "
+            f"{model.config.use_scene})",
+            path,
+        )
+    model.load_state_dict(start.state_dict())
 
 
 class PointsLoop(TrainingLoop):
