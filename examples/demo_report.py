@@ -49,10 +49,11 @@ ROWS = {
 RUNS = {
     "image network": "image/run",
     "joint (lite, all inputs)": "points/run",
+    "joint, 3000 more steps (shipped)": "points/run-more",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
 #: shipped point weights -> their run folder under WORK
-SHIPPED = {"points_demo.safetensors": "points/run", "points_geometry.safetensors": "points/run-geometry"}
+SHIPPED = {"points_demo.safetensors": "points/run-more", "points_geometry.safetensors": "points/run-geometry"}
 
 
 def score(work: Path, folder: str) -> dict:

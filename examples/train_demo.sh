@@ -62,9 +62,11 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    for these weights). The joint network: the lite preset with all inputs, 6000 steps (its val
 #    mIoU still rose from 41 to 51 % over the last 2000), poly learning rate, the image features of
 #    half the samples zeroed (--feature-dropout 0.5) so that it labels from geometry where the 2D
-#    network is wrong. The geometry-only network (xyz, normals, scene encoder; no image features:
-#    what labels point clouds, what predict blends into the joint network's labels, and the
-#    report's geometry row): 3000 steps.
+#    network is wrong; then 3000 more steps from its best network (--init) with a new poly
+#    schedule from half the learning rate and new samples (seed 1): val 51.2 -> 54.8 %, the
+#    shipped joint network. The geometry-only network (xyz, normals, scene encoder; no image
+#    features: what labels point clouds, what predict blends into the joint network's labels, and
+#    the report's geometry row): 3000 steps.
 PTS=$WORK/points
 step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --workers 2 \
   --quiet
@@ -76,6 +78,10 @@ for split in train val test; do
 done
 step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --feature-dropout 0.5 --steps 6000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
+step points-train-more train "$PTS/run-more" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
+  --ablation full --feature-dropout 0.5 --steps 3000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
+  --seed 1 --init "$PTS/run/best.safetensors"
+JOINT=$PTS/run-more/best.safetensors
 step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
@@ -86,7 +92,7 @@ step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/da
 #    most probable class), by pooled val mIoU (examples/choose_inference.py; WORK/choice.json holds
 #    every pair's scores).
 step val-predict-joint jpseg predict --data-root "$PTS/data" --split val --out "$PTS/val-joint" \
-  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote vertex --save-scores --quiet
+  --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote vertex --save-scores --quiet
 step val-predict-geometry jpseg predict --data-root "$PTS/data" --split val --out "$PTS/val-geometry" \
   --weights "$PTS/run-geometry/best.safetensors" --vote vertex --save-scores --quiet
 step val-choose python "$HERE/choose_inference.py" "$WORK"
@@ -103,15 +109,15 @@ fi
 #    REAL_DATA, the real-scan report of the same weights; then the report, the curves and the
 #    files to ship.
 step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
-  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --quiet
+  --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --quiet
 step test-predict-joint-alone jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-joint" \
-  --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" --quiet
+  --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" --quiet
 step test-predict-geometry jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-geometry" \
   --weights "$PTS/run-geometry/best.safetensors" --vote "$VOTE" --quiet
 REPORT_ARGS=(--vote "$VOTE" --geometry-share "$SHARE")
 if [ -n "$REAL" ]; then
   step real-report python "$HERE/../experiments/real_scans.py" "$REAL" --work "$WORK/real" \
-    --weights "$PTS/run/best.safetensors" --image-weights "$IMAGE_WEIGHTS" \
+    --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" \
     --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE" --vote "$VOTE"
   REPORT_ARGS+=(--real "$WORK/real/report/report.json")
 fi
