@@ -270,11 +270,14 @@ def _start_from(model: JointNet, path: str) -> None:
     """Load the weights at ``path`` into ``model``; they must describe the same network."""
     start, _ = load_point_network(path)
     if start.config != model.config:
+
+        def shape(c: JointNetConfig) -> str:
+            scene = "on" if c.use_scene else "off"
+            return f"preset {c.preset}, {c.in_channels} input channels, scene encoder {scene}"
+
         raise InputError(
-            f"these weights are of another network (preset {start.config.preset}, "
-            f"{start.config.in_channels} input channels, scene encoder {start.config.use_scene}) "
-            f"than this run's (preset {model.config.preset}, {model.config.in_channels}, "
-            f"{model.config.use_scene})",
+            f"these weights are of another network ({shape(start.config)}) than this run's "
+            f"({shape(model.config)})",
             path,
         )
     model.load_state_dict(start.state_dict())
