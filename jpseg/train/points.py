@@ -270,17 +270,17 @@ def _start_from(model: JointNet, path: str) -> None:
     """Load the weights at ``path`` into ``model``; they must describe the same network."""
     start, _ = load_point_network(path)
     if start.config != model.config:
-
-        def shape(c: JointNetConfig) -> str:
-            scene = "on" if c.use_scene else "off"
-            return f"preset {c.preset}, {c.in_channels} input channels, scene encoder {scene}"
-
         raise InputError(
-            f"these weights are of another network ({shape(start.config)}) than this run's "
-            f"({shape(model.config)})",
+            f"these weights are of another network ({_shape(start.config)}) than this run's "
+            f"({_shape(model.config)})",
             path,
         )
     model.load_state_dict(start.state_dict())
+
+
+def _shape(config: JointNetConfig) -> str:
+    scene = "on" if config.use_scene else "off"
+    return f"preset {config.preset}, {config.in_channels} input channels, scene encoder {scene}"
 
 
 class PointsLoop(TrainingLoop):
