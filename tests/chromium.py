@@ -9,7 +9,9 @@ from __future__ import annotations
 import base64
 import itertools
 import json
+import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -45,20 +47,21 @@ class Browser:
     def __init__(self, width: int = 1280, height: int = 800, timeout: float = 60.0) -> None:
         from websockets.sync.client import connect
 
-        self._profile = tempfile.TemporaryDirectory()
+        self._profile = Path(tempfile.mkdtemp(prefix="chromium-profile-"))
         self.process = subprocess.Popen(
             [
                 chromium(),
                 *FLAGS,
-                f"--user-data-dir={self._profile.name}",
+                f"--user-data-dir={self._profile}",
                 f"--window-size={width},{height}",
                 "--remote-debugging-port=0",
                 "about:blank",
             ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
+            start_new_session=True,  # (its helpers share the group, so close() can end them all)
         )
-        active = Path(self._profile.name) / "DevToolsActivePort"  # (the port it chose, first line)
+        active = self._profile / "DevToolsActivePort"  # (the port it chose, first line)
         deadline = time.monotonic() + timeout
         while not (active.is_file() and active.read_text().count("\n") >= 1):
             if self.process.poll() is not None:
@@ -133,14 +136,36 @@ class Browser:
         )
 
     def close(self) -> None:
+        """End Chromium and every helper process it started, then remove its profile.
+
+        The helpers (renderer, GPU, crash handler) can outlive the browser process for a moment
+        and go on writing into the profile, so the whole process group is killed first and the
+        removal retried until nothing writes any more."""
         self._socket.close()
-        self.process.terminate()
+        self._signal(signal.SIGTERM)
         try:
             self.process.wait(10)
         except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-        self._profile.cleanup()
+            pass
+        self._signal(signal.SIGKILL)
+        self.process.wait()
+        deadline = time.monotonic() + 10
+        while True:
+            try:
+                shutil.rmtree(self._profile)
+                break
+            except FileNotFoundError:
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+
+    def _signal(self, number: int) -> None:
+        try:
+            os.killpg(self.process.pid, number)
+        except ProcessLookupError:
+            pass
 
     def __enter__(self) -> Browser:
         return self
