@@ -49,11 +49,15 @@ ROWS = {
 RUNS = {
     "image network": "image/run",
     "joint (lite, all inputs)": "points/run",
-    "joint, 3000 more steps (shipped)": "points/run-more",
+    "joint, 3000 more steps": "points/run-more",
+    "joint, 4000 more steps (shipped)": "points/run-more-2",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
 #: shipped point weights -> their run folder under WORK
-SHIPPED = {"points_demo.safetensors": "points/run-more", "points_geometry.safetensors": "points/run-geometry"}
+SHIPPED = {
+    "points_demo.safetensors": "points/run-more-2",
+    "points_geometry.safetensors": "points/run-geometry",
+}
 
 
 def score(work: Path, folder: str) -> dict:
@@ -293,7 +297,8 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = {name: score(work, folder) for name, (folder, _) in ROWS.items()}
     joint_confusion = np.array(rows["joint"]["confusion_matrix"]["rows_gt_cols_pred"])
-    trainings = json.loads(args.trainings_from.read_text())["trainings"] if args.trainings_from else {}
+    earlier = json.loads(args.trainings_from.read_text())["trainings"] if args.trainings_from else {}
+    trainings = {name: row for name, row in earlier.items() if name in runs}
     for name, run in runs.items():
         if not args.trainings_from or (work / run / "log.csv").is_file():
             trainings[name] = training(work / run)

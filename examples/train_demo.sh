@@ -62,9 +62,9 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    for these weights). The joint network: the lite preset with all inputs, 6000 steps (its val
 #    mIoU still rose from 41 to 51 % over the last 2000), poly learning rate, the image features of
 #    half the samples zeroed (--feature-dropout 0.5) so that it labels from geometry where the 2D
-#    network is wrong; then 3000 more steps from its best network (--init) with a new poly
-#    schedule from half the learning rate and new samples (seed 1): val 51.2 -> 54.8 %, the
-#    shipped joint network. The geometry-only network (xyz, normals, scene encoder; no image
+#    network is wrong; then twice more steps from the best network so far (--init), each with a
+#    new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2 ->
+#    54.8 %), then 4000 (seed 2, val 54.8 -> 58.8 %), the shipped joint network. The geometry-only network (xyz, normals, scene encoder; no image
 #    features: what labels point clouds, what predict blends into the joint network's labels, and
 #    the report's geometry row): 3000 steps.
 PTS=$WORK/points
@@ -81,7 +81,10 @@ step points-train train "$PTS/run" points --data-root "$PTS/data" --out "$PTS/ou
 step points-train-more train "$PTS/run-more" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --feature-dropout 0.5 --steps 3000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
   --seed 1 --init "$PTS/run/best.safetensors"
-JOINT=$PTS/run-more/best.safetensors
+step points-train-more-2 train "$PTS/run-more-2" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
+  --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
+  --seed 2 --init "$PTS/run-more/best.safetensors"
+JOINT=$PTS/run-more-2/best.safetensors
 step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
@@ -104,14 +107,18 @@ if [ "$SHARE" != 0 ]; then
 fi
 
 # 4. The held-out test rooms, once, with the chosen share and vote (what predict does with the
-#    shipped weights, which record them as its defaults): the blend, the joint network alone, the
-#    2D network alone (from step 2's backproject --labels) and the geometry-only network. With
-#    REAL_DATA, the real-scan report of the same weights; then the report, the curves and the
-#    files to ship.
+#    shipped weights, which record them as its defaults): the blend, the joint network alone (the
+#    same predictions when the chosen share is 0), the 2D network alone (from step 2's backproject
+#    --labels) and the geometry-only network. With REAL_DATA, the real-scan report of the same
+#    weights; then the report, the curves and the files to ship.
 step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
   --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --quiet
-step test-predict-joint-alone jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-joint" \
-  --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" --quiet
+if [ "$SHARE" = 0 ]; then  # (no blend: predict's defaults are the joint network alone)
+  ln -sfnT out "$PTS/out-joint"
+else
+  step test-predict-joint-alone jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-joint" \
+    --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" --quiet
+fi
 step test-predict-geometry jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-geometry" \
   --weights "$PTS/run-geometry/best.safetensors" --vote "$VOTE" --quiet
 REPORT_ARGS=(--vote "$VOTE" --geometry-share "$SHARE")
