@@ -50,12 +50,13 @@ RUNS = {
     "image network": "image/run",
     "joint (lite, all inputs)": "points/run",
     "joint, 3000 more steps": "points/run-more",
-    "joint, 4000 more steps (shipped)": "points/run-more-2",
+    "joint, 4000 more steps": "points/run-more-2",
+    "joint, 4000 more steps again (shipped)": "points/run-more-3",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
 #: shipped point weights -> their run folder under WORK
 SHIPPED = {
-    "points_demo.safetensors": "points/run-more-2",
+    "points_demo.safetensors": "points/run-more-3",
     "points_geometry.safetensors": "points/run-geometry",
 }
 

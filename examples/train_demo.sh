@@ -62,9 +62,11 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    for these weights). The joint network: the lite preset with all inputs, 6000 steps (its val
 #    mIoU still rose from 41 to 51 % over the last 2000), poly learning rate, the image features of
 #    half the samples zeroed (--feature-dropout 0.5) so that it labels from geometry where the 2D
-#    network is wrong; then twice more steps from the best network so far (--init), each with a
-#    new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2 ->
-#    54.8 %), then 4000 (seed 2, val 54.8 -> 58.8 %), the shipped joint network. The geometry-only network (xyz, normals, scene encoder; no image
+#    network is wrong; then three times more steps from the best network so far (--init), each
+#    with a new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2
+#    -> 54.8 %), 4000 (seed 2, -> 58.8 %), 4000 (seed 3, -> 61.1 % at step 2000, its best), the
+#    shipped joint network. Each round was kept only if it lifted predict's chosen val pair by a
+#    point or more (59.6 -> 66.8 -> 69.3 %). The geometry-only network (xyz, normals, scene encoder; no image
 #    features: what labels point clouds, what predict blends into the joint network's labels, and
 #    the report's geometry row): 3000 steps.
 PTS=$WORK/points
@@ -84,7 +86,10 @@ step points-train-more train "$PTS/run-more" points --data-root "$PTS/data" --ou
 step points-train-more-2 train "$PTS/run-more-2" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
   --seed 2 --init "$PTS/run-more/best.safetensors"
-JOINT=$PTS/run-more-2/best.safetensors
+step points-train-more-3 train "$PTS/run-more-3" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
+  --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
+  --seed 3 --init "$PTS/run-more-2/best.safetensors"
+JOINT=$PTS/run-more-3/best.safetensors
 step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
