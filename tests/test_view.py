@@ -296,6 +296,9 @@ def test_the_view_serves_until_ctrl_c_and_stops_with_exit_130(predicted):
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        # (a suite started in the background, as `cmd &` starts it, ignores SIGINT, and so would the
+        # viewer: Python installs no Ctrl-C handler where SIGINT is ignored)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         lines = []
