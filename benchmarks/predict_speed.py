@@ -5,8 +5,8 @@ with the scene encoder run once per scene (jpseg) against once per window (the o
 the latter timed on ``--sample-windows`` windows and scaled to the scene's window count; windows/s,
 seconds, and the achieved GFLOP/s next to a plain float32 matmul measured in the same run. Then,
 if the package holds bundled weights, the whole bare-mesh pipeline (`jpseg predict scene.ply`:
-render, back-projection, point network) in subprocesses, the joint network alone and with the
-geometry blend the bundled weights ask for, alternately twice, with the ratio and peak memory.
+render, back-projection, point network) in subprocesses, with one turn of the scene and with the
+rotations the bundled weights ask for, alternately twice, with the ratio and peak memory.
 
     .venv/bin/python benchmarks/predict_speed.py [--presets paper,lite] [--scene MESH_OR_FOLDER] [--bf16]
 """
@@ -36,9 +36,9 @@ from jpseg.points.network import JointNet, flop_count, preset  # noqa: E402
 from jpseg.points.window import WindowSettings, plan_chunks, sliding_window  # noqa: E402
 from jpseg.weights import BUNDLED_POINTS, bundled_weights  # noqa: E402
 
-#: the whole pipeline, timed side by side: the bundled joint weights alone, and as they run by
-#: default (the geometry-only network's probabilities blended in)
-PIPELINES = {"alone": ["--geometry-share", "0"], "blend": []}
+#: the whole pipeline, timed side by side: the bundled joint weights on the scene as given, and as
+#: they run by default (the scene turned 4 times, every turn voting)
+PIPELINES = {"one turn": ["--rotations", "1"], "default": []}
 
 
 def generated_scene(tmp: Path) -> Path:
@@ -146,11 +146,11 @@ def main() -> None:
                 subprocess.run(cmd + extra, check=True)
                 best[name] = min(best.get(name, np.inf), time.perf_counter() - t)
             child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024**2
-            alone, blended = best.values()
+            once, default = best.values()
             print(
-                f"whole bare-mesh pipeline with the bundled weights, best of two: joint network alone "
-                f"{alone:.1f} s, with the geometry blend (the default) {blended:.1f} s: "
-                f"{blended / alone:.2f}x; peak memory {child:.2f} GB"
+                f"whole bare-mesh pipeline with the bundled weights, best of two: one turn {once:.1f} s, "
+                f"the rotations they record (the default) {default:.1f} s: {default / once:.2f}x; "
+                f"peak memory {child:.2f} GB"
             )
     s1 = steal()
     print(f"CPU steal during the run: {100 * (s1[0] - s0[0]) / max(s1[1] - s0[1], 1):.1f} %")

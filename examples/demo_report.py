@@ -1,7 +1,7 @@
 """The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
 
     python examples/demo_report.py WORK_DIR [--into DIR] [--vote VOTE] [--geometry-share S]
-        [--real JSON] [--candidate NAME=RUN] [--trainings-from JSON]
+        [--rotations N] [--real JSON] [--candidate NAME=RUN] [--trainings-from JSON]
 
 Scores the recipe's four predictions of the held-out test rooms with ``jpseg eval`` (what predict
 gives with the shipped weights: the joint network with the geometry-only one blended in; the joint
@@ -14,7 +14,9 @@ and the geometry-only networks with these test scores added to their metadata (`
 tensors unchanged) and, with ``--vote``, the vote ``predict`` is to use with them
 (``training.inference.vote``; the test predictions must have been made with it) and, with
 ``--geometry-share``, the blend of the geometry-only network into the joint one's probabilities
-(``training.inference.geometry``: the shipped geometry file and the share). ``--real`` adds the
+(``training.inference.geometry``: the shipped geometry file and the share) and, with
+``--rotations``, the turns of the scene predict labels it in (``training.inference.rotations``).
+``--real`` adds the
 real-scan report's rows (``experiments/real_scans.py``'s ``report.json``) to the report, and
 ``WORK_DIR/choice.json`` (``examples/choose_inference.py``) the val rooms' table of the blend and
 vote that predict's defaults were chosen by.
@@ -195,7 +197,8 @@ def markdown(report: dict) -> str:
             f"v{report['generator_version']} rooms)",
             "",
             "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1); "
-            f"point rows predicted with `--vote {report['vote']}`; joint: the joint network with "
+            f"point rows predicted with `--vote {report['vote']}`, the joint rows with `--rotations "
+            f"{report.get('rotations', 1)}`; joint: the joint network with "
             f"{100 * report.get('geometry_share', 0):g} % of the geometry-only network's probabilities "
             "blended in (what `jpseg predict` gives with the shipped weights).",
             "",
@@ -222,10 +225,10 @@ def markdown(report: dict) -> str:
     )
 
 
-def ship(work: Path, report: dict, vote: str | None, share: float | None) -> Path:
+def ship(work: Path, report: dict, vote: str | None, share: float | None, rotations: int | None) -> Path:
     """``WORK/ship/``: the image weights as trained, the point weights with ``training.test`` (and
-    ``training.inference``: ``vote`` when given, and for the joint weights the geometry blend when
-    ``share`` is)."""
+    ``training.inference``: ``vote`` when given, and for the joint weights the geometry blend and
+    the rotations when ``share`` and ``rotations`` are)."""
     from jpseg.weights import load_weights, save_weights
 
     folder = work / "ship"
@@ -255,6 +258,8 @@ def ship(work: Path, report: dict, vote: str | None, share: float | None) -> Pat
         inference = {"vote": vote} if vote is not None else {}
         if share and name == "points_demo.safetensors":  # (share 0: no blend to record)
             inference["geometry"] = {"weights": "points_geometry.safetensors", "share": share}
+        if rotations and name == "points_demo.safetensors":
+            inference["rotations"] = rotations
         if inference:
             training["inference"] = inference
         save_weights(folder / name, state, "points", meta["config"], training)
@@ -281,6 +286,11 @@ def main(argv: list[str] | None = None) -> int:
         "--geometry-share",
         type=float,
         help="the geometry blend the test predictions were made with, recorded in the shipped joint weights",
+    )
+    parser.add_argument(
+        "--rotations",
+        type=int,
+        help="the joint test predictions' --rotations, recorded in the shipped joint weights",
     )
     parser.add_argument("--real", type=Path, help="report.json of experiments/real_scans.py to add")
     parser.add_argument(
@@ -311,6 +321,7 @@ def main(argv: list[str] | None = None) -> int:
         "trainings": trainings,
         "vote": args.vote or "vertex",
         "geometry_share": args.geometry_share or 0.0,
+        "rotations": args.rotations or 1,
     }
     if args.trainings_from:
         measured = [name for name, run in runs.items() if (work / run / "log.csv").is_file()]
@@ -330,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     (into / "report.md").write_text(markdown(report))
     if not args.trainings_from:
         plot(work, runs, into / "curves.png")
-    shipped = ship(work, report, args.vote, args.geometry_share)
+    shipped = ship(work, report, args.vote, args.geometry_share, args.rotations)
     for name, r in rows.items():
         miou, accuracy = 100 * r["mean_iou"], 100 * r["vertex_accuracy"]
         print(f"{name}: test mIoU {miou:.1f} %, vertex accuracy {accuracy:.1f} %")

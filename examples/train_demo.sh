@@ -110,27 +110,45 @@ BLEND=()
 if [ "$SHARE" != 0 ]; then
   BLEND=(--geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE")
 fi
+#    Then predict's --rotations (the scene labelled N times, turned by 360/N degrees more each time,
+#    every pass voting), on 30 rooms of a seed nothing else uses (the 10 val rooms picked the
+#    checkpoints already): 4 rotations only if they lift the pooled mIoU by a point or more over 1
+#    (71.1 -> 72.5 %); they double the point network's time.
+ROOMS=$WORK/choice-rooms
+step rotations-synth jpseg synth "$ROOMS/data" --scenes 30 --seed 4343 --train 0 --val 1 --test 0 --workers 2 \
+  --quiet
+for n in 1 4; do  # (one --out: the second prediction reuses the views and features; each is scored first)
+  step "rotations-predict-$n" jpseg predict --data-root "$ROOMS/data" --split val --out "$ROOMS/out" \
+    --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --rotations "$n" --quiet
+  step "rotations-eval-$n" jpseg eval "$ROOMS/out/predictions" --split val --data-root "$ROOMS/data" --quiet \
+    --output-file "$ROOMS/eval-$n.txt"
+done
+ROTATIONS=$(python -c 'import json, sys; a, b = (json.load(open(p))["mean_iou"] for p in sys.argv[1:])
+print(4 if b - a >= 0.01 else 1)' "$ROOMS/eval-1.json" "$ROOMS/eval-4.json")
+echo "chosen on the 30 rooms: $ROTATIONS rotation(s)"
 
-# 4. The held-out test rooms, once, with the chosen share and vote (what predict does with the
+# 4. The held-out test rooms, once, with the chosen share, vote and rotations (what predict does with the
 #    shipped weights, which record them as its defaults): the blend, the joint network alone (the
 #    same predictions when the chosen share is 0), the 2D network alone (from step 2's backproject
 #    --labels) and the geometry-only network. With REAL_DATA, the real-scan report of the same
 #    weights; then the report, the curves and the files to ship.
 step test-predict jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out" \
-  --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --quiet
+  --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --rotations "$ROTATIONS" \
+  --quiet
 if [ "$SHARE" = 0 ]; then  # (no blend: predict's defaults are the joint network alone)
   ln -sfnT out "$PTS/out-joint"
 else
   step test-predict-joint-alone jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-joint" \
-    --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" --quiet
+    --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" --rotations "$ROTATIONS" --quiet
 fi
 step test-predict-geometry jpseg predict --data-root "$PTS/data" --split test --out "$PTS/out-geometry" \
   --weights "$PTS/run-geometry/best.safetensors" --vote "$VOTE" --quiet
-REPORT_ARGS=(--vote "$VOTE" --geometry-share "$SHARE")
+REPORT_ARGS=(--vote "$VOTE" --geometry-share "$SHARE" --rotations "$ROTATIONS")
 if [ -n "$REAL" ]; then
   step real-report python "$HERE/../experiments/real_scans.py" "$REAL" --work "$WORK/real" \
     --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" \
-    --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE" --vote "$VOTE"
+    --geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE" --vote "$VOTE" \
+    --rotations "$ROTATIONS"
   REPORT_ARGS+=(--real "$WORK/real/report/report.json")
 fi
 step test-eval python "$HERE/demo_report.py" "$WORK" "${REPORT_ARGS[@]}"

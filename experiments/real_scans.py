@@ -105,12 +105,13 @@ def run_rows(scenes: list[SceneRef], work: Path, args: argparse.Namespace) -> No
     weights = ["--weights", args.weights] if args.weights else []
     image = ["--image-weights", args.image_weights] if args.image_weights else []
     vote = ["--vote", args.vote] if args.vote else []
+    turns = ["--rotations", args.rotations] if args.rotations else []
     blend = []
     if args.geometry_share is not None:
         blend = ["--geometry-share", args.geometry_share]
         if args.geometry_share > 0:
             blend += ["--geometry-weights", args.geometry_weights]
-    common = ["--continue", "--quiet", *weights, *image, *vote]
+    common = ["--continue", "--quiet", *weights, *image, *vote, *turns]
     jpseg("predict", *paths, "--out", work / "joint", *common, *blend)
     jpseg("predict", *paths, "--out", work / "joint-alone", *common, "--geometry-share", "0")
     recorded = json.loads((work / "joint" / "predictions" / f"{scenes[0].id}.json").read_text())
@@ -189,6 +190,12 @@ def blend_note(blend: dict | None) -> str:
     return f", {100 * blend['share']:g} % of `{blend['weights']}`'s probabilities blended in"
 
 
+def inference_note(inference: dict) -> str:
+    """`` (segments vote, 4 rotations)``: how the joint rows voted and turned, for the first line."""
+    turns = inference["rotations"]
+    return f" ({inference['vote']} vote, {turns} rotation{'s' * (turns != 1)})"
+
+
 def markdown(report: dict) -> str:
     rows = report["rows"]
     names = list(rows)
@@ -221,7 +228,8 @@ def markdown(report: dict) -> str:
             f"# Real scans: {len(report['scenes'])} scene(s)",
             "",
             f"Weights: joint `{report['weights']['points']}` with image network "
-            f"`{report['weights']['image']}`{blend_note(report['weights'].get('joint_blend'))}; "
+            f"`{report['weights']['image']}`{blend_note(report['weights'].get('joint_blend'))}"
+            f"{inference_note(report['joint_inference'])}; "
             f"geometry only `{report['weights']['geometry']}`. IoU % pooled "
             "over the scenes, counted as `jpseg eval` (and ScanNet's evaluator) count: a class with neither "
             "ground truth nor prediction is left out, one predicted but absent counts 0.",
@@ -268,6 +276,11 @@ def main(argv: list[str] | None = None) -> int:
         help="predict's --vote for both point rows [what the weights record]",
     )
     parser.add_argument(
+        "--rotations",
+        type=int,
+        help="predict's --rotations for the joint rows [what the joint weights record]",
+    )
+    parser.add_argument(
         "--geometry-weights",
         type=Path,
         default=None,
@@ -291,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
             "geometry": str(args.geometry_weights),
             "joint_blend": joint_json.get("geometry_blend"),
         },
+        "joint_inference": {"vote": joint_json["vote"], "rotations": joint_json["rotations"]},
         "rows": {name: score(work / root / folder, gt, scenes) for name, (root, folder) in ROWS.items()},
     }
     for row in report["rows"].values():

@@ -446,3 +446,36 @@ def test_geometry_blend_averages_the_two_networks_and_the_weights_can_ask_for_it
     res = run(*base, "--weights", asking)
     assert res.exit_code == 1 and "takes image features" in res.stderr and "joint.safetensors" in res.stderr
     assert len(read_labels(pred / "m.txt")) == n
+
+
+def test_rotations_default_to_what_the_weights_record_and_are_stamped(tmp_path, weights):
+    """--rotations N labels the scene N times turned (tests/test_predict.py checks the turns): point
+    weights recording ``training.inference.rotations`` get it by default, the stamp records it when it
+    is not 1 (so --continue with another count predicts again), and a recorded value that is not a
+    whole number >= 1 is a one-line error naming the file."""
+    from jpseg.weights import load_weights
+
+    mesh = tmp_path / "m.ply"
+    write_box_room(mesh)
+    res = run(mesh, "--out", tmp_path / "out", "--weights", weights, "--json")
+    plain = json.loads(res.stdout)["scenes"][0]
+    assert plain["rotations"] == 1 and "rotations" not in plain["stamp"]["settings"]["windows"]
+    state, meta = load_weights(weights, "points")
+    asking = tmp_path / "asking.safetensors"
+    save_weights(asking, state, "points", meta["config"], {"inference": {"rotations": 2}})
+    res = run(mesh, "--out", tmp_path / "out", "--weights", asking, "--continue", "--json")
+    turned = json.loads(res.stdout)["scenes"][0]
+    assert not turned.get("skipped") and turned["rotations"] == 2
+    assert turned["stamp"]["settings"]["windows"]["rotations"] == 2
+    assert turned["network_inputs"] > plain["network_inputs"]  # a second pass over its own windows
+    res = run(
+        mesh, "--out", tmp_path / "out", "--weights", asking, "--rotations", "1", "--continue", "--json"
+    )
+    assert json.loads(res.stdout)["scenes"][0]["rotations"] == 1 and not json.loads(res.stdout)["scenes"][
+        0
+    ].get("skipped")
+    for bad in (0, "4", True):
+        save_weights(asking, state, "points", meta["config"], {"inference": {"rotations": bad}})
+        res = run(mesh, "--out", tmp_path / "bad", "--weights", asking)
+        assert res.exit_code == 1 and "training.inference.rotations" in res.stderr
+        assert "asking.safetensors" in res.stderr and "Traceback" not in res.output

@@ -223,3 +223,49 @@ def test_blended_scores_mix_the_mean_probabilities_and_keep_a_lone_networks():
     assert mix.scores is a.scores  # (in place: no third (N, 20) array)
     a, b = pair()
     np.testing.assert_allclose(a.blend_in(b, 1.0).probabilities()[:3], [[0.2, 0.8], [0.7, 0.3], [0.1, 0.9]])
+
+
+def test_rotations_label_the_scene_turned_in_equal_steps_normals_alike(monkeypatch):
+    """--rotations 4: every network input is the scene turned by 0, 90, 180 or 270 degrees about
+    its xy centre, normals turned alike, and each turn's windows vote (votes = the sum over the
+    four turned scenes of the windows whose core holds the vertex)."""
+    from scipy.spatial import cKDTree
+
+    cfg = preset("lite", ablation="global", num_points=128, scene_points=256)
+    net = JointNet(cfg)
+    rng = np.random.default_rng(5)
+    xyz = rng.uniform([1.0, -2.0, 0.0], [4.0, 0.5, 2.0], (1500, 3)).astype(np.float32)
+    xyz[:2] = [[1.0, -2.0, 0.0], [4.0, 0.5, 2.0]]  # (the bounding box's corners)
+    normals = rng.normal(size=(1500, 3)).astype(np.float32)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    folded = net.folded()
+    monkeypatch.setattr(JointNet, "folded", lambda self: folded)
+    seen, forward = [], folded.forward_window
+    monkeypatch.setattr(
+        folded,
+        "forward_window",
+        lambda x, f, scene: seen.append((x.clone(), f.clone())) or forward(x, f, scene),
+    )
+    result = sliding_window(net, xyz, normals, WindowSettings(stride=0.75, batch_size=4, rotations=4))
+    centre = np.array([2.5, -0.75, 0.0])  # the xy bounding box's centre, by hand
+    turns = [np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1]]), np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]])]
+    turns += [turns[1] @ turns[1], turns[1] @ turns[1] @ turns[1]]
+    tree, used = cKDTree(xyz), set()
+    for x, f in seen:
+        x, f = x.reshape(-1, 3).numpy(), f.reshape(-1, 3).numpy()
+        matches = []
+        for k, rot in enumerate(turns):
+            dist, idx = tree.query((x - centre) @ rot + centre)  # turned back (rot.T's inverse)
+            if dist.max() < 1e-4:
+                matches.append(k)
+                np.testing.assert_allclose(f, normals[idx] @ rot.T, atol=1e-5)
+        assert len(matches) == 1  # one turn per batch (each turn's windows run on their own)
+        used.add(matches[0])
+    assert used == {0, 1, 2, 3} and result.stats["rotations"] == 4
+    expected = np.zeros(len(xyz), int)
+    for rot in turns:
+        for _, idx, core in window_points(
+            ((xyz - centre) @ rot.T + centre).astype(np.float32), WindowSettings(stride=0.75)
+        ):
+            expected[idx[core]] += 1
+    np.testing.assert_array_equal(result.votes, expected)

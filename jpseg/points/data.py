@@ -80,7 +80,7 @@ class SceneArrays:
     def centred(self) -> np.ndarray:
         """xyz less the centre of its xy bounding box (what :func:`rotate_z` turns; kept)."""
         if self._centred is None:
-            self._centred = self.xyz - _xy_centre(self.xyz)
+            self._centred = self.xyz - xy_centre(self.xyz)
         return self._centred
 
 
@@ -161,7 +161,8 @@ def z_rotation(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
 
 
-def _xy_centre(xyz: np.ndarray) -> np.ndarray:
+def xy_centre(xyz: np.ndarray) -> np.ndarray:
+    """The centre of ``xyz``'s xy bounding box, at z = 0 (float32 (3,))."""
     centre = np.zeros(3, np.float32)
     centre[:2] = (xyz[:, :2].min(0) + xyz[:, :2].max(0)) / 2
     return centre
@@ -170,7 +171,7 @@ def _xy_centre(xyz: np.ndarray) -> np.ndarray:
 def rotate_z(xyz: np.ndarray, angle: float, normals: np.ndarray | None = None):
     """Rotate points about the z axis through their xy bounding-box centre (and normals alike)."""
     rot = z_rotation(angle)
-    out = (xyz - _xy_centre(xyz)) @ rot.T
+    out = (xyz - xy_centre(xyz)) @ rot.T
     return out.astype(np.float32), None if normals is None else (normals @ rot.T).astype(np.float32)
 
 

@@ -24,6 +24,13 @@ class WindowSettings:
     scene_samples: int = setting(
         1, "Passes over every window, each voting, each window with a fresh scene sample.", min=1
     )
+    #: None: what the point weights record (``training.inference.rotations``), else 1
+    rotations: int | None = setting(
+        None,
+        "Passes with the scene turned about z by 360/N degrees more each (its own windows), each voting.",
+        min=1,
+        shown="what the point weights record, else 1",
+    )
     batch_size: int = setting(8, "Network inputs per batch.", min=1)
     cover: str = setting(
         "interpolate",

@@ -23,6 +23,11 @@ Padded repeats never vote twice.
 The scene encoder does not depend on the window, so it runs once per scene on a random sample of
 ``scene_points`` vertices (optionally ``scene_samples`` times, each sample voting with all
 windows); the original recomputed it for every window.
+
+With ``rotations`` N > 1 the whole scene is labelled N times, turned about z (around its xy
+bounding box's centre) by 360/N degrees more each time, with its own windows, and every pass
+votes: the network is trained on scenes turned at random, so each turn is a fair reading, and
+their errors are partly independent.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ import torch
 from jpseg.classes import NUM_CLASSES
 from jpseg.geometry import fill_uncovered
 from jpseg.points import ops
-from jpseg.points.data import box_points
+from jpseg.points.data import box_points, xy_centre, z_rotation
 from jpseg.points.network import JointNet, SceneEncoding
 from jpseg.points.settings import COVER_MODES, WindowSettings
 from jpseg.progress import NULL, Reporter
@@ -209,6 +214,30 @@ def _rows(
     return lambda idx: table[idx]
 
 
+def _turned(xyz: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """``xyz`` turned about z by ``angle`` around its xy bounding box's centre (float32), and the
+    rotation; for angle 0 the scene as given and None."""
+    if angle == 0:
+        return xyz, None
+    rot, centre = z_rotation(angle), xy_centre(xyz)
+    return ((xyz - centre) @ rot.T + centre).astype(np.float32), rot
+
+
+def _turn_normals(
+    rows: Callable[[torch.Tensor], torch.Tensor], rot: np.ndarray
+) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``rows`` with the normals (the first 3 input channels) turned by ``rot`` (in place: the rows
+    :func:`_rows` gives are fresh tensors)."""
+    rot_t = torch.from_numpy(np.ascontiguousarray(rot.T))
+
+    def turned(idx: torch.Tensor) -> torch.Tensor:
+        out = rows(idx)
+        out[..., :3] = out[..., :3] @ rot_t
+        return out
+
+    return turned
+
+
 @torch.inference_mode()
 def sliding_window(
     net: JointNet,
@@ -228,51 +257,58 @@ def sliding_window(
     rng = np.random.default_rng(settings.seed)
     n = len(xyz)
     t0 = time.perf_counter()
-    chunks, windows = plan_chunks(xyz, cfg.num_points, settings, rng)
-    xyz_t = torch.from_numpy(np.ascontiguousarray(xyz, np.float32))
-    feat_t = _rows(features)
+    count = settings.rotations or 1
+    turns = [_turned(xyz, 2 * math.pi * k / count) for k in range(count)]
+    plans = [plan_chunks(turned, cfg.num_points, settings, rng) for turned, _ in turns]
+    rows = _rows(features)
     scores = torch.zeros(n, NUM_CLASSES, dtype=torch.float32)
     votes = torch.zeros(n, dtype=torch.int32)
     samples = max(1, settings.scene_samples) if cfg.use_scene else 1
     autocast = partial(torch.autocast, torch.device(device).type, dtype=torch.bfloat16, enabled=settings.bf16)
     scene_s = 0.0
-    with reporter.task("point network", total=len(chunks) * samples) as advance:
-        for _ in range(samples):
-            t = time.perf_counter()
-            pool = (
-                _scene_pool(net, xyz_t, feat_t, rng, settings.batch_size, device, autocast)
-                if cfg.use_scene
-                else None
-            )
-            scene_s += time.perf_counter() - t
-            for b in range(0, len(chunks), settings.batch_size):
-                batch = chunks[b : b + settings.batch_size]
-                idx = torch.from_numpy(np.stack([c.points for c in batch]))
-                scene = (
-                    None
-                    if pool is None
-                    else pool.take(torch.from_numpy(rng.integers(SCENE_POOL, size=len(batch))))
+    total = sum(len(chunks) for chunks, _ in plans) * samples
+    with reporter.task("point network", total=total) as advance:
+        for (turned, rot), (chunks, _) in zip(turns, plans, strict=True):
+            xyz_t = torch.from_numpy(np.ascontiguousarray(turned, np.float32))
+            feat_t = rows if rot is None or not cfg.use_normals else _turn_normals(rows, rot)
+            for _ in range(samples):
+                t = time.perf_counter()
+                pool = (
+                    _scene_pool(net, xyz_t, feat_t, rng, settings.batch_size, device, autocast)
+                    if cfg.use_scene
+                    else None
                 )
-                with autocast():
-                    logits = net.forward_window(xyz_t[idx].to(device), feat_t(idx).to(device), scene)
-                probs = torch.softmax(logits.float(), dim=-1).cpu()
-                mask = torch.from_numpy(np.stack([c.votes for c in batch]))
-                target = idx[mask]
-                scores.index_add_(0, target, probs[mask])
-                votes.index_add_(0, target, torch.ones_like(target, dtype=torch.int32))
-                for c, p in zip(batch, probs, strict=True):
-                    if c.targets is not None and len(c.targets):
-                        t = torch.from_numpy(c.targets)
-                        nn_weights = ops.three_nn_weights(xyz_t[t][None], xyz_t[c.points][None])
-                        scores.index_add_(0, t, ops.interpolate(p[None], *nn_weights)[0])
-                        votes.index_add_(0, t, torch.ones_like(t, dtype=torch.int32))
-                advance(len(batch))
+                scene_s += time.perf_counter() - t
+                for b in range(0, len(chunks), settings.batch_size):
+                    batch = chunks[b : b + settings.batch_size]
+                    idx = torch.from_numpy(np.stack([c.points for c in batch]))
+                    scene = (
+                        None
+                        if pool is None
+                        else pool.take(torch.from_numpy(rng.integers(SCENE_POOL, size=len(batch))))
+                    )
+                    with autocast():
+                        logits = net.forward_window(xyz_t[idx].to(device), feat_t(idx).to(device), scene)
+                    probs = torch.softmax(logits.float(), dim=-1).cpu()
+                    mask = torch.from_numpy(np.stack([c.votes for c in batch]))
+                    target = idx[mask]
+                    scores.index_add_(0, target, probs[mask])
+                    votes.index_add_(0, target, torch.ones_like(target, dtype=torch.int32))
+                    for c, p in zip(batch, probs, strict=True):
+                        if c.targets is not None and len(c.targets):
+                            t = torch.from_numpy(c.targets)
+                            nn_weights = ops.three_nn_weights(xyz_t[t][None], xyz_t[c.points][None])
+                            scores.index_add_(0, t, ops.interpolate(p[None], *nn_weights)[0])
+                            votes.index_add_(0, t, torch.ones_like(t, dtype=torch.int32))
+                    advance(len(batch))
     total_s = time.perf_counter() - t0
     covered = votes > 0
+    windows = sum(w for _, w in plans)
     stats = {
         "windows": windows,
-        "network_inputs": len(chunks),
+        "network_inputs": sum(len(chunks) for chunks, _ in plans),
         "cover": settings.cover,
+        "rotations": len(turns),
         "scene_samples": samples,
         "uncovered_vertices": int((~covered).sum()),
         "mean_votes": float(votes[covered].float().mean()) if covered.any() else 0.0,

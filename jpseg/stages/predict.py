@@ -46,6 +46,7 @@ from jpseg.io.stamp import (
 )
 from jpseg.points.data import SceneArrays, read_features
 from jpseg.points.network import JointNet, load_point_network
+from jpseg.points.settings import WindowSettings
 from jpseg.points.window import sliding_window, window_count
 from jpseg.progress import NULL, Reporter
 from jpseg.provenance import Pipeline, resolve_pipeline
@@ -71,6 +72,7 @@ class PointModel:
     pipeline: Pipeline
     device: torch.device
     vote: str  # the options' --vote, else what the weights record (training.inference), else vertex
+    windows: WindowSettings  # the options', rotations resolved as the vote is
     geometry: JointNet | None = None  # the geometry-only network blended in (None: no blend)
     geometry_weights: Path | None = None
     geometry_share: float = 0.0
@@ -97,16 +99,26 @@ class PointModel:
         if not isinstance(inference, dict):
             raise InputError("metadata field training.inference is not a JSON object", weights)
         vote = options.vote or inference.get("vote") or "vertex"
+        turns = recorded_rotations(options, inference.get("rotations"), weights)
+        windows = replace(options.windows, rotations=turns)
         share, partner = geometry_blend(options, inference.get("geometry"), weights)
         if share == 0:
-            return cls(net, weights, pipeline, device, vote)
+            return cls(net, weights, pipeline, device, vote, windows)
         geometry, _ = load_point_network(partner, device)
         if geometry.config.use_image_features:
             problem = f"{partner} takes image features; the blend takes a geometry-only network"
             if options.geometry_weights is not None:
                 raise OptionError("--geometry-weights", problem)
             raise InputError(f"training.inference.geometry: {problem}", weights)
-        return cls(net, weights, pipeline, device, vote, geometry, partner, share)
+        return cls(net, weights, pipeline, device, vote, windows, geometry, partner, share)
+
+
+def recorded_rotations(options: PredictOptions, recorded: Any, weights: Path) -> int:
+    """The turns of the scene: the options' --rotations, else what the weights record
+    (``training.inference.rotations``, checked), else 1."""
+    if recorded is not None and (isinstance(recorded, bool) or not isinstance(recorded, int) or recorded < 1):
+        raise InputError(f"training.inference.rotations is not a whole number >= 1: {recorded!r}", weights)
+    return options.windows.rotations or recorded or 1
 
 
 def geometry_blend(options: PredictOptions, recorded: Any, weights: Path) -> tuple[float, Path]:
@@ -219,8 +231,11 @@ def predict_stamp(
     if pipeline.image_weights is not None:
         inputs["features"] = file_record(features_dir(root, scene.id, pipeline.source) / STAMP_FILE)
         weight_records["image"] = weights_record(pipeline.image_weights)
+    windows = asdict(model.windows)
+    if windows["rotations"] == 1:  # (recorded only when on: predictions made before it stay valid)
+        del windows["rotations"]
     settings = {
-        "windows": asdict(options.windows),
+        "windows": windows,
         "up": options.up,
         "scale": options.scale,
         "source": pipeline.source,
@@ -352,7 +367,7 @@ def run(
     xyz = work_mesh.vertices
     arrays = SceneArrays(scene.id, xyz, surface_normals(work_mesh), np.zeros(0, np.uint8), image)
     gather = functools.partial(arrays.point_features, config=cfg)  # (the window batches' rows, made as asked)
-    result = sliding_window(net, xyz, gather, options.windows, device, reporter)
+    result = sliding_window(net, xyz, gather, model.windows, device, reporter)
     normals = arrays.normals
     del arrays, gather, image  # (the features' memory map: nothing after the windows reads it)
     timings["points"] = time.perf_counter() - t
@@ -360,7 +375,7 @@ def run(
         t = time.perf_counter()
         shape = SceneArrays(scene.id, xyz, normals, np.zeros(0, np.uint8), None)  # (no image features)
         gather = functools.partial(shape.point_features, config=model.geometry.config)
-        shape_scores = sliding_window(model.geometry, xyz, gather, options.windows, device, reporter)
+        shape_scores = sliding_window(model.geometry, xyz, gather, model.windows, device, reporter)
         result = result.blend_in(shape_scores, model.geometry_share)
         del shape, gather, shape_scores
         timings["geometry"] = time.perf_counter() - t
@@ -386,7 +401,7 @@ def run(
             "image_features": cfg.use_image_features,
         },
         "source": pipeline.source,
-        "window_settings": options.windows.to_dict(),  # (stats add "windows", their count)
+        "window_settings": model.windows.to_dict(),  # (stats add "windows", their count)
         "device": str(device),
         "up": options.up,
         "scale": options.scale,
