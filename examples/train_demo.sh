@@ -113,7 +113,7 @@ fi
 #    Then predict's --rotations (the scene labelled N times, turned by 360/N degrees more each time,
 #    every pass voting), on 30 rooms of a seed nothing else uses (the 10 val rooms picked the
 #    checkpoints already): 4 rotations only if they lift the pooled mIoU by a point or more over 1
-#    (71.1 -> 72.5 %); they double the point network's time.
+#    (71.1 -> 72.9 %); they make the point network's pass 4 times as long.
 ROOMS=$WORK/choice-rooms
 step rotations-synth jpseg synth "$ROOMS/data" --scenes 30 --seed 4343 --train 0 --val 1 --test 0 --workers 2 \
   --quiet

@@ -27,7 +27,8 @@ windows); the original recomputed it for every window.
 With ``rotations`` N > 1 the whole scene is labelled N times, turned about z (around its xy
 bounding box's centre) by 360/N degrees more each time, with its own windows, and every pass
 votes: the network is trained on scenes turned at random, so each turn is a fair reading, and
-their errors are partly independent.
+their errors are partly independent. Turn k > 0 draws its samples from its own generator (seeded
+``[seed, k]``), so turn 0 is what one rotation gives, and it is planned only when it runs.
 """
 
 from __future__ import annotations
@@ -255,26 +256,30 @@ def sliding_window(
     net = net.folded()
     cfg = net.config
     rng = np.random.default_rng(settings.seed)
-    n = len(xyz)
     t0 = time.perf_counter()
     count = settings.rotations or 1
-    turns = [_turned(xyz, 2 * math.pi * k / count) for k in range(count)]
-    plans = [plan_chunks(turned, cfg.num_points, settings, rng) for turned, _ in turns]
+    plan = plan_chunks(xyz, cfg.num_points, settings, rng)  # (turn 0's first: it sizes the bar)
     rows = _rows(features)
-    scores = torch.zeros(n, NUM_CLASSES, dtype=torch.float32)
-    votes = torch.zeros(n, dtype=torch.int32)
+    scores = torch.zeros(len(xyz), NUM_CLASSES, dtype=torch.float32)
+    votes = torch.zeros(len(xyz), dtype=torch.int32)
     samples = max(1, settings.scene_samples) if cfg.use_scene else 1
     autocast = partial(torch.autocast, torch.device(device).type, dtype=torch.bfloat16, enabled=settings.bf16)
-    scene_s = 0.0
-    total = sum(len(chunks) for chunks, _ in plans) * samples
-    with reporter.task("point network", total=total) as advance:
-        for (turned, rot), (chunks, _) in zip(turns, plans, strict=True):
+    scene_s, windows, inputs, per_turn = 0.0, 0, 0, len(plan[0])
+    with reporter.task("point network", total=per_turn * samples * count) as advance:
+        for k in range(count):  # (one turn's plan at a time: a large scene's plans are large)
+            turned, rot = _turned(xyz, 2 * math.pi * k / count)
+            turn_rng = rng if k == 0 else np.random.default_rng([settings.seed, k])
+            if k:
+                plan = plan_chunks(turned, cfg.num_points, settings, turn_rng)
+            chunks, w = plan
+            windows, inputs = windows + w, inputs + len(chunks)
             xyz_t = torch.from_numpy(np.ascontiguousarray(turned, np.float32))
             feat_t = rows if rot is None or not cfg.use_normals else _turn_normals(rows, rot)
+            step = per_turn / max(len(chunks), 1)  # (a turn's windows count as turn 0's on the bar)
             for _ in range(samples):
                 t = time.perf_counter()
                 pool = (
-                    _scene_pool(net, xyz_t, feat_t, rng, settings.batch_size, device, autocast)
+                    _scene_pool(net, xyz_t, feat_t, turn_rng, settings.batch_size, device, autocast)
                     if cfg.use_scene
                     else None
                 )
@@ -285,7 +290,7 @@ def sliding_window(
                     scene = (
                         None
                         if pool is None
-                        else pool.take(torch.from_numpy(rng.integers(SCENE_POOL, size=len(batch))))
+                        else pool.take(torch.from_numpy(turn_rng.integers(SCENE_POOL, size=len(batch))))
                     )
                     with autocast():
                         logits = net.forward_window(xyz_t[idx].to(device), feat_t(idx).to(device), scene)
@@ -300,15 +305,14 @@ def sliding_window(
                             nn_weights = ops.three_nn_weights(xyz_t[t][None], xyz_t[c.points][None])
                             scores.index_add_(0, t, ops.interpolate(p[None], *nn_weights)[0])
                             votes.index_add_(0, t, torch.ones_like(t, dtype=torch.int32))
-                    advance(len(batch))
+                    advance(len(batch) * step)
     total_s = time.perf_counter() - t0
     covered = votes > 0
-    windows = sum(w for _, w in plans)
     stats = {
         "windows": windows,
-        "network_inputs": sum(len(chunks) for chunks, _ in plans),
+        "network_inputs": inputs,
         "cover": settings.cover,
-        "rotations": len(turns),
+        "rotations": count,
         "scene_samples": samples,
         "uncovered_vertices": int((~covered).sum()),
         "mean_votes": float(votes[covered].float().mean()) if covered.any() else 0.0,
