@@ -3,7 +3,7 @@ network on a folder of ScanNet scenes with ground truth, each run as a user runs
 
     python experiments/real_scans.py DATA [--work WORK] [--into DIR] [--gt GT_DIR]
         [--weights P] [--image-weights I] [--geometry-weights G] [--geometry-share S]
-        [--vote vertex|segments]
+        [--vote vertex|segments] [--rotations N]
 
 DATA holds ScanNet scene folders (directly, or under ``scans/``), each with its ground truth as
 ``segs.json`` + ``aggregation.json`` or ``_vh_clean_2.labels.ply``, or ``--gt`` names a folder of

@@ -239,6 +239,28 @@ def _turn_normals(
     return turned
 
 
+def _vote(
+    scores: torch.Tensor,
+    votes: torch.Tensor,
+    batch: list[Chunk],
+    idx: torch.Tensor,
+    probs: torch.Tensor,
+    xyz: torch.Tensor,
+) -> None:
+    """Add a batch's class probabilities to ``scores`` (one vote each): its voting points' own,
+    and each chunk's other core vertices' by 3-NN interpolation from the chunk's points."""
+    mask = torch.from_numpy(np.stack([c.votes for c in batch]))
+    target = idx[mask]
+    scores.index_add_(0, target, probs[mask])
+    votes.index_add_(0, target, torch.ones_like(target, dtype=torch.int32))
+    for c, p in zip(batch, probs, strict=True):
+        if c.targets is not None and len(c.targets):
+            t = torch.from_numpy(c.targets)
+            nn_weights = ops.three_nn_weights(xyz[t][None], xyz[c.points][None])
+            scores.index_add_(0, t, ops.interpolate(p[None], *nn_weights)[0])
+            votes.index_add_(0, t, torch.ones_like(t, dtype=torch.int32))
+
+
 @torch.inference_mode()
 def sliding_window(
     net: JointNet,
@@ -295,16 +317,7 @@ def sliding_window(
                     with autocast():
                         logits = net.forward_window(xyz_t[idx].to(device), feat_t(idx).to(device), scene)
                     probs = torch.softmax(logits.float(), dim=-1).cpu()
-                    mask = torch.from_numpy(np.stack([c.votes for c in batch]))
-                    target = idx[mask]
-                    scores.index_add_(0, target, probs[mask])
-                    votes.index_add_(0, target, torch.ones_like(target, dtype=torch.int32))
-                    for c, p in zip(batch, probs, strict=True):
-                        if c.targets is not None and len(c.targets):
-                            t = torch.from_numpy(c.targets)
-                            nn_weights = ops.three_nn_weights(xyz_t[t][None], xyz_t[c.points][None])
-                            scores.index_add_(0, t, ops.interpolate(p[None], *nn_weights)[0])
-                            votes.index_add_(0, t, torch.ones_like(t, dtype=torch.int32))
+                    _vote(scores, votes, batch, idx, probs, xyz_t)
                     advance(len(batch) * step)
     total_s = time.perf_counter() - t0
     covered = votes > 0
