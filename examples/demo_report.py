@@ -16,10 +16,9 @@ tensors unchanged) and, with ``--vote``, the vote ``predict`` is to use with the
 ``--geometry-share``, the blend of the geometry-only network into the joint one's probabilities
 (``training.inference.geometry``: the shipped geometry file and the share) and, with
 ``--rotations``, the turns of the scene predict labels it in (``training.inference.rotations``).
-``--real`` adds the
-real-scan report's rows (``experiments/real_scans.py``'s ``report.json``) to the report, and
-``WORK_DIR/choice.json`` (``examples/choose_inference.py``) the val rooms' table of the blend and
-vote that predict's defaults were chosen by.
+``--real`` adds the real-scan report's rows (``experiments/real_scans.py``'s ``report.json``) to
+the report, and ``WORK_DIR/choice.json`` (``examples/choose_inference.py``) the val rooms' table
+of the blend and vote that predict's defaults were chosen by.
 """
 
 from __future__ import annotations
@@ -198,7 +197,7 @@ def markdown(report: dict) -> str:
             "",
             "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1); "
             f"point rows predicted with `--vote {report['vote']}`, the joint rows with `--rotations "
-            f"{report.get('rotations', 1)}`; joint: the joint network with "
+            f"{report['rotations']}`; joint: the joint network with "
             f"{100 * report.get('geometry_share', 0):g} % of the geometry-only network's probabilities "
             "blended in (what `jpseg predict` gives with the shipped weights).",
             "",

@@ -471,9 +471,8 @@ def test_rotations_default_to_what_the_weights_record_and_are_stamped(tmp_path, 
     res = run(
         mesh, "--out", tmp_path / "out", "--weights", asking, "--rotations", "1", "--continue", "--json"
     )
-    assert json.loads(res.stdout)["scenes"][0]["rotations"] == 1 and not json.loads(res.stdout)["scenes"][
-        0
-    ].get("skipped")
+    once = json.loads(res.stdout)["scenes"][0]
+    assert once["rotations"] == 1 and not once.get("skipped")
     for bad in (0, "4", True):
         save_weights(asking, state, "points", meta["config"], {"inference": {"rotations": bad}})
         res = run(mesh, "--out", tmp_path / "bad", "--weights", asking)
