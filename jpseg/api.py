@@ -30,7 +30,14 @@ from jpseg.stages.options import (
     SynthOptions,
     ViewOptions,
 )
-from jpseg.train.config import ImageRun, ImageTrainConfig, PointsRun, PointsTrainConfig, TrainingScenes
+from jpseg.train.config import (
+    AverageSettings,
+    ImageRun,
+    ImageTrainConfig,
+    PointsRun,
+    PointsTrainConfig,
+    TrainingScenes,
+)
 
 #: Each command's Options, whose fields are its settings (the CLI's options and these functions'
 #: keyword arguments).
@@ -44,6 +51,7 @@ SETTINGS: dict[str, tuple[type, ...]] = {
     "synth": (SynthOptions,),
     "train image": (TrainingScenes, ImageRun, ImageTrainConfig),
     "train points": (TrainingScenes, PointsRun, PointsTrainConfig),
+    "train average": (AverageSettings,),
 }
 
 ScenePaths = str | Path | list[str | Path] | tuple[str | Path, ...]
@@ -195,3 +203,14 @@ def train_points(
         force=run.force,
         reporter=reporter,
     )
+
+
+def train_average(
+    weights: ScenePaths | None = None, reporter: Reporter = NULL, **settings: Any
+) -> dict[str, Any]:
+    """``jpseg train average``: the mean of point weights files, BatchNorm re-estimated; its summary."""
+    from jpseg.train.average import average_points
+
+    values = settings if weights is None else {**settings, "weights": _with_paths(weights, {})["paths"]}
+    (average_settings,) = options("train average", values)
+    return average_points(average_settings, reporter)

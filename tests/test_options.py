@@ -33,6 +33,11 @@ COMMAND_LINES = {
     "view": (["view", "{scene}/scene0000_00_vh_clean_2.labels.ply"], "view", "jpseg.view.server.Viewer"),
     "train image": (["train", "image", "{scene}"], "train_image", "jpseg.train.image.train_image"),
     "train points": (["train", "points", "{scene}"], "train_points", "jpseg.train.points.train_points"),
+    "train average": (
+        ["train", "average", "{scene}/a.safetensors", "--output", "{scene}/m.safetensors"],
+        "train_average",
+        "jpseg.train.average.average_points",
+    ),
 }
 
 
@@ -55,7 +60,8 @@ def _setting_names(cls: type) -> set[str]:
 
 
 def test_every_command_is_covered():
-    assert {n for n in COMMANDS if n != "train"} | {"train image", "train points"} == set(api.SETTINGS)
+    trainings = {"train image", "train points", "train average"}
+    assert {n for n in COMMANDS if n != "train"} | trainings == set(api.SETTINGS)
     assert set(COMMAND_LINES) == set(api.SETTINGS)
 
 
@@ -95,6 +101,8 @@ def test_jpseg_and_the_api_hand_the_stage_the_same_options(name, tmp_path, monke
         getattr(api, function)(gt=given[1])
     elif name == "colorize":
         getattr(api, function)(legend=True)
+    elif name == "train average":
+        getattr(api, function)(given[0], output=given[2])
     else:
         getattr(api, function)(given[0])
     (cli_args, cli_kwargs), (api_args, api_kwargs) = calls
@@ -104,7 +112,8 @@ def test_jpseg_and_the_api_hand_the_stage_the_same_options(name, tmp_path, monke
         given_fields = {
             f.name for f in fields(options) if getattr(options, f.name) != getattr(defaults, f.name)
         }
-        assert given_fields <= {"paths", "gt", "legend", "out_dir", "network"}, (type(options), given_fields)
+        given_names = {"paths", "gt", "legend", "out_dir", "network", "weights", "output"}
+        assert given_fields <= given_names, (type(options), given_fields)
 
 
 def _empty_result(name: str, root: Path):

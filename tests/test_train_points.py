@@ -13,18 +13,19 @@ import torch
 from click.testing import CliRunner
 from helpers import tiny, write_room
 
+from jpseg import api
 from jpseg.cli.main import cli
 from jpseg.errors import InputError
 from jpseg.io.layout import features_dir
 from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import scene_from_path
-from jpseg.io.stamp import Stamp, file_record, mesh_counts, weights_record
+from jpseg.io.stamp import Stamp, file_record, mesh_counts, sha256, weights_record
 from jpseg.points.data import load_scene
 from jpseg.points.network import JointNet, JointNetConfig, load_point_network, preset
 from jpseg.provenance import Pipeline, resolve_pipeline
 from jpseg.render.options import RenderOptions, ViewSize
 from jpseg.train import points as tp
-from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights
+from jpseg.weights import BUNDLED_IMAGE, bundled_weights, load_weights, save_weights
 
 
 class StopAfter:
@@ -450,3 +451,140 @@ def test_log_clock_continues_over_a_resume(tmp_path, monkeypatch) -> None:
         ("1", "0.5", "3.5"),
         ("2", "0.3", "5.5"),
     ]
+
+
+def _random_weights(path, seed, network=None, pipeline=None):
+    """Point weights of a tiny network with random parameters and BatchNorm statistics."""
+    torch.manual_seed(seed)
+    cfg = replace(_cfg(), network=network or tiny("global"))
+    net = JointNet(cfg.network)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.normal_()
+            m.running_var.uniform_(0.5, 2.0)
+            m.num_batches_tracked.fill_(10 * seed)
+    save_weights(path, net.state_dict(), "points", cfg.to_dict(), {"step": seed, "pipeline": pipeline or {}})
+    return path
+
+
+def test_average_is_the_mean_of_every_tensor(tmp_path):
+    paths = [_random_weights(tmp_path / f"w{i}.safetensors", i) for i in (1, 2, 3)]
+    before = [sha256(p) for p in paths]
+    out = tmp_path / "mean.safetensors"
+    summary = api.train_average(paths, output=out, bn_batches=0)
+    assert summary == {"output": str(out), "averaged": 3, "bn_batches": 0}
+    states = [load_weights(p, "points")[0] for p in paths]
+    mean, meta = load_weights(out, "points")
+    for name, tensor in mean.items():
+        if tensor.is_floating_point():
+            expected = (states[0][name].double() + states[1][name].double() + states[2][name].double()) / 3
+            torch.testing.assert_close(tensor, expected.float(), rtol=1e-6, atol=1e-7)
+        else:  # BatchNorm's batch counts: the last file's
+            assert int(tensor) == 30, name
+    assert [a["step"] for a in meta["training"]["averaged"]] == [1, 2, 3]
+    assert meta["training"]["averaged"][0]["sha256"] == before[0] and "step" not in meta["training"]
+    assert [sha256(p) for p in paths] == before  # inputs untouched
+    load_point_network(out)  # a network predict can load
+
+
+def test_average_refuses_other_networks_inputs_and_its_own_inputs(tmp_path):
+    a = _random_weights(tmp_path / "a.safetensors", 1)
+    wider = _random_weights(
+        tmp_path / "wider.safetensors", 2, network=replace(tiny("global"), head_channels=32)
+    )
+    with pytest.raises(InputError, match="wider.safetensors: describes another network than .*a.safetensors"):
+        api.train_average([a, wider], output=tmp_path / "m.safetensors")
+    image = {"image_weights": {"name": "other.safetensors", "sha256": "cd" * 32}}
+    other = _random_weights(tmp_path / "other.safetensors", 3, pipeline=image)
+    with pytest.raises(InputError, match="takes image features made with other settings .*image_weights"):
+        api.train_average([a, other], output=tmp_path / "m.safetensors")
+    runner = CliRunner()
+    res = runner.invoke(
+        cli, ["train", "average", str(a), str(wider), "--output", str(tmp_path / "m.safetensors")]
+    )
+    assert res.exit_code == 1 and "describes another network" in res.output
+    assert len(res.output.strip().splitlines()) == 1 and "Traceback" not in res.output
+    res = runner.invoke(cli, ["train", "average", str(a), "--output", str(a)])
+    assert res.exit_code == 2 and "one of the files to average" in res.output
+    assert not (tmp_path / "m.safetensors").exists()
+
+
+def test_batchnorm_is_estimated_again_as_the_average_over_training_batches(tmp_path):
+    """Each BatchNorm's running mean and variance after ``--bn-batches 3`` equal the average over
+    the three batches of its inputs' batch mean and unbiased variance, captured by hooks in a
+    forward pass of the averaged network in training mode over the same windows."""
+    root = tmp_path / "data"
+    ids = [write_room(root, f"scene100{i}_00", step=0.2, seed=i).name for i in (1, 2)]
+    (root / "scannetv2_train.txt").write_text("".join(f"{i}\n" for i in ids))
+    paths = [_random_weights(tmp_path / f"w{i}.safetensors", i) for i in (1, 2)]
+    out = tmp_path / "mean.safetensors"
+    res = CliRunner().invoke(
+        cli,
+        ["train", "average", *map(str, paths), "--output", str(out), "--data-root", str(root)]
+        + ["--bn-batches", "3", "--seed", "5", "--json"],
+    )
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output) == {
+        "output": str(out),
+        "averaged": 2,
+        "bn_batches": 3,
+        "bn_scenes": 2,
+    }
+    estimated, meta = load_weights(out, "points")
+    assert meta["training"]["bn_reestimated"] == {"scenes": 2, "batches": 3, "batch_size": 2, "seed": 5}
+
+    from jpseg.train.average import average_states
+    from jpseg.train.common import seed_everything
+
+    mean, weights_meta = average_states(paths)
+    cfg = replace(_cfg(), network=tiny("global"), seed=5)
+    model = JointNet(cfg.network)
+    model.load_state_dict(mean)
+    bns = {n: m for n, m in model.named_modules() if isinstance(m, torch.nn.BatchNorm1d)}
+    seen = {n: [] for n in bns}
+    for n, m in bns.items():
+        m.momentum = 0.0  # (running statistics kept as they are: only the inputs are wanted)
+        m.register_forward_hook(lambda mod, inp, _, n=n: seen[n].append(inp[0].detach().double()))
+    seed_everything(5)
+    scenes = [load_scene(scene_from_path(root / i), cfg.network) for i in ids]
+    stream = tp.SampleStream(scenes, cfg, tp.class_weights(tp.label_counts(scenes)))
+    model.train()
+    with torch.no_grad():
+        for step in range(3):
+            batch, plan = stream.prepared(model, step)
+            model(batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"], plan)
+    for n in bns:
+        dims = [d for d in range(seen[n][0].dim()) if d != 1]
+        means = torch.stack([x.mean(dims) for x in seen[n]]).mean(0)
+        variances = torch.stack([x.var(dims, unbiased=True) for x in seen[n]]).mean(0)
+        torch.testing.assert_close(estimated[f"{n}.running_mean"].double(), means, rtol=1e-4, atol=1e-5)
+        torch.testing.assert_close(estimated[f"{n}.running_var"].double(), variances, rtol=1e-4, atol=1e-5)
+        assert not torch.allclose(estimated[f"{n}.running_mean"], mean[f"{n}.running_mean"])
+
+
+def test_average_reestimates_only_on_the_features_the_networks_were_trained_on(tmp_path):
+    root, out = tmp_path / "data", tmp_path / "out"
+    refs = [scene_from_path(write_room(root, f"scene100{i}_00", step=0.2, seed=i)) for i in (1, 2)]
+    (root / "scannetv2_train.txt").write_text("".join(f"{r.id}\n" for r in refs))
+    trained_on = {
+        "source": "synthetic",
+        "views": VIEWS,
+        "image_weights": {"name": IMAGE["name"], "sha256": IMAGE["sha256"]},
+        "features": {"version": 3},
+    }
+    paths = [
+        _random_weights(tmp_path / f"w{i}.safetensors", i, network=tiny("full"), pipeline=trained_on)
+        for i in (1, 2)
+    ]
+    for ref in refs:
+        _backprojected(out, ref)
+    api.train_average(paths, output=tmp_path / "a.safetensors", data_root=root, out=out, bn_batches=1)
+    for (
+        ref
+    ) in refs:  # every scene back-projected again from other views: they agree, but not with the weights
+        _backprojected(out, ref, views={**VIEWS, "width": 640})
+    with pytest.raises(InputError) as err:
+        api.train_average(paths, output=tmp_path / "b.safetensors", data_root=root, out=out, bn_batches=1)
+    msg = str(err.value)
+    assert "scene1001_00/features/synthetic" in msg and "views.width 320 -> 640" in msg
+    assert "w2.safetensors was trained on" in msg and not (tmp_path / "b.safetensors").exists()

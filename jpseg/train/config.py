@@ -242,3 +242,31 @@ class PointsRun(TrainRun):
 
     def folder(self, out: Path) -> Path:
         return Path(self.run) if self.run is not None else out / "runs" / f"points-{self.preset}"
+
+
+@dataclass(frozen=True)
+class AverageSettings:
+    """``jpseg train average``: point weights of one network, the file their mean goes to, and the
+    training scenes whose windows estimate the averaged network's BatchNorm statistics again."""
+
+    weights: tuple[str, ...] = setting((), "Point weights files of one network.", argument=True)
+    output: Path | None = setting(None, "The weights file to write (required).", metavar="FILE")
+    split: str = setting("train", "The split of --data-root whose windows re-estimate BatchNorm.")
+    data_root: Path | None = data_root_setting()
+    out: Path | None = out_setting()
+    bn_batches: int = setting(
+        150, "Batches of training windows to re-estimate BatchNorm on (0: average it too).", min=0
+    )
+    seed: int = setting(0, "Seed of those windows.", **SEED_RANGE)
+    device: str = device_setting()
+
+    def check(self) -> None:
+        check_settings(self)
+        check_device(self.device)
+        check_split(self.split)
+        if not self.weights:
+            raise OptionError("WEIGHTS", "name the point weights files to average")
+        if self.output is None:
+            raise OptionError("--output", "name the weights file to write")
+        if any(Path(w).resolve() == Path(self.output).resolve() for w in self.weights):
+            raise OptionError("--output", f"{self.output} is one of the files to average (inputs are kept)")
