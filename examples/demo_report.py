@@ -1,7 +1,7 @@
 """The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
 
     python examples/demo_report.py WORK_DIR [--into DIR] [--vote VOTE] [--geometry-share S]
-        [--rotations N] [--real JSON] [--candidate NAME=RUN] [--trainings-from JSON]
+        [--rotations N] [--joint-run RUN] [--real JSON] [--candidate NAME=RUN] [--trainings-from JSON]
 
 Scores the recipe's four predictions of the held-out test rooms with ``jpseg eval`` (what predict
 gives with the shipped weights: the joint network with the geometry-only one blended in; the joint
@@ -10,9 +10,10 @@ and writes into DIR: ``report.json`` (every score, the costliest confusion pairs
 ``report.md`` (the tables, beside the paper's ScanNet val numbers) and ``curves.png`` (val mIoU
 against training time for every training of the recipe; needs matplotlib, the ``experiments`` extra);
 and into ``WORK_DIR/ship/`` the three files to bundle: the image network as trained, and the joint
-and the geometry-only networks with these test scores added to their metadata (``training.test``;
-tensors unchanged) and, with ``--vote``, the vote ``predict`` is to use with them
-(``training.inference.vote``; the test predictions must have been made with it) and, with
+network (``--joint-run``: the run folder under WORK_DIR whose ``best.safetensors`` the test
+predictions were made with) and the geometry-only network with these test scores added to their
+metadata (``training.test``; tensors unchanged) and, with ``--vote``, the vote ``predict`` is to use
+with them (``training.inference.vote``; the test predictions must have been made with it) and, with
 ``--geometry-share``, the blend of the geometry-only network into the joint one's probabilities
 (``training.inference.geometry``: the shipped geometry file and the share) and, with
 ``--rotations``, the turns of the scene predict labels it in (``training.inference.rotations``).
@@ -52,14 +53,11 @@ RUNS = {
     "joint (lite, all inputs)": "points/run",
     "joint, 3000 more steps": "points/run-more",
     "joint, 4000 more steps": "points/run-more-2",
-    "joint, 4000 more steps again (shipped)": "points/run-more-3",
+    "joint, 4000 more steps again": "points/run-more-3",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
-#: shipped point weights -> their run folder under WORK
-SHIPPED = {
-    "points_demo.safetensors": "points/run-more-3",
-    "points_geometry.safetensors": "points/run-geometry",
-}
+#: the shipped joint network's run folder under WORK when no --joint-run is given
+JOINT_RUN = "points/run-more-3"
 
 
 def score(work: Path, folder: str) -> dict:
@@ -197,7 +195,7 @@ def markdown(report: dict) -> str:
             "",
             "IoU (%) per class on the test rooms, beside the paper's ScanNet val numbers (Table 1); "
             f"point rows predicted with `--vote {report['vote']}`, the joint rows with `--rotations "
-            f"{report['rotations']}`; joint: the joint network with "
+            f"{report['rotations']}`; joint: the joint network (`{report['joint_run']}`) with "
             f"{100 * report.get('geometry_share', 0):g} % of the geometry-only network's probabilities "
             "blended in (what `jpseg predict` gives with the shipped weights).",
             "",
@@ -251,7 +249,11 @@ def ship(work: Path, report: dict, vote: str | None, share: float | None, rotati
             )
         },
     }
-    for name, run in SHIPPED.items():
+    shipped = {
+        "points_demo.safetensors": report["joint_run"],
+        "points_geometry.safetensors": "points/run-geometry",
+    }
+    for name, run in shipped.items():
         state, meta = load_weights(work / run / "best.safetensors", "points")
         training = {**meta["training"], "test": test}
         inference = {"vote": vote} if vote is not None else {}
@@ -291,6 +293,12 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         help="the joint test predictions' --rotations, recorded in the shipped joint weights",
     )
+    parser.add_argument(
+        "--joint-run",
+        default=JOINT_RUN,
+        help="the run folder under WORK whose best.safetensors the joint test predictions were made "
+        "with: the joint network shipped",
+    )
     parser.add_argument("--real", type=Path, help="report.json of experiments/real_scans.py to add")
     parser.add_argument(
         "--trainings-from",
@@ -321,6 +329,7 @@ def main(argv: list[str] | None = None) -> int:
         "vote": args.vote or "vertex",
         "geometry_share": args.geometry_share or 0.0,
         "rotations": args.rotations or 1,
+        "joint_run": args.joint_run,
     }
     if args.trainings_from:
         measured = [name for name, run in runs.items() if (work / run / "log.csv").is_file()]

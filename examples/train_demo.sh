@@ -64,8 +64,8 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    half the samples zeroed (--feature-dropout 0.5) so that it labels from geometry where the 2D
 #    network is wrong; then three times more steps from the best network so far (--init), each
 #    with a new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2
-#    -> 54.8 %), 4000 (seed 2, -> 58.8 %), 4000 (seed 3, -> 61.1 % at step 2000, its best), the
-#    shipped joint network. Each round was kept only if it lifted predict's chosen val pair by a
+#    -> 54.8 %), 4000 (seed 2, -> 58.8 %), 4000 (seed 3, -> 61.1 % at step 2000, its best);
+#    step 3 weighs round 3 against the mean of the last two rounds. Each round was kept only if it lifted predict's chosen val pair by a
 #    point or more (59.6 -> 66.8 -> 69.3 %). The geometry-only network (xyz, normals, scene
 #    encoder; no image features: what labels point clouds, what predict can blend into the joint
 #    network's labels, and the report's geometry row): 3000 steps.
@@ -89,7 +89,7 @@ step points-train-more-2 train "$PTS/run-more-2" points --data-root "$PTS/data" 
 step points-train-more-3 train "$PTS/run-more-3" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
   --seed 3 --init "$PTS/run-more-2/best.safetensors"
-JOINT=$PTS/run-more-3/best.safetensors
+ROUND3=$PTS/run-more-3/best.safetensors
 step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/data" --out "$PTS/out" \
   --preset lite --ablation global --steps 3000 --lr-schedule poly --val-split val --val-every 1000 --seed 0
 
@@ -100,7 +100,7 @@ step points-train-geometry train "$PTS/run-geometry" points --data-root "$PTS/da
 #    most probable class), by pooled val mIoU (examples/choose_inference.py; WORK/choice.json holds
 #    every pair's scores).
 step val-predict-joint jpseg predict --data-root "$PTS/data" --split val --out "$PTS/val-joint" \
-  --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote vertex --save-scores --quiet
+  --weights "$ROUND3" --image-weights "$IMAGE_WEIGHTS" --vote vertex --save-scores --quiet
 step val-predict-geometry jpseg predict --data-root "$PTS/data" --split val --out "$PTS/val-geometry" \
   --weights "$PTS/run-geometry/best.safetensors" --vote vertex --save-scores --quiet
 step val-choose python "$HERE/choose_inference.py" "$WORK"
@@ -110,22 +110,43 @@ BLEND=()
 if [ "$SHARE" != 0 ]; then
   BLEND=(--geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE")
 fi
-#    Then predict's --rotations (the scene labelled N times, turned by 360/N degrees more each time,
-#    every pass voting), on 30 rooms of a seed nothing else uses (the 10 val rooms picked the
-#    checkpoints already): 4 rotations only if they lift the pooled mIoU by a point or more over 1
-#    (71.1 -> 72.9 %); they make the point network's pass 4 times as long.
+#    The 10 val rooms picked the checkpoints already, so the next two choices are made on 30 rooms
+#    of a seed nothing else uses, each by a point or more of pooled mIoU. First the joint network:
+#    round 3, or the mean of rounds 2 and 3's last networks with every BatchNorm's statistics
+#    estimated again on 900 training windows (jpseg train average: weight averaging over the ends
+#    of two learning-rate cycles; 71.1 -> 72.5 %). Then predict's --rotations for it (the scene
+#    labelled N times, turned by 360/N degrees more each time, every pass voting): 4 only if they
+#    lift the pooled mIoU over 1 (72.5 -> 73.9 %); they make the point network's pass 4 times as long.
+#    (One --out: each prediction reuses the views and features and is scored before the next.)
 ROOMS=$WORK/choice-rooms
 step rotations-synth jpseg synth "$ROOMS/data" --scenes 30 --seed 4343 --train 0 --val 1 --test 0 --workers 2 \
   --quiet
-for n in 1 4; do  # (one --out: the second prediction reuses the views and features; each is scored first)
-  step "rotations-predict-$n" jpseg predict --data-root "$ROOMS/data" --split val --out "$ROOMS/out" \
-    --weights "$JOINT" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --rotations "$n" --quiet
-  step "rotations-eval-$n" jpseg eval "$ROOMS/out/predictions" --split val --data-root "$ROOMS/data" --quiet \
-    --output-file "$ROOMS/eval-$n.txt"
-done
-ROTATIONS=$(python -c 'import json, sys; a, b = (json.load(open(p))["mean_iou"] for p in sys.argv[1:])
-print(4 if b - a >= 0.01 else 1)' "$ROOMS/eval-1.json" "$ROOMS/eval-4.json")
-echo "chosen on the 30 rooms: $ROTATIONS rotation(s)"
+step points-average jpseg train average "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors" \
+  --output "$PTS/run-average/best.safetensors" --data-root "$PTS/data" --out "$PTS/out" --bn-batches 150 --seed 7 \
+  --quiet
+# choose NAME WEIGHTS ROTATIONS: predict the 30 rooms, score them into $ROOMS/eval-NAME.json
+choose() {
+  step "choice-predict-$1" jpseg predict --data-root "$ROOMS/data" --split val --out "$ROOMS/out" \
+    --weights "$2" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --rotations "$3" --quiet
+  step "choice-eval-$1" jpseg eval "$ROOMS/out/predictions" --split val --data-root "$ROOMS/data" --quiet \
+    --output-file "$ROOMS/eval-$1.txt"
+}
+# better A B: B when its pooled mIoU is a point or more above A's, else A
+better() {
+  python -c 'import json, sys; a, b = (json.load(open(f"{sys.argv[1]}/eval-{n}.json"))["mean_iou"] for n in sys.argv[2:])
+print(sys.argv[3] if b - a >= 0.01 else sys.argv[2])' "$ROOMS" "$1" "$2"
+}
+choose round3 "$ROUND3" 1
+choose average "$PTS/run-average/best.safetensors" 1
+case $(better round3 average) in
+  average) JOINT_RUN=points/run-average ;;
+  *) JOINT_RUN=points/run-more-3 ;;
+esac
+JOINT=$WORK/$JOINT_RUN/best.safetensors
+ONE=$([ "$JOINT_RUN" = points/run-average ] && echo average || echo round3)
+choose "$ONE-4" "$JOINT" 4
+ROTATIONS=$([ "$(better "$ONE" "$ONE-4")" = "$ONE-4" ] && echo 4 || echo 1)
+echo "chosen on the 30 rooms: $JOINT_RUN, $ROTATIONS rotation(s)"
 
 # 4. The held-out test rooms, once, with the chosen share, vote and rotations (what predict does with the
 #    shipped weights, which record them as its defaults): the blend, the joint network alone (the
@@ -151,5 +172,5 @@ if [ -n "$REAL" ]; then
     --rotations "$ROTATIONS"
   REPORT_ARGS+=(--real "$WORK/real/report/report.json")
 fi
-step test-eval python "$HERE/demo_report.py" "$WORK" "${REPORT_ARGS[@]}"
+step test-eval python "$HERE/demo_report.py" "$WORK" "${REPORT_ARGS[@]}" --joint-run "$JOINT_RUN"
 echo "weights to bundle: $WORK/ship/{image_demo,points_demo,points_geometry}.safetensors -> jpseg/data/weights/"
