@@ -56,7 +56,8 @@ RUNS = {
     "joint, 4000 more steps again": "points/run-more-3",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
-#: the shipped joint network's run folder under WORK when no --joint-run is given
+#: the shipped joint network's run folder under WORK when no --joint-run is given (the recipe
+#: passes the one it chose)
 JOINT_RUN = "points/run-more-3"
 
 
@@ -65,6 +66,19 @@ def score(work: Path, folder: str) -> dict:
     result = evaluation.to_json()
     result["vertex_accuracy"] = result.pop("accuracy")
     return result
+
+
+def check_joint(work: Path, joint_run: str) -> None:
+    """The joint test predictions must have been made with ``joint_run``'s best network (what is
+    shipped with their scores): every prediction's stamp names that file's hash."""
+    from jpseg.io.stamp import sha256
+
+    weights = work / joint_run / "best.safetensors"
+    expected = sha256(weights)
+    for summary in sorted((work / ROWS["joint"][0]).glob("*.json")):
+        made = json.loads(summary.read_text())["stamp"]["weights"]["points"]
+        if made["sha256"] != expected:
+            raise SystemExit(f"{summary}: predicted with other joint weights ({made['name']}) than {weights}")
 
 
 def curve(run: Path) -> list[tuple[float, float]]:
@@ -313,6 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     into.mkdir(parents=True, exist_ok=True)
     from jpseg.synth.dataset import GENERATOR_VERSION
 
+    check_joint(work, args.joint_run)
     rows = {name: score(work, folder) for name, (folder, _) in ROWS.items()}
     joint_confusion = np.array(rows["joint"]["confusion_matrix"]["rows_gt_cols_pred"])
     earlier = json.loads(args.trainings_from.read_text())["trainings"] if args.trainings_from else {}

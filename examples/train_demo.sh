@@ -65,10 +65,11 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    network is wrong; then three times more steps from the best network so far (--init), each
 #    with a new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2
 #    -> 54.8 %), 4000 (seed 2, -> 58.8 %), 4000 (seed 3, -> 61.1 % at step 2000, its best);
-#    step 3 weighs round 3 against the mean of the last two rounds. Each round was kept only if it lifted predict's chosen val pair by a
-#    point or more (59.6 -> 66.8 -> 69.3 %). The geometry-only network (xyz, normals, scene
-#    encoder; no image features: what labels point clouds, what predict can blend into the joint
-#    network's labels, and the report's geometry row): 3000 steps.
+#    step 3 weighs round 3 against the mean of the last two rounds. Each round was kept only if
+#    it lifted predict's chosen val pair by a point or more (59.6 -> 66.8 -> 69.3 %). The
+#    geometry-only network (xyz, normals, scene encoder; no image features: what labels point
+#    clouds, what predict can blend into the joint network's labels, and the report's geometry
+#    row): 3000 steps.
 PTS=$WORK/points
 step points-synth jpseg synth "$PTS/data" --scenes 190 --seed 2019 --val 0.053 --test 0.158 --workers 2 \
   --quiet
@@ -138,14 +139,12 @@ print(sys.argv[3] if b - a >= 0.01 else sys.argv[2])' "$ROOMS" "$1" "$2"
 }
 choose round3 "$ROUND3" 1
 choose average "$PTS/run-average/best.safetensors" 1
-case $(better round3 average) in
-  average) JOINT_RUN=points/run-average ;;
-  *) JOINT_RUN=points/run-more-3 ;;
-esac
+ONE=$(better round3 average)  # (a plain assignment: a failed comparison stops the recipe)
+JOINT_RUN=$([ "$ONE" = average ] && echo points/run-average || echo points/run-more-3)
 JOINT=$WORK/$JOINT_RUN/best.safetensors
-ONE=$([ "$JOINT_RUN" = points/run-average ] && echo average || echo round3)
 choose "$ONE-4" "$JOINT" 4
-ROTATIONS=$([ "$(better "$ONE" "$ONE-4")" = "$ONE-4" ] && echo 4 || echo 1)
+FOUR=$(better "$ONE" "$ONE-4")
+ROTATIONS=$([ "$FOUR" = "$ONE-4" ] && echo 4 || echo 1)
 echo "chosen on the 30 rooms: $JOINT_RUN, $ROTATIONS rotation(s)"
 
 # 4. The held-out test rooms, once, with the chosen share, vote and rotations (what predict does with the

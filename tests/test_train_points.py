@@ -20,6 +20,7 @@ from jpseg.io.layout import features_dir
 from jpseg.io.mesh import write_ply
 from jpseg.io.scannet import scene_from_path
 from jpseg.io.stamp import Stamp, file_record, mesh_counts, sha256, weights_record
+from jpseg.points.config import SampleConfig
 from jpseg.points.data import load_scene
 from jpseg.points.network import JointNet, JointNetConfig, load_point_network, preset
 from jpseg.provenance import Pipeline, resolve_pipeline
@@ -453,10 +454,10 @@ def test_log_clock_continues_over_a_resume(tmp_path, monkeypatch) -> None:
     ]
 
 
-def _random_weights(path, seed, network=None, pipeline=None):
+def _random_weights(path, seed, network=None, pipeline=None, sample=None):
     """Point weights of a tiny network with random parameters and BatchNorm statistics."""
     torch.manual_seed(seed)
-    cfg = replace(_cfg(), network=network or tiny("global"))
+    cfg = replace(_cfg(), network=network or tiny("global"), sample=sample or SampleConfig())
     net = JointNet(cfg.network)
     for m in net.modules():
         if isinstance(m, torch.nn.BatchNorm1d):
@@ -516,7 +517,8 @@ def test_batchnorm_is_estimated_again_as_the_average_over_training_batches(tmp_p
     root = tmp_path / "data"
     ids = [write_room(root, f"scene100{i}_00", step=0.2, seed=i).name for i in (1, 2)]
     (root / "scannetv2_train.txt").write_text("".join(f"{i}\n" for i in ids))
-    paths = [_random_weights(tmp_path / f"w{i}.safetensors", i) for i in (1, 2)]
+    sample = SampleConfig(block=1.0, max_dropout=0.5)  # (not the defaults: the windows must be cut so)
+    paths = [_random_weights(tmp_path / f"w{i}.safetensors", i, sample=sample) for i in (1, 2)]
     out = tmp_path / "mean.safetensors"
     res = CliRunner().invoke(
         cli,
@@ -531,13 +533,19 @@ def test_batchnorm_is_estimated_again_as_the_average_over_training_batches(tmp_p
         "bn_scenes": 2,
     }
     estimated, meta = load_weights(out, "points")
-    assert meta["training"]["bn_reestimated"] == {"scenes": 2, "batches": 3, "batch_size": 2, "seed": 5}
+    assert meta["training"]["bn_reestimated"] == {
+        "split": "train",
+        "scenes": ids,
+        "batches": 3,
+        "batch_size": 2,
+        "seed": 5,
+    }
 
     from jpseg.train.average import average_states
     from jpseg.train.common import seed_everything
 
     mean, weights_meta = average_states(paths)
-    cfg = replace(_cfg(), network=tiny("global"), seed=5)
+    cfg = replace(_cfg(), network=tiny("global"), sample=sample, seed=5)
     model = JointNet(cfg.network)
     model.load_state_dict(mean)
     bns = {n: m for n, m in model.named_modules() if isinstance(m, torch.nn.BatchNorm1d)}
@@ -579,12 +587,39 @@ def test_average_reestimates_only_on_the_features_the_networks_were_trained_on(t
     for ref in refs:
         _backprojected(out, ref)
     api.train_average(paths, output=tmp_path / "a.safetensors", data_root=root, out=out, bn_batches=1)
-    for (
-        ref
-    ) in refs:  # every scene back-projected again from other views: they agree, but not with the weights
+    # every scene back-projected again from other views: they agree, but not with the weights
+    for ref in refs:
         _backprojected(out, ref, views={**VIEWS, "width": 640})
     with pytest.raises(InputError) as err:
         api.train_average(paths, output=tmp_path / "b.safetensors", data_root=root, out=out, bn_batches=1)
     msg = str(err.value)
     assert "scene1001_00/features/synthetic" in msg and "views.width 320 -> 640" in msg
     assert "w2.safetensors was trained on" in msg and not (tmp_path / "b.safetensors").exists()
+
+
+def test_average_says_when_batchnorm_is_estimated_on_other_than_the_training_scenes(tmp_path):
+    root = tmp_path / "data"
+    ids = [write_room(root, f"scene100{i}_00", step=0.2, seed=i).name for i in (1, 2)]
+    (root / "scannetv2_train.txt").write_text("".join(f"{i}\n" for i in ids))
+    (root / "scannetv2_val.txt").write_text(f"{ids[1]}\n")
+    trained = {"train_scenes": [ids[0]]}
+    paths = [_random_weights(tmp_path / f"w{i}.safetensors", i, pipeline=trained) for i in (1, 2)]
+
+    class Warnings(StopAfter):
+        def __init__(self):
+            super().__init__(10**9)
+            self.warnings = []
+
+        def warn(self, message):
+            self.warnings.append(message)
+
+    for split, scenes, count in (("train", ids, "1 of the 2 scenes"), ("val", ids[1:], "1 of the 1 scenes")):
+        reporter = Warnings()
+        out = tmp_path / f"{split}.safetensors"
+        api.train_average(paths, output=out, data_root=root, split=split, bn_batches=1, reporter=reporter)
+        assert len(reporter.warnings) == 1, reporter.warnings
+        assert (
+            f"w2.safetensors: {count}" in reporter.warnings[0]
+            and "(e.g. scene1002_00)" in reporter.warnings[0]
+        )
+        assert load_weights(out, "points")[1]["training"]["bn_reestimated"]["scenes"] == scenes

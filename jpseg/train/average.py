@@ -58,22 +58,19 @@ def average_states(paths: Sequence[Path]) -> tuple[dict[str, torch.Tensor], dict
     return mean, last_meta
 
 
-def reestimate_batchnorm(model: torch.nn.Module, batches: Iterator[tuple[dict, Any]]) -> int:
+def reestimate_batchnorm(model: torch.nn.Module, batches: Iterator[tuple[dict, Any]]) -> None:
     """Set every BatchNorm's running mean and variance to their plain average over ``batches``
     (``(inputs, plan)`` as the training step takes them; training mode, no gradient); the model
-    is left in eval mode. Returns the number of batches."""
+    is left in eval mode."""
     layers = [m for m in model.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
     for layer in layers:
         layer.reset_running_stats()
         layer.momentum = None  # (None: a cumulative average)
     model.train()
-    count = 0
     with torch.no_grad():
         for batch, plan in batches:
             model(batch["xyz"], batch["feats"], batch["scene_xyz"], batch["scene_feats"], plan)
-            count += 1
     model.eval()
-    return count
 
 
 def average_points(settings: AverageSettings, reporter: Reporter = NULL) -> dict[str, Any]:
@@ -108,6 +105,13 @@ def average_points(settings: AverageSettings, reporter: Reporter = NULL) -> dict
         if not refs:
             raise InputError(f"split {settings.split!r} holds no scenes", data_root_from(settings.data_root))
         _check_features(refs, out, cfg, meta, paths[-1])
+        trained_on = set(meta["training"].get("pipeline", {}).get("train_scenes") or ())
+        others = [r.id for r in refs if r.id not in trained_on]
+        if trained_on and others:
+            reporter.warn(
+                f"{paths[-1]}: {len(others)} of the {len(refs)} scenes BatchNorm is estimated on are not "
+                f"among its training scenes (e.g. {others[0]})"
+            )
         seed_everything(settings.seed)
         scenes = load_scenes(refs, cfg.network, out, cfg.source, reporter, "training")
         stream = SampleStream(scenes, cfg, class_weights(label_counts(scenes)))
@@ -125,7 +129,8 @@ def average_points(settings: AverageSettings, reporter: Reporter = NULL) -> dict
             reestimate_batchnorm(model, batches(advance))
         state = {k: v.cpu() for k, v in model.state_dict().items()}
         training["bn_reestimated"] = {
-            "scenes": len(refs),
+            "split": settings.split,
+            "scenes": [r.id for r in refs],
             "batches": settings.bn_batches,
             "batch_size": cfg.batch_size,
             "seed": settings.seed,
