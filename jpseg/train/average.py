@@ -38,12 +38,12 @@ def average_states(paths: Sequence[Path]) -> tuple[dict[str, torch.Tensor], dict
     BatchNorm's batch counts, are the last file's), with the last file's metadata."""
     loaded = [load_weights(p, "points") for p in paths]
     first_state, first_meta = loaded[0]
-    first_inputs = {k: first_meta["training"].get("pipeline", {}).get(k) for k in INPUTS}
     for path, (state, meta) in zip(paths[1:], loaded[1:], strict=True):
         if meta["config"].get("network") != first_meta["config"].get("network"):
             raise InputError(f"describes another network than {paths[0]}", path)
-        inputs = {k: meta["training"].get("pipeline", {}).get(k) for k in INPUTS}
-        differs = Stamp("inputs", 0, settings=inputs).mismatch(Stamp("inputs", 0, settings=first_inputs))
+        differs = _inputs_differ(
+            meta["training"].get("pipeline", {}), first_meta["training"].get("pipeline", {})
+        )
         if differs:
             raise InputError(f"takes image features {differs} than {paths[0]}", path)
         if {k: v.shape for k, v in state.items()} != {k: v.shape for k, v in first_state.items()}:
@@ -145,12 +145,15 @@ def _check_features(refs: list, out: Path, cfg: PointsTrainConfig, meta: dict, p
     if not cfg.network.use_image_features:
         return
     made = training_pipeline(refs, [], out, cfg.source, True)
-    recorded = meta["training"].get("pipeline", {})
-    differs = Stamp("inputs", 0, settings={k: made[k] for k in INPUTS}).mismatch(
-        Stamp("inputs", 0, settings={k: recorded.get(k) for k in INPUTS})
-    )
+    differs = _inputs_differ(made, meta["training"].get("pipeline", {}))
     if differs:
         raise InputError(
             f"image features {differs} than the features {path.name} was trained on",
             features_dir(out, refs[0].id, cfg.source),
         )
+
+
+def _inputs_differ(pipeline: dict, reference: dict) -> str | None:
+    """How the image inputs a pipeline records differ from the reference's, in words (None: alike)."""
+    now, before = ({k: p.get(k) for k in INPUTS} for p in (pipeline, reference))
+    return Stamp("inputs", 0, settings=now).mismatch(Stamp("inputs", 0, settings=before))
