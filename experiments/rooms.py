@@ -86,11 +86,11 @@ def fresh_miou(weights: Path, data: Path, out: Path) -> float:
     """Pooled mIoU of ``weights`` (geometry only, segment vote) on the val rooms of ``data``."""
     jpseg = [sys.executable, "-m", "jpseg"]
     common = ("--split", "val", "--data-root", str(data), "--quiet")
-    if not (out / "eval.json").is_file():
-        predict = [*jpseg, "predict", *common, "--out", str(out), "--weights", str(weights)]
-        subprocess.run([*predict, "--vote", "segments", "--rotations", "1", "--continue"], check=True)
-        scores = ("--output-file", str(out / "eval.txt"))
-        subprocess.run([*jpseg, "eval", str(out / "predictions"), *common, *scores], check=True)
+    # (predict's --continue keeps only predictions made from these weights and rooms; eval is quick)
+    predict = [*jpseg, "predict", *common, "--out", str(out), "--weights", str(weights)]
+    subprocess.run([*predict, "--vote", "segments", "--rotations", "1", "--continue"], check=True)
+    scores = ("--output-file", str(out / "eval.txt"))
+    subprocess.run([*jpseg, "eval", str(out / "predictions"), *common, *scores], check=True)
     return float(json.loads((out / "eval.json").read_text())["mean_iou"])
 
 

@@ -544,7 +544,7 @@ def test_batchnorm_is_estimated_again_as_the_average_over_training_batches(tmp_p
     from jpseg.train.average import average_states
     from jpseg.train.common import seed_everything
 
-    mean, weights_meta = average_states(paths)
+    mean, _ = average_states(paths)
     cfg = replace(_cfg(), network=tiny("global"), sample=sample, seed=5)
     model = JointNet(cfg.network)
     model.load_state_dict(mean)

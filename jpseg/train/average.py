@@ -24,7 +24,7 @@ from jpseg.provenance import training_pipeline
 from jpseg.train.common import seed_everything
 from jpseg.train.config import AverageSettings, PointsTrainConfig
 from jpseg.train.points import SampleStream, load_scenes
-from jpseg.weights import load_weights, read_metadata, save_weights
+from jpseg.weights import load_weights, save_weights
 
 #: what makes a network's image-feature inputs: averaged networks must agree on it
 INPUTS = ("source", "views", "image_weights", "features")
@@ -32,10 +32,10 @@ INPUTS = ("source", "views", "image_weights", "features")
 NOT_OF_THE_MEAN = ("step", "val", "test", "inference")
 
 
-def average_states(paths: Sequence[Path]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+def average_states(paths: Sequence[Path]) -> tuple[dict[str, torch.Tensor], list[dict[str, Any]]]:
     """The mean of every floating-point tensor of point weights files that describe one network
     and take the same inputs (summed in float64, stored in each tensor's dtype; integer buffers,
-    BatchNorm's batch counts, are the last file's), with the last file's metadata."""
+    BatchNorm's batch counts, are the last file's), with every file's metadata."""
     loaded = [load_weights(p, "points") for p in paths]
     first_state, first_meta = loaded[0]
     for path, (state, meta) in zip(paths[1:], loaded[1:], strict=True):
@@ -48,14 +48,14 @@ def average_states(paths: Sequence[Path]) -> tuple[dict[str, torch.Tensor], dict
             raise InputError(f"takes image features {differs} than {paths[0]}", path)
         if {k: v.shape for k, v in state.items()} != {k: v.shape for k, v in first_state.items()}:
             raise InputError(f"holds other tensors than {paths[0]}", path)
-    last_state, last_meta = loaded[-1]
+    last_state = loaded[-1][0]
     mean = {
         name: torch.stack([s[name].double() for s, _ in loaded]).mean(0).to(tensor.dtype)
         if tensor.is_floating_point()
         else tensor
         for name, tensor in last_state.items()
     }
-    return mean, last_meta
+    return mean, [meta for _, meta in loaded]
 
 
 def reestimate_batchnorm(model: torch.nn.Module, batches: Iterator[tuple[dict, Any]]) -> None:
@@ -79,16 +79,12 @@ def average_points(settings: AverageSettings, reporter: Reporter = NULL) -> dict
     them) to ``settings.output``; returns the summary."""
     settings.check()
     paths = [Path(p) for p in settings.weights]
-    state, meta = average_states(paths)
-    config = meta["config"]
+    state, metas = average_states(paths)
+    meta, config = metas[-1], metas[-1]["config"]
     training = {k: v for k, v in meta["training"].items() if k not in NOT_OF_THE_MEAN}
     training["averaged"] = [
-        {
-            "name": f"{p.parent.name}/{p.name}",
-            "sha256": sha256(p),
-            "step": read_metadata(p)["training"].get("step"),
-        }
-        for p in paths
+        {"name": f"{p.parent.name}/{p.name}", "sha256": sha256(p), "step": m["training"].get("step")}
+        for p, m in zip(paths, metas, strict=True)
     ]
     summary: dict[str, Any] = {"output": str(settings.output), "averaged": len(paths), "bn_batches": 0}
     if settings.bn_batches:
