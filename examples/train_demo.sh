@@ -111,41 +111,70 @@ BLEND=()
 if [ "$SHARE" != 0 ]; then
   BLEND=(--geometry-weights "$PTS/run-geometry/best.safetensors" --geometry-share "$SHARE")
 fi
-#    The 10 val rooms picked the checkpoints already, so the next two choices are made on 30 rooms
-#    of a seed nothing else uses, each by a point or more of pooled mIoU. First the joint network:
-#    round 3, or the mean of rounds 2 and 3's last networks with every BatchNorm's statistics
-#    estimated again on 900 training windows (jpseg train average: weight averaging over the ends
-#    of two learning-rate cycles; 71.1 -> 72.5 %). Then predict's --rotations for it (the scene
-#    labelled N times, turned by 360/N degrees more each time, every pass voting): 4 only if they
-#    lift the pooled mIoU over 1 (72.5 -> 73.9 %); they make the point network's pass 4 times as long.
-#    (One --out: each prediction reuses the views and features and is scored before the next.)
+#    The 10 val rooms picked the checkpoints already, so the next choices are made on rooms of seeds
+#    nothing else uses, each by a point or more of pooled mIoU. First on 30 rooms (seed 4343): round 3,
+#    or the mean of rounds 2 and 3's last networks with every BatchNorm's statistics estimated again
+#    on 900 training windows (jpseg train average: weight averaging over the ends of two
+#    learning-rate cycles; 71.1 -> 72.5 %). Then round 4, 4000 more steps from that choice (seed 4),
+#    and four candidates beside it, on 20 rooms of another seed (4646): the chosen network, round 4's
+#    best, and the means (BatchNorm estimated again) of rounds 1-3, 3-4 and 2-4's last networks; the
+#    best of them if it beats the chosen one by a point (71.8 -> 76.7 %: the mean of rounds 3 and 4).
+#    Then predict's --rotations for it on those 20 rooms (the scene labelled N times, turned by 360/N
+#    degrees more each time, every pass voting): 4 only if they lift the pooled mIoU by a point over
+#    1; they make the point network's pass 4 times as long.
+#    (One --out a room set: each prediction reuses the views and features and is scored before the next.)
 ROOMS=$WORK/choice-rooms
+ROOMS2=$WORK/choice-rooms-2
 step rotations-synth jpseg synth "$ROOMS/data" --scenes 30 --seed 4343 --train 0 --val 1 --test 0 --workers 2 \
   --quiet
-step points-average jpseg train average "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors" \
-  --output "$PTS/run-average/best.safetensors" --data-root "$PTS/data" --out "$PTS/out" --bn-batches 150 --seed 7 \
-  --quiet
-# choose NAME WEIGHTS ROTATIONS: predict the 30 rooms, score them into $ROOMS/eval-NAME.json
+# average NAME WEIGHTS...: the mean of the files, BatchNorm estimated again, as run-NAME/best.safetensors
+average() {
+  local name=$1
+  shift
+  step "points-$name" jpseg train average "$@" --output "$PTS/run-$name/best.safetensors" \
+    --data-root "$PTS/data" --out "$PTS/out" --bn-batches 150 --seed 7 --quiet
+}
+average average "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors"
+# choose SET NAME WEIGHTS ROTATIONS: predict the room set's rooms, score them into SET/eval-NAME.json
 choose() {
-  step "choice-predict-$1" jpseg predict --data-root "$ROOMS/data" --split val --out "$ROOMS/out" \
-    --weights "$2" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --rotations "$3" --quiet
-  step "choice-eval-$1" jpseg eval "$ROOMS/out/predictions" --split val --data-root "$ROOMS/data" --quiet \
-    --output-file "$ROOMS/eval-$1.txt"
+  step "choice-predict-$2" jpseg predict --data-root "$1/data" --split val --out "$1/out" \
+    --weights "$3" --image-weights "$IMAGE_WEIGHTS" --vote "$VOTE" "${BLEND[@]}" --rotations "$4" --quiet
+  step "choice-eval-$2" jpseg eval "$1/out/predictions" --split val --data-root "$1/data" --quiet \
+    --output-file "$1/eval-$2.txt"
 }
-# better A B: B when its pooled mIoU is a point or more above A's, else A
+# better SET A B...: the B with the highest pooled mIoU when it is a point or more above A's, else A
 better() {
-  python -c 'import json, sys; a, b = (json.load(open(f"{sys.argv[1]}/eval-{n}.json"))["mean_iou"] for n in sys.argv[2:])
-print(sys.argv[3] if b - a >= 0.01 else sys.argv[2])' "$ROOMS" "$1" "$2"
+  python -c 'import json, sys
+s = {n: json.load(open(f"{sys.argv[1]}/eval-{n}.json"))["mean_iou"] for n in sys.argv[2:]}
+b = max(sys.argv[3:], key=s.get)
+print(b if s[b] - s[sys.argv[2]] >= 0.01 else sys.argv[2])' "$@"
 }
-choose round3 "$ROUND3" 1
-choose average "$PTS/run-average/best.safetensors" 1
-ONE=$(better round3 average)  # (a plain assignment: a failed comparison stops the recipe)
-JOINT_RUN=$([ "$ONE" = average ] && echo points/run-average || echo points/run-more-3)
+choose "$ROOMS" round3 "$ROUND3" 1
+choose "$ROOMS" average "$PTS/run-average/best.safetensors" 1
+ONE=$(better "$ROOMS" round3 average)  # (a plain assignment: a failed comparison stops the recipe)
+ONE_RUN=$([ "$ONE" = average ] && echo points/run-average || echo points/run-more-3)
+step points-train-more-4 train "$PTS/run-more-4" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
+  --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
+  --seed 4 --init "$WORK/$ONE_RUN/best.safetensors"
+average average-123 "$PTS/run-more/last.safetensors" "$PTS/run-more-2/last.safetensors" \
+  "$PTS/run-more-3/last.safetensors"
+average average-34 "$PTS/run-more-3/last.safetensors" "$PTS/run-more-4/last.safetensors"
+average average-234 "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors" \
+  "$PTS/run-more-4/last.safetensors"
+step rounds-synth jpseg synth "$ROOMS2/data" --scenes 20 --seed 4646 --train 0 --val 1 --test 0 --workers 2 \
+  --quiet
+declare -A RUNS=([first]=$ONE_RUN [round4]=points/run-more-4 [average-123]=points/run-average-123
+  [average-34]=points/run-average-34 [average-234]=points/run-average-234)
+for name in first round4 average-123 average-34 average-234; do
+  choose "$ROOMS2" "$name" "$WORK/${RUNS[$name]}/best.safetensors" 1
+done
+TWO=$(better "$ROOMS2" first round4 average-123 average-34 average-234)
+JOINT_RUN=${RUNS[$TWO]}
 JOINT=$WORK/$JOINT_RUN/best.safetensors
-choose "$ONE-4" "$JOINT" 4
-FOUR=$(better "$ONE" "$ONE-4")
-ROTATIONS=$([ "$FOUR" = "$ONE-4" ] && echo 4 || echo 1)
-echo "chosen on the 30 rooms: $JOINT_RUN, $ROTATIONS rotation(s)"
+choose "$ROOMS2" "$TWO-4" "$JOINT" 4
+FOUR=$(better "$ROOMS2" "$TWO" "$TWO-4")
+ROTATIONS=$([ "$FOUR" = "$TWO-4" ] && echo 4 || echo 1)
+echo "chosen on the fresh rooms: $JOINT_RUN, $ROTATIONS rotation(s)"
 
 # 4. The held-out test rooms, once, with the chosen share, vote and rotations (what predict does with the
 #    shipped weights, which record them as its defaults): the blend, the joint network alone (the
