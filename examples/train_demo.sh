@@ -65,8 +65,9 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    network is wrong; then three times more steps from the best network so far (--init), each
 #    with a new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2
 #    -> 54.8 %), 4000 (seed 2, -> 58.8 %), 4000 (seed 3, -> 61.1 % at step 2000, its best);
-#    step 3 weighs round 3 against the mean of the last two rounds. Each round was kept only if
-#    it lifted predict's chosen val pair by a point or more (59.6 -> 66.8 -> 69.3 %). The
+#    step 3 weighs round 3 against the mean of the last two rounds, then trains a fourth. Each
+#    round was kept only if it lifted predict's chosen val pair by a point or more (59.6 -> 66.8
+#    -> 69.3 %). The
 #    geometry-only network (xyz, normals, scene encoder; no image features: what labels point
 #    clouds, what predict can blend into the joint network's labels, and the report's geometry
 #    row): 3000 steps.
