@@ -54,6 +54,7 @@ RUNS = {
     "joint, 3000 more steps": "points/run-more",
     "joint, 4000 more steps": "points/run-more-2",
     "joint, 4000 more steps again": "points/run-more-3",
+    "joint, 4000 more steps from the mean of rounds 2-3": "points/run-more-4",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
 #: the shipped joint network's run folder under WORK when no --joint-run is given (the recipe

@@ -65,9 +65,9 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    network is wrong; then three times more steps from the best network so far (--init), each
 #    with a new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2
 #    -> 54.8 %), 4000 (seed 2, -> 58.8 %), 4000 (seed 3, -> 61.1 % at step 2000, its best);
-#    step 3 weighs round 3 against the mean of the last two rounds, then trains a fourth. Each
-#    round was kept only if it lifted predict's chosen val pair by a point or more (59.6 -> 66.8
-#    -> 69.3 %). The
+#    step 3 weighs round 3 against the mean of the last two rounds, then trains a fourth round.
+#    Each of rounds 1-3 was kept only if it lifted predict's chosen val pair by a point or more
+#    (59.6 -> 66.8 -> 69.3 %). The
 #    geometry-only network (xyz, normals, scene encoder; no image features: what labels point
 #    clouds, what predict can blend into the joint network's labels, and the report's geometry
 #    row): 3000 steps.
@@ -117,15 +117,19 @@ fi
 #    or the mean of rounds 2 and 3's last networks with every BatchNorm's statistics estimated again
 #    on 900 training windows (jpseg train average: weight averaging over the ends of two
 #    learning-rate cycles; 71.1 -> 72.5 %). Then round 4, 4000 more steps from that choice (seed 4),
-#    and four candidates beside it, on 20 rooms of another seed (4646): the chosen network, round 4's
+#    and on 20 rooms of another seed (4646) five candidates: the network chosen first, round 4's
 #    best, and the means (BatchNorm estimated again) of rounds 1-3, 3-4 and 2-4's last networks; the
-#    best of them if it beats the chosen one by a point (71.8 -> 76.7 %: the mean of rounds 3 and 4).
-#    Then predict's --rotations for it on those 20 rooms (the scene labelled N times, turned by 360/N
+#    best of them if it beats the first by a point there and is no lower than it on 12 rooms of a
+#    third seed (4545, a guard; 71.8 -> 76.7 %, guard 68.7 -> 71.3 %: the mean of rounds 3 and 4).
+#    Then predict's --rotations for it on the 20 rooms (the scene labelled N times, turned by 360/N
 #    degrees more each time, every pass voting): 4 only if they lift the pooled mIoU by a point over
 #    1; they make the point network's pass 4 times as long.
 #    (One --out a room set: each prediction reuses the views and features and is scored before the next.)
 ROOMS=$WORK/choice-rooms
 ROOMS2=$WORK/choice-rooms-2
+GUARD=$WORK/choice-rooms-3
+# (the seed-4343 rooms' step keeps the name it had when they judged the rotations, so that older
+#  work folders resume)
 step rotations-synth jpseg synth "$ROOMS/data" --scenes 30 --seed 4343 --train 0 --val 1 --test 0 --workers 2 \
   --quiet
 # average NAME WEIGHTS...: the mean of the files, BatchNorm estimated again, as run-NAME/best.safetensors
@@ -143,16 +147,16 @@ choose() {
   step "choice-eval-$2" jpseg eval "$1/out/predictions" --split val --data-root "$1/data" --quiet \
     --output-file "$1/eval-$2.txt"
 }
-# better SET A B...: the B with the highest pooled mIoU when it is a point or more above A's, else A
+# better MARGIN SET A B...: the B with the highest pooled mIoU when it is MARGIN or more above A's, else A
 better() {
   python -c 'import json, sys
-s = {n: json.load(open(f"{sys.argv[1]}/eval-{n}.json"))["mean_iou"] for n in sys.argv[2:]}
-b = max(sys.argv[3:], key=s.get)
-print(b if s[b] - s[sys.argv[2]] >= 0.01 else sys.argv[2])' "$@"
+s = {n: json.load(open(f"{sys.argv[2]}/eval-{n}.json"))["mean_iou"] for n in sys.argv[3:]}
+b = max(sys.argv[4:], key=s.get)
+print(b if s[b] - s[sys.argv[3]] >= float(sys.argv[1]) - 1e-9 else sys.argv[3])' "$@"
 }
 choose "$ROOMS" round3 "$ROUND3" 1
 choose "$ROOMS" average "$PTS/run-average/best.safetensors" 1
-ONE=$(better "$ROOMS" round3 average)  # (a plain assignment: a failed comparison stops the recipe)
+ONE=$(better 0.01 "$ROOMS" round3 average)  # (a plain assignment: a failed comparison stops the recipe)
 ONE_RUN=$([ "$ONE" = average ] && echo points/run-average || echo points/run-more-3)
 step points-train-more-4 train "$PTS/run-more-4" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
@@ -169,11 +173,19 @@ declare -A RUNS=([first]=$ONE_RUN [round4]=points/run-more-4 [average-123]=point
 for name in first round4 average-123 average-34 average-234; do
   choose "$ROOMS2" "$name" "$WORK/${RUNS[$name]}/best.safetensors" 1
 done
-TWO=$(better "$ROOMS2" first round4 average-123 average-34 average-234)
+TWO=$(better 0.01 "$ROOMS2" first round4 average-123 average-34 average-234)
+if [ "$TWO" != first ]; then
+  step guard-synth jpseg synth "$GUARD/data" --scenes 12 --seed 4545 --train 0 --val 1 --test 0 --workers 2 \
+    --quiet
+  choose "$GUARD" guard-first "$WORK/$ONE_RUN/best.safetensors" 1
+  choose "$GUARD" "guard-$TWO" "$WORK/${RUNS[$TWO]}/best.safetensors" 1
+  KEPT=$(better 0 "$GUARD" guard-first "guard-$TWO")
+  TWO=${KEPT#guard-}
+fi
 JOINT_RUN=${RUNS[$TWO]}
 JOINT=$WORK/$JOINT_RUN/best.safetensors
 choose "$ROOMS2" "$TWO-4" "$JOINT" 4
-FOUR=$(better "$ROOMS2" "$TWO" "$TWO-4")
+FOUR=$(better 0.01 "$ROOMS2" "$TWO" "$TWO-4")
 ROTATIONS=$([ "$FOUR" = "$TWO-4" ] && echo 4 || echo 1)
 echo "chosen on the fresh rooms: $JOINT_RUN, $ROTATIONS rotation(s)"
 
