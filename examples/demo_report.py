@@ -1,7 +1,7 @@
 """The test report of the demo-weights recipe (``examples/train_demo.sh``, step 3).
 
     python examples/demo_report.py WORK_DIR [--into DIR] [--vote VOTE] [--geometry-share S]
-        [--rotations N] [--joint-run RUN] [--real JSON] [--candidate NAME=RUN] [--trainings-from JSON]
+        [--rotations N] --joint-run RUN [--real JSON] [--candidate NAME=RUN] [--trainings-from JSON]
 
 Scores the recipe's four predictions of the held-out test rooms with ``jpseg eval`` (what predict
 gives with the shipped weights: the joint network with the geometry-only one blended in; the joint
@@ -57,9 +57,6 @@ RUNS = {
     "joint, 4000 more steps from the mean of rounds 2-3": "points/run-more-4",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
-#: the shipped joint network's run folder under WORK when no --joint-run is given (the recipe
-#: passes the one it chose)
-JOINT_RUN = "points/run-more-3"
 
 
 def score(work: Path, folder: str) -> dict:
@@ -310,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--joint-run",
-        default=JOINT_RUN,
+        required=True,
         help="the run folder under WORK whose best.safetensors the joint test predictions were made "
         "with: the joint network shipped",
     )
