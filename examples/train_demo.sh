@@ -191,12 +191,13 @@ FOUR=$(better 0.01 "$ROOMS2" "$TWO" "$TWO-4")
 ROTATIONS=$([ "$FOUR" = "$TWO-4" ] && echo 4 || echo 1)
 echo "chosen on the fresh rooms: $JOINT_RUN, $ROTATIONS rotation(s)"
 #    Round 5: 4000 steps more from that network (seed 5) on 60 rooms of a new seed (6060: 54 train,
-#    6 val for its checkpoints; views and features made as in step 2), rooms the joint network has
-#    not learnt from. Two candidates, round 5's best network and the mean of the chosen network and
-#    round 5's last (BatchNorm estimated again on the new rooms' training windows), are judged on 20
-#    rooms of a seed nothing had used (4747; one rotation) by round 4's rule: the better of them
-#    replaces the chosen network only if it is a point or more above it there and no lower than it
-#    on the 12 guard rooms (seed 4545). The rotations stay as chosen above.
+#    6 val for its checkpoints; views and features made as in step 2, without the 2D labels),
+#    rooms the joint network has not learnt from. Two candidates, round 5's best network and the
+#    mean of the chosen network and round 5's last (BatchNorm estimated again on the new rooms'
+#    training windows), are judged on 20 rooms of a seed nothing had used (4747; one rotation) by
+#    round 4's rule: the better of them replaces the chosen network only if it is a point or more
+#    above it there and no lower than it on the 12 guard rooms (seed 4545). The rotations stay as
+#    chosen above.
 NEW=$WORK/round5
 step round5-synth jpseg synth "$NEW/data" --scenes 60 --seed 6060 --val 0.1 --test 0 --workers 2 --quiet
 for split in train val; do
@@ -213,12 +214,13 @@ ROOMS4=$WORK/choice-rooms-4
 step round5-rooms-synth jpseg synth "$ROOMS4/data" --scenes 20 --seed 4747 --train 0 --val 1 --test 0 \
   --workers 2 --quiet
 RUNS+=([round5]=points/run-more-5 [average-5]=points/run-average-5)
-choose "$ROOMS4" "$TWO" "$JOINT" 1
+# (its own name on these rooms: choose names its steps by network, and "$TWO" was scored above)
+choose "$ROOMS4" "five-$TWO" "$JOINT" 1
 for name in round5 average-5; do
   choose "$ROOMS4" "$name" "$WORK/${RUNS[$name]}/best.safetensors" 1
 done
-FIVE=$(better 0.01 "$ROOMS4" "$TWO" round5 average-5)
-if [ "$FIVE" != "$TWO" ]; then
+FIVE=$(better 0.01 "$ROOMS4" "five-$TWO" round5 average-5)
+if [ "$FIVE" != "five-$TWO" ]; then
   step guard-synth jpseg synth "$GUARD/data" --scenes 12 --seed 4545 --train 0 --val 1 --test 0 --workers 2 \
     --quiet
   choose "$GUARD" "guard-$TWO" "$JOINT" 1
