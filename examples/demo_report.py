@@ -55,7 +55,6 @@ RUNS = {
     "joint, 4000 more steps": "points/run-more-2",
     "joint, 4000 more steps again": "points/run-more-3",
     "joint, 4000 more steps from the mean of rounds 2-3": "points/run-more-4",
-    "joint, 4000 more steps on 60 new rooms": "points/run-more-5",
     "geometry only (lite, xyz + n + gc)": "points/run-geometry",
 }
 

@@ -65,8 +65,7 @@ IMAGE_WEIGHTS=$IMG/run/best.safetensors
 #    network is wrong; then three times more steps from the best network so far (--init), each
 #    with a new poly schedule from half the learning rate and new samples: 3000 (seed 1, val 51.2
 #    -> 54.8 %), 4000 (seed 2, -> 58.8 %), 4000 (seed 3, -> 61.1 % at step 2000, its best);
-#    step 3 weighs round 3 against the mean of the last two rounds, then trains a fourth and a
-#    fifth round.
+#    step 3 weighs round 3 against the mean of the last two rounds, then trains a fourth round.
 #    Each of rounds 1-3 was kept only if it lifted predict's chosen val pair by a point or more
 #    (59.6 -> 66.8 -> 69.3 %). The
 #    geometry-only network (xyz, normals, scene encoder; no image features: what labels point
@@ -133,15 +132,14 @@ GUARD=$WORK/choice-rooms-3
 #  work folders resume)
 step rotations-synth jpseg synth "$ROOMS/data" --scenes 30 --seed 4343 --train 0 --val 1 --test 0 --workers 2 \
   --quiet
-# average NAME SET WEIGHTS...: the mean of the files, BatchNorm estimated again on the training windows
-# of the room set SET (SET/data, its views and features in SET/out), as run-NAME/best.safetensors
+# average NAME WEIGHTS...: the mean of the files, BatchNorm estimated again, as run-NAME/best.safetensors
 average() {
-  local name=$1 set=$2
-  shift 2
+  local name=$1
+  shift
   step "points-$name" jpseg train average "$@" --output "$PTS/run-$name/best.safetensors" \
-    --data-root "$set/data" --out "$set/out" --bn-batches 150 --seed 7 --quiet
+    --data-root "$PTS/data" --out "$PTS/out" --bn-batches 150 --seed 7 --quiet
 }
-average average "$PTS" "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors"
+average average "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors"
 # choose SET NAME WEIGHTS ROTATIONS: predict the room set's rooms, score them into SET/eval-NAME.json
 choose() {
   step "choice-predict-$2" jpseg predict --data-root "$1/data" --split val --out "$1/out" \
@@ -163,10 +161,10 @@ ONE_RUN=$([ "$ONE" = average ] && echo points/run-average || echo points/run-mor
 step points-train-more-4 train "$PTS/run-more-4" points --data-root "$PTS/data" --out "$PTS/out" --preset lite \
   --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
   --seed 4 --init "$WORK/$ONE_RUN/best.safetensors"
-average average-123 "$PTS" "$PTS/run-more/last.safetensors" "$PTS/run-more-2/last.safetensors" \
+average average-123 "$PTS/run-more/last.safetensors" "$PTS/run-more-2/last.safetensors" \
   "$PTS/run-more-3/last.safetensors"
-average average-34 "$PTS" "$PTS/run-more-3/last.safetensors" "$PTS/run-more-4/last.safetensors"
-average average-234 "$PTS" "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors" \
+average average-34 "$PTS/run-more-3/last.safetensors" "$PTS/run-more-4/last.safetensors"
+average average-234 "$PTS/run-more-2/last.safetensors" "$PTS/run-more-3/last.safetensors" \
   "$PTS/run-more-4/last.safetensors"
 step rounds-synth jpseg synth "$ROOMS2/data" --scenes 20 --seed 4646 --train 0 --val 1 --test 0 --workers 2 \
   --quiet
@@ -190,46 +188,6 @@ choose "$ROOMS2" "$TWO-4" "$JOINT" 4
 FOUR=$(better 0.01 "$ROOMS2" "$TWO" "$TWO-4")
 ROTATIONS=$([ "$FOUR" = "$TWO-4" ] && echo 4 || echo 1)
 echo "chosen on the fresh rooms: $JOINT_RUN, $ROTATIONS rotation(s)"
-#    Round 5: 4000 steps more from that network (seed 5) on 60 rooms of a new seed (6060: 54 train,
-#    6 val for its checkpoints; views and features made as in step 2, without the 2D labels),
-#    rooms the joint network has not learnt from. Two candidates, round 5's best network and the
-#    mean of the chosen network and round 5's last (BatchNorm estimated again on the new rooms'
-#    training windows), are judged on 20 rooms of a seed nothing had used (4747; one rotation) by
-#    round 4's rule: the better of them replaces the chosen network only if it is a point or more
-#    above it there and no lower than it on the 12 guard rooms (seed 4545). The rotations stay as
-#    chosen above.
-NEW=$WORK/round5
-step round5-synth jpseg synth "$NEW/data" --scenes 60 --seed 6060 --val 0.1 --test 0 --workers 2 --quiet
-for split in train val; do
-  step "round5-render-$split" jpseg render --data-root "$NEW/data" --split "$split" --out "$NEW/out" \
-    --view-size 320x240 --max-views 40 --quiet
-  step "round5-backproject-$split" jpseg backproject --data-root "$NEW/data" --split "$split" \
-    --out "$NEW/out" --weights "$IMAGE_WEIGHTS" --quiet
-done
-step points-train-more-5 train "$PTS/run-more-5" points --data-root "$NEW/data" --out "$NEW/out" --preset lite \
-  --ablation full --feature-dropout 0.5 --steps 4000 --lr 5e-4 --lr-schedule poly --val-split val --val-every 1000 \
-  --seed 5 --init "$JOINT"
-average average-5 "$NEW" "$JOINT" "$PTS/run-more-5/last.safetensors"
-ROOMS4=$WORK/choice-rooms-4
-step round5-rooms-synth jpseg synth "$ROOMS4/data" --scenes 20 --seed 4747 --train 0 --val 1 --test 0 \
-  --workers 2 --quiet
-RUNS+=([round5]=points/run-more-5 [average-5]=points/run-average-5)
-# (its own name on these rooms: choose names its steps by network, and "$TWO" was scored above)
-choose "$ROOMS4" "five-$TWO" "$JOINT" 1
-for name in round5 average-5; do
-  choose "$ROOMS4" "$name" "$WORK/${RUNS[$name]}/best.safetensors" 1
-done
-FIVE=$(better 0.01 "$ROOMS4" "five-$TWO" round5 average-5)
-if [ "$FIVE" != "five-$TWO" ]; then
-  step guard-synth jpseg synth "$GUARD/data" --scenes 12 --seed 4545 --train 0 --val 1 --test 0 --workers 2 \
-    --quiet
-  choose "$GUARD" "guard-$TWO" "$JOINT" 1
-  choose "$GUARD" "guard-$FIVE" "$WORK/${RUNS[$FIVE]}/best.safetensors" 1
-  KEPT=$(better 0 "$GUARD" "guard-$TWO" "guard-$FIVE")
-  JOINT_RUN=${RUNS[${KEPT#guard-}]}
-  JOINT=$WORK/$JOINT_RUN/best.safetensors
-fi
-echo "after round 5: $JOINT_RUN"
 
 # 4. The held-out test rooms, once, with the chosen share, vote and rotations (what predict does with the
 #    shipped weights, which record them as its defaults): the blend, the joint network alone (the
